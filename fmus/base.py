@@ -1,0 +1,276 @@
+"""The shared base of every forklift-cosim FMU.
+
+An FMU module declares one table of `Var`s and implements two hooks:
+
+    initialize(params) -> None        build the law from the parameter values
+    step(t, h, inputs) -> outputs     one communication step; inputs and outputs
+                                      are lists in the table's declaration order
+
+Everything else is done here, once: registration with pythonfmu, units, min/max and
+descriptions in modelDescription.xml, fast batched get/set, state save and restore,
+and turning a bad parameter or a non-finite output into an FMI error status with a
+message that names the instance, the variable and the time.
+
+Value references are assigned in the order parameters, inputs, outputs, so the hot
+path reads inputs and writes outputs as contiguous slices of one Python list.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from abc import abstractmethod
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, ClassVar, Sequence
+from xml.etree.ElementTree import Element
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from forklift_cosim.fmus.units import unit_definitions_xml
+from forklift_cosim.plant.params import ParameterError
+
+PARAMETER = "parameter"
+INPUT = "input"
+OUTPUT = "output"
+_CAUSALITY_ORDER = (PARAMETER, INPUT, OUTPUT)
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable. The FMI type follows from the start value's Python type."""
+
+    name: str
+    causality: str  # PARAMETER, INPUT or OUTPUT
+    start: float | int | bool | str
+    unit: str = ""
+    description: str = ""
+    min: float | None = None
+    max: float | None = None
+    tunable: bool = False  # a parameter the master may change during simulation
+
+    @property
+    def fmi_type(self) -> type:
+        if isinstance(self.start, bool):
+            return Boolean
+        if isinstance(self.start, int):
+            return Integer
+        if isinstance(self.start, str):
+            return String
+        return Real
+
+    @property
+    def variability(self) -> Fmi2Variability:
+        if self.causality == PARAMETER:
+            return Fmi2Variability.tunable if self.tunable else Fmi2Variability.fixed
+        # fmpy validate: only Reals may be continuous.
+        return Fmi2Variability.continuous if self.fmi_type is Real else Fmi2Variability.discrete
+
+
+def real(name, causality, start=0.0, unit="", description="", **kw) -> Var:
+    """A Real variable; the start value is coerced to float so 0 does not become an Integer."""
+    return Var(name, causality, float(start), unit, description, **kw)
+
+
+class _AnnotatedReal(Real):
+    """pythonfmu's Real with the unit, min and max it does not write itself."""
+
+    def __init__(self, var: Var, **kwargs):
+        super().__init__(var.name, **kwargs)
+        self._extra = {key: value for key, value in
+                       (("unit", var.unit or None), ("min", var.min), ("max", var.max)) if value is not None}
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        real_node = node.find("Real")
+        for key, value in self._extra.items():
+            real_node.set(key, value if isinstance(value, str) else f"{value:.16g}")
+        return node
+
+
+class FmuBase(Fmi2Slave):
+    """Base of all forklift-cosim FMUs: a declarative variable table plus a step."""
+
+    variables: ClassVar[tuple[Var, ...]] = ()
+    step_size: ClassVar[float] = 1e-3  # design communication step [s], written as DefaultExperiment stepSize
+    description: ClassVar[str] = ""
+    author = "forklift-cosim"
+    version = None  # set by the builder from the package version
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        from forklift_cosim import __version__
+
+        self.version = __version__
+        self.default_experiment = DefaultExperiment(start_time=0.0, step_size=self.step_size)
+        ordered = sorted(self.variables, key=lambda v: _CAUSALITY_ORDER.index(v.causality))
+        self._vars: tuple[Var, ...] = tuple(ordered)
+        self._values: list[Any] = [v.start for v in ordered]
+        self._index = {v.name: i for i, v in enumerate(ordered)}
+        counts = [sum(v.causality == c for v in ordered) for c in _CAUSALITY_ORDER]
+        self._inputs = slice(counts[0], counts[0] + counts[1])
+        self._outputs = slice(counts[0] + counts[1], len(ordered))
+        self._output_names = [v.name for v in ordered[self._outputs]]
+        self._real_refs = frozenset(i for i, v in enumerate(ordered) if v.fmi_type is Real)
+        self._tunable = frozenset(i for i, v in enumerate(ordered) if v.tunable)
+        self._tunable_changed = False
+        self._failed: str | None = None
+        for i, var in enumerate(ordered):
+            self.register_variable(self._scalar_variable(i, var))
+
+    def _scalar_variable(self, index: int, var: Var):
+        causality = getattr(Fmi2Causality, var.causality)
+        kwargs = dict(
+            causality=causality,
+            description=var.description or None,
+            variability=var.variability,
+            getter=lambda: self._values[index],
+            setter=lambda value: self._values.__setitem__(index, value),
+        )
+        if var.causality == OUTPUT:
+            kwargs["initial"] = Fmi2Initial.exact  # fmpy validate wants exact outputs with a start
+        if var.fmi_type is Real:
+            return _AnnotatedReal(var, **kwargs)
+        return var.fmi_type(var.name, **kwargs)
+
+    # --- hooks for the FMU modules --------------------------------------------------------
+    @abstractmethod
+    def initialize(self, params: SimpleNamespace) -> None:
+        """Build the law from the parameter values; raise ParameterError for a bad one."""
+
+    @abstractmethod
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
+        """Advance one communication step; return the outputs in declaration order."""
+
+    def parameters_changed(self, params: SimpleNamespace) -> None:
+        """Called before a step when a tunable parameter was set during simulation."""
+
+    def law_state(self) -> Any:
+        """A picklable snapshot of the law's internal state (FMU state save)."""
+        return None
+
+    def restore_law_state(self, state: Any) -> None:
+        """Restore what law_state() returned."""
+
+    # --- FMI -------------------------------------------------------------------------------
+    def parameters(self) -> SimpleNamespace:
+        return SimpleNamespace(**{v.name: self._values[i] for i, v in enumerate(self._vars)
+                                  if v.causality == PARAMETER})
+
+    def exit_initialization_mode(self):
+        # pythonfmu can only report a Python exception here, as fmi2Fatal; our logged
+        # message (fmi2Error category) says what was wrong.
+        try:
+            self.initialize(self.parameters())
+            self._tunable_changed = False
+            # The outputs are defined from the first get on, before any step.
+            self._publish(self.initial_outputs(), 0.0)
+        except FmuFailure:
+            raise
+        except ParameterError as error:
+            self._fail(f"{self._who()}: {error}")
+        except Exception as error:  # a bug or a bad value the law did not anticipate
+            self._fail(f"{self._who()}: initialization failed: {type(error).__name__}: {error}")
+        if self._failed:
+            raise FmuFailure(self._failed)
+
+    def initial_outputs(self) -> Sequence[float] | None:
+        """Outputs at the start time; None keeps the declared start values."""
+        return None
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        # Failures return False (fmi2Discard) rather than raising: an exception would make
+        # pythonfmu destroy the instance, and the master could no longer restore a state.
+        if self._failed:
+            return False
+        try:
+            if self._tunable_changed:
+                self._tunable_changed = False
+                self.parameters_changed(self.parameters())
+            outputs = self.step(current_time, step_size, self._values[self._inputs])
+            self._publish(outputs, current_time + step_size)
+        except FmuFailure:
+            return False
+        except ParameterError as error:
+            self._fail(f"{self._who()} at t={current_time:.9g} s: {error}", raise_=False)
+            return False
+        except Exception as error:
+            self._fail(f"{self._who()} at t={current_time:.9g} s: step failed: "
+                       f"{type(error).__name__}: {error}", raise_=False)
+            return False
+        return True
+
+    def _publish(self, outputs, time: float) -> None:
+        if outputs is None:
+            return
+        if len(outputs) != len(self._output_names):
+            self._fail(f"{self._who()}: step returned {len(outputs)} outputs, expected {len(self._output_names)}")
+        total = sum(outputs)  # one cheap pass: NaN or Inf anywhere makes total - total non-zero
+        if total - total != 0.0:
+            name, value = next((n, v) for n, v in zip(self._output_names, outputs) if not math.isfinite(v))
+            self._fail(f"{self._who()}: output '{name}' = {value} at t={time:.9g} s is not finite")
+        self._values[self._outputs] = outputs
+
+    def _who(self) -> str:
+        return f"{self.modelName} '{self.instance_name}'"
+
+    def _fail(self, message: str, raise_: bool = True):
+        """Log the message (fmi2Error category) and leave the FMU in a failed state."""
+        self._failed = message
+        self.log(message, Fmi2Status.error)
+        if raise_:
+            raise FmuFailure(message)
+
+    # Fast batched access: one list lookup per value instead of pythonfmu's per-variable
+    # isinstance check and lambda call (DESIGN.md, "Per-call cost").
+    def get_real(self, vrs):
+        if not self._real_refs.issuperset(vrs):
+            raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
+        values = self._values
+        return [values[vr] for vr in vrs]
+
+    def set_real(self, vrs, values):
+        if not self._real_refs.issuperset(vrs):
+            raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
+        store = self._values
+        for vr, value in zip(vrs, values):
+            store[vr] = value
+        if self._tunable and not self._tunable.isdisjoint(vrs):
+            self._tunable_changed = True
+
+    # --- state save and restore ---------------------------------------------------------------
+    def _get_fmu_state(self):
+        return {"values": list(self._values), "law": self.law_state(), "failed": self._failed}
+
+    def _set_fmu_state(self, state):
+        self._values[:] = state["values"]
+        self._failed = state["failed"]
+        self.restore_law_state(state["law"])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return pickle.loads(data)
+
+    # --- model description ----------------------------------------------------------------------
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        units = unit_definitions_xml(v.unit for v in self._vars if v.unit)
+        if units is not None:
+            # FMI 2.0 order: CoSimulation, UnitDefinitions, ..., LogCategories, DefaultExperiment
+            position = list(root).index(root.find("CoSimulation")) + 1
+            root.insert(position, units)
+        return root
+
+
+class FmuFailure(RuntimeError):
+    """Raised inside the FMU so pythonfmu reports an error status with our message."""
+
+    def __repr__(self) -> str:  # pythonfmu logs repr(exception); keep it a plain sentence
+        return str(self)

@@ -1,0 +1,46 @@
+"""CurrentLoop: the motor current loop, a FOC-rate stand-in (law in forklift_cosim.controllers.current_loop)."""
+
+from __future__ import annotations
+
+from forklift_cosim.controllers.current_loop import CurrentLoop as CurrentLoopLaw
+from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
+from forklift_cosim.plant.params import PlantParams
+
+_PLANT = PlantParams()
+
+
+class CurrentLoop(FmuBase):
+    description = ("PI current loop with back-EMF feedforward, voltage limited to the bus, back-calculation "
+                   "anti-windup; defaults tuned for the drive motor (set the motor parameters for the steer motor)")
+    step_size = 1e-4
+    variables = (
+        real("resistance", PARAMETER, _PLANT.drive_resistance, "Ohm", "motor winding resistance", min=0.0),
+        real("inductance", PARAMETER, _PLANT.drive_inductance, "H", "motor inductance", min=0.0),
+        real("motor_constant", PARAMETER, _PLANT.drive_motor_constant, "V.s/rad", "back-EMF constant", min=0.0),
+        real("bandwidth_hz", PARAMETER, 0.0, "Hz", "closed-loop bandwidth (0 = default)", min=0.0),
+        real("kp", PARAMETER, 0.0, "V/A", "proportional gain (0 = from bandwidth: L*wc)", min=0.0),
+        real("ki", PARAMETER, 0.0, "V/(A.s)", "integral gain (0 = from bandwidth: R*wc)", min=0.0),
+        Var("backemf_feedforward", PARAMETER, True, description="add k_e*omega to the output"),
+        real("i_ref", INPUT, 0.0, "A", "current reference"),
+        real("i_meas", INPUT, 0.0, "A", "measured current"),
+        real("omega", INPUT, 0.0, "rad/s", "motor shaft speed, for the back-EMF feedforward"),
+        real("v_bus", INPUT, _PLANT.battery_open_circuit_voltage, "V", "bus (battery) voltage: the output limit"),
+        real("voltage", OUTPUT, 0.0, "V", "terminal voltage command"),
+        real("saturated", OUTPUT, 0.0, "1", "1 while the voltage is limited by the bus"),
+    )
+
+    def initialize(self, p):
+        self.law = CurrentLoopLaw(p.resistance, p.inductance, p.motor_constant,
+                                  bandwidth_hz=p.bandwidth_hz or None, kp=p.kp or None, ki=p.ki or None,
+                                  backemf_feedforward=p.backemf_feedforward)
+
+    def step(self, t, h, inputs):
+        i_ref, i_meas, omega, v_bus = inputs
+        voltage = self.law.step(i_ref, i_meas, omega, v_bus, h)
+        return [voltage, 1.0 if self.law.saturated else 0.0]
+
+    def law_state(self):
+        return self.law.get_state()
+
+    def restore_law_state(self, state):
+        self.law.set_state(state)

@@ -1,0 +1,37 @@
+"""ForkLoop: the fork height loop, article §15 (law in forklift_cosim.controllers.fork_loop)."""
+
+from __future__ import annotations
+
+from forklift_cosim.controllers.fork_loop import ForkLoop as ForkLoopLaw
+from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
+
+
+class ForkLoop(FmuBase):
+    description = ("Fork height PID with separate lift and lower gains, gravity feedforward from the payload, "
+                   "valve dead-zone compensation and height-rate feedforward; output limited to [-1, 1]")
+    step_size = 0.01
+    variables = (
+        Var("gravity_ff", PARAMETER, True, description="feedforward of the opening that holds the load"),
+        Var("rate_ff", PARAMETER, True, description="feedforward of the height reference's rate"),
+        Var("dead_zone_compensation", PARAMETER, True, description="jump over the valve dead zone"),
+        real("height_ref", INPUT, 0.1, "m", "fork height reference"),
+        real("height", INPUT, 0.1, "m", "measured fork height"),
+        real("payload_mass", INPUT, 0.0, "kg", "mass on the forks"),
+        real("valve_cmd", OUTPUT, 0.0, "1", "valve command, -1 (lower) .. 1 (lift)"),
+        real("height_error", OUTPUT, 0.0, "m", "height_ref - height"),
+    )
+
+    def initialize(self, p):
+        self.law = ForkLoopLaw(gravity_ff=p.gravity_ff, rate_ff=p.rate_ff,
+                               dead_zone_compensation=p.dead_zone_compensation)
+
+    def step(self, t, h, inputs):
+        height_ref, height, payload_mass = inputs
+        valve = self.law.step(height_ref, height, payload_mass, h)
+        return [valve, height_ref - height]
+
+    def law_state(self):
+        return self.law.get_state()
+
+    def restore_law_state(self, state):
+        self.law.set_state(state)

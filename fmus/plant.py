@@ -1,0 +1,130 @@
+"""ForkliftPlant: the three-wheel electric forklift as an FMU (physics in forklift_cosim.plant)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
+from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantModel
+from forklift_cosim.plant.params import PlantParams
+
+_DEFAULTS = PlantParams()
+
+# (unit, description) of every plant signal; the order of inputs and outputs is the model's.
+SIGNALS: dict[str, tuple[str, str]] = {
+    "drive_voltage": ("V", "drive motor terminal voltage (q-axis), limited by the battery"),
+    "steer_voltage": ("V", "steer motor terminal voltage, limited by the battery"),
+    "valve_cmd": ("1", "fork proportional valve command, -1 (lower) .. 1 (lift)"),
+    "payload_mass": ("kg", "mass on the forks"),
+    "slope": ("rad", "road grade, positive uphill in the driving direction"),
+    "fork_stuck": ("1", "fault: > 0.5 jams the mast (fork cannot move)"),
+    "steer_friction_scale": ("1", "fault: multiplies the steer friction (1 = nominal)"),
+    "x": ("m", "front-axle centre, world x"),
+    "y": ("m", "front-axle centre, world y"),
+    "yaw": ("rad", "heading of the truck body, CCW positive"),
+    "v": ("m/s", "speed of the front-axle centre along the body axis (negative in reverse)"),
+    "yaw_rate": ("rad/s", "yaw rate"),
+    "steer_angle": ("rad", "rear steer-wheel angle"),
+    "steer_rate": ("rad/s", "rear steer-wheel angular rate"),
+    "drive_current": ("A", "drive motor current"),
+    "steer_current": ("A", "steer motor current"),
+    "drive_motor_speed": ("rad/s", "drive motor shaft speed"),
+    "steer_motor_speed": ("rad/s", "steer motor shaft speed"),
+    "fork_height": ("m", "fork height above the floor"),
+    "fork_velocity": ("m/s", "fork vertical velocity"),
+    "battery_voltage": ("V", "battery terminal voltage (sags with current)"),
+    "tip_margin": ("1", "1 - lateral load-transfer ratio a*h/(g*d): 1 = no lateral load, 0 = tipping"),
+    "fork_tip_x": ("m", "fork tip, world x"),
+    "fork_tip_y": ("m", "fork tip, world y"),
+    "load_transfer_ratio": ("1", "lateral load-transfer ratio a*h/(g*d) (article §11.1); 1 = tipping"),
+    "lateral_accel": ("m/s2", "lateral acceleration at the combined centre of gravity"),
+    "rear_axle_y": ("m", "rear-axle centre, world y"),
+    "winding_temperature": ("degC", "drive motor winding temperature"),
+    "steer_wheel_load": ("N", "normal load on the rear steer wheel"),
+    "cg_height": ("m", "height of the combined centre of gravity"),
+}
+
+# Parameters exposed to users: the contract ones (DESIGN.md) first, then those studies vary.
+_PARAMETERS: tuple[tuple[str, str, str], ...] = (
+    ("wheelbase", "m", "front axle to steer axle"),
+    ("mass_empty", "kg", "truck mass without payload"),
+    ("steer_angle_max", "rad", "mechanical steer limit (counterbalance < 80 deg, steer_drive <= 90 deg)"),
+    ("payload_rated", "kg", "rated payload"),
+    ("track_front", "m", "front wheel track"),
+    ("cg_empty_x", "m", "empty CoG behind the front axle"),
+    ("cg_empty_z", "m", "empty CoG height"),
+    ("payload_cg_x", "m", "payload CoG, negative = ahead of the front axle"),
+    ("payload_cg_z", "m", "payload CoG above the fork height"),
+    ("fork_length", "m", "fork length"),
+    ("cornering_stiffness_front", "N/rad", "front axle cornering stiffness (dynamic model)"),
+    ("cornering_stiffness_rear", "N/rad", "steer tyre cornering stiffness (dynamic model)"),
+    ("friction_coefficient", "1", "tyre-floor friction coefficient"),
+    ("rolling_resistance", "1", "rolling resistance coefficient"),
+    ("battery_open_circuit_voltage", "V", "battery open-circuit voltage"),
+    ("battery_internal_resistance", "Ohm", "battery internal resistance"),
+    ("drive_resistance", "Ohm", "drive motor winding resistance at 20 degC"),
+    ("drive_inductance", "H", "drive motor inductance"),
+    ("drive_motor_constant", "N.m/A", "drive motor torque constant = back-EMF constant"),
+    ("steer_resistance", "Ohm", "steer motor resistance"),
+    ("steer_inductance", "H", "steer motor inductance"),
+    ("steer_motor_constant", "N.m/A", "steer motor torque constant"),
+    ("steer_viscous_friction", "N.m.s/rad", "steer viscous friction at the king pin"),
+    ("valve_dead_zone", "1", "valve dead zone"),
+    ("valve_time_constant", "s", "valve spool time constant"),
+    ("max_step", "s", "largest internal RK4 step"),
+    ("x0", "m", "initial x"),
+    ("y0", "m", "initial y"),
+    ("yaw0", "rad", "initial yaw"),
+    ("v0", "m/s", "initial speed"),
+    ("steer_angle0", "rad", "initial steer angle"),
+    ("fork_height0", "m", "initial fork height"),
+    ("position_noise_std", "m", "measurement noise on x, y and the fork tip (0 = off)"),
+    ("yaw_noise_std", "rad", "measurement noise on yaw"),
+    ("speed_noise_std", "m/s", "measurement noise on v"),
+    ("fork_height_noise_std", "m", "measurement noise on fork_height"),
+)
+
+
+def _variables() -> tuple[Var, ...]:
+    table = [
+        Var("configuration", PARAMETER, _DEFAULTS.configuration,
+            description="counterbalance (front drive, rear steer) or steer_drive (rear wheel drives and steers)"),
+        Var("model", PARAMETER, _DEFAULTS.model,
+            description="kinematic, or dynamic (single-track lateral dynamics with tyre saturation)"),
+        Var("thermal_model", PARAMETER, _DEFAULTS.thermal_model,
+            description="winding resistance rises with temperature"),
+        Var("noise_seed", PARAMETER, _DEFAULTS.noise_seed, description="seed of the measurement noise"),
+        Var("steer_encoder_counts", PARAMETER, _DEFAULTS.steer_encoder_counts,
+            description="steer angle quantization, counts per revolution (0 = off)"),
+        Var("drive_encoder_counts", PARAMETER, _DEFAULTS.drive_encoder_counts,
+            description="drive motor speed quantization, counts per revolution (0 = off)"),
+    ]
+    table += [real(name, PARAMETER, getattr(_DEFAULTS, name), unit, text) for name, unit, text in _PARAMETERS]
+    table += [real(name, INPUT, 1.0 if name == "steer_friction_scale" else 0.0, *SIGNALS[name])
+              for name in INPUT_NAMES]
+    table += [real(name, OUTPUT, 0.0, *SIGNALS[name]) for name in OUTPUT_NAMES]
+    return tuple(table)
+
+
+class ForkliftPlant(FmuBase):
+    description = ("Three-wheel electric counterbalance forklift: rear-steer kinematics or single-track "
+                   "dynamics, DC/q-axis drive and steer motors, battery sag, hydraulic fork, tip margin")
+    step_size = 1e-4
+    variables = _variables()
+
+    def initialize(self, params):
+        self.model = ForkliftPlantModel(replace(_DEFAULTS, **vars(params)))
+        self.model.reset()
+
+    def initial_outputs(self):
+        return self.model.outputs()
+
+    def step(self, t, h, inputs):
+        self.model.step(h, inputs)
+        return self.model.outputs()
+
+    def law_state(self):
+        return self.model.get_state()
+
+    def restore_law_state(self, state):
+        self.model.set_state(state)

@@ -1,0 +1,139 @@
+"""Linear design models of the path-tracking error, for LQR design (article §9, §10, §11).
+
+numpy/scipy only. Sign conventions (shared with controllers/path.py):
+
+- the pose is the centre of the FRONT axle; yaw is counter-clockwise positive;
+- the truck steers its REAR wheel: yaw_rate = -v*tan(delta)/L (article §10.1), so the steering
+  entry of B is -v/L where front-steer textbooks (and PythonRobotics) have +v/L;
+- e_y is the front-axle point's lateral offset from the path, positive to the LEFT of the path
+  heading; e_theta = yaw - path_heading. The article (§9.1) writes "left negative, right
+  positive", but its own A = [[0, v], [0, 0]] (§9.2, §14.1) only holds with left-positive e_y;
+  we keep the matrix and state the sign;
+- v is signed (v < 0 in reverse). The path heading is the truck BODY heading expected there,
+  so e_theta stays small in reverse and the same matrices hold for both directions.
+
+Error kinematics (derived in controllers/path_lqr.py's docstring, checked numerically in
+tests/unit/test_path_lqr.py): de_y/dt = v*sin(e_theta), de_theta/dt = -v*tan(delta)/L - kappa*ds/dt.
+The curvature term is a known input that the feedforward cancels, so the design models drop it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from .params import ParameterError, PlantParams
+
+
+def _check_speed(v: float) -> None:
+    if not (np.isfinite(v) and v != 0.0):
+        raise ParameterError("v", v, "a finite, non-zero speed (B's steering column vanishes at v = 0)")
+
+
+def _append_steer_lag(A: np.ndarray, B: np.ndarray, steer_time_constant: float | None):
+    """Append the closed steer loop as a state: d(delta)/dt = (delta_ref - delta)/tau; the input becomes delta_ref."""
+    if steer_time_constant is None or steer_time_constant == 0.0:
+        return A, B
+    if not (np.isfinite(steer_time_constant) and steer_time_constant > 0.0):
+        raise ParameterError("steer_time_constant", steer_time_constant, "None, 0 or a finite value > 0 s")
+    n = A.shape[0]
+    A_lag = np.zeros((n + 1, n + 1))
+    A_lag[:n, :n] = A
+    A_lag[:n, n] = B[:, 0]
+    A_lag[n, n] = -1.0 / steer_time_constant
+    B_lag = np.zeros((n + 1, 1))
+    B_lag[n, 0] = 1.0 / steer_time_constant
+    return A_lag, B_lag
+
+
+def kinematic_error_model(v: float, wheelbase: float, steer_time_constant: float | None = None):
+    """Continuous (A, B) of the rear-steer kinematic error model linearised at speed v [m/s].
+
+    States [e_y (m), e_theta (rad)], input delta (rad); with a steer time constant tau [s] the
+    states are [e_y, e_theta, delta - delta_ff] and the input is the steer reference.
+    """
+    _check_speed(v)
+    if not (np.isfinite(wheelbase) and wheelbase > 0.0):
+        raise ParameterError("wheelbase", wheelbase, "a finite value > 0 m")
+    A = np.array([[0.0, v], [0.0, 0.0]])
+    B = np.array([[0.0], [-v / wheelbase]])
+    return _append_steer_lag(A, B, steer_time_constant)
+
+
+def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
+                        steer_time_constant: float | None = None):
+    """Continuous (A, B) of the single-track (bicycle) lateral error model, rear steer, at speed v [m/s].
+
+    States [e_y (m), de_y/dt (m/s), e_theta (rad), de_theta/dt (rad/s)] (+ delta - delta_ff with a
+    steer lag), input delta (rad). Mass, yaw inertia and CoG position come from params at the
+    given payload [kg], so the gains change with the load (article §11).
+
+    Derivation (linear tyres, small angles, constant v and kappa). CoG a = cg_x behind the front
+    axle, b = L - a ahead of the steer axle; v_F = lateral velocity of the front-axle point,
+    r = yaw rate. A tyre's lateral force opposes its lateral sliding, F = C*(v*delta_wheel - v_lat)/|v|,
+    which holds in both directions of travel:
+        F_f = -C_f*v_F/|v|,     F_r = C_r*(v*delta - v_F + L*r)/|v|
+        m*(dv_F/dt - a*dr/dt + v*r) = F_f + F_r,     I_z*dr/dt = a*F_f - b*F_r.
+    With de_y/dt = v*e_theta + v_F and de_theta/dt = r - r_path (r_path = kappa*ds/dt, the
+    path's yaw rate, dropped here: the feedforward's job):
+        d2e_y/dt2 = (F_f + F_r)/m + a*(a*F_f - b*F_r)/I_z,    d2e_theta/dt2 = (a*F_f - b*F_r)/I_z.
+    As C_f, C_r -> infinity this tends to the kinematic model (tested).
+    """
+    _check_speed(v)
+    if not (np.isfinite(payload_mass) and payload_mass >= 0.0):
+        raise ParameterError("payload_mass", payload_mass, "a finite value >= 0 kg")
+    L = params.wheelbase
+    a = params.cg_x(payload_mass)
+    b = L - a
+    mass = params.mass_total(payload_mass)
+    inertia = params.yaw_inertia(payload_mass)
+    c_f = params.cornering_stiffness_front
+    c_r = params.cornering_stiffness_rear
+    inv_speed = 1.0 / abs(v)
+    # Tyre forces as rows over [e_y, de_y, e_theta, de_theta, delta] (v_F = de_y - v*e_theta, r = de_theta).
+    front = inv_speed * np.array([0.0, -c_f, c_f * v, 0.0, 0.0])
+    rear = inv_speed * np.array([0.0, -c_r, c_r * v, c_r * L, c_r * v])
+    yaw_accel = (a * front - b * rear) / inertia
+    lateral_accel = (front + rear) / mass + a * yaw_accel
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1, :] = lateral_accel[:4]
+    A[2, 3] = 1.0
+    A[3, :] = yaw_accel[:4]
+    B = np.array([[0.0], [lateral_accel[4]], [0.0], [yaw_accel[4]]])
+    return _append_steer_lag(A, B, steer_time_constant)
+
+
+def with_lateral_integral(A: np.ndarray, B: np.ndarray):
+    """Append x_I with dx_I/dt = e_y (state 0) for LQI (article §8.2); x_I is the last state."""
+    n = A.shape[0]
+    A_aug = np.zeros((n + 1, n + 1))
+    A_aug[:n, :n] = A
+    A_aug[n, 0] = 1.0
+    B_aug = np.vstack([B, np.zeros((1, B.shape[1]))])
+    return A_aug, B_aug
+
+
+def discretize(A: np.ndarray, B: np.ndarray, T: float):
+    """Exact zero-order-hold discretisation over T [s]: expm of [[A, B], [0, 0]]*T = [[Ad, Bd], [0, I]]."""
+    if not (np.isfinite(T) and T > 0.0):
+        raise ParameterError("sample_time", T, "a finite value > 0 s")
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = A
+    block[:n, n:] = B
+    phi = expm(block * T)
+    return phi[:n, :n], phi[:n, n:]
+
+
+def rear_axle_lateral_tf(v: float, wheelbase: float):
+    """Transfer function delta -> lateral position of the steer (rear) axle, straight-line linearisation.
+
+    Y_R(s)/Delta(s) = v*(L*s - v)/(L*s^2) (article §10.2): a zero at s = v/L, in the right half
+    plane when driving forward (non-minimum phase), in the left half plane in reverse (§10.3).
+    Returns (num, den) as polynomial coefficients in descending powers of s, den monic.
+    """
+    _check_speed(v)
+    return np.array([v, -v * v / wheelbase]), np.array([1.0, 0.0, 0.0])
