@@ -10,10 +10,12 @@ Control law, evaluated once per sample k with the actual interval dt_k since the
 
 r is the backward-Euler discretisation of the filtered derivative s / (1 + Tf s) of x, where x = -meas
 (derivative on the measurement, no set-point kick, §2.4) or x = e (derivative on the error). The
-filter time constant is Tf = Td / N = kd / (kp * N): the derivative's high-frequency gain is capped at
-kp * N (article §2.4's "K_d N" cap is written for a unit-normalised loop). With kp = 0 the cap is N
-itself, i.e. Tf = kd / N. The integrator is stored as the integral TERM I, so a change of ki cannot
-jump u; a change of kp or kd moves the P/D change into I (bumpless transfer).
+filter time constant is Tf = Td / N = kd / (kp * N), so D(s) = kd s / (1 + Tf s). The article's
+filtered-derivative formula was lost from its text; this is the standard form that its quoted range
+N = 8-20 belongs to. The derivative's high-frequency gain is kd / Tf = kp * N; with kp = 0 it is
+capped at N itself, i.e. Tf = kd / N. The integrator is stored as the integral TERM I, so a change of ki cannot jump u;
+a change of kp or kd moves the P/D change at the last inputs into I (bumpless transfer; while
+saturated, only as much as keeps the applied output on its limit).
 
 Anti-windup (§2.3):
 - "none":        I integrates regardless of saturation.
@@ -24,7 +26,7 @@ Anti-windup (§2.3):
                  u_k depends on I_k; the implicit update is solved in closed form: when u_k would
                  exceed a limit, I moves back by dt/(T_t + dt) of the excess. This is the backward
                  Euler step of the tracking ODE, stable for any dt/T_t (the forward form of the §14.2
-                 C code oscillates once dt > 2 T_t). T_t defaults to sqrt(Ti*Td) = sqrt(kd/ki), or
+                 C code rings once dt > T_t and diverges beyond 2 T_t). T_t defaults to sqrt(Ti*Td) = sqrt(kd/ki), or
                  Ti = kp/ki without D (§2.3 "same order as kp/ki").
 """
 
@@ -38,7 +40,8 @@ ANTIWINDUP_SCHEMES = ("none", "conditional", "clamp", "backcalc")
 DERIVATIVE_INPUTS = ("measurement", "error")
 
 _NONE, _CONDITIONAL, _CLAMP, _BACKCALC = range(4)
-_STATE_KEYS = ("integral", "derivative_rate", "previous_derivative_input", "previous_error", "started", "u")
+_STATE_KEYS = ("integral", "derivative_rate", "previous_derivative_input", "previous_error", "previous_ff",
+               "started", "u_unsat", "u")
 
 
 def _check_gain(name: str, value: float) -> None:
@@ -55,6 +58,9 @@ def _check_positive_or_none(name: str, value: float | None, *, allow_inf: bool =
 
 
 def _check_limits(u_min: float, u_max: float, *, allow_equal: bool) -> None:
+    # Fast path for the per-step calls of a current loop; NaN fails both comparisons.
+    if type(u_min) is float and type(u_max) is float and (u_min < u_max or (allow_equal and u_min == u_max)):
+        return
     for name, value in (("u_min", u_min), ("u_max", u_max)):
         if not isinstance(value, (int, float)) or math.isnan(value):
             raise ParameterError(name, value, "a number (may be infinite)")
@@ -111,19 +117,30 @@ class PID:
         """Change gains at run time without a jump in u (None leaves a value unchanged).
 
         The P and D terms at the last inputs change with kp and kd; the difference is moved into the
-        integral term, so kp*e + I + D is the same just before and just after the change.
-        A tracking time that was never given explicitly follows the new gains.
+        integral term, so the output at the last inputs is the same just before and just after the
+        change. A tracking time that was never given explicitly follows the new gains.
         """
         kp = self.kp if kp is None else kp
         ki = self.ki if ki is None else ki
         kd = self.kd if kd is None else kd
         tracking_time = self._tracking_time_given if tracking_time is None else tracking_time
         derivative_filter = self.derivative_filter if derivative_filter is None else derivative_filter
-        old_kp, old_kd = self.kp, self.kd
         self._apply_gains(kp, ki, kd, tracking_time, derivative_filter)  # validates before any change
         error, rate = self._prev_error, self._rate
-        self._integral += (old_kp - kp) * error + (old_kd - kd) * rate
-        self.p_term, self.d_term, self.i_term = kp * error, kd * rate, self._integral
+        p, d = self.kp * error, self.kd * rate
+        u_new = p + d + self._integral + self._prev_ff
+        # Keep the applied (saturated) output: the same u_unsat when unsaturated; when saturated, the
+        # smallest shift that keeps it saturated on the same side (moving I while P alone saturates
+        # would plant a windup the anti-windup scheme then has to remove).
+        if not self.saturated:
+            shift = self.u - u_new
+        elif self.u_unsat > self.u:
+            shift = max(self.u - u_new, 0.0)
+        else:
+            shift = min(self.u - u_new, 0.0)
+        self._integral += shift
+        self.p_term, self.d_term, self.i_term = p, d, self._integral
+        self.u_unsat = u_new + shift
 
     def _apply_gains(self, kp, ki, kd, tracking_time, derivative_filter) -> None:
         for name, value in (("kp", kp), ("ki", ki), ("kd", kd)):
@@ -158,6 +175,7 @@ class PID:
         self._rate = 0.0
         self._prev_input = 0.0
         self._prev_error = 0.0
+        self._prev_ff = 0.0
         self._started = False
         self.p_term = self.i_term = self.d_term = 0.0
         self.u_unsat = self.u = 0.0
@@ -201,6 +219,7 @@ class PID:
         self._rate = rate
         self._prev_input = x
         self._prev_error = error
+        self._prev_ff = ff
         self._started = True
         self.p_term, self.i_term, self.d_term, self.u_unsat = p, integral, d, u
         u_sat = u_max if u > u_max else (u_min if u < u_min else u)
@@ -216,7 +235,9 @@ class PID:
             "derivative_rate": self._rate,
             "previous_derivative_input": self._prev_input,
             "previous_error": self._prev_error,
+            "previous_ff": self._prev_ff,
             "started": 1.0 if self._started else 0.0,
+            "u_unsat": self.u_unsat,
             "u": self.u,
         }
 
@@ -229,6 +250,9 @@ class PID:
         self._rate = float(state["derivative_rate"])
         self._prev_input = float(state["previous_derivative_input"])
         self._prev_error = float(state["previous_error"])
+        self._prev_ff = float(state["previous_ff"])
         self._started = bool(state["started"])
+        self.u_unsat = float(state["u_unsat"])
         self.u = float(state["u"])
+        self.saturated = self.u != self.u_unsat
         self.i_term = self._integral

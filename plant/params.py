@@ -57,6 +57,11 @@ def _finite(name: str, value: float) -> None:
         raise ParameterError(name, value, "a finite number")
 
 
+def _integer(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(name, value, "an integer")
+
+
 def _in_range(name: str, value: float, low: float, high: float, *, open_low: bool = False) -> None:
     ok = isinstance(value, (int, float)) and math.isfinite(value)
     ok = ok and (value > low if open_low else value >= low) and value <= high
@@ -151,6 +156,7 @@ class PlantParams:
     yaw0: float = 0.0
     v0: float = 0.0
     steer_angle0: float = 0.0
+    steer_rate0: float = 0.0  # rad/s
     fork_height0: float = 0.1
 
     # --- measurement noise (off by default) ------------------------------------------------------------
@@ -182,20 +188,26 @@ class PlantParams:
             "steer_motor_constant", "steer_rotor_inertia", "steer_wheel_inertia",
             "valve_time_constant", "cylinder_area", "supply_pressure", "lift_speed_max",
             "lower_speed_max", "lower_speed_limit", "fork_length", "max_step",
+            # The fork hydraulics scale their speeds by the empty-fork pressure, so it must be > 0.
+            "carriage_mass",
         ):
             _positive(name, getattr(self, name))
         for name in (
             "payload_rated", "payload_yaw_extent", "rolling_resistance", "drive_viscous_friction",
             "battery_internal_resistance", "auxiliary_power", "copper_temperature_coefficient",
-            "steer_viscous_friction", "steer_coulomb_per_newton", "cylinder_leakage", "carriage_mass",
+            "steer_viscous_friction", "steer_coulomb_per_newton", "cylinder_leakage",
             "position_noise_std", "yaw_noise_std", "speed_noise_std", "fork_height_noise_std",
             "steer_encoder_counts", "drive_encoder_counts",
         ):
             _non_negative(name, getattr(self, name))
-        for name in ("x0", "y0", "yaw0", "v0", "steer_angle0", "ambient_temperature",
+        for name in ("x0", "y0", "yaw0", "v0", "steer_angle0", "steer_rate0", "ambient_temperature",
                      "cg_empty_z", "carriage_cg_x", "carriage_cg_z", "payload_cg_x", "payload_cg_z",
-                     "fork_heel_x"):
+                     "fork_heel_x", "fork_height_min"):
             _finite(name, getattr(self, name))
+        for name in ("noise_seed", "steer_encoder_counts", "drive_encoder_counts"):
+            _integer(name, getattr(self, name))
+        if not isinstance(self.thermal_model, bool):
+            raise ParameterError("thermal_model", self.thermal_model, "True or False")
         _in_range("cg_empty_x", self.cg_empty_x, 0.0, self.wheelbase)
         _in_range("valve_dead_zone", self.valve_dead_zone, 0.0, 0.9)
         if self.carriage_mass >= self.mass_empty:
@@ -205,6 +217,13 @@ class PlantParams:
         _in_range("steer_angle0", self.steer_angle0, -self.steer_angle_max, self.steer_angle_max)
         _in_range("fork_height_max", self.fork_height_max, self.fork_height_min, 20.0, open_low=True)
         _in_range("fork_height0", self.fork_height0, self.fork_height_min, self.fork_height_max)
+        # The tip-over geometry (and the truck) needs the loaded CoG behind the front axle.
+        if self.cg_x(self.payload_rated) <= 0.0:
+            raise ParameterError(
+                "payload_rated", self.payload_rated,
+                f"a load that keeps the combined CoG behind the front axle (CoG at "
+                f"{self.cg_x(self.payload_rated):.3g} m)",
+            )
         if self.max_step > 0.01:
             raise ParameterError("max_step", self.max_step, "(0, 0.01] s")
         # Empty-truck pressure must leave the pump something to lift with.

@@ -1,0 +1,36 @@
+# make demo : set up (venv, install, build FMUs) and run the default cascade
+# make test : set up and run the test suite (slow tests excluded; `make test-all` runs them)
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+INSTALLED := $(VENV)/.installed
+FMU_DIR := build/fmus
+
+.PHONY: demo test test-all fmus bench clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(INSTALLED): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test,dask,interop]"
+	touch $(INSTALLED)
+
+# Rebuilds only when the staged sources' digest changed (forklift-cosim build --if-stale).
+fmus: $(INSTALLED)
+	$(VENV)/bin/forklift-cosim build --out $(FMU_DIR) --if-stale
+
+demo: fmus
+	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
+
+test: fmus
+	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest
+
+test-all: fmus
+	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest -m "slow or not slow"
+
+bench: fmus
+	for b in benchmarks/*.py; do echo "== $$b"; FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) $$b; done
+
+clean:
+	rm -rf build runs .pytest_cache

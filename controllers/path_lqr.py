@@ -1,0 +1,246 @@
+"""Path tracking by gain-scheduled LQR with curvature feedforward and optional LQI (article §8.2, §9, §10, §11).
+
+The PathLQR FMU wraps PathLQRTracker unchanged. Sign conventions (as controllers/path.py):
+
+- pose = centre of the FRONT axle, yaw CCW positive; the truck steers its REAR wheel, so
+  yaw_rate = -v*tan(delta)/L and the steering entry of B is -v/L (PythonRobotics: +v/L);
+- e_y > 0 when the front axle is LEFT of the path heading (the article's §9.1 says "left
+  negative", but its A = [[0, v], [0, 0]] needs left-positive e_y); e_theta = wrap(yaw - heading);
+- v < 0 in reverse; the path heading is the BODY heading expected there (travel tangent + pi on
+  reverse segments), s increases along the path, kappa = d(heading)/ds; sigma = +/-1 is the
+  segment's direction.
+
+Error dynamics (derived here; the article's §9.1 formula was stripped). Write the front axle as
+p = p_path(s) + e_y*n, with t = (cos h, sin h) the path heading, n its left normal, so that
+dp_path/ds = sigma*t and dn/ds = -kappa*t. Then v*(cos yaw, sin yaw) = ds/dt*(sigma - kappa*e_y)*t + de_y/dt*n:
+    de_y/dt     = v*sin(e_theta)
+    ds/dt       = sigma*v*cos(e_theta)/(1 - sigma*kappa*e_y)
+    de_theta/dt = -v*tan(delta)/L - kappa*ds/dt   (= -v*tan(delta)/L - kappa*|v| near the path)
+so the same A and B hold in both directions. The curvature term vanishes for
+tan(delta) = -sigma*L*kappa whatever the sign of v: the feedforward is delta_ff = -atan(sigma*L*kappa),
+i.e. -atan(L*kappa) forward and +atan(L*kappa) in reverse (the article's +atan(L*kappa), §9.3, is front steer).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+
+from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kinematic_error_model,
+                                            with_lateral_integral)
+from forklift_cosim.plant.params import ParameterError, PlantParams
+
+from .lqr import GainSchedule, bryson
+from .path import SpeedProfileSettings, load_path, wrap_angle
+
+DESIGN_MODELS = ("kinematic", "dynamic")
+
+
+@dataclass
+class PathLQRSettings:
+    """Parameters of the path-tracking LQR. Q and R come from Bryson's rule (§4.3): each *_max is the
+    allowance of one state or input; math.inf leaves a state unpenalised. SI units."""
+
+    path: str = "s_curve"  # built-in name or .csv/.json file
+    model: str = "kinematic"  # design model: "kinematic" [e_y, e_theta] or "dynamic" [e_y, de_y, e_theta, de_theta]
+    lateral_error_max: float = 0.05  # m (§4.3, §14.1)
+    heading_error_max: float = 0.2  # rad (§14.1)
+    lateral_rate_max: float = math.inf  # m/s, dynamic model only
+    heading_rate_max: float = math.inf  # rad/s, dynamic model only
+    steer_deviation_max: float = math.inf  # rad, on delta - delta_ff (the steer-lag state)
+    integral_max: float = 0.1  # m s, on the integral of e_y (LQI state)
+    steer_max: float = 1.2  # rad, Bryson allowance of the steer command: R = 1/steer_max^2 (§4.3)
+    use_integral: bool = True  # LQI (§8.2)
+    integral_steer_limit: float = 0.2  # rad: the integral's share of the steer command is clamped to this
+    approach_angle_max: float = 0.7  # rad: a truck far off the path converges at about this heading error
+    use_feedforward: bool = True  # delta_ff = -atan(sigma*L*kappa) (§9.3)
+    steer_time_constant: float = 0.15  # s, lag of the closed steer loop in the design model; 0 = none
+    sample_time: float = 0.02  # s, the design's sampling period (50 Hz)
+    speeds: tuple = (-2.0, -1.2, -0.6, -0.2, 0.2, 0.6, 1.2, 2.0, 3.0)  # m/s, signed schedule grid
+    payloads: tuple = (0.0, 500.0, 1000.0, 1500.0)  # kg, schedule grid
+    speed_floor: float = 0.2  # m/s: slower speeds use the gain at +/- floor (B vanishes at v = 0)
+    wheelbase: float | None = None  # m; None: the plant's
+    steer_angle_max: float | None = None  # rad, output saturation; None: the plant's
+    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
+    goal_tolerance: float = 0.05  # m: distance to a cusp or the end that counts as arrived
+    stop_speed: float = 0.05  # m/s: |v| below this counts as stopped
+    speed_lookahead: float = 0.3  # m, plus |v|*sample_time: where the acceleration envelope is read
+    stop_time: float = 0.5  # s: near a stop, |speed_ref| <= distance_to_stop/stop_time
+
+    def validate(self) -> None:
+        if self.model not in DESIGN_MODELS:
+            raise ParameterError("model", self.model, f"one of {', '.join(DESIGN_MODELS)}")
+        for name in ("lateral_error_max", "heading_error_max", "lateral_rate_max", "heading_rate_max",
+                     "steer_deviation_max", "integral_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
+                raise ParameterError(name, value, "a value > 0 (math.inf for no penalty)")
+        for name in ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor", "goal_tolerance",
+                     "stop_speed", "stop_time"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ParameterError(name, value, "a finite value > 0")
+        for name in ("steer_time_constant", "speed_lookahead"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ParameterError(name, value, "a finite value >= 0")
+        for name in ("wheelbase", "steer_angle_max"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
+        self.speed_profile.validate()
+
+
+class TrackerOutput(NamedTuple):
+    steer_ref: float  # rad, saturated at steer_angle_max
+    speed_ref: float  # m/s, signed
+    lateral_error: float  # m, e_y (left of the path heading positive)
+    heading_error: float  # rad, wrap(yaw - path heading)
+    progress: float  # s/length, 0..1
+    done: bool  # reached the end and stopped (latched until reset)
+    curvature: float  # 1/m, at the foot point
+    steer_ff: float  # rad, curvature feedforward
+    integral: float  # m s, LQI state
+    path_index: int  # nearest path sample
+    segment: int  # direction segment (changes at cusps)
+    gain_speed: float  # m/s, the speed the gain was scheduled at
+
+
+class PathLQRTracker:
+    """Gain-scheduled LQR path tracker: steer_ref = delta_ff - K(v, m) x, clamped; speed_ref from the path.
+
+    The schedule variable is the measured signed speed v, except when |v| < speed_floor: then
+    the truck is (nearly) stopped, the steering has no effect on the errors (B ~ v), and the
+    gain only matters for what the truck does when it moves off, which is in the direction of
+    the current segment. So the gain is taken at sigma*speed_floor, and at a cusp it switches
+    to the reverse gain as soon as the projection moves onto the reverse segment, before the
+    wheels turn. (Scheduling on |v| alone would keep the forward gain, which is unstable in
+    reverse, §10.3; scheduling on the profile speed alone would ignore an overshoot.)
+    """
+
+    def __init__(self, settings: PathLQRSettings | None = None, plant: PlantParams | None = None):
+        self.settings = settings = settings or PathLQRSettings()
+        settings.validate()
+        self.plant = plant = plant or PlantParams()
+        plant.validate()
+        self.wheelbase = settings.wheelbase or plant.wheelbase
+        self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
+        self.path = load_path(settings.path, settings.speed_profile, plant)
+        self._lag = settings.steer_time_constant > 0.0
+        self._dynamic = settings.model == "dynamic"
+
+        allowances = [settings.lateral_error_max, settings.heading_error_max]
+        if self._dynamic:
+            allowances = [settings.lateral_error_max, settings.lateral_rate_max,
+                          settings.heading_error_max, settings.heading_rate_max]
+        if self._lag:
+            allowances.append(settings.steer_deviation_max)
+        if settings.use_integral:
+            allowances.append(settings.integral_max)
+        self.schedule = GainSchedule(settings.speeds, settings.payloads, self.design_model,
+                                     bryson(allowances), bryson([settings.steer_max]), settings.speed_floor)
+        self.reset()
+
+    def design_model(self, v: float, payload_mass: float):
+        """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]."""
+        tau = self.settings.steer_time_constant or None
+        if self._dynamic:
+            plant = replace(self.plant, wheelbase=self.wheelbase)
+            A, B = dynamic_error_model(v, plant, payload_mass, tau)
+        else:
+            A, B = kinematic_error_model(v, self.wheelbase, tau)
+        if self.settings.use_integral:
+            A, B = with_lateral_integral(A, B)
+        return discretize(A, B, self.settings.sample_time)
+
+    def reset(self) -> None:
+        self._hint: int | None = None
+        self._integral = 0.0
+        self._done = False
+        self._held_steer = 0.0
+
+    def get_state(self) -> dict:
+        """The mutable state as plain values (for FMU state save)."""
+        return {"hint": self._hint, "integral": self._integral, "done": self._done,
+                "held_steer": self._held_steer}
+
+    def set_state(self, state: dict) -> None:
+        self._hint = state["hint"]
+        self._integral = float(state["integral"])
+        self._done = bool(state["done"])
+        self._held_steer = float(state["held_steer"])
+
+    def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
+             dt: float) -> TrackerOutput:
+        """One control period: pose [m, rad] of the front axle, signed speed [m/s], measured steer
+        angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
+        st = self.settings
+        path = self.path
+        proj = path.project(x, y, self._hint)
+        if (proj.distance_to_stop < st.goal_tolerance and abs(v) < st.stop_speed
+                and proj.segment < path.segment_count - 1):
+            # Stopped at a cusp: move on to the next direction segment, with a fresh integral
+            # (a lateral bias learnt driving one way does not carry over to the other).
+            proj = path.project(x, y, path.next_segment_start(proj.index))
+            self._integral = 0.0
+        self._hint = proj.index
+        sigma = proj.direction
+        e_y = proj.e_y
+        e_theta = wrap_angle(yaw - proj.heading)
+        if (proj.segment == path.segment_count - 1 and abs(proj.distance_to_end) < st.goal_tolerance
+                and abs(v) < st.stop_speed):
+            self._done = True
+        progress = min(max(proj.s / path.length, 0.0), 1.0)
+        if self._done:
+            return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature,
+                                 0.0, self._integral, proj.index, proj.segment, 0.0)
+
+        L = self.wheelbase
+        steer_ff = 0.0
+        if st.use_feedforward:
+            # Read the curvature where the truck will be once the steer lag has caught up.
+            kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
+            steer_ff = -math.atan(sigma * L * kappa_ahead)
+        gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
+        K = self.schedule.gain_values(gain_speed, payload_mass)
+
+        # A far-off truck would saturate the steer on e_y alone and circle. Clamp e_y where its
+        # feedback balances the heading term at approach_angle_max, so it converges at that angle.
+        k_heading = K[2] if self._dynamic else K[1]
+        e_y_bound = st.approach_angle_max * abs(k_heading / K[0])
+        e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
+        if self._dynamic:
+            # Rates from the no-slip kinematics: noise-free, and the tyres barely slip at these speeds.
+            e_y_rate = v * math.sin(e_theta)
+            e_theta_rate = -v * math.tan(steer_angle) / L - proj.curvature * sigma * v
+            feedback = K[0] * e_y_feedback + K[1] * e_y_rate + K[2] * e_theta + K[3] * e_theta_rate
+            k = 4
+        else:
+            feedback = K[0] * e_y_feedback + K[1] * e_theta
+            k = 2
+        if self._lag:
+            feedback += K[k] * (steer_angle - steer_ff)
+            k += 1
+        if st.use_integral:
+            k_integral = K[k]
+            feedback += k_integral * self._integral
+        steer = steer_ff - feedback
+        limit = self.steer_angle_max
+        steer_ref = max(-limit, min(limit, steer))
+        if st.use_integral and steer_ref == steer and e_y_feedback == e_y:
+            # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
+            # the integral's share of the steer command.
+            bound = st.integral_steer_limit / max(abs(k_integral), 1e-9)
+            self._integral = max(-bound, min(bound, self._integral + e_y * dt))
+        self._held_steer = steer_ref
+
+        lookahead = st.speed_lookahead + abs(v) * st.sample_time
+        profile_speed = sigma * path.reference_speed(proj.s, proj.segment, lookahead)
+        # The last centimetres are a position loop on the stop point (a cusp or the end), so a
+        # lagging speed loop that stops short creeps on, and one that overshoots comes back.
+        speed_ref = sigma * min(profile_speed, proj.distance_to_stop / st.stop_time)
+        return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
+                             steer_ff, self._integral, proj.index, proj.segment, gain_speed)

@@ -1,0 +1,315 @@
+"""An execution: a system description resolved against its FMUs, ready to run.
+
+It composes the master algorithm with observers (trace recorder, metrics, progress)
+and scenario actions, the way libcosim's execution composes its algorithm, observers
+and manipulators. Everything about the system is checked in `Execution.__init__`,
+before anything runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time as wallclock
+from dataclasses import dataclass, field, replace
+from graphlib import CycleError, TopologicalSorter
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from forklift_cosim.orchestration.master import Action, Link, Master
+from forklift_cosim.orchestration.observer import ComponentInfo, Observer, RunInfo
+from forklift_cosim.orchestration.simulators import FmiSimulator, Simulator
+from forklift_cosim.orchestration.system import BadInput, ComponentSpec, SystemSpec, suggest
+
+PLANT_MODEL = "ForkliftPlant"
+TRACKER_MODELS = {"lqr": "PathLQR", "mppi": "PathMPPI"}
+SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
+DEFAULT_FMU_DIR = Path("build") / "fmus"
+
+
+def fmu_dir_default() -> Path:
+    return Path(os.environ.get("FORKLIFT_COSIM_FMU_DIR", DEFAULT_FMU_DIR))
+
+
+def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> Path:
+    """A built-in model name maps to fmu_dir/<Model>.fmu; anything else is a path."""
+    if component.fmu.endswith(".fmu") or "/" in component.fmu:
+        path = Path(component.fmu)
+        return path if path.is_absolute() else system.base_dir / path
+    return Path(fmu_dir) / f"{component.fmu}.fmu"
+
+
+def parse_assignment(text: str) -> tuple[str, str, Any]:
+    """'inst.var=value' -> (inst, var, value) with value parsed as bool, number or string."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise BadInput(f"--set '{text}': expected instance.variable=value")
+    target, raw = text.split("=", 1)
+    instance, variable = target.strip().split(".", 1)
+    raw = raw.strip()
+    value: Any
+    if raw.lower() in ("true", "false"):
+        value = raw.lower() == "true"
+    else:
+        try:
+            value = int(raw)
+        except ValueError:
+            try:
+                value = float(raw)
+            except ValueError:
+                value = raw.strip("'\"")
+    return instance, variable, value
+
+
+def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators: dict[str, Simulator] | None = None
+                      ) -> SystemSpec:
+    """Apply --set overrides to parameters (or input start values) of a system."""
+    for text in assignments:
+        instance, variable, value = parse_assignment(text)
+        component = system.component(instance)
+        if simulators is not None:
+            info = simulators[instance].variable(variable, "--set: ")
+            if info.causality == "input":
+                if not isinstance(value, (int, float)) or isinstance(value, bool):
+                    raise BadInput(f"--set {text}: input {instance}.{variable} needs a number")
+                system = system.with_component(instance, inputs={**component.inputs, variable: float(value)})
+                continue
+            if info.causality != "parameter":
+                raise BadInput(f"--set {text}: {instance}.{variable} is an {info.causality}, not a parameter or input")
+        system = system.with_component(instance, parameters={**component.parameters, variable: value})
+    return system
+
+
+def coerce(value: Any, fmi_type: str, where: str) -> Any:
+    """A TOML value as the FMI type of its variable; a wrong type is a BadInput."""
+    if fmi_type == "Real" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if fmi_type == "Integer" and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if fmi_type == "Integer" and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if fmi_type == "Boolean" and isinstance(value, bool):
+        return value
+    if fmi_type == "String" and isinstance(value, str):
+        return value
+    raise BadInput(f"{where}: expects a value of type {fmi_type}, got {value!r} ({type(value).__name__})")
+
+
+@dataclass
+class RunResult:
+    status: str  # ok, failed, interrupted
+    ticks: int
+    wall_time: float
+    sim_time: float
+    error: str | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class Execution:
+    """A system resolved against its simulators. `simulator_factory(name, fmu_path)` makes them."""
+
+    def __init__(self, system: SystemSpec, *, fmu_dir: Path | None = None, jacobi: bool | None = None,
+                 simulator_factory: Callable[[str, Path], Simulator] = FmiSimulator,
+                 warn: Callable[[str], None] | None = None):
+        self.system = system
+        self.fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
+        self.jacobi = system.algorithm == "jacobi" if jacobi is None else jacobi
+        self.warnings: list[str] = []
+        self._warn = warn or (lambda message: None)
+        self.simulators: dict[str, Simulator] = {}
+        for component in system.components:
+            path = locate_fmu(component, system, self.fmu_dir)
+            self.simulators[component.name] = simulator_factory(component.name, path)
+        self._resolve()
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)
+        self._warn(message)
+
+    # --- checks ---------------------------------------------------------------------------------
+    def _resolve(self):
+        system = self.system
+        names = list(self.simulators)
+        index = {name: i for i, name in enumerate(names)}
+        for connection in system.connections:
+            source = self.simulators[connection.source].variable(connection.source_var,
+                                                                 f"{connection.key} '{connection}': ")
+            target = self.simulators[connection.target].variable(connection.target_var,
+                                                                 f"{connection.key} '{connection}': ")
+            if source.causality != "output":
+                raise BadInput(f"{connection.key} '{connection}': {connection.source}.{connection.source_var} is "
+                               f"an {source.causality}, not an output; a connection goes output -> input")
+            if target.causality != "input":
+                raise BadInput(f"{connection.key} '{connection}': {connection.target}.{connection.target_var} is "
+                               f"an {target.causality}, not an input; a connection goes output -> input")
+            if source.type != target.type:
+                raise BadInput(f"{connection.key} '{connection}': type {source.type} cannot feed type {target.type}")
+        self.parameters: dict[str, dict[str, Any]] = {}
+        self.input_starts: dict[str, dict[str, float]] = {}
+        for component in system.components:
+            simulator = self.simulators[component.name]
+            where = f"{system.source}: components.{component.name}"
+            params = {}
+            for key, value in component.parameters.items():
+                info = simulator.variable(key, f"{where}.parameters.{key}: ")
+                if info.causality != "parameter":
+                    raise BadInput(f"{where}.parameters.{key}: {component.name}.{key} is an {info.causality}, "
+                                   f"not a parameter")
+                params[key] = coerce(value, info.type, f"{where}.parameters.{key} ({component.name}.{key})")
+            self.parameters[component.name] = params
+            starts = {}
+            for key, value in component.inputs.items():
+                info = simulator.variable(key, f"{where}.inputs.{key}: ")
+                if info.causality != "input":
+                    raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
+                starts[key] = coerce(value, info.type, f"{where}.inputs.{key}")
+            self.input_starts[component.name] = starts
+        # Each simulator is given all its Real inputs and returns all its Real outputs.
+        for name, simulator in self.simulators.items():
+            inputs = [v.name for v in simulator.variables.values() if v.causality == "input" and v.type == "Real"]
+            outputs = [v.name for v in simulator.variables.values() if v.causality == "output" and v.type == "Real"]
+            simulator.configure(inputs, outputs)
+        connected = {(c.target, c.target_var) for c in system.connections}
+        event_targets = {(e.instance, e.variable) for e in system.events}
+        for name, simulator in self.simulators.items():
+            for input_name in simulator.input_names:
+                key = (name, input_name)
+                if key not in connected and input_name not in self.input_starts[name] and key not in event_targets:
+                    self.warn(f"{system.source}: input {name}.{input_name} is not connected; it keeps its start "
+                              f"value {simulator.variables[input_name].start}")
+        self.links = []
+        for connection in system.connections:
+            source, target = self.simulators[connection.source], self.simulators[connection.target]
+            self.links.append(Link(index[connection.source], source.output_names.index(connection.source_var),
+                                   index[connection.target], target.input_names.index(connection.target_var)))
+        self.actions = [self._action(event, index) for event in system.events]
+        self.order = self._order(index)
+        self.plant = next((c.name for c in system.components if c.role == "plant"), None) or next(
+            (name for name, s in self.simulators.items() if s.model_name == PLANT_MODEL), None)
+
+    def _action(self, event, index) -> Action:
+        simulator = self.simulators[event.instance]
+        info = simulator.variable(event.variable, f"{event.key}.target: ")
+        k = index[event.instance]
+        text = f"{event.action} {event.target}" + (f" = {event.value:g}" if event.value is not None else "") + (
+            f" over {event.duration_ns / 1e9:g} s" if event.action == "ramp" else "")
+        if info.causality == "parameter":
+            if info.variability != "tunable":
+                raise BadInput(f"{event.key}.target: {event.target} is a fixed parameter; events can change inputs "
+                               f"and tunable parameters")
+            if event.action != "override":
+                raise BadInput(f"{event.key}.action: a parameter can only be overridden, not '{event.action}'")
+            return Action(0, "override", k, parameter=event.variable, value=event.value, description=text)
+        if info.causality != "input" or info.type != "Real":
+            raise BadInput(f"{event.key}.target: {event.target} is a {info.type} {info.causality}; events act on Real "
+                           f"inputs and tunable parameters")
+        return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=event.value,
+                      description=text)
+
+    def _order(self, index) -> list[int]:
+        """Cascade order: outer loops first by the connections, the plant(s) last; or the file's order."""
+        if self.system.order:
+            return [index[name] for name in self.system.order]
+        plants = {c.name for c in self.system.components if c.role == "plant"} or {
+            name for name, s in self.simulators.items() if s.model_name == PLANT_MODEL}
+        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in plants}
+        for connection in self.system.connections:
+            if connection.source not in plants and connection.target not in plants:
+                graph[connection.target].add(connection.source)
+        try:
+            controllers = list(TopologicalSorter(graph).static_order())
+        except CycleError as error:
+            self.warn(f"{self.system.source}: the controllers' connections form a loop {error.args[1]}; "
+                      f"they step in file order (set 'order' to choose)")
+            controllers = [name for name in self.simulators if name not in plants]
+        # stable: keep file order among independent components
+        file_order = list(self.simulators)
+        controllers.sort(key=lambda name: (_depth(name, graph), file_order.index(name)))
+        return [index[name] for name in controllers] + [index[name] for name in file_order if name in plants]
+
+    # --- running ------------------------------------------------------------------------------
+    def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
+            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
+        system = self.system
+        stop_ns = stop_ns or system.stop_time_ns
+        names = list(self.simulators)
+        started = wallclock.perf_counter()
+        try:
+            for component in system.components:
+                self.simulators[component.name].initialize(self.parameters[component.name],
+                                                           self.input_starts[component.name], 0.0)
+            periods = [system.component(n).period_ns for n in names]
+            master = Master(
+                [self.simulators[n] for n in names], periods, self.links, order=self.order, jacobi=self.jacobi,
+                delays=[(delays or {}).get(n, system.component(n).delay) for n in names],
+                input_starts=[[self.input_starts[n].get(i, _start(self.simulators[n], i))
+                               for i in self.simulators[n].input_names] for n in names],
+                names=names,
+            )
+            actions = [replace(a, tick=-(-event.time_ns // master.base_tick),
+                               duration_ticks=-(-event.duration_ns // master.base_tick))
+                       for a, event in zip(self.actions, system.events)]
+            self.master = master
+            info = self.run_info(master, stop_ns, metadata or {})
+            ticks = master.run(stop_ns, observers, actions, info)
+        finally:
+            for simulator in self.simulators.values():
+                try:
+                    simulator.terminate()
+                except Exception:
+                    pass
+        wall = wallclock.perf_counter() - started
+        return RunResult("ok", ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+
+    def run_info(self, master: Master, stop_ns: int, metadata: dict[str, str]) -> RunInfo:
+        components = []
+        for name, simulator in self.simulators.items():
+            variables = simulator.variables
+            components.append(ComponentInfo(
+                name=name, model_name=simulator.model_name, period_ns=self.system.component(name).period_ns,
+                input_names=tuple(simulator.input_names), output_names=tuple(simulator.output_names),
+                units={v.name: v.unit for v in variables.values()},
+                parameters={**{v.name: v.start for v in variables.values() if v.causality == "parameter"},
+                            **self.parameters[name]},
+            ))
+        return RunInfo(
+            system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
+            stop_time_ns=stop_ns, metadata=metadata,
+            attachments={Path(self.system.source).name if self.system.source.endswith(".toml") else "system.toml":
+                         self.system.text.encode()} if self.system.text else {},
+            scene=self.scene(),
+        )
+
+    def scene(self) -> dict:
+        """Path and pallet from a tracker's path_geometry output (JSON), for the trace's 3D view."""
+        scene: dict[str, Any] = {"path": None, "pallet": None, "plant": self.plant}
+        for simulator in self.simulators.values():
+            info = simulator.variables.get(SCENE_OUTPUT)
+            if info is not None and info.type == "String":
+                try:
+                    geometry = json.loads(simulator.get_string(SCENE_OUTPUT) or "{}")
+                except (ValueError, RuntimeError):
+                    continue
+                scene["path"] = geometry.get("path") or scene["path"]
+                scene["pallet"] = geometry.get("pallet") or scene["pallet"]
+        return scene
+
+
+def _start(simulator: Simulator, name: str) -> float:
+    start = simulator.variables[name].start
+    try:
+        return float(start)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def _depth(name: str, graph: dict[str, set[str]], seen: frozenset = frozenset()) -> int:
+    """Longest chain of producers above `name` (outer loops have depth 0)."""
+    if name in seen:
+        return 0
+    return max((1 + _depth(p, graph, seen | {name}) for p in graph.get(name, ())), default=0)

@@ -1,0 +1,296 @@
+"""The multi-rate master algorithm (DESIGN.md, "Master algorithm semantics").
+
+It knows simulators, periods in integer nanoseconds and resolved links; nothing of
+files, FMUs, MCAP or campaigns.
+
+- The base tick is the gcd of the periods, unless given; every period must be an
+  integer multiple of it. Tick n is the time n * base_tick.
+- Gauss-Seidel (default): at a tick, the due components step in `order` (outer loops
+  first, the plant last). Each reads the latest values: the plant's outputs at t and
+  the outer loops' outputs just computed. Zero computational delay.
+- Jacobi (libcosim's fixed-step algorithm): the due components step on the values
+  transferred so far; afterwards a connection is transferred when tick n+1 is a
+  multiple of the lcm of its two ends' decimation factors.
+- An optional one-sample computational delay per component: outputs computed at one
+  step are published at its next step.
+- Sample-and-hold everywhere: a consumer reads whatever its producer last published.
+
+Values live in one flat list of slots. A component's outputs occupy a contiguous slice;
+each input reads one slot (an output slot, a Jacobi connection slot, or a constant/
+override slot), so a step is: gather, set, doStep, get, publish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import reduce
+from typing import Any, Callable, Sequence
+
+from forklift_cosim.orchestration.observer import Observer, RunInfo
+from forklift_cosim.orchestration.simulators import SimulationError, Simulator
+from forklift_cosim.orchestration.system import BadInput
+
+MAX_HYPERPERIOD_TICKS = 1_000_000
+
+
+@dataclass(frozen=True)
+class Link:
+    """Output `output` of component `source` feeds input `input` of component `target`."""
+
+    source: int
+    output: int
+    target: int
+    input: int
+
+
+@dataclass(frozen=True)
+class Action:
+    """A scenario action on component `component`'s input `input` (or tunable `parameter`)."""
+
+    tick: int
+    kind: str  # override, bias, reset, ramp
+    component: int
+    input: int | None = None
+    parameter: str | None = None
+    value: float | None = None
+    duration_ticks: int = 0
+    description: str = ""
+
+
+class RunFailed(RuntimeError):
+    """The run stopped on a simulator failure; the observers were finished with 'failed'."""
+
+    def __init__(self, error: SimulationError):
+        super().__init__(str(error))
+        self.error = error
+
+
+class RunInterrupted(RuntimeError):
+    """The run was interrupted (Ctrl-C); the observers were finished with 'interrupted'."""
+
+
+def lcm(a: int, b: int) -> int:
+    return a * b // math.gcd(a, b)
+
+
+class Master:
+    def __init__(
+        self,
+        simulators: Sequence[Simulator],
+        periods_ns: Sequence[int],
+        links: Sequence[Link],
+        *,
+        order: Sequence[int] | None = None,
+        jacobi: bool = False,
+        delays: Sequence[bool] | None = None,
+        base_tick_ns: int | None = None,
+        input_starts: Sequence[Sequence[float]] | None = None,
+        names: Sequence[str] | None = None,
+    ):
+        self.simulators = list(simulators)
+        count = len(self.simulators)
+        self.names = list(names or [s.name for s in self.simulators])
+        self.periods = [int(p) for p in periods_ns]
+        for name, period in zip(self.names, self.periods):
+            if period <= 0:
+                raise BadInput(f"component '{name}': period must be > 0 ns, got {period}")
+        self.base_tick = int(base_tick_ns or reduce(math.gcd, self.periods))
+        for name, period in zip(self.names, self.periods):
+            if period % self.base_tick:
+                raise BadInput(f"component '{name}': period {period} ns is not an integer multiple of the "
+                               f"base tick {self.base_tick} ns")
+        self.factors = [p // self.base_tick for p in self.periods]
+        self.hyperperiod = reduce(lcm, self.factors, 1)
+        if self.hyperperiod > MAX_HYPERPERIOD_TICKS:
+            raise BadInput(f"the periods {dict(zip(self.names, self.periods))} ns repeat only every "
+                           f"{self.hyperperiod} base ticks of {self.base_tick} ns; choose commensurate rates")
+        self.order = list(order) if order is not None else list(range(count))
+        if sorted(self.order) != list(range(count)):
+            raise BadInput(f"order {self.order} must list every component index once")
+        self.jacobi = jacobi
+        self.delays = list(delays or [False] * count)
+        self.links = list(links)
+
+        # slot layout
+        self.n_inputs = [len(getattr(s, "input_names", ())) for s in self.simulators]
+        self.n_outputs = [len(getattr(s, "output_names", ())) for s in self.simulators]
+        offsets = [0]
+        for n in self.n_outputs:
+            offsets.append(offsets[-1] + n)
+        self.output_offset = offsets[:-1]
+        self.values: list[float] = [0.0] * offsets[-1]
+        self.input_source: list[list[int]] = []
+        starts = input_starts or [[0.0] * n for n in self.n_inputs]
+        for k in range(count):
+            sources = []
+            for i in range(self.n_inputs[k]):
+                sources.append(self._new_slot(float(starts[k][i])))
+            self.input_source.append(sources)
+        self._transfers: list[list[tuple[int, int]]] = [[] for _ in range(self.hyperperiod)]
+        self._initial_copies: list[tuple[int, int]] = []  # Jacobi: start values of connection slots
+        for link in self.links:
+            source_slot = self.output_offset[link.source] + link.output
+            if jacobi:
+                slot = self._new_slot(0.0)
+                period = lcm(self.factors[link.source], self.factors[link.target])
+                for phase in range(0, self.hyperperiod, period):
+                    self._transfers[phase].append((slot, source_slot))
+                self._initial_copies.append((slot, source_slot))
+            else:
+                slot = source_slot
+            self.input_source[link.target][link.input] = slot
+        self._original_source = [list(s) for s in self.input_source]
+        self.biases: list[dict[int, float]] = [{} for _ in range(count)]  # scenario 'bias' actions
+        self.due = [[k for k in self.order if phase % self.factors[k] == 0] for phase in range(self.hyperperiod)]
+
+    def _new_slot(self, value: float) -> int:
+        self.values.append(value)
+        return len(self.values) - 1
+
+    # --- scenario actions ---------------------------------------------------------------------
+    def _apply(self, action: Action, tick: int, active: list):
+        k, i = action.component, action.input
+        if action.parameter is not None:
+            self.simulators[k].set_parameter(action.parameter, action.value)
+            return
+        current = self.values[self.input_source[k][i]] + self.biases[k].get(i, 0.0)
+        active[:] = [entry for entry in active if entry[0] != (k, i)]
+        self.biases[k].pop(i, None)
+        if action.kind == "reset":
+            self.input_source[k][i] = self._original_source[k][i]
+            return
+        if action.kind == "bias":  # added when the input is read, so it follows a live source
+            self.input_source[k][i] = self._original_source[k][i]
+            self.biases[k][i] = action.value
+            return
+        slot = self._new_slot(current)
+        self.input_source[k][i] = slot
+        if action.kind == "override":
+            self.values[slot] = action.value
+        elif action.kind == "ramp":
+            start, end, length = current, action.value, max(1, action.duration_ticks)
+
+            def ramp(n, s=slot, t0=tick):
+                fraction = min(1.0, (n - t0) / length)
+                self.values[s] = start + (end - start) * fraction
+
+            active.append(((k, i), ramp))
+            ramp(tick)
+
+    # --- the run ------------------------------------------------------------------------------------
+    def run(self, stop_ns: int, observers: Sequence[Observer] = (), actions: Sequence[Action] = (),
+            run_info: RunInfo | None = None, event_log: Callable[[int, str, str, str], None] | None = None) -> int:
+        """Step until stop_ns; return the number of ticks done. Observers are always finished."""
+        if stop_ns % self.base_tick:
+            raise BadInput(f"stop time {stop_ns} ns is not a multiple of the base tick {self.base_tick} ns")
+        ticks = stop_ns // self.base_tick
+        count = len(self.simulators)
+        subscribers: list[list[tuple[Callable, int]]] = [[] for _ in range(count)]
+        for observer in observers:
+            for k, every in observer.subscriptions(run_info).items():
+                if every >= 1:
+                    subscribers[k].append((observer.on_step, every))
+        for observer in observers:
+            observer.start(run_info)
+
+        def log_event(tick: int, level: str, source: str, message: str):
+            for observer in observers:
+                observer.on_event(tick * self.base_tick, level, source, message)
+
+        schedule = sorted(actions, key=lambda a: a.tick)
+        next_action = 0
+        active: list = []
+        status = "failed"
+        tick = 0
+        try:
+            self._publish_initial_outputs()
+            values, sources, offsets, n_outputs = self.values, self.input_source, self.output_offset, self.n_outputs
+            simulators, due, transfers, hyper = self.simulators, self.due, self._transfers, self.hyperperiod
+            biases = self.biases
+            steps = [0] * count
+            steps_s = [p * 1e-9 for p in self.periods]
+            delays = self.delays
+            pending: list[list[float] | None] = [None] * count
+            base = self.base_tick
+            jacobi = self.jacobi
+            next_tick = schedule[0].tick if schedule else ticks + 1
+            for tick in range(ticks):
+                if tick >= next_tick:
+                    while next_action < len(schedule) and schedule[next_action].tick <= tick:
+                        action = schedule[next_action]
+                        self._apply(action, tick, active)
+                        log_event(tick, "info", self.names[action.component], action.description)
+                        next_action += 1
+                    next_tick = schedule[next_action].tick if next_action < len(schedule) else ticks + 1
+                    sources = self.input_source
+                for _, update in active:
+                    update(tick)
+                t_ns = tick * base
+                t = t_ns * 1e-9
+                phase = tick % hyper
+                for k in due[phase]:
+                    simulator = simulators[k]
+                    inputs = [values[i] for i in sources[k]]
+                    if biases[k]:
+                        for i, bias in biases[k].items():
+                            inputs[i] += bias
+                    simulator.set_inputs(inputs)
+                    simulator.do_step(t, steps_s[k])
+                    outputs = simulator.get_outputs()
+                    total = sum(outputs)
+                    if total - total != 0.0:
+                        self._raise_non_finite(k, outputs, t + steps_s[k])
+                    offset = offsets[k]
+                    if delays[k]:
+                        if pending[k] is not None:
+                            values[offset:offset + n_outputs[k]] = pending[k]
+                        pending[k] = outputs
+                    else:
+                        values[offset:offset + n_outputs[k]] = outputs
+                    if subscribers[k]:
+                        steps[k] += 1
+                        for on_step, every in subscribers[k]:
+                            if steps[k] % every == 0:
+                                on_step(k, t_ns + self.periods[k], inputs, outputs)
+                if jacobi:
+                    for destination, source in transfers[(tick + 1) % hyper]:
+                        values[destination] = values[source]
+            tick = ticks
+            status = "ok"
+        except SimulationError as error:
+            log_event(tick, "error", error.instance, str(error))
+            raise RunFailed(error) from None
+        except KeyboardInterrupt:
+            status = "interrupted"
+            log_event(tick, "warning", "master", f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s")
+            raise RunInterrupted(f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s") from None
+        finally:
+            for observer in observers:
+                try:
+                    observer.finish(status)
+                except Exception:  # one observer's failure must not lose the others' files
+                    pass
+        return tick
+
+    def _publish_initial_outputs(self):
+        for k, simulator in enumerate(self.simulators):
+            if self.n_outputs[k]:
+                outputs = simulator.get_outputs()
+                total = sum(outputs)
+                if total - total != 0.0:
+                    self._raise_non_finite(k, outputs, 0.0)
+                self.values[self.output_offset[k]:self.output_offset[k] + self.n_outputs[k]] = outputs
+        for destination, source in self._initial_copies:
+            self.values[destination] = self.values[source]
+
+    def _raise_non_finite(self, k: int, outputs: list[float], time: float):
+        names = getattr(self.simulators[k], "output_names", [str(i) for i in range(len(outputs))])
+        name, value = next((n, v) for n, v in zip(names, outputs) if not math.isfinite(v))
+        raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
+
+    def value_of(self, component: int, output: int) -> float:
+        return self.values[self.output_offset[component] + output]
+
+    def input_value(self, component: int, input_index: int) -> Any:
+        return self.values[self.input_source[component][input_index]]

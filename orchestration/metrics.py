@@ -1,0 +1,155 @@
+"""Run metrics: an observer that reduces a run to the numbers campaigns judge.
+
+It reads the tracker's errors, the plant's state and every component's `saturated`
+output, and the pallet from the run's scene. All names are plain strings so campaign
+criteria can refer to them (README.md, "Metrics").
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+from forklift_cosim.orchestration.observer import Observer, RunInfo
+
+TRACKER_MODELS = ("PathLQR", "PathMPPI")
+PLANT_MODEL = "ForkliftPlant"
+FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
+POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork
+
+
+class MetricsObserver(Observer):
+    """Computes the metrics of one run; read `.metrics` after `finish`."""
+
+    def __init__(self, settle_band: float = 0.05, sample_period: float = 0.01):
+        self.settle_band = settle_band  # |e_y| [m] that counts as settled
+        self.sample_period = sample_period  # s, plant and saturation sampling
+        self.metrics: dict[str, Any] = {}
+
+    def subscriptions(self, run: RunInfo) -> dict[int, int]:
+        self.run = run
+        self.tracker = next((i for i, c in enumerate(run.components) if c.model_name in TRACKER_MODELS), None)
+        plant_name = run.scene.get("plant") if run.scene else None
+        self.plant = next((i for i, c in enumerate(run.components)
+                           if c.name == plant_name or (plant_name is None and c.model_name == PLANT_MODEL)), None)
+        self.every = {}
+        self.saturation: dict[int, int] = {}
+        for i, component in enumerate(run.components):
+            every = max(1, round(self.sample_period * 1e9 / component.period_ns))
+            if i == self.tracker:
+                self.every[i] = 1
+            elif i == self.plant:
+                self.every[i] = every
+            if "saturated" in component.output_names:
+                self.every[i] = min(self.every.get(i, every), every)
+                self.saturation[i] = component.output_names.index("saturated")
+        return dict(self.every)
+
+    def start(self, run: RunInfo) -> None:
+        self._index = {i: {name: j for j, name in enumerate(c.output_names)} for i, c in enumerate(run.components)}
+        self._lateral: list[tuple[float, float]] = []
+        self._heading: list[float] = []
+        self._steer_ref: list[float] = []
+        self._saturated_samples = {i: 0 for i in self.saturation}
+        self._tip_margin = math.inf
+        self._load_transfer = 0.0
+        self._energy = 0.0
+        self._steer_rate_sq, self._steer_rate_n = 0.0, 0
+        self._plant_last: Sequence[float] | None = None
+        self._tracker_last: Sequence[float] | None = None
+        self._events: list[str] = []
+
+    def on_step(self, component: int, t_ns: int, inputs, outputs) -> None:
+        names = self._index[component]
+        if component in self.saturation and outputs[self.saturation[component]] > 0.5:
+            self._saturated_samples[component] += 1
+        if component == self.tracker:
+            t = t_ns * 1e-9
+            if "lateral_error" in names:
+                self._lateral.append((t, outputs[names["lateral_error"]]))
+            if "heading_error" in names:
+                self._heading.append(outputs[names["heading_error"]])
+            if "steer_ref" in names:
+                self._steer_ref.append(outputs[names["steer_ref"]])
+            self._tracker_last = list(outputs)
+        if component == self.plant:
+            if "tip_margin" in names:
+                self._tip_margin = min(self._tip_margin, outputs[names["tip_margin"]])
+            if "load_transfer_ratio" in names:
+                self._load_transfer = max(self._load_transfer, outputs[names["load_transfer_ratio"]])
+            dt = self.every[component] * self.run.components[component].period_ns * 1e-9
+            plant_inputs = self.run.components[component].input_names
+            if "drive_current" in names and "drive_voltage" in plant_inputs:
+                self._energy += inputs[plant_inputs.index("drive_voltage")] * outputs[names["drive_current"]] * dt
+            if "steer_rate" in names:
+                self._steer_rate_sq += outputs[names["steer_rate"]] ** 2
+                self._steer_rate_n += 1
+            self._plant_last = list(outputs)
+
+    def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
+        if level == "error":
+            self._events.append(f"{source}: {message}")
+
+    def finish(self, status: str) -> None:
+        m: dict[str, Any] = {"status": status}
+        if self._lateral:
+            errors = [abs(e) for _, e in self._lateral]
+            m["rms_lateral_error"] = math.sqrt(sum(e * e for e in errors) / len(errors))
+            m["max_lateral_error"] = max(errors)
+            settled_at = None
+            for t, e in reversed(self._lateral):
+                if abs(e) > self.settle_band:
+                    break
+                settled_at = t
+            m["settling_time"] = settled_at if settled_at is not None else math.inf
+        if self._heading:
+            m["rms_heading_error"] = math.sqrt(sum(e * e for e in self._heading) / len(self._heading))
+            m["max_heading_error"] = max(abs(e) for e in self._heading)
+        if self._steer_ref:
+            m["steer_effort_rms"] = math.sqrt(sum(u * u for u in self._steer_ref) / len(self._steer_ref))
+            steps = [b - a for a, b in zip(self._steer_ref, self._steer_ref[1:])]
+            m["steer_ref_jitter"] = math.sqrt(sum(d * d for d in steps) / len(steps)) if steps else 0.0
+        if self._steer_rate_n:
+            m["steer_rate_rms"] = math.sqrt(self._steer_rate_sq / self._steer_rate_n)
+        if self.plant is not None and self._plant_last is not None:
+            m["min_tip_margin"] = self._tip_margin
+            m["max_load_transfer_ratio"] = self._load_transfer
+            m["drive_energy"] = self._energy
+            m.update(self._fork_tip_metrics())
+        for i, samples in self._saturated_samples.items():
+            component = self.run.components[i]
+            m[f"saturation_time_{component.name}"] = samples * self.every[i] * component.period_ns * 1e-9
+        if self._tracker_last is not None:
+            names = self._index[self.tracker]
+            if "progress" in names:
+                m["final_progress"] = self._tracker_last[names["progress"]]
+            if "done" in names:
+                m["path_done"] = self._tracker_last[names["done"]] > 0.5
+        if self._events:
+            m["errors"] = self._events
+        self.metrics = m
+
+    def _fork_tip_metrics(self) -> dict[str, Any]:
+        pallet = (self.run.scene or {}).get("pallet")
+        names = self._index[self.plant]
+        last = self._plant_last
+        if not pallet or not all(k in names for k in ("fork_tip_x", "fork_tip_y", "fork_height")):
+            return {}
+        # Pocket entrance: the pallet face nearest the truck, at the pallet's centre line.
+        yaw = pallet["yaw"]
+        ux, uy = math.cos(yaw), math.sin(yaw)  # along the pockets, into the pallet
+        face_x = pallet["x"] - ux * pallet["depth"] / 2
+        face_y = pallet["y"] - uy * pallet["depth"] / 2
+        dx, dy = last[names["fork_tip_x"]] - face_x, last[names["fork_tip_y"]] - face_y
+        lateral = -uy * dx + ux * dy
+        insertion = ux * dx + uy * dy
+        pocket_bottom = pallet.get("pocket_bottom", 0.022)  # EPAL: bottom boards are 22 mm
+        pocket_centre = pocket_bottom + pallet["pocket_height"] / 2
+        vertical = last[names["fork_height"]] + FORK_THICKNESS / 2 - pocket_centre
+        vertical_room = (pallet["pocket_height"] - FORK_THICKNESS) / 2
+        return {
+            "fork_tip_lateral_error": lateral,
+            "fork_tip_vertical_error": vertical,
+            "fork_tip_insertion": insertion,
+            "fork_tip_in_pocket": bool(abs(lateral) <= POCKET_LATERAL_CLEARANCE and abs(vertical) <= vertical_room),
+        }

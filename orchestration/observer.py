@@ -1,0 +1,88 @@
+"""What the master tells its observers, and the interface an observer implements.
+
+An observer only reads: the master calls it after each completed step it subscribed to, for
+each scenario event, and once at the end. It never changes the simulation. The records below
+are plain data built by the master from the system description; observers (the MCAP
+recorder, metrics, progress) need nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+EVENT_LEVELS = ("info", "warning", "error")
+FINISH_STATUSES = ("ok", "failed", "interrupted")
+
+
+@dataclass(frozen=True)
+class ComponentInfo:
+    """One simulated component (an FMU instance) as the observers see it.
+
+    The order of `input_names` and `output_names` is the order of the value lists that
+    `Observer.on_step` receives.
+    """
+
+    name: str  # instance name in the system, e.g. "plant"
+    model_name: str  # FMU model name, e.g. "ForkliftPlant"
+    period_ns: int  # communication step [ns]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    units: dict[str, str] = field(default_factory=dict)  # variable name -> unit, '' when none
+    parameters: dict[str, object] = field(default_factory=dict)  # parameter values in force
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """A run about to start.
+
+    `scene` describes what a 3D view draws besides the truck (all lengths in m, angles in rad):
+    - "path": [[x, y], ...] in the map frame, or None;
+    - "pallet": {"x", "y": centre of its footprint, "yaw": direction of its pockets,
+      "width": across the pockets, "depth": along the pockets, "height": overall,
+      "pocket_height": vertical opening of each pocket}, or None;
+    - "plant": the component whose outputs x, y, yaw, fork_height pose the truck, or None.
+    """
+
+    system_name: str
+    components: tuple[ComponentInfo, ...]
+    base_tick_ns: int
+    stop_time_ns: int
+    metadata: dict[str, str] = field(default_factory=dict)  # run metadata: scenario, seed, versions, commit
+    attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. {"system.toml": b"..."}
+    scene: dict = field(default_factory=dict)
+
+
+class Observer:
+    """Base class of everything that watches a run. Every method defaults to doing nothing.
+
+    Call order: subscriptions(run), start(run), then on_step / on_event as the run goes, and
+    finish(status) exactly once from the master's `finally`, whatever happened.
+    """
+
+    def subscriptions(self, run: RunInfo) -> dict[int, int]:
+        """Component index -> call on_step every n-th step of that component (n >= 1).
+
+        Components left out are never reported to this observer.
+        """
+        return {}
+
+    def start(self, run: RunInfo) -> None:
+        """The run is about to take its first step."""
+
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+        """Component `component` has completed a step ending at `t_ns` [ns].
+
+        `inputs` and `outputs` are the values in force over that step and at its end, in the
+        order of the component's input_names and output_names. They may be reused buffers:
+        copy what you keep.
+        """
+
+    def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
+        """A scenario event, warning or error at simulation time `t_ns` [ns].
+
+        `level` is one of EVENT_LEVELS; `source` names the component (or "scenario", "master").
+        """
+
+    def finish(self, status: str) -> None:
+        """The run has ended with `status`, one of FINISH_STATUSES. Release every resource."""

@@ -1,0 +1,318 @@
+"""McapRecorder: the observer that writes a run's trace as one MCAP file.
+
+Layout of the file (DESIGN.md, "Traces (MCAP)"):
+- metadata `run` (system, base tick, stop time, then the master's run metadata), metadata
+  `parameters` ("<component>.<parameter>" -> value in force) and, written by finish(),
+  metadata `status` (ok | failed | interrupted, end time);
+- the run's attachments (the system description);
+- `/signals/<component>`: JSON {"t": s, "<var>": value, ...} per recorded step, inputs then
+  outputs; its JSON schema gives every variable's unit (a "unit" keyword and the description);
+  non-finite values are written as null (JSON has no NaN) and read back as NaN by trace.py;
+- `/tf` (foxglove.FrameTransform map -> base_link) and `/scene` (foxglove.SceneUpdate: the
+  truck with its forks at their current height, plus the lines given to add_line), both at
+  `scene_rate_hz` from the plant's steps;
+- `/scene/static` (foxglove.SceneUpdate): the path and the pallet, once, at t = 0. They live on
+  their own topic because Foxglove restores only the latest message of each topic after a
+  seek: on /scene they would vanish; on their own topic that latest message is them;
+- `/events` (foxglove.Log): scenario events, warnings and errors, and the final status.
+Every message has log_time = publish_time = simulation time [ns].
+
+Crash safety: messages go into zstd chunks of `chunk_size` bytes (uncompressed), each written to
+disk when full. A process killed before finish() leaves a file without summary or footer; its
+header, metadata, attachments and every complete chunk remain readable (trace.Trace reads
+such files in a lenient streaming mode). What is lost is the chunk in progress, a few seconds
+of simulated time at the default rates.
+"""
+
+from __future__ import annotations
+
+import math
+import mimetypes
+from math import gcd
+from typing import Callable, Sequence
+
+import orjson
+from mcap.writer import CompressionType, Writer
+
+from . import foxglove
+from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo
+
+SIGNALS_TOPIC_PREFIX = "/signals/"
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+STATIC_SCENE_TOPIC = "/scene/static"
+EVENTS_TOPIC = "/events"
+
+DEFAULT_RECORD_PERIOD_NS = 10_000_000  # 100 Hz
+POSE_OUTPUTS = ("x", "y", "yaw")
+FORK_HEIGHT_OUTPUT = "fork_height"
+
+_JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+_STATUS_LEVEL = {"ok": "info", "failed": "error", "interrupted": "warning"}
+
+
+def signal_schema(component: ComponentInfo) -> dict:
+    """JSON schema of a component's /signals messages, with each variable's unit."""
+    properties = {"t": {"type": "number", "description": "simulation time [s]", "unit": "s"}}
+    for causality, names in (("input", component.input_names), ("output", component.output_names)):
+        for name in names:
+            if name in properties:
+                raise ValueError(f"component '{component.name}': variable name '{name}' appears twice "
+                                 "(or is 't', which the trace reserves for time)")
+            unit = component.units.get(name, "")
+            properties[name] = {
+                "type": "number",
+                "description": f"{causality} [{unit}]" if unit else causality,
+                "unit": unit,
+                "causality": causality,
+            }
+    return {
+        "title": f"{component.model_name} signals",
+        "description": f"{component.name}: every variable of one recorded step",
+        "type": "object",
+        "properties": properties,
+        "required": list(properties),
+    }
+
+
+def _media_type(name: str) -> str:
+    if name.endswith(".toml"):
+        return "application/toml"
+    return mimetypes.guess_type(name)[0] or "application/octet-stream"
+
+
+class _PlantView:
+    """Where the plant's pose and fork height sit in its output list."""
+
+    def __init__(self, index: int, component: ComponentInfo):
+        outputs = component.output_names
+        self.index = index
+        self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
+        self.fork_index = outputs.index(FORK_HEIGHT_OUTPUT) if FORK_HEIGHT_OUTPUT in outputs else None
+        self.shape = foxglove.TruckShape.from_parameters(component.parameters)
+
+    @staticmethod
+    def has_pose(component: ComponentInfo) -> bool:
+        return all(name in component.output_names for name in POSE_OUTPUTS)
+
+
+class McapRecorder(Observer):
+    """Writes a run to one MCAP file at `path`.
+
+    decimation: component name -> record every n-th step of it (0: do not record its signals);
+        components not named are recorded every max(1, round(record_period_ns / period)) steps,
+        i.e. about 100 Hz by default: a 10 kHz loop every 100th step, 50-100 Hz loops every step.
+    scene_rate_hz: rate of /tf and /scene, taken from the plant's steps.
+    plant_component: the component whose outputs x, y, yaw [m, m, rad] and fork_height [m]
+        pose the truck; the run's scene["plant"] overrides it when set. Without such a component
+        there is no /tf and no truck.
+    chunk_size: uncompressed bytes per zstd chunk: what a crash can lose.
+    """
+
+    def __init__(
+        self,
+        path,
+        decimation: dict[str, int] | None = None,
+        record_period_ns: int = DEFAULT_RECORD_PERIOD_NS,
+        scene_rate_hz: float = 25.0,
+        plant_component: str | None = "plant",
+        chunk_size: int = 1 << 20,
+    ):
+        if not (isinstance(record_period_ns, int) and record_period_ns > 0):
+            raise ValueError(f"record_period_ns must be an integer > 0, got {record_period_ns!r}")
+        if not (math.isfinite(scene_rate_hz) and scene_rate_hz > 0):
+            raise ValueError(f"scene_rate_hz must be > 0, got {scene_rate_hz!r}")
+        for name, every in (decimation or {}).items():
+            if not (isinstance(every, int) and every >= 0):
+                raise ValueError(f"decimation of '{name}' must be an integer >= 0, got {every!r}")
+        self.path = path
+        self.decimation = dict(decimation or {})
+        self.record_period_ns = record_period_ns
+        self.scene_period_ns = round(1e9 / scene_rate_hz)
+        self.plant_component = plant_component
+        self.chunk_size = chunk_size
+        self._stream = None
+        self._writer: Writer | None = None
+        self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
+        self._handlers: list[Callable] = []
+        self._lines: dict[str, list] = {}
+        self._last_t_ns = 0
+        self._finished = False
+
+    # --- planning: which steps of which component are recorded ---------------------------------
+    def _signal_every(self, component: ComponentInfo) -> int:
+        if component.name in self.decimation:
+            return self.decimation[component.name]
+        return max(1, round(self.record_period_ns / component.period_ns))
+
+    def _plant_index(self, run: RunInfo) -> int | None:
+        names = [component.name for component in run.components]
+        for name in self.decimation:
+            if name not in names:
+                raise ValueError(f"decimation names unknown component '{name}'; components: {', '.join(names)}")
+        requested = run.scene.get("plant")
+        name = requested or self.plant_component
+        if name not in names:
+            if requested:
+                raise ValueError(f"scene plant '{requested}' is not a component; components: {', '.join(names)}")
+            return None
+        index = names.index(name)
+        return index if _PlantView.has_pose(run.components[index]) else None
+
+    def _plan(self, run: RunInfo) -> dict[int, tuple[int, int, int]]:
+        """Component index -> (call every n-th step, record signals every k-th call, scene every m-th call).
+
+        k or m is 0 when that output is not produced. The plant is called at the gcd of its
+        signal and scene decimations so one subscription serves both.
+        """
+        plant = self._plant_index(run)
+        plan = {}
+        for index, component in enumerate(run.components):
+            signal_every = self._signal_every(component)
+            scene_every = max(1, round(self.scene_period_ns / component.period_ns)) if index == plant else 0
+            call_every = gcd(signal_every, scene_every)
+            if call_every:
+                plan[index] = (call_every, signal_every // call_every, scene_every // call_every)
+        return plan
+
+    def subscriptions(self, run: RunInfo) -> dict[int, int]:
+        return {index: call_every for index, (call_every, _, _) in self._plan(run).items()}
+
+    # --- writing ---------------------------------------------------------------------------------
+    def start(self, run: RunInfo) -> None:
+        # Everything that can reject the run is checked before the file is created.
+        plan = self._plan(run)
+        plant = self._plant_index(run)
+        schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
+                   if signal_stride}
+        static = []
+        if run.scene.get("path"):
+            static.append(foxglove.path_entity(0, run.scene["path"]))
+        if run.scene.get("pallet"):
+            static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
+
+        self._stream = open(self.path, "wb")
+        writer = self._writer = Writer(self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
+        writer.start(library="forklift-cosim")
+        writer.add_metadata("run", {
+            "system": run.system_name,
+            "base_tick_ns": str(run.base_tick_ns),
+            "stop_time_ns": str(run.stop_time_ns),
+            **{key: str(value) for key, value in run.metadata.items()},
+        })
+        parameters = {f"{c.name}.{key}": str(value) for c in run.components for key, value in c.parameters.items()}
+        if parameters:
+            writer.add_metadata("parameters", parameters)
+        for name, data in run.attachments.items():
+            writer.add_attachment(create_time=0, log_time=0, name=name, media_type=_media_type(name), data=data)
+
+        schema_ids: dict[tuple[str, bytes], int] = {}
+
+        def channel(topic: str, schema: dict, metadata: dict[str, str] | None = None) -> int:
+            key = (schema["title"], orjson.dumps(schema))
+            if key not in schema_ids:
+                schema_ids[key] = writer.register_schema(key[0], "jsonschema", key[1])
+            return writer.register_channel(topic, "json", schema_ids[key], metadata or {})
+
+        self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
+        self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
+        self._handlers = [self._ignore] * len(run.components)
+        for index, (call_every, signal_stride, scene_stride) in plan.items():
+            component = run.components[index]
+            write_signals = None
+            if signal_stride:
+                channel_id = channel(SIGNALS_TOPIC_PREFIX + component.name, schemas[index], {
+                    "component": component.name,
+                    "model_name": component.model_name,
+                    "period_ns": str(component.period_ns),
+                    "record_every": str(call_every * signal_stride),
+                })
+                write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
+            if index == plant:
+                self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
+                self._handlers[index] = self._plant_writer(
+                    _PlantView(index, component), write_signals, signal_stride, scene_stride)
+            else:
+                self._handlers[index] = write_signals
+        if static:
+            self._write(channel(STATIC_SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA), 0, foxglove.scene_update(static))
+        # Put header, metadata and attachments on disk now, so even an early crash leaves them.
+        self._stream.flush()
+
+    @staticmethod
+    def _ignore(t_ns, inputs, outputs) -> None:
+        """Handler of components this recorder did not subscribe to."""
+
+    def _write(self, channel_id: int, t_ns: int, message: dict) -> None:
+        self._writer.add_message(channel_id, t_ns, orjson.dumps(message, option=_JSON_OPTIONS), t_ns)
+
+    def _signal_writer(self, channel_id: int, keys: tuple[str, ...]) -> Callable:
+        """The hot path: one dict, one orjson call, one add_message per recorded step."""
+        add_message = self._writer.add_message
+        dumps = orjson.dumps
+
+        def write_signals(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+            row = dict(zip(keys, (t_ns / 1e9, *inputs, *outputs), strict=True))
+            add_message(channel_id, t_ns, dumps(row, option=_JSON_OPTIONS), t_ns)
+
+        return write_signals
+
+    def _plant_writer(self, plant: _PlantView, write_signals, signal_stride: int, scene_stride: int) -> Callable:
+        calls = 0
+
+        def write_plant(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+            nonlocal calls
+            calls += 1
+            if write_signals is not None and calls % signal_stride == 0:
+                write_signals(t_ns, inputs, outputs)
+            if calls % scene_stride == 0:
+                self._write_scene(t_ns, plant, outputs)
+
+        return write_plant
+
+    def _write_scene(self, t_ns: int, plant: _PlantView, outputs: Sequence[float]) -> None:
+        x, y, yaw = (float(outputs[i]) for i in plant.pose_indices)
+        fork_height = float(outputs[plant.fork_index]) if plant.fork_index is not None else 0.0
+        if not all(math.isfinite(value) for value in (x, y, yaw, fork_height)):
+            return  # a diverged plant: the signals show it; Foxglove cannot draw NaN
+        self._write(self._tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
+        entities = [foxglove.truck_entity(t_ns, fork_height, plant.shape)]
+        entities += [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
+        self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
+
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+        if t_ns > self._last_t_ns:
+            self._last_t_ns = t_ns
+        self._handlers[component](t_ns, inputs, outputs)
+
+    def add_line(self, t_ns: int, name: str, points: Sequence[Sequence[float]]) -> None:
+        """Draw a line (e.g. a tracker's predicted trajectory) through `points` ([x, y] or [x, y, z], m, map frame).
+
+        It replaces the previous line of that name and appears in every /scene message from the
+        next one on. Without a plant to pace /scene it is written at once, at `t_ns`.
+        """
+        self._lines[name] = [[float(value) for value in point] for point in points]
+        if self._writer is not None and self._tf_channel is None:
+            self._write(self._scene_channel, t_ns, foxglove.scene_update([foxglove.line_entity(t_ns, name, self._lines[name])]))
+
+    def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
+        if level not in EVENT_LEVELS:
+            raise ValueError(f"event level must be one of {', '.join(EVENT_LEVELS)}, got {level!r}")
+        self._write(self._events_channel, t_ns, foxglove.log(t_ns, level, source, message))
+
+    def finish(self, status: str) -> None:
+        """Write the final status and the summary, and close the file. Safe to call twice."""
+        if self._finished or self._stream is None:
+            return
+        self._finished = True
+        try:
+            if self._writer is not None:
+                level = _STATUS_LEVEL.get(status, "error")
+                self._write(self._events_channel, self._last_t_ns,
+                            foxglove.log(self._last_t_ns, level, "recorder", f"run finished: {status}"))
+                self._writer.add_metadata("status", {"status": str(status), "end_time_ns": str(self._last_t_ns)})
+                self._writer.finish()
+        finally:
+            self._stream.close()
+        if status not in FINISH_STATUSES:
+            raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")

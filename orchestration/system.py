@@ -1,0 +1,292 @@
+"""System descriptions: which FMUs, at what rates, wired how. Pure data, checked on load.
+
+A system is a TOML file (format in README.md, "System files"). Loading checks the file's
+own consistency; `resolve()` (orchestration/resolve.py) then checks it against the
+FMUs' model descriptions. Every problem raises BadInput naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+NS_PER_S = 1_000_000_000
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
+BUILTIN_SYSTEMS = ("forklift",)
+
+
+class BadInput(ValueError):
+    """Bad input from the user: a file, an argument or an FMU. The CLI exits with code 2."""
+
+
+def suggest(name: str, candidates) -> str:
+    """' (did you mean ...?)' for the closest candidates, or ''."""
+    close = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.6)
+    return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    name: str
+    fmu: str  # a built-in model name (e.g. "PID") or a path to an .fmu file
+    period_ns: int
+    parameters: dict[str, Any] = field(default_factory=dict)
+    inputs: dict[str, float] = field(default_factory=dict)  # start values of inputs
+    delay: bool = False  # one-sample computational delay
+    role: str | None = None  # "plant": steps last in a tick (Gauss-Seidel)
+    record_every: int | None = None  # record every n-th step (None: recorder default)
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: str
+    source_var: str
+    target: str
+    target_var: str
+    key: str  # where it was written, for messages
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.source_var} -> {self.target}.{self.target_var}"
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    time_ns: int
+    action: str  # override, bias, reset, ramp
+    instance: str
+    variable: str
+    value: float | None = None
+    duration_ns: int = 0  # ramp duration
+    key: str = ""
+
+    @property
+    def target(self) -> str:
+        return f"{self.instance}.{self.variable}"
+
+
+@dataclass(frozen=True)
+class SystemSpec:
+    name: str
+    components: tuple[ComponentSpec, ...]
+    connections: tuple[Connection, ...]
+    events: tuple[EventSpec, ...] = ()
+    stop_time_ns: int = 60 * NS_PER_S
+    algorithm: str = "gauss-seidel"
+    order: tuple[str, ...] | None = None
+    recording: dict[str, Any] = field(default_factory=dict)
+    source: str = "<built-in>"  # the file it came from
+    base_dir: Path = Path(".")  # FMU paths are relative to this
+    text: str = ""  # the file's text, attached to traces
+
+    def component(self, name: str) -> ComponentSpec:
+        for component in self.components:
+            if component.name == name:
+                return component
+        raise BadInput(f"{self.source}: no component '{name}'{suggest(name, self.names)}")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.components)
+
+    def with_component(self, name: str, **changes) -> "SystemSpec":
+        components = tuple(replace(c, **changes) if c.name == name else c for c in self.components)
+        return replace(self, components=components)
+
+
+# --- parsing --------------------------------------------------------------------------------
+
+_CONNECTION = re.compile(r"^\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*->\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*$")
+_COMPONENT_KEYS = {"fmu", "rate_hz", "period", "parameters", "inputs", "delay", "role", "record_every"}
+_TOP_KEYS = {"name", "stop_time", "algorithm", "order", "components", "connections", "events", "recording",
+             "description"}
+
+
+def seconds_to_ns(value: float, where: str) -> int:
+    """Seconds to whole nanoseconds; a value that is not a whole number of ns is an error."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+        raise BadInput(f"{where}: expected a time in seconds >= 0, got {value!r}")
+    ns = round(value * NS_PER_S)
+    if abs(ns - value * NS_PER_S) > 1e-3:
+        raise BadInput(f"{where}: {value!r} s is not a whole number of nanoseconds")
+    return ns
+
+
+def period_from_rate(rate_hz: float, where: str) -> int:
+    if not isinstance(rate_hz, (int, float)) or isinstance(rate_hz, bool) or not rate_hz > 0 \
+            or not math.isfinite(rate_hz):
+        raise BadInput(f"{where}: rate_hz must be a number > 0, got {rate_hz!r}")
+    exact = NS_PER_S / rate_hz
+    period = round(exact)
+    if period == 0 or abs(period - exact) > 1e-6 * exact:
+        raise BadInput(f"{where}: {rate_hz} Hz gives a period of {exact:.4f} ns, not a whole number of "
+                       f"nanoseconds; choose a rate that divides 1e9, or give 'period' in seconds")
+    return period
+
+
+def _expect(value, types, where: str, what: str):
+    if not isinstance(value, types) or (isinstance(value, bool) and bool not in _as_tuple(types)):
+        raise BadInput(f"{where}: expected {what}, got {value!r}")
+    return value
+
+
+def _as_tuple(types):
+    return types if isinstance(types, tuple) else (types,)
+
+
+def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
+    _expect(table, dict, where, "a table")
+    unknown = set(table) - _COMPONENT_KEYS
+    if unknown:
+        key = sorted(unknown)[0]
+        raise BadInput(f"{where}.{key}: unknown key{suggest(key, _COMPONENT_KEYS)}; "
+                       f"allowed: {', '.join(sorted(_COMPONENT_KEYS))}")
+    if "fmu" not in table:
+        raise BadInput(f"{where}: missing 'fmu' (a built-in model name such as 'PID', or a path to an .fmu)")
+    fmu = _expect(table["fmu"], str, f"{where}.fmu", "a string")
+    if ("rate_hz" in table) == ("period" in table):
+        raise BadInput(f"{where}: give exactly one of 'rate_hz' or 'period' (seconds)")
+    if "rate_hz" in table:
+        period = period_from_rate(table["rate_hz"], f"{where}.rate_hz")
+    else:
+        period = seconds_to_ns(table["period"], f"{where}.period")
+        if period == 0:
+            raise BadInput(f"{where}.period: must be > 0")
+    parameters = dict(_expect(table.get("parameters", {}), dict, f"{where}.parameters", "a table"))
+    for key, value in parameters.items():
+        _expect(value, (int, float, bool, str), f"{where}.parameters.{key}", "a number, boolean or string")
+    inputs = dict(_expect(table.get("inputs", {}), dict, f"{where}.inputs", "a table"))
+    for key, value in inputs.items():
+        _expect(value, (int, float), f"{where}.inputs.{key}", "a number")
+    record_every = table.get("record_every")
+    if record_every is not None and (not isinstance(record_every, int) or isinstance(record_every, bool)
+                                     or record_every < 0):
+        raise BadInput(f"{where}.record_every: expected a whole number >= 0 (0 = not recorded), got {record_every!r}")
+    role = table.get("role")
+    if role is not None and role != "plant":
+        raise BadInput(f"{where}.role: the only role is 'plant', got {role!r}")
+    return ComponentSpec(
+        name=name, fmu=fmu, period_ns=period, parameters=parameters, inputs=inputs,
+        delay=_expect(table.get("delay", False), bool, f"{where}.delay", "true or false"),
+        role=role, record_every=record_every,
+    )
+
+
+def parse_connection(text: Any, where: str) -> Connection:
+    _expect(text, str, where, "a string 'instance.output -> instance.input'")
+    match = _CONNECTION.match(text)
+    if not match:
+        raise BadInput(f"{where}: '{text}' is not of the form 'instance.output -> instance.input'")
+    return Connection(*match.groups(), key=where)
+
+
+def _parse_event(table: Any, where: str) -> EventSpec:
+    _expect(table, dict, where, "a table")
+    allowed = {"time", "action", "target", "value", "duration", "description"}
+    unknown = set(table) - allowed
+    if unknown:
+        key = sorted(unknown)[0]
+        raise BadInput(f"{where}.{key}: unknown key{suggest(key, allowed)}")
+    for key in ("time", "action", "target"):
+        if key not in table:
+            raise BadInput(f"{where}: missing '{key}'")
+    action = table["action"]
+    if action not in EVENT_ACTIONS:
+        raise BadInput(f"{where}.action: {action!r} is not one of {', '.join(EVENT_ACTIONS)}"
+                       f"{suggest(str(action), EVENT_ACTIONS)}")
+    target = _expect(table["target"], str, f"{where}.target", "'instance.variable'")
+    if target.count(".") < 1:
+        raise BadInput(f"{where}.target: '{target}' is not of the form 'instance.variable'")
+    instance, variable = target.split(".", 1)
+    value = table.get("value")
+    if action in ("override", "bias", "ramp"):
+        if value is None:
+            raise BadInput(f"{where}: action '{action}' needs a 'value'")
+        _expect(value, (int, float), f"{where}.value", "a number")
+    duration = seconds_to_ns(table.get("duration", 0.0), f"{where}.duration")
+    if action == "ramp" and duration <= 0:
+        raise BadInput(f"{where}: action 'ramp' needs a 'duration' > 0 (seconds)")
+    return EventSpec(seconds_to_ns(table["time"], f"{where}.time"), action, instance, variable,
+                     None if value is None else float(value), duration, where)
+
+
+def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."), text: str = "") -> SystemSpec:
+    """Build a SystemSpec from parsed TOML, checking everything that needs no FMU."""
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        key = sorted(unknown)[0]
+        raise BadInput(f"{source}: unknown top-level key '{key}'{suggest(key, _TOP_KEYS)}")
+    components_table = data.get("components")
+    if not isinstance(components_table, dict) or not components_table:
+        raise BadInput(f"{source}: needs a [components.<name>] table for each component")
+    components = tuple(_parse_component(name, table, f"{source}: components.{name}")
+                       for name, table in components_table.items())
+    names = {c.name for c in components}
+    connections = tuple(parse_connection(text_, f"{source}: connections[{i}]")
+                        for i, text_ in enumerate(_expect(data.get("connections", []), list,
+                                                          f"{source}: connections", "a list of strings")))
+    writers: dict[tuple[str, str], Connection] = {}
+    for connection in connections:
+        for instance in (connection.source, connection.target):
+            if instance not in names:
+                raise BadInput(f"{connection.key} '{connection}': unknown instance '{instance}'"
+                               f"{suggest(instance, names)}")
+        previous = writers.get((connection.target, connection.target_var))
+        if previous is not None:
+            raise BadInput(f"{connection.key} '{connection}': input {connection.target}.{connection.target_var} "
+                           f"already has a writer ({previous.key} '{previous}'); an input takes one writer")
+        writers[(connection.target, connection.target_var)] = connection
+    events = tuple(_parse_event(table, f"{source}: events[{i}]")
+                   for i, table in enumerate(_expect(data.get("events", []), list, f"{source}: events",
+                                                     "an array of tables [[events]]")))
+    for event in events:
+        if event.instance not in names:
+            raise BadInput(f"{event.key}.target: unknown instance '{event.instance}'{suggest(event.instance, names)}")
+    algorithm = data.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise BadInput(f"{source}: algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    order = data.get("order")
+    if order is not None:
+        _expect(order, list, f"{source}: order", "a list of component names")
+        for name in order:
+            if name not in names:
+                raise BadInput(f"{source}: order: unknown component '{name}'{suggest(str(name), names)}")
+        if sorted(order) != sorted(names):
+            missing = sorted(names - set(order))
+            raise BadInput(f"{source}: order must list every component once; missing {missing}")
+        order = tuple(order)
+    recording = dict(_expect(data.get("recording", {}), dict, f"{source}: recording", "a table"))
+    stop = seconds_to_ns(data.get("stop_time", 60.0), f"{source}: stop_time")
+    if stop == 0:
+        raise BadInput(f"{source}: stop_time must be > 0")
+    return SystemSpec(
+        name=_expect(data.get("name", Path(source).stem), str, f"{source}: name", "a string"),
+        components=components, connections=connections, events=events, stop_time_ns=stop,
+        algorithm=algorithm, order=order, recording=recording, source=source, base_dir=base_dir, text=text,
+    )
+
+
+def load_system(path: str | Path) -> SystemSpec:
+    """Load a system TOML file (or the name of a built-in system)."""
+    if str(path) in BUILTIN_SYSTEMS:
+        text = resources.files("forklift_cosim.orchestration").joinpath(f"systems/{path}.toml").read_text()
+        return parse_system(tomllib.loads(text), f"<built-in system '{path}'>", Path("."), text)
+    path = Path(path)
+    if not path.exists():
+        raise BadInput(f"{path}: no such file (systems are TOML files, .ssp archives, or one of "
+                       f"{', '.join(BUILTIN_SYSTEMS)})")
+    try:
+        text = path.read_text()
+        data = tomllib.loads(text)
+    except (OSError, UnicodeDecodeError) as error:
+        raise BadInput(f"{path}: cannot read: {error}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise BadInput(f"{path}: not valid TOML: {error}") from None
+    return parse_system(data, str(path), path.parent, text)

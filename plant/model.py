@@ -1,0 +1,593 @@
+"""The forklift plant: planar motion, drive train, steer actuator, fork hydraulics, battery.
+
+Everything runs on plain Python floats: the FMU steps this model at 10 kHz, and one numpy
+operation on a small array costs more than the whole derivative written with floats. All
+constant combinations are folded once per parameter set, and the payload-, slope- and
+friction-dependent ones once per change of those inputs (an "operating point").
+
+Conventions (params.py, DESIGN.md): SI units; the pose (x, y, yaw) and v refer to the centre
+of the front axle; yaw is counter-clockwise positive and unwrapped; body longitudinal positions
+in PlantParams are measured from the front axle, positive towards the rear; a positive steer
+angle turns the rear wheel to the left; slope > 0 means the floor rises towards the truck's
+front (uphill when driving forward).
+
+Motion (article §7, §10, §11)
+-----------------------------
+Counterbalance: the front axle drives, the rear wheel steers, yaw_rate = -v tan(delta)/L.
+Steer-drive (reach / pallet truck): the rear wheel drives and steers at wheel speed v_s,
+v = v_s cos(delta), yaw_rate = -v_s sin(delta)/L, delta up to 90 degrees.
+
+``kinematic``: the wheels do not slide. The speed state is the driven wheel's rolling speed and
+its equation comes from the kinetic energy of the whole constrained truck (translation of the
+CoG, yaw about it, rotor): M(delta) s' = F - 1/2 dM/ddelta delta' s, where F is the drive force
+minus the losses and the grade's share. M(delta) grows with the yaw the steer angle ties to the
+speed; this is the exact limit of the dynamic model for infinitely stiff tyres.
+
+``dynamic``: single-track model, states u (front axle, longitudinal), w (front axle, lateral)
+and r (yaw rate), Newton-Euler about the combined CoG. Tyre lateral forces are linear in the
+slip, F = -C * v_lat / |v_lon|, and saturate at mu * N of their axle, N from the static axle
+loads of truck + payload (a loaded truck's steer wheel carries little and slides first, §11.1).
+The slip is singular at standstill, so |v_lon| is floored at 0.3 m/s: below it a tyre acts as a
+stiff lateral damper (time constant ~5 ms) that pulls the motion onto the kinematic no-slip
+constraint, a smooth blend into the kinematic model. Simplification: with steer_drive the drive
+rotor's inertia is lumped into the longitudinal mass.
+
+Drive train, steer actuator, battery
+------------------------------------
+Both motors are DC / q-axis stand-ins: L di/dt = V - R i - k w_m, torque k i, through a gear.
+Rolling resistance and steer Coulomb friction use a smooth sign tanh(speed / 0.01), so a stopped
+truck neither chatters nor is pushed backwards. Steer Coulomb torque = steer_coulomb_per_newton
+* steer-wheel load, times the input steer_friction_scale (also on the viscous part). The steer
+angle has hard stops at +-steer_angle_max (angle clamped, rate into the stop zeroed).
+
+Battery: v_bat = OCV - R_int * P / v_bat, P = V_d i_d + V_s i_s + auxiliary_power + pump
+power (pump flow * load pressure / 0.7 while lifting: a load-sensing pump works against the load
+pressure). This quadratic is solved exactly after every internal step. The algebraic loop through
+the inverters is broken by clamping the applied motor voltages to the battery voltage of the
+previous internal step.
+
+Fork (§15)
+----------
+Spool s' = (cmd - s)/tau, integrated exactly; opening e = sign(s) max(|s| - dz, 0)/(1 - dz).
+Lifting: e * lift_speed_max * sqrt((P_s - P)/(P_s - P_empty)); lowering: e * lower_speed_max *
+sqrt(P/P_empty), at most lower_speed_limit; always minus the leakage droop cylinder_leakage * P.
+The fork has no inertia, so its height is the integral of that velocity (Simpson's rule over the
+exact spool trajectory, which is what RK4 does for a quadrature). Height limits stop it;
+fork_stuck > 0.5 freezes it.
+
+Tip margin (§11.1)
+------------------
+LTR = a_lat h / (g d): h is the combined CoG height (rising with fork height and payload), d the
+distance from the CoG to the tipping axis, the line from a front wheel's contact point to the rear
+wheel's. tip_margin = 1 - |LTR| (1 = no lateral load, 0 = tipping), load_transfer_ratio = |LTR|.
+a_lat is the CoG's lateral acceleration: v * yaw_rate in the kinematic model (steady turning; the
+transient of a steer-rate step is not included), the tyre forces / mass in the dynamic model.
+
+Integration: fixed-step RK4, n = ceil(h / max_step) equal internal steps per step(h), hard stops
+after each. Time is accumulated exactly (integer multiples of 2**-100 s), so it never drifts.
+
+Outputs (OUTPUT_NAMES order), units:
+    x, y [m], yaw [rad], v [m/s], yaw_rate [rad/s], steer_angle [rad], steer_rate [rad/s],
+    drive_current, steer_current [A], drive_motor_speed, steer_motor_speed [rad/s],
+    fork_height [m], fork_velocity [m/s], battery_voltage [V], tip_margin [1],
+    fork_tip_x, fork_tip_y [m], load_transfer_ratio [1], lateral_accel [m/s^2],
+    rear_axle_y [m], winding_temperature [degC], steer_wheel_load [N], cg_height [m],
+    lateral_velocity [m/s] (front axle, body frame; 0 in the kinematic model),
+    front_slip_angle, rear_slip_angle [rad] (0 in the kinematic model), battery_current [A].
+Measurement noise and encoder quantization (off by default) corrupt only these outputs.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Sequence
+
+from forklift_cosim.plant.params import GRAVITY, PARAMETER_NAMES, ParameterError, PlantParams
+
+INPUT_NAMES = ("drive_voltage", "steer_voltage", "valve_cmd", "payload_mass", "slope",
+               "fork_stuck", "steer_friction_scale")
+OUTPUT_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "steer_angle", "steer_rate", "drive_current",
+                "steer_current", "drive_motor_speed", "steer_motor_speed", "fork_height",
+                "fork_velocity", "battery_voltage", "tip_margin", "fork_tip_x", "fork_tip_y",
+                "load_transfer_ratio", "lateral_accel", "rear_axle_y", "winding_temperature",
+                "steer_wheel_load", "cg_height", "lateral_velocity", "front_slip_angle",
+                "rear_slip_angle", "battery_current")
+
+SMOOTH_SIGN_SPEED = 0.01  # m/s (rolling) and rad/s (steer): width of the tanh smooth sign
+SLIP_SPEED_FLOOR = 0.3  # m/s: below it the dynamic model's tyres become lateral dampers
+PUMP_EFFICIENCY = 0.7  # hydraulic pump + motor, while lifting
+RESISTANCE_REFERENCE_TEMPERATURE = 20.0  # degC at which drive_resistance is given
+_TIME_SCALE = 2.0**100  # time is an integer count of 2**-100 s: every float h >= 2**-47 s is exact
+
+# Indices into the RK4 state tuple.
+_X, _Y, _YAW, _SPEED, _LATERAL, _YAW_RATE, _DRIVE_I, _DELTA, _DELTA_RATE, _STEER_I = range(10)
+
+
+def battery_terminal_voltage(open_circuit_voltage: float, internal_resistance: float, power: float) -> float:
+    """Terminal voltage [V] at which the battery delivers power [W]: v = OCV - R_int P / v.
+
+    Past its maximum power OCV^2 / (4 R_int) the battery collapses to the maximum-power point OCV/2.
+    """
+    discriminant = open_circuit_voltage**2 - 4.0 * internal_resistance * power
+    return 0.5 * (open_circuit_voltage + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * open_circuit_voltage
+
+
+class _OperatingPoint:
+    """Quantities that depend on the slowly varying inputs payload, slope and friction scale."""
+
+    def __init__(self, p: PlantParams, payload: float, slope: float, friction_scale: float):
+        self.payload = payload
+        self.slope = slope
+        self.friction_scale = friction_scale
+        mass = p.mass_total(payload)
+        self.mass = mass
+        self.cg_x = p.cg_x(payload)  # behind the front axle
+        self.yaw_inertia = p.yaw_inertia(payload)  # about the combined CoG
+        weight = mass * GRAVITY * math.cos(slope)
+        self.steer_wheel_load = weight * self.cg_x / p.wheelbase
+        self.front_axle_load = weight - self.steer_wheel_load
+        self.grade_force = mass * GRAVITY * math.sin(slope)  # along -body x
+        self.rolling_force = p.rolling_resistance * weight
+        self.steer_coulomb = friction_scale * p.steer_coulomb_per_newton * self.steer_wheel_load
+        self.steer_viscous = friction_scale * p.steer_viscous_friction
+        # Fork hydraulics: opening-to-velocity gains with the 1/(1 - dz) of the opening folded in.
+        pressure = p.load_pressure(payload)
+        empty_pressure = p.load_pressure(0.0)
+        per_opening = 1.0 / (1.0 - p.valve_dead_zone)
+        headroom = max(p.supply_pressure - pressure, 0.0) / (p.supply_pressure - empty_pressure)
+        self.load_pressure = pressure
+        self.lift_gain = per_opening * p.lift_speed_max * math.sqrt(headroom)
+        self.lower_gain = per_opening * p.lower_speed_max * math.sqrt(pressure / empty_pressure)
+        self.droop = p.cylinder_leakage * pressure
+        self.pump_power_per_speed = pressure * p.cylinder_area / PUMP_EFFICIENCY  # W per m/s lifted
+        # CoG height h = (h_moment + lifted_mass * fork_height) / mass, with the carriage at
+        # fork_height_min inside cg_empty_z ("forks lowered").
+        self.height_moment = (p.mass_empty * p.cg_empty_z - p.carriage_mass * p.fork_height_min
+                              + payload * p.payload_cg_z)
+        self.lifted_mass = p.carriage_mass + payload
+        # Distance from the CoG (x_cg, 0) to the line (0, track/2) -> (L, 0), in the ground plane.
+        half_track = 0.5 * p.track_front
+        self.tip_distance = (half_track * (p.wheelbase - self.cg_x)
+                             / math.hypot(p.wheelbase, half_track))
+
+    def key(self) -> tuple[float, float, float]:
+        return (self.payload, self.slope, self.friction_scale)
+
+
+class ForkliftPlantModel:
+    """Three-wheel electric forklift, stepped with step(h, inputs) and read with outputs().
+
+    Inputs (INPUT_NAMES order): drive_voltage [V], steer_voltage [V], valve_cmd [-1..1],
+    payload_mass [kg], slope [rad], fork_stuck (> 0.5 jams the mast), steer_friction_scale [1].
+    """
+
+    def __init__(self, params: PlantParams):
+        params.validate()
+        self.params = params
+        self._dynamic = params.model == "dynamic"
+        self._steer_drive = params.configuration == "steer_drive"
+        self._fork_tip_ahead = params.fork_length - params.fork_heel_x  # > 0: ahead of the front axle
+        self._step_constants = (
+            params.steer_angle_max, params.fork_height_min, params.fork_height_max, params.thermal_model,
+            params.auxiliary_power, params.battery_open_circuit_voltage,
+            4.0 * params.battery_internal_resistance, 1.0 / params.drive_inductance,
+            1.0 / params.steer_inductance, params.drive_resistance / params.drive_inductance,
+        )
+        self._steer_quantum = (2.0 * math.pi / params.steer_encoder_counts
+                               if params.steer_encoder_counts else 0.0)
+        self._drive_quantum = (2.0 * math.pi / params.drive_encoder_counts
+                               if params.drive_encoder_counts else 0.0)
+        self._noise_on = any((params.position_noise_std, params.yaw_noise_std,
+                              params.speed_noise_std, params.fork_height_noise_std))
+        self._measured = self._noise_on or bool(params.steer_encoder_counts or params.drive_encoder_counts)
+        self._plan_h = None
+        self.reset()
+
+    @classmethod
+    def from_overrides(cls, **overrides) -> ForkliftPlantModel:
+        """A model of PlantParams() with the given fields replaced, e.g. from_overrides(model="dynamic")."""
+        for name, value in overrides.items():
+            if name not in PARAMETER_NAMES:
+                raise ParameterError(name, value, "a field of PlantParams")
+        return cls(PlantParams(**overrides))
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Initial state from params x0, y0, yaw0, v0 (driven-wheel speed), steer_angle0,
+        steer_rate0, fork_height0; currents zero, spool closed, windings at ambient."""
+        p = self.params
+        self._ticks = 0
+        self._inputs = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        self._set_operating_point(0.0, 0.0, 1.0)
+        delta = p.steer_angle0
+        speed, yaw_rate = p.v0, -p.v0 * math.tan(delta) / p.wheelbase
+        if self._steer_drive:
+            yaw_rate = -p.v0 * math.sin(delta) / p.wheelbase
+            if self._dynamic:
+                speed = p.v0 * math.cos(delta)
+        if not self._dynamic:
+            yaw_rate = 0.0  # the kinematic model derives it; the slot stays unused
+        self._state = (p.x0, p.y0, p.yaw0, speed, 0.0, yaw_rate, 0.0, delta, p.steer_rate0, 0.0)
+        self._spool = 0.0
+        self._fork_height = p.fork_height0
+        self._temperature = p.ambient_temperature
+        self._applied_voltages = (0.0, 0.0)
+        self._pump_power = 0.0
+        self._battery_voltage = battery_terminal_voltage(
+            p.battery_open_circuit_voltage, p.battery_internal_resistance, p.auxiliary_power)
+        self._end_rates = None
+        self._rng = random.Random(p.noise_seed)
+        self._motor_angle = 0.0
+        self._true_motor_speed = self._motor_speed_measured = self._drive_motor_speed(self._state)
+        self._noise = (0.0, 0.0, 0.0, 0.0, 0.0)
+        if self._noise_on:
+            self._draw_noise()
+
+    @property
+    def time(self) -> float:
+        """Seconds since reset, exact sum of all step sizes (correctly rounded)."""
+        return self._ticks / _TIME_SCALE
+
+    def get_state(self) -> dict:
+        """Picklable snapshot of every piece of state, for set_state()."""
+        return {
+            "ticks": self._ticks, "inputs": self._inputs, "state": self._state, "spool": self._spool,
+            "fork_height": self._fork_height, "temperature": self._temperature,
+            "applied_voltages": self._applied_voltages, "pump_power": self._pump_power,
+            "battery_voltage": self._battery_voltage, "rng": self._rng.getstate(),
+            "motor_angle": self._motor_angle, "motor_speed_measured": self._motor_speed_measured,
+            "true_motor_speed": self._true_motor_speed, "noise": self._noise,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore a get_state() snapshot; the following steps reproduce the run bit for bit."""
+        self._ticks = state["ticks"]
+        self._inputs = state["inputs"]
+        self._set_operating_point(*self._inputs[3:5], self._inputs[6])
+        self._state = state["state"]
+        self._spool = state["spool"]
+        self._fork_height = state["fork_height"]
+        self._temperature = state["temperature"]
+        self._applied_voltages = state["applied_voltages"]
+        self._pump_power = state["pump_power"]
+        self._battery_voltage = state["battery_voltage"]
+        self._rng.setstate(state["rng"])
+        self._motor_angle = state["motor_angle"]
+        self._motor_speed_measured = state["motor_speed_measured"]
+        self._true_motor_speed = state["true_motor_speed"]
+        self._noise = state["noise"]
+        self._end_rates = None
+
+    # --- stepping ------------------------------------------------------------------------------
+    def step(self, h: float, inputs: Sequence[float]) -> None:
+        """Advance exactly h seconds with the inputs (INPUT_NAMES order) held."""
+        if h != self._plan_h:
+            self._plan(h)
+        drive_v, steer_v, valve, payload, slope, stuck, friction = inputs
+        total = drive_v + steer_v + valve + payload + slope + stuck + friction
+        if total - total != 0.0:  # NaN or infinity somewhere (or an overflowing sum)
+            self._check_finite(inputs)
+        valve = -1.0 if valve < -1.0 else (1.0 if valve > 1.0 else float(valve))
+        payload = 0.0 if payload < 0.0 else float(payload)
+        friction = 0.0 if friction < 0.0 else float(friction)
+        if payload != self._op.payload or slope != self._op.slope or friction != self._op.friction_scale:
+            self._set_operating_point(payload, float(slope), friction)
+        jammed = stuck > 0.5
+        self._inputs = (drive_v, steer_v, valve, payload, slope, 1.0 if jammed else 0.0, friction)
+        if not h:
+            return
+
+        (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal,
+         inv_drive_l, inv_steer_l, nominal_drive_rl) = self._step_constants
+        rates, fork_velocity = self._rates, self._fork_velocity
+        pump_power_per_speed, droop = self._op.pump_power_per_speed, self._op.droop
+        n, dt = self._substeps, self._dt
+        half, sixth = 0.5 * dt, dt / 6.0
+        spool_decay, spool_decay_half = self._spool_decay, self._spool_decay_half
+        x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
+        spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
+        first = self._end_rates  # the derivative outputs() evaluated at this very state, if any
+        self._end_rates = None
+        fork_rate_start = fork_velocity(spool)
+        for _ in range(n):
+            # The inverters cannot exceed the bus: clamp with the previous internal step's voltage.
+            vd = -bus if drive_v < -bus else (bus if drive_v > bus else drive_v)
+            vs = -bus if steer_v < -bus else (bus if steer_v > bus else steer_v)
+            # The voltage terms V/L of the current derivatives are constant over the internal
+            # step, so they are added here rather than in rates() (which can then be reused).
+            drive_source, steer_source = vd * inv_drive_l, vs * inv_steer_l
+            drive_r_l = self._drive_resistance(temperature) * inv_drive_l if thermal else nominal_drive_rl
+            i_start = i_d
+
+            if first is not None and first[1] == drive_r_l:
+                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = first[0]
+            else:
+                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = rates(
+                    yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l)
+            first = None
+            a6 += drive_source
+            a9 += steer_source
+            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = rates(
+                yaw + half * a2, speed + half * a3, lateral + half * a4, yaw_rate + half * a5,
+                i_d + half * a6, delta + half * a7, rate + half * a8, i_s + half * a9, drive_r_l)
+            b6 += drive_source
+            b9 += steer_source
+            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = rates(
+                yaw + half * b2, speed + half * b3, lateral + half * b4, yaw_rate + half * b5,
+                i_d + half * b6, delta + half * b7, rate + half * b8, i_s + half * b9, drive_r_l)
+            c6 += drive_source
+            c9 += steer_source
+            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = rates(
+                yaw + dt * c2, speed + dt * c3, lateral + dt * c4, yaw_rate + dt * c5,
+                i_d + dt * c6, delta + dt * c7, rate + dt * c8, i_s + dt * c9, drive_r_l)
+            x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
+            y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
+            yaw += sixth * (a2 + 2.0 * (b2 + c2) + d2)
+            speed += sixth * (a3 + 2.0 * (b3 + c3) + d3)
+            lateral += sixth * (a4 + 2.0 * (b4 + c4) + d4)
+            yaw_rate += sixth * (a5 + 2.0 * (b5 + c5) + d5)
+            i_d += sixth * (a6 + 2.0 * (b6 + c6) + d6 + drive_source)
+            delta += sixth * (a7 + 2.0 * (b7 + c7) + d7)
+            rate += sixth * (a8 + 2.0 * (b8 + c8) + d8)
+            i_s += sixth * (a9 + 2.0 * (b9 + c9) + d9 + steer_source)
+            if delta > delta_max:  # mechanical steer stops
+                delta = delta_max
+                if rate > 0.0:
+                    rate = 0.0
+            elif delta < -delta_max:
+                delta = -delta_max
+                if rate < 0.0:
+                    rate = 0.0
+
+            spool_end = valve + (spool - valve) * spool_decay
+            fork_rate_end = fork_velocity(spool_end)
+            lift_speed = 0.0
+            if not jammed:
+                fork += sixth * (fork_rate_start + 4.0 * fork_velocity(valve + (spool - valve) * spool_decay_half)
+                                 + fork_rate_end)
+                if fork >= fork_max:
+                    fork = fork_max
+                else:
+                    if fork_rate_end + droop > 0.0:  # the valve lifts: the pump delivers
+                        lift_speed = fork_rate_end + droop
+                    if fork < fork_min:
+                        fork = fork_min
+            spool, fork_rate_start = spool_end, fork_rate_end
+
+            pump_power = lift_speed * pump_power_per_speed
+            # battery_terminal_voltage(), inlined for speed.
+            discriminant = ocv * ocv - four_r_internal * (vd * i_d + vs * i_s + auxiliary_power + pump_power)
+            bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
+            if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
+                p = self.params
+                loss = 0.5 * drive_r_l / inv_drive_l * (i_start * i_start + i_d * i_d)
+                temperature += dt * (loss - (temperature - p.ambient_temperature)
+                                     / p.winding_thermal_resistance) / p.winding_thermal_capacity
+
+        self._state = (x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s)
+        self._spool, self._fork_height, self._battery_voltage = spool, fork, bus
+        self._temperature = temperature
+        self._applied_voltages = (vd, vs)
+        self._pump_power = pump_power
+        self._ticks += self._plan_ticks
+        if self._measured:
+            self._measure(h)
+
+    def _plan(self, h: float) -> None:
+        """Internal step count, step size and spool decay for a communication step h."""
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h >= 0.0):
+            raise ValueError(f"step size h = {h!r} must be a finite number >= 0")
+        ticks = h * _TIME_SCALE
+        if h and (ticks != int(ticks) or h < 2.0**-47):
+            raise ValueError(f"step size h = {h!r} is below 2**-47 s")
+        self._plan_ticks = int(ticks)
+        # The small tolerance keeps h = k * max_step (up to rounding) at exactly k steps.
+        self._substeps = max(1, math.ceil(h / self.params.max_step * (1.0 - 1e-12))) if h else 0
+        self._dt = h / self._substeps if h else 0.0
+        tau = self.params.valve_time_constant
+        self._spool_decay = math.exp(-self._dt / tau)
+        self._spool_decay_half = math.exp(-0.5 * self._dt / tau)
+        self._plan_h = h
+
+    def _check_finite(self, inputs: Sequence[float]) -> None:
+        for name, value in zip(INPUT_NAMES, inputs):
+            if not math.isfinite(value):
+                raise ValueError(f"input '{name}' = {value!r} is not a finite number")
+
+    def _drive_resistance(self, temperature: float) -> float:
+        """Drive winding resistance [ohm]: drive_resistance, or with the thermal model at temperature [degC]."""
+        p = self.params
+        if not p.thermal_model:
+            return p.drive_resistance
+        return p.drive_resistance * (1.0 + p.copper_temperature_coefficient
+                                     * (temperature - RESISTANCE_REFERENCE_TEMPERATURE))
+
+    # --- operating point and the derivative ---------------------------------------------------
+    def _set_operating_point(self, payload: float, slope: float, friction_scale: float) -> None:
+        self._op = _OperatingPoint(self.params, payload, slope, friction_scale)
+        self._rates = self._build_rates(self._op)
+        self._fork_velocity = self._build_fork(self._op)
+        self._end_rates = None
+
+    def _build_rates(self, op: _OperatingPoint):
+        """The RK4 derivative as a closure over this operating point's constants.
+
+        rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, R_d/L_d) -> the 10 state
+        derivatives, those of the currents without their applied-voltage terms V/L (step() adds
+        them), so the derivative at a state does not depend on the inputs and can be reused.
+        """
+        p = self.params
+        dynamic, steer_drive = self._dynamic, self._steer_drive
+        wheelbase = p.wheelbase
+        inv_wheelbase = 1.0 / wheelbase
+        gear_per_radius = p.drive_gear_ratio / p.wheel_radius  # motor rad/s per m/s of the wheel
+        force_per_amp = p.drive_motor_constant * gear_per_radius
+        viscous_force = p.drive_viscous_friction * gear_per_radius**2  # N per m/s
+        emf_per_speed = p.drive_motor_constant * gear_per_radius / p.drive_inductance  # (V/L) per m/s
+        rotor_mass = p.drive_rotor_inertia * gear_per_radius**2  # kg at the wheel
+        rolling_force, grade_force, mass = op.rolling_force, op.grade_force, op.mass
+        inv_smooth = 1.0 / SMOOTH_SIGN_SPEED
+        drive_mass = mass + rotor_mass
+        inv_drive_mass = 1.0 / drive_mass
+        # Yaw inertia about the front axle over L^2: the kinetic energy of yaw tied to the speed.
+        yaw_mass = (op.yaw_inertia + mass * op.cg_x**2) / wheelbase**2
+        cg_x, rear_arm = op.cg_x, wheelbase - op.cg_x
+        inv_mass, inv_yaw_inertia = 1.0 / mass, 1.0 / op.yaw_inertia
+        stiffness_front, stiffness_rear = p.cornering_stiffness_front, p.cornering_stiffness_rear
+        grip_front = p.friction_coefficient * op.front_axle_load
+        grip_rear = p.friction_coefficient * op.steer_wheel_load
+        floor = SLIP_SPEED_FLOOR
+        steer_inertia = p.steer_rotor_inertia * p.steer_gear_ratio**2 + p.steer_wheel_inertia
+        inv_steer_inertia = 1.0 / steer_inertia
+        steer_torque_per_amp = p.steer_motor_constant * p.steer_gear_ratio
+        steer_viscous, steer_coulomb = op.steer_viscous, op.steer_coulomb
+        steer_emf = p.steer_motor_constant * p.steer_gear_ratio / p.steer_inductance
+        steer_rl = p.steer_resistance / p.steer_inductance
+        cos, sin, tan, tanh = math.cos, math.sin, math.tan, math.tanh
+
+        def rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, drive_rl):
+            if dynamic:
+                cd, sd = cos(delta), sin(delta)
+                u = speed
+                rear_lateral = lateral - wheelbase * yaw_rate
+                rear_lon = u * cd + rear_lateral * sd  # rear tyre frame
+                rear_lat = rear_lateral * cd - u * sd
+                wheel = rear_lon if steer_drive else u
+            else:
+                wheel = speed
+            f_drive = force_per_amp * i_d - viscous_force * wheel - rolling_force * tanh(wheel * inv_smooth)
+            if dynamic:
+                den = u if u > floor else (-u if u < -floor else floor)
+                f_front = -stiffness_front * lateral / den
+                f_front = grip_front if f_front > grip_front else (-grip_front if f_front < -grip_front else f_front)
+                den = rear_lon if rear_lon > floor else (-rear_lon if rear_lon < -floor else floor)
+                f_rear = -stiffness_rear * rear_lat / den
+                f_rear = grip_rear if f_rear > grip_rear else (-grip_rear if f_rear < -grip_rear else f_rear)
+                if steer_drive:  # the drive force acts along the steered rear wheel
+                    f_x = f_drive * cd - f_rear * sd
+                    rear_f_y = f_rear * cd + f_drive * sd
+                else:
+                    f_x = f_drive - f_rear * sd
+                    rear_f_y = f_rear * cd
+                r = yaw_rate
+                d_speed = (f_x - grade_force + mass * (lateral - cg_x * r) * r) * inv_drive_mass
+                d_yaw_rate = (cg_x * f_front - rear_arm * rear_f_y) * inv_yaw_inertia
+                d_lateral = (f_front + rear_f_y) * inv_mass - u * r + cg_x * d_yaw_rate
+            else:
+                if steer_drive:
+                    cd, sd = cos(delta), sin(delta)
+                    u = speed * cd
+                    r = -speed * sd * inv_wheelbase
+                    m_eff = rotor_mass + mass * cd * cd + yaw_mass * sd * sd
+                    half_dm = (yaw_mass - mass) * sd * cd
+                    generalized = f_drive - grade_force * cd
+                else:
+                    t = tan(delta)
+                    u = speed
+                    r = -speed * t * inv_wheelbase
+                    m_eff = drive_mass + yaw_mass * t * t
+                    half_dm = yaw_mass * t * (1.0 + t * t)
+                    generalized = f_drive - grade_force
+                d_speed = (generalized - half_dm * delta_rate * speed) / m_eff
+                d_lateral = d_yaw_rate = 0.0
+            cy, sy = cos(yaw), sin(yaw)
+            return (u * cy - lateral * sy, u * sy + lateral * cy, r, d_speed, d_lateral, d_yaw_rate,
+                    -drive_rl * i_d - emf_per_speed * wheel, delta_rate,
+                    (steer_torque_per_amp * i_s - steer_viscous * delta_rate
+                     - steer_coulomb * tanh(delta_rate * inv_smooth)) * inv_steer_inertia,
+                    -steer_rl * i_s - steer_emf * delta_rate)
+
+        return rates
+
+    def _build_fork(self, op: _OperatingPoint):
+        """fork_velocity(spool) [m/s], the leakage droop included."""
+        dead_zone = self.params.valve_dead_zone
+        lift_gain, lower_gain, droop = op.lift_gain, op.lower_gain, op.droop
+        lower_limit = self.params.lower_speed_limit
+
+        def fork_velocity(spool):
+            if spool > dead_zone:
+                return (spool - dead_zone) * lift_gain - droop
+            if spool < -dead_zone:
+                lowering = (spool + dead_zone) * lower_gain
+                return (lowering if lowering > -lower_limit else -lower_limit) - droop
+            return -droop
+
+        return fork_velocity
+
+    # --- outputs ------------------------------------------------------------------------------
+    def _drive_motor_speed(self, state) -> float:
+        speed = state[_SPEED]
+        if self._dynamic and self._steer_drive:  # the rear wheel's rolling speed
+            delta = state[_DELTA]
+            speed = speed * math.cos(delta) + (state[_LATERAL] - self.params.wheelbase * state[_YAW_RATE]) * math.sin(delta)
+        return speed * self.params.drive_gear_ratio / self.params.wheel_radius
+
+    def _measure(self, h: float) -> None:
+        """Encoder speed (counts over the step) and fresh measurement noise for the outputs."""
+        if self._drive_quantum:
+            quantum = self._drive_quantum
+            before = math.floor(self._motor_angle / quantum)
+            speed = self._drive_motor_speed(self._state)
+            # Trapezoidal motor angle: exact enough, the encoder resolves far coarser.
+            self._motor_angle += 0.5 * h * (self._true_motor_speed + speed)
+            self._motor_speed_measured = (math.floor(self._motor_angle / quantum) - before) * quantum / h
+        if self._noise_on:
+            self._draw_noise()
+        self._true_motor_speed = self._drive_motor_speed(self._state)
+
+    def _draw_noise(self) -> None:
+        p, gauss = self.params, self._rng.gauss
+        self._noise = (gauss(0.0, p.position_noise_std), gauss(0.0, p.position_noise_std),
+                       gauss(0.0, p.yaw_noise_std), gauss(0.0, p.speed_noise_std),
+                       gauss(0.0, p.fork_height_noise_std))
+
+    def outputs(self) -> list[float]:
+        """Measured outputs in OUTPUT_NAMES order (see the module docstring for units)."""
+        p, op = self.params, self._op
+        x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
+        if self._dynamic:
+            v = speed
+            # The derivative at this state; the next step reuses it as its first RK4 stage.
+            drive_r_l = self._drive_resistance(self._temperature) / p.drive_inductance
+            d = self._rates(yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l)
+            self._end_rates = (d, drive_r_l)
+            lateral_accel = d[_LATERAL] - op.cg_x * d[_YAW_RATE] + speed * yaw_rate
+            front_slip = math.atan2(lateral, abs(speed))
+            rear_lateral = lateral - p.wheelbase * yaw_rate
+            cd, sd = math.cos(delta), math.sin(delta)
+            rear_slip = math.atan2(rear_lateral * cd - speed * sd, abs(speed * cd + rear_lateral * sd))
+        else:
+            if self._steer_drive:
+                v = speed * math.cos(delta)
+                yaw_rate = -speed * math.sin(delta) / p.wheelbase
+            else:
+                v = speed
+                yaw_rate = -speed * math.tan(delta) / p.wheelbase
+            lateral_accel = v * yaw_rate
+            front_slip = rear_slip = 0.0
+        fork = self._fork_height
+        fork_velocity = 0.0 if self._inputs[5] else self._fork_velocity(self._spool)
+        if (fork >= p.fork_height_max and fork_velocity > 0.0) or (fork <= p.fork_height_min and fork_velocity < 0.0):
+            fork_velocity = 0.0
+        cg_height = (op.height_moment + op.lifted_mass * fork) / op.mass
+        ltr = abs(lateral_accel * cg_height / (GRAVITY * op.tip_distance))
+        motor_speed = self._drive_motor_speed(self._state)
+        bus = self._battery_voltage
+        vd, vs = self._applied_voltages
+        battery_current = (vd * i_d + vs * i_s + p.auxiliary_power + self._pump_power) / bus
+
+        if self._measured:
+            nx, ny, nyaw, nv, nfork = self._noise
+            x, y, yaw, v, fork = x + nx, y + ny, yaw + nyaw, v + nv, fork + nfork
+            if self._steer_quantum:
+                delta = round(delta / self._steer_quantum) * self._steer_quantum
+            if self._drive_quantum:
+                motor_speed = self._motor_speed_measured
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        tip = self._fork_tip_ahead
+        return [x, y, yaw, v, yaw_rate, delta, rate, i_d, i_s, motor_speed, rate * p.steer_gear_ratio,
+                fork, fork_velocity, bus, 1.0 - ltr, x + tip * cy, y + tip * sy, ltr, lateral_accel,
+                y - p.wheelbase * sy, self._temperature, op.steer_wheel_load, cg_height, lateral,
+                front_slip, rear_slip, battery_current]
