@@ -54,14 +54,14 @@ class CurrentLoop:
         _check_positive("motor_constant", motor_constant)
         bandwidth_hz = DEFAULT_BANDWIDTH_HZ if bandwidth_hz is None else bandwidth_hz
         _check_positive("bandwidth_hz", bandwidth_hz)
-        if not isinstance(backemf_feedforward, bool):
+        if backemf_feedforward not in (True, False):  # FMU hosts may hand over 0/1
             raise ParameterError("backemf_feedforward", backemf_feedforward, "True or False")
         crossover = 2.0 * math.pi * bandwidth_hz  # rad/s
         self.resistance = float(resistance)
         self.inductance = float(inductance)
         self.motor_constant = float(motor_constant)
         self.bandwidth_hz = float(bandwidth_hz)
-        self.backemf_feedforward = backemf_feedforward
+        self.backemf_feedforward = bool(backemf_feedforward)
         self._pi = PID(
             kp=inductance * crossover if kp is None else kp,
             ki=resistance * crossover if ki is None else ki,

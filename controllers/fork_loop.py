@@ -82,17 +82,17 @@ class ForkLoop:
         _check_non_negative("switch_band", switch_band)
         for name, value in (("dead_zone_compensation", dead_zone_compensation), ("gravity_ff", gravity_ff),
                             ("rate_ff", rate_ff)):
-            if not isinstance(value, bool):
+            if value not in (True, False):  # FMU hosts may hand over 0/1
                 raise ParameterError(name, value, "True or False")
         if antiwindup not in ANTIWINDUP_SCHEMES:
             raise ParameterError("antiwindup", antiwindup, f"one of {', '.join(ANTIWINDUP_SCHEMES)}")
         self.gains_up = (float(kp_up), float(ki_up), float(kd_up))
         self.gains_down = (float(kp_down), float(ki_down), float(kd_down))
         self.dead_zone = float(dead_zone)
-        self.dead_zone_compensation = dead_zone_compensation
-        self._dead_zone_jump = self.dead_zone if dead_zone_compensation else 0.0
-        self.gravity_ff = gravity_ff
-        self.rate_ff = rate_ff
+        self.dead_zone_compensation = bool(dead_zone_compensation)
+        self._dead_zone_jump = self.dead_zone if self.dead_zone_compensation else 0.0
+        self.gravity_ff = bool(gravity_ff)
+        self.rate_ff = bool(rate_ff)
         self.rate_filter_time = float(rate_filter_time)
         self.switch_band = float(switch_band)
         self._pid = PID(*self.gains_up, antiwindup=antiwindup)
@@ -134,6 +134,11 @@ class ForkLoop:
         self.valve_cmd = 0.0
 
     @property
+    def pid(self) -> PID:
+        """The inner PID in velocity units, for its diagnostics (p_term, i_term, saturated, ...)."""
+        return self._pid
+
+    @property
     def direction(self) -> str:
         return "lift" if self._direction == _LIFT else "lower"
 
@@ -173,8 +178,9 @@ class ForkLoop:
     def _through_dead_zone(self, opening: float) -> float:
         """Valve command whose opening, after the spool's dead zone, equals `opening`.
 
-        The inverse jumps by +-dead_zone across zero; the spool's lag smooths that jump, and in
-        simulation with sensor noise it held height better than a linear band through zero did."""
+        The inverse jumps by +-dead_zone across zero and the spool's lag smooths the jump. A linear
+        band through zero held height no better with sensor noise in simulation, and the residual
+        dead zone it leaves swallowed the gravity feedforward of light loads."""
         if opening == 0.0:
             return 0.0
         jump = self._dead_zone_jump

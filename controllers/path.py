@@ -292,16 +292,19 @@ class Path:
         return seg.first + int(np.argmin((self.x[sl] - x) ** 2 + (self.y[sl] - y) ** 2))
 
     def _foot(self, seg_index: int, seg: _Segment, i: int, x: float, y: float) -> Projection:
-        """Refine the nearest sample i to the foot point on the chord after it, or else the one before."""
+        """Refine the nearest sample i to the nearest point on the chord before or after it."""
         xs, ys = self._xs, self._ys
-        a = i if i < seg.last else i - 1
-        dx, dy = xs[a + 1] - xs[a], ys[a + 1] - ys[a]
-        w = ((x - xs[a]) * dx + (y - ys[a]) * dy) / (dx * dx + dy * dy)
-        if w < 0.0 and a > seg.first:  # the foot lies on the chord before sample i
-            a -= 1
-            dx, dy = xs[a + 1] - xs[a], ys[a + 1] - ys[a]
-            w = ((x - xs[a]) * dx + (y - ys[a]) * dy) / (dx * dx + dy * dy)
-        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        best = math.inf
+        for a in (i - 1, i):
+            if a < seg.first or a >= seg.last:
+                continue
+            cx, cy = xs[a + 1] - xs[a], ys[a + 1] - ys[a]
+            t = ((x - xs[a]) * cx + (y - ys[a]) * cy) / (cx * cx + cy * cy)
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            d = (xs[a] + t * cx - x) ** 2 + (ys[a] + t * cy - y) ** 2
+            if d < best:
+                best, chord, w, dx, dy = d, a, t, cx, cy
+        a = chord
         hs, ss, ks = self._hs, self._ss, self._ks
         heading = hs[a] + w * (hs[a + 1] - hs[a])
         x_ref, y_ref = xs[a] + w * dx, ys[a] + w * dy

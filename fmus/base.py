@@ -107,7 +107,7 @@ class FmuBase(Fmi2Slave):
         self.version = __version__
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=self.step_size)
         ordered = sorted(self.variables, key=lambda v: _CAUSALITY_ORDER.index(v.causality))
-        self._vars: tuple[Var, ...] = tuple(ordered)
+        self._vars: tuple[Var, ...] = tuple(ordered)  # index = value reference
         self._values: list[Any] = [v.start for v in ordered]
         self._index = {v.name: i for i, v in enumerate(ordered)}
         counts = [sum(v.causality == c for v in ordered) for c in _CAUSALITY_ORDER]
@@ -135,6 +135,24 @@ class FmuBase(Fmi2Slave):
         if var.fmi_type is Real:
             return _AnnotatedReal(var, **kwargs)
         return var.fmi_type(var.name, **kwargs)
+
+    @property
+    def table(self) -> tuple[Var, ...]:
+        """The variable table in value-reference order."""
+        return self._vars
+
+    @property
+    def failure(self) -> str | None:
+        """The message of the failure that stopped this instance, if any."""
+        return self._failed
+
+    def value(self, name: str) -> Any:
+        """The current value of a variable, by name (for in-process hosts)."""
+        return self._values[self._index[name]]
+
+    def set_value(self, name: str, value: Any) -> None:
+        """Set a variable by name, any type (for in-process hosts, before initialization)."""
+        self._values[self._index[name]] = value
 
     # --- hooks for the FMU modules --------------------------------------------------------
     @abstractmethod

@@ -138,7 +138,7 @@ def test_without_gravity_feedforward_the_integrator_learns_the_droop():
     droop = PARAMS.cylinder_leakage * PARAMS.load_pressure(1500.0)
     assert min(1.5 - h for t, h, _ in log if 1.0 <= t <= 3.0) > 3e-4  # sags by ~droop/kp meanwhile
     assert abs(log[-1][1] - 1.5) < 3e-5  # steady error -> 0
-    assert loop._pid.i_term == pytest.approx(droop, rel=0.02)  # the I term now carries the droop
+    assert loop.pid.i_term == pytest.approx(droop, rel=0.02)  # the I term now carries the droop
 
 
 def test_noisy_height_does_not_ratchet_the_integrator_through_gain_switching():
@@ -165,9 +165,9 @@ def test_gain_set_follows_the_error_sign_with_hysteresis():
     loop.step(1.0, 1.0, 0.0, CONTROL_DT)
     assert loop.direction == "lift"
     loop.step(1.0, 1.003, 0.0, CONTROL_DT)  # inside the 5 mm band: keep
-    assert loop.direction == "lift" and loop._pid.kp == 8.0
+    assert loop.direction == "lift" and loop.pid.kp == 8.0
     loop.step(1.0, 1.2, 0.0, CONTROL_DT)
-    assert loop.direction == "lower" and loop._pid.kp == 3.0
+    assert loop.direction == "lower" and loop.pid.kp == 3.0
 
 
 def test_reference_beyond_the_stroke_is_the_stroke_end():
@@ -181,7 +181,7 @@ def test_reference_beyond_the_stroke_is_the_stroke_end():
     ({"ki_down": math.nan}, "ki_down"),
     ({"dead_zone": 0.95}, "dead_zone"),
     ({"rate_filter_time": -0.01}, "rate_filter_time"),
-    ({"gravity_ff": 1}, "gravity_ff"),
+    ({"gravity_ff": 2}, "gravity_ff"),
     ({"dead_zone_compensation": "on"}, "dead_zone_compensation"),
     ({"antiwindup": "magic"}, "antiwindup"),
     ({"params": PlantParams(valve_time_constant=0.0)}, "valve_time_constant"),

@@ -1,0 +1,80 @@
+"""The monolithic reference: the same FMU classes stepped in-process, with no FMI between them.
+
+This is the one place the orchestrator imports fmus/ (DESIGN.md, "Dependencies point one
+way"). It runs the very same master algorithm and the very same FMU code as a co-simulation,
+minus the C and ctypes layers, so tests can require the two to agree to floating-point
+tolerance, and benchmarks can use it as the speed limit of the FMI path.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from forklift_cosim.fmus.base import FmuBase
+from forklift_cosim.fmus.builder import FMU_SPECS
+from forklift_cosim.orchestration.simulators import SimulationError, Simulator, VariableInfo
+from forklift_cosim.orchestration.system import BadInput
+
+
+
+def fmu_class(model_name: str) -> type[FmuBase]:
+    for spec in FMU_SPECS:
+        if spec.model_name == model_name:
+            module = importlib.import_module(f"forklift_cosim.fmus.{spec.module}")
+            return getattr(module, model_name)
+    raise BadInput(f"the monolithic reference knows only the built-in models, not '{model_name}'")
+
+
+class InProcessSimulator(Simulator):
+    """An FMU class instantiated directly in this interpreter."""
+
+    def __init__(self, name: str, model_name: str):
+        self.name, self.model_name = name, model_name
+        self._class = fmu_class(model_name)
+        table = self._class(instance_name=name).table
+        self.variables = {
+            var.name: VariableInfo(var.name, var.causality, var.fmi_type.__name__, vr, var.start, var.unit,
+                                   var.description, var.variability.name)
+            for vr, var in enumerate(table)
+        }
+
+    @classmethod
+    def factory(cls, name: str, fmu_path: Path) -> "InProcessSimulator":
+        """Execution's simulator_factory: the FMU file name's stem is the model name."""
+        return cls(name, Path(fmu_path).stem)
+
+    def configure(self, input_names, output_names):
+        self.input_names, self.output_names = tuple(input_names), tuple(output_names)
+        self._in_vr = [self.variables[n].value_reference for n in input_names]
+        self._out_vr = [self.variables[n].value_reference for n in output_names]
+
+    def initialize(self, parameters, inputs, start_time):
+        self.instance = instance = self._class(instance_name=self.name)
+        for name, value in {**parameters, **inputs}.items():
+            instance.set_value(name, value)
+        try:
+            instance.exit_initialization_mode()
+        except Exception as error:
+            raise SimulationError(self.name, f"initialization failed: {error}") from None
+
+    def set_inputs(self, values):
+        self.instance.set_real(self._in_vr, values)
+
+    def do_step(self, time, step):
+        if not self.instance.do_step(time, step):
+            raise SimulationError(self.name, f"doStep failed: {self.instance.failure}", time)
+
+    def get_outputs(self):
+        return self.instance.get_real(self._out_vr)
+
+    def set_parameter(self, name, value):
+        self.instance.set_real([self.variables[name].value_reference], [value])
+
+    def get_string(self, name):
+        return str(self.instance.value(name))
+
+    def terminate(self):
+        self.instance = None
+
+

@@ -1,0 +1,25 @@
+"""Shared fixtures: the FMUs are built once per test session (or reused when up to date)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """A directory holding every built FMU, built from the current sources.
+
+    `make test` passes FORKLIFT_COSIM_FMU_DIR, built just before by `forklift-cosim build --if-stale`;
+    without it the FMUs are built into a temporary directory.
+    """
+    from forklift_cosim.fmus.builder import build_all, is_up_to_date
+
+    configured = os.environ.get("FORKLIFT_COSIM_FMU_DIR")
+    if configured and is_up_to_date(Path(configured)):
+        return Path(configured)
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out, quiet=True)
+    return out

@@ -1,0 +1,313 @@
+"""Paths: splines, arc-length sampling, speed profile (article §11.1), projection, built-ins, files."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from forklift_cosim.controllers.path import (BUILTIN_PATHS, DLC_LENGTH_SCALE, DLC_OFFSET_SCALE, ISO3888_OFFSET,
+                                             ISO3888_SECTIONS, Path, SpeedProfileSettings, load_path, wrap_angle)
+from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
+
+
+@pytest.fixture(scope="module")
+def paths():
+    return {name: load_path(name) for name in BUILTIN_PATHS}
+
+
+def circle(radius, count=60, turns=0.75, clockwise=False):
+    t = np.linspace(0.0, 2.0 * np.pi * turns, count)
+    sign = -1.0 if clockwise else 1.0
+    return np.column_stack([radius * np.sin(t), sign * radius * (1.0 - np.cos(t))])
+
+
+def segments(path):
+    return [path.segment_bounds(k) for k in range(path.segment_count)]
+
+
+# --- geometry --------------------------------------------------------------------------------------------
+def test_builtins_are_sampled_uniformly_and_finely(paths):
+    for name, path in paths.items():
+        assert path.name == name
+        for first, last in segments(path):
+            ds = np.diff(path.s[first:last + 1])
+            assert 0.02 <= ds.min() and ds.max() <= 0.05, name
+            np.testing.assert_allclose(ds, ds[0], rtol=1e-9)
+            # Sample spacing in the plane equals the arc-length spacing (uniform resampling worked).
+            chord = np.hypot(np.diff(path.x[first:last + 1]), np.diff(path.y[first:last + 1]))
+            np.testing.assert_allclose(chord, ds, rtol=2e-3)
+        assert path.length == pytest.approx(path.s[-1])
+        assert not path.x.flags.writeable
+
+
+def test_heading_and_curvature_agree_with_finite_differences(paths):
+    for name, path in paths.items():
+        for first, last in segments(path):
+            sl = slice(first, last + 1)
+            x, y, s, h, k = path.x[sl], path.y[sl], path.s[sl], path.heading[sl], path.curvature[sl]
+            direction = path.direction[first]
+            travel = np.arctan2(np.diff(y), np.diff(x))
+            body_mid = 0.5 * (h[1:] + h[:-1]) + (0.0 if direction > 0 else math.pi)
+            assert np.abs(np.vectorize(wrap_angle)(travel - body_mid)).max() < 1e-3, name
+            kappa_mid = 0.5 * (k[1:] + k[:-1])
+            assert np.abs(np.diff(h) / np.diff(s) - kappa_mid).max() < 2e-3, name
+
+
+@pytest.mark.parametrize("radius", [2.5, 6.0])
+@pytest.mark.parametrize("clockwise", [False, True])
+@pytest.mark.parametrize("direction", [1, -1])
+def test_circle_waypoints_have_curvature_one_over_r(radius, clockwise, direction):
+    path = Path.from_waypoints(circle(radius, clockwise=clockwise), [direction] * 60)
+    inner = path.curvature[10:-10]  # the natural spline ends relax towards zero curvature
+    expected = (-1.0 if clockwise else 1.0) / radius
+    np.testing.assert_allclose(inner, expected, rtol=2e-3)
+    assert path.length == pytest.approx(radius * 1.5 * math.pi, rel=1e-4)
+    # The heading is the BODY heading: in reverse it points against the travel direction.
+    start_travel = math.atan2(path.y[1] - path.y[0], path.x[1] - path.x[0])
+    expected_heading = start_travel if direction > 0 else start_travel + math.pi
+    assert wrap_angle(path.heading[0] - expected_heading) == pytest.approx(0.0, abs=0.02)
+
+
+def test_smoothing_bounds_the_deviation_from_noisy_waypoints():
+    rng = np.random.default_rng(3)
+    xs = np.linspace(0.0, 10.0, 51)
+    noisy = np.column_stack([xs, 0.01 * rng.standard_normal(51)])
+    rough = Path.from_waypoints(noisy)
+    smooth = Path.from_waypoints(noisy, smoothing=0.01)
+    assert np.abs(smooth.curvature).max() < 0.2 * np.abs(rough.curvature).max()
+    assert np.abs(smooth.y).max() < 0.04
+
+
+def test_double_lane_change_has_the_scaled_iso_3888_geometry(paths):
+    path = paths["double_lane_change"]
+    assert DLC_LENGTH_SCALE == 0.3 and DLC_OFFSET_SCALE == 0.5
+    entry, change, side, back, exit_ = (DLC_LENGTH_SCALE * length for length in ISO3888_SECTIONS)
+    assert path.x[-1] == pytest.approx(entry + change + side + back + exit_)
+    on_side_lane = (path.x > entry + change + 0.1) & (path.x < entry + change + side - 0.1)
+    np.testing.assert_allclose(path.y[on_side_lane], DLC_OFFSET_SCALE * ISO3888_OFFSET, atol=1e-3)
+    np.testing.assert_allclose(path.y[path.x < entry - 0.1], 0.0, atol=1e-3)
+
+
+def test_aisle_turn_is_a_90_degree_turn_with_a_2_5_m_radius(paths):
+    path = paths["aisle_turn_90"]
+    assert path.heading[-1] - path.heading[0] == pytest.approx(math.pi / 2, abs=1e-3)
+    assert np.abs(path.curvature).max() == pytest.approx(1.0 / 2.5, rel=2e-3)
+
+
+def test_figure_eight_crosses_itself_and_turns_both_ways(paths):
+    path = paths["figure_eight"]
+    assert path.curvature.max() > 0.25 and path.curvature.min() < -0.25
+    assert math.hypot(path.x[-1] - path.x[0], path.y[-1] - path.y[0]) < 1e-6
+
+
+def test_pallet_paths_stop_the_front_axle_one_fork_reach_short_of_the_pallet(paths):
+    plant = PlantParams()
+    reach = -plant.fork_heel_x + plant.fork_length
+    for name in ("pallet_approach", "reverse_to_pallet"):
+        path = paths[name]
+        x_p, y_p, heading_p = path.pallet
+        assert path.direction[-1] == 1  # the forks go in first
+        assert wrap_angle(path.heading[-1] - heading_p) == pytest.approx(0.0, abs=1e-3)
+        tip = (path.x[-1] + reach * math.cos(path.heading[-1]), path.y[-1] + reach * math.sin(path.heading[-1]))
+        assert math.hypot(tip[0] - x_p, tip[1] - y_p) < 5e-3
+        # Lined up: straight for the last approach distance.
+        assert np.abs(path.curvature[path.s > path.length - 2.0]).max() < 1e-3
+    assert paths["straight"].pallet is None
+
+
+def test_reverse_to_pallet_has_a_forward_to_reverse_cusp_with_zero_speed(paths):
+    path = paths["reverse_to_pallet"]
+    assert path.segment_count >= 2
+    first, last = path.segment_bounds(0)
+    assert path.direction[first] == 1 and path.direction[last + 1] == -1
+    assert path.speed[last] == 0.0 and path.speed[last + 1] == 0.0
+    assert path.x[last] == path.x[last + 1] and path.s[last] == path.s[last + 1]
+    reverse_first, reverse_last = path.segment_bounds(1)
+    assert np.all(path.speed[reverse_first + 1:reverse_last] < 0.0)
+    # The body heading is continuous through the cusp.
+    assert abs(path.heading[last + 1] - path.heading[last]) < 1e-3
+    # Driving forward past the pallet: the forward segment runs beyond its x.
+    assert path.x[last] > path.pallet[0] + 2.0
+
+
+# --- speed profile ---------------------------------------------------------------------------------------
+def check_profile(path, st):
+    speed = np.abs(path.speed)
+    kappa = np.abs(path.curvature)
+    with np.errstate(divide="ignore"):
+        radius = 1.0 / kappa
+    assert np.all(speed <= np.sqrt(st.lateral_accel_max * radius) + 1e-9)
+    tip = st.tip_safety * np.sqrt(GRAVITY * st.tip_axis_distance * radius / st.tip_cg_height)
+    assert np.all(speed <= tip + 1e-9)
+    assert np.all(speed[path.direction > 0] <= st.cruise_speed + 1e-12)
+    assert np.all(speed[path.direction < 0] <= st.reverse_speed + 1e-12)
+    assert np.all(speed[path.s >= path.length - st.approach_distance] <= st.approach_speed + 1e-12)
+    assert path.speed[-1] == 0.0 and path.speed[0] == 0.0
+    for first, last in segments(path):
+        v2 = speed[first:last + 1] ** 2
+        dv2_ds = np.diff(v2) / np.diff(path.s[first:last + 1])
+        assert dv2_ds.max() <= 2.0 * st.accel_max * (1 + 1e-9)
+        assert dv2_ds.min() >= -2.0 * st.decel_max * (1 + 1e-9)
+
+
+def test_speed_profiles_respect_every_limit(paths):
+    for path in paths.values():
+        check_profile(path, path.settings)
+
+
+def test_tip_over_limit_binds_when_the_cg_is_high():
+    # Forks raised: h = 2.4 m. Tip limit 0.7*sqrt(9.81*0.21*2.5/2.4) = 1.02 m/s on the 2.5 m arc,
+    # below the lateral-acceleration limit sqrt(0.8*2.5) = 1.41 m/s.
+    st = SpeedProfileSettings(tip_cg_height=2.4)
+    path = load_path("aisle_turn_90", st)
+    check_profile(path, st)
+    on_arc = np.abs(path.curvature - 0.4) < 1e-4
+    tip = 0.7 * math.sqrt(GRAVITY * 0.21 * 2.5 / 2.4)
+    np.testing.assert_allclose(path.speed[on_arc], tip, rtol=1e-3)
+    assert tip < math.sqrt(0.8 * 2.5)
+
+
+def test_reference_speed_starts_from_rest_and_stops_at_the_end(paths):
+    path = paths["straight"]
+    assert path.reference_speed(0.0, 0, 0.3) == pytest.approx(math.sqrt(2 * 0.5 * 0.3), rel=1e-3)
+    assert path.reference_speed(path.length, 0, 0.3) == 0.0
+    # Braking is read at s, not ahead: 5 cm before the end the command is sqrt(2 a_dec d).
+    assert path.reference_speed(path.length - 0.05, 0, 0.3) == pytest.approx(math.sqrt(2 * 0.6 * 0.05), rel=0.02)
+    reverse = paths["reverse_to_pallet"]
+    first, _ = reverse.segment_bounds(1)
+    assert reverse.reference_speed(reverse.s[first], 1, 0.3) < -0.3
+
+
+# --- projection ------------------------------------------------------------------------------------------
+def brute_force_foot(path, first, last, x, y):
+    """Nearest point on the polyline through the samples of one segment."""
+    xs, ys = path.x[first:last + 1], path.y[first:last + 1]
+    dx, dy = np.diff(xs), np.diff(ys)
+    w = np.clip(((x - xs[:-1]) * dx + (y - ys[:-1]) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+    fx, fy = xs[:-1] + w * dx, ys[:-1] + w * dy
+    k = int(np.argmin((fx - x) ** 2 + (fy - y) ** 2))
+    return path.s[first + k] + w[k] * (path.s[first + k + 1] - path.s[first + k]), math.hypot(fx[k] - x, fy[k] - y)
+
+
+@pytest.mark.parametrize("name", ["s_curve", "figure_eight", "reverse_to_pallet", "double_lane_change"])
+def test_windowed_projection_equals_brute_force_near_the_path(paths, name):
+    path = paths[name]
+    rng = np.random.default_rng(7)
+    crossings = 0
+    for _ in range(300):
+        i = int(rng.integers(0, len(path.s)))
+        first, last = path.segment_bounds(path.project(path.x[i], path.y[i], i).segment)
+        offset = rng.uniform(-0.5, 0.5)
+        x = path.x[i] - offset * math.sin(path.heading[i])
+        y = path.y[i] + offset * math.cos(path.heading[i])
+        hint = int(np.clip(i + rng.integers(-20, 21), first, last))
+        proj = path.project(x, y, hint)
+        s_ref, distance = brute_force_foot(path, first, last, x, y)
+        if abs(s_ref - path.s[i]) > 1.0:
+            # Near the figure-eight's crossing the global nearest point is on the other branch;
+            # tracking wants the branch the truck is on.
+            crossings += 1
+            assert abs(proj.s - path.s[i]) < 0.6
+            continue
+        assert proj.s == pytest.approx(s_ref, abs=1e-7)
+        assert abs(proj.e_y) == pytest.approx(distance, abs=1e-9)
+        assert proj.e_y * offset > 0.0 or abs(offset) < 1e-3  # positive to the left of the heading
+    assert crossings <= 10
+
+
+def test_projection_from_three_metres_off_the_path(paths):
+    path = paths["s_curve"]
+    x0, y0, h0 = path.pose_at(2.0)
+    x, y = x0 - 3.0 * math.sin(h0), y0 + 3.0 * math.cos(h0)
+    for hint in (None, 0, len(path.s) - 1):
+        proj = path.project(x, y, hint)
+        s_ref, distance = brute_force_foot(path, 0, len(path.s) - 1, x, y)
+        assert proj.s == pytest.approx(s_ref, abs=1e-7)
+        assert proj.e_y == pytest.approx(distance, abs=1e-6)
+        assert proj.e_y == pytest.approx(3.0, abs=0.05)
+
+
+def test_projection_never_skips_a_cusp(paths):
+    path = paths["reverse_to_pallet"]
+    first, last = path.segment_bounds(0)
+    hint = first
+    # Drive along the forward segment and 0.5 m past the cusp: the reverse segment is nearer
+    # there, but the projection stays on the forward one and reports the overshoot.
+    for s in np.arange(0.0, path.s[last] + 0.5, 0.05):
+        x, y, h = path.pose_at(min(s, path.s[last]))
+        if s > path.s[last]:
+            x, y = x + (s - path.s[last]) * math.cos(h), y + (s - path.s[last]) * math.sin(h)
+        proj = path.project(x, y, hint)
+        hint = proj.index
+        assert proj.segment == 0 and proj.direction == 1
+    assert proj.distance_to_stop == pytest.approx(path.s[last] - s, abs=1e-6)
+    assert s - path.s[last] > 0.4
+    assert proj.speed == 0.0
+    following = path.next_segment_start(proj.index)
+    assert following == last + 1
+    after = path.project(x, y, following)
+    assert after.segment == 1 and after.direction == -1
+    assert path.next_segment_start(len(path.s) - 1) is None
+
+
+def test_projection_fields_on_a_reverse_segment(paths):
+    path = paths["reverse_to_pallet"]
+    first, last = path.segment_bounds(1)
+    i = (first + last) // 2
+    h = path.heading[i]
+    # 0.1 m to the left of the BODY heading: e_y = +0.1.
+    proj = path.project(path.x[i] - 0.1 * math.sin(h), path.y[i] + 0.1 * math.cos(h), i)
+    assert proj.e_y == pytest.approx(0.1, abs=1e-3)
+    assert proj.direction == -1 and proj.speed < 0.0
+    assert proj.distance_to_stop == pytest.approx(path.s[last] - proj.s, abs=1e-9)
+    assert proj.distance_to_end == pytest.approx(path.length - proj.s, abs=1e-9)
+
+
+def test_pose_at_interpolates_and_clamps(paths):
+    path = paths["aisle_turn_90"]
+    x, y, h = path.pose_at(path.s[100] + 0.25 * (path.s[101] - path.s[100]))
+    assert x == pytest.approx(0.75 * path.x[100] + 0.25 * path.x[101])
+    assert h == pytest.approx(0.75 * path.heading[100] + 0.25 * path.heading[101])
+    assert path.pose_at(-5.0) == (path.x[0], path.y[0], path.heading[0])
+    assert path.pose_at(1e3) == (path.x[-1], path.y[-1], path.heading[-1])
+
+
+# --- files and validation --------------------------------------------------------------------------------
+def test_load_path_reads_csv_and_json(tmp_path):
+    waypoints = [[0.0, 0.0], [2.0, 0.0], [4.0, 0.5], [6.0, 0.5], [4.0, 0.4], [2.0, 0.0]]
+    directions = [1, 1, 1, -1, -1, -1]
+    csv_file = tmp_path / "route.csv"
+    csv_file.write_text("x,y,direction\n" + "".join(f"{x},{y},{d}\n" for (x, y), d in zip(waypoints, directions)))
+    json_file = tmp_path / "route.json"
+    json_file.write_text(json.dumps({"waypoints": waypoints, "directions": directions}))
+    from_csv, from_json = load_path(str(csv_file)), load_path(str(json_file))
+    assert from_csv.name == "route" and from_csv.segment_count == 2
+    np.testing.assert_array_equal(from_csv.x, from_json.x)
+    np.testing.assert_array_equal(from_csv.direction, from_json.direction)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("0,0\n5,0\n10,1\n")
+    assert load_path(str(plain)).segment_count == 1
+
+
+def test_load_path_rejects_unknown_names_and_bad_files(tmp_path):
+    with pytest.raises(ParameterError) as info:
+        load_path("no_such_path")
+    assert info.value.name == "path" and "s_curve" in str(info.value)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{\"points\": []}")
+    with pytest.raises(ParameterError, match="path"):
+        load_path(str(bad))
+    with pytest.raises(ParameterError, match="path"):
+        load_path(str(tmp_path / "missing.csv"))
+
+
+def test_from_waypoints_validation():
+    with pytest.raises(ParameterError, match="waypoints"):
+        Path.from_waypoints([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ParameterError, match="waypoints"):
+        Path.from_waypoints([[0.0, 0.0]])
+    with pytest.raises(ParameterError, match="directions"):
+        Path.from_waypoints([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], [1, 0, 1])
+    with pytest.raises(ParameterError, match="tip_safety"):
+        Path.from_waypoints([[0.0, 0.0], [1.0, 0.0]], settings=SpeedProfileSettings(tip_safety=1.5))
