@@ -106,13 +106,16 @@ class FmuBase(Fmi2Slave):
 
         self.version = __version__
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=self.step_size)
-        ordered = sorted(self.variables, key=lambda v: _CAUSALITY_ORDER.index(v.causality))
+        # parameters, inputs, Real outputs, then other outputs (set by the module, not by step())
+        ordered = sorted(self.variables, key=lambda v: (_CAUSALITY_ORDER.index(v.causality),
+                                                        v.causality == OUTPUT and v.fmi_type is not Real))
         self._vars: tuple[Var, ...] = tuple(ordered)  # index = value reference
         self._values: list[Any] = [v.start for v in ordered]
         self._index = {v.name: i for i, v in enumerate(ordered)}
         counts = [sum(v.causality == c for v in ordered) for c in _CAUSALITY_ORDER]
+        real_outputs = sum(v.causality == OUTPUT and v.fmi_type is Real for v in ordered)
         self._inputs = slice(counts[0], counts[0] + counts[1])
-        self._outputs = slice(counts[0] + counts[1], len(ordered))
+        self._outputs = slice(counts[0] + counts[1], counts[0] + counts[1] + real_outputs)
         self._output_names = [v.name for v in ordered[self._outputs]]
         self._real_refs = frozenset(i for i, v in enumerate(ordered) if v.fmi_type is Real)
         self._tunable = frozenset(i for i, v in enumerate(ordered) if v.tunable)
@@ -161,7 +164,9 @@ class FmuBase(Fmi2Slave):
 
     @abstractmethod
     def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
-        """Advance one communication step; return the outputs in declaration order."""
+        """Advance one communication step; return the Real outputs in declaration order.
+
+        Outputs of other types are set with set_value()."""
 
     def parameters_changed(self, params: SimpleNamespace) -> None:
         """Called before a step when a tunable parameter was set during simulation."""

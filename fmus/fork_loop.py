@@ -11,6 +11,13 @@ class ForkLoop(FmuBase):
                    "valve dead-zone compensation and height-rate feedforward; output limited to [-1, 1]")
     step_size = 0.01
     variables = (
+        real("kp_up", PARAMETER, 8.0, "1/s", "lifting: proportional gain, height error -> fork speed", min=0.0),
+        real("ki_up", PARAMETER, 1.0, "1/s2", "lifting: integral gain", min=0.0),
+        real("kd_up", PARAMETER, 0.0, "1", "lifting: derivative gain", min=0.0),
+        real("kp_down", PARAMETER, 6.0, "1/s", "lowering: proportional gain", min=0.0),
+        real("ki_down", PARAMETER, 0.5, "1/s2", "lowering: integral gain", min=0.0),
+        real("kd_down", PARAMETER, 0.0, "1", "lowering: derivative gain", min=0.0),
+        Var("antiwindup", PARAMETER, "conditional", description="none, conditional, clamp or backcalc"),
         Var("gravity_ff", PARAMETER, True, description="feedforward of the opening that holds the load"),
         Var("rate_ff", PARAMETER, True, description="feedforward of the height reference's rate"),
         Var("dead_zone_compensation", PARAMETER, True, description="jump over the valve dead zone"),
@@ -22,7 +29,9 @@ class ForkLoop(FmuBase):
     )
 
     def initialize(self, p):
-        self.law = ForkLoopLaw(gravity_ff=p.gravity_ff, rate_ff=p.rate_ff,
+        self.law = ForkLoopLaw(kp_up=p.kp_up, ki_up=p.ki_up, kd_up=p.kd_up, kp_down=p.kp_down,
+                               ki_down=p.ki_down, kd_down=p.kd_down, antiwindup=p.antiwindup,
+                               gravity_ff=p.gravity_ff, rate_ff=p.rate_ff,
                                dead_zone_compensation=p.dead_zone_compensation)
 
     def step(self, t, h, inputs):

@@ -42,6 +42,11 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "winding_temperature": ("degC", "drive motor winding temperature"),
     "steer_wheel_load": ("N", "normal load on the rear steer wheel"),
     "cg_height": ("m", "height of the combined centre of gravity"),
+    "lateral_velocity": ("m/s", "lateral velocity of the front-axle centre (dynamic model)"),
+    "front_slip_angle": ("rad", "front axle tyre slip angle (dynamic model)"),
+    "rear_slip_angle": ("rad", "steer tyre slip angle (dynamic model)"),
+    "battery_current": ("A", "current drawn from the battery"),
+    "payload_measured": ("kg", "payload as the lift cylinder's pressure sensor reads it"),
 }
 
 # Parameters exposed to users: the contract ones (DESIGN.md) first, then those studies vary.

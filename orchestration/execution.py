@@ -19,7 +19,7 @@ from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.master import Action, Link, Master
 from forklift_cosim.orchestration.observer import ComponentInfo, Observer, RunInfo
-from forklift_cosim.orchestration.simulators import FmiSimulator, Simulator
+from forklift_cosim.orchestration.simulators import FmiSimulator, SimulationError, Simulator
 from forklift_cosim.orchestration.system import BadInput, ComponentSpec, SystemSpec, suggest
 
 PLANT_MODEL = "ForkliftPlant"
@@ -77,6 +77,7 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
             if info.causality != "parameter":
                 raise BadInput(f"--set {text}: {instance}.{variable} is an {info.causality}, not a parameter or input")
         system = system.with_component(instance, parameters={**component.parameters, variable: value})
+        system = replace(system, overridden=system.overridden | {(instance, variable)})
     return system
 
 
@@ -156,11 +157,12 @@ class Execution:
             where = f"{system.source}: components.{component.name}"
             params = {}
             for key, value in component.parameters.items():
-                info = simulator.variable(key, f"{where}.parameters.{key}: ")
+                key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
+                             else f"{where}.parameters.{key}")
+                info = simulator.variable(key, f"{key_where}: ")
                 if info.causality != "parameter":
-                    raise BadInput(f"{where}.parameters.{key}: {component.name}.{key} is an {info.causality}, "
-                                   f"not a parameter")
-                params[key] = coerce(value, info.type, f"{where}.parameters.{key} ({component.name}.{key})")
+                    raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
+                params[key] = coerce(value, info.type, f"{key_where} ({component.name}.{key})")
             self.parameters[component.name] = params
             starts = {}
             for key, value in component.inputs.items():
@@ -241,8 +243,11 @@ class Execution:
         started = wallclock.perf_counter()
         try:
             for component in system.components:
-                self.simulators[component.name].initialize(self.parameters[component.name],
-                                                           self.input_starts[component.name], 0.0)
+                try:
+                    self.simulators[component.name].initialize(self.parameters[component.name],
+                                                               self.input_starts[component.name], 0.0)
+                except SimulationError as error:  # a parameter the FMU rejects is bad input
+                    raise BadInput(f"{system.source}: components.{component.name}: {error}") from None
             periods = [system.component(n).period_ns for n in names]
             master = Master(
                 [self.simulators[n] for n in names], periods, self.links, order=self.order, jacobi=self.jacobi,

@@ -114,7 +114,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
         recording = system.recording
         decimation = {c.name: c.record_every for c in system.components if c.record_every is not None}
         observers.append(McapRecorder(trace_path, decimation=decimation,
-                                      default_record_period=float(recording.get("record_period", 0.01)),
+                                      record_period_ns=round(float(recording.get("record_period", 0.01)) * 1e9),
                                       scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
                                       plant_component=execution.plant or "plant"))
     if progress:

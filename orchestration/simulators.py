@@ -191,7 +191,10 @@ class FmiSimulator(Simulator):
 
     def _check(self, status: int, call: str, time: float | None = None):
         if status > 1:  # warnings pass
-            logged = "; ".join(self._messages) or "no message logged"
+            messages = list(self._messages)
+            # pythonfmu adds a generic "[fatal] Fatal py exception" after the model's own error message
+            specific = [m for m in messages if "Fatal py exception" not in m]
+            logged = "; ".join(specific or messages) or "no message logged"
             raise SimulationError(self.name, f"{call} returned {FMI_STATUS[status]}: {logged}",
                                   time if time is not None else None)
 

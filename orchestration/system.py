@@ -29,7 +29,7 @@ class BadInput(ValueError):
 
 def suggest(name: str, candidates) -> str:
     """' (did you mean ...?)' for the closest candidates, or ''."""
-    close = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.6)
+    close = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
     return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
 
 
@@ -85,6 +85,7 @@ class SystemSpec:
     source: str = "<built-in>"  # the file it came from
     base_dir: Path = Path(".")  # FMU paths are relative to this
     text: str = ""  # the file's text, attached to traces
+    overridden: frozenset = frozenset()  # (instance, variable) set on the command line, for messages
 
     def component(self, name: str) -> ComponentSpec:
         for component in self.components:
@@ -125,7 +126,7 @@ def period_from_rate(rate_hz: float, where: str) -> int:
         raise BadInput(f"{where}: rate_hz must be a number > 0, got {rate_hz!r}")
     exact = NS_PER_S / rate_hz
     period = round(exact)
-    if period == 0 or abs(period - exact) > 1e-6 * exact:
+    if period == 0 or abs(period - exact) > 1e-3:
         raise BadInput(f"{where}: {rate_hz} Hz gives a period of {exact:.4f} ns, not a whole number of "
                        f"nanoseconds; choose a rate that divides 1e9, or give 'period' in seconds")
     return period

@@ -211,7 +211,7 @@ def test_windowed_projection_equals_brute_force_near_the_path(paths, name):
             assert abs(proj.s - path.s[i]) < 0.6
             continue
         assert proj.s == pytest.approx(s_ref, abs=1e-7)
-        assert abs(proj.e_y) == pytest.approx(distance, abs=1e-9)
+        assert abs(proj.e_y) == pytest.approx(distance, abs=1e-5)  # e_y is along the interpolated normal
         assert proj.e_y * offset > 0.0 or abs(offset) < 1e-3  # positive to the left of the heading
     assert crossings <= 10
 

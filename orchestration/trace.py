@@ -1,0 +1,727 @@
+"""Reading and inspecting MCAP traces: the Trace API and the `trace info|plot|export|diff` commands.
+
+A trace is what recorder.McapRecorder writes (see its docstring for the layout). Trace reads
+it as a stream, chunk by chunk, so memory stays bounded however long the run was. A file
+whose writer died before finishing (no summary, no footer) is read leniently: everything up
+to the last complete chunk, and `info()["complete"]` is False.
+
+numpy, matplotlib, pandas and pyarrow are imported inside the functions that need them, so
+building the command line (and `--help`) stays instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import struct
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import orjson
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from .foxglove import LOG_LEVELS
+from .recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+DEFAULT_CHUNK_ROWS = 10_000
+# Shown by `trace plot` when no signal is named, those present in the trace.
+DEFAULT_PLOT_SIGNALS = (
+    "plant.v", "plant.steer_angle", "tracker.lateral_error", "tracker.heading_error",
+    "plant.fork_height", "plant.drive_current",
+)
+
+
+class TraceError(Exception):
+    """A trace is missing, unreadable, or lacks what was asked for; the message names the file."""
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    import zstandard
+
+    return (McapError, struct.error, ValueError, EOFError, zstandard.ZstdError)
+
+
+@dataclass
+class _Index:
+    """What a trace holds, from its summary section or, for an unfinished file, from one scan."""
+
+    complete: bool
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    message_counts: dict[int, int] = field(default_factory=dict)
+    start_ns: int = 0
+    end_ns: int = 0
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, int] = field(default_factory=dict)  # name -> size [bytes]
+
+
+class Trace:
+    """One MCAP trace, opened lazily; every read opens the file anew, so reads may interleave."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise TraceError(f"{self.path}: no such trace file")
+        self._index_cache: _Index | None = None
+
+    # --- indexing ----------------------------------------------------------------------------
+    @property
+    def _index(self) -> _Index:
+        if self._index_cache is None:
+            try:
+                self._index_cache = self._read_summary() or self._scan()
+            except _read_errors() as error:
+                raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
+        return self._index_cache
+
+    def _has_footer(self) -> bool:
+        with open(self.path, "rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+            if head != MCAP_MAGIC:
+                raise TraceError(f"{self.path}: not an MCAP file (bad magic)")
+            stream.seek(0, os.SEEK_END)
+            if stream.tell() < 2 * len(MCAP_MAGIC):
+                return False
+            stream.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            return stream.read() == MCAP_MAGIC
+
+    def _read_summary(self) -> _Index | None:
+        """The index of a finished file with statistics, or None."""
+        if not self._has_footer():
+            return None
+        with open(self.path, "rb") as stream:
+            reader = SeekingReader(stream)
+            summary = reader.get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            stats = summary.statistics
+            index = _Index(
+                complete=True, schemas=dict(summary.schemas), channels=dict(summary.channels),
+                message_counts=dict(stats.channel_message_counts),
+                start_ns=stats.message_start_time, end_ns=stats.message_end_time,
+                attachments={a.name: a.data_size for a in summary.attachment_indexes},
+            )
+            index.metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+        return index
+
+    def _records(self, lenient: bool) -> Iterator:
+        """Every record in file order. Lenient: stop quietly where an unfinished file is cut off."""
+        with open(self.path, "rb") as stream:
+            records = StreamReader(stream).records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    return
+                except _read_errors() as error:
+                    if lenient:
+                        return
+                    raise TraceError(f"{self.path}: corrupt MCAP data ({error})") from error
+                yield record
+
+    def _scan(self) -> _Index:
+        index = _Index(complete=False)
+        times = []
+        for record in self._records(lenient=True):
+            if isinstance(record, Schema):
+                index.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                index.channels[record.id] = record
+            elif isinstance(record, Message):
+                index.message_counts[record.channel_id] = index.message_counts.get(record.channel_id, 0) + 1
+                times.append(record.log_time)
+            elif isinstance(record, Metadata):
+                index.metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Attachment):
+                index.attachments[record.name] = len(record.data)
+        if times:
+            index.start_ns, index.end_ns = min(times), max(times)
+        return index
+
+    def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
+        """Messages of `topics` in log-time order (file order for an unfinished file)."""
+        topics = set(topics)
+        index = self._index
+        if not index.complete:
+            for record in self._records(lenient=True):
+                if isinstance(record, Message):
+                    channel = index.channels.get(record.channel_id)
+                    if channel is not None and channel.topic in topics:
+                        yield channel, record
+            return
+        try:
+            with open(self.path, "rb") as stream:
+                for _, channel, message in SeekingReader(stream).iter_messages(topics=topics):
+                    yield channel, message
+        except _read_errors() as error:
+            raise TraceError(f"{self.path}: corrupt MCAP data ({error})") from error
+
+    # --- contents ----------------------------------------------------------------------------
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """Metadata records by name: "run", "parameters", and "status" once the run has finished."""
+        return {name: dict(values) for name, values in self._index.metadata.items()}
+
+    def attachments(self) -> dict[str, bytes]:
+        """Attachment name -> content, e.g. {"system.toml": b"..."}."""
+        if not self._index.complete:
+            return {record.name: record.data for record in self._records(lenient=True) if isinstance(record, Attachment)}
+        with open(self.path, "rb") as stream:
+            return {record.name: record.data for record in SeekingReader(stream).iter_attachments()}
+
+    def components(self) -> list[str]:
+        """Names of the components whose signals are recorded."""
+        return [c.topic[len(SIGNALS_TOPIC_PREFIX):] for c in self._index.channels.values()
+                if c.topic.startswith(SIGNALS_TOPIC_PREFIX)]
+
+    def _signal_channel(self, component: str) -> Channel:
+        for channel in self._index.channels.values():
+            if channel.topic == SIGNALS_TOPIC_PREFIX + component:
+                return channel
+        raise TraceError(f"{self.path}: no component '{component}'; recorded: {', '.join(self.components()) or 'none'}")
+
+    def _signal_properties(self, component: str) -> dict[str, dict]:
+        schema = self._index.schemas.get(self._signal_channel(component).schema_id)
+        if schema is None or schema.encoding != "jsonschema":
+            raise TraceError(f"{self.path}: /signals/{component} has no JSON schema")
+        return orjson.loads(schema.data)["properties"]
+
+    def variables(self, component: str) -> list[str]:
+        """The component's recorded columns: "t" [s], then its inputs, then its outputs."""
+        return list(self._signal_properties(component))
+
+    def units(self, component: str) -> dict[str, str]:
+        """Variable name -> unit ('' when none), from the channel's schema."""
+        return {name: spec.get("unit", "") for name, spec in self._signal_properties(component).items()}
+
+    def _rows(self, components: Iterable[str]) -> Iterator[tuple[str, list]]:
+        """(component, row of values in variables() order, None where missing) for every message."""
+        keys = {SIGNALS_TOPIC_PREFIX + c: (c, self.variables(c)) for c in components}
+        for channel, message in self._messages(keys):
+            component, names = keys[channel.topic]
+            values = orjson.loads(message.data)
+            yield component, [values.get(name) for name in names]
+
+    def iter_signals(self, component: str, chunk_size: int = DEFAULT_CHUNK_ROWS) -> Iterator[dict]:
+        """Yield {variable: float64 array} blocks of at most `chunk_size` steps each, in time order."""
+        names = self.variables(component)
+        rows = []
+        for _, row in self._rows([component]):
+            rows.append(row)
+            if len(rows) == chunk_size:
+                yield _columns(names, rows)
+                rows = []
+        if rows:
+            yield _columns(names, rows)
+
+    def signals(self, component: str) -> dict:
+        """{variable: float64 array} of the whole run, "t" in s; null (non-finite) values are NaN."""
+        return self.all_signals([component])[component]
+
+    def all_signals(self, components: Iterable[str] | None = None) -> dict[str, dict]:
+        """{component: {variable: array}} for several components, in one pass over the file."""
+        components = list(self.components() if components is None else components)
+        rows: dict[str, list] = {c: [] for c in components}
+        for component, row in self._rows(components):
+            rows[component].append(row)
+        return {c: _columns(self.variables(c), rows[c]) for c in components}
+
+    def dataframe(self, component: str):
+        """The component's signals as a pandas DataFrame with a "t" column [s]."""
+        import pandas
+
+        return pandas.DataFrame(self.signals(component))
+
+    def events(self) -> list[dict]:
+        """/events messages: {"t" [s], "t_ns", "level" ("info", "warning", ...), "source", "message"}."""
+        events = []
+        for _, message in self._messages([EVENTS_TOPIC]):
+            log = orjson.loads(message.data)
+            level = log.get("level", 0)
+            events.append({
+                "t": message.log_time / 1e9,
+                "t_ns": message.log_time,
+                "level": LOG_LEVELS[level].lower() if 0 <= level < len(LOG_LEVELS) else "unknown",
+                "source": log.get("name", ""),
+                "message": log.get("message", ""),
+            })
+        return events
+
+    def scene_path(self) -> list[list[float]] | None:
+        """The reference path [[x, y], ...] drawn in /scene/static, or None."""
+        for _, message in self._messages([STATIC_SCENE_TOPIC]):
+            for entity in orjson.loads(message.data).get("entities", []):
+                if entity.get("id") == "path" and entity.get("lines"):
+                    return [[p["x"], p["y"]] for p in entity["lines"][0]["points"]]
+        return None
+
+    def info(self) -> dict:
+        """A summary: completeness, status, times, channels with message counts and rates, metadata, attachments."""
+        index = self._index
+        duration = (index.end_ns - index.start_ns) / 1e9
+        status = index.metadata.get("status", {}).get("status", "unknown") if index.complete else "incomplete"
+        channels = []
+        for channel_id, channel in index.channels.items():
+            schema = index.schemas.get(channel.schema_id)
+            count = index.message_counts.get(channel_id, 0)
+            channels.append({
+                "topic": channel.topic,
+                "schema": schema.name if schema else "",
+                "message_encoding": channel.message_encoding,
+                "messages": count,
+                "rate_hz": count / duration if duration > 0 else 0.0,
+                "metadata": dict(channel.metadata),
+            })
+        return {
+            "path": str(self.path),
+            "complete": index.complete,
+            "status": status,
+            "start_s": index.start_ns / 1e9,
+            "end_s": index.end_ns / 1e9,
+            "duration_s": duration,
+            "messages": sum(index.message_counts.values()),
+            "channels": channels,
+            "metadata": self.metadata(),
+            "attachments": dict(index.attachments),
+        }
+
+
+def _columns(names: list[str], rows: list[list]) -> dict:
+    import numpy as np
+
+    table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
+    return {name: table[:, column].copy() for column, name in enumerate(names)}
+
+
+def _split_signal(name: str) -> tuple[str, str]:
+    component, dot, variable = name.partition(".")
+    if not (dot and component and variable):
+        raise TraceError(f"signal '{name}' must be written component.variable, e.g. plant.v")
+    return component, variable
+
+
+# --- info -----------------------------------------------------------------------------------
+def info_text(path) -> str:
+    """A human-readable summary of a trace."""
+    trace = Trace(path)
+    info = trace.info()
+    run = info["metadata"].get("run", {})
+    lines = [
+        f"{info['path']}: {'complete' if info['complete'] else 'INCOMPLETE (writer did not finish; read up to the last complete chunk)'}, "
+        f"status {info['status']}",
+        f"system {run.get('system', '?')}, {info['start_s']:.3f} .. {info['end_s']:.3f} s "
+        f"({info['duration_s']:.3f} s), {info['messages']} messages",
+    ]
+    for name, values in info["metadata"].items():
+        lines.append(f"metadata {name}:")
+        lines += [f"  {key} = {value}" for key, value in values.items()]
+    if info["attachments"]:
+        lines.append("attachments: " + ", ".join(f"{name} ({size} B)" for name, size in info["attachments"].items()))
+    lines.append("channels:")
+    width = max((len(c["topic"]) for c in info["channels"]), default=0)
+    for c in info["channels"]:
+        lines.append(f"  {c['topic']:<{width}}  {c['messages']:>8} msgs  {c['rate_hz']:8.2f} Hz  {c['schema']}")
+    events = trace.events()
+    notable = [e for e in events if e["level"] not in ("info", "debug")]
+    lines.append(f"events: {len(events)} ({len(notable)} warnings or errors)")
+    lines += [f"  {e['t']:10.4f} s  {e['level']:<7}  {e['source']}: {e['message']}" for e in notable[:20]]
+    return "\n".join(lines)
+
+
+# --- plot -----------------------------------------------------------------------------------
+def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
+    """Plot `signals` ("component.variable") against time into a PNG; returns its path.
+
+    Without signals: those of DEFAULT_PLOT_SIGNALS the trace has (or the first component's
+    first outputs), next to the plant's x-y track over the reference path. Warnings and
+    errors from /events are marked on every time axis. Default PNG: the trace's name + .png.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trace = Trace(path)
+    components = trace.components()
+    if not components:
+        raise TraceError(f"{trace.path}: no signals recorded")
+    draw_track = not signals
+    if not signals:
+        available = {f"{c}.{v}" for c in components for v in trace.variables(c)}
+        signals = [s for s in DEFAULT_PLOT_SIGNALS if s in available]
+        if not signals:
+            signals = [f"{components[0]}.{v}" for v in trace.variables(components[0])[1:7]]
+    wanted = [_split_signal(s) for s in signals]
+    for component, variable in wanted:
+        if variable not in trace.variables(component):
+            raise TraceError(f"{trace.path}: component '{component}' has no variable '{variable}'; "
+                             f"it has {', '.join(trace.variables(component)[1:])}")
+    data = trace.all_signals(sorted({c for c, _ in wanted} | ({"plant"} if "plant" in components else set())))
+    draw_track = draw_track and "plant" in data and {"x", "y"} <= set(data["plant"])
+    notable = [e for e in trace.events() if e["level"] not in ("info", "debug")]
+
+    rows = len(wanted)
+    figure = plt.figure(figsize=(13 if draw_track else 9, max(3.0, 1.9 * rows)), constrained_layout=True)
+    grid = figure.add_gridspec(rows, 2 if draw_track else 1, width_ratios=[1, 1.4] if draw_track else [1])
+    if draw_track:
+        track = figure.add_subplot(grid[:, 0])
+        reference = trace.scene_path()
+        if reference:
+            track.plot(*zip(*reference), "--", color="0.6", label="path")
+        track.plot(data["plant"]["x"], data["plant"]["y"], label="plant")
+        track.set(xlabel="x [m]", ylabel="y [m]", title="track")
+        track.set_aspect("equal", adjustable="datalim")
+        track.legend(loc="best")
+    axes = None
+    for row, (component, variable) in enumerate(wanted):
+        axes = figure.add_subplot(grid[row, -1], sharex=axes)
+        values = data[component]
+        unit = trace.units(component).get(variable, "")
+        axes.plot(values["t"], values[variable])
+        axes.set_ylabel(f"{component}.{variable}" + (f" [{unit}]" if unit else ""), fontsize=8)
+        axes.grid(True, alpha=0.3)
+        for event in notable:
+            axes.axvline(event["t"], color="red" if event["level"] in ("error", "fatal") else "orange", lw=0.8, ls=":")
+    axes.set_xlabel("t [s]")
+    figure.suptitle(f"{trace.path.name}: {trace.metadata().get('run', {}).get('system', '')}")
+    out = Path(out_png) if out_png else trace.path.with_suffix(".png")
+    figure.savefig(out, dpi=110)
+    plt.close(figure)
+    return out
+
+
+# --- export ---------------------------------------------------------------------------------
+def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS) -> list[Path]:
+    """Write one `<component>.csv` (or `.parquet`) per component into `out_dir`; returns the files.
+
+    Columns: t [s], then the inputs and outputs. Parquet fields carry their unit as field
+    metadata. Streams in blocks of `chunk_size` rows, so memory stays bounded.
+    """
+    if fmt not in ("csv", "parquet"):
+        raise TraceError(f"unknown export format '{fmt}': csv or parquet")
+    trace = Trace(path)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    writers = {c: (_CsvSink if fmt == "csv" else _ParquetSink)(out_dir / f"{c}.{fmt}", trace.variables(c), trace.units(c))
+               for c in trace.components()}
+    buffers: dict[str, list] = {c: [] for c in writers}
+    try:
+        for component, row in trace._rows(writers):
+            buffer = buffers[component]
+            buffer.append(row)
+            if len(buffer) == chunk_size:
+                writers[component].write(buffer)
+                buffer.clear()
+        for component, buffer in buffers.items():
+            if buffer:
+                writers[component].write(buffer)
+    finally:
+        for sink in writers.values():
+            sink.close()
+    return [sink.path for sink in writers.values()]
+
+
+class _CsvSink:
+    def __init__(self, path: Path, names: list[str], units: dict[str, str]):
+        self.path = path
+        self._file = open(path, "w", newline="")
+        self._csv = csv.writer(self._file)
+        self._csv.writerow(names)
+
+    def write(self, rows: list[list]) -> None:
+        self._csv.writerows([["nan" if value is None else value for value in row] for row in rows])
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class _ParquetSink:
+    def __init__(self, path: Path, names: list[str], units: dict[str, str]):
+        try:
+            import pyarrow
+            import pyarrow.parquet
+        except ImportError as error:
+            raise TraceError("parquet export needs pyarrow: pip install pyarrow") from error
+        self.path = path
+        self._pyarrow = pyarrow
+        self._schema = pyarrow.schema([pyarrow.field(n, pyarrow.float64(), metadata={"unit": units.get(n, "")})
+                                       for n in names])
+        self._writer = pyarrow.parquet.ParquetWriter(path, self._schema)
+
+    def write(self, rows: list[list]) -> None:
+        columns = _columns(self._schema.names, rows)
+        self._writer.write_table(self._pyarrow.table(columns, schema=self._schema))
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+# --- diff -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SignalDiff:
+    """The largest absolute difference of one signal between traces A and B."""
+
+    signal: str  # "component.variable"
+    max_abs: float  # inf where one trace is NaN and the other is not
+    t_at_max: float  # [s], on A's time axis
+    tol: float
+
+    @property
+    def exceeded(self) -> bool:
+        return not self.max_abs <= self.tol
+
+
+@dataclass
+class DiffResult:
+    """Per-signal differences, and what could not be compared (a signal or a time range on one side only)."""
+
+    signals: list[SignalDiff]
+    problems: list[str]
+
+    @property
+    def exceeded(self) -> list[SignalDiff]:
+        return [d for d in self.signals if d.exceeded]
+
+    @property
+    def ok(self) -> bool:
+        return not self.exceeded and not self.problems
+
+    def text(self) -> str:
+        lines = [f"{len(self.signals)} signals compared, {len(self.exceeded)} beyond tolerance"]
+        lines += [f"  DIFFERS {d.signal}: max |A-B| = {d.max_abs:.6g} at t = {d.t_at_max:.6g} s (tol {d.tol:g})"
+                  for d in sorted(self.exceeded, key=lambda d: d.signal)]
+        lines += [f"  PROBLEM {problem}" for problem in self.problems]
+        return "\n".join(lines)
+
+
+def _tolerance(tol, signal: str) -> float:
+    if isinstance(tol, dict):
+        component = signal.partition(".")[0]
+        return float(tol.get(signal, tol.get(component, tol.get("*", 0.0))))
+    return float(tol)
+
+
+def _compare(t_a, values_a, t_b, values_b):
+    """(max |A - B|, time of it) with B aligned on A's times; None when the time ranges do not overlap."""
+    import numpy as np
+
+    if len(t_a) == len(t_b) and np.array_equal(t_a, t_b):
+        a, b, t = values_a, values_b, t_a
+    else:
+        inside = (t_a >= max(t_a[0], t_b[0])) & (t_a <= min(t_a[-1], t_b[-1]))
+        if not inside.any():
+            return None
+        t, a = t_a[inside], values_a[inside]
+        b = np.interp(t, t_b, values_b)
+    both_nan = np.isnan(a) & np.isnan(b)
+    difference = np.where(both_nan, 0.0, np.nan_to_num(np.abs(a - b), nan=np.inf))
+    worst = int(np.argmax(difference))
+    return float(difference[worst]), float(t[worst])
+
+
+def diff(path_a, path_b, tol: float | dict = 0.0, signals: list[str] | None = None) -> DiffResult:
+    """Compare the signals of two traces.
+
+    tol: absolute tolerance, one for all, or {"component.variable" | "component" | "*": tol}.
+    signals: "component.variable" or "component" names to compare (default: all).
+    Times are aligned exactly when both traces share them, otherwise B is interpolated
+    linearly onto A's times within the overlap; differing time ranges are a problem too.
+    """
+    import numpy as np
+
+    trace_a, trace_b = Trace(path_a), Trace(path_b)
+    components_a, components_b = trace_a.components(), trace_b.components()
+    requested: dict[str, set[str] | None] = {}
+    for name in signals or []:
+        component, _, variable = name.partition(".")
+        if component not in components_a and component not in components_b:
+            raise TraceError(f"signal '{name}': no component '{component}' in {trace_a.path} or {trace_b.path}")
+        if variable:
+            requested.setdefault(component, set())
+            if requested[component] is not None:
+                requested[component].add(variable)
+        else:
+            requested[component] = None
+    components = list(requested) if requested else sorted(set(components_a) | set(components_b))
+    problems = [f"component '{c}' only in {(trace_a if c in components_a else trace_b).path}"
+                for c in components if (c in components_a) != (c in components_b)]
+    shared = [c for c in components if c in components_a and c in components_b]
+    data_a, data_b = trace_a.all_signals(shared), trace_b.all_signals(shared)
+    results = []
+    for component in shared:
+        a, b = data_a[component], data_b[component]
+        names = requested.get(component) or (set(a) | set(b)) - {"t"}
+        t_a, t_b = a["t"], b["t"]
+        if len(t_a) == 0 or len(t_b) == 0:
+            problems.append(f"component '{component}' has no samples in {trace_a.path if len(t_a) == 0 else trace_b.path}")
+            continue
+        step = float(np.max(np.diff(t_a))) if len(t_a) > 1 else 0.0
+        if abs(t_a[0] - t_b[0]) > step or abs(t_a[-1] - t_b[-1]) > step:
+            problems.append(f"component '{component}': A spans {t_a[0]:.6g} .. {t_a[-1]:.6g} s, "
+                            f"B spans {t_b[0]:.6g} .. {t_b[-1]:.6g} s")
+        for variable in sorted(names):
+            signal = f"{component}.{variable}"
+            if variable not in a or variable not in b:
+                problems.append(f"signal '{signal}' only in {(trace_a if variable in a else trace_b).path}")
+                continue
+            compared = _compare(t_a, a[variable], t_b, b[variable])
+            if compared is None:
+                problems.append(f"signal '{signal}': the time ranges of A and B do not overlap")
+                continue
+            results.append(SignalDiff(signal, compared[0], compared[1], _tolerance(tol, signal)))
+    return DiffResult(results, problems)
+
+
+# --- command line ---------------------------------------------------------------------------
+_TRACE_EXAMPLES = """\
+examples:
+  forklift-cosim trace info runs/demo/trace.mcap
+  forklift-cosim trace plot runs/demo/trace.mcap plant.v tracker.lateral_error --out errors.png
+  forklift-cosim trace export runs/demo/trace.mcap --csv runs/demo/csv
+  forklift-cosim trace diff old.mcap new.mcap --tol 1e-9 --signal-tol plant.x=1e-3
+"""
+
+
+def _signal_tolerance(text: str) -> tuple[str, float]:
+    name, equals, value = text.partition("=")
+    try:
+        tolerance = float(value)
+    except ValueError:
+        tolerance = -1.0
+    if not (equals and name and tolerance >= 0):
+        raise argparse.ArgumentTypeError(f"'{text}' is not NAME=TOL with TOL >= 0, e.g. plant.x=1e-3")
+    return name, tolerance
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a tolerance >= 0")
+    return value
+
+
+def _command(function):
+    """Run a trace command; bad input (TraceError, unreadable files) exits with 2 and one clear line."""
+
+    def handler(args) -> int:
+        try:
+            return function(args)
+        except (TraceError, OSError) as error:
+            print(f"forklift-cosim trace {args.trace_command}: error: {error}", file=sys.stderr)
+            return 2
+
+    return handler
+
+
+@_command
+def _run_info(args) -> int:
+    print(info_text(args.file))
+    return 0
+
+
+@_command
+def _run_plot(args) -> int:
+    print(f"wrote {plot(args.file, args.signals, args.out)}")
+    return 0
+
+
+@_command
+def _run_export(args) -> int:
+    for path in export(args.file, args.dir, "parquet" if args.parquet else "csv"):
+        print(f"wrote {path}")
+    return 0
+
+
+@_command
+def _run_diff(args) -> int:
+    tolerances = {"*": args.tol, **dict(args.signal_tol)}
+    result = diff(args.a, args.b, tolerances, args.signal or None)
+    print(result.text())
+    return 0 if result.ok else 1
+
+
+def add_trace_parser(subparsers) -> argparse.ArgumentParser:
+    """Register `trace info|plot|export|diff` on an argparse subparsers object.
+
+    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
+    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
+    """
+    trace = subparsers.add_parser(
+        "trace", help="inspect MCAP traces (info, plot, export, diff)",
+        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
+        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
+
+    info = commands.add_parser(
+        "info", help="summarise a trace", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Print a trace's status, duration, metadata, attachments, channels with message "
+                    "counts and rates, and its warnings and errors.",
+        epilog="example:\n  forklift-cosim trace info runs/demo/trace.mcap")
+    info.add_argument("file", help="MCAP trace")
+    info.set_defaults(handler=_run_info)
+
+    plot_parser = commands.add_parser(
+        "plot", help="plot signals against time into a PNG", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Plot signals against time, one axis each; warnings and errors are marked. Without "
+                    "signals: speed, steer angle, tracking errors, fork height and drive current, next to "
+                    "the x-y track over the path.",
+        epilog="examples:\n  forklift-cosim trace plot trace.mcap\n"
+               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png")
+    plot_parser.add_argument("file", help="MCAP trace")
+    plot_parser.add_argument("signals", nargs="*", metavar="SIGNAL", help="component.variable, e.g. plant.v")
+    plot_parser.add_argument("--out", metavar="PNG", help="output image (default: the trace's name with .png)")
+    plot_parser.set_defaults(handler=_run_plot)
+
+    export_parser = commands.add_parser(
+        "export", help="write each component's signals to CSV or Parquet",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write one file per component into DIR, columns t [s] then its inputs and outputs.",
+        epilog="examples:\n  forklift-cosim trace export trace.mcap --csv out/csv\n"
+               "  forklift-cosim trace export trace.mcap --parquet out/parquet")
+    export_parser.add_argument("file", help="MCAP trace")
+    formats = export_parser.add_mutually_exclusive_group(required=True)
+    formats.add_argument("--csv", action="store_true", help="CSV files <component>.csv")
+    formats.add_argument("--parquet", action="store_true", help="Parquet files <component>.parquet (units as field metadata)")
+    export_parser.add_argument("dir", help="output directory (created if missing)")
+    export_parser.set_defaults(handler=_run_export)
+
+    diff_parser = commands.add_parser(
+        "diff", help="compare the signals of two traces", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Report the largest absolute difference of every signal between traces A and B. Times "
+                    "are matched exactly when equal, else B is interpolated onto A's times. Exit 0 when all "
+                    "are within tolerance, 1 when a signal differs beyond it (or exists in one trace only, "
+                    "or the time ranges differ), 2 on bad input.",
+        epilog="examples:\n  forklift-cosim trace diff a.mcap b.mcap\n"
+               "  forklift-cosim trace diff a.mcap b.mcap --tol 1e-6 --signal-tol plant.x=1e-3 --signal-tol tracker=1e-2\n"
+               "  forklift-cosim trace diff a.mcap b.mcap --signal plant.v --signal tracker")
+    diff_parser.add_argument("a", metavar="A", help="reference trace")
+    diff_parser.add_argument("b", metavar="B", help="trace to compare")
+    diff_parser.add_argument("--tol", type=_non_negative, default=0.0, metavar="X",
+                             help="absolute tolerance for every signal (default 0: exact)")
+    diff_parser.add_argument("--signal-tol", type=_signal_tolerance, action="append", default=[], metavar="NAME=X",
+                             help="tolerance for one signal (component.variable) or a whole component; repeatable")
+    diff_parser.add_argument("--signal", action="append", metavar="NAME",
+                             help="compare only this signal or component; repeatable (default: all)")
+    diff_parser.set_defaults(handler=_run_diff)
+    return trace
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m forklift_cosim.orchestration.trace ...`: the trace commands on their own."""
+    parser = argparse.ArgumentParser(prog="forklift-cosim")
+    add_trace_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
