@@ -75,9 +75,10 @@ class SpeedProfileSettings:
                 raise ParameterError(f.name, value, "a finite value > 0")
         if self.tip_safety > 1.0:
             raise ParameterError("tip_safety", self.tip_safety, "(0, 1]")
-        if self.approach_speed > min(self.cruise_speed, self.reverse_speed):
+        slowest = min(self.cruise_speed, self.reverse_speed)
+        if self.approach_speed > slowest:
             raise ParameterError("approach_speed", self.approach_speed,
-                                 f"<= cruise_speed and reverse_speed ({min(self.cruise_speed, self.reverse_speed):g} m/s)")
+                                 f"<= cruise_speed and reverse_speed ({slowest:g} m/s)")
         if not 0.005 <= self.sample_spacing <= 0.2:
             raise ParameterError("sample_spacing", self.sample_spacing, "[0.005, 0.2] m")
 
@@ -149,7 +150,8 @@ class Path:
         xy: (n, 2) waypoints [m], n >= 2, consecutive ones distinct. directions: one per waypoint
         (or per leg), +1 or -1, the direction of travel LEAVING that waypoint (the last entry is
         unused); a change of direction at waypoint k makes k a cusp. Default: all forward.
-        smoothing: allowed RMS distance [m] of the spline from the waypoints (0 interpolates).
+        smoothing: allowed RMS distance [m] of the spline from the waypoints (0 interpolates; with
+        smoothing the two sides of a cusp may miss each other by about that distance).
         """
         settings.validate()
         points = np.asarray(xy, dtype=float)
@@ -294,17 +296,18 @@ class Path:
     def _foot(self, seg_index: int, seg: _Segment, i: int, x: float, y: float) -> Projection:
         """Refine the nearest sample i to the nearest point on the chord before or after it."""
         xs, ys = self._xs, self._ys
-        best = math.inf
-        for a in (i - 1, i):
-            if a < seg.first or a >= seg.last:
-                continue
-            cx, cy = xs[a + 1] - xs[a], ys[a + 1] - ys[a]
-            t = ((x - xs[a]) * cx + (y - ys[a]) * cy) / (cx * cx + cy * cy)
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            d = (xs[a] + t * cx - x) ** 2 + (ys[a] + t * cy - y) ** 2
-            if d < best:
-                best, chord, w, dx, dy = d, a, t, cx, cy
-        a = chord
+        a = i if i < seg.last else i - 1  # the chord after i, or before it at the segment's end
+        dx, dy = xs[a + 1] - xs[a], ys[a + 1] - ys[a]
+        w = ((x - xs[a]) * dx + (y - ys[a]) * dy) / (dx * dx + dy * dy)
+        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        b = a - 1 if a == i else a + 1  # the other chord at sample i
+        if seg.first <= b < seg.last:
+            bx, by = xs[b + 1] - xs[b], ys[b + 1] - ys[b]
+            u = ((x - xs[b]) * bx + (y - ys[b]) * by) / (bx * bx + by * by)
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            if ((xs[b] + u * bx - x) ** 2 + (ys[b] + u * by - y) ** 2
+                    < (xs[a] + w * dx - x) ** 2 + (ys[a] + w * dy - y) ** 2):
+                a, w, dx, dy = b, u, bx, by
         hs, ss, ks = self._hs, self._ss, self._ks
         heading = hs[a] + w * (hs[a + 1] - hs[a])
         x_ref, y_ref = xs[a] + w * dx, ys[a] + w * dy
@@ -316,7 +319,8 @@ class Path:
             overshoot = max(seg.direction * ((x - x_ref) * cos_h + (y - y_ref) * sin_h), 0.0)
         distance_to_end = self.length - s - (overshoot if seg_index == len(self._segments) - 1 else 0.0)
         accel, brake = self._accel, self._brake
-        speed = seg.direction * min(accel[a] + w * (accel[a + 1] - accel[a]), brake[a] + w * (brake[a + 1] - brake[a]))
+        speed = seg.direction * min(accel[a] + w * (accel[a + 1] - accel[a]),
+                                    brake[a] + w * (brake[a + 1] - brake[a]))
         return Projection(i, s, e_y, heading, ks[a] + w * (ks[a + 1] - ks[a]), speed, seg.direction,
                           x_ref, y_ref, distance_to_end, seg_index, ss[seg.last] - s - overshoot)
 
@@ -513,8 +517,9 @@ def _is_number(text: str) -> bool:
 
 def load_path(spec: str, settings: SpeedProfileSettings | None = None, plant: PlantParams | None = None) -> Path:
     """A built-in path by name, or waypoints from a .csv (columns x, y[, direction]; optional header)
-    or .json ({"waypoints": [[x, y], ...], "directions": [...]}) file. plant gives the fork reach
-    that places the pallet of the approach paths (default PlantParams())."""
+    or .json ({"waypoints": [[x, y], ...], "directions": [...]}) file; directions as in
+    Path.from_waypoints. plant gives the fork reach that places the pallet of the approach paths
+    (default PlantParams())."""
     settings = settings or SpeedProfileSettings()
     plant = plant or PlantParams()
     if spec in BUILTIN_PATHS:

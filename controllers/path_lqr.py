@@ -27,8 +27,6 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
-import numpy as np
-
 from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kinematic_error_model,
                                             with_lateral_integral)
 from forklift_cosim.plant.params import ParameterError, PlantParams
@@ -78,8 +76,8 @@ class PathLQRSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
                 raise ParameterError(name, value, "a value > 0 (math.inf for no penalty)")
-        for name in ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor", "goal_tolerance",
-                     "stop_speed", "stop_time"):
+        for name in ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor",
+                     "goal_tolerance", "stop_speed", "stop_time"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ParameterError(name, value, "a finite value > 0")
@@ -129,6 +127,7 @@ class PathLQRTracker:
         self.wheelbase = settings.wheelbase or plant.wheelbase
         self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
         self.path = load_path(settings.path, settings.speed_profile, plant)
+        self._design_plant = replace(plant, wheelbase=self.wheelbase)
         self._lag = settings.steer_time_constant > 0.0
         self._dynamic = settings.model == "dynamic"
 
@@ -148,8 +147,7 @@ class PathLQRTracker:
         """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]."""
         tau = self.settings.steer_time_constant or None
         if self._dynamic:
-            plant = replace(self.plant, wheelbase=self.wheelbase)
-            A, B = dynamic_error_model(v, plant, payload_mass, tau)
+            A, B = dynamic_error_model(v, self._design_plant, payload_mass, tau)
         else:
             A, B = kinematic_error_model(v, self.wheelbase, tau)
         if self.settings.use_integral:

@@ -149,6 +149,10 @@ class FmuBase(Fmi2Slave):
         """The message of the failure that stopped this instance, if any."""
         return self._failed
 
+    def inputs(self) -> list:
+        """The current input values in declaration order."""
+        return self._values[self._inputs]
+
     def value(self, name: str) -> Any:
         """The current value of a variable, by name (for in-process hosts)."""
         return self._values[self._index[name]]

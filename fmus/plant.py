@@ -122,6 +122,7 @@ class ForkliftPlant(FmuBase):
         self.model.reset()
 
     def initial_outputs(self):
+        self.model.step(0.0, self.inputs())  # take in the input start values (payload) at t = 0
         return self.model.outputs()
 
     def step(self, t, h, inputs):

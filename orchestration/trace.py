@@ -23,8 +23,9 @@ from typing import Iterable, Iterator
 import orjson
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .foxglove import LOG_LEVELS
 from .recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
@@ -60,6 +61,7 @@ class _Index:
     end_ns: int = 0
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, int] = field(default_factory=dict)  # name -> size [bytes]
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)  # finished files only, in file order
 
 
 class Trace:
@@ -107,6 +109,7 @@ class Trace:
                 message_counts=dict(stats.channel_message_counts),
                 start_ns=stats.message_start_time, end_ns=stats.message_end_time,
                 attachments={a.name: a.data_size for a in summary.attachment_indexes},
+                chunk_indexes=sorted(summary.chunk_indexes, key=lambda chunk: chunk.chunk_start_offset),
             )
             index.metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
         return index
@@ -146,7 +149,7 @@ class Trace:
         return index
 
     def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
-        """Messages of `topics` in log-time order (file order for an unfinished file)."""
+        """Messages of `topics` in file order, which is time order per channel in recorder-written traces."""
         topics = set(topics)
         index = self._index
         if not index.complete:
@@ -156,10 +159,19 @@ class Trace:
                     if channel is not None and channel.topic in topics:
                         yield channel, record
             return
+        wanted = {channel_id for channel_id, channel in index.channels.items() if channel.topic in topics}
         try:
             with open(self.path, "rb") as stream:
-                for _, channel, message in SeekingReader(stream).iter_messages(topics=topics):
-                    yield channel, message
+                # Chunk by chunk in file order: one decompressed chunk in memory at a time. (mcap's
+                # iter_messages either heaps every message by log time, a third of the read cost,
+                # or, unordered, queues every chunk before yielding the first message.)
+                for chunk_index in index.chunk_indexes:
+                    if chunk_index.message_index_offsets and wanted.isdisjoint(chunk_index.message_index_offsets):
+                        continue
+                    stream.seek(chunk_index.chunk_start_offset + 1 + 8)  # past opcode and record length
+                    for record in breakup_chunk(Chunk.read(ReadDataStream(stream))):
+                        if isinstance(record, Message) and record.channel_id in wanted:
+                            yield index.channels[record.channel_id], record
         except _read_errors() as error:
             raise TraceError(f"{self.path}: corrupt MCAP data ({error})") from error
 
@@ -202,14 +214,16 @@ class Trace:
 
     def _rows(self, components: Iterable[str]) -> Iterator[tuple[str, list]]:
         """(component, row of values in variables() order, None where missing) for every message."""
-        keys = {SIGNALS_TOPIC_PREFIX + c: (c, self.variables(c)) for c in components}
+        keys = {SIGNALS_TOPIC_PREFIX + c: (c, tuple(self.variables(c))) for c in components}
+        loads = orjson.loads
         for channel, message in self._messages(keys):
             component, names = keys[channel.topic]
-            values = orjson.loads(message.data)
-            yield component, [values.get(name) for name in names]
+            values = loads(message.data)
+            # The recorder writes the keys in schema order; other writers may not.
+            yield component, list(values.values()) if tuple(values) == names else [values.get(n) for n in names]
 
     def iter_signals(self, component: str, chunk_size: int = DEFAULT_CHUNK_ROWS) -> Iterator[dict]:
-        """Yield {variable: float64 array} blocks of at most `chunk_size` steps each, in time order."""
+        """Yield {variable: float64 array} blocks of at most `chunk_size` steps each, in file order."""
         names = self.variables(component)
         rows = []
         for _, row in self._rows([component]):
@@ -230,7 +244,7 @@ class Trace:
         rows: dict[str, list] = {c: [] for c in components}
         for component, row in self._rows(components):
             rows[component].append(row)
-        return {c: _columns(self.variables(c), rows[c]) for c in components}
+        return {c: _time_ordered(_columns(self.variables(c), rows[c])) for c in components}
 
     def dataframe(self, component: str):
         """The component's signals as a pandas DataFrame with a "t" column [s]."""
@@ -297,6 +311,17 @@ def _columns(names: list[str], rows: list[list]) -> dict:
 
     table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
     return {name: table[:, column].copy() for column, name in enumerate(names)}
+
+
+def _time_ordered(columns: dict) -> dict:
+    """Sort the rows by "t" (stable) unless they already are in order."""
+    import numpy as np
+
+    t = columns["t"]
+    if np.all(t[1:] >= t[:-1]):
+        return columns
+    order = np.argsort(t, kind="stable")
+    return {name: values[order] for name, values in columns.items()}
 
 
 def _split_signal(name: str) -> tuple[str, str]:

@@ -92,7 +92,7 @@ OUTPUT_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "steer_angle", "steer_rate", "
                 "fork_velocity", "battery_voltage", "tip_margin", "fork_tip_x", "fork_tip_y",
                 "load_transfer_ratio", "lateral_accel", "rear_axle_y", "winding_temperature",
                 "steer_wheel_load", "cg_height", "lateral_velocity", "front_slip_angle",
-                "rear_slip_angle", "battery_current")
+                "rear_slip_angle", "battery_current", "payload_measured")
 
 SMOOTH_SIGN_SPEED = 0.01  # m/s (rolling) and rad/s (steer): width of the tanh smooth sign
 SLIP_SPEED_FLOOR = 0.3  # m/s: below it the dynamic model's tyres become lateral dampers
@@ -151,9 +151,6 @@ class _OperatingPoint:
         self.tip_distance = (half_track * (p.wheelbase - self.cg_x)
                              / math.hypot(p.wheelbase, half_track))
 
-    def key(self) -> tuple[float, float, float]:
-        return (self.payload, self.slope, self.friction_scale)
-
 
 class ForkliftPlantModel:
     """Three-wheel electric forklift, stepped with step(h, inputs) and read with outputs().
@@ -168,11 +165,13 @@ class ForkliftPlantModel:
         self._dynamic = params.model == "dynamic"
         self._steer_drive = params.configuration == "steer_drive"
         self._fork_tip_ahead = params.fork_length - params.fork_heel_x  # > 0: ahead of the front axle
-        self._step_constants = (
+        self._inv_drive_inductance = 1.0 / params.drive_inductance
+        self._nominal_drive_r_over_l = params.drive_resistance * self._inv_drive_inductance
+        self._step_constants = (  # unpacked into locals once per step()
             params.steer_angle_max, params.fork_height_min, params.fork_height_max, params.thermal_model,
             params.auxiliary_power, params.battery_open_circuit_voltage,
-            4.0 * params.battery_internal_resistance, 1.0 / params.drive_inductance,
-            1.0 / params.steer_inductance, params.drive_resistance / params.drive_inductance,
+            4.0 * params.battery_internal_resistance, self._inv_drive_inductance,
+            1.0 / params.steer_inductance, self._nominal_drive_r_over_l,
         )
         self._steer_quantum = (2.0 * math.pi / params.steer_encoder_counts
                                if params.steer_encoder_counts else 0.0)
@@ -201,13 +200,12 @@ class ForkliftPlantModel:
         self._inputs = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
         self._set_operating_point(0.0, 0.0, 1.0)
         delta = p.steer_angle0
-        speed, yaw_rate = p.v0, -p.v0 * math.tan(delta) / p.wheelbase
-        if self._steer_drive:
-            yaw_rate = -p.v0 * math.sin(delta) / p.wheelbase
-            if self._dynamic:
-                speed = p.v0 * math.cos(delta)
-        if not self._dynamic:
-            yaw_rate = 0.0  # the kinematic model derives it; the slot stays unused
+        if not self._dynamic:  # the speed state is the driven wheel's; the yaw rate is derived
+            speed, yaw_rate = p.v0, 0.0
+        elif self._steer_drive:  # the dynamic model starts on the no-slip motion
+            speed, yaw_rate = p.v0 * math.cos(delta), -p.v0 * math.sin(delta) / p.wheelbase
+        else:
+            speed, yaw_rate = p.v0, -p.v0 * math.tan(delta) / p.wheelbase
         self._state = (p.x0, p.y0, p.yaw0, speed, 0.0, yaw_rate, 0.0, delta, p.steer_rate0, 0.0)
         self._spool = 0.0
         self._fork_height = p.fork_height0
@@ -297,7 +295,7 @@ class ForkliftPlantModel:
             # The voltage terms V/L of the current derivatives are constant over the internal
             # step, so they are added here rather than in rates() (which can then be reused).
             drive_source, steer_source = vd * inv_drive_l, vs * inv_steer_l
-            drive_r_l = self._drive_resistance(temperature) * inv_drive_l if thermal else nominal_drive_rl
+            drive_r_l = self._drive_r_over_l(temperature) if thermal else nominal_drive_rl
             i_start = i_d
 
             if first is not None and first[1] == drive_r_l:
@@ -361,7 +359,7 @@ class ForkliftPlantModel:
             bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
             if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
                 p = self.params
-                loss = 0.5 * drive_r_l / inv_drive_l * (i_start * i_start + i_d * i_d)
+                loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
                 temperature += dt * (loss - (temperature - p.ambient_temperature)
                                      / p.winding_thermal_resistance) / p.winding_thermal_capacity
 
@@ -378,10 +376,9 @@ class ForkliftPlantModel:
         """Internal step count, step size and spool decay for a communication step h."""
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h >= 0.0):
             raise ValueError(f"step size h = {h!r} must be a finite number >= 0")
-        ticks = h * _TIME_SCALE
-        if h and (ticks != int(ticks) or h < 2.0**-47):
+        if 0.0 < h < 2.0**-47:  # below it, h is no whole number of time ticks
             raise ValueError(f"step size h = {h!r} is below 2**-47 s")
-        self._plan_ticks = int(ticks)
+        self._plan_ticks = int(h * _TIME_SCALE)
         # The small tolerance keeps h = k * max_step (up to rounding) at exactly k steps.
         self._substeps = max(1, math.ceil(h / self.params.max_step * (1.0 - 1e-12))) if h else 0
         self._dt = h / self._substeps if h else 0.0
@@ -394,6 +391,12 @@ class ForkliftPlantModel:
         for name, value in zip(INPUT_NAMES, inputs):
             if not math.isfinite(value):
                 raise ValueError(f"input '{name}' = {value!r} is not a finite number")
+
+    def _drive_r_over_l(self, temperature: float) -> float:
+        """R/L [1/s] of the drive winding, the rates() argument."""
+        if not self.params.thermal_model:
+            return self._nominal_drive_r_over_l
+        return self._drive_resistance(temperature) * self._inv_drive_inductance
 
     def _drive_resistance(self, temperature: float) -> float:
         """Drive winding resistance [ohm]: drive_resistance, or with the thermal model at temperature [degC]."""
@@ -532,10 +535,10 @@ class ForkliftPlantModel:
             speed = self._drive_motor_speed(self._state)
             # Trapezoidal motor angle: exact enough, the encoder resolves far coarser.
             self._motor_angle += 0.5 * h * (self._true_motor_speed + speed)
+            self._true_motor_speed = speed
             self._motor_speed_measured = (math.floor(self._motor_angle / quantum) - before) * quantum / h
         if self._noise_on:
             self._draw_noise()
-        self._true_motor_speed = self._drive_motor_speed(self._state)
 
     def _draw_noise(self) -> None:
         p, gauss = self.params, self._rng.gauss
@@ -550,7 +553,7 @@ class ForkliftPlantModel:
         if self._dynamic:
             v = speed
             # The derivative at this state; the next step reuses it as its first RK4 stage.
-            drive_r_l = self._drive_resistance(self._temperature) / p.drive_inductance
+            drive_r_l = self._drive_r_over_l(self._temperature)
             d = self._rates(yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l)
             self._end_rates = (d, drive_r_l)
             lateral_accel = d[_LATERAL] - op.cg_x * d[_YAW_RATE] + speed * yaw_rate
@@ -590,4 +593,4 @@ class ForkliftPlantModel:
         return [x, y, yaw, v, yaw_rate, delta, rate, i_d, i_s, motor_speed, rate * p.steer_gear_ratio,
                 fork, fork_velocity, bus, 1.0 - ltr, x + tip * cy, y + tip * sy, ltr, lateral_accel,
                 y - p.wheelbase * sy, self._temperature, op.steer_wheel_load, cg_height, lateral,
-                front_slip, rear_slip, battery_current]
+                front_slip, rear_slip, battery_current, self._inputs[3]]

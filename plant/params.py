@@ -154,7 +154,7 @@ class PlantParams:
     x0: float = 0.0
     y0: float = 0.0
     yaw0: float = 0.0
-    v0: float = 0.0
+    v0: float = 0.0  # m/s, the driven wheel's speed (the front axle's for counterbalance)
     steer_angle0: float = 0.0
     steer_rate0: float = 0.0  # rad/s
     fork_height0: float = 0.1

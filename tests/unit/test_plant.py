@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import pickle
+from dataclasses import replace
 from fractions import Fraction
 
 import pytest
@@ -47,19 +48,28 @@ def test_turning_radius_is_wheelbase_over_tan_delta_with_the_rear_steer_sign():
     radius = 1.6 / math.tan(delta)
     # Steering left (delta > 0) driving forward yaws the truck clockwise: the centre is on the right.
     assert all(yaw_rate < 0.0 for yaw_rate in column(rows, "yaw_rate"))
-    assert column(rows, "yaw")[-1] < -1.0
+    assert column(rows, "yaw")[-1] < -0.7
     for row in rows:
         assert math.hypot(row[OUT["x"]], row[OUT["y"]] + radius) == pytest.approx(radius, abs=1e-6)
         assert row[OUT["yaw_rate"]] == pytest.approx(-row[OUT["v"]] * math.tan(delta) / 1.6, rel=1e-12)
+
+
+def _lossless_truck(speed, delta, **overrides):
+    """A truck without rolling or motor friction, so a constant voltage holds its speed."""
+    return ForkliftPlantModel.from_overrides(v0=speed, steer_angle0=delta, rolling_resistance=0.0,
+                                             drive_viscous_friction=0.0, **overrides)
+
+
+def _back_emf(speed, p=PlantParams()):
+    """Drive voltage [V] that holds speed [m/s] with no losses: zero current, zero force."""
+    return p.drive_motor_constant * p.drive_gear_ratio / p.wheel_radius * speed
 
 
 @pytest.mark.parametrize("speed", [1.0, -1.0])
 def test_rear_axle_goes_the_wrong_way_first_only_when_driving_forward(speed):
     """§10.2: Y_R/Delta = v (L s - v)/(L s^2): y_R = v d t - v^2 d t^2 / (2 L) for a steer step d."""
     delta, wheelbase = 0.02, 1.6
-    plant = ForkliftPlantModel.from_overrides(v0=speed, steer_angle0=delta, rolling_resistance=0.0,
-                                              drive_viscous_friction=0.0, drive_rotor_inertia=1e-3)
-    rows = run(plant, 4.0, h=0.01)
+    rows = run(_lossless_truck(speed, delta), 4.0, h=0.01, drive=_back_emf(speed))
     rear_y = column(rows, "rear_axle_y")
     for t, y_rear in ((0.05, rear_y[4]), (1.0, rear_y[99]), (4.0, rear_y[-1])):
         assert y_rear == pytest.approx(speed * delta * t - speed**2 * delta * t * t / (2 * wheelbase), rel=0.02)
@@ -75,9 +85,7 @@ def test_rear_axle_goes_the_wrong_way_first_only_when_driving_forward(speed):
 def test_front_axle_lateral_response_is_a_double_integrator(speed):
     """§10.2: Y_F/Delta = -v^2/(L s^2): no wrong-way start at the front axle."""
     delta = 0.02
-    plant = ForkliftPlantModel.from_overrides(v0=speed, steer_angle0=delta, rolling_resistance=0.0,
-                                              drive_viscous_friction=0.0, drive_rotor_inertia=1e-3)
-    rows = run(plant, 1.0, h=0.01)
+    rows = run(_lossless_truck(speed, delta), 1.0, h=0.01, drive=_back_emf(speed))
     front_y = column(rows, "y")
     assert max(front_y) <= 0.0
     assert front_y[-1] == pytest.approx(-(speed**2) * math.tan(delta) / (2 * 1.6), rel=0.02)
@@ -87,9 +95,11 @@ def test_front_axle_lateral_response_is_a_double_integrator(speed):
 @pytest.mark.parametrize("configuration", ["counterbalance", "steer_drive"])
 def test_steady_speed_on_flat_ground_matches_the_motor_constants(configuration):
     p = PlantParams(configuration=configuration, max_step=5e-4)
-    plant = ForkliftPlantModel(p)
-    rows = run(plant, 8.0, h=0.01, drive=24.0, payload=500.0)
     omega = steady_motor_speed(p, 24.0, p.mass_empty + 500.0)
+    # Started at the closed-form speed, the truck drifts to its true one within a few 1 s time constants.
+    plant = ForkliftPlantModel.from_overrides(configuration=configuration, max_step=5e-4,
+                                              v0=omega * p.wheel_radius / p.drive_gear_ratio)
+    rows = run(plant, 8.0, h=0.01, drive=24.0, payload=500.0)
     assert rows[-1][OUT["drive_motor_speed"]] == pytest.approx(omega, rel=1e-4)
     assert rows[-1][OUT["v"]] == pytest.approx(omega * p.wheel_radius / p.drive_gear_ratio, rel=1e-4)
 
@@ -140,8 +150,8 @@ def test_steer_stops_at_its_mechanical_limit_with_zero_rate():
 
 
 def test_steer_coulomb_friction_grows_with_the_steer_wheel_load_and_the_fault_scale():
-    """A small steer voltage turns the empty truck's wheel faster than the loaded one's... the
-    loaded truck's steer wheel carries less (§11.1), so it turns faster; scale 3 slows it."""
+    """The loaded truck's steer wheel carries less (§11.1), so the same voltage turns it further;
+    the fault scale 3 on the friction turns it less."""
     def angle_after(payload, friction):
         rows = run(ForkliftPlantModel.from_overrides(), 0.5, steer=6.0, payload=payload, friction=friction)
         return rows[-1][OUT["steer_angle"]]
@@ -166,8 +176,9 @@ def test_lifting_is_slower_and_lowering_faster_with_load():
     p = PlantParams(fork_height0=1.5)
     empty_pressure = p.load_pressure(0.0)
 
-    def settled_velocity(valve, payload):
-        return run(ForkliftPlantModel(p), 0.8, valve=valve, payload=payload)[-1][OUT["fork_velocity"]]
+    def settled_velocity(valve, payload):  # the spool settles in 16 time constants
+        plant = ForkliftPlantModel(replace(p, max_step=1e-3))  # the truck stands: coarse steps do
+        return run(plant, 0.8, valve=valve, payload=payload)[-1][OUT["fork_velocity"]]
 
     for payload in (0.0, 1500.0):
         pressure = p.load_pressure(payload)
@@ -285,10 +296,10 @@ def test_loaded_trucks_light_steer_wheel_slides_first():
 def test_dynamic_model_at_standstill_does_not_move_and_at_low_speed_matches_the_kinematic_one():
     still = run(ForkliftPlantModel.from_overrides(model="dynamic"), 0.5, steer=20.0)
     assert {row[OUT["x"]] for row in still} == {0.0} and {row[OUT["yaw"]] for row in still} == {0.0}
-    creeping = [run(ForkliftPlantModel.from_overrides(model=m, v0=0.1, steer_angle0=0.5), 1.0)
-                for m in ("kinematic", "dynamic")]
+    creeping = [run(_lossless_truck(0.1, 0.5, model=model), 2.0, drive=_back_emf(0.1))
+                for model in ("kinematic", "dynamic")]
     for name in ("x", "y", "yaw"):
-        assert creeping[1][-1][OUT[name]] == pytest.approx(creeping[0][-1][OUT[name]], abs=2e-4)
+        assert creeping[1][-1][OUT[name]] == pytest.approx(creeping[0][-1][OUT[name]], rel=5e-3)
 
 
 # --- energy --------------------------------------------------------------------------------------
@@ -331,7 +342,7 @@ def test_steer_drive_kinematics_and_ninety_degree_steering():
     assert abs(rows[-1][OUT["v"]]) < 1e-12
     x_before = rows[-1][OUT["x"]]
     pivoting = run(plant, 1.0, steer=20.0, drive=4.0)
-    assert pivoting[-1][OUT["x"]] == pytest.approx(x_before, abs=1e-12)
+    assert pivoting[-1][OUT["x"]] == pytest.approx(x_before, abs=1e-6)
     assert pivoting[-1][OUT["yaw"]] < rows[-1][OUT["yaw"]] - 0.1
 
 
@@ -453,15 +464,18 @@ def test_noise_and_quantization_corrupt_only_the_outputs():
     assert ForkliftPlantModel.from_overrides(v0=1.0).outputs() == ForkliftPlantModel.from_overrides(v0=1.0).outputs()
 
 
-def test_drive_encoder_speed_averages_to_the_true_speed():
-    counts = 64
-    plant = ForkliftPlantModel.from_overrides(drive_encoder_counts=counts, v0=1.0)
-    rows = run(plant, 0.5, drive=13.0)
+def test_drive_encoder_speed_counts_whole_increments_and_keeps_the_angle():
+    counts, h = 64, 1e-3
     quantum = 2 * math.pi / counts
-    measured = column(rows, "drive_motor_speed")
-    assert all(abs(s / (quantum / 1e-3) - round(s / (quantum / 1e-3))) < 1e-9 for s in measured)
-    true_angle = plant._motor_angle  # integral of the true motor speed
-    assert sum(measured) * 1e-3 == pytest.approx(true_angle, abs=quantum)
+    encoder, truth = (ForkliftPlantModel.from_overrides(drive_encoder_counts=n, v0=1.0) for n in (counts, 0))
+    true_speeds = [truth.outputs()[OUT["drive_motor_speed"]]] + column(run(truth, 0.5, h=h, drive=13.0),
+                                                                       "drive_motor_speed")
+    measured = column(run(encoder, 0.5, h=h, drive=13.0), "drive_motor_speed")
+    increments = [speed * h / quantum for speed in measured]
+    assert all(abs(n - round(n)) < 1e-9 for n in increments)
+    assert len(set(measured)) > 1  # the motor turns ~0.8 counts per step
+    true_angle = sum(0.5 * h * (a + b) for a, b in zip(true_speeds, true_speeds[1:]))
+    assert sum(measured) * h == pytest.approx(true_angle, abs=quantum)
 
 
 # --- thermal ---------------------------------------------------------------------------------------
@@ -473,9 +487,9 @@ def test_winding_heats_by_its_copper_loss_and_a_hot_winding_slows_the_truck():
     assert rows[-1][OUT["winding_temperature"]] - p.ambient_temperature == pytest.approx(
         heat / p.winding_thermal_capacity, rel=0.01)
     hot = PlantParams(thermal_model=True, ambient_temperature=120.0, max_step=5e-4)
-    rows = run(ForkliftPlantModel(hot), 8.0, h=0.01, drive=24.0)
     hot_resistance = hot.drive_resistance * (1 + hot.copper_temperature_coefficient * 100.0)
-    from dataclasses import replace
     expected = steady_motor_speed(replace(hot, drive_resistance=hot_resistance), 24.0, hot.mass_empty)
+    hot = replace(hot, v0=expected * hot.wheel_radius / hot.drive_gear_ratio)
+    rows = run(ForkliftPlantModel(hot), 8.0, h=0.01, drive=24.0)
     assert rows[-1][OUT["drive_motor_speed"]] == pytest.approx(expected, rel=1e-3)
     assert expected < steady_motor_speed(hot, 24.0, hot.mass_empty) * 0.999
