@@ -298,6 +298,7 @@ class McapRecorder(Observer):
     def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
         if level not in EVENT_LEVELS:
             raise ValueError(f"event level must be one of {', '.join(EVENT_LEVELS)}, got {level!r}")
+        self._last_t_ns = max(self._last_t_ns, t_ns)
         self._write(self._events_channel, t_ns, foxglove.log(t_ns, level, source, message))
 
     def finish(self, status: str) -> None:

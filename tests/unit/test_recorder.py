@@ -13,9 +13,10 @@ from pathlib import Path
 import jsonschema
 import orjson
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
-from mcap.records import Message
 
 from forklift_cosim.orchestration import foxglove
 from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
@@ -67,7 +68,7 @@ def drive(recorder: McapRecorder, run: RunInfo, ticks: int, event_at: int | None
     recorder.start(run)
     for tick in range(1, ticks + 1):
         t_ns = tick * PLANT_PERIOD_NS
-        if tick % 100 == 0 and tick // 100 % subscriptions.get(1, 0) == 0:
+        if tick % 100 == 0 and 1 in subscriptions and (tick // 100) % subscriptions[1] == 0:
             recorder.on_step(1, t_ns, *controller_values(t_ns))
         if tick % subscriptions[0] == 0:
             recorder.on_step(0, t_ns, [12.0], plant_outputs(t_ns))
@@ -182,11 +183,11 @@ def test_round_trip_through_trace(finished_trace):
 def test_non_finite_values_become_null_and_read_back_as_nan(tmp_path):
     path = tmp_path / "run.mcap"
     run = make_run()
-    recorder = McapRecorder(path)
+    recorder = McapRecorder(path, scene_rate_hz=100)  # a scene at every recorded plant step
     recorder.subscriptions(run)
     recorder.start(run)
     recorder.on_step(1, 10_000_000, [1.0, math.nan], [math.inf])
-    recorder.on_step(0, 40_000_000, [1.0], [math.nan, 0.0, 0.0, 0.0, 0.0])  # a scene step with a NaN pose
+    recorder.on_step(0, 10_000_000, [1.0], [math.nan, 0.0, 0.0, 0.0, 0.0])
     recorder.finish("failed")
     topics = messages_by_topic(path)
     assert orjson.loads(topics["/signals/speed_pid"][0].data) == {"t": 0.01, "ref": 1.0, "meas": None, "u": None}
@@ -236,8 +237,9 @@ def test_foxglove_messages_validate_against_published_schemas(tmp_path):
     path = tmp_path / "run.mcap"
     recorder = McapRecorder(path)
     drive(recorder, make_run(), ticks=4_000, event_at=3_000)
-    recorder.add_line(300_000_000, "prediction", [[0.0, 0.0], [1.0, 0.5, 0.2]])
-    recorder.on_step(0, 400_000_000, [12.0], plant_outputs(400_000_000))  # the scene step after add_line
+    recorder.add_line(400_000_000, "prediction", [[0.0, 0.0], [1.0, 0.5, 0.2]])
+    for t_ns in range(410_000_000, 440_000_001, 10_000_000):  # up to the next scene step
+        recorder.on_step(0, t_ns, [12.0], plant_outputs(t_ns))
     recorder.finish("failed")
     validators = {f"foxglove.{n}": jsonschema.Draft202012Validator(_published(n))
                   for n in ("FrameTransform", "SceneUpdate", "Log")}
@@ -316,15 +318,19 @@ def test_pallet_pocket_taller_than_pallet_is_a_parameter_error(tmp_path):
 def test_added_line_appears_in_every_later_scene(tmp_path):
     path = tmp_path / "run.mcap"
     run = make_run()
-    recorder = McapRecorder(path)
+    recorder = McapRecorder(path, scene_rate_hz=100)
     recorder.subscriptions(run)
     recorder.start(run)
     points = [[1.0, 2.0], [3.0, 4.0]]
-    recorder.add_line(10_000_000, "prediction", points)
-    for t_ns in (40_000_000, 80_000_000):
+    recorder.on_step(0, 10_000_000, [12.0], plant_outputs(10_000_000))
+    recorder.add_line(15_000_000, "prediction", points)
+    for t_ns in (20_000_000, 30_000_000):
         recorder.on_step(0, t_ns, [12.0], plant_outputs(t_ns))
     recorder.finish("ok")
-    for message in messages_by_topic(path)["/scene"]:
+    scenes = messages_by_topic(path)["/scene"]
+    assert [m.log_time for m in scenes] == [10_000_000, 20_000_000, 30_000_000]
+    assert [e["id"] for e in orjson.loads(scenes[0].data)["entities"]] == ["truck"]
+    for message in scenes[1:]:
         lines = [e for e in orjson.loads(message.data)["entities"] if e["id"] == "line/prediction"]
         assert [[p["x"], p["y"]] for p in lines[0]["lines"][0]["points"]] == points
 
@@ -386,10 +392,12 @@ def test_killed_writer_leaves_its_complete_chunks_readable(tmp_path):
     # mcap's seeking reader needs the footer; its stream reader reads on until the cut.
     with open(path, "rb") as stream, pytest.raises(Exception):
         list(make_reader(stream).iter_messages())
-    times = []
-    with open(path, "rb") as stream, pytest.raises(Exception):
+    times, topics = [], {}
+    with open(path, "rb") as stream, pytest.raises(McapError):
         for record in StreamReader(stream).records:
-            if isinstance(record, Message) and record.channel_id == 3:  # /signals/plant
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message) and topics[record.channel_id] == "/signals/plant":
                 times.append(record.log_time)
     assert times == [k * 10_000_000 for k in range(1, len(times) + 1)]  # a gap-free prefix
     assert len(times) > 900  # of 1000: only the chunk in progress (16 KiB) is lost
