@@ -20,11 +20,12 @@ def demo_system(tracker: str | None = None):
     system = prepare_system("forklift", tracker=tracker)
     events = (
         EventSpec(int(0.5 * NS_PER_S), "override", "fork", "height_ref", POCKET_HEIGHT, key="demo: align forks"),
-        EventSpec(int(30 * NS_PER_S), "ramp", "fork", "height_ref", LIFT_HEIGHT, int(2 * NS_PER_S),
+        EventSpec(int(19 * NS_PER_S), "ramp", "fork", "height_ref", LIFT_HEIGHT, int(2 * NS_PER_S),
                   key="demo: lift the pallet"),
-        EventSpec(int(31 * NS_PER_S), "override", "plant", "payload_mass", 800.0, key="demo: pallet on the forks"),
+        EventSpec(int(19.5 * NS_PER_S), "override", "plant", "payload_mass", 800.0,
+                  key="demo: pallet on the forks"),
     )
-    return replace(system, events=system.events + events, stop_time_ns=36 * NS_PER_S)
+    return replace(system, events=system.events + events, stop_time_ns=24 * NS_PER_S)
 
 
 def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
@@ -38,9 +39,8 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
     trace = Trace(trace_path)
     plant = trace.signals("plant")
     tracker = trace.signals("tracker")
-    scene = trace.scene() if hasattr(trace, "scene") else {}
     figure, (ax_xy, ax_err) = plt.subplots(1, 2, figsize=(13, 5.5))
-    path = (scene or {}).get("path")
+    path = trace.scene_path()
     if path:
         ax_xy.plot([p[0] for p in path], [p[1] for p in path], "k--", lw=1, label="path")
     ax_xy.plot(plant["x"], plant["y"], "C0", lw=1.8, label="front axle (driven)")

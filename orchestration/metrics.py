@@ -57,6 +57,7 @@ class MetricsObserver(Observer):
         self._steer_rate_sq, self._steer_rate_n = 0.0, 0
         self._plant_last: Sequence[float] | None = None
         self._tracker_last: Sequence[float] | None = None
+        self._plant_at_done: Sequence[float] | None = None
         self._events: list[str] = []
 
     def on_step(self, component: int, t_ns: int, inputs, outputs) -> None:
@@ -72,6 +73,8 @@ class MetricsObserver(Observer):
             if "steer_ref" in names:
                 self._steer_ref.append(outputs[names["steer_ref"]])
             self._tracker_last = list(outputs)
+            if self._plant_at_done is None and "done" in names and outputs[names["done"]] > 0.5:
+                self._plant_at_done = self._plant_last  # the approach is over: judge the fork tip here
         if component == self.plant:
             if "tip_margin" in names:
                 self._tip_margin = min(self._tip_margin, outputs[names["tip_margin"]])
@@ -132,7 +135,7 @@ class MetricsObserver(Observer):
     def _fork_tip_metrics(self) -> dict[str, Any]:
         pallet = (self.run.scene or {}).get("pallet")
         names = self._index[self.plant]
-        last = self._plant_last
+        last = self._plant_at_done or self._plant_last
         if not pallet or not all(k in names for k in ("fork_tip_x", "fork_tip_y", "fork_height")):
             return {}
         # Pocket entrance: the pallet face nearest the truck, at the pallet's centre line.

@@ -84,9 +84,8 @@ def _media_type(name: str) -> str:
 class _PlantView:
     """Where the plant's pose and fork height sit in its output list."""
 
-    def __init__(self, index: int, component: ComponentInfo):
+    def __init__(self, component: ComponentInfo):
         outputs = component.output_names
-        self.index = index
         self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
         self.fork_index = outputs.index(FORK_HEIGHT_OUTPUT) if FORK_HEIGHT_OUTPUT in outputs else None
         self.shape = foxglove.TruckShape.from_parameters(component.parameters)
@@ -159,8 +158,8 @@ class McapRecorder(Observer):
         index = names.index(name)
         return index if _PlantView.has_pose(run.components[index]) else None
 
-    def _plan(self, run: RunInfo) -> dict[int, tuple[int, int, int]]:
-        """Component index -> (call every n-th step, record signals every k-th call, scene every m-th call).
+    def _plan(self, run: RunInfo) -> tuple[int | None, dict[int, tuple[int, int, int]]]:
+        """(plant index or None, {component index: (call every n-th step, signals every k-th call, scene every m-th call)}).
 
         k or m is 0 when that output is not produced. The plant is called at the gcd of its
         signal and scene decimations so one subscription serves both.
@@ -173,16 +172,15 @@ class McapRecorder(Observer):
             call_every = gcd(signal_every, scene_every)
             if call_every:
                 plan[index] = (call_every, signal_every // call_every, scene_every // call_every)
-        return plan
+        return plant, plan
 
     def subscriptions(self, run: RunInfo) -> dict[int, int]:
-        return {index: call_every for index, (call_every, _, _) in self._plan(run).items()}
+        return {index: call_every for index, (call_every, _, _) in self._plan(run)[1].items()}
 
     # --- writing ---------------------------------------------------------------------------------
     def start(self, run: RunInfo) -> None:
         # Everything that can reject the run is checked before the file is created.
-        plan = self._plan(run)
-        plant = self._plant_index(run)
+        plant, plan = self._plan(run)
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
         static = []
@@ -231,7 +229,7 @@ class McapRecorder(Observer):
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
-                    _PlantView(index, component), write_signals, signal_stride, scene_stride)
+                    _PlantView(component), write_signals, signal_stride, scene_stride)
             else:
                 self._handlers[index] = write_signals
         if static:
