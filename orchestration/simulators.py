@@ -160,6 +160,7 @@ class FmiSimulator(Simulator):
         self.model_name = self.archive.description.modelName
         self.variables = self.archive.variables
         self._fmu = None
+        self._fatal = False
         self._messages: deque[str] = deque(maxlen=20)
         self._time = 0.0
 
@@ -190,6 +191,11 @@ class FmiSimulator(Simulator):
         self._messages.append(f"[{FMI_STATUS[status] if 0 <= status < 6 else status}] {text}")
 
     def _check(self, status: int, call: str, time: float | None = None):
+        if status == 4:
+            # FMI 2.0 §2.1.3: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
+            # (pythonfmu has already released the instance's Python objects; freeing it again
+            # corrupts the interpreter's memory).
+            self._fatal = True
         if status > 1:  # warnings pass
             messages = list(self._messages)
             # pythonfmu adds a generic "[fatal] Fatal py exception" after the model's own error message
@@ -281,7 +287,7 @@ class FmiSimulator(Simulator):
 
     def terminate(self):
         fmu, self._fmu = self._fmu, None
-        if fmu is None:
+        if fmu is None or self._fatal:
             return
         try:
             self._dll.fmi2Terminate(self._component)  # may fail after an error: free regardless

@@ -344,6 +344,9 @@ def info_text(path) -> str:
         f"({info['duration_s']:.3f} s), {info['messages']} messages",
     ]
     for name, values in info["metadata"].items():
+        if name == "parameters":  # dozens per plant: count them, Trace.metadata() has them all
+            lines.append(f"metadata parameters: {len(values)} values of {len({k.partition('.')[0] for k in values})} components")
+            continue
         lines.append(f"metadata {name}:")
         lines += [f"  {key} = {value}" for key, value in values.items()]
     if info["attachments"]:
@@ -397,9 +400,9 @@ def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
     if draw_track:
         track = figure.add_subplot(grid[:, 0])
         reference = trace.scene_path()
-        if reference:
-            track.plot(*zip(*reference), "--", color="0.6", label="path")
         track.plot(data["plant"]["x"], data["plant"]["y"], label="plant")
+        if reference:  # on top: the track often hides it
+            track.plot(*zip(*reference), "--", color="0.3", lw=1, label="path")
         track.set(xlabel="x [m]", ylabel="y [m]", title="track")
         track.set_aspect("equal", adjustable="datalim")
         track.legend(loc="best")

@@ -1,0 +1,122 @@
+"""The default cascade through FMI: agrees with the monolithic reference, Jacobi differs as it should,
+faults stop the run with a readable trace, and FMU state save/restore is exact."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from mcap.reader import make_reader
+
+from forklift_cosim.orchestration.execution import Execution
+from forklift_cosim.orchestration.observer import Observer
+from forklift_cosim.orchestration.reference import InProcessSimulator
+from forklift_cosim.orchestration.run import prepare_system, run_system
+from forklift_cosim.orchestration.simulators import FmiSimulator
+from forklift_cosim.orchestration.system import NS_PER_S, EventSpec
+
+
+class Grab(Observer):
+    """Every step of every component slower than 1 kHz, and the plant every 100th step."""
+
+    def subscriptions(self, run):
+        self.rows = []
+        return {i: 1 if c.period_ns >= 1_000_000 else 100 for i, c in enumerate(run.components)}
+
+    def on_step(self, component, t_ns, inputs, outputs):
+        self.rows.append((component, t_ns, tuple(outputs)))
+
+
+def trajectory(system, fmu_dir, **kw):
+    grab = Grab()
+    Execution(system, fmu_dir=fmu_dir, **kw).run(observers=[grab])
+    return grab.rows
+
+
+def test_cosimulation_agrees_with_the_monolithic_reference(fmu_dir):
+    system = prepare_system("forklift", stop_time=2.0, assignments=["tracker.path=s_curve"])
+    through_fmi = trajectory(system, fmu_dir)
+    in_process = trajectory(system, fmu_dir, simulator_factory=InProcessSimulator.factory)
+    assert len(through_fmi) == len(in_process) > 500
+    worst = max(abs(a - b) for ra, rb in zip(through_fmi, in_process) for a, b in zip(ra[2], rb[2]))
+    assert worst <= 1e-12
+
+
+def test_jacobi_runs_and_differs_from_gauss_seidel_by_its_extra_delays(fmu_dir):
+    system = prepare_system("forklift", stop_time=1.0, assignments=["tracker.path=straight"])
+    gauss_seidel = trajectory(system, fmu_dir)
+    jacobi = trajectory(system, fmu_dir, jacobi=True)
+    assert len(gauss_seidel) == len(jacobi)
+    assert gauss_seidel != jacobi  # one sample of delay per layer changes the trajectory
+    # ... but the truck still drives off along the path in both
+    plant = [r for r in jacobi if r[0] == 6]
+    assert plant[-1][2][0] > 0.1
+
+
+def test_nan_from_a_model_stops_the_run_and_leaves_a_readable_trace(fmu_dir, tmp_path):
+    system = prepare_system("forklift", stop_time=3.0)
+    # a NaN payload input makes the plant raise; the FMU reports it and the run stops
+    event = EventSpec(int(1.0 * NS_PER_S), "override", "plant", "payload_mass", float("nan"), key="test")
+    system = replace(system, events=system.events + (event,))
+    trace = tmp_path / "trace.mcap"
+    result = run_system(system, trace_path=trace, fmu_dir=fmu_dir, build=False)
+    assert result.status == "failed"
+    assert "plant" in result.error and "payload_mass" in result.error and "t=1" in result.error
+    with open(trace, "rb") as stream:
+        reader = make_reader(stream)
+        topics = {}
+        for schema, channel, message in reader.iter_messages():
+            topics.setdefault(channel.topic, []).append(message.log_time)
+    assert max(topics["/signals/plant"]) <= 1.0 * NS_PER_S + 100_000
+    assert max(topics["/signals/plant"]) >= 0.9 * NS_PER_S
+    assert "/events" in topics and max(topics["/events"]) >= NS_PER_S
+
+
+def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
+    plant = FmiSimulator("plant", fmu_dir / "ForkliftPlant.fmu")
+    inputs = [n for n, v in plant.variables.items() if v.causality == "input"]
+    plant.configure(inputs, ["x", "y", "yaw", "v", "steer_angle", "fork_height", "battery_voltage"])
+    plant.initialize({"model": "dynamic"}, {}, 0.0)
+    command = [20.0, 3.0, 0.5, 500.0, 0.02, 0.0, 1.0]
+
+    def run(steps, t0):
+        out = []
+        for k in range(steps):
+            plant.set_inputs(command)
+            plant.do_step(t0 + k * 1e-4, 1e-4)
+            out.append(plant.get_outputs())
+        return out
+
+    run(300, 0.0)
+    fmu, component = plant._fmu, plant._component
+    state = fmu.getFMUstate()
+    serialized = fmu.serializeFMUstate(state)
+    first = run(500, 0.03)
+    fmu.setFMUstate(state)
+    assert run(500, 0.03) == first
+    fmu.setFMUstate(fmu.deSerializeFMUstate(serialized))
+    assert run(500, 0.03) == first
+    plant.terminate()
+
+
+@pytest.mark.parametrize("model, parameter, value, words", [
+    ("ForkliftPlant", "wheelbase", -1.0, "parameter 'wheelbase' = -1.0"),
+    ("ForkliftPlant", "mass_empty", 0.0, "parameter 'mass_empty' = 0.0"),
+    ("ForkliftPlant", "configuration", "tricycle", "parameter 'configuration' = 'tricycle'"),
+    ("ForkliftPlant", "model", "magic", "parameter 'model' = 'magic'"),
+    ("ForkliftPlant", "steer_angle_max", 1.5, "parameter 'steer_angle_max' = 1.5"),
+    ("PID", "antiwindup", "sometimes", "'antiwindup'"),
+    ("PID", "u_min", 1e10, "u_min"),
+    ("CurrentLoop", "inductance", -1.0, "inductance"),
+    ("PathLQR", "path", "no_such_path", "parameter 'path' = 'no_such_path'"),
+    ("PathLQR", "lateral_error_max", -0.1, "lateral_error_max"),
+])
+def test_bad_parameters_give_an_error_status_and_a_message(fmu_dir, model, parameter, value, words):
+    simulator = FmiSimulator("dut", fmu_dir / f"{model}.fmu")
+    simulator.configure([], [])
+    with pytest.raises(Exception) as error:
+        simulator.initialize({parameter: value}, {}, 0.0)
+    text = str(error.value)
+    assert "fmi2ExitInitializationMode returned" in text and words in text
+    assert "Traceback" not in text
+    simulator.terminate()
