@@ -108,6 +108,7 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
     ("PID", "antiwindup", "sometimes", "'antiwindup'"),
     ("PID", "u_min", 1e10, "u_min"),
     ("CurrentLoop", "inductance", -1.0, "inductance"),
+    ("ForkLoop", "kp_up", -2.0, "kp_up"),
     ("PathLQR", "path", "no_such_path", "parameter 'path' = 'no_such_path'"),
     ("PathLQR", "lateral_error_max", -0.1, "lateral_error_max"),
 ])
@@ -120,3 +121,22 @@ def test_bad_parameters_give_an_error_status_and_a_message(fmu_dir, model, param
     assert "fmi2ExitInitializationMode returned" in text and words in text
     assert "Traceback" not in text
     simulator.terminate()
+
+
+def test_tunable_gain_change_through_fmi_is_bumpless(fmu_dir):
+    pid = FmiSimulator("pid", fmu_dir / "PID.fmu")
+    pid.configure(["ref", "meas", "ff"], ["u"])
+    pid.initialize({"kp": 2.0, "ki": 5.0}, {}, 0.0)
+    outputs = []
+    for k in range(40):
+        if k == 20:
+            pid.set_parameter("kp", 6.0)
+            pid.set_parameter("ki", 1.0)
+        pid.set_inputs([1.0, 0.5, 0.0])  # constant error 0.5
+        pid.do_step(k * 0.01, 0.01)
+        outputs.append(pid.get_outputs()[0])
+    steps = [b - a for a, b in zip(outputs, outputs[1:])]
+    # with a constant error the output ramps by ki*e*dt per step; the gain change adds no jump
+    assert abs(steps[18] - 5.0 * 0.5 * 0.01) < 1e-9
+    assert abs(steps[19] - 1.0 * 0.5 * 0.01) < 1e-9
+    pid.terminate()

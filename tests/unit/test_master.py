@@ -162,3 +162,21 @@ def test_non_finite_output_stops_the_run_naming_instance_variable_and_time():
     assert "t=3e-08 s" in str(failure.value)
     assert observer.status == "failed"
     assert observer.events and observer.events[0][1] == "error" and "echo" in observer.events[0][3]
+
+
+def test_ctrl_c_finishes_the_observers_as_interrupted():
+    from forklift_cosim.orchestration.master import RunInterrupted
+
+    class Interrupting(Fake):
+        def do_step(self, time, step):
+            super().do_step(time, step)
+            if self.count == 5:
+                raise KeyboardInterrupt
+
+    log = []
+    observer = Collect(every=1)
+    master = Master([Fake("ctrl", log), Interrupting("plant", log)], [10, 10], [Link(1, 0, 0, 0)])
+    with pytest.raises(RunInterrupted, match="interrupted at t=4e-08 s"):
+        master.run(1000, [observer])
+    assert observer.status == "interrupted"
+    assert observer.events[-1][1] == "warning" and "interrupted" in observer.events[-1][3]
