@@ -1,0 +1,89 @@
+"""Scenario events on the full cascade through FMI: payload and slope changes, fork steps and faults."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from forklift_cosim.orchestration.execution import Execution
+from forklift_cosim.orchestration.observer import Observer
+from forklift_cosim.orchestration.run import prepare_system
+from forklift_cosim.orchestration.system import NS_PER_S, EventSpec
+
+
+class Signals(Observer):
+    """The named components' outputs every 10 ms, as numpy arrays."""
+
+    def __init__(self, *names):
+        self.names = names
+
+    def subscriptions(self, run):
+        self.components = {i: c for i, c in enumerate(run.components) if c.name in self.names}
+        self.rows = {c.name: [] for c in self.components.values()}
+        return {i: max(1, round(1e7 / c.period_ns)) for i, c in self.components.items()}
+
+    def on_step(self, component, t_ns, inputs, outputs):
+        self.rows[self.components[component].name].append([t_ns * 1e-9, *outputs])
+
+    def series(self, component, name):
+        info = next(c for c in self.components.values() if c.name == component)
+        data = np.array(self.rows[component])
+        return data[:, 0], data[:, 1 + info.output_names.index(name)]
+
+
+def run_with(events, stop=6.0, path="straight"):
+    system = prepare_system("forklift", stop_time=stop, assignments=[f"tracker.path={path}"])
+    system = replace(system, events=tuple(EventSpec(int(t * NS_PER_S), action, target.split(".")[0],
+                                                    target.split(".")[1], value, int(duration * NS_PER_S), "test")
+                                          for t, action, target, value, duration in events))
+    signals = Signals("plant", "fork", "steer_pid")
+    return system, signals
+
+
+def execute(system, signals, fmu_dir):
+    Execution(system, fmu_dir=fmu_dir).run(observers=[signals])
+    return signals
+
+
+def test_payload_slope_and_fork_steps_reach_the_plant_at_their_times(fmu_dir):
+    base = [(1.0, "override", "plant.payload_mass", 1500.0, 0.0), (0.5, "override", "fork.height_ref", 0.6, 0.0)]
+    flat = execute(*run_with(base), fmu_dir)
+    slope = execute(*run_with(base + [(1.5, "override", "plant.slope", 0.03, 0.0)]), fmu_dir)
+    t, payload = slope.series("plant", "payload_measured")
+    assert payload[t < 0.99].max() == 0.0 and payload[t > 1.01].min() == 1500.0
+    t, height = slope.series("plant", "fork_height")
+    assert abs(height[t < 0.5][-1] - 0.1) < 0.01 and abs(height[-1] - 0.6) < 0.01
+    t, on_slope = slope.series("plant", "drive_current")
+    _, on_flat = flat.series("plant", "drive_current")
+    assert np.array_equal(on_slope[t < 1.5], on_flat[t < 1.5])  # identical until the slope event
+    # climbing 3 % with 3.5 t takes m g sin(a) r / (k_t G) = 3500*9.81*0.03*0.25/(0.15*20) = 86 A more
+    extra = on_slope[t > 5.0].mean() - on_flat[t > 5.0].mean()
+    assert 75.0 < extra < 95.0
+
+
+def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
+    system, signals = run_with([
+        (0.2, "override", "plant.fork_stuck", 1.0, 0.0),
+        (0.3, "override", "fork.height_ref", 0.8, 0.0),
+        (2.0, "override", "plant.fork_stuck", 0.0, 0.0),
+    ], stop=6.0)
+    execute(system, signals, fmu_dir)
+    t, height = signals.series("plant", "fork_height")
+    assert np.ptp(height[(t > 0.2) & (t < 2.0)]) < 1e-3  # jammed: the mast does not move
+    t, valve = signals.series("fork", "valve_cmd")
+    assert valve[(t > 1.0) & (t < 2.0)].min() > 0.99  # the loop is saturated while jammed
+    t, height = signals.series("plant", "fork_height")
+    assert abs(height[-1] - 0.8) < 0.01  # released, it gets there
+    assert height.max() < 0.8 + 0.03  # and anti-windup keeps the overshoot small
+
+
+def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
+    results = []
+    for scale in (1.0, 4.0):
+        system, signals = run_with([(0.5, "ramp", "plant.steer_friction_scale", scale, 1.0)], stop=5.0,
+                                   path="s_curve")
+        execute(system, signals, fmu_dir)
+        t, current = signals.series("plant", "steer_current")
+        results.append(np.abs(current[t > 2.0]).mean())
+    assert results[1] > 1.5 * results[0]
