@@ -1,0 +1,88 @@
+"""Resolving a system against its simulators: cascade order, --set, types (fake simulators, no FMU)."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from forklift_cosim.orchestration.execution import Execution, apply_assignments, parse_assignment
+from forklift_cosim.orchestration.simulators import Simulator, VariableInfo
+from forklift_cosim.orchestration.system import BadInput, parse_system
+
+MODELS = {  # model -> (inputs, outputs, parameters {name: type})
+    "Outer": (("meas",), ("ref",), {"gain": "Real"}),
+    "Inner": (("ref", "meas"), ("u",), {"mode": "String"}),
+    "Plant": (("u",), ("y",), {}),
+}
+
+
+class FakeFmu(Simulator):
+    def __init__(self, name, path):
+        self.name, self.model_name = name, path.stem
+        inputs, outputs, parameters = MODELS[self.model_name]
+        table = [(n, "input", "Real") for n in inputs] + [(n, "output", "Real") for n in outputs] + [
+            (n, "parameter", t) for n, t in parameters.items()]
+        self.variables = {n: VariableInfo(n, c, t, i, 0.0, "", "", "tunable") for i, (n, c, t) in enumerate(table)}
+
+    def configure(self, input_names, output_names):
+        self.input_names, self.output_names = tuple(input_names), tuple(output_names)
+
+    def initialize(self, parameters, inputs, start_time): ...
+    def set_inputs(self, values): ...
+    def do_step(self, time, step): ...
+    def get_outputs(self): return [0.0] * len(self.output_names)
+    def set_parameter(self, name, value): ...
+    def get_string(self, name): return ""
+    def terminate(self): ...
+
+
+SYSTEM = """
+connections = ["p.y -> o.meas", "o.ref -> i.ref", "p.y -> i.meas", "i.u -> p.u"]
+[components.p]
+fmu = "Plant"
+rate_hz = 1000
+role = "plant"
+[components.i]
+fmu = "Inner"
+rate_hz = 100
+[components.o]
+fmu = "Outer"
+rate_hz = 50
+"""
+
+
+def execution(text=SYSTEM, **kw):
+    return Execution(parse_system(tomllib.loads(text), "test.toml"), simulator_factory=FakeFmu, **kw)
+
+
+def test_cascade_order_is_outer_to_inner_with_the_plant_last_whatever_the_file_order():
+    ex = execution()
+    names = list(ex.simulators)
+    assert [names[i] for i in ex.order] == ["o", "i", "p"]
+
+
+def test_order_can_be_overridden():
+    ex = execution('order = ["i", "o", "p"]\n' + SYSTEM)
+    names = list(ex.simulators)
+    assert [names[i] for i in ex.order] == ["i", "o", "p"]
+
+
+def test_a_loop_among_controllers_warns_and_keeps_file_order():
+    text = SYSTEM.replace('"p.y -> i.meas"', '"i.u -> o.meas"').replace('"p.y -> o.meas", ', "")
+    warnings = []
+    ex = execution(text, warn=warnings.append)
+    assert any("form a loop" in w for w in warnings)
+    names = list(ex.simulators)
+    assert names[ex.order[-1]] == "p"
+
+
+def test_assignments_parse_values_and_types_are_checked():
+    assert parse_assignment("o.gain=2") == ("o", "gain", 2)
+    assert parse_assignment("i.mode=fast") == ("i", "mode", "fast")
+    assert parse_assignment("x.flag=true") == ("x", "flag", True)
+    system = parse_system(tomllib.loads(SYSTEM), "test.toml")
+    with pytest.raises(BadInput, match="--set i.mode=3.*expects a value of type String"):
+        Execution(apply_assignments(system, ["i.mode=3"]), simulator_factory=FakeFmu)
+    with pytest.raises(BadInput, match="expected instance.variable=value"):
+        parse_assignment("gain=2")
