@@ -23,8 +23,8 @@ class ForkLoop(FmuBase):
         Var("dead_zone_compensation", PARAMETER, True, description="jump over the valve dead zone"),
         real("height_ref", INPUT, 0.1, "m", "fork height reference"),
         real("height", INPUT, 0.1, "m", "measured fork height"),
-        real("payload_mass", INPUT, 0.0, "kg", "mass on the forks"),
-        real("valve_cmd", OUTPUT, 0.0, "1", "valve command, -1 (lower) .. 1 (lift)"),
+        real("payload_mass", INPUT, 0.0, "kg", "mass on the forks", min=0.0),
+        real("valve_cmd", OUTPUT, 0.0, "1", "valve command, -1 (lower) .. 1 (lift)", min=-1.0, max=1.0),
         real("height_error", OUTPUT, 0.0, "m", "height_ref - height"),
     )
 

@@ -90,6 +90,16 @@ _PARAMETERS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+# Parameters that may be negative (positions ahead of the front axle, initial pose); all others are >= 0.
+_SIGNED = {"payload_cg_x", "x0", "y0", "yaw0", "v0", "steer_angle0"}
+_INPUT_RANGES = {
+    "valve_cmd": {"min": -1.0, "max": 1.0},
+    "payload_mass": {"min": 0.0},
+    "fork_stuck": {"min": 0.0, "max": 1.0},
+    "steer_friction_scale": {"min": 0.0},
+}
+
+
 def _variables() -> tuple[Var, ...]:
     table = [
         Var("configuration", PARAMETER, _DEFAULTS.configuration,
@@ -104,8 +114,11 @@ def _variables() -> tuple[Var, ...]:
         Var("drive_encoder_counts", PARAMETER, _DEFAULTS.drive_encoder_counts,
             description="drive motor speed quantization, counts per revolution (0 = off)"),
     ]
-    table += [real(name, PARAMETER, getattr(_DEFAULTS, name), unit, text) for name, unit, text in _PARAMETERS]
-    table += [real(name, INPUT, 1.0 if name == "steer_friction_scale" else 0.0, *SIGNALS[name])
+    table += [real(name, PARAMETER, getattr(_DEFAULTS, name), unit, text,
+                   **({} if name in _SIGNED else {"min": 0.0}))
+              for name, unit, text in _PARAMETERS]
+    table += [real(name, INPUT, 1.0 if name == "steer_friction_scale" else 0.0, *SIGNALS[name],
+                   **_INPUT_RANGES.get(name, {}))
               for name in INPUT_NAMES]
     table += [real(name, OUTPUT, 0.0, *SIGNALS[name]) for name in OUTPUT_NAMES]
     return tuple(table)

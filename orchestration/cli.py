@@ -67,7 +67,7 @@ def cmd_run(args) -> int:
     from forklift_cosim.orchestration.run import prepare_system, run_system
 
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
-                            tracker=args.tracker)
+                            tracker=args.tracker, step=args.step)
     trace = None if args.no_trace else Path(args.out or f"runs/{system.name}/trace.mcap")
     result = run_system(system, trace_path=trace, fmu_dir=args.fmu_dir, jacobi=True if args.jacobi else None,
                         progress=not args.quiet, warn=_warn)
@@ -110,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  forklift-cosim run sys.toml --set plant.payload_mass=1500 --jacobi --out out.mcap")
     run.add_argument("system", nargs="?", help="system file (.toml or .ssp), default: the built-in 'forklift'")
     run.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
+    run.add_argument("--step", type=float, metavar="S",
+                     help="for an .ssp: the period in seconds of every component it gives no step size for")
     run.add_argument("--out", metavar="FILE.mcap", help="trace file (default: runs/<system>/trace.mcap)")
     run.add_argument("--no-trace", action="store_true", help="do not record a trace")
     run.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
@@ -132,9 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     demo.set_defaults(handler=cmd_demo)
 
+    from forklift_cosim.orchestration.ssp import add_export_parser
     from forklift_cosim.orchestration.trace import add_trace_parser
 
     add_trace_parser(commands)
+    add_export_parser(commands)
     return parser
 
 

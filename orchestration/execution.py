@@ -155,17 +155,21 @@ class Execution:
         for component in system.components:
             simulator = self.simulators[component.name]
             where = f"{system.source}: components.{component.name}"
-            params = {}
+            params, starts = {}, {}
             for key, value in component.parameters.items():
                 key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
                              else f"{where}.parameters.{key}")
                 info = simulator.variable(key, f"{key_where}: ")
+                if info.causality == "input" and (component.name, key) in system.overridden:
+                    starts[key] = coerce(value, info.type, key_where)  # --set on an input: its start value
+                    continue
                 if info.causality != "parameter":
                     raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
                 params[key] = coerce(value, info.type, f"{key_where} ({component.name}.{key})")
             self.parameters[component.name] = params
-            starts = {}
             for key, value in component.inputs.items():
+                if key in starts:  # --set wins over the file
+                    continue
                 info = simulator.variable(key, f"{where}.inputs.{key}: ")
                 if info.causality != "input":
                     raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
@@ -285,10 +289,15 @@ class Execution:
         return RunInfo(
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
-            attachments={Path(self.system.source).name if self.system.source.endswith(".toml") else "system.toml":
-                         self.system.text.encode()} if self.system.text else {},
+            attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
             scene=self.scene(),
         )
+
+    def _attachment_name(self) -> str:
+        source = self.system.source
+        if source.endswith(".ssp"):
+            return "SystemStructure.ssd"
+        return Path(source).name if source.endswith(".toml") else "system.toml"
 
     def scene(self) -> dict:
         """Path and pallet from a tracker's path_geometry output (JSON), for the trace's 3D view."""

@@ -209,7 +209,7 @@ class Master:
             simulators, due, transfers, hyper = self.simulators, self.due, self._transfers, self.hyperperiod
             biases = self.biases
             steps = [0] * count
-            steps_s = [p * 1e-9 for p in self.periods]
+            periods = self.periods
             delays = self.delays
             pending: list[list[float] | None] = [None] * count
             base = self.base_tick
@@ -227,7 +227,7 @@ class Master:
                 for _, update in active:
                     update(tick)
                 t_ns = tick * base
-                t = t_ns * 1e-9
+                t = t_ns / 1e9
                 phase = tick % hyper
                 for k in due[phase]:
                     simulator = simulators[k]
@@ -236,11 +236,13 @@ class Master:
                         for i, bias in biases[k].items():
                             inputs[i] += bias
                     simulator.set_inputs(inputs)
-                    simulator.do_step(t, steps_s[k])
+                    # libcosim's arithmetic: t = n/1e9, h = (n + d)/1e9 - t, so Jacobi runs are bit-identical
+                    step = (t_ns + periods[k]) / 1e9 - t
+                    simulator.do_step(t, step)
                     outputs = simulator.get_outputs()
                     total = sum(outputs)
                     if total - total != 0.0:
-                        self._raise_non_finite(k, outputs, t + steps_s[k])
+                        self._raise_non_finite(k, outputs, t + step)
                     offset = offsets[k]
                     if delays[k]:
                         if pending[k] is not None:

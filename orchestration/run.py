@@ -83,8 +83,9 @@ def with_tracker(system: SystemSpec, tracker: str | None) -> SystemSpec:
 
 
 def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Sequence[str] = (),
-                   stop_time: float | None = None, tracker: str | None = None) -> SystemSpec:
-    system = source if isinstance(source, SystemSpec) else load_system(source or "forklift")
+                   stop_time: float | None = None, tracker: str | None = None,
+                   step: float | None = None) -> SystemSpec:
+    system = source if isinstance(source, SystemSpec) else load_system(source or "forklift", step)
     system = with_tracker(system, tracker)
     if stop_time is not None:
         from forklift_cosim.orchestration.system import seconds_to_ns

@@ -8,6 +8,7 @@ every step is one batched set, one doStep and one batched get (DESIGN.md).
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 import tempfile
@@ -141,6 +142,8 @@ class FmuArchive:
     def open(cls, path: str | Path) -> "FmuArchive":
         path = Path(path).resolve()
         if path not in cls._cache:
+            if not cls._cache:
+                atexit.register(cls.clear_cache)
             cls._cache[path] = cls(path)
         return cls._cache[path]
 

@@ -1,0 +1,331 @@
+"""A campaign's reports, made from its runs and their records (metrics.json) alone:
+summary.csv, summary.json, junit.xml (the Ant/Jenkins JUnit shape CI tools read) and a
+self-contained report.html (pass/fail table, each metric across the sweep, each run's x-y track).
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import datetime
+import html
+import io
+import json
+import math
+import platform
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any, Sequence
+
+from forklift_cosim.orchestration.campaign import KNOWN_METRICS, Campaign, Run, judge, package_version
+
+NOT_RUN = "not run"
+# Criteria-free columns of the pass/fail table, beside the metrics the criteria name.
+TABLE_METRICS = ("rms_lateral_error", "max_lateral_error", "min_tip_margin", "final_progress")
+_XML_INVALID = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+def _status(record: dict | None) -> str:
+    return record["status"] if record is not None else NOT_RUN
+
+
+def _rows(runs: Sequence[Run], records: dict[str, dict]) -> list[dict]:
+    """One plain row per run: its labels, outcome, verdicts and metrics."""
+    rows = []
+    for run in runs:
+        record = records.get(run.id)
+        passed, verdicts = judge(run, record)
+        rows.append({
+            "id": run.id, "hash": run.hash, "scenario": run.point.scenario, "seed": run.point.seed,
+            "settings": run.point.labels, "status": _status(record), "passed": passed,
+            "error": (record or {}).get("error"),
+            "criteria": [{"criterion": c.text, "passed": v.passed, "detail": v.reason}
+                         for c, v in zip(run.point.criteria, verdicts)],
+            "wall_time": (record or {}).get("wall_time"), "sim_time": (record or {}).get("sim_time"),
+            "metrics": (record or {}).get("metrics", {}),
+        })
+    return rows
+
+
+def _metric_names(rows: Sequence[dict]) -> list[str]:
+    present = {name for row in rows for name in row["metrics"] if name not in ("status", "errors")}
+    return [m for m in KNOWN_METRICS if m in present] + sorted(present - set(KNOWN_METRICS))
+
+
+def _setting_names(rows: Sequence[dict]) -> list[str]:
+    names: list[str] = []
+    for row in rows:
+        for key in row["settings"]:
+            if key not in names and key not in ("scenario", "seed", "repeat"):
+                names.append(key)
+    return names
+
+
+def _strict(value):
+    """JSON without NaN/Infinity (which strict parsers reject): non-finite floats as strings."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
+def _failure_text(row: dict) -> str:
+    return "; ".join(c["detail"] for c in row["criteria"] if not c["passed"])
+
+
+def write_csv(rows: Sequence[dict], path: Path) -> None:
+    settings, metrics = _setting_names(rows), _metric_names(rows)
+    with open(path, "w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["id", "scenario", "seed", "status", "passed", "failed_criteria", "error", "wall_time",
+                         "sim_time", "hash", *settings, *metrics])
+        for row in rows:
+            writer.writerow([row["id"], row["scenario"], row["seed"], row["status"], row["passed"],
+                             _failure_text(row), (row["error"] or "").splitlines()[0] if row["error"] else "",
+                             row["wall_time"], row["sim_time"], row["hash"],
+                             *[row["settings"].get(k, "") for k in settings],
+                             *[row["metrics"].get(m, "") for m in metrics]])
+
+
+def _totals(rows: Sequence[dict]) -> dict[str, int]:
+    return {
+        "runs": len(rows),
+        "passed": sum(r["passed"] for r in rows),
+        "failed_criteria": sum(1 for r in rows if r["status"] == "ok" and not r["passed"]),
+        "failed_runs": sum(1 for r in rows if r["status"] in ("failed", "crashed")),
+        "not_run": sum(1 for r in rows if r["status"] == NOT_RUN),
+    }
+
+
+def write_json(campaign: Campaign, rows: Sequence[dict], path: Path) -> None:
+    data = {"campaign": campaign.name, "description": campaign.description, "source": campaign.source,
+            "system": campaign.system, "version": package_version(), "totals": _totals(rows), "runs": rows}
+    path.write_text(json.dumps(_strict(data), indent=2, allow_nan=False, default=str))
+
+
+# --- JUnit ----------------------------------------------------------------------------------------
+
+def _xml_text(text: Any) -> str:
+    return _XML_INVALID.sub("", _ANSI.sub("", str(text)))
+
+
+def _seconds(value) -> str:
+    return f"{max(0.0, float(value or 0.0)):.3f}"
+
+
+def write_junit(campaign: Campaign, rows: Sequence[dict], path: Path) -> None:
+    """testsuites > testsuite > testcase per run; a criterion not met is a <failure>, a run that
+    failed or crashed an <error>, a run not run <skipped>."""
+    failures = sum(1 for r in rows if r["status"] == "ok" and not r["passed"])
+    errors = sum(1 for r in rows if r["status"] in ("failed", "crashed"))
+    skipped = sum(1 for r in rows if r["status"] == NOT_RUN)
+    total_time = _seconds(sum(float(r["wall_time"] or 0.0) for r in rows))
+    counts = {"tests": str(len(rows)), "failures": str(failures), "errors": str(errors)}
+    suites = ET.Element("testsuites", {"name": f"forklift-cosim campaign {campaign.name}", **counts,
+                                       "time": total_time})
+    suite = ET.SubElement(suites, "testsuite", {
+        "name": campaign.name, **counts, "skipped": str(skipped), "time": total_time,
+        "timestamp": datetime.datetime.now().replace(microsecond=0).isoformat(),
+        "hostname": platform.node() or "localhost",
+    })
+    properties = ET.SubElement(suite, "properties")
+    for name, value in (("source", campaign.source), ("system", campaign.system), ("version", package_version())):
+        ET.SubElement(properties, "property", {"name": name, "value": _xml_text(value)})
+    for row in rows:
+        case = ET.SubElement(suite, "testcase", {"name": _xml_text(row["id"]),
+                                                 "classname": _xml_text(f"{campaign.name}.{row['scenario']}"),
+                                                 "time": _seconds(row["wall_time"])})
+        if row["status"] == NOT_RUN:
+            ET.SubElement(case, "skipped", {"message": "not run (the campaign was interrupted or filtered)"})
+        elif row["status"] != "ok":
+            error = _xml_text(row["error"] or row["status"])
+            element = ET.SubElement(case, "error", {"message": error.splitlines()[0] if error else row["status"],
+                                                    "type": row["status"]})
+            element.text = error
+        elif not row["passed"]:
+            failed = [c for c in row["criteria"] if not c["passed"]]
+            element = ET.SubElement(case, "failure", {
+                "message": _xml_text("criteria not met: " + ", ".join(c["criterion"] for c in failed)),
+                "type": "criteria"})
+            element.text = _xml_text("\n".join(c["detail"] for c in failed))
+        out = ET.SubElement(case, "system-out")
+        out.text = _xml_text(json.dumps(_strict({"settings": row["settings"], "metrics": row["metrics"]}),
+                                        default=str))
+    ET.indent(suites)
+    ET.ElementTree(suites).write(path, encoding="UTF-8", xml_declaration=True)
+
+
+# --- HTML -----------------------------------------------------------------------------------------
+
+def _png(figure) -> str:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=80)
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _numeric(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _sweep_axis(rows: Sequence[dict]) -> tuple[str | None, list[str]]:
+    """The numeric setting to plot metrics against (varies most, set in every run), and the others that vary."""
+    varying = []
+    for key in _setting_names(rows):
+        if key == "events":
+            continue
+        values = {repr(r["settings"].get(key)) for r in rows}
+        if len(values) > 1:
+            varying.append(key)
+    numeric = [k for k in varying if all(_numeric(r["settings"].get(k)) for r in rows)]
+    axis = max(numeric, key=lambda k: len({r["settings"][k] for r in rows}), default=None)
+    return axis, [k for k in varying if k != axis]
+
+
+def _metric_figures(rows: Sequence[dict]) -> list[tuple[str, str]]:
+    from matplotlib.figure import Figure
+
+    axis, others = _sweep_axis(rows)
+    figures = []
+    for metric in _metric_names(rows):
+        points = [(r, r["metrics"].get(metric)) for r in rows]
+        points = [(r, float(v)) for r, v in points if _numeric(v) and math.isfinite(v)]
+        if not points:
+            continue
+        figure = Figure(figsize=(5.2, 3.2))
+        ax = figure.add_subplot()
+        if axis is not None:
+            groups: dict[str, list] = {}
+            for row, value in points:
+                label = ", ".join(f"{k}={row['settings'].get(k)}" for k in ["scenario", *others]
+                                  if k != "scenario" or len({r["scenario"] for r in rows}) > 1)
+                groups.setdefault(label, []).append((row["settings"][axis], value, row["passed"]))
+            for label, group in groups.items():
+                group.sort()
+                line, = ax.plot([g[0] for g in group], [g[1] for g in group], "-", lw=1, label=label or None)
+                for x, y, passed in group:
+                    ax.plot([x], [y], "o" if passed else "x", color=line.get_color() if passed else "red", ms=5)
+            ax.set_xlabel(axis)
+            if any(groups) and len(groups) <= 8:
+                ax.legend(fontsize=6, loc="best")
+        else:
+            xs = range(len(points))
+            ax.bar(xs, [v for _, v in points], color=["tab:green" if r["passed"] else "tab:red" for r, _ in points])
+            ax.set_xticks(list(xs), [r["id"] for r, _ in points], rotation=60, ha="right", fontsize=6)
+        ax.set_title(metric, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        figure.tight_layout()
+        figures.append((metric, _png(figure)))
+    return figures
+
+
+def _trajectory_figure(trace_path: Path, title: str, passed: bool) -> str | None:
+    from matplotlib.figure import Figure
+
+    from forklift_cosim.orchestration.trace import Trace, TraceError
+
+    try:
+        trace = Trace(trace_path)
+        plant = trace.signals("plant")
+        path = trace.scene_path()
+    except (TraceError, KeyError, ValueError, OSError):
+        return None
+    if "x" not in plant or len(plant["x"]) == 0:
+        return None
+    figure = Figure(figsize=(3.4, 3.0))
+    ax = figure.add_subplot()
+    if path:
+        ax.plot([p[0] for p in path], [p[1] for p in path], "k--", lw=0.8, label="path")
+    ax.plot(plant["x"], plant["y"], color="tab:blue" if passed else "tab:red", lw=1.4, label="front axle")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(title, fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.grid(True, alpha=0.3)
+    figure.tight_layout()
+    return _png(figure)
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return html.escape(str(value)) if value is not None else ""
+
+
+STYLE = """
+body { font-family: sans-serif; margin: 1.5em; color: #222; }
+table { border-collapse: collapse; font-size: 12px; }
+th, td { border: 1px solid #ccc; padding: 3px 6px; text-align: left; vertical-align: top; }
+tr.pass td.verdict { background: #d8f5d8; } tr.fail td.verdict { background: #f8d0d0; }
+tr.notrun td.verdict { background: #eee; }
+.grid { display: flex; flex-wrap: wrap; gap: 8px; }
+.grid figure { margin: 0; } .grid figcaption { font-size: 11px; max-width: 280px; word-break: break-all; }
+.small { font-size: 11px; color: #555; }
+"""
+
+
+def write_html(campaign: Campaign, rows: Sequence[dict], runs_dir: Path, path: Path) -> None:
+    totals = _totals(rows)
+    criteria_metrics = []
+    for row in rows:
+        for item in row["criteria"]:
+            metric = item["criterion"].split()[0] if item["criterion"] else ""
+            if metric and metric != "status" and metric not in criteria_metrics:
+                criteria_metrics.append(metric)
+    shown = criteria_metrics + [m for m in TABLE_METRICS if m not in criteria_metrics]
+    settings = [k for k in _setting_names(rows) if k != "events"]
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign {html.escape(campaign.name)}</title>"
+             f"<style>{STYLE}</style></head><body>",
+             f"<h1>campaign {html.escape(campaign.name)}</h1>",
+             f"<p>{html.escape(campaign.description)}</p>" if campaign.description else "",
+             f"<p class='small'>{html.escape(campaign.source)} &middot; system {html.escape(campaign.system)} "
+             f"&middot; forklift-cosim {html.escape(package_version())} &middot; "
+             f"{datetime.datetime.now().replace(microsecond=0).isoformat()}</p>",
+             f"<p><b>{totals['passed']}/{totals['runs']} passed</b>; {totals['failed_criteria']} missed a criterion, "
+             f"{totals['failed_runs']} failed to run, {totals['not_run']} not run.</p>",
+             "<h2>Runs</h2><table><tr><th>run</th><th>verdict</th><th>status</th>",
+             "".join(f"<th>{html.escape(k)}</th>" for k in settings),
+             "".join(f"<th>{html.escape(m)}</th>" for m in shown),
+             "<th>wall [s]</th><th>why it failed</th></tr>"]
+    for row in rows:
+        verdict = "pass" if row["passed"] else (NOT_RUN if row["status"] == NOT_RUN else "FAIL")
+        css = "pass" if row["passed"] else ("notrun" if row["status"] == NOT_RUN else "fail")
+        why = _failure_text(row) if row["status"] in ("ok", NOT_RUN) else f"{row['status']}: {row['error'] or ''}"
+        link = f"runs/{row['id']}/trace.mcap"
+        parts.append(f"<tr class='{css}'><td><a href='{html.escape(link)}'>{html.escape(row['id'])}</a></td>"
+                     f"<td class='verdict'>{verdict}</td><td>{html.escape(row['status'])}</td>"
+                     + "".join(f"<td>{_cell(row['settings'].get(k))}</td>" for k in settings)
+                     + "".join(f"<td>{_cell(row['metrics'].get(m))}</td>" for m in shown)
+                     + f"<td>{_cell(row['wall_time'])}</td><td class='small'>{html.escape(why)}</td></tr>")
+    parts.append("</table>")
+    figures = _metric_figures(rows)
+    if figures:
+        parts.append("<h2>Metrics across the sweep</h2><p class='small'>o passed, red x failed</p><div class='grid'>")
+        parts += [f"<figure><img alt='{html.escape(m)}' src='{src}'></figure>" for m, src in figures]
+        parts.append("</div>")
+    parts.append("<h2>Trajectories (x-y of the front axle)</h2><div class='grid'>")
+    for row in rows:
+        image = _trajectory_figure(runs_dir / row["id"] / "trace.mcap", row["id"], row["passed"]) \
+            if row["status"] != NOT_RUN else None
+        caption = f"{html.escape(row['id'])}: {'pass' if row['passed'] else html.escape(row['status'])}"
+        parts.append(f"<figure><img alt='{html.escape(row['id'])}' src='{image}'><figcaption>{caption}</figcaption>"
+                     f"</figure>" if image else f"<figure><figcaption>{caption} (no trace)</figcaption></figure>")
+    parts.append("</div></body></html>")
+    path.write_text("".join(parts))
+
+
+def write_reports(campaign: Campaign, runs: Sequence[Run], records: dict[str, dict], out_dir: Path,
+                  html_report: bool = True) -> list[Path]:
+    """Write summary.csv, summary.json, junit.xml and report.html into out_dir; their paths."""
+    rows = _rows(runs, records)
+    paths = [out_dir / "summary.csv", out_dir / "summary.json", out_dir / "junit.xml"]
+    write_csv(rows, paths[0])
+    write_json(campaign, rows, paths[1])
+    write_junit(campaign, rows, paths[2])
+    if html_report:
+        paths.append(out_dir / "report.html")
+        write_html(campaign, rows, out_dir / "runs", paths[3])
+    return paths

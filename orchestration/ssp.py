@@ -1,0 +1,585 @@
+"""SSP 1.0 archives: a system written for other tools, and SSPs (ours or anyone's) read as systems.
+
+Export (`export_ssp`, command `forklift-cosim export SYSTEM --ssp FILE.ssp`) writes:
+- SystemStructure.ssd: one ssd:Component per instance with its connectors (kind, type and unit
+  from the FMU's model description), the connections, the units, and a DefaultExperiment;
+- resources/<Model>.fmu, each FMU once, however many instances use it;
+- resources/<instance>.ssv: the instance's parameter values and the start values of its inputs,
+  bound with ssd:ParameterBinding (libcosim's ssp_loader applies bindings to parameters and inputs);
+- the OSP annotations libcosim reads: osp:StepSizeHint (the instance's period) on each component,
+  and osp:FixedStepAlgorithm baseStepSize (the gcd of the periods) on the DefaultExperiment.
+
+libcosim parses the SSD with boost property_tree (src/cosim/ssp/ssp_parser.cpp), which matches
+element names with their prefixes written out, so the prefixes ssd, ssc, ssv and osp are fixed here.
+Times are written so that libcosim's conversion (seconds * 1e9, truncated) gives back our exact
+nanoseconds (`seconds_text`).
+
+Import (`load_ssp`, used by `load_system` for .ssp paths) reads an SSP 1.0 archive, with or without
+OSP annotations, into a SystemSpec whose components point at the FMUs extracted from the archive.
+A component's period is its osp:StepSizeHint, else the `step` given (`run --step`), else the
+osp:FixedStepAlgorithm baseStepSize (libcosim's period for a component without a hint), else the
+FMU's DefaultExperiment stepSize.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from functools import reduce
+from pathlib import Path, PurePosixPath
+from typing import Any, Callable, Sequence
+from urllib.parse import unquote, urlparse
+from xml.etree import ElementTree as ET
+
+from forklift_cosim.orchestration.system import (NS_PER_S, BadInput, ComponentSpec, Connection, SystemSpec,
+                                                 suggest)
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+OSP_ANNOTATION = "com.opensimulationplatform"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
+SSD_NAME = "SystemStructure.ssd"
+CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
+VALUE_TYPES = ("Real", "Integer", "Boolean", "String")
+BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+def _q(prefixed: str) -> str:
+    """'ssd:Component' -> '{http://...}Component' (ElementTree's qualified name)."""
+    prefix, local = prefixed.split(":")
+    return f"{{{NS[prefix]}}}{local}"
+
+
+# --- values and times as text -------------------------------------------------------------------------
+
+
+def seconds_text(ns: int) -> str:
+    """Seconds as the shortest decimal text that both readers turn back into exactly `ns`.
+
+    Ours rounds seconds * 1e9; libcosim truncates it (std::chrono::duration_cast), so 0.0003 s
+    would be 299999 ns there. Then the next double up is written instead.
+    """
+    seconds = ns / NS_PER_S
+    for _ in range(4):
+        if int(seconds * NS_PER_S) == ns and round(seconds * NS_PER_S) == ns:
+            return repr(seconds)
+        seconds = math.nextafter(seconds, math.inf)
+    raise ValueError(f"{ns} ns has no decimal text in seconds that reads back exactly")
+
+
+def value_text(fmi_type: str, value: Any) -> str:
+    """A typed value as xs:double / xs:int / xs:boolean / string text."""
+    if fmi_type == "Real":
+        value = float(value)
+        if math.isnan(value):
+            return "NaN"
+        return repr(value) if math.isfinite(value) else ("INF" if value > 0 else "-INF")
+    if fmi_type == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def parse_value(fmi_type: str, text: str | None, where: str) -> Any:
+    """ssv/OSP value text as a Python value of the FMI type; a malformed one is a BadInput."""
+    if text is None:
+        raise BadInput(f"{where}: missing 'value'")
+    try:
+        if fmi_type == "Real":
+            return float({"INF": "inf", "-INF": "-inf"}.get(text.strip(), text))
+        if fmi_type == "Integer":
+            return int(text)
+    except ValueError:
+        raise BadInput(f"{where}: '{text}' is not a valid {fmi_type}") from None
+    if fmi_type == "Boolean":
+        if text.strip() not in ("true", "false", "1", "0"):
+            raise BadInput(f"{where}: '{text}' is not a valid Boolean (true, false, 1 or 0)")
+        return text.strip() in ("true", "1")
+    return text
+
+
+# --- export -------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ExportedComponent:
+    """One instance resolved against its FMU: what SSP and OSP files say about it."""
+
+    name: str
+    period_ns: int
+    fmu_file: str  # file name of its FMU in the export, e.g. "PID.fmu"
+    variables: dict  # name -> simulators.VariableInfo, in model description order
+    values: tuple[tuple[str, str, Any], ...]  # (variable, FMI type, value): parameters, then input starts
+
+
+@dataclass(frozen=True)
+class ExportPlan:
+    """A system checked against its FMUs, ready to be written as SSP or OSP."""
+
+    system: SystemSpec
+    components: tuple[ExportedComponent, ...]
+    fmu_sources: dict[str, Path]  # file name in the export -> FMU file
+    unit_definitions: dict[str, Any]  # unit name -> fmpy Unit, from all the FMUs
+    base_step_ns: int
+
+
+def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
+                warn: Callable[[str], None] = lambda message: None) -> ExportPlan:
+    """Check the system against its FMUs exactly as `run` does, and collect what the files need."""
+    from forklift_cosim.orchestration.execution import Execution
+
+    execution = Execution(system, fmu_dir=fmu_dir, warn=warn)
+    if system.events:
+        warn(f"{system.source}: {len(system.events)} scenario event(s) are not part of SSP/OSP and are left out")
+    for component in system.components:
+        if component.delay:
+            warn(f"{system.source}: components.{component.name}.delay (one-sample computational delay) has no "
+                 f"SSP/OSP form and is left out")
+    fmu_files: dict[Path, str] = {}
+    components, units = [], {}
+    for component in system.components:
+        simulator = execution.simulators[component.name]
+        archive = simulator.archive
+        if archive.path not in fmu_files:
+            fmu_files[archive.path] = _unique_file_name(archive.path.name, set(fmu_files.values()))
+        for unit in archive.description.unitDefinitions:
+            units.setdefault(unit.name, unit)
+        values = [(name, simulator.variables[name].type, value)
+                  for name, value in execution.parameters[component.name].items()]
+        values += [(name, simulator.variables[name].type, value)
+                   for name, value in execution.input_starts[component.name].items()]
+        components.append(ExportedComponent(component.name, component.period_ns, fmu_files[archive.path],
+                                            dict(simulator.variables), tuple(values)))
+    return ExportPlan(system, tuple(components), {name: path for path, name in fmu_files.items()}, units,
+                      reduce(math.gcd, (c.period_ns for c in components)))
+
+
+def _unique_file_name(name: str, taken: set[str]) -> str:
+    stem, suffix, n = Path(name).stem, Path(name).suffix, 2
+    candidate = name
+    while candidate in taken:
+        candidate, n = f"{stem}_{n}{suffix}", n + 1
+    return candidate
+
+
+def _sub(parent: ET.Element, prefixed: str, **attributes: str) -> ET.Element:
+    return ET.SubElement(parent, _q(prefixed), {k: v for k, v in attributes.items() if v not in (None, "")})
+
+
+def _osp_annotation(parent: ET.Element) -> ET.Element:
+    annotations = _sub(parent, "ssd:Annotations")
+    return _sub(annotations, "ssc:Annotation", type=OSP_ANNOTATION)
+
+
+def _parameter_set(name: str, values: Sequence[tuple[str, str, Any]]) -> ET.Element:
+    parameter_set = ET.Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": name})
+    parameters = _sub(parameter_set, "ssv:Parameters")
+    for variable, fmi_type, value in values:
+        parameter = _sub(parameters, "ssv:Parameter", name=variable)
+        ET.SubElement(parameter, _q(f"ssv:{fmi_type}"), {"value": value_text(fmi_type, value)})
+    return parameter_set
+
+
+def xml_bytes(root: ET.Element) -> bytes:
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def system_structure(plan: ExportPlan) -> ET.Element:
+    """The SystemStructure.ssd of a plan (parameter sets referenced as resources/<instance>.ssv)."""
+    system = plan.system
+    root = ET.Element(_q("ssd:SystemStructureDescription"),
+                      {"version": "1.0", "name": system.name, "generationTool": "forklift-cosim"})
+    ssd_system = _sub(root, "ssd:System", name=system.name, description=f"exported from {system.source}")
+    elements = _sub(ssd_system, "ssd:Elements")
+    for component in plan.components:
+        element = _sub(elements, "ssd:Component", name=component.name, type=FMU_TYPE,
+                       source=f"resources/{component.fmu_file}")
+        connectors = _sub(element, "ssd:Connectors")
+        for variable in component.variables.values():
+            if variable.causality in CONNECTOR_KINDS and variable.type in VALUE_TYPES:
+                connector = _sub(connectors, "ssd:Connector", name=variable.name, kind=variable.causality,
+                                 description=variable.description)
+                _sub(connector, f"ssc:{variable.type}", unit=variable.unit if variable.type == "Real" else None)
+        if component.values:
+            bindings = _sub(element, "ssd:ParameterBindings")
+            _sub(bindings, "ssd:ParameterBinding", type=PARAMETER_SET_TYPE, source=f"resources/{component.name}.ssv")
+        _sub(_osp_annotation(element), "osp:StepSizeHint", value=seconds_text(component.period_ns))
+    connections = _sub(ssd_system, "ssd:Connections") if system.connections else None
+    for connection in system.connections:
+        _sub(connections, "ssd:Connection", startElement=connection.source, startConnector=connection.source_var,
+             endElement=connection.target, endConnector=connection.target_var)
+    used_units = {v.unit for c in plan.components for v in c.variables.values() if v.unit}
+    if used_units & set(plan.unit_definitions):
+        units = _sub(root, "ssd:Units")
+        for name in sorted(used_units & set(plan.unit_definitions)):
+            unit = _sub(units, "ssc:Unit", name=name)
+            base = plan.unit_definitions[name].baseUnit
+            exponents = {f: str(getattr(base, f)) for f in BASE_UNIT_FIELDS if base is not None and getattr(base, f)}
+            if base is not None and base.factor != 1.0:
+                exponents["factor"] = repr(float(base.factor))
+            if base is not None and base.offset != 0.0:
+                exponents["offset"] = repr(float(base.offset))
+            _sub(unit, "ssc:BaseUnit", **exponents)
+    experiment = _sub(root, "ssd:DefaultExperiment", startTime="0.0", stopTime=seconds_text(system.stop_time_ns))
+    algorithm = _sub(_osp_annotation(experiment), "osp:Algorithm")
+    _sub(algorithm, "osp:FixedStepAlgorithm", baseStepSize=seconds_text(plan.base_step_ns))
+    return root
+
+
+def export_ssp(system: SystemSpec, out: str | Path, *, fmu_dir: Path | None = None,
+               warn: Callable[[str], None] = lambda message: None) -> Path:
+    """Write `system` as an SSP 1.0 archive at `out`; return its path."""
+    out = Path(out)
+    plan = plan_export(system, fmu_dir, warn)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr(SSD_NAME, xml_bytes(system_structure(plan)))
+        for component in plan.components:
+            if component.values:
+                archive.writestr(f"resources/{component.name}.ssv",
+                                 xml_bytes(_parameter_set(component.name, component.values)))
+        for file_name, path in plan.fmu_sources.items():
+            archive.write(path, f"resources/{file_name}", compress_type=zipfile.ZIP_STORED)  # already a zip
+    partial.replace(out)
+    return out
+
+
+# --- import -------------------------------------------------------------------------------------------
+
+_extracted: dict[tuple[str, int, int], Path] = {}
+
+
+def _extract(path: Path) -> Path:
+    """Unzip an SSP once per process into a temporary directory removed when the process exits.
+
+    Every entry must stay inside the archive: absolute names and '..' are refused.
+    """
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key in _extracted and _extracted[key].exists():
+        return _extracted[key]
+    if not zipfile.is_zipfile(path):
+        raise BadInput(f"{path}: not an SSP archive (not a zip file)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for name in archive.namelist():
+                parts = PurePosixPath(name.replace("\\", "/")).parts
+                if name.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", name) or ".." in parts:
+                    raise BadInput(f"{path}: archive entry '{name}' points outside the archive; refusing to "
+                                   f"extract it")
+            if SSD_NAME not in archive.namelist():
+                raise BadInput(f"{path}: no {SSD_NAME} at the top of the archive")
+            directory = Path(tempfile.mkdtemp(prefix="fcs_ssp_"))
+            _remove_at_exit(directory)
+            archive.extractall(directory)
+    except zipfile.BadZipFile as error:
+        raise BadInput(f"{path}: corrupt SSP archive: {error}") from None
+    _extracted[key] = directory
+    return directory
+
+
+def _remove_at_exit(directory: Path) -> None:
+    # multiprocessing's finalizers run at a normal exit (through atexit) and also when a worker
+    # process ends with os._exit, where atexit handlers do not run; a forked child drops its
+    # parent's finalizers, so each process removes only what it extracted.
+    from multiprocessing import util
+
+    util.Finalize(None, shutil.rmtree, args=(str(directory),), kwargs={"ignore_errors": True}, exitpriority=0)
+
+
+def _inside(root: Path, base: Path, uri: str, where: str) -> Path:
+    """A relative URI in the archive, resolved against `base`, confined to `root`."""
+    parsed = urlparse(uri)
+    if parsed.scheme or parsed.netloc or uri.startswith(("/", "\\")):
+        raise BadInput(f"{where}: '{uri}' is not a relative reference inside the archive (only those are "
+                       f"supported)")
+    target = (base / unquote(parsed.path)).resolve()
+    if not target.is_relative_to(root.resolve()):
+        raise BadInput(f"{where}: '{uri}' points outside the archive")
+    if not target.is_file():
+        raise BadInput(f"{where}: '{uri}' is not in the archive")
+    return target
+
+
+def _parse_xml(path: Path, where: str) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as error:
+        raise BadInput(f"{where}: not well-formed XML: {error}") from None
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _osp_annotations(element: ET.Element) -> list[ET.Element]:
+    """The children of an element's OSP annotations (ssd:Annotations/ssc:Annotation type=...)."""
+    found = []
+    for annotation in element.findall("ssd:Annotations/ssc:Annotation", NS):
+        if annotation.get("type") == OSP_ANNOTATION:
+            found.extend(annotation)
+    return found
+
+
+def _seconds(text: str | None, where: str) -> float:
+    try:
+        seconds = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise BadInput(f"{where}: '{text}' is not a time in seconds") from None
+    if not math.isfinite(seconds):
+        raise BadInput(f"{where}: '{text}' is not a finite time")
+    return seconds
+
+
+def _duration_ns(text: str | None, where: str) -> int:
+    """A time > 0 in seconds (text) as whole nanoseconds."""
+    seconds = _seconds(text, where)
+    if seconds <= 0:
+        raise BadInput(f"{where}: must be a time > 0 s, got {text}")
+    ns = round(seconds * NS_PER_S)
+    if abs(ns - seconds * NS_PER_S) > 1e-3:
+        raise BadInput(f"{where}: {text} s is not a whole number of nanoseconds")
+    return ns
+
+
+def _parameter_values(parameter_set: ET.Element, prefix: str, where: str) -> list[tuple[str, str, Any, str]]:
+    """(name, FMI type, value, where) for each ssv:Parameter of an ssv:ParameterSet."""
+    if parameter_set.tag != _q("ssv:ParameterSet"):
+        raise BadInput(f"{where}: expected an ssv:ParameterSet, found <{_local(parameter_set.tag)}>")
+    values = []
+    for i, parameter in enumerate(parameter_set.findall("ssv:Parameters/ssv:Parameter", NS)):
+        name = parameter.get("name")
+        here = f"{where}: ssv:Parameter[{i}] '{name}'"
+        if not name:
+            raise BadInput(f"{where}: ssv:Parameter[{i}] has no name")
+        if prefix:
+            if not name.startswith(prefix):
+                continue  # SSP 1.0: names without the binding's prefix are not for this component
+            name = name[len(prefix):]
+        typed = [child for child in parameter if _local(child.tag) != "Annotations"]
+        if len(typed) != 1 or _local(typed[0].tag) not in VALUE_TYPES:
+            kinds = ", ".join(_local(c.tag) for c in typed) or "none"
+            raise BadInput(f"{here}: needs one of ssv:Real, ssv:Integer, ssv:Boolean or ssv:String (found {kinds})")
+        fmi_type = _local(typed[0].tag)
+        values.append((name, fmi_type, parse_value(fmi_type, typed[0].get("value"), here), here))
+    return values
+
+
+def _bindings(element: ET.Element, root: Path, ssd_dir: Path, where: str) -> list[tuple[str, str, Any, str]]:
+    """All parameter values bound to a component, in document order (later ones take priority)."""
+    values = []
+    if element.find("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterMapping", NS) is not None:
+        raise BadInput(f"{where}: ssd:ParameterMapping is not supported; name the FMU variables in the parameter set")
+    for i, binding in enumerate(element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS)):
+        here = f"{where}: ssd:ParameterBinding[{i}]"
+        kind = binding.get("type", PARAMETER_SET_TYPE)
+        if kind != PARAMETER_SET_TYPE:
+            raise BadInput(f"{here}: type '{kind}' is not supported (only {PARAMETER_SET_TYPE})")
+        if binding.get("sourceBase", "SSD") != "SSD":
+            raise BadInput(f"{here}: sourceBase='{binding.get('sourceBase')}' is not supported (only SSD)")
+        source = binding.get("source")
+        if source:
+            path = _inside(root, ssd_dir, source, f"{here} source")
+            parameter_set, here = _parse_xml(path, f"{here} '{source}'"), f"{here} '{source}'"
+        else:
+            inline = binding.find("ssd:ParameterValues", NS)
+            if inline is None or len(inline) != 1:
+                raise BadInput(f"{here}: needs a source or one inline ssd:ParameterValues/ssv:ParameterSet")
+            parameter_set = inline[0]
+        values += _parameter_values(parameter_set, binding.get("prefix", ""), here)
+    return values
+
+
+def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
+    """Read an SSP 1.0 archive as a system; its FMUs are extracted for the life of the process.
+
+    `step` [s] is the period of every component the SSP gives no osp:StepSizeHint.
+    """
+    from forklift_cosim.orchestration.simulators import FmuArchive
+
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(f"{path}: no such file")
+    step_ns = None if step is None else _duration_ns(str(step), "--step")
+    root_dir = _extract(path)
+    ssd_path = root_dir / SSD_NAME
+    root = _parse_xml(ssd_path, f"{path}: {SSD_NAME}")
+    if root.tag != _q("ssd:SystemStructureDescription"):
+        raise BadInput(f"{path}: {SSD_NAME} is not an SSP 1.0 system structure (root <{root.tag}>)")
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise BadInput(f"{path}: {SSD_NAME} has no ssd:System")
+
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    base_step_ns = None
+    timing: dict[str, int] = {}  # stop_time_ns when the SSP gives one
+    if experiment is not None:
+        where = f"{path}: ssd:DefaultExperiment"
+        if experiment.get("startTime") not in (None, "") and _seconds(experiment.get("startTime"),
+                                                                       f"{where} startTime") != 0:
+            raise BadInput(f"{where}: startTime={experiment.get('startTime')}; runs start at 0 s")
+        if experiment.get("stopTime"):
+            timing["stop_time_ns"] = _duration_ns(experiment.get("stopTime"), f"{where} stopTime")
+        for algorithm in _osp_annotations(experiment):
+            for fixed in algorithm:
+                if _local(fixed.tag) != "FixedStepAlgorithm":
+                    raise BadInput(f"{where}: osp algorithm '{_local(fixed.tag)}' is not supported "
+                                   f"(only FixedStepAlgorithm)")
+                base_step_ns = _duration_ns(fixed.get("baseStepSize"), f"{where} osp:FixedStepAlgorithm baseStepSize")
+
+    components: list[ComponentSpec] = []
+    for i, element in enumerate(system.findall("ssd:Elements/*", NS)):
+        kind = _local(element.tag)
+        name = element.get("name")
+        where = f"{path}: ssd:{kind}[{i}] '{name}'"
+        if kind != "Component":
+            raise BadInput(f"{where}: nested systems and signal dictionaries are not supported; "
+                           f"flatten the system into FMU components")
+        if not name:
+            raise BadInput(f"{path}: ssd:Component[{i}] has no name")
+        if name in (c.name for c in components):
+            raise BadInput(f"{where}: a second component with this name")
+        if element.get("type", FMU_TYPE) != FMU_TYPE:
+            raise BadInput(f"{where}: type '{element.get('type')}' is not supported (only FMUs, {FMU_TYPE})")
+        fmu_path = _inside(root_dir, ssd_path.parent, element.get("source") or "", f"{where} source")
+        fmu = FmuArchive.open(fmu_path)
+        parameters: dict[str, Any] = {}
+        inputs: dict[str, float] = {}
+        for variable, fmi_type, value, here in _bindings(element, root_dir, ssd_path.parent, where):
+            info = fmu.variables.get(variable)
+            if info is None:
+                raise BadInput(f"{here}: {name} ({fmu.description.modelName}) has no variable '{variable}'"
+                               f"{suggest(variable, fmu.variables)}")
+            if info.type != fmi_type:
+                raise BadInput(f"{here}: {name}.{variable} is a {info.type}, the parameter set gives a {fmi_type}")
+            if info.causality == "parameter":
+                parameters[variable] = value
+            elif info.causality == "input" and fmi_type == "Real":
+                inputs[variable] = value
+            else:
+                raise BadInput(f"{here}: {name}.{variable} is a {info.type} {info.causality}; parameter sets "
+                               f"can set parameters and Real inputs")
+        components.append(ComponentSpec(name=name, fmu=str(fmu_path),
+                                        period_ns=_period(element, where, step_ns, base_step_ns, fmu),
+                                        parameters=parameters, inputs=inputs))
+    if not components:
+        raise BadInput(f"{path}: the system has no components")
+    if base_step_ns is not None:
+        for component in components:
+            if component.period_ns % base_step_ns:
+                raise BadInput(f"{path}: component '{component.name}': period {component.period_ns / NS_PER_S:g} s is "
+                               f"not a multiple of osp:FixedStepAlgorithm baseStepSize {base_step_ns / NS_PER_S:g} s")
+    return SystemSpec(
+        name=root.get("name") or path.stem, components=tuple(components),
+        connections=_connections(system, path, {c.name for c in components}), **timing, source=str(path),
+        base_dir=ssd_path.parent, text=ssd_path.read_text(encoding="utf-8", errors="replace"),
+    )
+
+
+def _period(element: ET.Element, where: str, step_ns: int | None, base_step_ns: int | None, fmu) -> int:
+    for hint in _osp_annotations(element):
+        if _local(hint.tag) == "StepSizeHint":
+            return _duration_ns(hint.get("value"), f"{where} osp:StepSizeHint")
+    if step_ns is not None:
+        return step_ns
+    if base_step_ns is not None:
+        return base_step_ns
+    experiment = fmu.description.defaultExperiment
+    if experiment is not None and experiment.stepSize:
+        return _duration_ns(experiment.stepSize, f"{where}: {fmu.path.name} DefaultExperiment stepSize")
+    raise BadInput(f"{where}: no step size: the SSP has no osp:StepSizeHint for it and its FMU "
+                   f"{fmu.path.name} no DefaultExperiment stepSize; give one with --step SECONDS")
+
+
+def _connections(system: ET.Element, path: Path, names: set[str]) -> tuple[Connection, ...]:
+    connections, writers = [], {}
+    for i, element in enumerate(system.findall("ssd:Connections/ssd:Connection", NS)):
+        key = f"{path}: ssd:Connection[{i}]"
+        ends = [element.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        if not ends[1] or not ends[3]:
+            raise BadInput(f"{key}: needs startConnector and endConnector")
+        if not ends[0] or not ends[2]:
+            raise BadInput(f"{key}: connects a connector of the system itself; only connections between "
+                           f"components are supported")
+        if any(_local(child.tag).endswith("Transformation") for child in element):
+            raise BadInput(f"{key}: transformations on connections are not supported")
+        connection = Connection(*ends, key=key)  # type: ignore[arg-type]
+        for instance in (connection.source, connection.target):
+            if instance not in names:
+                raise BadInput(f"{key} '{connection}': unknown component '{instance}'{suggest(instance, names)}")
+        previous = writers.get((connection.target, connection.target_var))
+        if previous is not None:
+            raise BadInput(f"{key} '{connection}': input {connection.target}.{connection.target_var} already has "
+                           f"a writer ({previous.key} '{previous}'); an input takes one writer")
+        writers[(connection.target, connection.target_var)] = connection
+        connections.append(connection)
+    return tuple(connections)
+
+
+# --- command line -------------------------------------------------------------------------------------
+
+
+def add_export_parser(subparsers) -> argparse.ArgumentParser:
+    """Register `export SYSTEM --ssp FILE.ssp | --osp DIR`; its handler returns the exit code."""
+    export = subparsers.add_parser(
+        "export", help="write a system for other tools (SSP archive or OSP system structure)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write a system with its FMUs, parameter values, input start values and per-component "
+                    "step sizes, for libcosim, fmpy and other SSP tools. libcosim's fixed-step algorithm "
+                    "is Jacobi stepping: `forklift-cosim run --jacobi` is the run to compare with.",
+        epilog="examples:\n  forklift-cosim export --ssp forklift.ssp\n"
+               "  forklift-cosim export my_system.toml --osp osp/ --set plant.payload_mass=800\n"
+               "  cosim run osp/OspSystemStructure.xml   (libcosim's command line)")
+    export.add_argument("system", nargs="?", help="system file (.toml or .ssp), default: the built-in 'forklift'")
+    target = export.add_mutually_exclusive_group(required=True)
+    target.add_argument("--ssp", metavar="FILE.ssp", type=Path, help="write an SSP 1.0 archive")
+    target.add_argument("--osp", metavar="DIR", type=Path,
+                        help="write DIR/OspSystemStructure.xml and copies of the FMUs")
+    export.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                        help="set a parameter or an input's start value; repeatable")
+    export.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
+    export.add_argument("--tracker", choices=("lqr", "mppi"), help="swap the path tracker")
+    export.add_argument("--fmu-dir", type=Path,
+                        help="where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; "
+                             "built if stale)")
+    export.set_defaults(handler=_run_export)
+    return export
+
+
+def _run_export(args) -> int:
+    import sys
+
+    from forklift_cosim.orchestration.execution import fmu_dir_default
+    from forklift_cosim.orchestration.run import ensure_builtin_fmus, prepare_system
+
+    def warn(message: str) -> None:
+        print(f"warning: {message}", file=sys.stderr)
+
+    system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
+                            tracker=args.tracker)
+    fmu_dir = args.fmu_dir or fmu_dir_default()
+    ensure_builtin_fmus(system, fmu_dir, log=lambda message: print(message, file=sys.stderr))
+    if args.ssp is not None:
+        if args.ssp.suffix.lower() != ".ssp":
+            raise BadInput(f"--ssp {args.ssp}: the file name must end in .ssp")
+        written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn)
+    else:
+        from forklift_cosim.orchestration.osp import export_osp
+
+        written = export_osp(system, args.osp, fmu_dir=fmu_dir, warn=warn)
+    print(f"wrote {written}")
+    return 0
