@@ -30,7 +30,6 @@ from forklift_cosim.orchestration.execution import Execution  # noqa: E402
 from forklift_cosim.orchestration.observer import Observer  # noqa: E402
 from forklift_cosim.orchestration.osp import export_osp  # noqa: E402
 from forklift_cosim.orchestration.run import prepare_system  # noqa: E402
-from forklift_cosim.orchestration.simulators import FmiSimulator  # noqa: E402
 from forklift_cosim.orchestration.ssp import export_ssp, load_ssp  # noqa: E402
 
 SAMPLED = ("x", "y", "yaw", "v", "steer_angle")
@@ -39,14 +38,6 @@ SAMPLE_NS = 20_000_000  # the tracker's period
 BASE_NS = 100_000  # the plant's and current loops' period, the gcd
 
 log_output_level(CosimLogLevel.ERROR)  # libcosim's default level logs every FMI call
-
-
-class LibcosimClock(FmiSimulator):
-    """An FMI simulator given the communication point and step as libcosim computes them from nanoseconds."""
-
-    def do_step(self, time, step):
-        t_ns, step_ns = round(time * 1e9), round(step * 1e9)
-        super().do_step(t_ns / 1e9, (t_ns + step_ns) / 1e9 - t_ns / 1e9)
 
 
 class PlantSamples(Observer):
@@ -95,31 +86,23 @@ def system():
 
 
 @pytest.fixture(scope="module")
-def ours_with_libcosim_clock(system, fmu_dir):
-    rows = ours(system, fmu_dir=fmu_dir, simulator_factory=LibcosimClock)
+def ours_jacobi(system, fmu_dir):
+    # the master passes doStep libcosim's t = n/1e9 and h = (n + d)/1e9 - t, so no tolerance is needed
+    rows = ours(system, fmu_dir=fmu_dir)
     assert max(abs(r[4]) for r in rows) == pytest.approx(1.2)  # the steer loop saturates: a hard case
     assert rows[-1][0] > 0.3  # and the truck drives
     return rows
 
 
-def test_osp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir, tmp_path, ours_with_libcosim_clock):
+def test_osp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir, tmp_path, ours_jacobi):
     osp = export_osp(system, tmp_path / "osp", fmu_dir=fmu_dir)
-    assert in_libcosim(CosimExecution.from_osp_config_file(str(osp))) == ours_with_libcosim_clock
+    assert in_libcosim(CosimExecution.from_osp_config_file(str(osp))) == ours_jacobi
 
 
-def test_ssp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir, tmp_path, ours_with_libcosim_clock):
+def test_ssp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir, tmp_path, ours_jacobi):
     ssp = export_ssp(system, tmp_path / "forklift.ssp", fmu_dir=fmu_dir)
     # no step size given: libcosim takes the osp:FixedStepAlgorithm and osp:StepSizeHint annotations
-    assert in_libcosim(CosimExecution.from_ssp_file(str(ssp))) == ours_with_libcosim_clock
-
-
-def test_our_jacobi_as_is_agrees_with_libcosim_to_ten_micrometres(system, fmu_dir, ours_with_libcosim_clock):
-    # ours_with_libcosim_clock is libcosim's trajectory to the last bit (the two tests above).
-    # Measured: x 3.2e-7 m, y 1.6e-7 m, yaw 5.8e-7 rad, v 1.5e-6 m/s, steer angle 2.9e-15 rad
-    # (Gauss-Seidel, our default, differs from it by 1.1 cm in x and 0.09 rad in steer angle).
-    deviation = worst(ours(system, fmu_dir=fmu_dir), ours_with_libcosim_clock)
-    assert max(deviation[name] for name in ("x", "y", "yaw")) < 1e-5, deviation
-    assert max(deviation.values()) < 1e-4, deviation
+    assert in_libcosim(CosimExecution.from_ssp_file(str(ssp))) == ours_jacobi
 
 
 def test_a_foreign_ssp_without_osp_annotations_runs_alike_in_libcosim_and_here(speed_loop_ssp, fmu_dir):
@@ -150,5 +133,5 @@ def test_a_foreign_ssp_without_osp_annotations_runs_alike_in_libcosim_and_here(s
     system = load_ssp(speed_loop_ssp, step=BASE_NS / 1e9)
     assert system.names == ("speed_ctrl", "motor_current")
     here = Both()
-    Execution(system, fmu_dir=fmu_dir, jacobi=True, simulator_factory=LibcosimClock).run(observers=[here])
+    Execution(system, fmu_dir=fmu_dir, jacobi=True).run(observers=[here])
     assert here.rows == theirs and len(set(theirs)) > 50  # the parameter bindings reached both tools
