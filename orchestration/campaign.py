@@ -40,7 +40,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from forklift_cosim.orchestration.execution import TRACKER_MODELS, coerce, locate_fmu
 from forklift_cosim.orchestration.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
-                                                 SystemSpec, _parse_event, load_system, period_from_rate,
+                                                 SystemSpec, parse_event, load_system, period_from_rate,
                                                  seconds_to_ns, suggest)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -116,6 +116,12 @@ SCALAR_SETTINGS: dict[str, tuple[Callable, str]] = {
     "yaw0": (_number, "plant.yaw0 [rad], initial heading offset"),
     "speed": (lambda w, v: _number(w, v, positive=True), "tracker.cruise_speed [m/s]"),
 }
+# The component (by role) and variable each named setting sets; grade [%] becomes a slope [rad].
+NAMED_TARGETS = {
+    "path": ("tracker", "path"), "speed": ("tracker", "cruise_speed"), "payload": ("plant", "payload_mass"),
+    "slope": ("plant", "slope"), "grade": ("plant", "slope"), "x0": ("plant", "x0"), "y0": ("plant", "y0"),
+    "yaw0": ("plant", "yaw0"),
+}
 TABLE_SETTINGS = ("rates", "set", "events")
 SETTING_KEYS = tuple(SCALAR_SETTINGS) + TABLE_SETTINGS
 CAMPAIGN_KEYS = ("name", "description", "system", "out", "repeats", "seed", "timeout", "criteria")
@@ -186,7 +192,7 @@ def _parse_settings(table: dict, where: str, extra_keys: Sequence[str]
         elif key == "events":
             if not isinstance(value, list):
                 raise BadInput(f"{key_where}: expected an array of tables [[...events]], got {value!r}")
-            events = tuple(_parse_event(item, f"{key_where}[{i}]") for i, item in enumerate(value))
+            events = tuple(parse_event(item, f"{key_where}[{i}]") for i, item in enumerate(value))
         else:
             raise _unknown_key(where, key, list(SETTING_KEYS) + list(extra_keys))
     if "slope" in settings and "grade" in settings:
@@ -647,24 +653,17 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
     if "stop_time" in settings:
         system = dataclasses.replace(system, stop_time_ns=seconds_to_ns(settings["stop_time"].value,
                                                                          settings["stop_time"].where))
+    def components(role: str, where: str) -> list[str]:
+        if role == "plant":
+            return [_plant_name(system, where)]
+        return _components_of(system, TRACKER_MODELS.values(), "path tracker", where)
+
     assignments: dict[tuple[str, str], Value] = {}
-    trackers = lambda where: _components_of(system, TRACKER_MODELS.values(), "path tracker", where)  # noqa: E731
     for key, setting in settings.items():
-        if key in ("tracker", "stop_time") or key.startswith(RATES_PREFIX):
-            continue
-        if key == "path":
-            assignments.update({(name, "path"): setting for name in trackers(setting.where)})
-        elif key == "speed":
-            assignments.update({(name, "cruise_speed"): setting for name in trackers(setting.where)})
-        elif key == "payload":
-            assignments[(_plant_name(system, setting.where), "payload_mass")] = setting
-        elif key == "slope":
-            assignments[(_plant_name(system, setting.where), "slope")] = setting
-        elif key == "grade":
-            assignments[(_plant_name(system, setting.where), "slope")] = Value(
-                math.atan(setting.value / 100.0), setting.where)
-        elif key in ("x0", "y0", "yaw0"):
-            assignments[(_plant_name(system, setting.where), key)] = setting
+        if key in NAMED_TARGETS:
+            role, variable = NAMED_TARGETS[key]
+            value = Value(math.atan(setting.value / 100.0), setting.where) if key == "grade" else setting
+            assignments.update({(name, variable): value for name in components(role, setting.where)})
     for key, setting in settings.items():  # explicit `set` entries win over the named settings
         if "." in key and not key.startswith(RATES_PREFIX):
             instance, variable = key.split(".", 1)
@@ -677,7 +676,7 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
                                f"{suggest(name, system.names)}")
             period = period_from_rate(setting.value, setting.where)
             system = system.with_component(name, period_ns=period)
-            if name in trackers(setting.where) and (name, "sample_time") not in assignments:
+            if system.component(name).fmu in TRACKER_MODELS.values() and (name, "sample_time") not in assignments:
                 # the tracker's discrete design must use the period it is stepped at
                 assignments[(name, "sample_time")] = Value(period / NS_PER_S, setting.where)
     for component in system.components:  # the run's seed goes into every seed parameter
@@ -874,13 +873,15 @@ def worker_main() -> None:
 
 
 def _log_tail(path: Path, lines: int = 15) -> str:
-    """The end of a worker's log, without faulthandler's long list of extension modules."""
+    """The end of a worker's log: from faulthandler's 'Fatal Python error' line if there is one
+    (without its long list of extension modules), else the last lines."""
     try:
         text = path.read_text(errors="replace")
     except OSError:
         return ""
     kept = [line for line in text.strip().splitlines() if not line.startswith("Extension modules:")]
-    return "\n".join(kept[-lines:])
+    fatal = [i for i, line in enumerate(kept) if line.startswith("Fatal Python error")]
+    return "\n".join(kept[fatal[-1]:fatal[-1] + 3 * lines] if fatal else kept[-lines:])
 
 
 def execute_run(task: RunTask) -> dict | None:
@@ -933,8 +934,9 @@ def execute_run(task: RunTask) -> dict | None:
         how = (f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
                else f"exited with code {code}")
         tail = _log_tail(log_path)
-        record = _record(task, "crashed", f"worker process {how}" + (f" (worker.log ends:\n{tail})" if tail else ""),
-                         wall_time=wall, sim_time=0.0, metrics={"status": "crashed"}, warnings=[])
+        error = f"worker process {how}" + (f" (worker.log ends:\n{tail})" if tail else "")
+        record = _record(task, "crashed", error, wall_time=wall, sim_time=0.0, metrics={"status": "crashed"},
+                         warnings=[])
     write_json_atomic(metrics_path, record)
     return record
 
@@ -959,8 +961,9 @@ def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask
 
     _stopping.clear()
     pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
+    futures: dict = {}
     try:
-        futures = {pool.submit(execute_run, task): task for task in tasks}
+        futures.update({pool.submit(execute_run, task): task for task in tasks})
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)

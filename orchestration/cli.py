@@ -21,7 +21,9 @@ examples:
   forklift-cosim demo                              the default cascade on a pallet approach
   forklift-cosim run --stop-time 20 --out run.mcap
   forklift-cosim run my_system.toml --set plant.payload_mass=1500 --set tracker.path=s_curve
+  forklift-cosim campaign campaigns/smoke.toml --workers 2
   forklift-cosim trace info run.mcap
+  forklift-cosim export --ssp forklift.ssp
 """
 
 
@@ -134,9 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     demo.set_defaults(handler=cmd_demo)
 
+    from forklift_cosim.orchestration.campaign import add_campaign_parser
     from forklift_cosim.orchestration.ssp import add_export_parser
     from forklift_cosim.orchestration.trace import add_trace_parser
 
+    add_campaign_parser(commands)
     add_trace_parser(commands)
     add_export_parser(commands)
     return parser

@@ -188,7 +188,7 @@ def parse_connection(text: Any, where: str) -> Connection:
     return Connection(*match.groups(), key=where)
 
 
-def _parse_event(table: Any, where: str) -> EventSpec:
+def parse_event(table: Any, where: str) -> EventSpec:
     _expect(table, dict, where, "a table")
     allowed = {"time", "action", "target", "value", "duration", "description"}
     unknown = set(table) - allowed
@@ -244,7 +244,7 @@ def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."
             raise BadInput(f"{connection.key} '{connection}': input {connection.target}.{connection.target_var} "
                            f"already has a writer ({previous.key} '{previous}'); an input takes one writer")
         writers[(connection.target, connection.target_var)] = connection
-    events = tuple(_parse_event(table, f"{source}: events[{i}]")
+    events = tuple(parse_event(table, f"{source}: events[{i}]")
                    for i, table in enumerate(_expect(data.get("events", []), list, f"{source}: events",
                                                      "an array of tables [[events]]")))
     for event in events:

@@ -1,0 +1,210 @@
+"""Campaigns run through FMI: failing and crashing runs are recorded and the campaign goes on,
+an interrupted campaign resumes with nothing lost or run twice, local processes and a Dask
+LocalCluster give bit-identical metrics, and the reports are complete and valid.
+
+Runs are short (1.5-2 s simulated, about 1-1.5 s of wall time each) so the file stays near 30 s."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from forklift_cosim.orchestration import campaign as cp
+
+JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
+CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
+
+FAILURES = """
+[campaign]
+name = "failures"
+criteria = ['status == "ok"', "max_lateral_error < 0.05"]
+
+[defaults]
+stop_time = 2.0
+path = "s_curve"
+
+[[scenarios]]
+name = "cases"
+[[scenarios.list]]
+name = "nominal"
+[[scenarios.list]]
+name = "nan_payload"
+events = [{ time = 0.5, action = "override", target = "plant.payload_mass", value = nan }]
+[[scenarios.list]]
+name = "bad_mass"
+set = { "plant.mass_empty" = -5.0 }
+
+[[scenarios]]
+name = "missed"  # runs fine, but 2 s are not enough to finish half the path
+criteria = ["final_progress > 0.5"]
+"""
+
+THREE = """
+[campaign]
+name = "three"
+[defaults]
+stop_time = 1.5
+path = "straight"
+[[scenarios]]
+name = "p"
+grid = { payload = [0.0, 500.0, 1000.0] }
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "c.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def run(path: Path, out: Path, fmu_dir: Path, *args: str) -> int:
+    return cp.main([str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), *args])
+
+
+def metrics_files(out: Path) -> dict[str, tuple[int, bytes]]:
+    return {p.parent.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "runs").glob("*/metrics.json")}
+
+
+def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, capsys):
+    etree = pytest.importorskip("lxml.etree")
+    source = write(tmp_path, FAILURES)
+    out = tmp_path / "out"
+    assert run(source, out, fmu_dir, "--workers", "2") == 1
+    records = {name: json.loads(data) for name, (_, data) in metrics_files(out).items()}
+    assert set(records) == {"cases-nominal", "missed", "cases-nan_payload", "cases-bad_mass"}
+    assert records["cases-nominal"]["status"] == "ok"
+    assert records["cases-nan_payload"]["status"] == "failed"
+    assert "payload_mass" in records["cases-nan_payload"]["error"] and "nan" in records["cases-nan_payload"]["error"]
+    assert records["cases-bad_mass"]["status"] == "failed" and "mass_empty" in records["cases-bad_mass"]["error"]
+    assert all(len(r["hash"]) == 64 for r in records.values())
+    stdout = capsys.readouterr().out
+    assert "1/4 passed" in stdout and "FAIL missed: final_progress > 0.5: final_progress = 0.0" in stdout
+
+    schema = etree.XMLSchema(etree.parse(str(JUNIT_XSD)))
+    junit = etree.parse(str(out / "junit.xml"))
+    assert schema.validate(junit), schema.error_log
+    suite = junit.getroot()[0]
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("4", "1", "2")
+    assert "final_progress > 0.5" in suite.find("testcase[@name='missed']/failure").get("message")
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["passed"] for r in summary["runs"]] == [True, False, False, False]
+    assert [r["status"] for r in summary["runs"]] == ["ok", "failed", "failed", "ok"]
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 4  # metric plots and the trajectories of the runs with traces
+    assert "cases-bad_mass: failed (no trace)" in html
+    assert (out / "runs" / "cases-nominal" / "trace.mcap").stat().st_size > 0
+
+
+def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
+    source = write(tmp_path, THREE)
+    out = tmp_path / "out"
+
+    def crash_the_first_worker():  # a segfault in native FMU code, as the campaign sees it
+        deadline = time.monotonic() + 30
+        while not cp._live and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.5)
+        for pid in list(cp._live)[:1]:
+            os.kill(pid, signal.SIGSEGV)
+
+    threading.Thread(target=crash_the_first_worker, daemon=True).start()
+    assert run(source, out, fmu_dir, "--workers", "1") == 1
+    records = [json.loads(data) for _, data in metrics_files(out).values()]
+    assert sorted(r["status"] for r in records) == ["crashed", "ok", "ok"]
+    crashed = next(r for r in records if r["status"] == "crashed")
+    assert "killed by SIGSEGV" in crashed["error"] and "Segmentation fault" in crashed["error"]  # faulthandler's
+
+
+def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
+    source = write(tmp_path, THREE.replace('name = "three"', 'name = "three"\ntimeout = 0.3').replace(
+        "grid = { payload = [0.0, 500.0, 1000.0] }", ""))
+    out = tmp_path / "out"
+    assert run(source, out, fmu_dir) == 1
+    record = json.loads((out / "runs" / "p" / "metrics.json").read_text())
+    assert record["status"] == "failed" and "timed out after 0.3 s" in record["error"]
+
+
+def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu_dir, capsys):
+    source = write(tmp_path, THREE)
+    out = tmp_path / "out"
+    assert run(source, out, fmu_dir, "--filter", "payload=500") == 0
+    first = metrics_files(out)
+    assert set(first) == {"p-payload=500"}
+    assert run(source, out, fmu_dir, "--resume", "--workers", "2") == 0
+    assert "3 runs, 1 already done, 2 to run" in capsys.readouterr().err
+    second = metrics_files(out)
+    assert set(second) == {"p-payload=0", "p-payload=500", "p-payload=1000"}
+    assert second["p-payload=500"] == first["p-payload=500"]  # untouched: same mtime, same bytes
+    assert run(source, out, fmu_dir, "--resume") == 0
+    assert "3 runs, 3 already done, 0 to run" in capsys.readouterr().err
+    assert metrics_files(out) == second
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["totals"]["passed"] == 3
+    # a changed run (new hash) is run again on resume; the others are kept
+    assert run(write(tmp_path, THREE.replace("1000.0", "1200.0")), out, fmu_dir, "--resume") == 0
+    assert "3 runs, 2 already done, 1 to run" in capsys.readouterr().err
+
+
+def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir):
+    source = write(tmp_path, THREE)
+    out = tmp_path / "out"
+    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.campaign import main; "
+               f"sys.exit(main([{str(source)!r}, '--out', {str(out)!r}, '--fmu-dir', {str(fmu_dir)!r}, "
+               "'--workers', '1']))"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not list((out / "runs").glob("*/metrics.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)  # the second run is under way
+        process.send_signal(signal.SIGTERM)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == cp.EXIT_INTERRUPTED, stderr
+    assert "--resume runs the rest" in stderr
+    kept = metrics_files(out)
+    assert 1 <= len(kept) < 3
+    for name, (_, data) in kept.items():
+        assert json.loads(data)["status"] == "ok"
+    assert run(source, out, fmu_dir, "--resume") == 0
+    after = metrics_files(out)
+    assert len(after) == 3
+    assert {name: after[name] for name in kept} == kept
+
+
+def test_local_processes_and_a_dask_local_cluster_give_identical_metrics(tmp_path, fmu_dir):
+    pytest.importorskip("distributed")
+    # measurement noise drawn from the plant's seed: the two repeats differ, each executor agrees
+    source = write(tmp_path, """
+[campaign]
+name = "executors"
+repeats = 2
+seed = 3
+[defaults]
+stop_time = 1.5
+path = "s_curve"
+set = { "plant.position_noise_std" = 0.01, "plant.yaw_noise_std" = 0.005 }
+""")
+    assert run(source, tmp_path / "local", fmu_dir, "--workers", "2") == 0
+    assert run(source, tmp_path / "dask", fmu_dir, "--dask", "local", "--workers", "2") == 0
+    local = {n: json.loads(d)["metrics"] for n, (_, d) in metrics_files(tmp_path / "local").items()}
+    dask = {n: json.loads(d)["metrics"] for n, (_, d) in metrics_files(tmp_path / "dask").items()}
+    assert set(local) == {"executors-seed=3", "executors-seed=4"}
+    assert local == dask
+    assert local["executors-seed=3"]["rms_lateral_error"] != local["executors-seed=4"]["rms_lateral_error"]
+
+
+def test_the_shipped_campaigns_resolve_against_the_fmus(fmu_dir):
+    for name in ("smoke", "loads_and_slopes", "rates"):
+        _, runs = cp.prepare(CAMPAIGNS / f"{name}.toml", fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+        assert runs
