@@ -18,6 +18,24 @@ FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
 POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork
 
 
+class _Stats:
+    """Running RMS and maximum magnitude of a signal, in constant memory."""
+
+    __slots__ = ("count", "sum_squares", "max_abs")
+
+    def __init__(self):
+        self.count, self.sum_squares, self.max_abs = 0, 0.0, 0.0
+
+    def add(self, value: float) -> None:
+        self.count += 1
+        self.sum_squares += value * value
+        self.max_abs = max(self.max_abs, abs(value))
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self.sum_squares / self.count)
+
+
 class MetricsObserver(Observer):
     """Computes the metrics of one run; read `.metrics` after `finish`."""
 
@@ -47,9 +65,10 @@ class MetricsObserver(Observer):
 
     def start(self, run: RunInfo) -> None:
         self._index = {i: {name: j for j, name in enumerate(c.output_names)} for i, c in enumerate(run.components)}
-        self._lateral: list[tuple[float, float]] = []
-        self._heading: list[float] = []
-        self._steer_ref: list[float] = []
+        # Everything is accumulated as it comes, so memory stays flat however long the run.
+        self._lateral, self._heading, self._steer_ref, self._steer_step = _Stats(), _Stats(), _Stats(), _Stats()
+        self._settled_at: float | None = None  # start of the current run of in-band |e_y| samples
+        self._previous_steer_ref: float | None = None
         self._saturated_samples = {i: 0 for i in self.saturation}
         self._tip_margin = math.inf
         self._load_transfer = 0.0
@@ -67,11 +86,20 @@ class MetricsObserver(Observer):
         if component == self.tracker:
             t = t_ns * 1e-9
             if "lateral_error" in names:
-                self._lateral.append((t, outputs[names["lateral_error"]]))
+                error = outputs[names["lateral_error"]]
+                self._lateral.add(error)
+                if abs(error) > self.settle_band:
+                    self._settled_at = None
+                elif self._settled_at is None:
+                    self._settled_at = t
             if "heading_error" in names:
-                self._heading.append(outputs[names["heading_error"]])
+                self._heading.add(outputs[names["heading_error"]])
             if "steer_ref" in names:
-                self._steer_ref.append(outputs[names["steer_ref"]])
+                steer_ref = outputs[names["steer_ref"]]
+                self._steer_ref.add(steer_ref)
+                if self._previous_steer_ref is not None:
+                    self._steer_step.add(steer_ref - self._previous_steer_ref)
+                self._previous_steer_ref = steer_ref
             self._tracker_last = list(outputs)
             if self._plant_at_done is None and "done" in names and outputs[names["done"]] > 0.5:
                 self._plant_at_done = self._plant_last  # the approach is over: judge the fork tip here
@@ -95,23 +123,16 @@ class MetricsObserver(Observer):
 
     def finish(self, status: str) -> None:
         m: dict[str, Any] = {"status": status}
-        if self._lateral:
-            errors = [abs(e) for _, e in self._lateral]
-            m["rms_lateral_error"] = math.sqrt(sum(e * e for e in errors) / len(errors))
-            m["max_lateral_error"] = max(errors)
-            settled_at = None
-            for t, e in reversed(self._lateral):
-                if abs(e) > self.settle_band:
-                    break
-                settled_at = t
-            m["settling_time"] = settled_at if settled_at is not None else math.inf
-        if self._heading:
-            m["rms_heading_error"] = math.sqrt(sum(e * e for e in self._heading) / len(self._heading))
-            m["max_heading_error"] = max(abs(e) for e in self._heading)
-        if self._steer_ref:
-            m["steer_effort_rms"] = math.sqrt(sum(u * u for u in self._steer_ref) / len(self._steer_ref))
-            steps = [b - a for a, b in zip(self._steer_ref, self._steer_ref[1:])]
-            m["steer_ref_jitter"] = math.sqrt(sum(d * d for d in steps) / len(steps)) if steps else 0.0
+        if self._lateral.count:
+            m["rms_lateral_error"] = self._lateral.rms
+            m["max_lateral_error"] = self._lateral.max_abs
+            m["settling_time"] = self._settled_at if self._settled_at is not None else math.inf
+        if self._heading.count:
+            m["rms_heading_error"] = self._heading.rms
+            m["max_heading_error"] = self._heading.max_abs
+        if self._steer_ref.count:
+            m["steer_effort_rms"] = self._steer_ref.rms
+            m["steer_ref_jitter"] = self._steer_step.rms if self._steer_step.count else 0.0
         if self._steer_rate_n:
             m["steer_rate_rms"] = math.sqrt(self._steer_rate_sq / self._steer_rate_n)
         if self.plant is not None and self._plant_last is not None:

@@ -1,0 +1,48 @@
+"""The metrics observer against hand-computed values on a synthetic run."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from forklift_cosim.orchestration.metrics import MetricsObserver
+from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
+
+TRACKER = ComponentInfo("tracker", "PathLQR", 20_000_000, ("x",), ("steer_ref", "lateral_error", "heading_error",
+                                                                   "progress", "done"))
+PID = ComponentInfo("steer_pid", "PID", 10_000_000, ("ref",), ("u", "saturated"))
+
+
+def run(lateral, steer=None, saturated=()):
+    observer = MetricsObserver(settle_band=0.05)
+    info = RunInfo("test", (TRACKER, PID), 10_000_000, 10**9, scene={"plant": None})
+    subscriptions = observer.subscriptions(info)
+    assert subscriptions == {0: 1, 1: 1}
+    observer.start(info)
+    for k, e in enumerate(lateral):
+        u = steer[k] if steer else 0.0
+        observer.on_step(0, (k + 1) * 20_000_000, [0.0], [u, e, 0.1 * e, k / len(lateral), 0.0])
+    for k in range(10):
+        observer.on_step(1, (k + 1) * 10_000_000, [0.0], [0.0, 1.0 if k in saturated else 0.0])
+    observer.finish("ok")
+    return observer.metrics
+
+
+def test_rms_max_and_settling_time_match_hand_computation():
+    lateral = [0.2, -0.1, 0.03, 0.06, 0.01, -0.02, 0.0]
+    m = run(lateral, steer=[0.0, 0.1, 0.3, 0.2, 0.2, 0.1, 0.1], saturated=(2, 3, 4))
+    assert m["rms_lateral_error"] == pytest.approx(math.sqrt(sum(e * e for e in lateral) / 7))
+    assert m["max_lateral_error"] == 0.2
+    assert m["max_heading_error"] == pytest.approx(0.02)
+    # in band from the 5th sample on (t = 5 * 20 ms), after the 0.06 excursion
+    assert m["settling_time"] == pytest.approx(0.1)
+    steps = [0.1, 0.2, -0.1, 0.0, -0.1, 0.0]
+    assert m["steer_ref_jitter"] == pytest.approx(math.sqrt(sum(d * d for d in steps) / 6))
+    assert m["saturation_time_steer_pid"] == pytest.approx(0.03)
+    assert m["final_progress"] == pytest.approx(6 / 7)
+    assert m["path_done"] is False
+
+
+def test_never_settling_is_infinite():
+    assert run([0.0, 0.0, 0.3])["settling_time"] == math.inf
