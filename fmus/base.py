@@ -17,10 +17,13 @@ path reads inputs and writes outputs as contiguous slices of one Python list.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import pickle
+import sys
 from abc import abstractmethod
 from dataclasses import dataclass
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, ClassVar, Sequence
 from xml.etree.ElementTree import Element
@@ -102,6 +105,8 @@ class FmuBase(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if "logger" in kwargs:  # instantiated by pythonfmu's binary, not by the builder or in-process
+            _repay_entry_module_reference(kwargs.get("resources"))
         from forklift_cosim import __version__
 
         self.version = __version__
@@ -294,6 +299,26 @@ class FmuBase(Fmi2Slave):
             position = list(root).index(root.find("CoSimulation")) + 1
             root.insert(position, units)
         return root
+
+
+def _repay_entry_module_reference(resources: str | None) -> None:
+    """Give back the reference pythonfmu 0.7 takes from the entry script's globals.
+
+    Its findClass (PySlaveInstance.cpp) calls Py_DECREF on the borrowed result of
+    PyModule_GetDict once per fmi2Instantiate. Uncompensated, the dict is freed while the
+    module still uses it: the second instance finds the module empty, and the interpreter's
+    heap is corrupted. The entry script holds one reference in advance (so the decrement
+    never reaches zero) and every instance gives one back here, after the decrement.
+    """
+    if not resources:
+        return
+    try:
+        module_name = (Path(resources) / "slavemodule.txt").read_text().strip()
+    except OSError:
+        return
+    module = sys.modules.get(module_name)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 
 class FmuFailure(RuntimeError):

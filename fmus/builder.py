@@ -90,10 +90,9 @@ def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path) -> Path:
             f'"""Entry script of the {spec.model_name} FMU (pythonfmu loads it by name)."""\n'
             f"from forklift_cosim.fmus.{spec.module} import {spec.model_name}  # noqa: F401\n"
             "\n"
-            "# pythonfmu 0.7 releases a borrowed reference to this module's globals once per\n"
-            "# instantiation (findClass in PySlaveInstance.cpp). Without extra references the\n"
-            "# second instance in a process finds the module emptied. Pin the dict.\n"
-            "_PINNED_GLOBALS = [globals()] * 1_000_000\n"
+            "# pythonfmu 0.7 drops one reference to this dict per instantiation; this one is held in\n"
+            "# advance and each instance repays it (forklift_cosim.fmus.base._repay_entry_module_reference).\n"
+            "_REFERENCE_HELD_FOR_PYTHONFMU = globals()\n"
         )
         requirements = Path(tmp) / "requirements.txt"
         requirements.write_text(REQUIREMENTS)
