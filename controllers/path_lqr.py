@@ -27,6 +27,9 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
 from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kinematic_error_model,
                                             with_lateral_integral)
 from forklift_cosim.plant.params import ParameterError, PlantParams
@@ -35,6 +38,12 @@ from .lqr import GainSchedule, bryson
 from .path import SpeedProfileSettings, load_path, wrap_angle
 
 DESIGN_MODELS = ("kinematic", "dynamic")
+# Which gain the tracker uses. "scheduled": K(v, m) from the schedule (signed speed, measured
+# payload). The other two exist to reproduce the article's warnings: "fixed_forward" uses the
+# forward gain K(|v|, m) in reverse too (§10.3), "fixed_payload" ignores the measured payload and
+# schedules at fixed_payload_mass (one gain for every load, §11.2), "continuous" schedules gains
+# solved from the continuous-time Riccati equation (CARE) and runs them in the sampled loop (§5.4).
+GAIN_DESIGNS = ("scheduled", "fixed_forward", "fixed_payload", "continuous")
 
 
 @dataclass
@@ -64,6 +73,8 @@ class PathLQRSettings:
     steer_angle_max: float | None = None  # rad, output saturation; None: the plant's
     speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
     goal_tolerance: float = 0.05  # m: distance to a cusp or the end that counts as arrived
+    gain_design: str = "scheduled"  # one of GAIN_DESIGNS
+    fixed_payload_mass: float = 0.0  # kg, the payload every gain is taken at with gain_design "fixed_payload"
     stop_speed: float = 0.05  # m/s: |v| below this counts as stopped
     speed_lookahead: float = 0.3  # m, plus |v|*sample_time: where the acceleration envelope is read
     stop_time: float = 0.5  # s: near a stop, |speed_ref| <= distance_to_stop/stop_time
@@ -71,6 +82,11 @@ class PathLQRSettings:
     def validate(self) -> None:
         if self.model not in DESIGN_MODELS:
             raise ParameterError("model", self.model, f"one of {', '.join(DESIGN_MODELS)}")
+        if self.gain_design not in GAIN_DESIGNS:
+            raise ParameterError("gain_design", self.gain_design, f"one of {', '.join(GAIN_DESIGNS)}")
+        if not (isinstance(self.fixed_payload_mass, (int, float)) and math.isfinite(self.fixed_payload_mass)
+                and self.fixed_payload_mass >= 0.0):
+            raise ParameterError("fixed_payload_mass", self.fixed_payload_mass, "a finite mass >= 0 kg")
         for name in ("lateral_error_max", "heading_error_max", "lateral_rate_max", "heading_rate_max",
                      "steer_deviation_max", "integral_max"):
             value = getattr(self, name)
@@ -90,6 +106,31 @@ class PathLQRSettings:
             if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
         self.speed_profile.validate()
+
+
+def continuous_lqr_gain(A, B, Q, R) -> np.ndarray:
+    """K = R^-1 B' P with P the CARE solution: the continuous-time LQR gain (§5.3), u = -K x."""
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P)
+
+
+class ContinuousGainSchedule(GainSchedule):
+    """The gain schedule's grid and interpolation, with each K solved from the CARE of the
+    continuous model instead of the DARE: the design §5.4 warns against in a slowly sampled loop.
+    The base class still solves and checks the discrete design; its gain tables are replaced.
+
+    design(v, m) returns the discrete (Ad, Bd) as for GainSchedule, continuous_design(v, m) the
+    continuous (A, B).
+    """
+
+    def __init__(self, speeds, payloads, design, continuous_design, Q, R, speed_floor: float = 0.2):
+        super().__init__(speeds, payloads, design, Q, R, speed_floor)
+        gains = np.array([[continuous_lqr_gain(*continuous_design(v, m), self.Q, self.R)[0] for m in self.payloads]
+                          for v in self.speeds])
+        n_reverse = len(self._reverse_speeds)
+        self._reverse_gains = gains[:n_reverse].tolist()
+        self._forward_gains = gains[n_reverse:].tolist()
+        self.gains = gains
 
 
 class TrackerOutput(NamedTuple):
@@ -139,20 +180,27 @@ class PathLQRTracker:
             allowances.append(settings.steer_deviation_max)
         if settings.use_integral:
             allowances.append(settings.integral_max)
-        self.schedule = GainSchedule(settings.speeds, settings.payloads, self.design_model,
-                                     bryson(allowances), bryson([settings.steer_max]), settings.speed_floor)
+        Q, R = bryson(allowances), bryson([settings.steer_max])
+        if settings.gain_design == "continuous":
+            self.schedule = ContinuousGainSchedule(settings.speeds, settings.payloads, self.design_model,
+                                                   self.continuous_design_model, Q, R, settings.speed_floor)
+        else:
+            self.schedule = GainSchedule(settings.speeds, settings.payloads, self.design_model, Q, R,
+                                         settings.speed_floor)
         self.reset()
 
-    def design_model(self, v: float, payload_mass: float):
-        """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]."""
+    def continuous_design_model(self, v: float, payload_mass: float):
+        """Continuous (A, B) of the design model at speed v [m/s] and payload [kg]."""
         tau = self.settings.steer_time_constant or None
         if self._dynamic:
             A, B = dynamic_error_model(v, self._design_plant, payload_mass, tau)
         else:
             A, B = kinematic_error_model(v, self.wheelbase, tau)
-        if self.settings.use_integral:
-            A, B = with_lateral_integral(A, B)
-        return discretize(A, B, self.settings.sample_time)
+        return with_lateral_integral(A, B) if self.settings.use_integral else (A, B)
+
+    def design_model(self, v: float, payload_mass: float):
+        """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]."""
+        return discretize(*self.continuous_design_model(v, payload_mass), self.settings.sample_time)
 
     def reset(self) -> None:
         self._hint: int | None = None
@@ -203,7 +251,12 @@ class PathLQRTracker:
             kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
             steer_ff = -math.atan(sigma * L * kappa_ahead)
         gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
-        K = self.schedule.gain_values(gain_speed, payload_mass)
+        gain_payload = payload_mass
+        if st.gain_design == "fixed_forward":
+            gain_speed = abs(gain_speed)
+        elif st.gain_design == "fixed_payload":
+            gain_payload = st.fixed_payload_mass
+        K = self.schedule.gain_values(gain_speed, gain_payload)
 
         # A far-off truck would saturate the steer on e_y alone and circle. Clamp e_y where its
         # feedback balances the heading term at approach_angle_max, so it converges at that angle.

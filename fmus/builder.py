@@ -37,6 +37,7 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("ForkLoop", "fork_loop"),
     FmuSpec("PathLQR", "path_lqr"),
     FmuSpec("PathMPPI", "path_mppi"),
+    FmuSpec("PathPID", "path_pid"),
 )
 
 

@@ -46,6 +46,11 @@ class PathLQR(TrackerFmu):
         real("steer_angle_max", PARAMETER, 0.0, "rad", "steer command limit (0 = the default plant's)", min=0.0),
         real("goal_tolerance", PARAMETER, _LQR.goal_tolerance, "m", "distance to the end that counts as arrived",
              min=0.0),
+        Var("gain_design", PARAMETER, _LQR.gain_design,
+            description="scheduled, fixed_forward (forward gains in reverse, §10.3), fixed_payload (§11.2) or "
+                        "continuous (CARE gains in the sampled loop, §5.4)"),
+        real("fixed_payload_mass", PARAMETER, _LQR.fixed_payload_mass, "kg",
+             "the payload every gain is taken at with gain_design fixed_payload", min=0.0),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
         real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
@@ -63,7 +68,8 @@ class PathLQR(TrackerFmu):
             use_integral=bool(p.use_integral), use_feedforward=bool(p.use_feedforward),
             steer_time_constant=p.steer_time_constant, sample_time=p.sample_time, speed_floor=p.speed_floor,
             wheelbase=p.wheelbase or None, steer_angle_max=p.steer_angle_max or None,
-            goal_tolerance=p.goal_tolerance, speed_profile=profile)
+            goal_tolerance=p.goal_tolerance, gain_design=p.gain_design,
+            fixed_payload_mass=p.fixed_payload_mass, speed_profile=profile)
         return PathLQRTracker(settings)
 
     def extra_outputs(self, out):

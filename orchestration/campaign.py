@@ -1116,7 +1116,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
                  warn=_warn, progress_stream=None, report: bool = True) -> int:
     """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
-    from forklift_cosim.orchestration import campaign_report
+    from forklift_cosim.orchestration import campaign_report, studies
     from forklift_cosim.orchestration.execution import fmu_dir_default
     from forklift_cosim.orchestration.simulators import FmuArchive
 
@@ -1161,6 +1161,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         _restore_sigterm(previous)
     if report:
         paths = campaign_report.write_reports(campaign, runs, records, out_dir)
+        paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
     results = [judge(run, records.get(run.id)) for run in runs]
     passed = sum(1 for ok, _ in results if ok)

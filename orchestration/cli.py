@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="set a parameter or an input's start value; repeatable")
     run.add_argument("--jacobi", action="store_true",
                      help="Jacobi stepping (libcosim's fixed-step algorithm) instead of Gauss-Seidel")
-    run.add_argument("--tracker", choices=("lqr", "mppi"), help="swap the path tracker")
+    run.add_argument("--tracker", choices=("lqr", "mppi", "pid"), help="swap the path tracker: PathLQR, PathMPPI, or PathPID (two independent PIDs, §9.2)")
     run.add_argument("--metrics", metavar="FILE.json", help="also write the metrics as JSON")
     run.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "trace.mcap and summary.png (path against the driven track, errors over time) to --out and "
                     "print a summary.")
     demo.add_argument("--out", default="runs/demo", help="output directory (default: runs/demo)")
-    demo.add_argument("--tracker", choices=("lqr", "mppi"), default=None, help="path tracker (default: lqr)")
+    demo.add_argument("--tracker", choices=("lqr", "mppi", "pid"), default=None, help="path tracker (default: lqr)")
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     demo.set_defaults(handler=cmd_demo)
 

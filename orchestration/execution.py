@@ -23,7 +23,7 @@ from forklift_cosim.orchestration.simulators import FmiSimulator, SimulationErro
 from forklift_cosim.orchestration.system import BadInput, ComponentSpec, SystemSpec, suggest
 
 PLANT_MODEL = "ForkliftPlant"
-TRACKER_MODELS = {"lqr": "PathLQR", "mppi": "PathMPPI"}
+TRACKER_MODELS = {"lqr": "PathLQR", "mppi": "PathMPPI", "pid": "PathPID"}
 SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 

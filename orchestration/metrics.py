@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 from forklift_cosim.orchestration.observer import Observer, RunInfo
 
-TRACKER_MODELS = ("PathLQR", "PathMPPI")
+TRACKER_MODELS = ("PathLQR", "PathMPPI", "PathPID")
 PLANT_MODEL = "ForkliftPlant"
 FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
 POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork

@@ -21,7 +21,7 @@ from forklift_cosim.orchestration.master import RunFailed, RunInterrupted
 from forklift_cosim.orchestration.metrics import MetricsObserver
 from forklift_cosim.orchestration.system import BadInput, SystemSpec, load_system
 
-BUILTIN_MODELS = ("ForkliftPlant", "CurrentLoop", "PID", "ForkLoop", "PathLQR", "PathMPPI")
+BUILTIN_MODELS = ("ForkliftPlant", "CurrentLoop", "PID", "ForkLoop", "PathLQR", "PathMPPI", "PathPID")
 
 
 def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:

@@ -1,0 +1,124 @@
+"""Path tracking by two independent PIDs, one on e_y and one on e_theta, summed into the steer
+command with the curvature feedforward (article §9.2: the design the article warns against,
+kept as the baseline LQR is compared with).
+
+    steer_ref = delta_ff + PID_y(e_y) + sigma * PID_theta(e_theta),   clamped to steer_angle_max
+
+Signs as controllers/path_lqr.py (rear steer, e_y left positive): a positive e_y needs a
+positive steer (yaw_rate = -v tan(delta)/L turns the truck right), so each PID acts on
+(meas - ref) = e; the heading term flips with the travel direction sigma (B's steering entry
+is -v/L), the lateral term does not (the LQR's K has the same structure, see the gain schedule).
+The speed reference is the path's profile, as PathLQR's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from forklift_cosim.plant.params import ParameterError, PlantParams
+
+from .path import SpeedProfileSettings, load_path, wrap_angle
+from .path_lqr import TrackerOutput
+from .pid import PID
+
+
+@dataclass
+class PathPIDSettings:
+    """Gains of the two PIDs [rad/m, rad/(m s), rad s/m] and [rad/rad, rad/(rad s), s]; SI units."""
+
+    path: str = "s_curve"
+    lateral_kp: float = 27.7  # the PathLQR gain at 1.2 m/s, empty (forward), for a fair start
+    lateral_ki: float = 0.0
+    lateral_kd: float = 0.0
+    heading_kp: float = 14.4
+    heading_ki: float = 0.0
+    heading_kd: float = 0.0
+    derivative_filter: float = 10.0  # N of each PID's derivative filter
+    use_feedforward: bool = True  # delta_ff = -atan(sigma*L*kappa) (§9.3)
+    steer_angle_max: float | None = None  # rad; None: the plant's
+    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
+    goal_tolerance: float = 0.05  # m
+    stop_speed: float = 0.05  # m/s
+    speed_lookahead: float = 0.3  # m
+    stop_time: float = 0.5  # s: near a stop, |speed_ref| <= distance_to_stop/stop_time
+
+    def validate(self) -> None:
+        for name in ("lateral_kp", "lateral_ki", "lateral_kd", "heading_kp", "heading_ki", "heading_kd"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ParameterError(name, value, "a finite gain >= 0")
+        for name in ("goal_tolerance", "stop_speed", "stop_time", "derivative_filter"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ParameterError(name, value, "a finite value > 0")
+        if self.steer_angle_max is not None and not (math.isfinite(self.steer_angle_max) and self.steer_angle_max > 0):
+            raise ParameterError("steer_angle_max", self.steer_angle_max, "None (the plant's) or a finite value > 0")
+        self.speed_profile.validate()
+
+
+class PathPIDTracker:
+    """Two PIDs on the path errors, summed: step() as PathLQRTracker.step, the same TrackerOutput."""
+
+    def __init__(self, settings: PathPIDSettings | None = None, plant: PlantParams | None = None):
+        self.settings = settings = settings or PathPIDSettings()
+        settings.validate()
+        self.plant = plant = plant or PlantParams()
+        plant.validate()
+        self.wheelbase = plant.wheelbase
+        self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
+        self.path = load_path(settings.path, settings.speed_profile, plant)
+        # derivative on the error: the PIDs' set point is the path itself, it never steps
+        common = dict(antiwindup="conditional", derivative_on="error", derivative_filter=settings.derivative_filter)
+        self.lateral = PID(settings.lateral_kp, settings.lateral_ki, settings.lateral_kd, **common)
+        self.heading = PID(settings.heading_kp, settings.heading_ki, settings.heading_kd, **common)
+        self.reset()
+
+    def reset(self) -> None:
+        self._hint: int | None = None
+        self._done = False
+        self._held_steer = 0.0
+        self.lateral.reset()
+        self.heading.reset()
+
+    def get_state(self) -> dict:
+        """The mutable state as plain values (for FMU state save)."""
+        return {"hint": self._hint, "done": self._done, "held_steer": self._held_steer,
+                "lateral": self.lateral.get_state(), "heading": self.heading.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        self._hint, self._done, self._held_steer = state["hint"], bool(state["done"]), float(state["held_steer"])
+        self.lateral.set_state(state["lateral"])
+        self.heading.set_state(state["heading"])
+
+    def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
+             dt: float) -> TrackerOutput:
+        """One control period: front-axle pose [m, rad], signed speed [m/s], measured steer angle [rad]
+        and payload [kg] (both unused: the PIDs know no model), dt [s] since the last step."""
+        st = self.settings
+        path = self.path
+        proj = path.project(x, y, self._hint)
+        if (proj.distance_to_stop < st.goal_tolerance and abs(v) < st.stop_speed
+                and proj.segment < path.segment_count - 1):
+            proj = path.project(x, y, path.next_segment_start(proj.index))
+        self._hint = proj.index
+        sigma = proj.direction
+        e_y, e_theta = proj.e_y, wrap_angle(yaw - proj.heading)
+        if (proj.segment == path.segment_count - 1 and abs(proj.distance_to_end) < st.goal_tolerance
+                and abs(v) < st.stop_speed):
+            self._done = True
+        progress = min(max(proj.s / path.length, 0.0), 1.0)
+        if self._done:
+            return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0, 0.0,
+                                 proj.index, proj.segment, 0.0)
+        steer_ff = -math.atan(sigma * self.wheelbase * proj.curvature) if st.use_feedforward else 0.0
+        # PID.step(ref, meas) acts on ref - meas: with ref = e and meas = 0 it acts on +e.
+        steer = steer_ff + self.lateral.step(e_y, 0.0, 0.0, dt) + sigma * self.heading.step(e_theta, 0.0, 0.0, dt)
+        limit = self.steer_angle_max
+        steer_ref = max(-limit, min(limit, steer))
+        self._held_steer = steer_ref
+        lookahead = st.speed_lookahead + abs(v) * dt
+        profile_speed = path.reference_speed(proj.s, proj.segment, lookahead)
+        speed_ref = sigma * min(profile_speed, proj.distance_to_stop / st.stop_time)
+        return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff, 0.0,
+                             proj.index, proj.segment, 0.0)

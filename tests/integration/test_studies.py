@@ -1,0 +1,33 @@
+"""The article's claims as campaigns (campaigns/studies/): a smoke subset runs through FMI and
+must hold; the full study (every claim, about 4 minutes on 2 cores) is marked slow."""
+
+from __future__ import annotations
+
+import pytest
+
+from forklift_cosim.orchestration import studies
+
+SMOKE_CLAIMS = ("c02_derivative_kick", "c07_nonminimum_phase")  # 2 x 2 s and 2 x 5 s simulated
+
+
+@pytest.mark.parametrize("key", SMOKE_CLAIMS)
+def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
+    out = tmp_path / key
+    code = studies.main([str(studies.STUDIES_DIR / f"{key}.toml"), "--out", str(out), "--workers", "2",
+                         "--fmu-dir", str(fmu_dir)])
+    assert code == 0
+    [(claim, runs, finding)] = studies.study_findings(studies.load_results(out))
+    assert claim.key == key and len(runs) == 2
+    assert finding.held is True, finding.verdict
+    page = (out / "studies.html").read_text()
+    assert f"id='{key}'" in page and "data:image/png;base64," in page and "Verdict" in page
+
+
+@pytest.mark.slow
+def test_every_claim_is_judged(fmu_dir, tmp_path):
+    out = tmp_path / "studies"
+    studies.main([str(studies.STUDIES_DIR / studies.ALL_FILE), "--out", str(out), "--workers", "2",
+                  "--fmu-dir", str(fmu_dir)])
+    found = studies.study_findings(studies.load_results(out))
+    assert [claim.key for claim, _, _ in found] == [claim.key for claim in studies.CLAIMS]
+    assert all(finding.held is not None for _, _, finding in found), [f.verdict for _, _, f in found]

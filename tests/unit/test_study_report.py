@@ -1,0 +1,145 @@
+"""The study report's pieces: all.toml is the claim files combined, every claim has its file,
+and the analysis helpers against closed forms."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from forklift_cosim.orchestration import studies
+from forklift_cosim.orchestration.campaign import expand, load_campaign
+
+
+def test_all_toml_is_the_claim_files_combined():
+    assert (studies.STUDIES_DIR / studies.ALL_FILE).read_text() == studies.combine(studies.claim_files())
+
+
+def test_every_claim_has_a_campaign_file_with_one_scenario_named_after_it():
+    for claim in studies.CLAIMS:
+        data = tomllib.loads((studies.STUDIES_DIR / f"{claim.key}.toml").read_text())
+        assert [s["name"] for s in data["scenarios"]] == [claim.key]
+        assert "defaults" not in data
+
+
+def test_all_toml_is_a_valid_campaign_holding_every_claim_the_runner_can_run():
+    from forklift_cosim.orchestration.execution import TRACKER_MODELS
+
+    campaign = load_campaign(studies.STUDIES_DIR / studies.ALL_FILE)
+    expected = set(studies.CLAIMS_BY_KEY) - ({"c03_two_pids"} if "pid" not in TRACKER_MODELS else set())
+    assert {point.scenario for point in expand(campaign)} == expected
+
+
+def test_double_integral_of_a_constant_is_a_parabola():
+    t = np.linspace(0.0, 2.0, 201)
+    y = studies.double_integral(t, np.full_like(t, 3.0))
+    assert y == pytest.approx(1.5 * t * t, abs=1e-12)
+
+
+def test_settle_time_is_when_the_signal_enters_the_band_for_good():
+    t = np.arange(0.0, 5.0, 0.01)
+    value = np.where(t < 2.0, 0.0, 1.0) + np.where((t > 3.0) & (t < 3.5), 0.5, 0.0)
+    assert studies.settle_time(t, value, 1.0, 0.02, 1.0) == pytest.approx(3.5, abs=0.011)
+    assert studies.settle_time(t, np.zeros_like(t), 1.0, 0.02, 1.0) == math.inf
+
+
+def test_a_claim_without_runs_or_with_a_failed_run_is_not_judged():
+    assert studies.analyse_antiwindup([]).held is None
+    failed = studies.RunResult("c01-x", "c01_antiwindup", {}, "failed", {}, studies.STUDIES_DIR / "none.mcap",
+                               "boom")
+    assert studies.analyse_antiwindup([failed]).held is None
+
+
+# --- the gain designs the studies compare (controllers/path_lqr.py, gain_design) ------------------
+
+def _tracker(**settings):
+    from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
+
+    # a small schedule grid keeps the Riccati solves few; the tests read gains at its nodes
+    grid = dict(speeds=(-3.0, -1.2, 1.2, 3.0), payloads=(0.0, 1500.0))
+    return PathLQRTracker(PathLQRSettings(path="straight", **grid, **settings))
+
+
+def test_fixed_forward_uses_the_forward_gain_in_reverse():
+    scheduled, fixed = _tracker(), _tracker(gain_design="fixed_forward")
+    for tracker in (scheduled, fixed):
+        tracker.out = tracker.step(1.0, 0.002, 0.02, -1.2, 0.0, 0.0, 0.02)
+    assert scheduled.out.gain_speed == pytest.approx(-1.2)
+    assert fixed.out.gain_speed == pytest.approx(1.2)
+    # the heading gain flips sign with v (B's steering entry is -v/L), so the steer differs
+    forward, reverse = fixed.schedule.gain(1.2, 0.0), fixed.schedule.gain(-1.2, 0.0)
+    assert forward[1] == pytest.approx(-reverse[1])
+    assert fixed.out.steer_ref != pytest.approx(scheduled.out.steer_ref)
+
+
+def test_fixed_payload_ignores_the_measured_payload():
+    fixed = _tracker(model="dynamic", gain_design="fixed_payload", fixed_payload_mass=1500.0)
+    full = _tracker(model="dynamic")
+    a = fixed.step(1.0, 0.05, 0.0, 1.0, 0.0, 0.0, 0.02)
+    b = full.step(1.0, 0.05, 0.0, 1.0, 0.0, 1500.0, 0.02)
+    assert a.steer_ref == pytest.approx(b.steer_ref, abs=1e-12)
+
+
+@pytest.mark.parametrize("settings", [{"gain_design": "adaptive"}, {"fixed_payload_mass": -1.0}])
+def test_bad_gain_design_settings_are_rejected(settings):
+    from forklift_cosim.plant.params import ParameterError
+
+    with pytest.raises(ParameterError):
+        _tracker(**settings)
+
+
+def test_continuous_gain_is_the_scalar_care_closed_form():
+    from forklift_cosim.controllers.path_lqr import continuous_lqr_gain
+
+    a, b, q, r = 0.5, 2.0, 3.0, 0.7
+    # 0 = 2aP - P^2 b^2 / r + q  =>  P = r (a + sqrt(a^2 + b^2 q / r)) / b^2, K = b P / r
+    p = r * (a + math.sqrt(a * a + b * b * q / r)) / (b * b)
+    K = continuous_lqr_gain(np.array([[a]]), np.array([[b]]), np.array([[q]]), np.array([[r]]))
+    assert K[0, 0] == pytest.approx(b * p / r, rel=1e-10)
+
+
+def test_care_gains_match_the_dare_in_a_fast_loop_and_destabilise_a_slow_one():
+    def spectral_radius(sample_time, design, v=3.0):
+        tracker = _tracker(sample_time=sample_time, gain_design=design)
+        Ad, Bd = tracker.design_model(v, 0.0)
+        return np.abs(np.linalg.eigvals(Ad - Bd @ tracker.schedule.gain(v, 0.0)[None, :])).max()
+
+    assert spectral_radius(0.02, "continuous") == pytest.approx(spectral_radius(0.02, "scheduled"), abs=1e-3)
+    assert spectral_radius(0.2, "scheduled") < 1.0 < spectral_radius(0.2, "continuous")
+
+
+# --- PathPID, the two-PID tracker of claim 3 (controllers/path_pid.py) ----------------------------
+
+def test_path_pid_steer_is_the_sum_of_the_two_proportional_terms_on_a_straight():
+    from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
+
+    tracker = PathPIDTracker(PathPIDSettings(path="straight", lateral_kp=20.0, heading_kp=5.0))
+    out = tracker.step(1.0, 0.004, 0.01, 1.0, 0.0, 0.0, 0.02)  # 4 mm left of the path, 0.01 rad to the left
+    assert out.lateral_error == pytest.approx(0.004, abs=1e-9)
+    assert out.steer_ref == pytest.approx(20.0 * 0.004 + 5.0 * 0.01, abs=1e-9)  # rear steer: +delta turns right
+
+
+def test_path_pid_integral_accumulates_the_lateral_error():
+    from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
+
+    tracker = PathPIDTracker(PathPIDSettings(path="straight", lateral_kp=0.0, lateral_ki=2.0, heading_kp=0.0))
+    for _ in range(10):
+        out = tracker.step(1.0, 0.01, 0.0, 1.0, 0.0, 0.0, 0.02)
+    assert out.steer_ref == pytest.approx(2.0 * 0.01 * 0.02 * 10, rel=1e-9)
+
+
+def test_path_pid_rejects_a_negative_gain():
+    from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
+    from forklift_cosim.plant.params import ParameterError
+
+    with pytest.raises(ParameterError):
+        PathPIDTracker(PathPIDSettings(heading_kp=-1.0))
+
+
+def test_the_campaign_hook_writes_a_page_only_for_study_campaigns(tmp_path):
+    (tmp_path / "summary.json").write_text('{"runs": []}')
+    assert studies.write_if_study(studies.STUDIES_DIR.parent / "smoke.toml", tmp_path) == []
+    [page] = studies.write_if_study(studies.STUDIES_DIR / "c02_derivative_kick.toml", tmp_path)
+    assert page.read_text().startswith("<!doctype html>")
