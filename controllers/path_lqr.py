@@ -63,6 +63,11 @@ class PathLQRSettings:
     use_integral: bool = True  # LQI (§8.2)
     integral_steer_limit: float = 0.2  # rad: the integral's share of the steer command is clamped to this
     approach_angle_max: float = 0.7  # rad: a truck far off the path converges at about this heading error
+    # Cap of e_y's share of the steer command, as a fraction of the steer limit (None: no cap). With
+    # the slew-limited steer actuator of the full cascade, the uncapped high-gain loop saturates for
+    # any e_y above ~5 cm and limit-cycles (0.1 m off a straight path grew to 0.9 m); 0.8 cures it
+    # at the price of a slower approach from far off (the default system sets it).
+    steer_share_max: float | None = None
     use_feedforward: bool = True  # delta_ff = -atan(sigma*L*kappa) (§9.3)
     steer_time_constant: float = 0.15  # s, lag of the closed steer loop in the design model; 0 = none
     sample_time: float = 0.02  # s, the design's sampling period (50 Hz)
@@ -105,6 +110,9 @@ class PathLQRSettings:
             value = getattr(self, name)
             if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
+        if self.steer_share_max is not None and not (isinstance(self.steer_share_max, (int, float))
+                                                     and 0.0 < self.steer_share_max <= 1.0):
+            raise ParameterError("steer_share_max", self.steer_share_max, "None or a fraction in (0, 1]")
         self.speed_profile.validate()
 
 
@@ -261,7 +269,10 @@ class PathLQRTracker:
         # A far-off truck would saturate the steer on e_y alone and circle. Clamp e_y where its
         # feedback balances the heading term at approach_angle_max, so it converges at that angle.
         k_heading = K[2] if self._dynamic else K[1]
-        e_y_bound = st.approach_angle_max * abs(k_heading / K[0])
+        approach_bound = st.approach_angle_max * abs(k_heading / K[0])
+        e_y_bound = approach_bound
+        if st.steer_share_max is not None:
+            e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max / abs(K[0]))
         e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
         if self._dynamic:
             # Rates from the no-slip kinematics: noise-free, and the tyres barely slip at these speeds.
@@ -281,7 +292,7 @@ class PathLQRTracker:
         steer = steer_ff - feedback
         limit = self.steer_angle_max
         steer_ref = max(-limit, min(limit, steer))
-        if st.use_integral and steer_ref == steer and e_y_feedback == e_y:
+        if st.use_integral and steer_ref == steer and abs(e_y) <= approach_bound:
             # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
             # the integral's share of the steer command.
             bound = st.integral_steer_limit / max(abs(k_integral), 1e-9)

@@ -44,6 +44,8 @@ class PathLQR(TrackerFmu):
              min=0.0),
         real("wheelbase", PARAMETER, 0.0, "m", "design wheelbase (0 = the default plant's)", min=0.0),
         real("steer_angle_max", PARAMETER, 0.0, "rad", "steer command limit (0 = the default plant's)", min=0.0),
+        real("steer_share_max", PARAMETER, 0.0, "1",
+             "cap of e_y's share of the steer command, fraction of the steer limit (0 = no cap)", min=0.0, max=1.0),
         real("goal_tolerance", PARAMETER, _LQR.goal_tolerance, "m", "distance to the end that counts as arrived",
              min=0.0),
         Var("gain_design", PARAMETER, _LQR.gain_design,
@@ -69,7 +71,8 @@ class PathLQR(TrackerFmu):
             steer_time_constant=p.steer_time_constant, sample_time=p.sample_time, speed_floor=p.speed_floor,
             wheelbase=p.wheelbase or None, steer_angle_max=p.steer_angle_max or None,
             goal_tolerance=p.goal_tolerance, gain_design=p.gain_design,
-            fixed_payload_mass=p.fixed_payload_mass, speed_profile=profile)
+            fixed_payload_mass=p.fixed_payload_mass, steer_share_max=p.steer_share_max or None,
+            speed_profile=profile)
         return PathLQRTracker(settings)
 
     def extra_outputs(self, out):

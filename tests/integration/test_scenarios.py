@@ -87,3 +87,16 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
         t, current = signals.series("plant", "steer_current")
         results.append(np.abs(current[t > 2.0]).mean())
     assert results[1] > 1.5 * results[0]
+
+
+def test_starting_off_the_path_converges_and_the_uncapped_tracker_limit_cycles(fmu_dir):
+    settled = {}
+    for share in (0.8, 0.0):  # the default system's cap, and none
+        system = prepare_system("forklift", stop_time=8.0,
+                                assignments=["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
+        signals = Signals("tracker")
+        execute(system, signals, fmu_dir)
+        t, e_y = signals.series("tracker", "lateral_error")
+        settled[share] = np.abs(e_y[t > 5.0]).max()
+    assert settled[0.8] < 0.02
+    assert settled[0.0] > 0.3  # saturated, slew-limited steer + high-gain LQR: a limit cycle
