@@ -30,8 +30,6 @@ def test_a_process_with_many_instances_of_every_fmu_exits_cleanly(fmu_dir):
         from forklift_cosim.orchestration.simulators import FmiSimulator
         for round_ in range(3):
             for fmu in sorted(Path({str(fmu_dir)!r}).glob("*.fmu")):
-                if fmu.stem == "PathMPPI":
-                    continue  # slow to initialize; same code path as PathLQR
                 simulator = FmiSimulator(f"{{fmu.stem}}{{round_}}", fmu)
                 simulator.configure([], [])
                 simulator.initialize({{}}, {{}}, 0.0)
