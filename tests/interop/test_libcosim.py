@@ -80,7 +80,8 @@ def worst(a, b) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def system():
     system = prepare_system("forklift", stop_time=STOP_S,
-                            assignments=["tracker.path=s_curve", "plant.y0=0.3", "plant.yaw0=0.1"])
+                            assignments=["tracker.path=s_curve", "plant.y0=0.3", "plant.yaw0=0.1",
+                                         "tracker.steer_share_max=0"])  # uncapped: the steer saturates
     # an input start value that changes the run: libcosim must apply it (osp InitialValue, ssv binding)
     return system.with_component("plant", inputs={**system.component("plant").inputs, "payload_mass": 800.0})
 

@@ -98,7 +98,7 @@ def test_exported_archive_is_valid_ssp_and_says_what_the_system_says(tmp_path, f
     steer = bound("steer_pid")
     assert steer["kp"] == ("Real", "200.0") and steer["antiwindup"] == ("String", "backcalc")
     assert steer["ff"] == ("Real", "0.0")  # an input start value
-    assert bound("tracker") == {"path": ("String", "pallet_approach")}
+    assert bound("tracker") == {"path": ("String", "pallet_approach"), "steer_share_max": ("Real", "0.8")}
     assert bound("fork") == {"height_ref": ("Real", "0.1")}
     assert not elements["drive_current"].parameterBindings  # nothing to set
 
