@@ -1231,7 +1231,25 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+CAMPAIGN_EPILOG = """\
+exit codes: 0 every run passed, 1 a run failed or a criterion was not met, 2 bad input, 130 interrupted
+
+examples:
+  forklift-cosim campaign campaigns/smoke.toml
+  forklift-cosim campaign campaigns/loads_and_slopes.toml --workers 2 --out runs/loads
+  forklift-cosim campaign campaigns/rates.toml --dask local --filter rates.steer_current=20000
+  forklift-cosim campaign campaigns/smoke.toml --resume
+"""
+
+
+def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the `campaign` command to the forklift-cosim command line."""
+    parser = subparsers.add_parser(
+        "campaign", help="run a campaign of scenarios and judge each run",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=CAMPAIGN_EPILOG,
+        description="Expand a campaign file into runs, run each in its own process (locally or on Dask), "
+                    "judge them against the criteria, and write summary.csv, summary.json, junit.xml, "
+                    "report.html and runs/<id>/{trace.mcap,metrics.json} to DIR.")
     parser.add_argument("file", metavar="FILE", help="campaign file (.toml, format in campaigns/README.md)")
     parser.add_argument("--workers", type=_positive_int, metavar="N",
                         help="runs at once (default: the number of CPUs; with --dask local, the cluster's workers)")
@@ -1253,41 +1271,11 @@ def _configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParse
     return parser
 
 
-CAMPAIGN_EPILOG = """\
-exit codes: 0 every run passed, 1 a run failed or a criterion was not met, 2 bad input, 130 interrupted
-
-examples:
-  forklift-cosim campaign campaigns/smoke.toml
-  forklift-cosim campaign campaigns/loads_and_slopes.toml --workers 2 --out runs/loads
-  forklift-cosim campaign campaigns/rates.toml --dask local --filter rates.steer_current=20000
-  forklift-cosim campaign campaigns/smoke.toml --resume
-"""
-
-
-def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the `campaign` command to the forklift-cosim command line."""
-    parser = subparsers.add_parser(
-        "campaign", help="run a campaign of scenarios and judge each run",
-        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=CAMPAIGN_EPILOG,
-        description="Expand a campaign file into runs, run each in its own process (locally or on Dask), "
-                    "judge them against the criteria, and write summary.csv, summary.json, junit.xml, "
-                    "report.html and runs/<id>/{trace.mcap,metrics.json} to DIR.")
-    return _configure_parser(parser)
-
-
 def main(argv: list[str] | None = None) -> int:
     """`forklift-cosim campaign ...` on its own: main(["campaigns/smoke.toml", "--workers", "2"])."""
-    parser = _configure_parser(argparse.ArgumentParser(
-        prog="forklift-cosim campaign", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=CAMPAIGN_EPILOG))
-    args = parser.parse_args(argv)
-    try:
-        return args.handler(args)
-    except BadInput as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    from forklift_cosim.orchestration.cli import main as cli_main
+
+    return cli_main(["campaign", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
