@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import reduce
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.observer import Observer, RunInfo
 from forklift_cosim.orchestration.simulators import SimulationError, Simulator
@@ -290,9 +290,3 @@ class Master:
         names = getattr(self.simulators[k], "output_names", [str(i) for i in range(len(outputs))])
         name, value = next((n, v) for n, v in zip(names, outputs) if not math.isfinite(v))
         raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
-
-    def value_of(self, component: int, output: int) -> float:
-        return self.values[self.output_offset[component] + output]
-
-    def input_value(self, component: int, input_index: int) -> Any:
-        return self.values[self.input_source[component][input_index]]

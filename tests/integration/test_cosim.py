@@ -88,7 +88,7 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
         return out
 
     run(300, 0.0)
-    fmu, component = plant._fmu, plant._component
+    fmu = plant._fmu
     state = fmu.getFMUstate()
     serialized = fmu.serializeFMUstate(state)
     first = run(500, 0.03)

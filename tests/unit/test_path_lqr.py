@@ -74,7 +74,7 @@ def test_error_rates_match_the_nonlinear_kinematics(direction):
         records.append((proj.e_y, wrap_angle(yaw - proj.heading), proj.s, delta))
         # RK2 (midpoint) on the kinematics.
         yaw_rate = -v * math.tan(delta) / L
-        xm, ym, yawm = x + 0.5 * dt * v * math.cos(yaw), y + 0.5 * dt * v * math.sin(yaw), yaw + 0.5 * dt * yaw_rate
+        yawm = yaw + 0.5 * dt * yaw_rate
         x, y, yaw = x + dt * v * math.cos(yawm), y + dt * v * math.sin(yawm), yaw + dt * yaw_rate
     e_y, e_theta, s, delta = (np.array(c) for c in zip(*records))
     kappa = 1.0 / radius
