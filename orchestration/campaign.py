@@ -717,14 +717,18 @@ def package_version() -> str:
         return "unknown"
 
 
-def describe(system: SystemSpec, seed: int) -> dict:
-    """Everything that decides a run's outcome, as plain JSON data."""
+def describe(system: SystemSpec, seed: int, sources: str = "") -> dict:
+    """Everything that decides a run's outcome, as plain JSON data.
+
+    `sources` is the digest of the code the FMUs were built from (their directory's
+    SOURCE_DIGEST), so an edited law re-runs on --resume even without a version bump."""
     def fmu(component: ComponentSpec) -> str:
         is_path = component.fmu.endswith(".fmu") or "/" in component.fmu
         return str((system.base_dir / component.fmu).resolve()) if is_path else component.fmu
 
     return {
         "version": package_version(),
+        "sources": sources,
         "seed": seed,
         "stop_time_ns": system.stop_time_ns,
         "algorithm": system.algorithm,
@@ -748,12 +752,12 @@ def run_hash(description: dict) -> str:
 
 
 def resolve_all(campaign: Campaign, points: Sequence[RunPoint], variables: VariableLookup,
-                base: SystemSpec | None = None) -> list[Run]:
+                base: SystemSpec | None = None, sources: str = "") -> list[Run]:
     base = base or load_system(campaign.system)
     runs = []
     for point in points:
         system = resolve(point, base, variables)
-        runs.append(Run(point, system, run_hash(describe(system, point.seed))))
+        runs.append(Run(point, system, run_hash(describe(system, point.seed, sources))))
     return runs
 
 
@@ -1089,7 +1093,9 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
         trackers = {p.settings["tracker"].value if "tracker" in p.settings else None: p for p in points}
         for point in trackers.values():
             ensure_builtin_fmus(with_tracker_of(base, point), fmu_dir, log=lambda text: print(text, file=sys.stderr))
-    runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base)
+    digest = Path(fmu_dir) / "SOURCE_DIGEST"
+    sources = digest.read_text().strip() if digest.exists() else ""
+    runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources)
     check_runs(runs, fmu_dir, warn)
     return campaign, runs
 

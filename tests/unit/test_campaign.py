@@ -477,3 +477,12 @@ def test_add_campaign_parser_wires_the_command_into_a_parent_parser():
     assert (args.file, args.workers, args.dask, args.filter, args.resume, args.out) == (
         "c.toml", 2, "local", ["payload=0", "s_curve"], True, Path("o"))
     assert args.handler is cp.cmd_campaign
+
+
+def test_the_hash_follows_the_sources_the_fmus_were_built_from(forklift):
+    campaign = cp.parse_campaign(tomllib.loads(SWEEP), "sweep.toml")
+    points = cp.expand(campaign)
+    before = [r.hash for r in cp.resolve_all(campaign, points, fake_variables, forklift, "digest-a")]
+    after = [r.hash for r in cp.resolve_all(campaign, points, fake_variables, forklift, "digest-b")]
+    assert before == [r.hash for r in cp.resolve_all(campaign, points, fake_variables, forklift, "digest-a")]
+    assert all(a != b for a, b in zip(before, after))
