@@ -5,13 +5,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from forklift_cosim.controllers.path import SpeedProfileSettings
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 from forklift_cosim.fmus.base import OUTPUT, PARAMETER, Var, real
-from forklift_cosim.fmus.tracker import TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu
+from forklift_cosim.fmus.tracker import (SPEED_PROFILE_PARAMETERS, TRACKER_INPUTS, TRACKER_OUTPUTS,
+                                         TrackerFmu, speed_profile)
 
 _LQR = PathLQRSettings()
-_PROFILE = SpeedProfileSettings()
 
 
 class PathLQR(TrackerFmu):
@@ -36,12 +35,7 @@ class PathLQR(TrackerFmu):
         real("sample_time", PARAMETER, _LQR.sample_time, "s", "sampling period the gains are designed for", min=0.0),
         real("speed_floor", PARAMETER, _LQR.speed_floor, "m/s", "below this speed the gain at the floor is used",
              min=0.0),
-        real("cruise_speed", PARAMETER, _PROFILE.cruise_speed, "m/s", "speed profile: forward cruise speed", min=0.0),
-        real("reverse_speed", PARAMETER, _PROFILE.reverse_speed, "m/s", "speed profile: reverse speed", min=0.0),
-        real("lateral_accel_max", PARAMETER, _PROFILE.lateral_accel_max, "m/s2",
-             "speed profile: lateral acceleration limit", min=0.0),
-        real("approach_speed", PARAMETER, _PROFILE.approach_speed, "m/s", "speed profile: final approach speed",
-             min=0.0),
+        *SPEED_PROFILE_PARAMETERS,
         real("wheelbase", PARAMETER, 0.0, "m", "design wheelbase (0 = the default plant's)", min=0.0),
         real("steer_angle_max", PARAMETER, 0.0, "rad", "steer command limit (0 = the default plant's)", min=0.0),
         real("steer_share_max", PARAMETER, 0.0, "1",
@@ -62,8 +56,6 @@ class PathLQR(TrackerFmu):
     )
 
     def make_tracker(self, p):
-        profile = replace(_PROFILE, cruise_speed=p.cruise_speed, reverse_speed=p.reverse_speed,
-                          lateral_accel_max=p.lateral_accel_max, approach_speed=p.approach_speed)
         settings = replace(
             _LQR, path=p.path, model=p.model, lateral_error_max=p.lateral_error_max,
             heading_error_max=p.heading_error_max, integral_max=p.integral_max, steer_max=p.steer_max,
@@ -72,7 +64,7 @@ class PathLQR(TrackerFmu):
             wheelbase=p.wheelbase or None, steer_angle_max=p.steer_angle_max or None,
             goal_tolerance=p.goal_tolerance, gain_design=p.gain_design,
             fixed_payload_mass=p.fixed_payload_mass, steer_share_max=p.steer_share_max or None,
-            speed_profile=profile)
+            speed_profile=speed_profile(p))
         return PathLQRTracker(settings)
 
     def extra_outputs(self, out):

@@ -7,13 +7,12 @@ import json
 from dataclasses import fields, replace
 
 from forklift_cosim.controllers.mppi import CriticWeights, PathMPPISettings, PathMPPITracker
-from forklift_cosim.controllers.path import SpeedProfileSettings
 from forklift_cosim.fmus.base import OUTPUT, PARAMETER, Var, real
-from forklift_cosim.fmus.tracker import TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu
+from forklift_cosim.fmus.tracker import (SPEED_PROFILE_PARAMETERS, TRACKER_INPUTS, TRACKER_OUTPUTS,
+                                         TrackerFmu, speed_profile)
 
 _MPPI = PathMPPISettings()
 _WEIGHTS = CriticWeights()
-_PROFILE = SpeedProfileSettings()
 TRAJECTORY_STRIDE = 4  # optimal_trajectory keeps every 4th rollout pose, and the last
 
 
@@ -58,12 +57,7 @@ class PathMPPI(TrackerFmu):
         real("costmap_resolution", PARAMETER, _MPPI.costmap_resolution, "m", "cell size of the costmap", min=0.0),
         real("inflation_radius", PARAMETER, _MPPI.inflation_radius, "m",
              "footprint clearance beyond which obstacles cost nothing", min=0.0),
-        real("cruise_speed", PARAMETER, _PROFILE.cruise_speed, "m/s", "speed profile: forward cruise speed", min=0.0),
-        real("reverse_speed", PARAMETER, _PROFILE.reverse_speed, "m/s", "speed profile: reverse speed", min=0.0),
-        real("lateral_accel_max", PARAMETER, _PROFILE.lateral_accel_max, "m/s2",
-             "speed profile: lateral acceleration limit", min=0.0),
-        real("approach_speed", PARAMETER, _PROFILE.approach_speed, "m/s", "speed profile: final approach speed",
-             min=0.0),
+        *SPEED_PROFILE_PARAMETERS,
         real("goal_tolerance", PARAMETER, _MPPI.goal_tolerance, "m", "distance to the end that counts as arrived",
              min=0.0),
         Var("publish_trajectory", PARAMETER, _MPPI.publish_trajectory,
@@ -80,8 +74,6 @@ class PathMPPI(TrackerFmu):
     )
 
     def make_tracker(self, p):
-        profile = replace(_PROFILE, cruise_speed=p.cruise_speed, reverse_speed=p.reverse_speed,
-                          lateral_accel_max=p.lateral_accel_max, approach_speed=p.approach_speed)
         weights = CriticWeights(**{f.name: getattr(p, f"{f.name}_weight") for f in fields(CriticWeights)})
         settings = replace(
             _MPPI, path=p.path, batch_size=p.batch_size, time_steps=p.time_steps, model_dt=p.model_dt,
@@ -91,7 +83,8 @@ class PathMPPI(TrackerFmu):
             wheelbase=p.wheelbase or None, lateral_accel_max=p.lateral_accel_limit,
             steer_time_constant=p.steer_time_constant, speed_time_constant=p.speed_time_constant, weights=weights,
             obstacles=p.obstacles, costmap_resolution=p.costmap_resolution, inflation_radius=p.inflation_radius,
-            goal_tolerance=p.goal_tolerance, publish_trajectory=bool(p.publish_trajectory), speed_profile=profile)
+            goal_tolerance=p.goal_tolerance, publish_trajectory=bool(p.publish_trajectory),
+            speed_profile=speed_profile(p))
         return PathMPPITracker(settings)
 
     def step(self, t, h, inputs):

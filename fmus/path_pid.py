@@ -6,13 +6,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from forklift_cosim.controllers.path import SpeedProfileSettings
 from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
 from forklift_cosim.fmus.base import OUTPUT, PARAMETER, Var, real
-from forklift_cosim.fmus.tracker import TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu
+from forklift_cosim.fmus.tracker import (SPEED_PROFILE_PARAMETERS, TRACKER_INPUTS, TRACKER_OUTPUTS,
+                                         TrackerFmu, speed_profile)
 
 _PID = PathPIDSettings()
-_PROFILE = SpeedProfileSettings()
 
 
 class PathPID(TrackerFmu):
@@ -29,10 +28,7 @@ class PathPID(TrackerFmu):
         real("heading_kd", PARAMETER, _PID.heading_kd, "s", "e_theta PID: derivative gain", min=0.0),
         Var("use_feedforward", PARAMETER, _PID.use_feedforward,
             description="curvature feedforward delta_ff = -atan(L*kappa) (§9.3)"),
-        real("cruise_speed", PARAMETER, _PROFILE.cruise_speed, "m/s", "speed profile: forward cruise speed", min=0.0),
-        real("reverse_speed", PARAMETER, _PROFILE.reverse_speed, "m/s", "speed profile: reverse speed", min=0.0),
-        real("approach_speed", PARAMETER, _PROFILE.approach_speed, "m/s", "speed profile: final approach speed",
-             min=0.0),
+        *SPEED_PROFILE_PARAMETERS,
         real("steer_angle_max", PARAMETER, 0.0, "rad", "steer command limit (0 = the default plant's)", min=0.0),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
@@ -41,13 +37,11 @@ class PathPID(TrackerFmu):
     )
 
     def make_tracker(self, p):
-        profile = replace(_PROFILE, cruise_speed=p.cruise_speed, reverse_speed=p.reverse_speed,
-                          approach_speed=p.approach_speed)
         settings = replace(
             _PID, path=p.path, lateral_kp=p.lateral_kp, lateral_ki=p.lateral_ki, lateral_kd=p.lateral_kd,
             heading_kp=p.heading_kp, heading_ki=p.heading_ki, heading_kd=p.heading_kd,
             use_feedforward=bool(p.use_feedforward), steer_angle_max=p.steer_angle_max or None,
-            speed_profile=profile)
+            speed_profile=speed_profile(p))
         return PathPIDTracker(settings)
 
     def extra_outputs(self, out):

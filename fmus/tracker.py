@@ -7,7 +7,10 @@ import json
 import math
 from abc import abstractmethod
 
-from forklift_cosim.fmus.base import INPUT, OUTPUT, FmuBase, Var, real
+from dataclasses import replace
+
+from forklift_cosim.controllers.path import SpeedProfileSettings
+from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
 
 TRACKER_INPUTS = (
     real("x", INPUT, 0.0, "m", "front-axle centre, world x"),
@@ -27,6 +30,23 @@ TRACKER_OUTPUTS = (
     Var("path_geometry", OUTPUT, "",
         description="JSON {path: [[x, y], ...], pallet: {...}} for viewers; constant after initialization"),
 )
+_PROFILE = SpeedProfileSettings()
+# The speed-profile knobs every tracker exposes, under the same names, so campaigns can swap trackers.
+SPEED_PROFILE_PARAMETERS = (
+    real("cruise_speed", PARAMETER, _PROFILE.cruise_speed, "m/s", "speed profile: forward cruise speed", min=0.0),
+    real("reverse_speed", PARAMETER, _PROFILE.reverse_speed, "m/s", "speed profile: reverse speed", min=0.0),
+    real("lateral_accel_max", PARAMETER, _PROFILE.lateral_accel_max, "m/s2",
+         "speed profile: lateral acceleration limit", min=0.0),
+    real("approach_speed", PARAMETER, _PROFILE.approach_speed, "m/s", "speed profile: final approach speed",
+         min=0.0),
+)
+
+
+def speed_profile(params) -> SpeedProfileSettings:
+    """The path's speed-profile settings from the SPEED_PROFILE_PARAMETERS values."""
+    return replace(_PROFILE, **{var.name: getattr(params, var.name) for var in SPEED_PROFILE_PARAMETERS})
+
+
 PATH_POINTS_MAX = 400  # decimation of the path drawn in the trace
 PALLET = {"width": 0.8, "depth": 1.2, "height": 0.144, "pocket_height": 0.1, "pocket_bottom": 0.022}  # EPAL
 
