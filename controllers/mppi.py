@@ -1027,16 +1027,11 @@ class PathMPPITracker:
             raise ParameterError("dt", dt, "a time step > 0 s")
         st = self.settings
         path = self.path
-        proj = path.project(x, y, self._hint)
-        if (proj.distance_to_stop < st.goal_tolerance and abs(v) < st.stop_speed
-                and proj.segment < path.segment_count - 1):
-            proj = path.project(x, y, path.next_segment_start(proj.index))  # stopped at a cusp: move on
+        proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         self._hint = proj.index
         e_theta = wrap_angle(yaw - proj.heading)
-        progress = min(max(proj.s / path.length, 0.0), 1.0)
-        if (proj.segment == path.segment_count - 1 and abs(proj.distance_to_end) < st.goal_tolerance
-                and abs(v) < st.stop_speed):
-            self._done = True
+        progress = path.progress(proj)
+        self._done = self._done or arrived
         last_speed, last_steer = (self._sent[-1][1], self._sent[-1][3]) if self._sent else (v, steer_angle)
         if self._done:
             return MPPIOutput(last_steer, 0.0, proj.e_y, e_theta, progress, True, proj.curvature,

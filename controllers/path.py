@@ -232,6 +232,25 @@ class Path:
         segment = self._segment_of[index] + 1
         return self._segments[segment].first if segment < len(self._segments) else None
 
+    def follow(self, x: float, y: float, v: float, hint: int | None, tolerance: float,
+               stop_speed: float) -> tuple["Projection", bool, bool]:
+        """What a tracker does with the projection each step: (projection, crossed, arrived).
+
+        Stopped (|v| < stop_speed) within `tolerance` of a cusp, it moves on to the next direction
+        segment (`crossed`); `arrived` is stopped within `tolerance` of the end of the last segment."""
+        projection = self.project(x, y, hint)
+        crossed = (projection.distance_to_stop < tolerance and abs(v) < stop_speed
+                   and projection.segment < self.segment_count - 1)
+        if crossed:
+            projection = self.project(x, y, self.next_segment_start(projection.index))
+        arrived = (projection.segment == self.segment_count - 1 and abs(projection.distance_to_end) < tolerance
+                   and abs(v) < stop_speed)
+        return projection, crossed, arrived
+
+    def progress(self, projection: "Projection") -> float:
+        """Arc length done as a fraction of the path, 0..1."""
+        return min(max(projection.s / self.length, 0.0), 1.0)
+
     def pose_at(self, s: float) -> tuple[float, float, float]:
         """(x, y, heading) at arc length s [m], clamped to the path; at a cusp, the end of the earlier segment."""
         s = min(max(float(s), 0.0), self.length)

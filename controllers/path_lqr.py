@@ -233,21 +233,17 @@ class PathLQRTracker:
         angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
         st = self.settings
         path = self.path
-        proj = path.project(x, y, self._hint)
-        if (proj.distance_to_stop < st.goal_tolerance and abs(v) < st.stop_speed
-                and proj.segment < path.segment_count - 1):
-            # Stopped at a cusp: move on to the next direction segment, with a fresh integral
-            # (a lateral bias learnt driving one way does not carry over to the other).
-            proj = path.project(x, y, path.next_segment_start(proj.index))
+        proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
+        if crossed:
+            # Past a cusp, a fresh integral: a lateral bias learnt driving one way does not carry
+            # over to the other.
             self._integral = 0.0
         self._hint = proj.index
         sigma = proj.direction
         e_y = proj.e_y
         e_theta = wrap_angle(yaw - proj.heading)
-        if (proj.segment == path.segment_count - 1 and abs(proj.distance_to_end) < st.goal_tolerance
-                and abs(v) < st.stop_speed):
-            self._done = True
-        progress = min(max(proj.s / path.length, 0.0), 1.0)
+        self._done = self._done or arrived
+        progress = path.progress(proj)
         if self._done:
             return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature,
                                  0.0, self._integral, proj.index, proj.segment, 0.0)

@@ -97,17 +97,12 @@ class PathPIDTracker:
         and payload [kg] (both unused: the PIDs know no model), dt [s] since the last step."""
         st = self.settings
         path = self.path
-        proj = path.project(x, y, self._hint)
-        if (proj.distance_to_stop < st.goal_tolerance and abs(v) < st.stop_speed
-                and proj.segment < path.segment_count - 1):
-            proj = path.project(x, y, path.next_segment_start(proj.index))
+        proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         self._hint = proj.index
         sigma = proj.direction
         e_y, e_theta = proj.e_y, wrap_angle(yaw - proj.heading)
-        if (proj.segment == path.segment_count - 1 and abs(proj.distance_to_end) < st.goal_tolerance
-                and abs(v) < st.stop_speed):
-            self._done = True
-        progress = min(max(proj.s / path.length, 0.0), 1.0)
+        self._done = self._done or arrived
+        progress = path.progress(proj)
         if self._done:
             return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0, 0.0,
                                  proj.index, proj.segment, 0.0)
