@@ -38,13 +38,12 @@ from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from forklift_cosim.orchestration.execution import TRACKER_MODELS, coerce, locate_fmu
+from forklift_cosim.orchestration.execution import PLANT_MODEL, TRACKER_MODELS, coerce, locate_fmu
 from forklift_cosim.orchestration.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
                                                  SystemSpec, parse_event, load_system, period_from_rate,
                                                  seconds_to_ns, suggest)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-PLANT_MODEL = "ForkliftPlant"
 COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100

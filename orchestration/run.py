@@ -21,15 +21,14 @@ from forklift_cosim.orchestration.master import RunFailed, RunInterrupted
 from forklift_cosim.orchestration.metrics import MetricsObserver
 from forklift_cosim.orchestration.system import BadInput, SystemSpec, load_system
 
-BUILTIN_MODELS = ("ForkliftPlant", "CurrentLoop", "PID", "ForkLoop", "PathLQR", "PathMPPI", "PathPID")
 
 
 def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:
     """Build our FMUs into fmu_dir when a system needs them and they are missing or stale."""
-    needed = {c.fmu for c in system.components if c.fmu in BUILTIN_MODELS}
-    if not needed:
-        return
     from forklift_cosim.fmus import builder  # a build tool; the run itself only talks FMI
+
+    if not {c.fmu for c in system.components} & {spec.model_name for spec in builder.FMU_SPECS}:
+        return
 
     if builder.is_up_to_date(fmu_dir):
         return
