@@ -25,9 +25,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from forklift_cosim.orchestration import campaign as cp
-from forklift_cosim.orchestration.execution import fmu_dir_default
-from forklift_cosim.orchestration.simulators import FmuArchive
+from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
 CAMPAIGN = """
 [campaign]

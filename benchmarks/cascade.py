@@ -23,13 +23,13 @@ from pathlib import Path
 
 from _common import fmu_dir
 
-from forklift_cosim.orchestration.execution import Execution
-from forklift_cosim.orchestration.metrics import MetricsObserver
-from forklift_cosim.orchestration.observer import Observer
-from forklift_cosim.orchestration.recorder import McapRecorder
-from forklift_cosim.orchestration.reference import InProcessSimulator
-from forklift_cosim.orchestration.run import prepare_system
-from forklift_cosim.orchestration.simulators import FmiSimulator
+from forklift_cosim.orchestration.engine.execution import Execution
+from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
+from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.recorder import McapRecorder
+from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
+from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
 
 class LoopClock(Observer):

@@ -11,7 +11,7 @@ import json
 
 from _common import fmu_dir, per_call_us
 
-from forklift_cosim.orchestration.simulators import FmiSimulator
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
 CASES = {
     # model: (step [s], inputs by name, parameters)

@@ -12,7 +12,7 @@ import json
 
 from _common import fmu_dir, per_call_us
 
-from forklift_cosim.orchestration.simulators import FmiSimulator
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantModel
 from forklift_cosim.plant.params import PlantParams
 

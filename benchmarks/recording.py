@@ -27,9 +27,9 @@ from pathlib import Path
 import orjson
 from mcap.writer import CompressionType, Writer
 
-from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
-from forklift_cosim.orchestration.recorder import McapRecorder
-from forklift_cosim.orchestration.trace import Trace
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.engine.recorder import McapRecorder
+from forklift_cosim.orchestration.trace.reader import Trace
 
 COMPONENTS = 10
 INPUTS = 4

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.system import load_system
+from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.engine.system import load_system
 
 BASE = """
 name = "mini"

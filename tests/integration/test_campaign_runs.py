@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration import campaign as cp
+from forklift_cosim.orchestration.campaign import spec as cp
 
 JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
@@ -156,7 +156,7 @@ def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu
 def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir):
     source = write(tmp_path, THREE)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.campaign import main; "
+    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.campaign.spec import main; "
                f"sys.exit(main([{str(source)!r}, '--out', {str(out)!r}, '--fmu-dir', {str(fmu_dir)!r}, "
                "'--workers', '1']))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

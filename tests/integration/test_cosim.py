@@ -8,12 +8,12 @@ from dataclasses import replace
 import pytest
 from mcap.reader import make_reader
 
-from forklift_cosim.orchestration.execution import Execution
-from forklift_cosim.orchestration.observer import Observer
-from forklift_cosim.orchestration.reference import InProcessSimulator
-from forklift_cosim.orchestration.run import prepare_system, run_system
-from forklift_cosim.orchestration.simulators import FmiSimulator
-from forklift_cosim.orchestration.system import NS_PER_S, EventSpec
+from forklift_cosim.orchestration.engine.execution import Execution
+from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
+from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 
 class Grab(Observer):

@@ -6,7 +6,7 @@ import subprocess
 import sys
 import textwrap
 
-from forklift_cosim.orchestration.simulators import FmiSimulator
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
 
 def test_instantiating_does_not_drain_the_entry_modules_references(fmu_dir):
@@ -27,7 +27,7 @@ def test_instantiating_does_not_drain_the_entry_modules_references(fmu_dir):
 def test_a_process_with_many_instances_of_every_fmu_exits_cleanly(fmu_dir):
     script = textwrap.dedent(f"""
         from pathlib import Path
-        from forklift_cosim.orchestration.simulators import FmiSimulator
+        from forklift_cosim.orchestration.engine.simulators import FmiSimulator
         for round_ in range(3):
             for fmu in sorted(Path({str(fmu_dir)!r}).glob("*.fmu")):
                 simulator = FmiSimulator(f"{{fmu.stem}}{{round_}}", fmu)

@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from forklift_cosim.orchestration.execution import Execution
-from forklift_cosim.orchestration.observer import Observer
-from forklift_cosim.orchestration.run import prepare_system
-from forklift_cosim.orchestration.system import NS_PER_S, EventSpec
+from forklift_cosim.orchestration.engine.execution import Execution
+from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 
 class Signals(Observer):

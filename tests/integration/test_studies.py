@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from forklift_cosim.orchestration import studies
+from forklift_cosim.orchestration.campaign import studies
 
 SMOKE_CLAIMS = ("c02_derivative_kick", "c07_nonminimum_phase")  # 2 x 2 s and 2 x 5 s simulated
 

@@ -24,12 +24,12 @@ from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
 from interop_support import DATA, zip_ssp
-from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.execution import Execution
-from forklift_cosim.orchestration.observer import Observer
-from forklift_cosim.orchestration.run import prepare_system
-from forklift_cosim.orchestration.ssp import NS, add_export_parser, export_ssp, load_ssp, seconds_text
-from forklift_cosim.orchestration.system import NS_PER_S, BadInput, EventSpec, load_system
+from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.engine.execution import Execution
+from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.interop.ssp import NS, add_export_parser, export_ssp, load_ssp, seconds_text
+from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_system
 
 SPEED_LOOP_SSD = (DATA / "speed_loop" / "SystemStructure.ssd").read_text()
 

@@ -6,9 +6,9 @@ import tomllib
 
 import pytest
 
-from forklift_cosim.orchestration.execution import Execution, apply_assignments, parse_assignment
-from forklift_cosim.orchestration.simulators import Simulator, VariableInfo
-from forklift_cosim.orchestration.system import BadInput, parse_system
+from forklift_cosim.orchestration.engine.execution import Execution, apply_assignments, parse_assignment
+from forklift_cosim.orchestration.engine.simulators import Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput, parse_system
 
 MODELS = {  # model -> (inputs, outputs, parameters {name: type})
     "Outer": (("meas",), ("ref",), {"gain": "Real"}),

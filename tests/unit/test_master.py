@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from forklift_cosim.orchestration.master import Action, Link, Master, RunFailed
-from forklift_cosim.orchestration.observer import Observer
-from forklift_cosim.orchestration.simulators import Simulator, VariableInfo
-from forklift_cosim.orchestration.system import BadInput
+from forklift_cosim.orchestration.engine.master import Action, Link, Master, RunFailed
+from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.simulators import Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput
 
 
 class Fake(Simulator):
@@ -165,7 +165,7 @@ def test_non_finite_output_stops_the_run_naming_instance_variable_and_time():
 
 
 def test_ctrl_c_finishes_the_observers_as_interrupted():
-    from forklift_cosim.orchestration.master import RunInterrupted
+    from forklift_cosim.orchestration.engine.master import RunInterrupted
 
     class Interrupting(Fake):
         def do_step(self, time, step):

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from forklift_cosim.orchestration.metrics import MetricsObserver
-from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 
 TRACKER = ComponentInfo("tracker", "PathLQR", 20_000_000, ("x",), ("steer_ref", "lateral_error", "heading_error",
                                                                    "progress", "done"))

@@ -366,7 +366,7 @@ def mppi_fmu(tmp_path_factory):
 
 
 def test_runs_through_fmi_with_obstacles_trajectory_and_state_restore(mppi_fmu):
-    from forklift_cosim.orchestration.simulators import FmiSimulator
+    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
     fmu = FmiSimulator("tracker", mppi_fmu)
     inputs = ["x", "y", "yaw", "v", "steer_angle", "payload_mass"]

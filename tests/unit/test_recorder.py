@@ -18,10 +18,10 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 
-from forklift_cosim.orchestration import foxglove
-from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
-from forklift_cosim.orchestration.recorder import McapRecorder, signal_schema
-from forklift_cosim.orchestration.trace import Trace
+from forklift_cosim.orchestration.engine import foxglove
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.engine.recorder import McapRecorder, signal_schema
+from forklift_cosim.orchestration.trace.reader import Trace
 from forklift_cosim.plant.params import ParameterError
 
 FOXGLOVE_SCHEMAS = Path(__file__).resolve().parents[1] / "data" / "foxglove"

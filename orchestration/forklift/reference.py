@@ -13,8 +13,8 @@ from pathlib import Path
 
 from forklift_cosim.fmus.base import FmuBase
 from forklift_cosim.fmus.builder import FMU_SPECS
-from forklift_cosim.orchestration.simulators import SimulationError, Simulator, VariableInfo
-from forklift_cosim.orchestration.system import BadInput
+from forklift_cosim.orchestration.engine.simulators import SimulationError, Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput
 
 
 

@@ -36,7 +36,7 @@ from typing import Any, Callable, Sequence
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.system import (NS_PER_S, BadInput, ComponentSpec, Connection, SystemSpec,
+from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, Connection, SystemSpec,
                                                  suggest)
 
 NS = {
@@ -138,7 +138,7 @@ class ExportPlan:
 def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
                 warn: Callable[[str], None] = lambda message: None) -> ExportPlan:
     """Check the system against its FMUs exactly as `run` does, and collect what the files need."""
-    from forklift_cosim.orchestration.execution import Execution
+    from forklift_cosim.orchestration.engine.execution import Execution
 
     execution = Execution(system, fmu_dir=fmu_dir, warn=warn)
     if system.events:
@@ -409,7 +409,7 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
 
     `step` [s] is the period of every component the SSP gives no osp:StepSizeHint.
     """
-    from forklift_cosim.orchestration.simulators import FmuArchive
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     path = Path(path)
     if not path.is_file():
@@ -563,8 +563,8 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
 def _run_export(args) -> int:
     import sys
 
-    from forklift_cosim.orchestration.execution import fmu_dir_default
-    from forklift_cosim.orchestration.run import ensure_builtin_fmus, prepare_system
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus, prepare_system
 
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)
@@ -578,7 +578,7 @@ def _run_export(args) -> int:
             raise BadInput(f"--ssp {args.ssp}: the file name must end in .ssp")
         written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn)
     else:
-        from forklift_cosim.orchestration.osp import export_osp
+        from forklift_cosim.orchestration.interop.osp import export_osp
 
         written = export_osp(system, args.osp, fmu_dir=fmu_dir, warn=warn)
     print(f"wrote {written}")

@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.execution import PLANT_MODEL, TRACKER_MODELS
-from forklift_cosim.orchestration.observer import Observer, RunInfo
+from forklift_cosim.orchestration.engine.execution import PLANT_MODEL, TRACKER_MODELS
+from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 
 TRACKERS = tuple(TRACKER_MODELS.values())
 FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check

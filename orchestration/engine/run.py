@@ -15,11 +15,11 @@ from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Callable, Sequence
 
-from forklift_cosim.orchestration.execution import (TRACKER_MODELS, Execution, RunResult, apply_assignments,
+from forklift_cosim.orchestration.engine.execution import (TRACKER_MODELS, Execution, RunResult, apply_assignments,
                                                    fmu_dir_default)
-from forklift_cosim.orchestration.master import RunFailed, RunInterrupted
-from forklift_cosim.orchestration.metrics import MetricsObserver
-from forklift_cosim.orchestration.system import BadInput, SystemSpec, load_system
+from forklift_cosim.orchestration.engine.master import RunFailed, RunInterrupted
+from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
+from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
 
 
 
@@ -87,7 +87,7 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
     system = source if isinstance(source, SystemSpec) else load_system(source or "forklift", step)
     system = with_tracker(system, tracker)
     if stop_time is not None:
-        from forklift_cosim.orchestration.system import seconds_to_ns
+        from forklift_cosim.orchestration.engine.system import seconds_to_ns
 
         stop = seconds_to_ns(stop_time, "--stop-time")
         if stop == 0:
@@ -107,7 +107,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     metrics = MetricsObserver()
     observers = [metrics, *extra_observers]
     if trace_path is not None:
-        from forklift_cosim.orchestration.recorder import McapRecorder
+        from forklift_cosim.orchestration.engine.recorder import McapRecorder
 
         trace_path = Path(trace_path)
         trace_path.parent.mkdir(parents=True, exist_ok=True)
@@ -118,7 +118,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
                                       scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
                                       plant_component=execution.plant or "plant"))
     if progress:
-        from forklift_cosim.orchestration.progress import ProgressBar
+        from forklift_cosim.orchestration.engine.progress import ProgressBar
 
         observers.append(ProgressBar())
     try:

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 from functools import reduce
 from typing import Callable, Sequence
 
-from forklift_cosim.orchestration.observer import Observer, RunInfo
-from forklift_cosim.orchestration.simulators import SimulationError, Simulator
-from forklift_cosim.orchestration.system import BadInput
+from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
+from forklift_cosim.orchestration.engine.simulators import SimulationError, Simulator
+from forklift_cosim.orchestration.engine.system import BadInput
 
 MAX_HYPERPERIOD_TICKS = 1_000_000
 

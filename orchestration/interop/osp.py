@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Callable
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.ssp import plan_export, seconds_text, value_text, xml_bytes
-from forklift_cosim.orchestration.system import SystemSpec
+from forklift_cosim.orchestration.interop.ssp import plan_export, seconds_text, value_text, xml_bytes
+from forklift_cosim.orchestration.engine.system import SystemSpec
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 OSP_FILE = "OspSystemStructure.xml"

@@ -38,8 +38,8 @@ from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from forklift_cosim.orchestration.execution import PLANT_MODEL, TRACKER_MODELS, coerce, locate_fmu
-from forklift_cosim.orchestration.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
+from forklift_cosim.orchestration.engine.execution import PLANT_MODEL, TRACKER_MODELS, coerce, locate_fmu
+from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
                                                  SystemSpec, parse_event, load_system, period_from_rate,
                                                  seconds_to_ns, suggest)
 
@@ -605,7 +605,7 @@ VariableLookup = Callable[[ComponentSpec, SystemSpec], dict]  # -> {name: Variab
 
 def fmu_variables(fmu_dir: Path) -> VariableLookup:
     """Variables of a component's FMU, from its modelDescription (read once per FMU)."""
-    from forklift_cosim.orchestration.simulators import FmuArchive
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     def lookup(component: ComponentSpec, system: SystemSpec) -> dict:
         return FmuArchive.open(locate_fmu(component, system, fmu_dir)).variables
@@ -631,7 +631,7 @@ def _plant_name(system: SystemSpec, where: str) -> str:
 def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> SystemSpec:
     """The system of one run: tracker swapped, settings assigned to parameters or input start
     values (by the FMU's causality), rates, seeds and events applied."""
-    from forklift_cosim.orchestration.run import with_tracker
+    from forklift_cosim.orchestration.engine.run import with_tracker
 
     settings = point.settings
     system = base
@@ -762,7 +762,7 @@ def resolve_all(campaign: Campaign, points: Sequence[RunPoint], variables: Varia
 
 def check_runs(runs: Sequence[Run], fmu_dir: Path, warn: Callable[[str], None]) -> None:
     """Resolve every run against its FMUs (names, causalities, types, events) before any runs."""
-    from forklift_cosim.orchestration.execution import Execution
+    from forklift_cosim.orchestration.engine.execution import Execution
 
     warned = set()
     for run in runs:
@@ -817,7 +817,7 @@ class RunTask:
     timeout: float | None = None
 
 
-WORKER_COMMAND = "from forklift_cosim.orchestration.campaign import worker_main; worker_main()"
+WORKER_COMMAND = "from forklift_cosim.orchestration.campaign.spec import worker_main; worker_main()"
 # One BLAS thread per run: runs are parallel across processes, and a fixed thread count keeps
 # results bit-identical whichever executor (local or Dask worker, with its own environment) ran them.
 WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -850,8 +850,8 @@ def worker_main() -> None:
     if parent and os.getppid() != parent:
         sys.exit(EXIT_INTERRUPTED)  # the parent died before we could follow it
     task: RunTask = pickle.load(sys.stdin.buffer)
-    from forklift_cosim.orchestration.run import run_system
-    from forklift_cosim.orchestration.simulators import FmuArchive
+    from forklift_cosim.orchestration.engine.run import run_system
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     run_dir = Path(task.run_dir)
     metadata = {"campaign": task.campaign, "run_id": task.run_id, "run_hash": task.hash,
@@ -1081,7 +1081,7 @@ def _warn(message: str) -> None:
 def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
             build: bool = True) -> tuple[Campaign, list[Run]]:
     """Load, expand, select and resolve a campaign's runs, checked against the FMUs."""
-    from forklift_cosim.orchestration.run import ensure_builtin_fmus
+    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus
 
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
@@ -1100,7 +1100,7 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
 
 
 def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
-    from forklift_cosim.orchestration.run import with_tracker
+    from forklift_cosim.orchestration.engine.run import with_tracker
 
     tracker = point.settings.get("tracker")
     try:
@@ -1121,9 +1121,10 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
                  warn=_warn, progress_stream=None, report: bool = True) -> int:
     """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
-    from forklift_cosim.orchestration import campaign_report, studies
-    from forklift_cosim.orchestration.execution import fmu_dir_default
-    from forklift_cosim.orchestration.simulators import FmuArchive
+    from forklift_cosim.orchestration.campaign import report as campaign_report
+    from forklift_cosim.orchestration.campaign import studies
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     fmu_dir = Path(fmu_dir if fmu_dir is not None else fmu_dir_default()).resolve()
     try:
@@ -1208,8 +1209,8 @@ def _restore_sigterm(previous) -> None:
 
 
 def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn=_warn) -> int:
-    from forklift_cosim.orchestration.execution import fmu_dir_default
-    from forklift_cosim.orchestration.simulators import FmuArchive
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     try:
         _, runs = prepare(path, fmu_dir=Path(fmu_dir or fmu_dir_default()).resolve(), filters=filters, warn=warn)
@@ -1278,7 +1279,7 @@ def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """`forklift-cosim campaign ...` on its own: main(["campaigns/smoke.toml", "--workers", "2"])."""
-    from forklift_cosim.orchestration.cli import main as cli_main
+    from forklift_cosim.orchestration.cli.main import main as cli_main
 
     return cli_main(["campaign", *(sys.argv[1:] if argv is None else argv)])
 

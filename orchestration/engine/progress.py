@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from forklift_cosim.orchestration.observer import Observer, RunInfo
+from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 
 
 class ProgressBar(Observer):

@@ -17,10 +17,10 @@ from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from forklift_cosim.orchestration.master import Action, Link, Master
-from forklift_cosim.orchestration.observer import ComponentInfo, Observer, RunInfo
-from forklift_cosim.orchestration.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.system import BadInput, ComponentSpec, SystemSpec
+from forklift_cosim.orchestration.engine.master import Action, Link, Master
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec
 
 PLANT_MODEL = "ForkliftPlant"
 TRACKER_MODELS = {"lqr": "PathLQR", "mppi": "PathMPPI", "pid": "PathPID"}

@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.campaign import KNOWN_METRICS, Campaign, Run, judge, package_version
+from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Campaign, Run, judge, package_version
 
 NOT_RUN = "not run"
 # Criteria-free columns of the pass/fail table, beside the metrics the criteria name.
@@ -226,7 +226,7 @@ def _metric_figures(rows: Sequence[dict]) -> list[tuple[str, str]]:
 def _trajectory_figure(trace_path: Path, title: str, passed: bool) -> str | None:
     from matplotlib.figure import Figure
 
-    from forklift_cosim.orchestration.trace import Trace, TraceError
+    from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 
     try:
         trace = Trace(trace_path)

@@ -66,7 +66,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from forklift_cosim.orchestration.run import prepare_system, run_system
+    from forklift_cosim.orchestration.engine.run import prepare_system, run_system
 
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
                             tracker=args.tracker, step=args.step)
@@ -80,7 +80,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from forklift_cosim.orchestration.demo import run_demo
+    from forklift_cosim.orchestration.forklift.demo import run_demo
 
     return run_demo(Path(args.out), tracker=args.tracker, fmu_dir=args.fmu_dir, warn=_warn)
 
@@ -136,9 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     demo.set_defaults(handler=cmd_demo)
 
-    from forklift_cosim.orchestration.campaign import add_campaign_parser
-    from forklift_cosim.orchestration.ssp import add_export_parser
-    from forklift_cosim.orchestration.trace import add_trace_parser
+    from forklift_cosim.orchestration.campaign.spec import add_campaign_parser
+    from forklift_cosim.orchestration.interop.ssp import add_export_parser
+    from forklift_cosim.orchestration.trace.reader import add_trace_parser
 
     add_campaign_parser(commands)
     add_trace_parser(commands)
@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from forklift_cosim.orchestration.system import BadInput
+    from forklift_cosim.orchestration.engine.system import BadInput
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -27,8 +27,8 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .foxglove import LOG_LEVELS
-from .recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
+from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
+from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_ROWS = 10_000
@@ -744,7 +744,7 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m forklift_cosim.orchestration.trace ...`: the trace commands on their own."""
+    """`python -m forklift_cosim.orchestration.trace.reader ...`: the trace commands on their own."""
     parser = argparse.ArgumentParser(prog="forklift-cosim")
     add_trace_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

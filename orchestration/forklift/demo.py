@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from forklift_cosim.orchestration.run import prepare_system, run_system
-from forklift_cosim.orchestration.system import NS_PER_S, EventSpec
+from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 POCKET_HEIGHT = 0.05  # m: fork underside for an EPAL pocket (22 mm boards, 100 mm opening, 45 mm forks)
 LIFT_HEIGHT = 0.30  # m: lift the pallet clear of the floor
@@ -34,7 +34,7 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from forklift_cosim.orchestration.trace import Trace
+    from forklift_cosim.orchestration.trace.reader import Trace
 
     trace = Trace(trace_path)
     plant = trace.signals("plant")
@@ -69,7 +69,7 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
 
 
 def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None, warn=print) -> int:
-    from forklift_cosim.orchestration.cli import _exit_code, _print_summary
+    from forklift_cosim.orchestration.cli.main import _exit_code, _print_summary
 
     out_dir.mkdir(parents=True, exist_ok=True)
     system = demo_system(tracker)

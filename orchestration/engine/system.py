@@ -278,13 +278,13 @@ def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
     """Load a system: a TOML file, an SSP archive (`step`: period of components it gives none for),
     or the name of a built-in system."""
     if str(path).endswith(".ssp"):
-        from forklift_cosim.orchestration.ssp import load_ssp  # ssp.py builds on this module
+        from forklift_cosim.orchestration.interop.ssp import load_ssp  # ssp.py builds on this module
 
         return load_ssp(path, step)
     if step is not None:
         raise BadInput(f"--step applies to .ssp systems only, not to {path}")
     if str(path) in BUILTIN_SYSTEMS:
-        text = resources.files("forklift_cosim.orchestration").joinpath(f"systems/{path}.toml").read_text()
+        text = resources.files("forklift_cosim.orchestration.forklift").joinpath(f"systems/{path}.toml").read_text()
         return parse_system(tomllib.loads(text), f"<built-in system '{path}'>", Path("."), text)
     path = Path(path)
     if not path.exists():

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.system import BadInput, suggest
+from forklift_cosim.orchestration.engine.system import BadInput, suggest
 
 FMI_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
