@@ -111,6 +111,7 @@ from scipy.ndimage import distance_transform_edt
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .path import SpeedProfileSettings, load_path, wrap_angle
+from .tracker_settings import nested, setting
 
 FLOAT = np.float32
 SAVITZKY_GOLAY = np.array([-21.0, 14.0, 39.0, 54.0, 59.0, 54.0, 39.0, 14.0, -21.0]) / 231.0
@@ -122,16 +123,16 @@ SAVITZKY_GOLAY_HISTORY = 4  # controls sent before the sequence that pad the fil
 class CriticWeights:
     """Weight of each critic (Nav2's defaults but path_align; see the module docstring). 0 disables a critic."""
 
-    path_align: float = 20.0
-    path_follow: float = 5.0
-    path_angle: float = 2.2
-    goal: float = 5.0
-    goal_angle: float = 3.0
-    obstacle: float = 3.81
-    constraint: float = 4.0
-    path_speed: float = 4.0
-    prefer_forward: float = 5.0
-    twirling: float = 0.0
+    path_align: float = setting(20.0, "1", "weight of the path_align critic (0 = off)", min=0.0)
+    path_follow: float = setting(5.0, "1", "weight of the path_follow critic (0 = off)", min=0.0)
+    path_angle: float = setting(2.2, "1", "weight of the path_angle critic (0 = off)", min=0.0)
+    goal: float = setting(5.0, "1", "weight of the goal critic (0 = off)", min=0.0)
+    goal_angle: float = setting(3.0, "1", "weight of the goal_angle critic (0 = off)", min=0.0)
+    obstacle: float = setting(3.81, "1", "weight of the obstacle critic (0 = off)", min=0.0)
+    constraint: float = setting(4.0, "1", "weight of the constraint critic (0 = off)", min=0.0)
+    path_speed: float = setting(4.0, "1", "weight of the path_speed critic (0 = off)", min=0.0)
+    prefer_forward: float = setting(5.0, "1", "weight of the prefer_forward critic (0 = off)", min=0.0)
+    twirling: float = setting(0.0, "1", "weight of the twirling critic (0 = off)", min=0.0)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -159,41 +160,51 @@ class PathMPPISettings:
     steer_rate_max: 1.5 rad/s, lock to lock (2.4 rad) in 1.6 s, within the steer motor's 3 rad/s.
     """
 
-    path: str = "s_curve"  # built-in name or .csv/.json waypoint file
-    batch_size: int = 1000  # K, rollouts per iteration
-    time_steps: int = 56  # T
-    model_dt: float = 0.05  # s per rollout step
-    iteration_count: int = 1
-    temperature: float = 0.3  # lambda
-    gamma: float = 0.015  # control-cost weight (§13.5)
-    speed_std: float = 0.6  # m/s, noise of the speed reference
-    steer_rate_std: float = 0.6  # rad/s, noise of the steer-reference rate
-    seed: int = 0
-    speed_max: float = 2.0  # m/s, forward (soft: constraint critic)
-    speed_min: float = -1.2  # m/s, reverse (soft)
-    accel_max: float = 3.0  # m/s^2, rate of the speed reference (hard)
-    steer_rate_max: float = 1.5  # rad/s, rate of the steer reference (hard)
-    steer_angle_max: float | None = None  # rad (hard); None: the plant's
-    wheelbase: float | None = None  # m; None: the plant's
-    lateral_accel_max: float = 1.0  # m/s^2 (soft: constraint critic)
-    steer_time_constant: float = 0.15  # s, closed steer loop in the rollout model (0: none)
-    speed_time_constant: float = 0.3  # s, closed speed loop in the rollout model (0: none)
-    weights: CriticWeights = field(default_factory=CriticWeights)
-    trajectory_point_step: int = 2  # path, goal and obstacle critics look at every n-th pose
-    obstacles: str = ""  # JSON polygons [[[x, y], ...], ...], or a .json file (see parse_obstacles)
-    costmap_resolution: float = 0.05  # m
-    inflation_radius: float = 1.0  # m: clearance beyond which the obstacle critic charges nothing
-    cost_scaling: float = 3.0  # 1/m, decay of the inflation cost (Nav2's cost_scaling_factor)
-    collision_cost: float = 1.0e6  # added to a rollout whose footprint hits an obstacle
-    critical_cost: float = 300.0 / 254.0  # per pose inside the check band (Nav2: 300 on its 0..254 scale)
-    body_width: float = 1.1  # m, truck body (the plant has track_front = 1.0 m)
-    body_rear_overhang: float = 0.45  # m, counterweight behind the steer axle
-    footprint_sample_spacing: float = 0.1  # m, outline sample spacing of the exact footprint check
-    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
-    speed_lookahead: float = 0.3  # m: the profile's acceleration envelope is read this far ahead
-    goal_tolerance: float = 0.05  # m: distance to a cusp or the end that counts as arrived
-    stop_speed: float = 0.05  # m/s: |v| below this counts as stopped
-    publish_trajectory: bool = False  # keep the optimal trajectory (PathMPPITracker.optimal_trajectory)
+    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    batch_size: int = setting(1000, "", "K, rollouts per iteration")
+    time_steps: int = setting(56, "", "T, steps per rollout")
+    model_dt: float = setting(0.05, "s", "duration of a rollout step", min=0.0)
+    iteration_count: int = setting(1, "", "MPPI iterations per control period")
+    temperature: float = setting(0.3, "1", "lambda of the softmax over the costs (§13.5)", min=0.0)
+    gamma: float = setting(0.015, "1", "weight of the control cost (gamma/sigma^2) sum eps u (§13.5)", min=0.0)
+    speed_std: float = setting(0.6, "m/s", "sampling noise of the speed reference", min=0.0)
+    steer_rate_std: float = setting(0.6, "rad/s", "sampling noise of the steer rate", min=0.0)
+    seed: int = setting(0, "", "seed of the sampling noise (same seed, same outputs)")
+    speed_max: float = setting(2.0, "m/s", "forward speed limit (soft)", min=0.0)
+    speed_min: float = setting(-1.2, "m/s", "reverse speed limit, < 0 (soft)")
+    accel_max: float = setting(3.0, "m/s2", "rate limit of the speed reference", min=0.0)
+    steer_rate_max: float = setting(1.5, "rad/s", "rate limit of the steer reference", min=0.0)
+    steer_angle_max: float | None = setting(None, "rad", "steer reference limit (0 = the default plant's)",
+                                            min=0.0, none_is_zero=True)
+    wheelbase: float | None = setting(None, "m", "model wheelbase (0 = the default plant's)", min=0.0,
+                                      none_is_zero=True)
+    lateral_accel_max: float = setting(1.0, "m/s2", "lateral acceleration limit of the constraint critic (soft)",
+                                       min=0.0, fmu_name="lateral_accel_limit")
+    steer_time_constant: float = setting(0.15, "s", "lag of the closed steer loop in the rollout model "
+                                         "(0 = none)", min=0.0)
+    speed_time_constant: float = setting(0.3, "s", "lag of the closed speed loop in the rollout model "
+                                         "(0 = none)", min=0.0)
+    weights: CriticWeights = nested(CriticWeights, "{}_weight")
+    trajectory_point_step: int = setting(2, "", "path, goal and obstacle critics look at every n-th pose")
+    obstacles: str = setting("", "", "obstacles: '' (none), JSON polygons [[[x, y], ...], ...] [m], or a .json "
+                             "file with 'polygons' and/or 'grid' {resolution, origin, occupied}")
+    costmap_resolution: float = setting(0.05, "m", "cell size of the costmap", min=0.0)
+    inflation_radius: float = setting(1.0, "m", "footprint clearance beyond which obstacles cost nothing", min=0.0)
+    cost_scaling: float = setting(3.0, "1/m", "decay of the inflation cost (Nav2's cost_scaling_factor)", min=0.0)
+    collision_cost: float = setting(1.0e6, "1", "added to a rollout whose footprint hits an obstacle", min=0.0)
+    critical_cost: float = setting(300.0 / 254.0, "1", "per pose inside the check band (Nav2: 300 on its "
+                                   "0..254 scale)", min=0.0)
+    body_width: float = setting(1.1, "m", "truck body width of the footprint", min=0.0)  # the plant's track is 1.0 m
+    body_rear_overhang: float = setting(0.45, "m", "counterweight behind the steer axle", min=0.0)
+    footprint_sample_spacing: float = setting(0.1, "m", "outline sample spacing of the exact footprint check",
+                                              min=0.0)
+    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
+    speed_lookahead: float = setting(0.3, "m", "the profile's acceleration envelope is read this far ahead",
+                                     min=0.0)
+    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
+    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    publish_trajectory: bool = setting(False, "", "publish the optimal trajectory in optimal_trajectory "
+                                       "(costs a rollout per step)")
 
     def validate(self) -> None:
         for name in ("batch_size", "time_steps", "iteration_count", "trajectory_point_step", "seed"):
@@ -646,8 +657,14 @@ class SegmentGeometry:
             self.free = ~(near | lethal)
         self.end_xy = (float(path.x[last]), float(path.y[last]))
         self.end_heading = float(path.heading[last])
+        self.lookahead = lookahead
+        self.refresh_speed(path)
+
+    def refresh_speed(self, path) -> None:
+        """Read the path's speed profile again (it changes with the load, Path.update_load)."""
+        samples = path.s[self.first:self.last + 1].tolist()
         # |reference speed| at each sample (the acceleration envelope read `lookahead` ahead).
-        self._reference = [abs(path.reference_speed(s, segment, lookahead)) for s in path.s[sl].tolist()]
+        self._reference = [abs(path.reference_speed(s, self.segment, self.lookahead)) for s in samples]
         self.speed_limit = np.array(self._reference + self._reference[-1:], dtype=FLOAT)  # one extra, as dx
 
     def index(self, s: np.ndarray):
@@ -661,9 +678,10 @@ class SegmentGeometry:
         i, w = self.index(s)
         return self.x[i] + w * self.dx[i], self.y[i] + w * self.dy[i], i
 
-    def profile_schedule(self, s0: float, steps: int, dt: float) -> np.ndarray:
+    def profile_schedule(self, s0: float, steps: int, dt: float, speeds: list | None = None) -> np.ndarray:
         """(steps,) arc length [m] the speed profile reaches from s0 at the end of each step of dt
-        (Euler): where the truck would be if it drove the profile from here."""
+        (Euler): where the truck would be if it drove the profile from here. speeds, if given, gets
+        the profile's |speed| [m/s] during each step."""
         reference, s_first, s_last, inv = self._reference, self.s_first, self.s_last, 1.0 / self.spacing
         last = len(reference) - 1
         s = min(max(s0, s_first), s_last)
@@ -671,7 +689,10 @@ class SegmentGeometry:
         for _ in range(steps):
             u = (s - s_first) * inv
             i = min(int(u), last - 1)
-            s = min(s + (reference[i] + (u - i) * (reference[i + 1] - reference[i])) * dt, s_last)
+            speed = reference[i] + (u - i) * (reference[i + 1] - reference[i])
+            if speeds is not None:
+                speeds.append(speed)
+            s = min(s + speed * dt, s_last)
             schedule.append(s)
         return np.array(schedule, dtype=FLOAT)
 
@@ -1019,14 +1040,18 @@ class PathMPPITracker:
 
     # --- one control period ----------------------------------------------------------------------------------
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
-             dt: float) -> MPPIOutput:
+             dt: float, fork_height: float = 0.0) -> MPPIOutput:
         """One control period: pose [m, rad] of the front axle, signed speed [m/s], measured steer
-        angle [rad], payload [kg] (unused: the kinematic rollout model does not depend on it), time
-        since the last step dt [s] (the control is held that long; the warm start shifts by it)."""
+        angle [rad], payload [kg] and fork height [m] (the speed profile's tip-over limit; the
+        kinematic rollout model does not depend on them), time since the last step dt [s] (the
+        control is held that long; the warm start shifts by it)."""
         if not dt > 0.0:
             raise ParameterError("dt", dt, "a time step > 0 s")
         st = self.settings
         path = self.path
+        if path.update_load(self.plant, payload_mass, fork_height):
+            for segment in self.segments:
+                segment.refresh_speed(path)
         proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         self._hint = proj.index
         e_theta = wrap_angle(yaw - proj.heading)
@@ -1036,9 +1061,11 @@ class PathMPPITracker:
         if self._done:
             return MPPIOutput(last_steer, 0.0, proj.e_y, e_theta, progress, True, proj.curvature,
                               proj.index, proj.segment, 0.0, 0.0, 0.0, False)
-        if self._sequence is None:  # first step: keep doing what the truck does now
-            self._sequence = np.array([[v] * st.time_steps, [0.0] * st.time_steps])
         segment = self.segments[proj.segment]
+        if self._sequence is None:  # first step: warm start on the speed profile from the foot point
+            speeds: list[float] = []
+            segment.profile_schedule(proj.s, st.time_steps, st.model_dt, speeds)
+            self._sequence = np.array([[proj.direction * speed for speed in speeds], [0.0] * st.time_steps])
         context = self._context(segment, (x, y, yaw), proj)
         history = self._history(v)
         state = ((x, y, yaw), v, steer_angle, last_speed, last_steer, dt)

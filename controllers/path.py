@@ -34,6 +34,8 @@ from scipy.interpolate import splev, splprep
 
 from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
 
+from .tracker_settings import setting
+
 BUILTIN_PATHS = ("straight", "s_curve", "aisle_turn_90", "double_lane_change", "figure_eight",
                  "pallet_approach", "reverse_to_pallet")
 
@@ -49,24 +51,24 @@ def wrap_angle(angle: float) -> float:
 class SpeedProfileSettings:
     """Limits that shape a path's speed profile, and its sample spacing. SI units.
 
-    The tip-over limit (article §11.1) is v <= tip_safety*sqrt(g*d*R/h). The defaults are the
-    default truck of plant/params.py with the forks low, in its worst case: EMPTY, whose CoG
-    (0.9 m behind the front axle, 0.6 m high) lies d = 0.21 m from the tipping axis (front wheel
-    at +/-0.5 m to the steer wheel 1.6 m behind). At rated load the CoG moves forward to
-    0.15 m and d grows to 0.43 m.
+    The curvature limit is v <= sqrt(a_lat/|kappa|), a_lat the smaller of lateral_accel_max and
+    the tip-over limit of the truck as loaded (tip_lateral_accel: payload and fork height, the
+    tilted tipping axis, braking at decel_max in the curve), which Path.update_load applies online.
     """
 
-    cruise_speed: float = 1.5  # m/s, forward
-    reverse_speed: float = 0.8  # m/s, magnitude on reverse segments
-    lateral_accel_max: float = 0.8  # m/s^2: v <= sqrt(a_lat/|kappa|)
-    accel_max: float = 0.5  # m/s^2
-    decel_max: float = 0.6  # m/s^2
-    approach_speed: float = 0.3  # m/s over the last approach_distance of the path
-    approach_distance: float = 1.5  # m
-    tip_cg_height: float = 0.6  # h [m]
-    tip_axis_distance: float = 0.21  # d [m], CoG to the tipping axis, horizontally
-    tip_safety: float = 0.7  # fraction of the tip-over speed allowed
-    sample_spacing: float = 0.03  # m, arc length between samples
+    cruise_speed: float = setting(1.5, "m/s", "speed profile: forward cruise speed", min=0.0)
+    reverse_speed: float = setting(0.8, "m/s", "speed profile: reverse speed", min=0.0)
+    lateral_accel_max: float = setting(0.8, "m/s2", "speed profile: lateral acceleration limit", min=0.0)
+    accel_max: float = setting(0.5, "m/s2", "speed profile: acceleration limit", min=0.0,
+                               fmu_name="profile_accel_max")
+    decel_max: float = setting(0.6, "m/s2", "speed profile: braking limit, also the braking margin of the "
+                               "tip-over limit", min=0.0, fmu_name="profile_decel_max")
+    approach_speed: float = setting(0.3, "m/s", "speed profile: final approach speed", min=0.0)
+    approach_distance: float = setting(1.5, "m", "speed profile: length of the final approach", min=0.0)
+    tip_safety: float = setting(0.7, "1", "speed profile: fraction of the tip-over speed allowed", min=0.0,
+                                max=1.0)
+    sample_spacing: float = setting(0.03, "m", "speed profile: arc length between path samples", min=0.005,
+                                    max=0.2)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -81,6 +83,46 @@ class SpeedProfileSettings:
                                  f"<= cruise_speed and reverse_speed ({slowest:g} m/s)")
         if not 0.005 <= self.sample_spacing <= 0.2:
             raise ParameterError("sample_spacing", self.sample_spacing, "[0.005, 0.2] m")
+
+
+class TipGeometry(NamedTuple):
+    """Where the loaded truck's CoG is against its tipping axis (article §11.1). SI units."""
+
+    cg_height: float  # h [m], combined CoG above the floor
+    axis_distance: float  # d [m], CoG to the tipping axis in the ground plane
+    axis_tilt: float  # psi [rad], the axis (front wheel to steer wheel) against the body's x axis
+
+
+def tip_geometry(plant: PlantParams, payload_mass: float, fork_height: float) -> TipGeometry:
+    """The tipping geometry at a payload [kg] and fork height [m].
+
+    The same formulas as the plant's tip margin (plant/model.py, _OperatingPoint and outputs):
+    h = (m_e h_e - m_c z_min + m_p z_p + (m_c + m_p) z_fork)/m, the carriage being inside h_e at
+    z_min; d from the CoG (cg_x, 0) to the line (0, track/2) -> (L, 0). ASSUMPTION for the plant
+    helper: PlantParams.cg_x(payload), mass_total(payload) stay, and these formulas stay the
+    plant's; move this function into plant/ when the plant exposes its own."""
+    payload = max(float(payload_mass), 0.0)
+    fork = min(max(float(fork_height), plant.fork_height_min), plant.fork_height_max)
+    mass = plant.mass_total(payload)
+    height = (plant.mass_empty * plant.cg_empty_z - plant.carriage_mass * plant.fork_height_min
+              + payload * plant.payload_cg_z + (plant.carriage_mass + payload) * fork) / mass
+    half_track, L = 0.5 * plant.track_front, plant.wheelbase
+    distance = half_track * (L - plant.cg_x(payload)) / math.hypot(L, half_track)
+    return TipGeometry(height, distance, math.atan2(half_track, L))
+
+
+def tip_lateral_accel(plant: PlantParams, payload_mass: float, fork_height: float, decel: float,
+                      safety: float) -> float:
+    """Lateral acceleration [m/s^2] the speed profile allows against tipping: safety^2 * g * d_eff/h.
+
+    Tipping about the tilted axis: the inertial forces' moment h*(a_y cos(psi) + a_x sin(psi))
+    reaches the weight's m g d (per unit mass), a_x the braking deceleration (it pushes the CoG
+    towards the outer front wheel too). So a_y <= g*d_eff/h with d_eff = (d - h*decel*sin(psi)/g)/cos(psi),
+    and a speed safety factor s on v = sqrt(a_y R) gives s^2. 0 when braking alone would tip it."""
+    geometry = tip_geometry(plant, payload_mass, fork_height)
+    h, psi = geometry.cg_height, geometry.axis_tilt
+    d_eff = (geometry.axis_distance - h * decel * math.sin(psi) / GRAVITY) / math.cos(psi)
+    return safety**2 * GRAVITY * max(d_eff, 0.0) / h
 
 
 class Projection(NamedTuple):
@@ -129,16 +171,41 @@ class Path:
         self.direction = np.asarray(direction, dtype=int)
         self.length = float(self.s[-1])
         self._segments = tuple(segments)
-        accel, brake = self._speed_envelopes()
-        self.speed = self.direction * np.minimum(accel, brake)
-        for array in (self.s, self.x, self.y, self.heading, self.curvature, self.direction, self.speed):
+        for array in (self.s, self.x, self.y, self.heading, self.curvature, self.direction):
             array.flags.writeable = False
         # Plain-float copies for the per-step code: numpy scalar access costs ~100 ns each.
         self._xs, self._ys = self.x.tolist(), self.y.tolist()
         self._ss, self._hs, self._ks = self.s.tolist(), self.heading.tolist(), self.curvature.tolist()
-        self._accel, self._brake = accel.tolist(), brake.tolist()
         self._segment_of = np.concatenate(
             [np.full(seg.last - seg.first + 1, k) for k, seg in enumerate(self._segments)]).tolist()
+        self._set_lateral_accel(settings.lateral_accel_max)
+
+    # Hysteresis of update_load: a tighter limit is applied once it is 0.2 % tighter (well inside
+    # tip_safety), a looser one once 2 % looser, so raising the forks does not rebuild every step.
+    TIGHTER, LOOSER = 0.002, 0.02
+
+    def _set_lateral_accel(self, lateral_accel: float) -> None:
+        self.lateral_accel_limit = float(lateral_accel)
+        accel, brake = self._speed_envelopes()
+        self.speed = self.direction * np.minimum(accel, brake)
+        self.speed.flags.writeable = False
+        self._accel, self._brake = accel.tolist(), brake.tolist()
+
+    def update_load(self, plant: PlantParams, payload_mass: float, fork_height: float) -> bool:
+        """Apply the tip-over limit of the truck as loaded now (tip_lateral_accel) to the profile.
+
+        The profile's lateral-acceleration limit becomes min(lateral_accel_max, tip limit) at this
+        payload [kg] and fork height [m]; True when the profile changed (with hysteresis). The one
+        limit PathLQR, PathMPPI and PathPID share."""
+        st = self.settings
+        limit = min(st.lateral_accel_max,
+                    tip_lateral_accel(plant, payload_mass, fork_height, st.decel_max, st.tip_safety))
+        limit = max(limit, 1e-3)  # a truck that would tip braking straight ahead still creeps on straights
+        current = self.lateral_accel_limit
+        if current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER):
+            return False
+        self._set_lateral_accel(limit)
+        return True
 
     # --- construction ----------------------------------------------------------------------------------
     @classmethod
@@ -202,8 +269,7 @@ class Path:
         kappa = np.abs(self.curvature)
         with np.errstate(divide="ignore"):
             radius = 1.0 / kappa
-        cap = np.minimum(np.sqrt(st.lateral_accel_max * radius),
-                         st.tip_safety * np.sqrt(GRAVITY * st.tip_axis_distance * radius / st.tip_cg_height))
+        cap = np.sqrt(self.lateral_accel_limit * radius)
         cap = np.minimum(cap, np.where(self.direction > 0, st.cruise_speed, st.reverse_speed))
         cap = np.where(self.s >= self.length - st.approach_distance, np.minimum(cap, st.approach_speed), cap)
         accel = cap.copy()
@@ -541,6 +607,12 @@ def load_path(spec: str, settings: SpeedProfileSettings | None = None, plant: Pl
     (default PlantParams())."""
     settings = settings or SpeedProfileSettings()
     plant = plant or PlantParams()
+    path = _load(spec, settings, plant)
+    path.update_load(plant, 0.0, plant.fork_height_min)  # empty, forks lowered until told otherwise
+    return path
+
+
+def _load(spec: str, settings: SpeedProfileSettings, plant: PlantParams) -> Path:
     if spec in BUILTIN_PATHS:
         return _builtin(spec, settings, plant)
     file = FilePath(str(spec))

@@ -24,7 +24,7 @@ i.e. -atan(L*kappa) forward and +atan(L*kappa) in reverse (the article's +atan(L
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -36,6 +36,7 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .lqr import GainSchedule, bryson
 from .path import SpeedProfileSettings, load_path, wrap_angle
+from .tracker_settings import nested, setting
 
 DESIGN_MODELS = ("kinematic", "dynamic")
 # Which gain the tracker uses. "scheduled": K(v, m) from the schedule (signed speed, measured
@@ -51,38 +52,49 @@ class PathLQRSettings:
     """Parameters of the path-tracking LQR. Q and R come from Bryson's rule (§4.3): each *_max is the
     allowance of one state or input; math.inf leaves a state unpenalised. SI units."""
 
-    path: str = "s_curve"  # built-in name or .csv/.json file
-    model: str = "kinematic"  # design model: "kinematic" [e_y, e_theta] or "dynamic" [e_y, de_y, e_theta, de_theta]
-    lateral_error_max: float = 0.05  # m (§4.3, §14.1)
-    heading_error_max: float = 0.2  # rad (§14.1)
+    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    model: str = setting("kinematic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
+                         "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)")
+    lateral_error_max: float = setting(0.05, "m", "Bryson allowance of e_y (Q = 1/max^2)", min=0.0)  # §4.3, §14.1
+    heading_error_max: float = setting(0.2, "rad", "Bryson allowance of e_theta", min=0.0)  # §14.1
     lateral_rate_max: float = math.inf  # m/s, dynamic model only
     heading_rate_max: float = math.inf  # rad/s, dynamic model only
     steer_deviation_max: float = math.inf  # rad, on delta - delta_ff (the steer-lag state)
-    integral_max: float = 0.1  # m s, on the integral of e_y (LQI state)
-    steer_max: float = 1.2  # rad, Bryson allowance of the steer command: R = 1/steer_max^2 (§4.3)
-    use_integral: bool = True  # LQI (§8.2)
-    integral_steer_limit: float = 0.2  # rad: the integral's share of the steer command is clamped to this
-    approach_angle_max: float = 0.7  # rad: a truck far off the path converges at about this heading error
+    integral_max: float = setting(0.1, "m.s", "Bryson allowance of the e_y integral", min=0.0)
+    steer_max: float = setting(1.2, "rad", "Bryson allowance of the steer command (R)", min=0.0)
+    use_integral: bool = setting(True, "", "LQI: integral of e_y in the state (§8.2)")
+    integral_steer_limit: float = setting(0.2, "rad", "clamp of the integral's share of the steer command",
+                                          min=0.0)
+    approach_angle_max: float = setting(0.7, "rad", "a truck far off the path converges at about this "
+                                        "heading error", min=0.0)
     # Cap of e_y's share of the steer command, as a fraction of the steer limit (None: no cap). With
     # the slew-limited steer actuator of the full cascade, the uncapped high-gain loop saturates for
     # any e_y above ~5 cm and limit-cycles (0.1 m off a straight path grew to 0.9 m); 0.8 cures it
     # at the price of a slower approach from far off (the default system sets it).
-    steer_share_max: float | None = None
-    use_feedforward: bool = True  # delta_ff = -atan(sigma*L*kappa) (§9.3)
-    steer_time_constant: float = 0.15  # s, lag of the closed steer loop in the design model; 0 = none
-    sample_time: float = 0.02  # s, the design's sampling period (50 Hz)
+    steer_share_max: float | None = setting(None, "1", "cap of e_y's share of the steer command, fraction of "
+                                            "the steer limit (0 = no cap)", min=0.0, max=1.0, none_is_zero=True)
+    use_feedforward: bool = setting(True, "", "curvature feedforward delta_ff = -atan(L*kappa) (§9.3), with "
+                                    "the understeer term K_us*v^2*kappa of the dynamic model")
+    steer_time_constant: float = setting(0.15, "s", "lag of the closed steer loop in the design model (0 = none)",
+                                         min=0.0)
+    sample_time: float = setting(0.02, "s", "sampling period the gains are designed for", min=0.0)
     speeds: tuple = (-2.0, -1.2, -0.6, -0.2, 0.2, 0.6, 1.2, 2.0, 3.0)  # m/s, signed schedule grid
     payloads: tuple = (0.0, 500.0, 1000.0, 1500.0)  # kg, schedule grid
-    speed_floor: float = 0.2  # m/s: slower speeds use the gain at +/- floor (B vanishes at v = 0)
-    wheelbase: float | None = None  # m; None: the plant's
-    steer_angle_max: float | None = None  # rad, output saturation; None: the plant's
-    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
-    goal_tolerance: float = 0.05  # m: distance to a cusp or the end that counts as arrived
-    gain_design: str = "scheduled"  # one of GAIN_DESIGNS
-    fixed_payload_mass: float = 0.0  # kg, the payload every gain is taken at with gain_design "fixed_payload"
-    stop_speed: float = 0.05  # m/s: |v| below this counts as stopped
-    speed_lookahead: float = 0.3  # m, plus |v|*sample_time: where the acceleration envelope is read
-    stop_time: float = 0.5  # s: near a stop, |speed_ref| <= distance_to_stop/stop_time
+    speed_floor: float = setting(0.2, "m/s", "below this speed the gain at the floor is used", min=0.0)
+    wheelbase: float | None = setting(None, "m", "design wheelbase (0 = the default plant's)", min=0.0,
+                                      none_is_zero=True)
+    steer_angle_max: float | None = setting(None, "rad", "steer command limit (0 = the default plant's)",
+                                            min=0.0, none_is_zero=True)
+    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
+    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
+    gain_design: str = setting("scheduled", "", "scheduled, fixed_forward (forward gains in reverse, §10.3), "
+                               "fixed_payload (§11.2) or continuous (CARE gains in the sampled loop, §5.4)")
+    fixed_payload_mass: float = setting(0.0, "kg", "the payload every gain is taken at with gain_design "
+                                        "fixed_payload", min=0.0)
+    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    speed_lookahead: float = setting(0.3, "m", "where the acceleration envelope is read ahead (plus "
+                                     "|v|*sample_time)", min=0.0)
+    stop_time: float = setting(0.5, "s", "near a stop, |speed_ref| <= distance_to_stop/stop_time", min=0.0)
 
     def validate(self) -> None:
         if self.model not in DESIGN_MODELS:
@@ -139,6 +151,43 @@ class ContinuousGainSchedule(GainSchedule):
         self._reverse_gains = gains[:n_reverse].tolist()
         self._forward_gains = gains[n_reverse:].tolist()
         self.gains = gains
+
+
+def steady_cornering(v: float, plant: PlantParams, payload_mass: float, yaw_rate: float) -> tuple[float, float]:
+    """(delta, theta): the steer angle [rad] and front-axle slip angle theta = -v_F/v [rad] of the
+    linear single-track model (plant/linearise.py dynamic_error_model, the same tyres and loads
+    the LQR is designed on) turning steadily at yaw rate r [rad/s], speed v [m/s] (signed).
+
+    Steady state: dr/dt = 0 and dv_F/dt = 0, i.e. the tyre forces give the CoG's centripetal
+    acceleration v*r and no yaw moment. In the model's states (e_y, de_y, e_theta, de_theta) the tyre
+    forces see v_F = de_y - v*e_theta and r = de_theta, so x = (0, 0, theta, r). For rear steer this
+    is delta = -L*r/v - K_us*v*|v|*... = -L*kappa - K_us*v^2*kappa forward, K_us = m/L*(b/C_f - a/C_r)
+    (a: CoG behind the front axle, b = L - a; tested against that closed form)."""
+    A, B = dynamic_error_model(v, plant, payload_mass)
+    matrix = np.array([[A[1, 2], B[1, 0]], [A[3, 2], B[3, 0]]])
+    rhs = np.array([v * yaw_rate - A[1, 3] * yaw_rate, -A[3, 3] * yaw_rate])
+    theta, delta = np.linalg.solve(matrix, rhs)
+    return float(delta), float(theta)
+
+
+def steady_slip(v: float, plant: PlantParams, payload_mass: float, delta: float) -> tuple[float, float]:
+    """(v_F, r): front-axle lateral velocity [m/s] and yaw rate [rad/s] of the same linear single-track
+    model in steady state at steer angle delta [rad] (the inverse of steady_cornering)."""
+    A, B = dynamic_error_model(v, plant, payload_mass)
+    matrix = np.array([[A[1, 2], A[1, 3] - v], [A[3, 2], A[3, 3]]])
+    theta, r = np.linalg.solve(matrix, -delta * np.array([B[1, 0], B[3, 0]]))
+    return float(-v * theta), float(r)
+
+
+def understeer_gradient(plant: PlantParams, payload_mass: float) -> float:
+    """K_us [rad/(m/s^2)] of the rear-steer single-track model at a payload [kg], from the closed form
+    m/L*(b/C_f - a/C_r) with the axle's cornering stiffnesses. ASSUMPTION for the plant helper: the
+    stiffnesses are PlantParams.cornering_stiffness_front/rear (constants today); when they become
+    load-dependent this must read the plant's function, as dynamic_error_model will."""
+    a = plant.cg_x(payload_mass)
+    b = plant.wheelbase - a
+    return plant.mass_total(payload_mass) / plant.wheelbase * (
+        b / plant.cornering_stiffness_front - a / plant.cornering_stiffness_rear)
 
 
 class TrackerOutput(NamedTuple):
@@ -228,11 +277,13 @@ class PathLQRTracker:
         self._held_steer = float(state["held_steer"])
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
-             dt: float) -> TrackerOutput:
+             dt: float, fork_height: float = 0.0) -> TrackerOutput:
         """One control period: pose [m, rad] of the front axle, signed speed [m/s], measured steer
-        angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
+        angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state), fork
+        height [m] (the speed profile's tip-over limit)."""
         st = self.settings
         path = self.path
+        path.update_load(self.plant, payload_mass, fork_height)
         proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         if crossed:
             # Past a cusp, a fresh integral: a lateral bias learnt driving one way does not carry
@@ -250,10 +301,19 @@ class PathLQRTracker:
 
         L = self.wheelbase
         steer_ff = 0.0
+        slip_model = self._dynamic and abs(v) >= st.speed_floor
+        theta_ref = 0.0  # e_theta of the steady turn (the front axle's slip angle), dynamic model
         if st.use_feedforward:
             # Read the curvature where the truck will be once the steer lag has caught up.
             kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
             steer_ff = -math.atan(sigma * L * kappa_ahead)
+            if slip_model:
+                # Understeer: the steady turn of the single-track model at the path's yaw rate
+                # kappa*|v|; its linear delta is -sigma*L*kappa plus the understeer term, added to
+                # the exact kinematic one.
+                delta_linear, theta_ref = steady_cornering(v, self._design_plant, payload_mass,
+                                                           kappa_ahead * abs(v))
+                steer_ff += delta_linear + sigma * L * kappa_ahead
         gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
         gain_payload = payload_mass
         if st.gain_design == "fixed_forward":
@@ -271,10 +331,19 @@ class PathLQRTracker:
             e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max / abs(K[0]))
         e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
         if self._dynamic:
-            # Rates from the no-slip kinematics: noise-free, and the tyres barely slip at these speeds.
-            e_y_rate = v * math.sin(e_theta)
-            e_theta_rate = -v * math.tan(steer_angle) / L - proj.curvature * sigma * v
-            feedback = K[0] * e_y_feedback + K[1] * e_y_rate + K[2] * e_theta + K[3] * e_theta_rate
+            # Rates consistent with slip, from an estimate: trucks measure v (drive encoder), the
+            # steer angle and the payload (lift pressure) but not the lateral velocity, so v_F and
+            # r are the steady response of the same single-track model to the measured steer
+            # (steady_slip; the tyres' own lag, tens of ms, is left out). Below speed_floor, and
+            # empty, the no-slip kinematics (v_F = 0, r = -v tan(delta)/L).
+            lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
+            if slip_model:
+                lateral_velocity, r_linear = steady_slip(v, self._design_plant, payload_mass, steer_angle)
+                yaw_rate += r_linear + v * steer_angle / L  # the linear slip correction on the exact kinematics
+            e_y_rate = v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta)
+            e_theta_rate = yaw_rate - proj.curvature * sigma * v
+            feedback = (K[0] * e_y_feedback + K[1] * e_y_rate + K[2] * (e_theta - theta_ref)
+                        + K[3] * e_theta_rate)
             k = 4
         else:
             feedback = K[0] * e_y_feedback + K[1] * e_theta

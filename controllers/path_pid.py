@@ -14,34 +14,38 @@ The speed reference is the path's profile, as PathLQR's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .path import SpeedProfileSettings, load_path, wrap_angle
 from .path_lqr import TrackerOutput
 from .pid import PID
+from .tracker_settings import nested, setting
 
 
 @dataclass
 class PathPIDSettings:
     """Gains of the two PIDs [rad/m, rad/(m s), rad s/m] and [rad/rad, rad/(rad s), s]; SI units."""
 
-    path: str = "s_curve"
-    lateral_kp: float = 27.7  # the PathLQR gain at 1.2 m/s, empty (forward), for a fair start
-    lateral_ki: float = 0.0
-    lateral_kd: float = 0.0
-    heading_kp: float = 14.4
-    heading_ki: float = 0.0
-    heading_kd: float = 0.0
-    derivative_filter: float = 10.0  # N of each PID's derivative filter
-    use_feedforward: bool = True  # delta_ff = -atan(sigma*L*kappa) (§9.3)
-    steer_angle_max: float | None = None  # rad; None: the plant's
-    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
-    goal_tolerance: float = 0.05  # m
-    stop_speed: float = 0.05  # m/s
-    speed_lookahead: float = 0.3  # m
-    stop_time: float = 0.5  # s: near a stop, |speed_ref| <= distance_to_stop/stop_time
+    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    # lateral_kp, heading_kp: the PathLQR gains at 1.2 m/s, empty (forward), for a fair start
+    lateral_kp: float = setting(27.7, "rad/m", "e_y PID: proportional gain", min=0.0)
+    lateral_ki: float = setting(0.0, "rad/(m.s)", "e_y PID: integral gain", min=0.0)
+    lateral_kd: float = setting(0.0, "rad.s/m", "e_y PID: derivative gain", min=0.0)
+    heading_kp: float = setting(14.4, "1", "e_theta PID: proportional gain [rad/rad]", min=0.0)
+    heading_ki: float = setting(0.0, "1/s", "e_theta PID: integral gain", min=0.0)
+    heading_kd: float = setting(0.0, "s", "e_theta PID: derivative gain", min=0.0)
+    derivative_filter: float = setting(10.0, "1", "N of each PID's derivative filter", min=0.0)
+    use_feedforward: bool = setting(True, "", "curvature feedforward delta_ff = -atan(L*kappa) (§9.3)")
+    steer_angle_max: float | None = setting(None, "rad", "steer command limit (0 = the default plant's)", min=0.0,
+                                            none_is_zero=True)
+    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
+    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
+    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    speed_lookahead: float = setting(0.3, "m", "where the acceleration envelope is read ahead (plus |v|*dt)",
+                                     min=0.0)
+    stop_time: float = setting(0.5, "s", "near a stop, |speed_ref| <= distance_to_stop/stop_time", min=0.0)
 
     def validate(self) -> None:
         for name in ("lateral_kp", "lateral_ki", "lateral_kd", "heading_kp", "heading_ki", "heading_kd"):
@@ -92,11 +96,13 @@ class PathPIDTracker:
         self.heading.set_state(state["heading"])
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
-             dt: float) -> TrackerOutput:
+             dt: float, fork_height: float = 0.0) -> TrackerOutput:
         """One control period: front-axle pose [m, rad], signed speed [m/s], measured steer angle [rad]
-        and payload [kg] (both unused: the PIDs know no model), dt [s] since the last step."""
+        (unused: the PIDs know no model), payload [kg] and fork height [m] (the speed profile's
+        tip-over limit only), dt [s] since the last step."""
         st = self.settings
         path = self.path
+        path.update_load(self.plant, payload_mass, fork_height)
         proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         self._hint = proj.index
         sigma = proj.direction

@@ -181,11 +181,18 @@ class FmuBase(Fmi2Slave):
         """Called before a step when a tunable parameter was set during simulation."""
 
     def law_state(self) -> Any:
-        """A picklable snapshot of the law's internal state (FMU state save)."""
-        return None
+        """A picklable snapshot of the law's internal state (FMU state save).
+
+        Default: the get_state() of the object in self.law, by the laws' convention
+        get_state()/set_state(); None when there is none. Override for another holder."""
+        law = getattr(self, "law", None)
+        return law.get_state() if law is not None else None
 
     def restore_law_state(self, state: Any) -> None:
-        """Restore what law_state() returned."""
+        """Restore what law_state() returned (default: self.law.set_state)."""
+        law = getattr(self, "law", None)
+        if law is not None:
+            law.set_state(state)
 
     # --- FMI -------------------------------------------------------------------------------
     def parameters(self) -> SimpleNamespace:

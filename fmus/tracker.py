@@ -1,5 +1,7 @@
-"""What the two path trackers, PathLQR and PathMPPI, share: the contract inputs and outputs,
-and a path_geometry output the orchestrator draws in the trace's 3D view."""
+"""What the path trackers (PathLQR, PathMPPI, PathPID, PathMPC) share: the contract inputs and
+outputs, the parameter table derived from each tracker's settings dataclass (declared once, in
+controllers/tracker_settings.py), and a path_geometry output the orchestrator draws in the trace's
+3D view."""
 
 from __future__ import annotations
 
@@ -7,9 +9,7 @@ import json
 import math
 from abc import abstractmethod
 
-from dataclasses import replace
-
-from forklift_cosim.controllers.path import SpeedProfileSettings
+from forklift_cosim.controllers.tracker_settings import setting_fields, settings_from_values
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
 
 TRACKER_INPUTS = (
@@ -18,7 +18,9 @@ TRACKER_INPUTS = (
     real("yaw", INPUT, 0.0, "rad", "truck heading"),
     real("v", INPUT, 0.0, "m/s", "front-axle speed, negative in reverse"),
     real("steer_angle", INPUT, 0.0, "rad", "measured rear steer angle"),
-    real("payload_mass", INPUT, 0.0, "kg", "mass on the forks (gain schedule)"),
+    real("payload_mass", INPUT, 0.0, "kg", "mass on the forks (gain schedule, tip-over limit)"),
+    # 0 = forks lowered: unconnected, the speed profile's tip limit is the empty-mast one.
+    real("fork_height", INPUT, 0.0, "m", "fork height above the floor (the speed profile's tip-over limit)"),
 )
 TRACKER_OUTPUTS = (
     real("steer_ref", OUTPUT, 0.0, "rad", "steer angle reference for the steer loop"),
@@ -30,21 +32,24 @@ TRACKER_OUTPUTS = (
     Var("path_geometry", OUTPUT, "",
         description="JSON {path: [[x, y], ...], pallet: {...}} for viewers; constant after initialization"),
 )
-_PROFILE = SpeedProfileSettings()
-# The speed-profile knobs every tracker exposes, under the same names, so campaigns can swap trackers.
-SPEED_PROFILE_PARAMETERS = (
-    real("cruise_speed", PARAMETER, _PROFILE.cruise_speed, "m/s", "speed profile: forward cruise speed", min=0.0),
-    real("reverse_speed", PARAMETER, _PROFILE.reverse_speed, "m/s", "speed profile: reverse speed", min=0.0),
-    real("lateral_accel_max", PARAMETER, _PROFILE.lateral_accel_max, "m/s2",
-         "speed profile: lateral acceleration limit", min=0.0),
-    real("approach_speed", PARAMETER, _PROFILE.approach_speed, "m/s", "speed profile: final approach speed",
-         min=0.0),
-)
 
 
-def speed_profile(params) -> SpeedProfileSettings:
-    """The path's speed-profile settings from the SPEED_PROFILE_PARAMETERS values."""
-    return replace(_PROFILE, **{var.name: getattr(params, var.name) for var in SPEED_PROFILE_PARAMETERS})
+def setting_parameters(settings_cls) -> tuple[Var, ...]:
+    """The FMU parameter rows of a tracker's settings dataclass, one per setting() field (nested ones
+    included), in declaration order: name, start, unit, description and range from the field."""
+    rows = []
+    for f in setting_fields(settings_cls):
+        meta = f.meta
+        if isinstance(f.default, float):
+            rows.append(real(f.name, PARAMETER, f.default, meta.unit, meta.description, min=meta.min, max=meta.max))
+        else:  # str, bool, int: FMI writes no unit for them
+            rows.append(Var(f.name, PARAMETER, f.default, description=meta.description))
+    return tuple(rows)
+
+
+def settings_from_parameters(settings_cls, params):
+    """The tracker's settings from the FMU's parameter values (the inverse of setting_parameters)."""
+    return settings_from_values(settings_cls, vars(params))
 
 
 PATH_POINTS_MAX = 400  # decimation of the path drawn in the trace
@@ -52,7 +57,8 @@ PALLET = {"width": 0.8, "depth": 1.2, "height": 0.144, "pocket_height": 0.1, "po
 
 
 class TrackerFmu(FmuBase):
-    """Base of the tracker FMUs: builds the law, steps it, publishes the path geometry."""
+    """Base of the tracker FMUs: builds the law (a controllers.tracker_settings.PathTracker), steps
+    it, publishes the path geometry. The law's state is saved by FmuBase's default (self.law)."""
 
     @abstractmethod
     def make_tracker(self, params):
@@ -67,16 +73,10 @@ class TrackerFmu(FmuBase):
         self.set_value("path_geometry", json.dumps(path_geometry(self.law.path)))
 
     def step(self, t, h, inputs):
-        x, y, yaw, v, steer_angle, payload_mass = inputs
-        out = self.law.step(x, y, yaw, v, steer_angle, payload_mass, h)
+        x, y, yaw, v, steer_angle, payload_mass, fork_height = inputs
+        out = self.law.step(x, y, yaw, v, steer_angle, payload_mass, h, fork_height)
         return [out.steer_ref, out.speed_ref, out.lateral_error, out.heading_error, out.progress,
                 1.0 if out.done else 0.0, *self.extra_outputs(out)]
-
-    def law_state(self):
-        return self.law.get_state()
-
-    def restore_law_state(self, state):
-        self.law.set_state(state)
 
 
 def path_geometry(path) -> dict:
