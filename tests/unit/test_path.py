@@ -138,8 +138,8 @@ def check_profile(path, st):
     with np.errstate(divide="ignore"):
         radius = 1.0 / kappa
     assert np.all(speed <= np.sqrt(st.lateral_accel_max * radius) + 1e-9)
-    tip = st.tip_safety * np.sqrt(GRAVITY * st.tip_axis_distance * radius / st.tip_cg_height)
-    assert np.all(speed <= tip + 1e-9)
+    assert path.lateral_accel_limit <= st.lateral_accel_max
+    assert np.all(speed <= np.sqrt(path.lateral_accel_limit * radius) + 1e-9)
     assert np.all(speed[path.direction > 0] <= st.cruise_speed + 1e-12)
     assert np.all(speed[path.direction < 0] <= st.reverse_speed + 1e-12)
     assert np.all(speed[path.s >= path.length - st.approach_distance] <= st.approach_speed + 1e-12)
@@ -156,16 +156,51 @@ def test_speed_profiles_respect_every_limit(paths):
         check_profile(path, path.settings)
 
 
-def test_tip_over_limit_binds_when_the_cg_is_high():
-    # Forks raised: h = 2.4 m. Tip limit 0.7*sqrt(9.81*0.21*2.5/2.4) = 1.02 m/s on the 2.5 m arc,
-    # below the lateral-acceleration limit sqrt(0.8*2.5) = 1.41 m/s.
-    st = SpeedProfileSettings(tip_cg_height=2.4)
-    path = load_path("aisle_turn_90", st)
-    check_profile(path, st)
+def tip_speed_closed_form(plant, payload, fork_height, radius, decel, safety):
+    """safety*sqrt(g*d_eff*R/h): h the loaded CoG height, d_eff the CoG's distance to the tilted tipping
+    axis (front wheel to steer wheel) along the body's y axis, less the braking margin h*decel*tan(psi)/g."""
+    mass = plant.mass_empty + payload
+    h = (plant.mass_empty * plant.cg_empty_z + payload * plant.payload_cg_z
+         + (plant.carriage_mass + payload) * fork_height) / mass  # fork_height_min = 0
+    a = (plant.mass_empty * plant.cg_empty_x + payload * plant.payload_cg_x) / mass
+    w, L = plant.track_front / 2, plant.wheelbase
+    d_eff = w * (L - a) / L - h * decel * (w / L) / GRAVITY
+    return safety * math.sqrt(GRAVITY * d_eff * radius / h)
+
+
+def test_tip_limited_speed_for_raised_forks_with_payload_is_the_closed_form():
+    # 1500 kg on forks at 3 m, the lateral-acceleration cap raised to 3 m/s^2 (issue 14's case):
+    # h = 1.97 m, d_eff = 0.415 m, the tip limit 1.59 m/s on the 2.5 m arc binds (sqrt(3*2.5) = 2.74).
+    plant = PlantParams()
+    st = SpeedProfileSettings(lateral_accel_max=3.0, cruise_speed=3.0)
+    path = load_path("aisle_turn_90", st, plant)
     on_arc = np.abs(path.curvature - 0.4) < 1e-4
-    tip = 0.7 * math.sqrt(GRAVITY * 0.21 * 2.5 / 2.4)
-    np.testing.assert_allclose(path.speed[on_arc], tip, rtol=1e-3)
-    assert tip < math.sqrt(0.8 * 2.5)
+    empty_speed = np.abs(path.speed[on_arc]).copy()
+    assert path.update_load(plant, 1500.0, 3.0)
+    check_profile(path, st)
+    expected = tip_speed_closed_form(plant, 1500.0, 3.0, 2.5, st.decel_max, st.tip_safety)
+    assert expected == pytest.approx(1.59, abs=0.01)
+    np.testing.assert_allclose(np.abs(path.speed[on_arc]), expected, rtol=1e-3)
+    # Empty with the forks low the same truck may go faster (the limit is the empty one, not 0.6 m).
+    assert np.all(empty_speed > expected * 1.2)
+    np.testing.assert_allclose(empty_speed, tip_speed_closed_form(plant, 0.0, 0.0, 2.5, st.decel_max,
+                                                                  st.tip_safety), rtol=1e-3)
+
+
+def test_update_load_has_hysteresis_and_follows_the_forks_down():
+    plant = PlantParams()
+    st = SpeedProfileSettings(lateral_accel_max=3.0)
+    path = load_path("aisle_turn_90", st, plant)
+    assert path.update_load(plant, 1500.0, 2.0)
+    limit = path.lateral_accel_limit
+    assert not path.update_load(plant, 1500.0, 2.0 - 1e-4)  # a hair lower: no rebuild
+    assert path.update_load(plant, 1500.0, 2.01)  # higher: tighter at once
+    assert path.lateral_accel_limit < limit
+    assert path.update_load(plant, 1500.0, 0.0)  # lowered: looser again
+    assert path.lateral_accel_limit > limit
+    # At the default cap (0.8 m/s^2) the tip limit does not bind empty: the default profile is unchanged.
+    default = load_path("aisle_turn_90", plant=plant)
+    assert default.lateral_accel_limit == SpeedProfileSettings().lateral_accel_max
 
 
 def test_reference_speed_starts_from_rest_and_stops_at_the_end(paths):

@@ -259,14 +259,6 @@ def test_reverse_to_pallet_through_the_cusps_onto_the_pallet():
     assert abs(wrap_angle(yaw - heading_p)) < 0.01
 
 
-@pytest.mark.parametrize("payload", [0.0, 1500.0])
-def test_dynamic_design_tracks_the_aisle_turn_at_any_payload(payload):
-    tracker = PathLQRTracker(PathLQRSettings(path="aisle_turn_90", model="dynamic"))
-    log = simulate(tracker, payload=payload)
-    assert log[-1][-1].done
-    assert np.abs(column(log, "lateral_error")).max() < 0.015
-
-
 def test_without_steer_lag_model_the_two_state_design_tracks():
     tracker = PathLQRTracker(PathLQRSettings(path="s_curve", steer_time_constant=0.0))
     assert len(tracker.schedule.gain(1.0, 0.0)) == 3  # e_y, e_theta, integral

@@ -1,0 +1,123 @@
+"""Path trackers on the DYNAMIC plant model in-process (single-track, tyre slip, plant/model.py):
+the understeer feedforward and the slip-consistent rates of PathLQR against closed forms."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from forklift_cosim.controllers.path_lqr import (PathLQRSettings, PathLQRTracker, steady_cornering, steady_slip,
+                                                 understeer_gradient)
+from forklift_cosim.plant.model import OUTPUT_NAMES, ForkliftPlantModel
+from forklift_cosim.plant.params import PlantParams
+
+OUT = {name: index for index, name in enumerate(OUTPUT_NAMES)}
+T = 0.02  # s, tracker period
+INNER = 0.005  # s, the test's steer and speed loops
+# Steer: J = 20 kg m^2, 37.5 N m/V, back-EMF damping 582 N m s/rad: V = 120 V/rad * error gives
+# w_n = 15 rad/s, zeta ~ 1 (a ~0.13 s loop, as the trackers' design lag). Coulomb friction off: a
+# P loop would hold a friction offset, which is the steer loop's business, not the tracker's.
+STEER_GAIN = 120.0  # V/rad
+SPEED_GAIN = 50.0  # V/(m/s): 12 kN/(m/s) of drive force on 2-3.5 t
+
+
+def plant_params(**overrides):
+    return PlantParams(model="dynamic", steer_coulomb_per_newton=0.0, rolling_resistance=0.0,
+                       drive_viscous_friction=0.0, max_step=5e-4, **overrides)
+
+
+def drive(tracker, plant_p, payload, duration, speed=None):
+    """Closed loop: tracker at 50 Hz -> P loops on the motor voltages at 200 Hz -> dynamic plant.
+    speed overrides the tracker's speed reference (a constant-speed circle). Returns the outputs."""
+    x, y, yaw = tracker.path.pose_at(0.0)
+    plant = ForkliftPlantModel(PlantParams(**{**vars(plant_p), "x0": x, "y0": y, "yaw0": yaw,
+                                              "v0": speed or 0.0}))
+    back_emf = plant_p.drive_motor_constant * plant_p.drive_gear_ratio / plant_p.wheel_radius
+    rows = []
+    out = plant.outputs()
+    for _ in range(round(duration / T)):
+        step = tracker.step(out[OUT["x"]], out[OUT["y"]], out[OUT["yaw"]], out[OUT["v"]], out[OUT["steer_angle"]],
+                            payload, T, out[OUT["fork_height"]])
+        rows.append((out, step))
+        if step.done:
+            break
+        v_ref = step.speed_ref if speed is None else speed
+        for _ in range(round(T / INNER)):
+            steer_v = STEER_GAIN * (step.steer_ref - out[OUT["steer_angle"]])
+            drive_v = back_emf * v_ref + SPEED_GAIN * (v_ref - out[OUT["v"]])
+            plant.step(INNER, [drive_v, steer_v, 0.0, payload, 0.0, 0.0, 1.0])
+            out = plant.outputs()
+    return rows
+
+
+def circle_file(tmp_path, radius):
+    """A short straight lead-in, then 1.5 turns of a left circle, as a JSON waypoint file."""
+    lead_in = [[x, 0.0] for x in np.linspace(-3.0, 0.0, 7)[:-1]]
+    t = np.linspace(0.0, 3.0 * math.pi, 200)
+    arc = np.column_stack([radius * np.sin(t), radius * (1.0 - np.cos(t))]).tolist()
+    file = tmp_path / "circle.json"
+    file.write_text(json.dumps({"waypoints": lead_in + arc}))
+    return str(file)
+
+
+# --- closed forms -----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("payload", [0.0, 1500.0])
+@pytest.mark.parametrize("v", [1.5, -1.0])
+def test_steady_cornering_is_the_single_track_understeer_formula(payload, v):
+    """delta = -sigma*L*kappa - K_us*v^2*kappa, K_us = m/L*(b/C_f - a/C_r) (rear steer), and
+    steady_slip inverts it: the slip state is the same steady turn."""
+    plant = PlantParams()
+    kappa = 0.25
+    sigma = 1.0 if v > 0 else -1.0
+    delta, theta = steady_cornering(v, plant, payload, kappa * abs(v))
+    k_us = understeer_gradient(plant, payload)
+    assert delta == pytest.approx(-sigma * plant.wheelbase * kappa - k_us * v * v * kappa, rel=1e-9, abs=1e-12)
+    # the front axle slides outwards by F_f/C_f: F_f = m*v*r*b/L, its share of the centripetal force
+    a = plant.cg_x(payload)
+    front_force = plant.mass_total(payload) * v * abs(v) * kappa * (plant.wheelbase - a) / plant.wheelbase
+    lateral_velocity, yaw_rate = steady_slip(v, plant, payload, delta)
+    assert yaw_rate == pytest.approx(kappa * abs(v), rel=1e-9)
+    assert lateral_velocity == pytest.approx(-v * theta, rel=1e-9)
+    assert lateral_velocity == pytest.approx(-front_force * abs(v) / plant.cornering_stiffness_front, rel=1e-9)
+    # Loaded, the CoG moves forward: the light steer wheel makes the truck understeer (K_us > 0);
+    # empty, it oversteers with the default constant stiffnesses.
+    assert (k_us > 0.0) == (payload > 0.0)
+
+
+# --- closed loop on the dynamic plant --------------------------------------------------------------------------
+@pytest.mark.parametrize("payload", [0.0, 1500.0])
+def test_understeer_feedforward_gives_zero_steady_state_lateral_error_on_a_circle(tmp_path, payload):
+    """No integral action: with the dynamic design (understeer feedforward, the steady slip angle as
+    the heading reference, slip rates) e_y settles to ~0 on a 4 m circle at 1.5 m/s; the kinematic
+    design, blind to slip, settles off the path by the slip angle's share of its heading gain."""
+    path = circle_file(tmp_path, 4.0)
+    plant_p = plant_params()
+    settled = {}
+    for model in ("dynamic", "kinematic"):
+        tracker = PathLQRTracker(PathLQRSettings(path=path, model=model, use_integral=False), plant_p)
+        rows = drive(tracker, plant_p, payload, 14.0, speed=1.5)
+        e_y = np.array([step.lateral_error for _, step in rows])
+        settled[model] = np.abs(e_y[-100:]).max()  # the last 2 s, well into the circle
+    assert settled["dynamic"] < 1e-3
+    if payload > 0.0:
+        assert settled["kinematic"] > 5.0 * settled["dynamic"]
+
+
+@pytest.mark.parametrize("payload, allowed", [(0.0, 0.005), (1500.0, 0.06)])
+def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, allowed):
+    """Measured max |e_y|: 2.1 mm empty, 48 mm at 1500 kg (the steer tyre, lightly loaded, slides
+    in the clothoids at 1.4 m/s; 51 mm with the no-slip rates and feedforward before). The kinematic
+    design loses the loaded truck there (e_y > 1 m)."""
+    plant_p = plant_params()
+    designs = ("dynamic", "kinematic") if payload > 0.0 else ("dynamic",)
+    worst = {}
+    for model in designs:
+        tracker = PathLQRTracker(PathLQRSettings(path="aisle_turn_90", model=model), plant_p)
+        rows = drive(tracker, plant_p, payload, 25.0)
+        worst[model] = max(abs(step.lateral_error) for _, step in rows)
+        if model == "dynamic":
+            assert rows[-1][1].done
+    assert worst["dynamic"] < allowed
+    if payload > 0.0:
+        assert worst["kinematic"] > 1.0
