@@ -1062,10 +1062,8 @@ class PathMPPITracker:
             return MPPIOutput(last_steer, 0.0, proj.e_y, e_theta, progress, True, proj.curvature,
                               proj.index, proj.segment, 0.0, 0.0, 0.0, False)
         segment = self.segments[proj.segment]
-        if self._sequence is None:  # first step: warm start on the speed profile from the foot point
-            speeds: list[float] = []
-            segment.profile_schedule(proj.s, st.time_steps, st.model_dt, speeds)
-            self._sequence = np.array([[proj.direction * speed for speed in speeds], [0.0] * st.time_steps])
+        if self._sequence is None:
+            self._sequence = self.initial_sequence(proj)
         context = self._context(segment, (x, y, yaw), proj)
         history = self._history(v)
         state = ((x, y, yaw), v, steer_angle, last_speed, last_steer, dt)
@@ -1084,6 +1082,15 @@ class PathMPPITracker:
         return MPPIOutput(steer_ref, speed_ref, proj.e_y, e_theta, progress, False, proj.curvature, proj.index,
                           proj.segment, float(1.0 / np.sum(weights**2)), float(costs.min()), float(costs.mean()),
                           blocked)
+
+    def initial_sequence(self, proj) -> np.ndarray:
+        """The first step's warm start (2, T): the path's profile speed driven from the foot point
+        (signed), steer rate 0. From rest that is the acceleration envelope, not a zero-speed
+        sequence the samples would have to drag up to speed."""
+        st = self.settings
+        speeds: list[float] = []
+        self.segments[proj.segment].profile_schedule(proj.s, st.time_steps, st.model_dt, speeds)
+        return np.array([[proj.direction * speed for speed in speeds], [0.0] * st.time_steps])
 
     def _context(self, segment: SegmentGeometry, pose, proj) -> CriticContext:
         st = self.settings
