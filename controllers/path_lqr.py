@@ -19,6 +19,13 @@ dp_path/ds = sigma*t and dn/ds = -kappa*t. Then v*(cos yaw, sin yaw) = ds/dt*(si
 so the same A and B hold in both directions. The curvature term vanishes for
 tan(delta) = -sigma*L*kappa whatever the sign of v: the feedforward is delta_ff = -atan(sigma*L*kappa),
 i.e. -atan(L*kappa) forward and +atan(L*kappa) in reverse (the article's +atan(L*kappa), §9.3, is front steer).
+
+With slip (model "dynamic"): the tyres need slip angles to carry the turn, so the steady turn of the
+single-track model (steady_cornering) adds the payload-dependent understeer term -K_us*v^2*kappa to
+the feedforward, and its front-axle slip angle becomes the heading reference (the body crabs by it
+on a curve; fed back as an error it would hold e_y off the path). The rates de_y/dt = v*sin(e_theta)
++ v_F*cos(e_theta) and de_theta/dt = r - kappa*ds/dt take v_F and r from steady_slip: an estimate
+from v, the steer angle and the payload, since trucks do not measure their lateral velocity.
 """
 
 from __future__ import annotations
@@ -153,41 +160,50 @@ class ContinuousGainSchedule(GainSchedule):
         self.gains = gains
 
 
-def steady_cornering(v: float, plant: PlantParams, payload_mass: float, yaw_rate: float) -> tuple[float, float]:
-    """(delta, theta): the steer angle [rad] and front-axle slip angle theta = -v_F/v [rad] of the
-    linear single-track model (plant/linearise.py dynamic_error_model, the same tyres and loads
-    the LQR is designed on) turning steadily at yaw rate r [rad/s], speed v [m/s] (signed).
+class SteadyTurn:
+    """The steady turns of the linear single-track model (plant/linearise.py dynamic_error_model, the
+    same tyres and loads the LQR is designed on) at one speed v [m/s] (signed) and payload [kg].
 
     Steady state: dr/dt = 0 and dv_F/dt = 0, i.e. the tyre forces give the CoG's centripetal
     acceleration v*r and no yaw moment. In the model's states (e_y, de_y, e_theta, de_theta) the tyre
-    forces see v_F = de_y - v*e_theta and r = de_theta, so x = (0, 0, theta, r). For rear steer this
-    is delta = -L*r/v - K_us*v*|v|*... = -L*kappa - K_us*v^2*kappa forward, K_us = m/L*(b/C_f - a/C_r)
-    (a: CoG behind the front axle, b = L - a; tested against that closed form)."""
-    A, B = dynamic_error_model(v, plant, payload_mass)
-    matrix = np.array([[A[1, 2], B[1, 0]], [A[3, 2], B[3, 0]]])
-    rhs = np.array([v * yaw_rate - A[1, 3] * yaw_rate, -A[3, 3] * yaw_rate])
-    theta, delta = np.linalg.solve(matrix, rhs)
-    return float(delta), float(theta)
+    forces see v_F = de_y - v*e_theta and r = de_theta, so the steady state is x = (0, 0, theta, r)
+    with theta = -v_F/v, the front axle's slip angle:
+        A[1,2]*theta + A[1,3]*r + B[1]*delta = v*r,     A[3,2]*theta + A[3,3]*r + B[3]*delta = 0.
+    At r = kappa*|v| this is the rear-steer understeer formula delta = -sigma*L*kappa - K_us*v^2*kappa,
+    K_us = m/L*(b/C_f - a/C_r) (a: CoG behind the front axle, b = L - a) at the payload, whatever
+    cornering stiffnesses dynamic_error_model uses (tests/unit/test_path_tracking_dynamic.py).
+    """
+
+    def __init__(self, v: float, plant: PlantParams, payload_mass: float):
+        A, B = dynamic_error_model(v, plant, payload_mass)
+        self.v = v
+        (self._a12, self._a13, self._b1), (self._a32, self._a33, self._b3) = (
+            (float(A[row, 2]), float(A[row, 3]), float(B[row, 0])) for row in (1, 3))
+
+    def cornering(self, yaw_rate: float) -> tuple[float, float]:
+        """(delta, theta) [rad] of the steady turn at yaw rate r [rad/s] (Cramer's rule on the 2x2)."""
+        r1 = (self.v - self._a13) * yaw_rate
+        r3 = -self._a33 * yaw_rate
+        det = self._a12 * self._b3 - self._b1 * self._a32
+        return (self._a12 * r3 - self._a32 * r1) / det, (r1 * self._b3 - self._b1 * r3) / det
+
+    def slip(self, delta: float) -> tuple[float, float]:
+        """(v_F [m/s], r [rad/s]) of the steady turn at steer angle delta [rad] (the inverse)."""
+        m12 = self._a13 - self.v
+        r1, r3 = -self._b1 * delta, -self._b3 * delta
+        det = self._a12 * self._a33 - m12 * self._a32
+        theta = (r1 * self._a33 - m12 * r3) / det
+        return -self.v * theta, (self._a12 * r3 - self._a32 * r1) / det
+
+
+def steady_cornering(v: float, plant: PlantParams, payload_mass: float, yaw_rate: float) -> tuple[float, float]:
+    """(delta, theta): steer angle and front-axle slip angle [rad] of the steady turn at yaw rate r [rad/s]."""
+    return SteadyTurn(v, plant, payload_mass).cornering(yaw_rate)
 
 
 def steady_slip(v: float, plant: PlantParams, payload_mass: float, delta: float) -> tuple[float, float]:
-    """(v_F, r): front-axle lateral velocity [m/s] and yaw rate [rad/s] of the same linear single-track
-    model in steady state at steer angle delta [rad] (the inverse of steady_cornering)."""
-    A, B = dynamic_error_model(v, plant, payload_mass)
-    matrix = np.array([[A[1, 2], A[1, 3] - v], [A[3, 2], A[3, 3]]])
-    theta, r = np.linalg.solve(matrix, -delta * np.array([B[1, 0], B[3, 0]]))
-    return float(-v * theta), float(r)
-
-
-def understeer_gradient(plant: PlantParams, payload_mass: float) -> float:
-    """K_us [rad/(m/s^2)] of the rear-steer single-track model at a payload [kg], from the closed form
-    m/L*(b/C_f - a/C_r) with the axle's cornering stiffnesses. ASSUMPTION for the plant helper: the
-    stiffnesses are PlantParams.cornering_stiffness_front/rear (constants today); when they become
-    load-dependent this must read the plant's function, as dynamic_error_model will."""
-    a = plant.cg_x(payload_mass)
-    b = plant.wheelbase - a
-    return plant.mass_total(payload_mass) / plant.wheelbase * (
-        b / plant.cornering_stiffness_front - a / plant.cornering_stiffness_rear)
+    """(v_F [m/s], r [rad/s]): front-axle lateral velocity and yaw rate of the steady turn at steer delta."""
+    return SteadyTurn(v, plant, payload_mass).slip(delta)
 
 
 class TrackerOutput(NamedTuple):
@@ -311,8 +327,8 @@ class PathLQRTracker:
                 # Understeer: the steady turn of the single-track model at the path's yaw rate
                 # kappa*|v|; its linear delta is -sigma*L*kappa plus the understeer term, added to
                 # the exact kinematic one.
-                delta_linear, theta_ref = steady_cornering(v, self._design_plant, payload_mass,
-                                                           kappa_ahead * abs(v))
+                turn = SteadyTurn(v, self._design_plant, payload_mass)
+                delta_linear, theta_ref = turn.cornering(kappa_ahead * abs(v))
                 steer_ff += delta_linear + sigma * L * kappa_ahead
         gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
         gain_payload = payload_mass
@@ -334,11 +350,12 @@ class PathLQRTracker:
             # Rates consistent with slip, from an estimate: trucks measure v (drive encoder), the
             # steer angle and the payload (lift pressure) but not the lateral velocity, so v_F and
             # r are the steady response of the same single-track model to the measured steer
-            # (steady_slip; the tyres' own lag, tens of ms, is left out). Below speed_floor, and
-            # empty, the no-slip kinematics (v_F = 0, r = -v tan(delta)/L).
+            # (steady_slip; the tyres' own lag, tens of ms, is left out). Below speed_floor the
+            # no-slip kinematics (v_F = 0, r = -v tan(delta)/L), where the linear model is singular.
             lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
             if slip_model:
-                lateral_velocity, r_linear = steady_slip(v, self._design_plant, payload_mass, steer_angle)
+                turn = turn if st.use_feedforward else SteadyTurn(v, self._design_plant, payload_mass)
+                lateral_velocity, r_linear = turn.slip(steer_angle)
                 yaw_rate += r_linear + v * steer_angle / L  # the linear slip correction on the exact kinematics
             e_y_rate = v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta)
             e_theta_rate = yaw_rate - proj.curvature * sigma * v

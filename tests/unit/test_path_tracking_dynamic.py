@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from forklift_cosim.controllers.path_lqr import (PathLQRSettings, PathLQRTracker, steady_cornering, steady_slip,
-                                                 understeer_gradient)
+from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker, steady_cornering, steady_slip
 from forklift_cosim.plant.model import OUTPUT_NAMES, ForkliftPlantModel
 from forklift_cosim.plant.params import PlantParams
 
@@ -62,6 +61,14 @@ def circle_file(tmp_path, radius):
 
 
 # --- closed forms -----------------------------------------------------------------------------------------
+def understeer_gradient(plant, payload):
+    """K_us [rad/(m/s^2)] of the rear-steer single-track model: m/L*(b/C_f - a/C_r), a the CoG behind
+    the front axle, b = L - a. With the plant's constant cornering stiffnesses (80/40 kN/rad)."""
+    a = plant.cg_x(payload)
+    return plant.mass_total(payload) / plant.wheelbase * (
+        (plant.wheelbase - a) / plant.cornering_stiffness_front - a / plant.cornering_stiffness_rear)
+
+
 @pytest.mark.parametrize("payload", [0.0, 1500.0])
 @pytest.mark.parametrize("v", [1.5, -1.0])
 def test_steady_cornering_is_the_single_track_understeer_formula(payload, v):
