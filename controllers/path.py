@@ -154,7 +154,9 @@ class Path:
     """A reference path sampled uniformly in arc length per direction segment. Arrays are read-only.
 
     Attributes: s, x, y, heading, curvature, direction, speed (numpy arrays), length, name,
-    pallet ((x, y, heading) of the pallet face the forks enter, or None), settings.
+    pallet ((x, y, heading) of the pallet face the forks enter, or None), settings,
+    lateral_accel_limit (the profile's a_lat [m/s^2]: lateral_accel_max, or the tip-over limit of the
+    load set by update_load; speed is rebuilt when it changes).
     Build one with Path.from_waypoints or load_path.
     """
 
