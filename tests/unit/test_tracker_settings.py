@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from forklift_cosim.controllers.mppi import PathMPPISettings, PathMPPITracker
+from forklift_cosim.controllers.mppi import CriticWeights, PathMPPISettings, PathMPPITracker
 from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
@@ -27,7 +27,7 @@ IDS = ["PathLQR", "PathMPPI", "PathPID"]
 # What stays out of the FMU tables, and why: unbounded Bryson allowances (an FMU Real start of inf
 # is not portable) and the gain-schedule grids (tuples).
 INTERNAL = {PathLQRSettings: {"lateral_rate_max", "heading_rate_max", "steer_deviation_max", "speeds", "payloads"},
-            PathMPPISettings: set(), PathPIDSettings: set(), SpeedProfileSettings: set()}
+            PathMPPISettings: set(), PathPIDSettings: set(), SpeedProfileSettings: set(), CriticWeights: set()}
 
 
 def all_settings_fields(cls):
