@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from .params import ParameterError, PlantParams
+from .params import GRAVITY, ParameterError, PlantParams
 
 
 def _check_speed(v: float) -> None:
@@ -60,13 +60,61 @@ def kinematic_error_model(v: float, wheelbase: float, steer_time_constant: float
     return _append_steer_lag(A, B, steer_time_constant)
 
 
+def cornering_stiffness(params: PlantParams, payload_mass: float, fork_height: float = 0.0,
+                        accel: float = 0.0) -> tuple[float, float]:
+    """(front axle, steer tyre) cornering stiffness [N/rad] of the plant's brush tyres at small slip:
+    coefficient * axle load, with the longitudinal load transfer of a forward accel [m/s^2]."""
+    return params.cornering_stiffness(payload_mass, fork_height, accel)
+
+
+def understeer_gradient(params: PlantParams, payload_mass: float, fork_height: float = 0.0) -> float:
+    """Understeer gradient K [rad/(m/s^2)] of the rear-steer single-track truck at constant speed.
+
+    Steady circle of curvature kappa at speed v (a_y = v^2 kappa, signed like kappa): the axle
+    forces balance m a_y and the yaw moment, F_f = m a_y b/L, F_r = m a_y a/L (a = cg_x behind the
+    front axle, b = L - a). The front axle slides outwards by F_f/C_f; the rear wheel, steered
+    outwards, needs its velocity to point further out than itself by F_r/C_r. So
+        delta = -(L kappa + K a_y),    K = (m/L) (b/C_f - a/C_r)
+    (K > 0: understeer, more steer than the geometric -L kappa; note that for a rear-steer truck
+    the steered tyre's slip REDUCES the steer needed). With stiffness proportional to axle
+    load (C = k N, N_f = m g b/L, N_r = m g a/L) this is (1/g)(1/k_f - 1/k_r): the payload
+    and fork height cancel in the linear range; payload acts through tyre saturation (mu N_r
+    falls as the load unloads the steer wheel) and the yaw inertia. fork_height enters through
+    the stiffness at zero acceleration only (none), kept for a consistent signature.
+    """
+    if not (np.isfinite(payload_mass) and payload_mass >= 0.0):
+        raise ParameterError("payload_mass", payload_mass, "a finite value >= 0 kg")
+    c_f, c_r = params.cornering_stiffness(payload_mass, fork_height)
+    a = params.cg_x(payload_mass)
+    b = params.wheelbase - a
+    return params.mass_total(payload_mass) / params.wheelbase * (b / c_f - a / c_r)
+
+
+def tip_lateral_accel(params: PlantParams, payload_mass: float, fork_height: float,
+                      accel: float = 0.0) -> float:
+    """Lateral acceleration [m/s^2] at which the plant's load_transfer_ratio reaches 1 on flat ground.
+
+    Tipping over the diagonal edge of the stability triangle (front wheel to steer wheel, yawed by
+    phi = atan(track/2 / L) from the truck's axis), at the CoG distance d from it and height h:
+        h (a_y cos phi + accel sin phi) = g d   ->   a_y = (g d / h - accel sin phi) / cos phi.
+    accel [m/s^2] is the forward acceleration (> 0 speeding up forwards moves the CoG's inertial
+    load towards the steer wheel and the diagonal edge; braking relieves it but loads the front edge).
+    """
+    half_track = 0.5 * params.track_front
+    edge = float(np.hypot(params.wheelbase, half_track))
+    d = half_track * (params.wheelbase - params.cg_x(payload_mass)) / edge
+    h = params.cg_height(payload_mass, fork_height)
+    return (GRAVITY * d / h - accel * half_track / edge) / (params.wheelbase / edge)
+
+
 def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
-                        steer_time_constant: float | None = None):
+                        steer_time_constant: float | None = None, fork_height: float = 0.0):
     """Continuous (A, B) of the single-track (bicycle) lateral error model, rear steer, at speed v [m/s].
 
     States [e_y (m), de_y/dt (m/s), e_theta (rad), de_theta/dt (rad/s)] (+ delta - delta_ff with a
     steer lag), input delta (rad). Mass, yaw inertia and CoG position come from params at the
-    given payload [kg], so the gains change with the load (article §11).
+    given payload [kg], and the cornering stiffnesses from the axle loads (cornering_stiffness()),
+    so the gains change with the load (article §11).
 
     Derivation (linear tyres, small angles, constant v and kappa). CoG a = cg_x behind the front
     axle, b = L - a ahead of the steer axle; v_F = lateral velocity of the front-axle point,
@@ -87,8 +135,7 @@ def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
     b = L - a
     mass = params.mass_total(payload_mass)
     inertia = params.yaw_inertia(payload_mass)
-    c_f = params.cornering_stiffness_front
-    c_r = params.cornering_stiffness_rear
+    c_f, c_r = params.cornering_stiffness(payload_mass, fork_height)
     inv_speed = 1.0 / abs(v)
     # Tyre forces as rows over [e_y, de_y, e_theta, de_theta, delta] (v_F = de_y - v*e_theta, r = de_theta).
     front = inv_speed * np.array([0.0, -c_f, c_f * v, 0.0, 0.0])

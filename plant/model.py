@@ -86,7 +86,7 @@ from typing import Sequence
 from forklift_cosim.plant.params import GRAVITY, PARAMETER_NAMES, ParameterError, PlantParams
 
 INPUT_NAMES = ("drive_voltage", "steer_voltage", "valve_cmd", "payload_mass", "slope",
-               "fork_stuck", "steer_friction_scale")
+               "fork_stuck", "steer_friction_scale", "cross_slope", "lateral_force")
 OUTPUT_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "steer_angle", "steer_rate", "drive_current",
                 "steer_current", "drive_motor_speed", "steer_motor_speed", "fork_height",
                 "fork_velocity", "battery_voltage", "tip_margin", "fork_tip_x", "fork_tip_y",
@@ -125,12 +125,16 @@ class _OperatingPoint:
         self.cg_x = p.cg_x(payload)  # behind the front axle
         self.yaw_inertia = p.yaw_inertia(payload)  # about the combined CoG
         weight = mass * GRAVITY * math.cos(slope)
-        self.steer_wheel_load = weight * self.cg_x / p.wheelbase
-        self.front_axle_load = weight - self.steer_wheel_load
+        self.weight = weight
         self.grade_force = mass * GRAVITY * math.sin(slope)  # along -body x
         self.rolling_force = p.rolling_resistance * weight
-        self.steer_coulomb = friction_scale * p.steer_coulomb_per_newton * self.steer_wheel_load
         self.steer_viscous = friction_scale * p.steer_viscous_friction
+        # Steer-wheel load = static_rear + transfer_per_height_accel * h * (accel + g sin slope),
+        # floored at 0 and at most the weight (PlantParams.axle_loads, per step).
+        self.static_rear = weight * self.cg_x / p.wheelbase
+        self.transfer_per_height = mass / p.wheelbase
+        self.grade_accel = GRAVITY * math.sin(slope)
+        self.scrub_per_newton = friction_scale * p.steer_coulomb_per_newton
         # Fork hydraulics: opening-to-velocity gains with the 1/(1 - dz) of the opening folded in.
         pressure = p.load_pressure(payload)
         empty_pressure = p.load_pressure(0.0)
@@ -146,10 +150,14 @@ class _OperatingPoint:
         self.height_moment = (p.mass_empty * p.cg_empty_z - p.carriage_mass * p.fork_height_min
                               + payload * p.payload_cg_z)
         self.lifted_mass = p.carriage_mass + payload
-        # Distance from the CoG (x_cg, 0) to the line (0, track/2) -> (L, 0), in the ground plane.
+        # Stability triangle: the edges from a front wheel's contact point (0, +-track/2) to the
+        # steer wheel's (L, 0), and the front axle. The diagonal edges are yawed by
+        # atan(track/2 / L) (17 deg) from the truck's axis; d is the CoG's distance to them.
         half_track = 0.5 * p.track_front
-        self.tip_distance = (half_track * (p.wheelbase - self.cg_x)
-                             / math.hypot(p.wheelbase, half_track))
+        edge = math.hypot(p.wheelbase, half_track)
+        self.tip_distance = half_track * (p.wheelbase - self.cg_x) / edge
+        self.tip_lateral_share = p.wheelbase / edge  # cos 17 deg: a lateral force's share normal to the edge
+        self.tip_longitudinal_share = half_track / edge  # sin 17 deg: a longitudinal force's share
 
 
 class ForkliftPlantModel:
@@ -164,6 +172,7 @@ class ForkliftPlantModel:
         self.params = params
         self._dynamic = params.model == "dynamic"
         self._steer_drive = params.configuration == "steer_drive"
+        self._kinematic_steer_drive = self._steer_drive and not self._dynamic  # speed state = wheel speed
         self._fork_tip_ahead = params.fork_length - params.fork_heel_x  # > 0: ahead of the front axle
         self._inv_drive_inductance = 1.0 / params.drive_inductance
         self._nominal_drive_r_over_l = params.drive_resistance * self._inv_drive_inductance
@@ -181,6 +190,7 @@ class ForkliftPlantModel:
                               params.speed_noise_std, params.fork_height_noise_std))
         self._measured = self._noise_on or bool(params.steer_encoder_counts or params.drive_encoder_counts)
         self._plan_h = None
+        self._inv_scrub_speed = 1.0 / params.steer_scrub_speed
         self.reset()
 
     @classmethod
@@ -197,7 +207,9 @@ class ForkliftPlantModel:
         steer_rate0, fork_height0; currents zero, spool closed, windings at ambient."""
         p = self.params
         self._ticks = 0
-        self._inputs = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        self._inputs = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._accel = 0.0
+        self._args = None
         self._set_operating_point(0.0, 0.0, 1.0)
         delta = p.steer_angle0
         if not self._dynamic:  # the speed state is the driven wheel's; the yaw rate is derived
@@ -209,12 +221,14 @@ class ForkliftPlantModel:
         self._state = (p.x0, p.y0, p.yaw0, speed, 0.0, yaw_rate, 0.0, delta, p.steer_rate0, 0.0)
         self._spool = 0.0
         self._fork_height = p.fork_height0
+        self._u = speed * math.cos(delta) if self._kinematic_steer_drive else speed
         self._temperature = p.ambient_temperature
         self._applied_voltages = (0.0, 0.0)
         self._pump_power = 0.0
         self._battery_voltage = battery_terminal_voltage(
             p.battery_open_circuit_voltage, p.battery_internal_resistance, p.auxiliary_power)
         self._end_rates = None
+        self._update_args()
         self._rng = random.Random(p.noise_seed)
         self._motor_angle = 0.0
         self._true_motor_speed = self._motor_speed_measured = self._drive_motor_speed(self._state)
@@ -236,6 +250,7 @@ class ForkliftPlantModel:
             "battery_voltage": self._battery_voltage, "rng": self._rng.getstate(),
             "motor_angle": self._motor_angle, "motor_speed_measured": self._motor_speed_measured,
             "true_motor_speed": self._true_motor_speed, "noise": self._noise,
+            "accel": self._accel, "u": self._u,
         }
 
     def set_state(self, state: dict) -> None:
@@ -255,15 +270,18 @@ class ForkliftPlantModel:
         self._motor_speed_measured = state["motor_speed_measured"]
         self._true_motor_speed = state["true_motor_speed"]
         self._noise = state["noise"]
+        self._accel = state["accel"]
+        self._u = state["u"]
         self._end_rates = None
+        self._update_args()
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self, h: float, inputs: Sequence[float]) -> None:
         """Advance exactly h seconds with the inputs (INPUT_NAMES order) held."""
         if h != self._plan_h:
             self._plan(h)
-        drive_v, steer_v, valve, payload, slope, stuck, friction = inputs
-        total = drive_v + steer_v + valve + payload + slope + stuck + friction
+        drive_v, steer_v, valve, payload, slope, stuck, friction, cross_slope, lateral_force = inputs
+        total = drive_v + steer_v + valve + payload + slope + stuck + friction + cross_slope + lateral_force
         if total - total != 0.0:  # NaN or infinity somewhere (or an overflowing sum)
             self._check_finite(inputs)
         valve = -1.0 if valve < -1.0 else (1.0 if valve > 1.0 else float(valve))
@@ -272,7 +290,10 @@ class ForkliftPlantModel:
         if payload != self._op.payload or slope != self._op.slope or friction != self._op.friction_scale:
             self._set_operating_point(payload, float(slope), friction)
         jammed = stuck > 0.5
-        self._inputs = (drive_v, steer_v, valve, payload, slope, 1.0 if jammed else 0.0, friction)
+        self._inputs = (drive_v, steer_v, valve, payload, slope, 1.0 if jammed else 0.0, friction,
+                        cross_slope, lateral_force)
+        if cross_slope != self._args_inputs[0] or lateral_force != self._args_inputs[1] or self._args is None:
+            self._update_args()
         if not h:
             return
 
@@ -285,6 +306,8 @@ class ForkliftPlantModel:
         spool_decay, spool_decay_half = self._spool_decay, self._spool_decay_half
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
+        args = self._args
+        c_front, c_rear, f_external, scrub = args
         first = self._end_rates  # the derivative outputs() evaluated at this very state, if any
         self._end_rates = None
         fork_rate_start = fork_velocity(spool)
@@ -298,27 +321,31 @@ class ForkliftPlantModel:
             drive_r_l = self._drive_r_over_l(temperature) if thermal else nominal_drive_rl
             i_start = i_d
 
-            if first is not None and first[1] == drive_r_l:
+            if first is not None and first[1] == drive_r_l and first[2] is args:
                 a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = first[0]
             else:
                 a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = rates(
-                    yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l)
+                    yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l,
+                    c_front, c_rear, f_external, scrub)
             first = None
             a6 += drive_source
             a9 += steer_source
             b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = rates(
                 yaw + half * a2, speed + half * a3, lateral + half * a4, yaw_rate + half * a5,
-                i_d + half * a6, delta + half * a7, rate + half * a8, i_s + half * a9, drive_r_l)
+                i_d + half * a6, delta + half * a7, rate + half * a8, i_s + half * a9, drive_r_l,
+                c_front, c_rear, f_external, scrub)
             b6 += drive_source
             b9 += steer_source
             c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = rates(
                 yaw + half * b2, speed + half * b3, lateral + half * b4, yaw_rate + half * b5,
-                i_d + half * b6, delta + half * b7, rate + half * b8, i_s + half * b9, drive_r_l)
+                i_d + half * b6, delta + half * b7, rate + half * b8, i_s + half * b9, drive_r_l,
+                c_front, c_rear, f_external, scrub)
             c6 += drive_source
             c9 += steer_source
             d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = rates(
                 yaw + dt * c2, speed + dt * c3, lateral + dt * c4, yaw_rate + dt * c5,
-                i_d + dt * c6, delta + dt * c7, rate + dt * c8, i_s + dt * c9, drive_r_l)
+                i_d + dt * c6, delta + dt * c7, rate + dt * c8, i_s + dt * c9, drive_r_l,
+                c_front, c_rear, f_external, scrub)
             x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
             y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
             yaw += sixth * (a2 + 2.0 * (b2 + c2) + d2)
@@ -369,6 +396,11 @@ class ForkliftPlantModel:
         self._applied_voltages = (vd, vs)
         self._pump_power = pump_power
         self._ticks += self._plan_ticks
+        # Forward acceleration over the step: the load transfer of the next step (held over it).
+        u_before = self._u
+        self._u = speed * math.cos(delta) if self._kinematic_steer_drive else speed
+        self._accel = (self._u - u_before) / h
+        self._update_args()
         if self._measured:
             self._measure(h)
 
@@ -412,6 +444,26 @@ class ForkliftPlantModel:
         self._rates = self._build_rates(self._op)
         self._fork_velocity = self._build_fork(self._op)
         self._end_rates = None
+        self._args = None  # recomputed by step() or reset() from the new operating point
+
+    def _update_args(self) -> None:
+        """The per-step arguments of rates(), from the state and the held inputs: cornering
+        stiffnesses from the axle loads with the longitudinal load transfer of the last step's
+        acceleration, the external lateral force (disturbance + cross slope) and the scrub torque."""
+        p, op = self.params, self._op
+        cross_slope, lateral_force = self._inputs[7], self._inputs[8]
+        cg_height = (op.height_moment + op.lifted_mass * self._fork_height) / op.mass
+        tilt = math.cos(cross_slope)
+        weight = op.weight * tilt
+        rear = op.static_rear * tilt + op.transfer_per_height * cg_height * (self._accel + op.grade_accel)
+        rear = 0.0 if rear < 0.0 else (weight if rear > weight else rear)
+        front = weight - rear
+        self._cg_height, self._steer_wheel_load = cg_height, rear
+        u = self._u
+        scrub = op.scrub_per_newton * rear / (1.0 + (u if u > 0.0 else -u) * self._inv_scrub_speed)
+        self._args = (p.cornering_coefficient_front * front, p.cornering_coefficient_rear * rear,
+                      lateral_force - op.mass * GRAVITY * math.sin(cross_slope), scrub)
+        self._args_inputs = (cross_slope, lateral_force)
 
     def _build_rates(self, op: _OperatingPoint):
         """The RK4 derivative as a closure over this operating point's constants.
@@ -437,19 +489,21 @@ class ForkliftPlantModel:
         yaw_mass = (op.yaw_inertia + mass * op.cg_x**2) / wheelbase**2
         cg_x, rear_arm = op.cg_x, wheelbase - op.cg_x
         inv_mass, inv_yaw_inertia = 1.0 / mass, 1.0 / op.yaw_inertia
-        stiffness_front, stiffness_rear = p.cornering_stiffness_front, p.cornering_stiffness_rear
-        grip_front = p.friction_coefficient * op.front_axle_load
-        grip_rear = p.friction_coefficient * op.steer_wheel_load
+        # Brush-model limits 3 mu N = stiffness * 3 mu / coefficient (stiffness = coefficient * N).
+        limit_front = 3.0 * p.friction_coefficient / p.cornering_coefficient_front
+        limit_rear = 3.0 * p.friction_coefficient / p.cornering_coefficient_rear
+        third = 1.0 / 3.0
         floor = SLIP_SPEED_FLOOR
         steer_inertia = p.steer_rotor_inertia * p.steer_gear_ratio**2 + p.steer_wheel_inertia
         inv_steer_inertia = 1.0 / steer_inertia
         steer_torque_per_amp = p.steer_motor_constant * p.steer_gear_ratio
-        steer_viscous, steer_coulomb = op.steer_viscous, op.steer_coulomb
+        steer_viscous = op.steer_viscous
         steer_emf = p.steer_motor_constant * p.steer_gear_ratio / p.steer_inductance
         steer_rl = p.steer_resistance / p.steer_inductance
         cos, sin, tan, tanh = math.cos, math.sin, math.tan, math.tanh
 
-        def rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, drive_rl):
+        def rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, drive_rl,
+                  stiffness_front, stiffness_rear, f_external, steer_coulomb):
             if dynamic:
                 cd, sd = cos(delta), sin(delta)
                 u = speed
@@ -461,12 +515,27 @@ class ForkliftPlantModel:
                 wheel = speed
             f_drive = force_per_amp * i_d - viscous_force * wheel - rolling_force * tanh(wheel * inv_smooth)
             if dynamic:
+                # Brush tyre: F = x (1 - q + q^2/3), x = C tan(alpha), q = |x| / (3 mu N); mu N past q = 1.
                 den = u if u > floor else (-u if u < -floor else floor)
                 f_front = -stiffness_front * lateral / den
-                f_front = grip_front if f_front > grip_front else (-grip_front if f_front < -grip_front else f_front)
+                lim = stiffness_front * limit_front
+                if f_front > lim:
+                    f_front = lim * third
+                elif f_front < -lim:
+                    f_front = -lim * third
+                elif f_front != 0.0:
+                    q = (f_front if f_front > 0.0 else -f_front) / lim
+                    f_front *= 1.0 - q + q * q * third
                 den = rear_lon if rear_lon > floor else (-rear_lon if rear_lon < -floor else floor)
                 f_rear = -stiffness_rear * rear_lat / den
-                f_rear = grip_rear if f_rear > grip_rear else (-grip_rear if f_rear < -grip_rear else f_rear)
+                lim = stiffness_rear * limit_rear
+                if f_rear > lim:
+                    f_rear = lim * third
+                elif f_rear < -lim:
+                    f_rear = -lim * third
+                elif f_rear != 0.0:
+                    q = (f_rear if f_rear > 0.0 else -f_rear) / lim
+                    f_rear *= 1.0 - q + q * q * third
                 if steer_drive:  # the drive force acts along the steered rear wheel
                     f_x = f_drive * cd - f_rear * sd
                     rear_f_y = f_rear * cd + f_drive * sd
@@ -476,7 +545,7 @@ class ForkliftPlantModel:
                 r = yaw_rate
                 d_speed = (f_x - grade_force + mass * (lateral - cg_x * r) * r) * inv_drive_mass
                 d_yaw_rate = (cg_x * f_front - rear_arm * rear_f_y) * inv_yaw_inertia
-                d_lateral = (f_front + rear_f_y) * inv_mass - u * r + cg_x * d_yaw_rate
+                d_lateral = (f_front + rear_f_y + f_external) * inv_mass - u * r + cg_x * d_yaw_rate
             else:
                 if steer_drive:
                     cd, sd = cos(delta), sin(delta)
@@ -554,8 +623,9 @@ class ForkliftPlantModel:
             v = speed
             # The derivative at this state; the next step reuses it as its first RK4 stage.
             drive_r_l = self._drive_r_over_l(self._temperature)
-            d = self._rates(yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l)
-            self._end_rates = (d, drive_r_l)
+            args = self._args
+            d = self._rates(yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l, *args)
+            self._end_rates = (d, drive_r_l, args)
             lateral_accel = d[_LATERAL] - op.cg_x * d[_YAW_RATE] + speed * yaw_rate
             front_slip = math.atan2(lateral, abs(speed))
             rear_lateral = lateral - p.wheelbase * yaw_rate
@@ -574,8 +644,19 @@ class ForkliftPlantModel:
         fork_velocity = 0.0 if self._inputs[5] else self._fork_velocity(self._spool)
         if (fork >= p.fork_height_max and fork_velocity > 0.0) or (fork <= p.fork_height_min and fork_velocity < 0.0):
             fork_velocity = 0.0
-        cg_height = (op.height_moment + op.lifted_mass * fork) / op.mass
-        ltr = abs(lateral_accel * cg_height / (GRAVITY * op.tip_distance))
+        cg_height = self._cg_height
+        # Stability triangle: specific in-plane force on the CoG (inertial + gravity on the
+        # slopes + the disturbance), its moment about each edge over gravity's restoring one.
+        cross_slope = self._inputs[7]
+        f_x = -self._accel - op.grade_accel
+        f_y = -lateral_accel - GRAVITY * math.sin(cross_slope) + self._inputs[8] / op.mass
+        g_normal = GRAVITY * math.cos(op.slope) * math.cos(cross_slope)
+        diagonal = cg_height / (g_normal * op.tip_distance)
+        along, across = -op.tip_longitudinal_share * f_x, op.tip_lateral_share * f_y
+        ltr = diagonal * (along + (across if across > 0.0 else -across))
+        front_edge = cg_height * f_x / (g_normal * op.cg_x)
+        if front_edge > ltr:
+            ltr = front_edge
         motor_speed = self._drive_motor_speed(self._state)
         bus = self._battery_voltage
         vd, vs = self._applied_voltages
@@ -592,5 +673,5 @@ class ForkliftPlantModel:
         tip = self._fork_tip_ahead
         return [x, y, yaw, v, yaw_rate, delta, rate, i_d, i_s, motor_speed, rate * p.steer_gear_ratio,
                 fork, fork_velocity, bus, 1.0 - ltr, x + tip * cy, y + tip * sy, ltr, lateral_accel,
-                y - p.wheelbase * sy, self._temperature, op.steer_wheel_load, cg_height, lateral,
+                y - p.wheelbase * sy, self._temperature, self._steer_wheel_load, cg_height, lateral,
                 front_slip, rear_slip, battery_current, self._inputs[3]]

@@ -72,18 +72,28 @@ def _in_range(name: str, value: float, low: float, high: float, *, open_low: boo
 
 @dataclass
 class PlantParams:
-    """Every constant of the forklift plant. Defaults: a 2 t counterbalance truck, 1.5 t rated load."""
+    """Every constant of the forklift plant.
+
+    Reference truck: a 48 V three-wheel electric counterbalance truck of the 1.5-2 t capacity
+    class (front drive axle, one rear steer wheel, 1.5 t rated at a 500 mm load centre). Each
+    field's comment gives its value's source: "article" (kept as the article gives it), "class"
+    (typical of this truck class's datasheets and components), or the derivation. README.md,
+    "Plant parameters", has the table.
+    """
 
     # --- structure -------------------------------------------------------------------
     configuration: str = "counterbalance"  # or "steer_drive" (rear wheel drives and steers)
-    model: str = "kinematic"  # or "dynamic" (single-track lateral dynamics with tyre saturation)
+    # kinematic (no slip) or dynamic (single-track, load-dependent saturating brush tyres). The
+    # dynamic model is the one to use wherever payload, speed, slopes or lateral forces matter:
+    # the kinematic truck's lateral motion ignores them all (they still act on its tip margin).
+    model: str = "kinematic"
 
     # --- geometry [m] ----------------------------------------------------------------
-    wheelbase: float = 1.6  # front axle to steer axle (article §14.1)
-    track_front: float = 1.0  # distance between the two front wheels
-    wheel_radius: float = 0.25  # drive wheel
-    cg_empty_x: float = 0.9  # empty truck's centre of gravity behind the front axle
-    cg_empty_z: float = 0.6  # empty truck's CoG height with the forks lowered
+    wheelbase: float = 1.6  # front axle to steer axle (article §14.1; class 1.3-1.6 m)
+    track_front: float = 1.0  # distance between the two front wheels (class 0.9-1.0 m, 1.05-1.1 m truck width)
+    wheel_radius: float = 0.25  # drive wheel, 18x7-8 superelastic tyre (~0.23-0.25 m loaded radius)
+    cg_empty_x: float = 0.9  # empty CoG behind the front axle: 56 % of the empty weight on the steer wheel (class 50-60 %)
+    cg_empty_z: float = 0.6  # empty CoG height, forks lowered: low-slung battery + counterweight (class 0.5-0.7 m)
     carriage_mass: float = 150.0  # kg, forks + carriage: part of mass_empty, rises with the forks
     carriage_cg_x: float = -0.45  # carriage CoG ahead of the front axle
     carriage_cg_z: float = 0.3  # carriage CoG above the fork height
@@ -93,28 +103,34 @@ class PlantParams:
     fork_length: float = 1.2  # the fork tip is at fork_heel_x - fork_length (article §15)
 
     # --- masses and inertia ------------------------------------------------------------
-    mass_empty: float = 2000.0  # kg, the whole truck without payload
-    payload_rated: float = 1500.0  # kg, rated load (2 t empty -> 3.5 t loaded)
-    yaw_gyration_radius: float = 0.8  # m, empty truck's radius of gyration about its CoG
-    payload_yaw_extent: float = 0.5  # m, payload's own radius of gyration about its CoG
+    mass_empty: float = 2000.0  # kg, without payload, battery included; keeps 9 % on the steer wheel at rated load
+    payload_rated: float = 1500.0  # kg, rated load at the 500 mm load centre (class 1.5-2 t)
+    yaw_gyration_radius: float = 0.8  # m, empty truck about its CoG: a 2.2 m x 1.05 m box has 0.7 m, heavy counterweight at the tail -> 0.8
+    payload_yaw_extent: float = 0.5  # m, payload about its own CoG: a 1.2 m x 1.0 m pallet load has 0.45 m
 
     # --- tyres (dynamic model) -----------------------------------------------------------
-    cornering_stiffness_front: float = 80_000.0  # N/rad, both front tyres together
-    cornering_stiffness_rear: float = 40_000.0  # N/rad, steer tyre
-    friction_coefficient: float = 0.8  # mu: lateral force saturates at mu * normal force
-    rolling_resistance: float = 0.015  # rolling resistance coefficient
+    # Cornering stiffness = coefficient * axle load (per radian of slip). Solid/superelastic
+    # industrial tyres: 8-12 /rad for the wide drive tyres, less for the narrow steer tyre. The
+    # empty truck's axle loads (8.6 kN front, 11.0 kN rear) give 86 and 77 kN/rad, the old
+    # constants' class (80/40 kN/rad); at rated load (31 kN front, 3.2 kN rear) 310 and 23 kN/rad.
+    cornering_coefficient_front: float = 10.0  # 1/rad, front (drive) axle
+    cornering_coefficient_rear: float = 7.0  # 1/rad, steer tyre
+    friction_coefficient: float = 0.8  # mu, dry industrial concrete; the brush tyre saturates at mu * N
+    rolling_resistance: float = 0.015  # solid tyres on concrete, class 0.01-0.02
 
     # --- drive train -----------------------------------------------------------------------
-    drive_gear_ratio: float = 20.0  # motor turns per wheel turn
-    drive_resistance: float = 0.05  # ohm, at 20 degC
-    drive_inductance: float = 0.5e-3  # H
-    drive_motor_constant: float = 0.15  # k_t [N m/A] = k_e [V s/rad]
-    drive_rotor_inertia: float = 0.05  # kg m^2
-    drive_viscous_friction: float = 0.002  # N m s/rad at the motor
+    drive_gear_ratio: float = 20.0  # motor turns per wheel turn (class 16-25 in a single-motor drive axle)
+    # Drive motor: a 48 V, ~5-6 kW (S2 60 min) traction motor, as a DC / q-axis stand-in.
+    drive_resistance: float = 0.015  # ohm, winding at 20 degC (class 10-20 mOhm; audit: was 0.05)
+    drive_inductance: float = 0.5e-3  # H (L/R = 33 ms)
+    drive_motor_constant: float = 0.15  # k_t [N m/A] = k_e [V s/rad]: 45 N m at 300 A, 2600 rpm at 42 V
+    drive_rotor_inertia: float = 0.05  # kg m^2, rotor of a ~25 kg motor
+    drive_viscous_friction: float = 0.002  # N m s/rad at the motor: bearings and gear churning, ~2 % at speed
 
     # --- battery ---------------------------------------------------------------------------
-    battery_open_circuit_voltage: float = 50.0  # V (full charge; 42 V when low, article §1)
-    battery_internal_resistance: float = 0.04  # ohm
+    battery_open_circuit_voltage: float = 50.0  # V, full 48 V lead-acid battery (article §1: 50 V full, 42 V low)
+    # 24-cell 48 V traction battery of 500-600 Ah plus cables and contactor (class 8-15 mOhm; audit: was 0.04)
+    battery_internal_resistance: float = 0.012  # ohm
     auxiliary_power: float = 200.0  # W drawn by electronics and lights
 
     # --- winding temperature (optional) ------------------------------------------------------
@@ -126,14 +142,20 @@ class PlantParams:
 
     # --- steer actuator --------------------------------------------------------------------------
     steer_angle_max: float = 1.2  # rad, mechanical limit (Bryson limit of article §4.3)
-    steer_gear_ratio: float = 300.0  # motor turns per steer-wheel turn
+    steer_gear_ratio: float = 300.0  # motor turns per steer-wheel turn (worm + slew ring)
+    # Steer motor: a 48 V, ~0.5 kW EPS motor.
     steer_resistance: float = 0.4  # ohm
-    steer_inductance: float = 0.8e-3  # H
-    steer_motor_constant: float = 0.05  # N m/A = V s/rad
+    steer_inductance: float = 0.8e-3  # H (L/R = 2 ms)
+    steer_motor_constant: float = 0.05  # N m/A = V s/rad: 15 N m/A at the king pin, 900 N m at 60 A
     steer_rotor_inertia: float = 2.0e-4  # kg m^2
     steer_wheel_inertia: float = 2.0  # kg m^2, steer wheel and gear about the king pin
     steer_viscous_friction: float = 20.0  # N m s/rad at the king pin
-    steer_coulomb_per_newton: float = 0.004  # N m of scrub torque per newton of steer-wheel load
+    # Standstill scrub torque = this * steer-wheel load: a turning contact patch of radius r_c
+    # gives 2/3 mu r_c N; a 16x6-8 steer tyre's r_c ~ 56 mm -> 0.03 m, i.e. 330 N m on the empty
+    # truck (class: a few hundred N m; audit: was 0.004, 44 N m). It falls as the wheel rolls:
+    # times 1 / (1 + |v| / steer_scrub_speed).
+    steer_coulomb_per_newton: float = 0.03  # m
+    steer_scrub_speed: float = 0.5  # m/s: rolling at it halves the scrub torque
 
     # --- fork hydraulics (article §15) -----------------------------------------------------------
     fork_height_min: float = 0.0  # m
@@ -181,7 +203,8 @@ class PlantParams:
             raise ParameterError("model", self.model, f"one of {', '.join(MODELS)}")
         for name in (
             "wheelbase", "track_front", "wheel_radius", "mass_empty", "yaw_gyration_radius",
-            "cornering_stiffness_front", "cornering_stiffness_rear", "friction_coefficient",
+            "cornering_coefficient_front", "cornering_coefficient_rear", "friction_coefficient",
+            "steer_scrub_speed",
             "drive_gear_ratio", "drive_resistance", "drive_inductance", "drive_motor_constant",
             "drive_rotor_inertia", "battery_open_circuit_voltage", "winding_thermal_capacity",
             "winding_thermal_resistance", "steer_gear_ratio", "steer_resistance", "steer_inductance",
@@ -245,8 +268,40 @@ class PlantParams:
         """Longitudinal CoG of truck + payload, behind the front axle [m]."""
         return (self.mass_empty * self.cg_empty_x + payload_mass * self.payload_cg_x) / self.mass_total(payload_mass)
 
+    def cg_height(self, payload_mass: float, fork_height: float) -> float:
+        """Height of the combined CoG [m]: the carriage and payload rise with the forks
+        (the carriage is inside cg_empty_z at fork_height_min)."""
+        moment = (self.mass_empty * self.cg_empty_z
+                  + self.carriage_mass * (fork_height - self.fork_height_min)
+                  + payload_mass * (fork_height + self.payload_cg_z))
+        return moment / self.mass_total(payload_mass)
+
+    def axle_loads(self, payload_mass: float, fork_height: float = 0.0, accel: float = 0.0,
+                   slope: float = 0.0, cross_slope: float = 0.0) -> tuple[float, float]:
+        """(front axle, steer wheel) normal loads [N] with longitudinal load transfer.
+
+        accel [m/s^2] is the body's forward acceleration; the inertial force m*accel and the
+        grade's m*g*sin(slope), acting at the CoG height h, move m*(accel + g sin slope)*h/L from
+        the front axle to the steer wheel (slope > 0: floor rising ahead). Loads are floored at 0.
+        """
+        mass = self.mass_total(payload_mass)
+        weight = mass * GRAVITY * math.cos(slope) * math.cos(cross_slope)
+        transfer = mass * (accel + GRAVITY * math.sin(slope)) * self.cg_height(payload_mass, fork_height)
+        rear = (weight * self.cg_x(payload_mass) + transfer) / self.wheelbase
+        rear = min(max(rear, 0.0), weight)
+        return weight - rear, rear
+
+    def cornering_stiffness(self, payload_mass: float, fork_height: float = 0.0,
+                            accel: float = 0.0) -> tuple[float, float]:
+        """(front axle, steer tyre) cornering stiffness [N/rad]: coefficient * axle load."""
+        front, rear = self.axle_loads(payload_mass, fork_height, accel)
+        return self.cornering_coefficient_front * front, self.cornering_coefficient_rear * rear
+
     def yaw_inertia(self, payload_mass: float) -> float:
-        """Yaw moment of inertia of truck + payload about their joint CoG [kg m^2]."""
+        """Yaw moment of inertia of truck + payload about their joint CoG [kg m^2].
+
+        The mast lifts vertically (no tilt is modelled), so the fork height moves no mass along
+        or across the truck: the yaw inertia depends on the payload only."""
         x_cg = self.cg_x(payload_mass)
         truck = self.mass_empty * (self.yaw_gyration_radius**2 + (self.cg_empty_x - x_cg) ** 2)
         load = payload_mass * (self.payload_yaw_extent**2 + (self.payload_cg_x - x_cg) ** 2)
