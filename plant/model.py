@@ -308,6 +308,7 @@ class ForkliftPlantModel:
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
         args = self._args
         c_front, c_rear, f_external, scrub = args
+        kinematic_steer_drive = self._kinematic_steer_drive
         first = self._end_rates  # the derivative outputs() evaluated at this very state, if any
         self._end_rates = None
         fork_rate_start = fork_velocity(spool)
@@ -384,6 +385,12 @@ class ForkliftPlantModel:
             # battery_terminal_voltage(), inlined for speed.
             discriminant = ocv * ocv - four_r_internal * (vd * i_d + vs * i_s + auxiliary_power + pump_power)
             bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
+            # Forward acceleration over the internal step: the load transfer of the next one.
+            u_end = speed * math.cos(delta) if kinematic_steer_drive else speed
+            self._accel = (u_end - self._u) / dt
+            self._u, self._fork_height = u_end, fork
+            args = self._update_args()
+            c_front, c_rear, f_external, scrub = args
             if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
                 p = self.params
                 loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
@@ -397,10 +404,6 @@ class ForkliftPlantModel:
         self._pump_power = pump_power
         self._ticks += self._plan_ticks
         # Forward acceleration over the step: the load transfer of the next step (held over it).
-        u_before = self._u
-        self._u = speed * math.cos(delta) if self._kinematic_steer_drive else speed
-        self._accel = (self._u - u_before) / h
-        self._update_args()
         if self._measured:
             self._measure(h)
 
@@ -464,6 +467,7 @@ class ForkliftPlantModel:
         self._args = (p.cornering_coefficient_front * front, p.cornering_coefficient_rear * rear,
                       lateral_force - op.mass * GRAVITY * math.sin(cross_slope), scrub)
         self._args_inputs = (cross_slope, lateral_force)
+        return self._args
 
     def _build_rates(self, op: _OperatingPoint):
         """The RK4 derivative as a closure over this operating point's constants.

@@ -15,8 +15,9 @@ from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
 OUT = {name: index for index, name in enumerate(OUTPUT_NAMES)}
 
 
-def inputs(drive=0.0, steer=0.0, valve=0.0, payload=0.0, slope=0.0, stuck=0.0, friction=1.0):
-    return [drive, steer, valve, payload, slope, stuck, friction]
+def inputs(drive=0.0, steer=0.0, valve=0.0, payload=0.0, slope=0.0, stuck=0.0, friction=1.0,
+           cross_slope=0.0, lateral_force=0.0):
+    return [drive, steer, valve, payload, slope, stuck, friction, cross_slope, lateral_force]
 
 
 def run(plant, duration, h=1e-3, **input_values):
@@ -224,10 +225,12 @@ def test_load_transfer_ratio_is_one_at_the_tipping_speed_of_a_steady_turn():
     cg_height = (p.mass_empty * p.cg_empty_z + p.carriage_mass * (fork - p.fork_height_min)
                  + payload * (fork + p.payload_cg_z)) / mass
     x_cg = (p.mass_empty * p.cg_empty_x + payload * p.payload_cg_x) / mass
-    # Distance from (x_cg, 0) to the line from the front wheel (0, T/2) to the steer wheel (L, 0).
+    # Distance from (x_cg, 0) to the line from the front wheel (0, T/2) to the steer wheel (L, 0);
+    # the lateral force's share normal to that edge, yawed by phi from the truck's axis, is cos(phi).
     half_track = p.track_front / 2
     distance = half_track * (p.wheelbase - x_cg) / math.hypot(p.wheelbase, half_track)
-    tipping_speed = math.sqrt(GRAVITY * distance * radius / cg_height)
+    cos_phi = p.wheelbase / math.hypot(p.wheelbase, half_track)
+    tipping_speed = math.sqrt(GRAVITY * distance * radius / (cg_height * cos_phi))
     delta = math.atan(p.wheelbase / radius)
     for speed, expected in ((tipping_speed, 1.0), (tipping_speed / math.sqrt(2), 0.5)):
         plant = ForkliftPlantModel.from_overrides(v0=speed, steer_angle0=delta, fork_height0=fork)
@@ -262,8 +265,8 @@ def test_fork_tip_is_ahead_of_the_front_axle():
 def _manoeuvre(model, stiffness_scale=1.0, max_step=1e-4):
     plant = ForkliftPlantModel.from_overrides(
         model=model, v0=1.5, max_step=max_step,
-        cornering_stiffness_front=80_000.0 * stiffness_scale,
-        cornering_stiffness_rear=40_000.0 * stiffness_scale)
+        cornering_coefficient_front=10.0 * stiffness_scale,
+        cornering_coefficient_rear=7.0 * stiffness_scale)
     rows = run(plant, 0.7, drive=15.0, steer=6.0)
     return rows + run(plant, 0.5, drive=15.0, steer=-6.0)
 
@@ -281,16 +284,18 @@ def test_kinematic_model_is_the_dynamic_one_with_stiff_tyres():
 
 
 def test_loaded_trucks_light_steer_wheel_slides_first():
-    """§11.1: payload moves the CoG forward, unloading the steer wheel; a quick steer slides it."""
+    """§11.1: payload moves the CoG forward, unloading the steer wheel; a quick steer slides it.
+
+    The brush tyre slides fully at tan(alpha) = 3 mu N / C = 3 mu / k, the same slip at any load
+    (C = k N), but the loaded truck's steer wheel has a far larger yaw inertia to turn per newton."""
     p = PlantParams(model="dynamic", v0=1.5)
 
     def peak_utilisation(payload):
-        rows = run(ForkliftPlantModel(p), 0.6, drive=20.0, steer=48.0, payload=payload)
-        load = rows[-1][OUT["steer_wheel_load"]]
-        return max(math.tan(abs(row[OUT["rear_slip_angle"]])) for row in rows) * p.cornering_stiffness_rear / (
-            p.friction_coefficient * load)
+        rows = run(ForkliftPlantModel(p), 0.6, drive=20.0, steer=24.0, payload=payload)
+        return max(math.tan(abs(row[OUT["rear_slip_angle"]])) for row in rows) * p.cornering_coefficient_rear / (
+            3.0 * p.friction_coefficient)
 
-    assert peak_utilisation(0.0) < 1.0 < peak_utilisation(1500.0)
+    assert peak_utilisation(0.0) < 0.5 < 1.0 < peak_utilisation(1500.0)
 
 
 def test_dynamic_model_at_standstill_does_not_move_and_at_low_speed_matches_the_kinematic_one():
