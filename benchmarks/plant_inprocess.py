@@ -20,7 +20,7 @@ TICK = 1e-4  # s, the FMU's 10 kHz rate
 
 def measure(configuration: str, model: str, ticks: int) -> dict:
     plant = ForkliftPlantModel.from_overrides(configuration=configuration, model=model, v0=1.0)
-    inputs = [20.0, 0.0, 0.6, 800.0, 0.0, 0.0, 1.0]
+    inputs = [20.0, 0.0, 0.6, 800.0, 0.0, 0.0, 1.0, 0.0, 0.0]  # INPUT_NAMES order
     clock = time.perf_counter_ns
     warmup = ticks // 10
     samples = []

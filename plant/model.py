@@ -24,9 +24,15 @@ minus the losses and the grade's share. M(delta) grows with the yaw the steer an
 speed; this is the exact limit of the dynamic model for infinitely stiff tyres.
 
 ``dynamic``: single-track model, states u (front axle, longitudinal), w (front axle, lateral)
-and r (yaw rate), Newton-Euler about the combined CoG. Tyre lateral forces are linear in the
-slip, F = -C * v_lat / |v_lon|, and saturate at mu * N of their axle, N from the static axle
-loads of truck + payload (a loaded truck's steer wheel carries little and slides first, §11.1).
+and r (yaw rate), Newton-Euler about the combined CoG. Tyre lateral forces follow a brush model
+of x = -C * v_lat / |v_lon| (C tan alpha): F = x (1 - q + q^2/3), q = |x| / (3 mu N), and mu N
+once q >= 1. C = cornering_coefficient * N: each axle's stiffness is proportional to its load N,
+the static load of truck + payload plus the longitudinal transfer m (a_x + g sin slope) h / L
+(a_x = the forward acceleration over the previous internal step, h = the CoG height at the
+current fork height), so a loaded truck's light steer wheel slides first (§11.1) and braking
+unloads it further. External lateral forces at the CoG: the lateral_force disturbance and the
+cross slope's -m g sin(cross_slope); the kinematic model's no-slip truck ignores both in its
+motion (they still count in its tip margin).
 The slip is singular at standstill, so |v_lon| is floored at 0.3 m/s: below it a tyre acts as a
 stiff lateral damper (time constant ~5 ms) that pulls the motion onto the kinematic no-slip
 constraint, a smooth blend into the kinematic model. Simplification: with steer_drive the drive
@@ -36,8 +42,9 @@ Drive train, steer actuator, battery
 ------------------------------------
 Both motors are DC / q-axis stand-ins: L di/dt = V - R i - k w_m, torque k i, through a gear.
 Rolling resistance and steer Coulomb friction use a smooth sign tanh(speed / 0.01), so a stopped
-truck neither chatters nor is pushed backwards. Steer Coulomb torque = steer_coulomb_per_newton
-* steer-wheel load, times the input steer_friction_scale (also on the viscous part). The steer
+truck neither chatters nor is pushed backwards. Steer Coulomb (scrub) torque =
+steer_coulomb_per_newton * steer-wheel load / (1 + |u| / steer_scrub_speed), times the input
+steer_friction_scale (also on the viscous part). The steer
 angle has hard stops at +-steer_angle_max (angle clamped, rate into the stop zeroed).
 
 Battery: v_bat = OCV - R_int * P / v_bat, P = V_d i_d + V_s i_s + auxiliary_power + pump
@@ -57,11 +64,18 @@ fork_stuck > 0.5 freezes it.
 
 Tip margin (§11.1)
 ------------------
-LTR = a_lat h / (g d): h is the combined CoG height (rising with fork height and payload), d the
-distance from the CoG to the tipping axis, the line from a front wheel's contact point to the rear
-wheel's. tip_margin = 1 - |LTR| (1 = no lateral load, 0 = tipping), load_transfer_ratio = |LTR|.
+Stability triangle: the diagonal edges from each front wheel's contact point to the rear wheel's,
+yawed by phi = atan(track/2 / L) (17 deg) from the truck's axis, and the front axle. The specific
+in-plane force on the CoG, f = -(a_x, a_lat) + gravity's share on slope and cross slope
++ lateral_force / m, tips the truck about an edge when its moment h (f . n_out) exceeds g_n d
+(n_out the edge's outward normal, d the CoG's distance to it, g_n = g cos slope cos cross_slope).
+LTR = the largest of the three ratios h (f . n_out) / (g_n d): on a diagonal edge
+h (|f_y| cos phi - f_x sin phi) / (g_n d), on the front axle h f_x / (g_n cg_x) (braking with a
+raised load). A plain steady turn gives the article's a h / (g d) times cos phi.
+tip_margin = 1 - LTR (1 = no load transfer, 0 = tipping), load_transfer_ratio = LTR.
 a_lat is the CoG's lateral acceleration: v * yaw_rate in the kinematic model (steady turning; the
-transient of a steer-rate step is not included), the tyre forces / mass in the dynamic model.
+transient of a steer-rate step is not included), the tyre forces / mass in the dynamic model;
+a_x is the front axle's forward acceleration over the last internal step.
 
 Integration: fixed-step RK4, n = ceil(h / max_step) equal internal steps per step(h), hard stops
 after each. Time is accumulated exactly (integer multiples of 2**-100 s), so it never drifts.
@@ -164,7 +178,8 @@ class ForkliftPlantModel:
     """Three-wheel electric forklift, stepped with step(h, inputs) and read with outputs().
 
     Inputs (INPUT_NAMES order): drive_voltage [V], steer_voltage [V], valve_cmd [-1..1],
-    payload_mass [kg], slope [rad], fork_stuck (> 0.5 jams the mast), steer_friction_scale [1].
+    payload_mass [kg], slope [rad], fork_stuck (> 0.5 jams the mast), steer_friction_scale [1],
+    cross_slope [rad] (> 0: the truck's left side higher), lateral_force [N] (at the CoG, to the left).
     """
 
     def __init__(self, params: PlantParams):

@@ -240,7 +240,7 @@ def frequency_response(A, B, output, omega):
 
 @pytest.mark.parametrize("v", [1.0, -0.8])
 def test_dynamic_model_tends_to_the_kinematic_model_with_stiff_tyres(v):
-    stiff = PlantParams(cornering_stiffness_front=8e7, cornering_stiffness_rear=4e7)
+    stiff = PlantParams(cornering_coefficient_front=1e4, cornering_coefficient_rear=7e3)
     A_d, B_d = dynamic_error_model(v, stiff, 700.0)
     A_k, B_k = kinematic_error_model(v, stiff.wheelbase)
     for omega in (0.3, 1.0, 3.0):
@@ -263,14 +263,15 @@ def test_dynamic_model_steady_yaw_rate_has_the_rear_steer_understeer_gradient():
     a = plant.cg_x(payload)
     b = plant.wheelbase - a
     mass = plant.mass_total(payload)
-    c_f, c_r = plant.cornering_stiffness_front, plant.cornering_stiffness_rear
+    c_f, c_r = plant.cornering_stiffness(payload)
     expected = -(v / plant.wheelbase) / (1.0 - v * v * mass * (a / c_r - b / c_f) / plant.wheelbase**2)
     # Steady turn off a straight path, at the instant e_theta = 0: de_y = v_F and de_theta = r are
     # constant, so d2e_theta/dt2 = 0 and d2e_y/dt2 = v*r (the heading error grows at r).
     rows = A_d[[1, 3]][:, [1, 3]] - np.array([[0.0, v], [0.0, 0.0]])
     lateral_velocity, yaw_rate = np.linalg.solve(rows, -B_d[[1, 3], 0])
     assert yaw_rate == pytest.approx(expected, rel=1e-9)
-    assert abs(expected) < v / plant.wheelbase  # the loaded truck understeers
+    # Load-proportional tyres (C = k N) with the softer steer tyre: slight oversteer at any payload.
+    assert abs(expected) > v / plant.wheelbase
 
 
 def test_rear_axle_transfer_function_zero_and_wrong_way_start():
