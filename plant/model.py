@@ -324,6 +324,19 @@ class ForkliftPlantModel:
         args = self._args
         c_front, c_rear, f_external, scrub = args
         kinematic_steer_drive = self._kinematic_steer_drive
+        # The per-internal-step loads of _update_args(), inlined (same arithmetic).
+        op = self._op
+        p = self.params
+        tilt = math.cos(self._inputs[7])
+        weight, static_rear = op.weight * tilt, op.static_rear * tilt
+        transfer, grade_accel = op.transfer_per_height, op.grade_accel
+        height_moment, lifted_mass, op_mass = op.height_moment, op.lifted_mass, op.mass
+        coefficient_front, coefficient_rear = p.cornering_coefficient_front, p.cornering_coefficient_rear
+        scrub_per_newton, inv_scrub_speed = op.scrub_per_newton, self._inv_scrub_speed
+        u_previous = self._u
+        accel = self._accel
+        cg_height = self._cg_height
+        rear = self._steer_wheel_load
         first = self._end_rates  # the derivative outputs() evaluated at this very state, if any
         self._end_rates = None
         fork_rate_start = fork_velocity(spool)
@@ -402,10 +415,13 @@ class ForkliftPlantModel:
             bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
             # Forward acceleration over the internal step: the load transfer of the next one.
             u_end = speed * math.cos(delta) if kinematic_steer_drive else speed
-            self._accel = (u_end - self._u) / dt
-            self._u, self._fork_height = u_end, fork
-            args = self._update_args()
-            c_front, c_rear, f_external, scrub = args
+            accel = (u_end - u_previous) / dt
+            u_previous = u_end
+            cg_height = (height_moment + lifted_mass * fork) / op_mass
+            rear = static_rear + transfer * cg_height * (accel + grade_accel)
+            rear = 0.0 if rear < 0.0 else (weight if rear > weight else rear)
+            c_front, c_rear = coefficient_front * (weight - rear), coefficient_rear * rear
+            scrub = scrub_per_newton * rear / (1.0 + (u_end if u_end > 0.0 else -u_end) * inv_scrub_speed)
             if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
                 p = self.params
                 loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
@@ -413,6 +429,8 @@ class ForkliftPlantModel:
                                      / p.winding_thermal_resistance) / p.winding_thermal_capacity
 
         self._state = (x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s)
+        self._u, self._accel, self._cg_height, self._steer_wheel_load = u_previous, accel, cg_height, rear
+        self._args = (c_front, c_rear, f_external, scrub)
         self._spool, self._fork_height, self._battery_voltage = spool, fork, bus
         self._temperature = temperature
         self._applied_voltages = (vd, vs)
