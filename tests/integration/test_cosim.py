@@ -77,7 +77,7 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
     inputs = [n for n, v in plant.variables.items() if v.causality == "input"]
     plant.configure(inputs, ["x", "y", "yaw", "v", "steer_angle", "fork_height", "battery_voltage"])
     plant.initialize({"model": "dynamic"}, {}, 0.0)
-    command = [20.0, 3.0, 0.5, 500.0, 0.02, 0.0, 1.0]
+    command = [20.0, 3.0, 0.5, 500.0, 0.02, 0.0, 1.0, 0.01, 100.0]  # ..., cross_slope, lateral_force
 
     def run(steps, t0):
         out = []
