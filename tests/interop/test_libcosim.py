@@ -90,7 +90,8 @@ def system():
 def ours_jacobi(system, fmu_dir):
     # the master passes doStep libcosim's t = n/1e9 and h = (n + d)/1e9 - t, so no tolerance is needed
     rows = ours(system, fmu_dir=fmu_dir)
-    assert max(abs(r[4]) for r in rows) == pytest.approx(1.2)  # the steer loop saturates: a hard case
+    # the steer swings to (dynamic plant, 330 N m scrub: within 0.5 % of) its 1.2 rad stop: a hard case
+    assert max(abs(r[4]) for r in rows) > 0.99 * 1.2
     assert rows[-1][0] > 0.3  # and the truck drives
     return rows
 
