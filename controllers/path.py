@@ -32,6 +32,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 from scipy.interpolate import splev, splprep
 
+from forklift_cosim.plant import linearise
 from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
 
 from .tracker_settings import setting
@@ -61,8 +62,8 @@ class SpeedProfileSettings:
     lateral_accel_max: float = setting(0.8, "m/s2", "speed profile: lateral acceleration limit", min=0.0)
     accel_max: float = setting(0.5, "m/s2", "speed profile: acceleration limit", min=0.0,
                                fmu_name="profile_accel_max")
-    decel_max: float = setting(0.6, "m/s2", "speed profile: braking limit, also the braking margin of the "
-                               "tip-over limit", min=0.0, fmu_name="profile_decel_max")
+    decel_max: float = setting(0.6, "m/s2", "speed profile: braking limit (with accel_max, the longitudinal "
+                               "margin of the tip-over limit)", min=0.0, fmu_name="profile_decel_max")
     approach_speed: float = setting(0.3, "m/s", "speed profile: final approach speed", min=0.0)
     approach_distance: float = setting(1.5, "m", "speed profile: length of the final approach", min=0.0)
     tip_safety: float = setting(0.7, "1", "speed profile: fraction of the tip-over speed allowed", min=0.0,
@@ -85,44 +86,15 @@ class SpeedProfileSettings:
             raise ParameterError("sample_spacing", self.sample_spacing, "[0.005, 0.2] m")
 
 
-class TipGeometry(NamedTuple):
-    """Where the loaded truck's CoG is against its tipping axis (article §11.1). SI units."""
-
-    cg_height: float  # h [m], combined CoG above the floor
-    axis_distance: float  # d [m], CoG to the tipping axis in the ground plane
-    axis_tilt: float  # psi [rad], the axis (front wheel to steer wheel) against the body's x axis
-
-
-def tip_geometry(plant: PlantParams, payload_mass: float, fork_height: float) -> TipGeometry:
-    """The tipping geometry at a payload [kg] and fork height [m].
-
-    The same formulas as the plant's tip margin (plant/model.py, _OperatingPoint and outputs):
-    h = (m_e h_e - m_c z_min + m_p z_p + (m_c + m_p) z_fork)/m, the carriage being inside h_e at
-    z_min; d from the CoG (cg_x, 0) to the line (0, track/2) -> (L, 0). ASSUMPTION for the plant
-    helper: PlantParams.cg_x(payload), mass_total(payload) stay, and these formulas stay the
-    plant's; move this function into plant/ when the plant exposes its own."""
-    payload = max(float(payload_mass), 0.0)
-    fork = min(max(float(fork_height), plant.fork_height_min), plant.fork_height_max)
-    mass = plant.mass_total(payload)
-    height = (plant.mass_empty * plant.cg_empty_z - plant.carriage_mass * plant.fork_height_min
-              + payload * plant.payload_cg_z + (plant.carriage_mass + payload) * fork) / mass
-    half_track, L = 0.5 * plant.track_front, plant.wheelbase
-    distance = half_track * (L - plant.cg_x(payload)) / math.hypot(L, half_track)
-    return TipGeometry(height, distance, math.atan2(half_track, L))
-
-
-def tip_lateral_accel(plant: PlantParams, payload_mass: float, fork_height: float, decel: float,
+def tip_lateral_accel(plant: PlantParams, payload_mass: float, fork_height: float, longitudinal_accel: float,
                       safety: float) -> float:
-    """Lateral acceleration [m/s^2] the speed profile allows against tipping: safety^2 * g * d_eff/h.
-
-    Tipping about the tilted axis: the inertial forces' moment h*(a_y cos(psi) + a_x sin(psi))
-    reaches the weight's m g d (per unit mass), a_x the braking deceleration (it pushes the CoG
-    towards the outer front wheel too). So a_y <= g*d_eff/h with d_eff = (d - h*decel*sin(psi)/g)/cos(psi),
-    and a speed safety factor s on v = sqrt(a_y R) gives s^2. 0 when braking alone would tip it."""
-    geometry = tip_geometry(plant, payload_mass, fork_height)
-    h, psi = geometry.cg_height, geometry.axis_tilt
-    d_eff = (geometry.axis_distance - h * decel * math.sin(psi) / GRAVITY) / math.cos(psi)
-    return safety**2 * GRAVITY * max(d_eff, 0.0) / h
+    """Lateral acceleration [m/s^2] the speed profile allows against tipping: safety^2 times the plant's
+    own limit (plant.linearise.tip_lateral_accel: the tilted axis of the stability triangle, payload and
+    fork height), with longitudinal_accel [m/s^2] of inertial load towards the steer wheel as the margin
+    (accelerating forwards, or braking in reverse, narrows the triangle under the CoG). A speed safety
+    factor s on v = sqrt(a_y R) is s^2 on a_y. 0 when that acceleration alone would tip the truck."""
+    limit = linearise.tip_lateral_accel(plant, payload_mass, fork_height, accel=longitudinal_accel)
+    return safety**2 * max(limit, 0.0)
 
 
 class Projection(NamedTuple):
@@ -200,8 +172,10 @@ class Path:
         payload [kg] and fork height [m]; True when the profile changed (with hysteresis). The one
         limit PathLQR, PathMPPI and PathPID share."""
         st = self.settings
+        # The worst longitudinal case in a curve: the larger of the profile's accel and brake limits.
+        margin = max(st.accel_max, st.decel_max)
         limit = min(st.lateral_accel_max,
-                    tip_lateral_accel(plant, payload_mass, fork_height, st.decel_max, st.tip_safety))
+                    tip_lateral_accel(plant, payload_mass, fork_height, margin, st.tip_safety))
         limit = max(limit, 1e-3)  # a truck that would tip braking straight ahead still creeps on straights
         current = self.lateral_accel_limit
         if current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER):

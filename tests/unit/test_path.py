@@ -156,15 +156,16 @@ def test_speed_profiles_respect_every_limit(paths):
         check_profile(path, path.settings)
 
 
-def tip_speed_closed_form(plant, payload, fork_height, radius, decel, safety):
+def tip_speed_closed_form(plant, payload, fork_height, radius, accel, safety):
     """safety*sqrt(g*d_eff*R/h): h the loaded CoG height, d_eff the CoG's distance to the tilted tipping
-    axis (front wheel to steer wheel) along the body's y axis, less the braking margin h*decel*tan(psi)/g."""
+    axis (front wheel to steer wheel) along the body's y axis, less the margin h*accel*tan(psi)/g for an
+    inertial load of accel towards the steer wheel."""
     mass = plant.mass_empty + payload
     h = (plant.mass_empty * plant.cg_empty_z + payload * plant.payload_cg_z
          + (plant.carriage_mass + payload) * fork_height) / mass  # fork_height_min = 0
     a = (plant.mass_empty * plant.cg_empty_x + payload * plant.payload_cg_x) / mass
     w, L = plant.track_front / 2, plant.wheelbase
-    d_eff = w * (L - a) / L - h * decel * (w / L) / GRAVITY
+    d_eff = w * (L - a) / L - h * accel * (w / L) / GRAVITY
     return safety * math.sqrt(GRAVITY * d_eff * radius / h)
 
 
@@ -178,13 +179,14 @@ def test_tip_limited_speed_for_raised_forks_with_payload_is_the_closed_form():
     empty_speed = np.abs(path.speed[on_arc]).copy()
     assert path.update_load(plant, 1500.0, 3.0)
     check_profile(path, st)
-    expected = tip_speed_closed_form(plant, 1500.0, 3.0, 2.5, st.decel_max, st.tip_safety)
+    expected = tip_speed_closed_form(plant, 1500.0, 3.0, 2.5, max(st.accel_max, st.decel_max),
+                                     st.tip_safety)
     assert expected == pytest.approx(1.59, abs=0.01)
     np.testing.assert_allclose(np.abs(path.speed[on_arc]), expected, rtol=1e-3)
     # Empty with the forks low the same truck may go faster (the limit is the empty one, not 0.6 m).
     assert np.all(empty_speed > expected * 1.2)
-    np.testing.assert_allclose(empty_speed, tip_speed_closed_form(plant, 0.0, 0.0, 2.5, st.decel_max,
-                                                                  st.tip_safety), rtol=1e-3)
+    np.testing.assert_allclose(empty_speed, tip_speed_closed_form(plant, 0.0, 0.0, 2.5,
+                                                                  max(st.accel_max, st.decel_max), st.tip_safety), rtol=1e-3)
 
 
 def test_update_load_has_hysteresis_and_follows_the_forks_down():

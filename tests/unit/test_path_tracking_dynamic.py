@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from forklift_cosim.controllers.path import SpeedProfileSettings
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker, steady_cornering, steady_slip
 from forklift_cosim.plant.model import OUTPUT_NAMES, ForkliftPlantModel
 from forklift_cosim.plant.params import PlantParams
@@ -45,7 +46,7 @@ def drive(tracker, plant_p, payload, duration, speed=None):
         for _ in range(round(T / INNER)):
             steer_v = STEER_GAIN * (step.steer_ref - out[OUT["steer_angle"]])
             drive_v = back_emf * v_ref + SPEED_GAIN * (v_ref - out[OUT["v"]])
-            plant.step(INNER, [drive_v, steer_v, 0.0, payload, 0.0, 0.0, 1.0])
+            plant.step(INNER, [drive_v, steer_v, 0.0, payload, 0.0, 0.0, 1.0, 0.0, 0.0])
             out = plant.outputs()
     return rows
 
@@ -61,12 +62,20 @@ def circle_file(tmp_path, radius):
 
 
 # --- closed forms -----------------------------------------------------------------------------------------
-def understeer_gradient(plant, payload):
-    """K_us [rad/(m/s^2)] of the rear-steer single-track model: m/L*(b/C_f - a/C_r), a the CoG behind
-    the front axle, b = L - a. With the plant's constant cornering stiffnesses (80/40 kN/rad)."""
+def axle_stiffness(plant, payload):
+    """(C_f, C_r) [N/rad] at constant speed: the plant's coefficient times the static axle load
+    N_f = m g b/L, N_r = m g a/L (a = cg_x behind the front axle, b = L - a)."""
     a = plant.cg_x(payload)
-    return plant.mass_total(payload) / plant.wheelbase * (
-        (plant.wheelbase - a) / plant.cornering_stiffness_front - a / plant.cornering_stiffness_rear)
+    weight = plant.mass_total(payload) * 9.81
+    return (plant.cornering_coefficient_front * weight * (plant.wheelbase - a) / plant.wheelbase,
+            plant.cornering_coefficient_rear * weight * a / plant.wheelbase)
+
+
+def understeer_gradient(plant, payload):
+    """K_us [rad/(m/s^2)] of the rear-steer single-track model: m/L*(b/C_f - a/C_r)."""
+    a = plant.cg_x(payload)
+    c_f, c_r = axle_stiffness(plant, payload)
+    return plant.mass_total(payload) / plant.wheelbase * ((plant.wheelbase - a) / c_f - a / c_r)
 
 
 @pytest.mark.parametrize("payload", [0.0, 1500.0])
@@ -86,10 +95,12 @@ def test_steady_cornering_is_the_single_track_understeer_formula(payload, v):
     lateral_velocity, yaw_rate = steady_slip(v, plant, payload, delta)
     assert yaw_rate == pytest.approx(kappa * abs(v), rel=1e-9)
     assert lateral_velocity == pytest.approx(-v * theta, rel=1e-9)
-    assert lateral_velocity == pytest.approx(-front_force * abs(v) / plant.cornering_stiffness_front, rel=1e-9)
-    # Loaded, the CoG moves forward: the light steer wheel makes the truck understeer (K_us > 0);
-    # empty, it oversteers with the default constant stiffnesses.
-    assert (k_us > 0.0) == (payload > 0.0)
+    assert lateral_velocity == pytest.approx(-front_force * abs(v) / axle_stiffness(plant, payload)[0], rel=1e-9)
+    # With stiffness proportional to axle load, K_us = (1/g)(1/k_f - 1/k_r) whatever the payload:
+    # the steer tyre's smaller coefficient makes the truck oversteer slightly (K_us < 0).
+    k_f, k_r = plant.cornering_coefficient_front, plant.cornering_coefficient_rear
+    assert k_us == pytest.approx((1.0 / k_f - 1.0 / k_r) / 9.81, rel=1e-2)
+    assert k_us < 0.0
 
 
 # --- closed loop on the dynamic plant --------------------------------------------------------------------------
@@ -111,20 +122,23 @@ def test_understeer_feedforward_gives_zero_steady_state_lateral_error_on_a_circl
         assert settled["kinematic"] > 5.0 * settled["dynamic"]
 
 
-@pytest.mark.parametrize("payload, allowed", [(0.0, 0.005), (1500.0, 0.06)])
-def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, allowed):
-    """Measured max |e_y|: 2.1 mm empty, 48 mm at 1500 kg (the steer tyre, lightly loaded, slides
-    in the clothoids at 1.4 m/s; 51 mm with the no-slip rates and feedforward before). The kinematic
-    design loses the loaded truck there (e_y > 1 m)."""
+@pytest.mark.parametrize("payload, cruise, allowed", [(0.0, 1.5, 0.006), (1500.0, 1.2, 0.03)])
+def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, cruise, allowed):
+    """Measured max |e_y|: 4.4 mm empty at 1.5 m/s; 15 mm at 1500 kg and 1.2 m/s, where the kinematic
+    design, blind to the steer tyre's slip, reaches 0.42 m. At rated load only 9 % of the weight is on
+    the steer wheel, and its saturating tyre limits the yaw acceleration the clothoids need: at 1.5 m/s
+    both designs lose the loaded truck (1.3 m and 0.18 m), at <= 1.0 m/s both track within 7 mm."""
     plant_p = plant_params()
     designs = ("dynamic", "kinematic") if payload > 0.0 else ("dynamic",)
     worst = {}
     for model in designs:
-        tracker = PathLQRTracker(PathLQRSettings(path="aisle_turn_90", model=model), plant_p)
-        rows = drive(tracker, plant_p, payload, 25.0)
+        settings = PathLQRSettings(path="aisle_turn_90", model=model,
+                                   speed_profile=SpeedProfileSettings(cruise_speed=cruise))
+        tracker = PathLQRTracker(settings, plant_p)
+        rows = drive(tracker, plant_p, payload, 30.0)
         worst[model] = max(abs(step.lateral_error) for _, step in rows)
         if model == "dynamic":
             assert rows[-1][1].done
     assert worst["dynamic"] < allowed
     if payload > 0.0:
-        assert worst["kinematic"] > 1.0
+        assert worst["kinematic"] > 0.2

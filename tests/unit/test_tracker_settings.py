@@ -100,7 +100,8 @@ def test_the_three_trackers_share_the_load_aware_tip_limit(settings_cls, tracker
     on_arc = np.abs(path.curvature - 0.4) < 1e-4
     x, y, yaw = path.pose_at(0.0)
     tracker.step(x, y, yaw, 0.0, 0.0, 1500.0, 0.02, 3.0)
-    limit = tip_lateral_accel(PlantParams(), 1500.0, 3.0, profile.decel_max, profile.tip_safety)
+    limit = tip_lateral_accel(PlantParams(), 1500.0, 3.0, max(profile.accel_max, profile.decel_max),
+                              profile.tip_safety)
     assert path.lateral_accel_limit == pytest.approx(limit, rel=1e-12) and limit < 3.0
     np.testing.assert_allclose(np.abs(path.speed[on_arc]), math.sqrt(limit * 2.5), rtol=1e-3)
     if tracker_cls is PathMPPITracker:  # the critics read the new profile too
