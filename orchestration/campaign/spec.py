@@ -38,7 +38,8 @@ from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from forklift_cosim.orchestration.engine.execution import PLANT_MODEL, TRACKER_MODELS, coerce, locate_fmu
+from forklift_cosim.orchestration.engine.execution import coerce, locate_fmu
+from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, TRACKER_MODELS, resolve_roles, tracker_names_text
 from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
                                                  SystemSpec, parse_event, load_system, period_from_rate,
                                                  seconds_to_ns, suggest)
@@ -613,35 +614,35 @@ def fmu_variables(fmu_dir: Path) -> VariableLookup:
     return lookup
 
 
-def _components_of(system: SystemSpec, models: Iterable[str], what: str, where: str) -> list[str]:
-    models = tuple(models)
-    names = [c.name for c in system.components if c.fmu in models]
+def _components_of(system: SystemSpec, role: str, what: str, where: str) -> list[str]:
+    """The components with `role` (resolved once by forklift.roles.resolve_roles)."""
+    names = [c.name for c in system.components if c.role == role]
     if not names:
-        raise BadInput(f"{where}: {system.source} has no {what} component ({' or '.join(models)})")
+        raise BadInput(f"{where}: {system.source} has no {what} component ({_WHAT_MODELS[role]()})")
     return names
 
 
+_WHAT_MODELS = {PLANT: lambda: "ForkliftPlant or role = 'plant'", TRACKER: tracker_names_text}
+
+
 def _plant_name(system: SystemSpec, where: str) -> str:
-    for component in system.components:
-        if component.role == "plant":
-            return component.name
-    return _components_of(system, (PLANT_MODEL,), "plant", where)[0]
+    return _components_of(system, PLANT, "plant", where)[0]
 
 
 def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> SystemSpec:
     """The system of one run: tracker swapped, settings assigned to parameters or input start
     values (by the FMU's causality), rates, seeds and events applied."""
-    from forklift_cosim.orchestration.engine.run import with_tracker
+    from forklift_cosim.orchestration.forklift.app import with_tracker
 
     settings = point.settings
-    system = base
+    system = resolve_roles(base)
 
     def fmu_vars(component: ComponentSpec) -> dict:
         try:
             return variables(component, system)
         except BadInput as error:
             chosen = (f"; {settings['tracker'].where} chose it" if "tracker" in settings
-                      and component.fmu in TRACKER_MODELS.values() else "")
+                      and component.role == TRACKER else "")
             raise BadInput(f"run {point.id}: component {component.name} ({component.fmu}): {error}{chosen}") from None
 
     if "tracker" in settings:
@@ -655,7 +656,7 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
     def components(role: str, where: str) -> list[str]:
         if role == "plant":
             return [_plant_name(system, where)]
-        return _components_of(system, TRACKER_MODELS.values(), "path tracker", where)
+        return _components_of(system, TRACKER, "path tracker", where)
 
     assignments: dict[tuple[str, str], Value] = {}
     for key, setting in settings.items():
@@ -675,7 +676,7 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
                                f"{suggest(name, system.names)}")
             period = period_from_rate(setting.value, setting.where)
             system = system.with_component(name, period_ns=period)
-            if system.component(name).fmu in TRACKER_MODELS.values() and (name, "sample_time") not in assignments:
+            if system.component(name).role == TRACKER and (name, "sample_time") not in assignments:
                 # the tracker's discrete design must use the period it is stepped at
                 assignments[(name, "sample_time")] = Value(period / NS_PER_S, setting.where)
     for component in system.components:  # the run's seed goes into every seed parameter
@@ -752,7 +753,7 @@ def run_hash(description: dict) -> str:
 
 def resolve_all(campaign: Campaign, points: Sequence[RunPoint], variables: VariableLookup,
                 base: SystemSpec | None = None, sources: str = "") -> list[Run]:
-    base = base or load_system(campaign.system)
+    base = resolve_roles(base or load_system(campaign.system))
     runs = []
     for point in points:
         system = resolve(point, base, variables)
@@ -850,7 +851,7 @@ def worker_main() -> None:
     if parent and os.getppid() != parent:
         sys.exit(EXIT_INTERRUPTED)  # the parent died before we could follow it
     task: RunTask = pickle.load(sys.stdin.buffer)
-    from forklift_cosim.orchestration.engine.run import run_system
+    from forklift_cosim.orchestration.forklift.app import run_system
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     run_dir = Path(task.run_dir)
@@ -1081,13 +1082,13 @@ def _warn(message: str) -> None:
 def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
             build: bool = True) -> tuple[Campaign, list[Run]]:
     """Load, expand, select and resolve a campaign's runs, checked against the FMUs."""
-    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus
+    from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus
 
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
     if not points:
         raise BadInput(f"{path}: --filter {' '.join(filters)} selects no run")
-    base = load_system(campaign.system)
+    base = resolve_roles(load_system(campaign.system))
     if build:
         trackers = {p.settings["tracker"].value if "tracker" in p.settings else None: p for p in points}
         for point in trackers.values():
@@ -1100,7 +1101,7 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
 
 
 def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
-    from forklift_cosim.orchestration.engine.run import with_tracker
+    from forklift_cosim.orchestration.forklift.app import with_tracker
 
     tracker = point.settings.get("tracker")
     try:

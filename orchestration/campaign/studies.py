@@ -648,8 +648,8 @@ def _trackers(path: Path) -> set[str]:
 
 def claim_files(directory: Path = STUDIES_DIR) -> list[Path]:
     """The per-claim campaign files, in claim order; without those that ask for a tracker the
-    campaign runner does not know yet (c03 needs "pid" = PathPID in execution.TRACKER_MODELS)."""
-    from forklift_cosim.orchestration.engine.execution import TRACKER_MODELS
+    campaign runner does not know yet (c03 needs "pid" = PathPID in forklift.roles.TRACKER_MODELS)."""
+    from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
     files = [directory / f"{claim.key}.toml" for claim in CLAIMS]
     return [path for path in files if path.is_file() and _trackers(path) <= set(TRACKER_MODELS)]

@@ -66,7 +66,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+    from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
                             tracker=args.tracker, step=args.step)
@@ -86,6 +86,8 @@ def cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
+
     parser = argparse.ArgumentParser(
         prog="forklift-cosim",
         description="FMI co-simulation of a forklift's motion-control cascade: build the FMUs, run systems "
@@ -120,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="set a parameter or an input's start value; repeatable")
     run.add_argument("--jacobi", action="store_true",
                      help="Jacobi stepping (libcosim's fixed-step algorithm) instead of Gauss-Seidel")
-    run.add_argument("--tracker", choices=("lqr", "mppi", "pid"), help="swap the path tracker: PathLQR, PathMPPI, or PathPID (two independent PIDs, §9.2)")
+    run.add_argument("--tracker", choices=TRACKER_KEYS, help=f"swap the path tracker: {tracker_names_text()}")
     run.add_argument("--metrics", metavar="FILE.json", help="also write the metrics as JSON")
     run.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -132,7 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "trace.mcap and summary.png (path against the driven track, errors over time) to --out and "
                     "print a summary.")
     demo.add_argument("--out", default="runs/demo", help="output directory (default: runs/demo)")
-    demo.add_argument("--tracker", choices=("lqr", "mppi", "pid"), default=None, help="path tracker (default: lqr)")
+    demo.add_argument("--tracker", choices=TRACKER_KEYS, default=None,
+                      help=f"path tracker: {tracker_names_text()} (default: lqr)")
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     demo.set_defaults(handler=cmd_demo)
 

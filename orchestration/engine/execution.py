@@ -8,7 +8,6 @@ before anything runs.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time as wallclock
@@ -22,9 +21,6 @@ from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
 from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec
 
-PLANT_MODEL = "ForkliftPlant"
-TRACKER_MODELS = {"lqr": "PathLQR", "mppi": "PathMPPI", "pid": "PathPID"}
-SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 
 
@@ -116,8 +112,10 @@ class Execution:
 
     def __init__(self, system: SystemSpec, *, fmu_dir: Path | None = None, jacobi: bool | None = None,
                  simulator_factory: Callable[[str, Path], Simulator] = FmiSimulator,
-                 warn: Callable[[str], None] | None = None):
+                 warn: Callable[[str], None] | None = None,
+                 scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None):
         self.system = system
+        self._scene = scene
         self.fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
         self.jacobi = system.algorithm == "jacobi" if jacobi is None else jacobi
         self.warnings: list[str] = []
@@ -195,8 +193,7 @@ class Execution:
                                    index[connection.target], target.input_names.index(connection.target_var)))
         self.actions = [self._action(event, index) for event in system.events]
         self.order = self._order(index)
-        self.plant = next((c.name for c in system.components if c.role == "plant"), None) or next(
-            (name for name, s in self.simulators.items() if s.model_name == PLANT_MODEL), None)
+        self.plant = next((c.name for c in system.components if c.role == "plant"), None)
 
     def _action(self, event, index) -> Action:
         simulator = self.simulators[event.instance]
@@ -221,8 +218,7 @@ class Execution:
         """Cascade order: outer loops first by the connections, the plant(s) last; or the file's order."""
         if self.system.order:
             return [index[name] for name in self.system.order]
-        plants = {c.name for c in self.system.components if c.role == "plant"} or {
-            name for name, s in self.simulators.items() if s.model_name == PLANT_MODEL}
+        plants = {c.name for c in self.system.components if c.role == "plant"}
         graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in plants}
         for connection in self.system.connections:
             if connection.source not in plants and connection.target not in plants:
@@ -267,11 +263,11 @@ class Execution:
             info = self.run_info(master, stop_ns, metadata or {})
             ticks = master.run(stop_ns, observers, actions, info)
         finally:
-            for simulator in self.simulators.values():
+            for name, simulator in self.simulators.items():
                 try:
                     simulator.terminate()
-                except Exception:
-                    pass
+                except Exception as error:  # reported; the others are still terminated
+                    self.warn(f"{name}: terminate failed: {error}")
         wall = wallclock.perf_counter() - started
         return RunResult("ok", ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
@@ -285,6 +281,7 @@ class Execution:
                 units={v.name: v.unit for v in variables.values()},
                 parameters={**{v.name: v.start for v in variables.values() if v.causality == "parameter"},
                             **self.parameters[name]},
+                role=self.system.component(name).role,
             ))
         return RunInfo(
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
@@ -300,17 +297,10 @@ class Execution:
         return Path(source).name if source.endswith(".toml") else "system.toml"
 
     def scene(self) -> dict:
-        """Path and pallet from a tracker's path_geometry output (JSON), for the trace's 3D view."""
+        """What the trace's 3D view draws: the plant, and what the application's scene gives."""
         scene: dict[str, Any] = {"path": None, "pallet": None, "plant": self.plant}
-        for simulator in self.simulators.values():
-            info = simulator.variables.get(SCENE_OUTPUT)
-            if info is not None and info.type == "String":
-                try:
-                    geometry = json.loads(simulator.get_string(SCENE_OUTPUT) or "{}")
-                except (ValueError, RuntimeError):
-                    continue
-                scene["path"] = geometry.get("path") or scene["path"]
-                scene["pallet"] = geometry.get("pallet") or scene["pallet"]
+        if self._scene is not None:
+            scene.update(self._scene(self.simulators))
         return scene
 
 

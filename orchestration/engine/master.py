@@ -28,8 +28,9 @@ from functools import reduce
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
-from forklift_cosim.orchestration.engine.simulators import SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput
+from forklift_cosim.orchestration.engine.errors import (BadInput, ObserverFailed, RunFailed, RunInterrupted,
+                                                       SimulationError)
+from forklift_cosim.orchestration.engine.simulators import Simulator
 
 MAX_HYPERPERIOD_TICKS = 1_000_000
 
@@ -58,16 +59,6 @@ class Action:
     description: str = ""
 
 
-class RunFailed(RuntimeError):
-    """The run stopped on a simulator failure; the observers were finished with 'failed'."""
-
-    def __init__(self, error: SimulationError):
-        super().__init__(str(error))
-        self.error = error
-
-
-class RunInterrupted(RuntimeError):
-    """The run was interrupted (Ctrl-C); the observers were finished with 'interrupted'."""
 
 
 def lcm(a: int, b: int) -> int:
@@ -268,11 +259,16 @@ class Master:
             log_event(tick, "warning", "master", f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s")
             raise RunInterrupted(f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s") from None
         finally:
+            # Every observer is finished even if one fails (its failure must not lose the others'
+            # files); the failures are kept, and they fail a run that would otherwise have passed.
+            self.finish_failures = []
             for observer in observers:
                 try:
                     observer.finish(status)
-                except Exception:  # one observer's failure must not lose the others' files
-                    pass
+                except Exception as error:
+                    self.finish_failures.append(f"{type(observer).__name__}.finish: {error}")
+        if self.finish_failures:
+            raise ObserverFailed(self.finish_failures)
         return tick
 
     def _publish_initial_outputs(self):

@@ -30,6 +30,7 @@ class ComponentInfo:
     output_names: tuple[str, ...]
     units: dict[str, str] = field(default_factory=dict)  # variable name -> unit, '' when none
     parameters: dict[str, object] = field(default_factory=dict)  # parameter values in force
+    role: str | None = None  # the component's role (ComponentSpec.role), e.g. "plant"
 
 
 @dataclass(frozen=True)

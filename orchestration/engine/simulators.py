@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.engine.system import BadInput, suggest
+from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError
+from forklift_cosim.orchestration.engine.system import suggest
 
 FMI_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -36,15 +37,6 @@ class VariableInfo:
     variability: str = ""
 
 
-class SimulationError(RuntimeError):
-    """A simulator failed during the run. Names the instance, what failed and the time."""
-
-    def __init__(self, instance: str, message: str, time: float | None = None, variable: str | None = None):
-        self.instance = instance
-        self.time = time
-        self.variable = variable
-        where = f" at t={time:.9g} s" if time is not None else ""
-        super().__init__(f"{instance}{where}: {message}")
 
 
 class Simulator(ABC):

@@ -16,6 +16,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from forklift_cosim.orchestration.engine.errors import BadInput
+
+
 NS_PER_S = 1_000_000_000
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -23,8 +26,6 @@ EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
 BUILTIN_SYSTEMS = ("forklift",)
 
 
-class BadInput(ValueError):
-    """Bad input from the user: a file, an argument or an FMU. The CLI exits with code 2."""
 
 
 def suggest(name: str, candidates) -> str:
@@ -41,7 +42,7 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     inputs: dict[str, float] = field(default_factory=dict)  # start values of inputs
     delay: bool = False  # one-sample computational delay
-    role: str | None = None  # "plant": steps last in a tick (Gauss-Seidel)
+    role: str | None = None  # "plant" steps last in a tick (Gauss-Seidel); an application may add its own
     record_every: int | None = None  # record every n-th step (None: recorder default)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 POCKET_HEIGHT = 0.05  # m: fork underside for an EPAL pocket (22 mm boards, 100 mm opening, 45 mm forks)

@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.engine.execution import PLANT_MODEL, TRACKER_MODELS
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
+from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER
 
-TRACKERS = tuple(TRACKER_MODELS.values())
 FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
 POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork
 
@@ -46,10 +45,11 @@ class MetricsObserver(Observer):
 
     def subscriptions(self, run: RunInfo) -> dict[int, int]:
         self.run = run
-        self.tracker = next((i for i, c in enumerate(run.components) if c.model_name in TRACKERS), None)
+        # The roles were resolved once by the application (forklift.roles.resolve_roles).
+        self.tracker = next((i for i, c in enumerate(run.components) if c.role == TRACKER), None)
         plant_name = run.scene.get("plant") if run.scene else None
         self.plant = next((i for i, c in enumerate(run.components)
-                           if c.name == plant_name or (plant_name is None and c.model_name == PLANT_MODEL)), None)
+                           if c.name == plant_name or (plant_name is None and c.role == PLANT)), None)
         self.every = {}
         self.saturation: dict[int, int] = {}
         for i, component in enumerate(run.components):

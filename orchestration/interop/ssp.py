@@ -552,7 +552,9 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
     export.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                         help="set a parameter or an input's start value; repeatable")
     export.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
-    export.add_argument("--tracker", choices=("lqr", "mppi"), help="swap the path tracker")
+    from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
+
+    export.add_argument("--tracker", choices=TRACKER_KEYS, help=f"swap the path tracker ({tracker_names_text()})")
     export.add_argument("--fmu-dir", type=Path,
                         help="where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; "
                              "built if stale)")
@@ -564,7 +566,7 @@ def _run_export(args) -> int:
     import sys
 
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
-    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus, prepare_system
+    from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus, prepare_system
 
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)

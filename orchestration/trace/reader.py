@@ -27,6 +27,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
 from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
 
@@ -39,8 +40,6 @@ DEFAULT_PLOT_SIGNALS = (
 )
 
 
-class TraceError(Exception):
-    """A trace is missing, unreadable, or lacks what was asked for; the message names the file."""
 
 
 def _read_errors() -> tuple[type[BaseException], ...]:

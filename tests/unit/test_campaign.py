@@ -71,7 +71,7 @@ BAD_FILES = [
     ("[defaults]\npayloads = 1000", ["test.toml: defaults.payloads", "did you mean 'payload'"]),
     ("[defaults]\npayload = 'heavy'", ["test.toml: defaults.payload", "expected a number"]),
     ("[defaults]\npayload = -1.0", ["defaults.payload", ">= 0"]),
-    ("[defaults]\ntracker = 'pdi'", ["defaults.tracker", "not one of lqr, mppi, pid"]),
+    ("[defaults]\ntracker = 'pdi'", ["defaults.tracker", "not one of lqr, mpc, mppi, pid"]),
     ("[defaults]\nslope = 0.01\ngrade = 1.0", ["defaults", "'slope' [rad] or 'grade' [%], not both"]),
     ("[[scenarios]]\nname = 'a'\nslope = 0.01\ngrid = {grade = [1.0]}", ["scenarios[0]", "both 'slope' [rad] and"]),
     ("[defaults]\nrates = {tracker = -50}", ["defaults.rates.tracker", "> 0"]),

@@ -10,7 +10,7 @@ from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 
 TRACKER = ComponentInfo("tracker", "PathLQR", 20_000_000, ("x",), ("steer_ref", "lateral_error", "heading_error",
-                                                                   "progress", "done"))
+                                                                   "progress", "done"), role="tracker")
 PID = ComponentInfo("steer_pid", "PID", 10_000_000, ("ref",), ("u", "saturated"))
 
 

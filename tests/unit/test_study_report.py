@@ -25,7 +25,7 @@ def test_every_claim_has_a_campaign_file_with_one_scenario_named_after_it():
 
 
 def test_all_toml_is_a_valid_campaign_holding_every_claim_the_runner_can_run():
-    from forklift_cosim.orchestration.engine.execution import TRACKER_MODELS
+    from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
     campaign = load_campaign(studies.STUDIES_DIR / studies.ALL_FILE)
     expected = set(studies.CLAIMS_BY_KEY) - ({"c03_two_pids"} if "pid" not in TRACKER_MODELS else set())

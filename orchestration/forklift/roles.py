@@ -1,0 +1,73 @@
+"""The forklift application's models and the role each plays, declared once.
+
+The engine knows one role, "plant" (steps last in a tick). The application adds "tracker"
+(the path tracker: its errors are the metrics, its `path_geometry` output is the scene, and
+`--tracker` swaps it). `resolve_roles` gives every component of a system its role once,
+from its model name, and the role then travels with the component (ComponentSpec.role,
+ComponentInfo.role); nothing downstream compares model names again. Every command-line
+choice list of models comes from MODELS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from forklift_cosim.orchestration.engine.errors import BadInput
+from forklift_cosim.orchestration.engine.system import SystemSpec, suggest
+
+PLANT, TRACKER, CONTROLLER = "plant", "tracker", "controller"
+
+
+@dataclass(frozen=True)
+class Model:
+    name: str  # FMU model name (fmu = "<name>" in a system file)
+    role: str
+    key: str | None = None  # --tracker choice, for trackers
+
+
+MODELS = (
+    Model("ForkliftPlant", PLANT),
+    Model("PathLQR", TRACKER, "lqr"),
+    Model("PathMPC", TRACKER, "mpc"),
+    Model("PathMPPI", TRACKER, "mppi"),
+    Model("PathPID", TRACKER, "pid"),
+    Model("PID", CONTROLLER),
+    Model("CurrentLoop", CONTROLLER),
+    Model("ForkLoop", CONTROLLER),
+)
+PLANT_MODEL = next(m.name for m in MODELS if m.role == PLANT)
+TRACKER_MODELS = {m.key: m.name for m in MODELS if m.role == TRACKER}  # key -> model name
+TRACKER_KEYS = tuple(TRACKER_MODELS)
+SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
+_ROLE_OF = {m.name: m.role for m in MODELS}
+
+
+def role_of(model_name: str) -> str | None:
+    return _ROLE_OF.get(model_name)
+
+
+def tracker_model(key: str, where: str = "--tracker") -> str:
+    """The model name of a tracker key, or BadInput naming the choices."""
+    if key not in TRACKER_MODELS:
+        raise BadInput(f"{where} {key!r}: choose one of {', '.join(TRACKER_KEYS)}{suggest(str(key), TRACKER_KEYS)}")
+    return TRACKER_MODELS[key]
+
+
+def tracker_names_text() -> str:
+    """'PathLQR, PathMPC, PathMPPI or PathPID', for messages."""
+    names = list(TRACKER_MODELS.values())
+    return ", ".join(names[:-1]) + " or " + names[-1]
+
+
+def resolve_roles(system: SystemSpec) -> SystemSpec:
+    """Give each component without a role the role of its model (the plant and trackers)."""
+    for component in system.components:
+        role = role_of(component.fmu)
+        if component.role is None and role in (PLANT, TRACKER):
+            system = system.with_component(component.name, role=role)
+    return system
+
+
+def has_application_components(system: SystemSpec) -> bool:
+    """Whether the forklift application has anything to say about this system (metrics, scene)."""
+    return any(c.role in (PLANT, TRACKER) for c in system.components)
