@@ -18,7 +18,6 @@ metrics.json; metrics.json is written atomically and records the run's hash, whi
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import itertools
@@ -38,13 +37,13 @@ from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
+from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.execution import coerce, locate_fmu
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, TRACKER_MODELS, resolve_roles, tracker_names_text
 from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
                                                  SystemSpec, parse_event, load_system, period_from_rate,
                                                  seconds_to_ns, suggest)
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
@@ -494,10 +493,20 @@ def parse_campaign(data: dict, source: str = "<string>", base_dir: Path = Path("
     return Campaign(name, source, str(table.get("description", "")), system, out, timeout, scenarios)
 
 
+def campaign_file(path: str | Path) -> Path:
+    """A campaign file: a path, or the name of a shipped campaign (e.g. 'smoke', 'studies/all')."""
+    from forklift_cosim import campaigns
+
+    if Path(path).is_file():
+        return Path(path)
+    found = campaigns.shipped(str(path))
+    if found is None:
+        raise BadInput(f"{path}: no such campaign file (nor a shipped campaign: {', '.join(campaigns.names())})")
+    return found
+
+
 def load_campaign(path: str | Path, warn: Callable[[str], None] | None = None) -> Campaign:
-    path = Path(path)
-    if not path.is_file():
-        raise BadInput(f"{path}: no such campaign file")
+    path = campaign_file(path)
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError) as error:
@@ -849,7 +858,7 @@ def worker_main() -> None:
     parent = int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0"))
     _die_with_parent()
     if parent and os.getppid() != parent:
-        sys.exit(EXIT_INTERRUPTED)  # the parent died before we could follow it
+        sys.exit(ExitCode.INTERRUPTED)  # the parent died before we could follow it
     task: RunTask = pickle.load(sys.stdin.buffer)
     from forklift_cosim.orchestration.forklift.app import run_system
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
@@ -872,7 +881,7 @@ def worker_main() -> None:
     finally:
         FmuArchive.clear_cache()
     if record["status"] == "interrupted":
-        sys.exit(EXIT_INTERRUPTED)
+        sys.exit(ExitCode.INTERRUPTED)
     write_json_atomic(run_dir / "metrics.json", record)
 
 
@@ -932,7 +941,7 @@ def execute_run(task: RunTask) -> dict | None:
                          wall_time=wall, sim_time=0.0, metrics={"status": "failed"}, warnings=[])
     elif code == 0 and (record := read_record(metrics_path)) is not None:
         return record
-    elif code == EXIT_INTERRUPTED:
+    elif code == ExitCode.INTERRUPTED:
         return None
     else:
         how = (f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
@@ -1128,6 +1137,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     fmu_dir = Path(fmu_dir if fmu_dir is not None else fmu_dir_default()).resolve()
+    path = campaign_file(path)
     try:
         campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn)
     finally:
@@ -1184,8 +1194,8 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
                 reasons = [v.reason for v in verdicts if not v.passed]
             print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
     if interrupted:
-        return EXIT_INTERRUPTED
-    return EXIT_OK if passed == len(runs) else EXIT_FAILED
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
 
 
 def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir: Path) -> list[RunTask]:
@@ -1221,69 +1231,4 @@ def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, wa
         shown = {k: v for k, v in run.point.labels.items() if k not in ("scenario", "repeat")}
         print(f"{run.id}  {run.hash[:12]}  {json.dumps(shown, default=str)}")
     print(f"{len(runs)} runs", file=sys.stderr)
-    return EXIT_OK
-
-
-def cmd_campaign(args) -> int:
-    if args.list:
-        return list_runs(args.file, args.filter or [], args.fmu_dir)
-    return run_campaign(args.file, out=args.out, workers=args.workers, dask=args.dask, filters=args.filter or [],
-                        resume=args.resume, fmu_dir=args.fmu_dir)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text}")
-    return value
-
-
-CAMPAIGN_EPILOG = """\
-exit codes: 0 every run passed, 1 a run failed or a criterion was not met, 2 bad input, 130 interrupted
-
-examples:
-  forklift-cosim campaign campaigns/smoke.toml
-  forklift-cosim campaign campaigns/loads_and_slopes.toml --workers 2 --out runs/loads
-  forklift-cosim campaign campaigns/rates.toml --dask local --filter rates.steer_current=20000
-  forklift-cosim campaign campaigns/smoke.toml --resume
-"""
-
-
-def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the `campaign` command to the forklift-cosim command line."""
-    parser = subparsers.add_parser(
-        "campaign", help="run a campaign of scenarios and judge each run",
-        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=CAMPAIGN_EPILOG,
-        description="Expand a campaign file into runs, run each in its own process (locally or on Dask), "
-                    "judge them against the criteria, and write summary.csv, summary.json, junit.xml, "
-                    "report.html and runs/<id>/{trace.mcap,metrics.json} to DIR.")
-    parser.add_argument("file", metavar="FILE", help="campaign file (.toml, format in campaigns/README.md)")
-    parser.add_argument("--workers", type=_positive_int, metavar="N",
-                        help="runs at once (default: the number of CPUs; with --dask local, the cluster's workers)")
-    parser.add_argument("--dask", metavar="ADDRESS|local",
-                        help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' for a "
-                             "LocalCluster")
-    parser.add_argument("--out", type=Path, metavar="DIR",
-                        help="output directory (default: the campaign's 'out', or runs/campaigns/<name>)")
-    parser.add_argument("--filter", action="append", metavar="TEXT|KEY=VALUE",
-                        help="only runs whose id contains TEXT, or whose setting KEY equals VALUE "
-                             "(e.g. payload=1500, scenario=paths, seed=2); repeatable, all must match")
-    parser.add_argument("--resume", action="store_true",
-                        help="run only the runs without a completed metrics.json of the same hash")
-    parser.add_argument("--list", action="store_true", help="print the runs (id, hash, settings) and exit")
-    parser.add_argument("--fmu-dir", type=Path,
-                        help="where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; "
-                             "built if stale)")
-    parser.set_defaults(handler=cmd_campaign)
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`forklift-cosim campaign ...` on its own: main(["campaigns/smoke.toml", "--workers", "2"])."""
-    from forklift_cosim.orchestration.cli.main import main as cli_main
-
-    return cli_main(["campaign", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return ExitCode.OK

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Callable
+
+from forklift_cosim.orchestration.engine.execution import RunResult
 
 from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
@@ -68,18 +71,18 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
     plt.close(figure)
 
 
-def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None, warn=print) -> int:
-    from forklift_cosim.orchestration.cli.main import _exit_code, _print_summary
-
+def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None, warn=print,
+             summary: Callable[[RunResult, Path], None] = lambda result, trace: None) -> RunResult:
+    """Run the demo into out_dir; `summary(result, trace)` reports the run before the plot is made."""
     out_dir.mkdir(parents=True, exist_ok=True)
     system = demo_system(tracker)
     trace = out_dir / "trace.mcap"
     print(f"demo: {system.name} cascade, pallet approach then lift; "
           f"{system.stop_time_ns / NS_PER_S:g} s simulated")
     result = run_system(system, trace_path=trace, fmu_dir=fmu_dir, progress=True, warn=warn)
-    _print_summary(result, trace)
+    summary(result, trace)
     if trace.exists():
         plot_summary(trace, out_dir / "summary.png",
                      f"forklift-cosim demo: {result.status}, {result.real_time_factor:.1f}x real time")
         print(f"summary plot: {out_dir / 'summary.png'}")
-    return _exit_code(result)
+    return result

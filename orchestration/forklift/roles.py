@@ -11,9 +11,11 @@ choice list of models comes from MODELS.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from forklift_cosim.orchestration.engine.errors import BadInput
-from forklift_cosim.orchestration.engine.system import SystemSpec, suggest
+from forklift_cosim.orchestration.engine.execution import locate_fmu
+from forklift_cosim.orchestration.engine.system import ComponentSpec, SystemSpec, suggest
 
 PLANT, TRACKER, CONTROLLER = "plant", "tracker", "controller"
 
@@ -59,10 +61,27 @@ def tracker_names_text() -> str:
     return ", ".join(names[:-1]) + " or " + names[-1]
 
 
+def model_name(component: ComponentSpec, system: SystemSpec) -> str | None:
+    """The component's model name: a built-in name as written, else the FMU file's modelName."""
+    if not (component.fmu.endswith(".fmu") or "/" in component.fmu):
+        return component.fmu
+    path = locate_fmu(component, system, Path("."))
+    if not path.is_file():
+        return None  # the Execution reports the missing file
+    from fmpy import read_model_description
+
+    try:
+        return read_model_description(str(path)).modelName
+    except Exception:  # noqa: BLE001  fmpy's errors vary; the Execution reports a bad FMU with its file
+        return None
+
+
 def resolve_roles(system: SystemSpec) -> SystemSpec:
     """Give each component without a role the role of its model (the plant and trackers)."""
     for component in system.components:
-        role = role_of(component.fmu)
+        if component.role is not None:
+            continue
+        role = role_of(model_name(component, system) or "")
         if component.role is None and role in (PLANT, TRACKER):
             system = system.with_component(component.name, role=role)
     return system

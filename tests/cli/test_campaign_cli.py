@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli.commands import main
 
 SMOKE = Path(__file__).resolve().parents[2] / "campaigns" / "smoke.toml"
 

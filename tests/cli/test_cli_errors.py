@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli.commands import main
 from forklift_cosim.orchestration.engine.system import load_system
 
 BASE = """

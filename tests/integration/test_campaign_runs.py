@@ -18,6 +18,8 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 
 JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
@@ -66,7 +68,7 @@ def write(tmp_path: Path, text: str, name: str = "c.toml") -> Path:
 
 
 def run(path: Path, out: Path, fmu_dir: Path, *args: str) -> int:
-    return cp.main([str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), *args])
+    return main(["campaign", str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), *args])
 
 
 def metrics_files(out: Path) -> dict[str, tuple[int, bytes]]:
@@ -156,8 +158,8 @@ def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu
 def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir):
     source = write(tmp_path, THREE)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.campaign.spec import main; "
-               f"sys.exit(main([{str(source)!r}, '--out', {str(out)!r}, '--fmu-dir', {str(fmu_dir)!r}, "
+    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.cli import main; "
+               f"sys.exit(main(['campaign', {str(source)!r}, '--out', {str(out)!r}, '--fmu-dir', {str(fmu_dir)!r}, "
                "'--workers', '1']))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -170,7 +172,7 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == cp.EXIT_INTERRUPTED, stderr
+    assert process.returncode == ExitCode.INTERRUPTED, stderr
     assert "--resume runs the rest" in stderr
     kept = metrics_files(out)
     assert 1 <= len(kept) < 3

@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from forklift_cosim.orchestration.campaign import studies
+from forklift_cosim.orchestration.cli import main
 
 SMOKE_CLAIMS = ("c02_derivative_kick", "c07_nonminimum_phase")  # 2 x 2 s and 2 x 5 s simulated
 
@@ -13,8 +14,7 @@ SMOKE_CLAIMS = ("c02_derivative_kick", "c07_nonminimum_phase")  # 2 x 2 s and 2 
 @pytest.mark.parametrize("key", SMOKE_CLAIMS)
 def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
     out = tmp_path / key
-    code = studies.main([str(studies.STUDIES_DIR / f"{key}.toml"), "--out", str(out), "--workers", "2",
-                         "--fmu-dir", str(fmu_dir)])
+    code = main(["studies", "--claim", key, "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)])
     assert code == 0
     [(claim, runs, finding)] = studies.study_findings(studies.load_results(out))
     assert claim.key == key and len(runs) == 2
@@ -26,8 +26,7 @@ def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
 @pytest.mark.slow
 def test_every_claim_is_judged(fmu_dir, tmp_path):
     out = tmp_path / "studies"
-    studies.main([str(studies.STUDIES_DIR / studies.ALL_FILE), "--out", str(out), "--workers", "2",
-                  "--fmu-dir", str(fmu_dir)])
+    main(["studies", "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)])
     found = studies.study_findings(studies.load_results(out))
     assert [claim.key for claim, _, _ in found] == [claim.key for claim in studies.CLAIMS]
     assert all(finding.held is not None for _, _, finding in found), [f.verdict for _, _, f in found]

@@ -24,11 +24,12 @@ from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
 from interop_support import DATA, zip_ssp
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli.commands import main
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.forklift.app import prepare_system
-from forklift_cosim.orchestration.interop.ssp import NS, add_export_parser, export_ssp, load_ssp, seconds_text
+from forklift_cosim.orchestration.cli.export import add_export_parser
+from forklift_cosim.orchestration.interop.ssp import NS, export_ssp, load_ssp, seconds_text
 from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_system
 
 SPEED_LOOP_SSD = (DATA / "speed_loop" / "SystemStructure.ssd").read_text()
@@ -149,7 +150,7 @@ def test_seconds_text_steps_up_when_the_shortest_text_would_truncate():
 def test_export_then_import_runs_bit_for_bit_like_the_toml_system(tmp_path, fmu_dir):
     system = prepare_system("forklift", stop_time=0.3, assignments=["tracker.path=s_curve", "plant.y0=0.3"])
     system = system.with_component("plant", inputs={**system.component("plant").inputs, "payload_mass": 400})
-    imported = load_ssp(export_ssp(system, tmp_path / "f.ssp", fmu_dir=fmu_dir))
+    imported = prepare_system(load_ssp(export_ssp(system, tmp_path / "f.ssp", fmu_dir=fmu_dir)))  # roles resolved
     assert imported.stop_time_ns == system.stop_time_ns
     for original, read in zip(system.components, imported.components, strict=True):
         assert (read.name, read.period_ns, read.parameters, read.inputs) == (

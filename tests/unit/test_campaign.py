@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.campaign.report import _rows, write_junit, write_reports
 from forklift_cosim.orchestration.engine.simulators import VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput, load_system
@@ -350,6 +352,8 @@ import json, sys
 from pathlib import Path
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.engine.system import load_system
 from test_campaign import fake_variables
 c = cp.load_campaign(Path({str(tmp_path / 'c.toml')!r}))
@@ -463,7 +467,7 @@ def test_summaries_hold_every_run_with_its_verdicts(tmp_path, forklift):
 def test_the_command_exits_2_on_a_bad_file_and_names_it(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[defaults]\npayload = 'heavy'\n")
-    assert cp.main([str(bad)]) == 2
+    assert main(["campaign", str(bad)]) == 2
     assert f"{bad}: defaults.payload: expected a number" in capsys.readouterr().err
 
 
@@ -471,12 +475,12 @@ def test_add_campaign_parser_wires_the_command_into_a_parent_parser():
     import argparse
 
     parser = argparse.ArgumentParser()
-    cp.add_campaign_parser(parser.add_subparsers(dest="command"))
+    add_campaign_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["campaign", "c.toml", "--workers", "2", "--dask", "local", "--filter", "payload=0",
                               "--filter", "s_curve", "--resume", "--out", "o"])
     assert (args.file, args.workers, args.dask, args.filter, args.resume, args.out) == (
         "c.toml", 2, "local", ["payload=0", "s_curve"], True, Path("o"))
-    assert args.handler is cp.cmd_campaign
+    assert args.handler is cmd_campaign
 
 
 def test_the_hash_follows_the_sources_the_fmus_were_built_from(forklift):

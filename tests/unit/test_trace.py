@@ -13,7 +13,8 @@ import pytest
 
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
-from forklift_cosim.orchestration.trace.reader import Trace, TraceError, diff, export, info_text, main, plot
+from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError, diff, export, info_text, plot
 
 PERIOD_NS = 10_000_000  # 100 Hz, recorded every step
 
@@ -277,7 +278,7 @@ def test_bad_tolerance_is_an_argument_error(trace_path):
 
 
 def test_importing_the_trace_commands_loads_no_heavy_library():
-    code = ("import sys, forklift_cosim.orchestration.trace.reader; "
+    code = ("import sys, forklift_cosim.orchestration.trace.reader, forklift_cosim.orchestration.cli.trace; "
             "print(sorted(m for m in ('numpy', 'matplotlib', 'pandas', 'pyarrow') if m in sys.modules))")
     output = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert output.strip() == "[]"

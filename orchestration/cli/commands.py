@@ -1,0 +1,67 @@
+"""The forklift-cosim command line: the one entry point, with one module per command.
+
+Exit codes (cli/exit_codes.py): 0 success; 1 a run failed or a criterion was not met; 2 bad
+input (a file, an argument, an FMU); 130 interrupted (Ctrl-C). Errors are mapped to them
+here, once. Heavy modules are imported inside the handlers so that `--help` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from forklift_cosim.orchestration.cli.exit_codes import EPILOG_EXIT_CODES, ExitCode, for_error
+
+EPILOG = f"""\
+{EPILOG_EXIT_CODES}
+
+examples:
+  forklift-cosim demo                              the default cascade on a pallet approach
+  forklift-cosim run --stop-time 20 --out run.mcap
+  forklift-cosim run my_system.toml --set plant.payload_mass=1500 --set tracker.path=s_curve
+  forklift-cosim campaign smoke --workers 2         a shipped campaign (or a campaign file)
+  forklift-cosim studies --claim c02_derivative_kick
+  forklift-cosim trace info run.mcap
+  forklift-cosim export --ssp forklift.ssp
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from forklift_cosim.orchestration.cli.build import add_build_parser
+    from forklift_cosim.orchestration.cli.campaign import add_campaign_parser
+    from forklift_cosim.orchestration.cli.export import add_export_parser
+    from forklift_cosim.orchestration.cli.run import add_demo_parser, add_run_parser
+    from forklift_cosim.orchestration.cli.studies import add_studies_parser
+    from forklift_cosim.orchestration.cli.trace import add_trace_parser
+
+    parser = argparse.ArgumentParser(
+        prog="forklift-cosim",
+        description="FMI co-simulation of a forklift's motion-control cascade: build the FMUs, run systems "
+                    "and campaigns, inspect traces.",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    add_build_parser(commands)
+    add_run_parser(commands)
+    add_demo_parser(commands)
+    add_campaign_parser(commands)
+    add_studies_parser(commands)
+    add_trace_parser(commands)
+    add_export_parser(commands)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args))
+    except (Exception, KeyboardInterrupt) as error:
+        code = for_error(error)
+        if code is None:
+            raise  # a bug, not the user's input: keep the traceback
+        print("interrupted" if code == ExitCode.INTERRUPTED else f"error: {error}", file=sys.stderr)
+        return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""The command line's exit codes, declared once, and the one mapping from errors to them."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ExitCode(IntEnum):
+    OK = 0
+    FAILED = 1  # a run failed, a criterion was not met, or two traces differ
+    BAD_INPUT = 2  # a file, an argument, an FMU, a parameter an FMU rejects
+    INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+
+
+STATUS_CODES = {"ok": ExitCode.OK, "failed": ExitCode.FAILED, "interrupted": ExitCode.INTERRUPTED}
+
+
+def for_status(status: str) -> ExitCode:
+    """A run's status (RunResult.status) as an exit code."""
+    return STATUS_CODES[status]
+
+
+def for_error(error: BaseException) -> ExitCode | None:
+    """The exit code of an error the command line reports in one line, or None (a bug: let it raise)."""
+    from forklift_cosim.orchestration.engine.errors import BadInput, RunInterrupted, TraceError
+    from forklift_cosim.plant.params import ParameterError
+
+    if isinstance(error, (BadInput, TraceError, ParameterError)):
+        return ExitCode.BAD_INPUT
+    if isinstance(error, (KeyboardInterrupt, RunInterrupted)):
+        return ExitCode.INTERRUPTED
+    return None
+
+
+EPILOG_EXIT_CODES = "exit codes: 0 success, 1 a run failed or a criterion was not met, 2 bad input, 130 interrupted"

@@ -1,0 +1,143 @@
+"""`forklift-cosim trace info|plot|export|diff`: the trace tools (orchestration/trace/)."""
+
+from __future__ import annotations
+
+import argparse
+from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.errors import TraceError
+from forklift_cosim.orchestration.trace.reader import diff, export, info_text, plot
+
+_TRACE_EXAMPLES = """\
+examples:
+  forklift-cosim trace info runs/demo/trace.mcap
+  forklift-cosim trace plot runs/demo/trace.mcap plant.v tracker.lateral_error --out errors.png
+  forklift-cosim trace export runs/demo/trace.mcap --csv runs/demo/csv
+  forklift-cosim trace diff old.mcap new.mcap --tol 1e-9 --signal-tol plant.x=1e-3
+"""
+
+
+def _signal_tolerance(text: str) -> tuple[str, float]:
+    name, equals, value = text.partition("=")
+    try:
+        tolerance = float(value)
+    except ValueError:
+        tolerance = -1.0
+    if not (equals and name and tolerance >= 0):
+        raise argparse.ArgumentTypeError(f"'{text}' is not NAME=TOL with TOL >= 0, e.g. plant.x=1e-3")
+    return name, tolerance
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a tolerance >= 0")
+    return value
+
+
+def _command(function):
+    """Run a trace command; an unreadable file is a TraceError, which the CLI reports as bad input."""
+
+    def handler(args) -> int:
+        try:
+            return function(args)
+        except OSError as error:
+            raise TraceError(f"trace {args.trace_command}: {error}") from None
+
+    return handler
+
+
+@_command
+def _run_info(args) -> int:
+    print(info_text(args.file))
+    return ExitCode.OK
+
+
+@_command
+def _run_plot(args) -> int:
+    print(f"wrote {plot(args.file, args.signals, args.out)}")
+    return ExitCode.OK
+
+
+@_command
+def _run_export(args) -> int:
+    for path in export(args.file, args.dir, "parquet" if args.parquet else "csv"):
+        print(f"wrote {path}")
+    return ExitCode.OK
+
+
+@_command
+def _run_diff(args) -> int:
+    tolerances = {"*": args.tol, **dict(args.signal_tol)}
+    result = diff(args.a, args.b, tolerances, args.signal or None)
+    print(result.text())
+    return ExitCode.OK if result.ok else ExitCode.FAILED
+
+
+def add_trace_parser(subparsers) -> argparse.ArgumentParser:
+    """Register `trace info|plot|export|diff` on an argparse subparsers object.
+
+    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
+    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
+    """
+    trace = subparsers.add_parser(
+        "trace", help="inspect MCAP traces (info, plot, export, diff)",
+        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
+        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
+
+    info = commands.add_parser(
+        "info", help="summarise a trace", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Print a trace's status, duration, metadata, attachments, channels with message "
+                    "counts and rates, and its warnings and errors.",
+        epilog="example:\n  forklift-cosim trace info runs/demo/trace.mcap")
+    info.add_argument("file", help="MCAP trace")
+    info.set_defaults(handler=_run_info)
+
+    plot_parser = commands.add_parser(
+        "plot", help="plot signals against time into a PNG", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Plot signals against time, one axis each; warnings and errors are marked. Without "
+                    "signals: speed, steer angle, tracking errors, fork height and drive current, next to "
+                    "the x-y track over the path.",
+        epilog="examples:\n  forklift-cosim trace plot trace.mcap\n"
+               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png")
+    plot_parser.add_argument("file", help="MCAP trace")
+    plot_parser.add_argument("signals", nargs="*", metavar="SIGNAL", help="component.variable, e.g. plant.v")
+    plot_parser.add_argument("--out", metavar="PNG", help="output image (default: the trace's name with .png)")
+    plot_parser.set_defaults(handler=_run_plot)
+
+    export_parser = commands.add_parser(
+        "export", help="write each component's signals to CSV or Parquet",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write one file per component into DIR, columns t [s] then its inputs and outputs.",
+        epilog="examples:\n  forklift-cosim trace export trace.mcap --csv out/csv\n"
+               "  forklift-cosim trace export trace.mcap --parquet out/parquet")
+    export_parser.add_argument("file", help="MCAP trace")
+    formats = export_parser.add_mutually_exclusive_group(required=True)
+    formats.add_argument("--csv", action="store_true", help="CSV files <component>.csv")
+    formats.add_argument("--parquet", action="store_true", help="Parquet files <component>.parquet (units as field metadata)")
+    export_parser.add_argument("dir", help="output directory (created if missing)")
+    export_parser.set_defaults(handler=_run_export)
+
+    diff_parser = commands.add_parser(
+        "diff", help="compare the signals of two traces", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Report the largest absolute difference of every signal between traces A and B. Times "
+                    "are matched exactly when equal, else B is interpolated onto A's times. Exit 0 when all "
+                    "are within tolerance, 1 when a signal differs beyond it (or exists in one trace only, "
+                    "or the time ranges differ), 2 on bad input.",
+        epilog="examples:\n  forklift-cosim trace diff a.mcap b.mcap\n"
+               "  forklift-cosim trace diff a.mcap b.mcap --tol 1e-6 --signal-tol plant.x=1e-3 --signal-tol tracker=1e-2\n"
+               "  forklift-cosim trace diff a.mcap b.mcap --signal plant.v --signal tracker")
+    diff_parser.add_argument("a", metavar="A", help="reference trace")
+    diff_parser.add_argument("b", metavar="B", help="trace to compare")
+    diff_parser.add_argument("--tol", type=_non_negative, default=0.0, metavar="X",
+                             help="absolute tolerance for every signal (default 0: exact)")
+    diff_parser.add_argument("--signal-tol", type=_signal_tolerance, action="append", default=[], metavar="NAME=X",
+                             help="tolerance for one signal (component.variable) or a whole component; repeatable")
+    diff_parser.add_argument("--signal", action="append", metavar="NAME",
+                             help="compare only this signal or component; repeatable (default: all)")
+    diff_parser.set_defaults(handler=_run_diff)
+    return trace
+
