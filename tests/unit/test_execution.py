@@ -7,34 +7,14 @@ import tomllib
 import pytest
 
 from forklift_cosim.orchestration.engine.execution import Execution, apply_assignments, parse_assignment
-from forklift_cosim.orchestration.engine.simulators import Simulator, VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput, parse_system
+from fakes import FakeSimulator, factory
 
 MODELS = {  # model -> (inputs, outputs, parameters {name: type})
     "Outer": (("meas",), ("ref",), {"gain": "Real"}),
     "Inner": (("ref", "meas"), ("u",), {"mode": "String"}),
     "Plant": (("u",), ("y",), {}),
 }
-
-
-class FakeFmu(Simulator):
-    def __init__(self, name, path):
-        self.name, self.model_name = name, path.stem
-        inputs, outputs, parameters = MODELS[self.model_name]
-        table = [(n, "input", "Real") for n in inputs] + [(n, "output", "Real") for n in outputs] + [
-            (n, "parameter", t) for n, t in parameters.items()]
-        self.variables = {n: VariableInfo(n, c, t, i, 0.0, "", "", "tunable") for i, (n, c, t) in enumerate(table)}
-
-    def configure(self, input_names, output_names):
-        self.input_names, self.output_names = tuple(input_names), tuple(output_names)
-
-    def initialize(self, parameters, inputs, start_time): ...
-    def set_inputs(self, values): ...
-    def do_step(self, time, step): ...
-    def get_outputs(self): return [0.0] * len(self.output_names)
-    def set_parameter(self, name, value): ...
-    def get_string(self, name): return ""
-    def terminate(self): ...
 
 
 SYSTEM = """
@@ -53,7 +33,7 @@ rate_hz = 50
 
 
 def execution(text=SYSTEM, **kw):
-    return Execution(parse_system(tomllib.loads(text), "test.toml"), simulator_factory=FakeFmu, **kw)
+    return Execution(parse_system(tomllib.loads(text), "test.toml"), simulator_factory=factory(MODELS), **kw)
 
 
 def test_cascade_order_is_outer_to_inner_with_the_plant_last_whatever_the_file_order():
@@ -83,6 +63,21 @@ def test_assignments_parse_values_and_types_are_checked():
     assert parse_assignment("x.flag=true") == ("x", "flag", True)
     system = parse_system(tomllib.loads(SYSTEM), "test.toml")
     with pytest.raises(BadInput, match="--set i.mode=3.*expects a value of type String"):
-        Execution(apply_assignments(system, ["i.mode=3"]), simulator_factory=FakeFmu)
+        Execution(apply_assignments(system, ["i.mode=3"]), simulator_factory=factory(MODELS))
     with pytest.raises(BadInput, match="expected instance.variable=value"):
         parse_assignment("gain=2")
+
+
+def test_a_failing_terminate_is_reported_and_the_others_are_still_terminated():
+    made = {}
+
+    def make(name, path):
+        inputs, outputs, parameters = MODELS[path.stem]
+        made[name] = FakeSimulator(name, path.stem, inputs, outputs, parameters,
+                                   terminate_error=RuntimeError("fmi2Terminate: error") if name == "i" else None)
+        return made[name]
+
+    run = Execution(parse_system(tomllib.loads(SYSTEM), "test.toml"), simulator_factory=make)
+    result = run.run(stop_ns=20_000_000)
+    assert result.status == "ok" and all(s.terminated for s in made.values())
+    assert any("i: terminate failed: fmi2Terminate: error" in w for w in result.warnings)

@@ -8,44 +8,16 @@ import pytest
 
 from forklift_cosim.orchestration.engine.master import Action, Link, Master, RunFailed
 from forklift_cosim.orchestration.engine.observer import Observer
-from forklift_cosim.orchestration.engine.simulators import Simulator, VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput
+from fakes import FakeSimulator
 
 
-class Fake(Simulator):
-    """Outputs [own step count, last input + offset]; logs every step's time and inputs."""
+class Fake(FakeSimulator):
+    """The master's fake: n_inputs inputs in0.., outputs [step count, in0 + offset]."""
 
     def __init__(self, name, log, n_inputs=1, offset=0.0, fail_at=None):
-        self.name, self.model_name, self.log = name, "Fake", log
-        self.input_names = tuple(f"in{i}" for i in range(n_inputs))
-        self.output_names = ("count", "echo")
-        self.variables = {n: VariableInfo(n, "input", "Real", i) for i, n in enumerate(self.input_names)}
-        self.offset, self.fail_at = offset, fail_at
-        self.count, self.inputs = 0, [0.0] * n_inputs
-        self.parameters = {}
-
-    def configure(self, input_names, output_names): ...
-    def initialize(self, parameters, inputs, start_time): ...
-
-    def set_inputs(self, values):
-        self.inputs = list(values)
-
-    def do_step(self, time, step):
-        self.log.append((self.name, round(time * 1e9), tuple(self.inputs)))
-        self.count += 1
-
-    def get_outputs(self):
-        if self.fail_at is not None and self.count >= self.fail_at:
-            return [float(self.count), math.nan]
-        return [float(self.count), (self.inputs[0] if self.inputs else 0.0) + self.offset]
-
-    def set_parameter(self, name, value):
-        self.parameters[name] = value
-
-    def get_string(self, name):
-        return ""
-
-    def terminate(self): ...
+        super().__init__(name, inputs=tuple(f"in{i}" for i in range(n_inputs)), log=log, offset=offset,
+                         fail_at=fail_at)
 
 
 def steps_of(log, name):
@@ -180,3 +152,17 @@ def test_ctrl_c_finishes_the_observers_as_interrupted():
         master.run(1000, [observer])
     assert observer.status == "interrupted"
     assert observer.events[-1][1] == "warning" and "interrupted" in observer.events[-1][3]
+
+
+def test_an_observer_that_cannot_finish_fails_the_run_and_the_others_are_still_finished():
+    from forklift_cosim.orchestration.engine.errors import ObserverFailed
+
+    class Broken(Observer):
+        def finish(self, status):
+            raise OSError("disk full")
+
+    log = []
+    after = Collect(every=1)
+    with pytest.raises(ObserverFailed, match="Broken.finish: disk full"):
+        cascade(log).run(100, [Broken(), after])
+    assert after.status == "ok"

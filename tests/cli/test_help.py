@@ -1,0 +1,39 @@
+"""Meta-test: every command's --help shows an example, and the choice lists come from the model registry."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from forklift_cosim.orchestration.cli.commands import build_parser
+from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS
+
+
+def _commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
+    yield prefix, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _commands(sub, prefix + (name,))
+
+
+COMMANDS = list(_commands(build_parser()))
+
+
+@pytest.mark.parametrize("path, parser", COMMANDS, ids=[" ".join(p) or "forklift-cosim" for p, _ in COMMANDS])
+def test_every_help_has_an_example(path, parser):
+    text = parser.format_help()
+    assert "example" in text and "forklift-cosim " + " ".join(path) in text, text
+
+
+def test_the_commands_are_all_reachable_from_one_entry_point():
+    assert {p[0] for p, _ in COMMANDS if len(p) == 1} == {"build", "run", "demo", "campaign", "studies", "trace",
+                                                          "export"}
+
+
+@pytest.mark.parametrize("command", ["run", "demo", "export"])
+def test_tracker_choices_are_the_registry(command):
+    [parser] = [p for path, p in COMMANDS if path == (command,)]
+    [action] = [a for a in parser._actions if "--tracker" in a.option_strings]
+    assert tuple(action.choices) == TRACKER_KEYS == ("lqr", "mpc", "mppi", "pid")
