@@ -1,5 +1,5 @@
 # make demo : set up (venv, install, build FMUs) and run the default cascade
-# make test : set up and run the test suite (slow tests excluded; `make test-all` runs them)
+# make test : set up, type-check and run the test suite (slow tests excluded; `make test-all` runs them)
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -23,7 +23,9 @@ fmus: $(INSTALLED)
 demo: fmus
 	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
 
+# mypy (configured in pyproject.toml), then pytest on 2 xdist workers (-n auto in addopts).
 test: fmus
+	$(VENV)/bin/mypy
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest
 
 test-all: fmus

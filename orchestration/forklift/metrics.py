@@ -143,7 +143,7 @@ class MetricsObserver(Observer):
         for i, samples in self._saturated_samples.items():
             component = self.run.components[i]
             m[f"saturation_time_{component.name}"] = samples * self.every[i] * component.period_ns * 1e-9
-        if self._tracker_last is not None:
+        if self._tracker_last is not None and self.tracker is not None:
             names = self._index[self.tracker]
             if "progress" in names:
                 m["final_progress"] = self._tracker_last[names["progress"]]
@@ -155,8 +155,10 @@ class MetricsObserver(Observer):
 
     def _fork_tip_metrics(self) -> dict[str, Any]:
         pallet = (self.run.scene or {}).get("pallet")
-        names = self._index[self.plant]
         last = self._plant_at_done or self._plant_last
+        if self.plant is None or last is None:
+            return {}
+        names = self._index[self.plant]
         if not pallet or not all(k in names for k in ("fork_tip_x", "fork_tip_y", "fork_height")):
             return {}
         # Pocket entrance: the pallet face nearest the truck, at the pallet's centre line.

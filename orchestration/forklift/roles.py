@@ -38,7 +38,7 @@ MODELS = (
     Model("ForkLoop", CONTROLLER),
 )
 PLANT_MODEL = next(m.name for m in MODELS if m.role == PLANT)
-TRACKER_MODELS = {m.key: m.name for m in MODELS if m.role == TRACKER}  # key -> model name
+TRACKER_MODELS: dict[str, str] = {str(m.key): m.name for m in MODELS if m.role == TRACKER}  # key -> model name
 TRACKER_KEYS = tuple(TRACKER_MODELS)
 SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
 _ROLE_OF = {m.name: m.role for m in MODELS}
