@@ -9,7 +9,7 @@ Prints one JSON object:
 - read_seconds: Trace.all_signals reading every component back in one pass.
 
 Each component has 4 inputs and 20 outputs (about the plant's size; --outputs 2 gives the
-small messages of DESIGN.md's measured figure). None is the plant, so /tf and /scene are not
+small messages of the recorder's earlier measured figure). None is the plant, so /tf and /scene are not
 written (their cost is two messages per 40 ms of simulated time).
 
 Run: .venv/bin/python benchmarks/recording.py [--steps N] [--outputs N]

@@ -1,6 +1,6 @@
 """Scripted test campaigns: a TOML file expands into resolved runs, an executor runs them in
 isolated processes (locally or on a Dask cluster), criteria judge each run, and the reports
-are made from the results alone (orchestration/campaign_report.py).
+are made from the results alone (campaign/report.py).
 
 The file format is documented with examples in campaigns/README.md. In short:
 
@@ -13,7 +13,7 @@ The file format is documented with examples in campaigns/README.md. In short:
 Every run is one process of its own (`python -c ...worker_main()`), so a crash in native FMU
 code only loses that run. A run's directory runs/<id>/ holds trace.mcap, worker.log and
 metrics.json; metrics.json is written atomically and records the run's hash, which is what
-`--resume` compares. A campaign's runs reach the FMUs only through FMI (run.run_system).
+`--resume` compares. A campaign's runs reach the FMUs only through FMI (forklift/app.run_system).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "i
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
 
-# Metric names a criterion may use (orchestration/metrics.py); saturation_time_<component> too.
+# Metric names a criterion may use (orchestration/forklift/metrics.py); saturation_time_<component> too.
 KNOWN_METRICS = (
     "status", "rms_lateral_error", "max_lateral_error", "settling_time", "rms_heading_error",
     "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",

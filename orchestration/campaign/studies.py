@@ -4,12 +4,12 @@ Each claim is one campaign file campaigns/studies/<key>.toml holding one scenari
 campaigns/studies/all.toml is those scenarios in one campaign (made by `combine`, checked by a
 unit test). This module maps a scenario to its claim (the sentence, the article section and an
 analysis), and writes studies.html from a campaign's outputs alone: summary.json, each run's
-metrics.json and its trace (orchestration/trace.py).
+metrics.json and its trace (orchestration/trace/).
 
     forklift-cosim studies --fmu-dir build/fmus
     forklift-cosim studies --report-only --out DIR
 
-The first runs the campaign (orchestration/campaign.run_campaign) and then writes DIR/studies.html;
+The first runs the campaign (campaign/spec.run_campaign) and then writes DIR/studies.html;
 the second only writes the page from a finished campaign's DIR.
 """
 
@@ -291,7 +291,7 @@ def analyse_nonminimum_phase(runs):
         final_sign = math.copysign(1.0, front[-1])
         wrong_way = float(max(0.0, -(final_sign * rear).min()))
         # The front axle as a double integrator: y'' = v*omega = -v^2 tan(delta)/L for small yaw
-        # (rear steer, DESIGN.md), from the measured v and steer angle.
+        # (rear steer, article §7), from the measured v and steer angle.
         v, delta = plant["v"][after], plant["steer_angle"][after]
         predicted = double_integral(t, -v * v * np.tan(delta) / wheelbase)
         fit_error = float(np.abs(front - predicted).max() / max(np.abs(front).max(), 1e-9))
@@ -742,7 +742,7 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None) -> Path:
 
 
 def write_if_study(campaign_file: str | Path, out_dir: Path) -> list[Path]:
-    """The hook for orchestration/campaign.run_campaign: [DIR/studies.html] when the campaign holds
+    """The hook for campaign/spec.run_campaign: [DIR/studies.html] when the campaign holds
     a study scenario (one named after a claim), else []."""
     names = scenario_descriptions(Path(campaign_file))
     return [write_studies(Path(out_dir), Path(campaign_file))] if set(names) & set(CLAIMS_BY_KEY) else []

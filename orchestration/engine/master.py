@@ -1,4 +1,4 @@
-"""The multi-rate master algorithm (DESIGN.md, "Master algorithm semantics").
+"""The multi-rate master algorithm (docs/architecture.md, "Master semantics").
 
 It knows simulators, periods in integer nanoseconds and resolved links; nothing of
 files, FMUs, MCAP or campaigns.

@@ -1,6 +1,6 @@
 """McapRecorder: the observer that writes a run's trace as one MCAP file.
 
-Layout of the file (DESIGN.md, "Traces (MCAP)"):
+Layout of the file (docs/architecture.md, "Traces"):
 - metadata `run` (system, base tick, stop time, then the master's run metadata), metadata
   `parameters` ("<component>.<parameter>" -> value in force) and, written by finish(),
   metadata `status` (ok | failed | interrupted, end time);

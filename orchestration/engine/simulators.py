@@ -3,7 +3,7 @@
 The master sees only this interface, so its timing can be tested with fake simulators
 and the monolithic reference (orchestration/reference.py) can run the same master.
 Each simulator fixes, once, which inputs it is given and which outputs it returns, so
-every step is one batched set, one doStep and one batched get (DESIGN.md).
+every step is one batched set, one doStep and one batched get (docs/architecture.md, "Master semantics").
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The monolithic reference: the same FMU classes stepped in-process, with no FMI between them.
 
-This is the one place the orchestrator imports fmus/ (DESIGN.md, "Dependencies point one
-way"). It runs the very same master algorithm and the very same FMU code as a co-simulation,
+Besides the `build` command, this is the one place the orchestrator imports fmus/
+(docs/architecture.md, "Layers"). It runs the very same master algorithm and the very same FMU code as a co-simulation,
 minus the C and ctypes layers, so tests can require the two to agree to floating-point
 tolerance, and benchmarks can use it as the speed limit of the FMI path.
 """

@@ -1,22 +1,26 @@
-"""The shipped smoke campaign through the CLI, as CI runs it."""
+"""The shipped smoke campaign through the CLI, found by its name as package data.
+
+Its s_curve half (one round of 2 runs on 2 workers, the harder path with both payloads) keeps
+the suite fast; `make test-all` runs the whole campaign (test below, slow)."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
+
+import pytest
 
 from forklift_cosim.orchestration.cli.commands import main
 
-SMOKE = Path(__file__).resolve().parents[2] / "campaigns" / "smoke.toml"
 
-
-def test_smoke_campaign_passes_and_writes_every_report(tmp_path, fmu_dir):
+@pytest.mark.parametrize("filters, count", [(["--filter", "path=s_curve"], 2),
+                                            pytest.param([], 4, marks=pytest.mark.slow)])
+def test_smoke_campaign_passes_and_writes_every_report(tmp_path, fmu_dir, filters, count):
     out = tmp_path / "smoke"
-    assert main(["campaign", str(SMOKE), "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)]) == 0
+    assert main(["campaign", "smoke", *filters, "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)]) == 0
     for name in ("summary.csv", "summary.json", "junit.xml", "report.html"):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
     runs = summary["runs"] if isinstance(summary, dict) else summary
-    assert len(runs) >= 4
+    assert len(runs) == count
     for run_dir in (out / "runs").iterdir():
         assert (run_dir / "trace.mcap").exists() and (run_dir / "metrics.json").exists()
