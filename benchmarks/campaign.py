@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.engine.execution import fmu_dir_default
 from forklift_cosim.orchestration.engine.simulators import FmuArchive
 

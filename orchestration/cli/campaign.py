@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forklift_cosim.orchestration.campaign.spec import list_runs, run_campaign
+from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
 from forklift_cosim.orchestration.cli.exit_codes import EPILOG_EXIT_CODES
 
 

@@ -42,7 +42,8 @@ def add_studies_parser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_studies(args) -> int:
     from forklift_cosim.orchestration.campaign import studies
-    from forklift_cosim.orchestration.campaign.spec import default_out, load_campaign, run_campaign
+    from forklift_cosim.orchestration.campaign.runner import default_out, run_campaign
+    from forklift_cosim.orchestration.campaign.spec import load_campaign
     from forklift_cosim.orchestration.engine.errors import BadInput
 
     if args.write_all is not None:

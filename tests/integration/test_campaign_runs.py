@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.campaign.report import _rows, write_junit, write_reports
@@ -351,9 +351,7 @@ def test_a_runs_hash_is_the_same_in_another_process(forklift, tmp_path):
 import json, sys
 from pathlib import Path
 sys.path.insert(0, {str(Path(__file__).parent)!r})
-from forklift_cosim.orchestration.campaign import spec as cp
-from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
+from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.engine.system import load_system
 from test_campaign import fake_variables
 c = cp.load_campaign(Path({str(tmp_path / 'c.toml')!r}))

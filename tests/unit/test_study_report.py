@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from forklift_cosim.orchestration.campaign import studies
-from forklift_cosim.orchestration.campaign.spec import expand, load_campaign
+from forklift_cosim.orchestration.campaign.expand import expand
+from forklift_cosim.orchestration.campaign.spec import load_campaign
 
 
 def test_all_toml_is_the_claim_files_combined():

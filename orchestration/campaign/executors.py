@@ -1,0 +1,120 @@
+"""Executors: the runs on local worker processes or on a Dask cluster, and the campaign's progress bar."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from forklift_cosim.orchestration.engine.system import BadInput
+
+from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, _record, RunTask, _stopping,
+                                                          execute_run, stop_workers)
+
+# --- executors ------------------------------------------------------------------------------------
+
+def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask, dict], None]) -> None:
+    """Run the tasks over `workers` concurrent worker processes."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    _stopping.clear()
+    pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
+    futures: dict = {}
+    try:
+        futures.update({pool.submit(execute_run, task): task for task in tasks})
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for future in done:
+                record = future.result()
+                if record is not None:
+                    on_done(futures[future], record)
+    except BaseException:
+        stop_workers()
+        for future in futures:
+            future.cancel()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
+             on_done: Callable[[RunTask, dict], None]) -> None:
+    """Run the tasks on a Dask cluster: `local` starts a LocalCluster, else the scheduler's address.
+
+    Each task still runs its run in a worker process of its own, so a crash costs one run and not
+    the Dask worker. A remote cluster must see the same paths (the output and FMU directories)."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise BadInput("--dask needs dask[distributed]: pip install 'forklift-cosim[dask]'") from None
+    import logging
+
+    cluster = None
+    try:
+        if address == "local":
+            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address, timeout=10)
+            except (OSError, TimeoutError, ValueError) as error:
+                raise BadInput(f"--dask {address}: cannot reach the scheduler: {error}") from None
+        with client:
+            futures = [client.submit(execute_run, task, key=f"run-{task.run_id}-{task.hash[:12]}", pure=False)
+                       for task in tasks]
+            by_key = {future.key: task for future, task in zip(futures, tasks)}
+            try:
+                for future in as_completed(futures):
+                    task = by_key[future.key]
+                    try:
+                        record = future.result()
+                    except Exception as error:  # the Dask worker itself died or the task could not run
+                        record = _record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
+                                         wall_time=0.0, sim_time=0.0, metrics={"status": "crashed"}, warnings=[])
+                        Path(task.run_dir).mkdir(parents=True, exist_ok=True)
+                        write_json_atomic(Path(task.run_dir) / "metrics.json", record)
+                    if record is not None:
+                        on_done(task, record)
+            except BaseException:
+                client.cancel(futures)
+                raise
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+# --- progress -------------------------------------------------------------------------------------
+
+class CampaignProgress:
+    """done/total, failures and the ETA on stderr: one line per run, or a live line on a terminal."""
+
+    def __init__(self, total: int, stream=None, width: int = 28):
+        self.total = total
+        self.done = 0
+        self.failed = 0
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.started = time.perf_counter()
+
+    def update(self, run_id: str, record: dict, passed: bool) -> None:
+        self.done += 1
+        self.failed += 0 if passed else 1
+        elapsed = time.perf_counter() - self.started
+        eta = elapsed / self.done * (self.total - self.done)
+        filled = int(self.width * self.done / max(1, self.total))
+        verdict = "pass" if passed else ("FAIL" if record["status"] == "ok" else record["status"].upper())
+        line = (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total}  "
+                f"{self.failed} failed  elapsed {elapsed:5.1f} s  ETA {eta:5.1f} s")
+        if self.stream.isatty():
+            self.stream.write(f"\r\x1b[K{verdict:5s} {run_id}\n{line}")
+        else:
+            self.stream.write(f"{line}  {verdict} {run_id}\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream.isatty() and self.done:
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,180 @@
+"""Running a campaign: prepare (load, expand, select, resolve, check), execute, judge, report."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Sequence
+
+from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.forklift.roles import resolve_roles
+from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
+
+from forklift_cosim.orchestration.campaign.spec import (COMPLETED_STATUSES, Verdict, Campaign, RunPoint, Run,
+                                                        campaign_file, load_campaign)
+from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
+from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
+from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress
+
+# --- the command ----------------------------------------------------------------------------------
+
+def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
+    """(passed, verdicts of the criteria): a run passes when it finished ok and met every criterion."""
+    if record is None:
+        return False, []
+    verdicts = [criterion.judge(record.get("metrics", {})) for criterion in run.point.criteria]
+    return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
+
+
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
+            build: bool = True) -> tuple[Campaign, list[Run]]:
+    """Load, expand, select and resolve a campaign's runs, checked against the FMUs."""
+    from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus
+
+    campaign = load_campaign(path, warn)
+    points = select(expand(campaign), filters)
+    if not points:
+        raise BadInput(f"{path}: --filter {' '.join(filters)} selects no run")
+    base = resolve_roles(load_system(campaign.system))
+    if build:
+        trackers = {p.settings["tracker"].value if "tracker" in p.settings else None: p for p in points}
+        for point in trackers.values():
+            ensure_builtin_fmus(with_tracker_of(base, point), fmu_dir, log=lambda text: print(text, file=sys.stderr))
+    digest = Path(fmu_dir) / "SOURCE_DIGEST"
+    sources = digest.read_text().strip() if digest.exists() else ""
+    runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources)
+    check_runs(runs, fmu_dir, warn)
+    return campaign, runs
+
+
+def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
+    from forklift_cosim.orchestration.forklift.app import with_tracker
+
+    tracker = point.settings.get("tracker")
+    try:
+        return with_tracker(base, tracker.value if tracker else None)
+    except BadInput as error:
+        raise BadInput(f"{tracker.where}: {error}") from None
+
+
+def cpu_count() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def default_out(campaign: Campaign) -> Path:
+    return campaign.out if campaign.out is not None else Path("runs") / "campaigns" / campaign.name
+
+
+def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | None = None, dask: str | None = None,
+                 filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
+                 warn=_warn, progress_stream=None, report: bool = True) -> int:
+    """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
+    from forklift_cosim.orchestration.campaign import report as campaign_report
+    from forklift_cosim.orchestration.campaign import studies
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
+
+    fmu_dir = Path(fmu_dir if fmu_dir is not None else fmu_dir_default()).resolve()
+    path = campaign_file(path)
+    try:
+        campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn)
+    finally:
+        FmuArchive.clear_cache()
+    out_dir = Path(out if out is not None else default_out(campaign)).resolve()
+    runs_dir = out_dir / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    records: dict[str, dict] = {}
+    if resume:
+        for run in runs:
+            record = read_record(runs_dir / run.id / "metrics.json")
+            if record and record.get("hash") == run.hash and record.get("status") in COMPLETED_STATUSES:
+                records[run.id] = record
+    todo = [run for run in runs if run.id not in records]
+    workers = workers or cpu_count()
+    print(f"campaign {campaign.name}: {len(runs)} runs, {len(records)} already done, {len(todo)} to run "
+          f"on {'Dask ' + dask if dask else f'{workers} local worker(s)'}; output in {out_dir}", file=sys.stderr)
+    by_id = {run.id: run for run in runs}
+    progress = CampaignProgress(len(todo), progress_stream)
+
+    def on_done(task: RunTask, record: dict) -> None:
+        records[task.run_id] = record
+        progress.update(task.run_id, record, judge(by_id[task.run_id], record)[0])
+
+    tasks = make_tasks(campaign, todo, runs_dir, fmu_dir)
+    interrupted = False
+    previous = _sigterm_as_interrupt()
+    try:
+        if tasks and dask:
+            run_dask(tasks, dask, workers, on_done)
+        elif tasks:
+            run_local(tasks, workers, on_done)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\ninterrupted: completed runs are kept; --resume runs the rest", file=sys.stderr)
+    finally:
+        progress.close()
+        _restore_sigterm(previous)
+    if report:
+        paths = campaign_report.write_reports(campaign, runs, records, out_dir)
+        paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
+        print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
+    results = [judge(run, records.get(run.id)) for run in runs]
+    passed = sum(1 for ok, _ in results if ok)
+    missing = sum(1 for run in runs if run.id not in records)
+    print(f"campaign {campaign.name}: {passed}/{len(runs)} passed"
+          + (f", {missing} not run" if missing else ""), file=sys.stdout)
+    for run, (ok, verdicts) in zip(runs, results):
+        record = records.get(run.id)
+        if record is not None and not ok:
+            if record["status"] != "ok":
+                reasons = [f"{record['status']}: {(record.get('error') or 'no error message').splitlines()[0]}"]
+            else:
+                reasons = [v.reason for v in verdicts if not v.passed]
+            print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
+    if interrupted:
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
+
+
+def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir: Path) -> list[RunTask]:
+    return [RunTask(run.id, run.hash, campaign.name, run.point.scenario, run.point.seed, run.point.labels,
+                    run.system, str(runs_dir / run.id), str(fmu_dir), campaign.timeout) for run in runs]
+
+
+def _sigterm_as_interrupt():
+    """A kill (SIGTERM) stops the campaign like Ctrl-C: workers stopped, completed runs kept."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn=_warn) -> int:
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
+
+    try:
+        _, runs = prepare(path, fmu_dir=Path(fmu_dir or fmu_dir_default()).resolve(), filters=filters, warn=warn)
+    finally:
+        FmuArchive.clear_cache()
+    for run in runs:
+        shown = {k: v for k, v in run.point.labels.items() if k not in ("scenario", "repeat")}
+        print(f"{run.id}  {run.hash[:12]}  {json.dumps(shown, default=str)}")
+    print(f"{len(runs)} runs", file=sys.stderr)
+    return ExitCode.OK
