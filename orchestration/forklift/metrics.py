@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.engine.execution import PLANT_MODEL, TRACKER_MODELS
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
+from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER
 
-TRACKERS = tuple(TRACKER_MODELS.values())
 FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
 POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork
 
@@ -46,10 +45,11 @@ class MetricsObserver(Observer):
 
     def subscriptions(self, run: RunInfo) -> dict[int, int]:
         self.run = run
-        self.tracker = next((i for i, c in enumerate(run.components) if c.model_name in TRACKERS), None)
+        # The roles were resolved once by the application (forklift.roles.resolve_roles).
+        self.tracker = next((i for i, c in enumerate(run.components) if c.role == TRACKER), None)
         plant_name = run.scene.get("plant") if run.scene else None
         self.plant = next((i for i, c in enumerate(run.components)
-                           if c.name == plant_name or (plant_name is None and c.model_name == PLANT_MODEL)), None)
+                           if c.name == plant_name or (plant_name is None and c.role == PLANT)), None)
         self.every = {}
         self.saturation: dict[int, int] = {}
         for i, component in enumerate(run.components):
@@ -143,7 +143,7 @@ class MetricsObserver(Observer):
         for i, samples in self._saturated_samples.items():
             component = self.run.components[i]
             m[f"saturation_time_{component.name}"] = samples * self.every[i] * component.period_ns * 1e-9
-        if self._tracker_last is not None:
+        if self._tracker_last is not None and self.tracker is not None:
             names = self._index[self.tracker]
             if "progress" in names:
                 m["final_progress"] = self._tracker_last[names["progress"]]
@@ -155,8 +155,10 @@ class MetricsObserver(Observer):
 
     def _fork_tip_metrics(self) -> dict[str, Any]:
         pallet = (self.run.scene or {}).get("pallet")
-        names = self._index[self.plant]
         last = self._plant_at_done or self._plant_last
+        if self.plant is None or last is None:
+            return {}
+        names = self._index[self.plant]
         if not pallet or not all(k in names for k in ("fork_tip_x", "fork_tip_y", "fork_height")):
             return {}
         # Pocket entrance: the pallet face nearest the truck, at the pallet's centre line.
