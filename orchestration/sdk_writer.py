@@ -25,11 +25,12 @@ def sdk_available() -> bool:
 class SdkWriter:
     """register_schema / register_channel / add_message / add_metadata / add_attachment / finish.
 
-    `context` is the foxglove.Context the channels are created in (a new one by default);
-    pass the live server's to publish the same channels to it.
+    `context` is the foxglove.Context the channels are created in (a new one by default).
+    Without a `path` there is no file: the channels reach only the context's other sinks
+    (the live server, live.py), and metadata and attachments are dropped.
     """
 
-    def __init__(self, path: str | Path, chunk_size: int = 1 << 20, context=None):
+    def __init__(self, path: str | Path | None, chunk_size: int = 1 << 20, context=None):
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -37,8 +38,8 @@ class SdkWriter:
         self.context = context if context is not None else foxglove.Context()
         # One compression thread: the simulation already keeps the other core busy.
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size, compression_threads=0)
-        self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self.context,
-                                          writer_options=options)
+        self._writer = None if path is None else foxglove.open_mcap(
+            Path(path), allow_overwrite=True, context=self.context, writer_options=options)
         self._schemas: list = []
         self._channels: list = []
         self.loggers: list = []  # channel id -> its log(bytes, log_time) function
@@ -62,14 +63,26 @@ class SdkWriter:
         self.loggers[channel_id](data, log_time)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._writer.write_metadata(name, dict(data))
+        if self._writer is not None:
+            self._writer.write_metadata(name, dict(data))
 
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
-        self._writer.attach(log_time=log_time, create_time=create_time, name=name, media_type=media_type, data=bytes(data))
+        if self._writer is not None:
+            self._writer.attach(log_time=log_time, create_time=create_time, name=name, media_type=media_type, data=bytes(data))
+
+    def flush(self) -> None:
+        """Header, metadata and attachments are on disk as soon as written."""
 
     def finish(self) -> None:
+        """Write the summary and close the file; the channels leave every sink."""
         try:
-            self._writer.close()
+            if self._writer is not None:
+                self._writer.close()
         finally:
             for channel in self._channels:
                 channel.close()
+
+    def close(self) -> None:
+        """After finish(), or after a failure: nothing left open but what finish() closes."""
+        if self._writer is not None:
+            self._writer.close()

@@ -1,0 +1,139 @@
+"""The live view: a run served to Foxglove over its WebSocket protocol while it runs (`run --live`).
+
+`LiveView` is the trace recorder (recorder.McapRecorder) writing into a Foxglove SDK WebSocket
+server instead of a file, so the live view has the trace's topics, schemas, decimation and
+scene. The trace itself is written as usual by its own recorder; `RealTimePacer` slows the
+run down to the wall clock (`--realtime`), otherwise the run is free-running.
+
+The server binds 127.0.0.1 only. It advertises the Time capability and broadcasts the
+simulation time, so Foxglove's clock follows the run. A client that connects late still gets
+the path and pallet: the messages of `LATCHED_TOPICS` are sent again every `relatch_period_s`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+from .observer import Observer, RunInfo
+from .recorder import STATIC_SCENE_TOPIC, McapRecorder
+from .sdk_writer import SdkWriter
+
+LOCALHOST = "127.0.0.1"
+DEFAULT_PORT = 8765  # Foxglove's default for WebSocket connections
+LATCHED_TOPICS = frozenset({STATIC_SCENE_TOPIC})
+INSTALL_HINT = "pip install 'forklift-cosim[live]' (make installs it)"
+
+
+class LiveUnavailable(Exception):
+    """The live view cannot start: the SDK is missing or the port is taken; the message says which."""
+
+
+def _import_foxglove():
+    try:
+        import foxglove
+    except ImportError as error:
+        raise LiveUnavailable(f"--live needs the Foxglove SDK (foxglove-sdk), which is not installed: {INSTALL_HINT}") from error
+    return foxglove
+
+
+class LiveServer:
+    """A Foxglove WebSocket server on 127.0.0.1:`port` (0: any free port) with its own channel context."""
+
+    def __init__(self, port: int = DEFAULT_PORT, name: str = "forklift-cosim"):
+        foxglove = _import_foxglove()
+        from foxglove.websocket import Capability
+
+        if not (isinstance(port, int) and 0 <= port <= 65535):
+            raise LiveUnavailable(f"--live port must be 0..65535, got {port!r}")
+        self.context = foxglove.Context()
+        try:
+            self.server = foxglove.start_server(name=name, host=LOCALHOST, port=port, context=self.context,
+                                                capabilities=[Capability.Time])
+        except Exception as error:  # the SDK raises its own error type for a port in use
+            raise LiveUnavailable(f"--live: cannot serve on {LOCALHOST}:{port} ({error})") from error
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    @property
+    def url(self) -> str:
+        return f"ws://{LOCALHOST}:{self.port}"
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+class _ServerWriter(SdkWriter):
+    """SdkWriter without a file, on the server's context; re-sends latched topics and the clock."""
+
+    def __init__(self, live: LiveServer, relatch_period_s: float):
+        super().__init__(None, context=live.context)
+        self._live = live
+        self._latched: dict[int, bytes] = {}
+        self._relatch_period_s = relatch_period_s
+        self._next_relatch = 0.0
+        self._last_time_ns = 0
+        self._latched_ids: set[int] = set()
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        channel_id = super().register_channel(topic, message_encoding, schema_id, metadata)
+        if topic in LATCHED_TOPICS:
+            self._latched_ids.add(channel_id)
+        return channel_id
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        self.loggers[channel_id](data, log_time)
+        if channel_id in self._latched_ids:
+            self._latched[channel_id] = bytes(data)
+        if log_time > self._last_time_ns:
+            self._last_time_ns = log_time
+            now = time.monotonic()
+            if now >= self._next_relatch:
+                self._next_relatch = now + self._relatch_period_s
+                self._live.server.broadcast_time(log_time)
+                for latched_id, latched in self._latched.items():
+                    self.loggers[latched_id](latched, log_time)
+
+    def finish(self) -> None:
+        self._live.server.broadcast_time(self._last_time_ns)
+        super().finish()
+
+
+class LiveView(McapRecorder):
+    """The recorder's channels, published to `live` instead of written to a file."""
+
+    def __init__(self, live: LiveServer, relatch_period_s: float = 1.0, **recorder_options):
+        super().__init__(None, writer_factory=lambda path, chunk_size: _ServerWriter(live, relatch_period_s),
+                         **recorder_options)
+        self.live = live
+
+
+class RealTimePacer(Observer):
+    """Holds each step back until the wall clock has caught up with the simulation time (`--realtime`).
+
+    It paces on the slowest component, every step that ends `period_ns` or more after the last
+    pace, so it sleeps about every 20 ms of simulated time; a run slower than real time is not
+    slowed further.
+    """
+
+    def __init__(self, period_ns: int = 20_000_000):
+        self.period_ns = period_ns
+        self._start_wall = 0.0
+
+    def subscriptions(self, run: RunInfo) -> dict[int, int]:
+        if not run.components:
+            return {}
+        index = max(range(len(run.components)), key=lambda i: run.components[i].period_ns)
+        every = max(1, round(self.period_ns / run.components[index].period_ns))
+        return {index: every}
+
+    def start(self, run: RunInfo) -> None:
+        self._start_wall = time.monotonic()
+
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+        ahead = self._start_wall + t_ns / 1e9 - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)

@@ -1,0 +1,226 @@
+"""The live view (LiveView over the Foxglove SDK's WebSocket server), the SDK trace writer, and
+plots of failed or unfinished traces. Synthetic runs: no FMU."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+
+import orjson
+import pytest
+
+from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.recorder import McapFileWriter, McapRecorder
+from forklift_cosim.orchestration.trace import Trace
+
+foxglove = pytest.importorskip("foxglove", reason="the live extra (foxglove-sdk) is not installed")
+websockets_client = pytest.importorskip("websockets.sync.client")
+
+from forklift_cosim.orchestration.live import LiveServer, LiveView, RealTimePacer  # noqa: E402
+from forklift_cosim.orchestration.sdk_writer import SdkWriter  # noqa: E402
+
+PERIOD_NS = 10_000_000
+SUBPROTOCOL = "foxglove.sdk.v1"  # the protocol the SDK's server speaks (Foxglove's WebSocket protocol)
+
+
+def synthetic_run() -> RunInfo:
+    components = (
+        ComponentInfo("loop", "PID", PERIOD_NS, ("ref", "meas"), ("u",), {"u": "A"}),
+        ComponentInfo("plant", "Toy", PERIOD_NS, ("u",), ("x", "y", "yaw", "fork_height"),
+                      {"x": "m", "y": "m", "yaw": "rad", "fork_height": "m"}),
+    )
+    return RunInfo("toy", components, PERIOD_NS, 100 * PERIOD_NS,
+                   scene={"path": [[0.0, 0.0], [5.0, 0.0]], "plant": "plant"})
+
+
+def step(observer, k: int) -> None:
+    t_ns = k * PERIOD_NS
+    observer.on_step(0, t_ns, [1.0, 0.5], [0.1 * k])
+    observer.on_step(1, t_ns, [0.1 * k], [0.01 * k, 0.0, 0.0, 0.2])
+
+
+class Client:
+    """A minimal Foxglove WebSocket client: advertisements, subscriptions, binary message data."""
+
+    def __init__(self, socket):
+        self.socket = socket
+        self.channels: dict[str, dict] = {}
+        self.by_subscription: dict[int, str] = {}
+
+    def read_advertisements(self, topics: set[str], timeout: float = 5.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not topics <= set(self.channels):
+            message = self.socket.recv(timeout=max(0.01, deadline - time.monotonic()))
+            if isinstance(message, str):
+                data = json.loads(message)
+                if data["op"] == "advertise":
+                    self.channels.update({c["topic"]: c for c in data["channels"]})
+
+    def subscribe(self, topics) -> None:
+        subscriptions = []
+        for number, topic in enumerate(topics, start=1):
+            subscriptions.append({"id": number, "channelId": self.channels[topic]["id"]})
+            self.by_subscription[number] = topic
+        self.socket.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+
+    def messages(self, quiet: float = 1.0) -> list[tuple[str, int, dict]]:
+        """(topic, log time [ns], decoded JSON) of every message data frame until `quiet` s pass without one."""
+        received = []
+        while True:
+            try:
+                frame = self.socket.recv(timeout=quiet)
+            except TimeoutError:
+                return received
+            if isinstance(frame, bytes) and frame[0] == 0x01:  # message data
+                subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                received.append((self.by_subscription[subscription], log_time, orjson.loads(frame[13:])))
+
+
+def wait_for_subscribers(view: LiveView, timeout: float = 5.0) -> None:
+    """Until the server has subscribed every channel of the live view (it does so asynchronously)."""
+    deadline = time.monotonic() + timeout
+    while not all(channel.has_sinks() for channel in view._writer._channels):
+        assert time.monotonic() < deadline, "the server did not subscribe the channels"
+        time.sleep(0.01)
+
+
+def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tmp_path):
+    run = synthetic_run()
+    live = LiveServer(port=0)
+    view = LiveView(live)
+    trace_path = tmp_path / "run.mcap"
+    recorder = McapRecorder(trace_path)
+    try:
+        for observer in (view, recorder):
+            observer.subscriptions(run)
+            observer.start(run)
+        with websockets_client.connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=5) as socket:
+            client = Client(socket)
+            topics = {"/signals/loop", "/signals/plant", "/tf", "/scene", "/scene/static", "/events"}
+            client.read_advertisements(topics)
+            client.subscribe(sorted(topics))
+            wait_for_subscribers(view)
+            for k in range(1, 101):
+                step(view, k)
+                step(recorder, k)
+            view.on_event(50 * PERIOD_NS, "warning", "loop", "saturated")
+            recorder.on_event(50 * PERIOD_NS, "warning", "loop", "saturated")
+            received = client.messages()
+    finally:
+        view.finish("ok")
+        recorder.finish("ok")
+        live.stop()
+    trace = Trace(trace_path)
+    schemas = {c["topic"]: c["schema"] for c in trace.info()["channels"]}
+    assert {topic: client.channels[topic]["schemaName"] for topic in topics} == schemas
+    for topic in ("/signals/loop", "/signals/plant"):
+        assert json.loads(client.channels[topic]["schema"])["properties"] == \
+            {name: spec for name, spec in trace._signal_properties(topic.rpartition("/")[2]).items()}
+    by_topic: dict[str, list] = {}
+    for topic, log_time, data in received:
+        by_topic.setdefault(topic, []).append((log_time, data))
+    loop = by_topic["/signals/loop"]
+    assert [t for t, _ in loop] == [k * PERIOD_NS for k in range(1, 101)]
+    assert loop[9][1] == {"t": 0.1, "ref": 1.0, "meas": 0.5, "u": pytest.approx(1.0)}
+    assert [data for _, data in loop] == [dict(zip(["t", "ref", "meas", "u"], row))
+                                          for row in zip(*(trace.signals("loop")[n].tolist()
+                                                           for n in ("t", "ref", "meas", "u")))]
+    assert by_topic["/tf"][0][1]["child_frame_id"] == "base_link"
+    # the static scene was sent before the client subscribed; the live view sends it again
+    assert any(e["id"] == "path" for _, data in by_topic["/scene/static"] for e in data["entities"])
+    assert [data["message"] for _, data in by_topic["/events"]] == ["saturated"]
+
+
+def test_live_server_binds_localhost_only():
+    live = LiveServer(port=0)
+    try:
+        assert live.url == f"ws://127.0.0.1:{live.port}"
+        import socket
+
+        addresses = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
+        for address in addresses - {"127.0.0.1"}:
+            with socket.socket() as probe:
+                probe.settimeout(1.0)
+                assert probe.connect_ex((address, live.port)) != 0, address
+    finally:
+        live.stop()
+
+
+def test_realtime_pacer_holds_the_run_to_the_wall_clock():
+    run = synthetic_run()
+    pacer = RealTimePacer()
+    assert pacer.subscriptions(run) == {0: 2}  # every 20 ms of simulated time
+    pacer.start(run)
+    begin = time.monotonic()
+    for k in range(1, 16):
+        pacer.on_step(0, 2 * k * PERIOD_NS, [], [])
+    assert time.monotonic() - begin >= 0.29  # 0.3 s simulated
+
+
+@pytest.mark.parametrize("writer", [SdkWriter, McapFileWriter])
+def test_both_writers_write_the_same_trace(tmp_path, writer):
+    path = tmp_path / "run.mcap"
+    run = synthetic_run()
+    recorder = McapRecorder(path, writer_factory=writer)
+    recorder.subscriptions(run)
+    recorder.start(run)
+    for k in range(1, 101):
+        step(recorder, k)
+    recorder.finish("ok")
+    trace = Trace(path)
+    assert trace.components() == ["loop", "plant"]
+    assert trace.info()["complete"] and trace.metadata()["status"]["status"] == "ok"
+    assert trace.signals("plant")["x"].tolist() == pytest.approx([0.01 * k for k in range(1, 101)])
+    assert [c["messages"] for c in trace.info()["channels"] if c["topic"] == "/tf"] == [25]
+
+
+def test_sdk_writer_killed_keeps_its_complete_chunks(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "killed.mcap"
+    script = f"""
+import os, signal
+from forklift_cosim.orchestration.sdk_writer import SdkWriter
+writer = SdkWriter({str(path)!r}, chunk_size=16384)
+writer.add_metadata("run", {{"system": "x"}})
+schema = writer.register_schema("s", "jsonschema", b'{{"type": "object", "properties": {{"t": {{"type": "number"}}}}}}')
+channel = writer.register_channel("/signals/c", "json", schema, {{}})
+for k in range(5000):
+    writer.add_message(channel, k * 1000, b'{{"t": %f}}' % (k * 1e-6), k * 1000)
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+    subprocess.run([sys.executable, "-c", script], check=False, timeout=60)
+    trace = Trace(path)
+    assert not trace.info()["complete"]
+    assert trace.metadata()["run"] == {"system": "x"}
+    assert 4000 < len(trace.signals("c")["t"]) < 5000
+
+
+def test_failed_and_unfinished_traces_plot_to_their_end(tmp_path):
+    from forklift_cosim.orchestration.plots import plot
+
+    run = synthetic_run()
+    failed = tmp_path / "failed.mcap"
+    recorder = McapRecorder(failed)
+    recorder.subscriptions(run)
+    recorder.start(run)
+    for k in range(1, 41):
+        step(recorder, k)
+    recorder.on_event(40 * PERIOD_NS, "error", "plant", "diverged")
+    recorder.finish("failed")
+    assert plot(failed, signals=["plant.x"], out=tmp_path / "failed.png").stat().st_size > 5000
+
+    unfinished = tmp_path / "unfinished.mcap"
+    recorder = McapRecorder(unfinished, chunk_size=2048, writer_factory=McapFileWriter)
+    recorder.subscriptions(run)
+    recorder.start(run)
+    for k in range(1, 101):
+        step(recorder, k)
+    recorder._writer.flush()  # as a killed process leaves it: no summary, no footer
+    trace = Trace(unfinished)
+    assert trace.info()["status"] == "incomplete"
+    out = plot(unfinished, patterns=["plant.*"], out=tmp_path / "unfinished.svg")
+    text = out.read_text()
+    assert "status incomplete" in text and "ends at t = " in text
