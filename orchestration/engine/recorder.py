@@ -81,6 +81,27 @@ def _media_type(name: str) -> str:
     return mimetypes.guess_type(name)[0] or "application/octet-stream"
 
 
+class McapFileWriter(Writer):
+    """The `mcap` package's Writer on a file it owns: zstd chunks written out as each fills."""
+
+    def __init__(self, path, chunk_size: int = 1 << 20):
+        self._file = open(path, "wb")
+        super().__init__(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def default_writer_factory() -> Callable:
+    """SdkWriter when the Foxglove SDK is installed (it writes the same file faster), else McapFileWriter."""
+    from .sdk_writer import SdkWriter, sdk_available
+
+    return SdkWriter if sdk_available() else McapFileWriter
+
+
 class _PlantView:
     """Where the plant's pose and fork height sit in its output list."""
 
@@ -106,6 +127,8 @@ class McapRecorder(Observer):
         pose the truck; the run's scene["plant"] overrides it when set. Without such a component
         there is no /tf and no truck.
     chunk_size: uncompressed bytes per zstd chunk: what a crash can lose.
+    writer_factory: (path, chunk_size) -> the writer; default: the Foxglove SDK's (SdkWriter, the
+        faster, benchmarks/recording_sdk.py) when installed, else the `mcap` package's (McapFileWriter).
     """
 
     def __init__(
@@ -116,6 +139,7 @@ class McapRecorder(Observer):
         scene_rate_hz: float = 25.0,
         plant_component: str | None = "plant",
         chunk_size: int = 1 << 20,
+        writer_factory: Callable | None = None,
     ):
         if not (isinstance(record_period_ns, int) and record_period_ns > 0):
             raise ValueError(f"record_period_ns must be an integer > 0, got {record_period_ns!r}")
@@ -130,8 +154,8 @@ class McapRecorder(Observer):
         self.scene_period_ns = round(1e9 / scene_rate_hz)
         self.plant_component = plant_component
         self.chunk_size = chunk_size
-        self._stream = None
-        self._writer: Writer | None = None
+        self.writer_factory = writer_factory or default_writer_factory()
+        self._writer = None
         self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
         self._handlers: list[Callable] = []
         self._lines: dict[str, list] = {}
@@ -189,8 +213,7 @@ class McapRecorder(Observer):
         if run.scene.get("pallet"):
             static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
 
-        self._stream = open(self.path, "wb")
-        writer = self._writer = Writer(self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
+        writer = self._writer = self.writer_factory(self.path, self.chunk_size)
         writer.start(library="forklift-cosim")
         writer.add_metadata("run", {
             "system": run.system_name,
@@ -224,6 +247,7 @@ class McapRecorder(Observer):
                     "model_name": component.model_name,
                     "period_ns": str(component.period_ns),
                     "record_every": str(call_every * signal_stride),
+                    "index": str(index),  # the system's order; writers may store channels otherwise
                 })
                 write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
             if index == plant:
@@ -235,7 +259,7 @@ class McapRecorder(Observer):
         if static:
             self._write(channel(STATIC_SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA), 0, foxglove.scene_update(static))
         # Put header, metadata and attachments on disk now, so even an early crash leaves them.
-        self._stream.flush()
+        writer.flush()
 
     @staticmethod
     def _ignore(t_ns, inputs, outputs) -> None:
@@ -301,17 +325,16 @@ class McapRecorder(Observer):
 
     def finish(self, status: str) -> None:
         """Write the final status and the summary, and close the file. Safe to call twice."""
-        if self._finished or self._stream is None:
+        if self._finished or self._writer is None:
             return
         self._finished = True
         try:
-            if self._writer is not None:
-                level = _STATUS_LEVEL.get(status, "error")
-                self._write(self._events_channel, self._last_t_ns,
-                            foxglove.log(self._last_t_ns, level, "recorder", f"run finished: {status}"))
-                self._writer.add_metadata("status", {"status": str(status), "end_time_ns": str(self._last_t_ns)})
-                self._writer.finish()
+            level = _STATUS_LEVEL.get(status, "error")
+            self._write(self._events_channel, self._last_t_ns,
+                        foxglove.log(self._last_t_ns, level, "recorder", f"run finished: {status}"))
+            self._writer.add_metadata("status", {"status": str(status), "end_time_ns": str(self._last_t_ns)})
+            self._writer.finish()
         finally:
-            self._stream.close()
+            self._writer.close()
         if status not in FINISH_STATUSES:
             raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")

@@ -32,11 +32,6 @@ from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_T
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_ROWS = 10_000
-# Shown by `trace plot` when no signal is named, those present in the trace.
-DEFAULT_PLOT_SIGNALS = (
-    "plant.v", "plant.steer_angle", "tracker.lateral_error", "tracker.heading_error",
-    "plant.fork_height", "plant.drive_current",
-)
 
 
 class TraceError(Exception):
@@ -188,9 +183,11 @@ class Trace:
             return {record.name: record.data for record in SeekingReader(stream).iter_attachments()}
 
     def components(self) -> list[str]:
-        """Names of the components whose signals are recorded."""
-        return [c.topic[len(SIGNALS_TOPIC_PREFIX):] for c in self._index.channels.values()
-                if c.topic.startswith(SIGNALS_TOPIC_PREFIX)]
+        """Names of the components whose signals are recorded, in the system's order."""
+        channels = [c for c in self._index.channels.values() if c.topic.startswith(SIGNALS_TOPIC_PREFIX)]
+        order = {c.id: int(c.metadata["index"]) if c.metadata.get("index", "").isdigit() else position
+                 for position, c in enumerate(channels)}
+        return [c.topic[len(SIGNALS_TOPIC_PREFIX):] for c in sorted(channels, key=lambda c: order[c.id])]
 
     def _signal_channel(self, component: str) -> Channel:
         for channel in self._index.channels.values():
@@ -324,13 +321,6 @@ def _time_ordered(columns: dict) -> dict:
     return {name: values[order] for name, values in columns.items()}
 
 
-def _split_signal(name: str) -> tuple[str, str]:
-    component, dot, variable = name.partition(".")
-    if not (dot and component and variable):
-        raise TraceError(f"signal '{name}' must be written component.variable, e.g. plant.v")
-    return component, variable
-
-
 # --- info -----------------------------------------------------------------------------------
 def info_text(path) -> str:
     """A human-readable summary of a trace."""
@@ -364,64 +354,13 @@ def info_text(path) -> str:
 
 # --- plot -----------------------------------------------------------------------------------
 def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
-    """Plot `signals` ("component.variable") against time into a PNG; returns its path.
+    """Plot `signals` ("component.variable") against time into a PNG or SVG; returns its path.
 
-    Without signals: those of DEFAULT_PLOT_SIGNALS the trace has (or the first component's
-    first outputs), next to the plant's x-y track over the reference path. Warnings and
-    errors from /events are marked on every time axis. Default PNG: the trace's name + .png.
+    The presets and glob patterns of `trace plot` are in trace/plots.py; this is its plain form.
     """
-    import matplotlib
+    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    trace = Trace(path)
-    components = trace.components()
-    if not components:
-        raise TraceError(f"{trace.path}: no signals recorded")
-    draw_track = not signals
-    if not signals:
-        available = {f"{c}.{v}" for c in components for v in trace.variables(c)}
-        signals = [s for s in DEFAULT_PLOT_SIGNALS if s in available]
-        if not signals:
-            signals = [f"{components[0]}.{v}" for v in trace.variables(components[0])[1:7]]
-    wanted = [_split_signal(s) for s in signals]
-    for component, variable in wanted:
-        if variable not in trace.variables(component):
-            raise TraceError(f"{trace.path}: component '{component}' has no variable '{variable}'; "
-                             f"it has {', '.join(trace.variables(component)[1:])}")
-    data = trace.all_signals(sorted({c for c, _ in wanted} | ({"plant"} if "plant" in components else set())))
-    draw_track = draw_track and "plant" in data and {"x", "y"} <= set(data["plant"])
-    notable = [e for e in trace.events() if e["level"] not in ("info", "debug")]
-
-    rows = len(wanted)
-    figure = plt.figure(figsize=(13 if draw_track else 9, max(3.0, 1.9 * rows)), constrained_layout=True)
-    grid = figure.add_gridspec(rows, 2 if draw_track else 1, width_ratios=[1, 1.4] if draw_track else [1])
-    if draw_track:
-        track = figure.add_subplot(grid[:, 0])
-        reference = trace.scene_path()
-        track.plot(data["plant"]["x"], data["plant"]["y"], label="plant")
-        if reference:  # on top: the track often hides it
-            track.plot(*zip(*reference), "--", color="0.3", lw=1, label="path")
-        track.set(xlabel="x [m]", ylabel="y [m]", title="track")
-        track.set_aspect("equal", adjustable="datalim")
-        track.legend(loc="best")
-    axes = None
-    for row, (component, variable) in enumerate(wanted):
-        axes = figure.add_subplot(grid[row, -1], sharex=axes)
-        values = data[component]
-        unit = trace.units(component).get(variable, "")
-        axes.plot(values["t"], values[variable])
-        axes.set_ylabel(f"{component}.{variable}" + (f" [{unit}]" if unit else ""), fontsize=8)
-        axes.grid(True, alpha=0.3)
-        for event in notable:
-            axes.axvline(event["t"], color="red" if event["level"] in ("error", "fatal") else "orange", lw=0.8, ls=":")
-    axes.set_xlabel("t [s]")
-    figure.suptitle(f"{trace.path.name}: {trace.metadata().get('run', {}).get('system', '')}")
-    out = Path(out_png) if out_png else trace.path.with_suffix(".png")
-    figure.savefig(out, dpi=110)
-    plt.close(figure)
-    return out
+    return plot_signals(path, signals=signals or (), out=out_png)
 
 
 # --- export ---------------------------------------------------------------------------------
@@ -611,6 +550,8 @@ _TRACE_EXAMPLES = """\
 examples:
   forklift-cosim trace info runs/demo/trace.mcap
   forklift-cosim trace plot runs/demo/trace.mcap plant.v tracker.lateral_error --out errors.png
+  forklift-cosim trace plot runs/demo/trace.mcap --preset cascade --out cascade.svg
+  forklift-cosim trace layout --out runs/demo/layout.json
   forklift-cosim trace export runs/demo/trace.mcap --csv runs/demo/csv
   forklift-cosim trace diff old.mcap new.mcap --tol 1e-9 --signal-tol plant.x=1e-3
 """
@@ -658,7 +599,21 @@ def _run_info(args) -> int:
 
 @_command
 def _run_plot(args) -> int:
-    print(f"wrote {plot(args.file, args.signals, args.out)}")
+    from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
+    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
+
+    out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
+                       out=args.out, named=PLOT_PRESETS)
+    print(f"wrote {out}")
+    return 0
+
+
+@_command
+def _run_layout(args) -> int:
+    from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
+
+    layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
+    print(f"wrote {write_layout(args.out, layout)}")
     return 0
 
 
@@ -684,7 +639,7 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
     """
     trace = subparsers.add_parser(
-        "trace", help="inspect MCAP traces (info, plot, export, diff)",
+        "trace", help="inspect MCAP traces (info, plot, export, diff, layout)",
         description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
         epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
@@ -698,16 +653,38 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     info.set_defaults(handler=_run_info)
 
     plot_parser = commands.add_parser(
-        "plot", help="plot signals against time into a PNG", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Plot signals against time, one axis each; warnings and errors are marked. Without "
-                    "signals: speed, steer angle, tracking errors, fork height and drive current, next to "
-                    "the x-y track over the path.",
+        "plot", help="plot signals against time into a PNG or SVG",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Plot signals against time, one axis each; warnings and errors are marked, and a failed "
+                    "or unfinished trace is drawn up to its end with the end and the error marked. Presets: "
+                    "'cascade' (the panels of the Foxglove layout, next to the x-y track over the path and "
+                    "pallet) and one per component (its every signal). Without signals, preset or pattern: "
+                    "'cascade' where the trace has its signals.",
         epilog="examples:\n  forklift-cosim trace plot trace.mcap\n"
-               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png")
+               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png\n"
+               "  forklift-cosim trace plot trace.mcap --preset cascade --out cascade.svg\n"
+               "  forklift-cosim trace plot trace.mcap --preset steer_current\n"
+               "  forklift-cosim trace plot trace.mcap --signals 'plant.*current' '*.i_ref'")
     plot_parser.add_argument("file", help="MCAP trace")
     plot_parser.add_argument("signals", nargs="*", metavar="SIGNAL", help="component.variable, e.g. plant.v")
-    plot_parser.add_argument("--out", metavar="PNG", help="output image (default: the trace's name with .png)")
+    plot_parser.add_argument("--preset", metavar="NAME", help="cascade, or a component's name")
+    plot_parser.add_argument("--signals", dest="patterns", nargs="+", metavar="GLOB",
+                             help="signals matching these fnmatch patterns on component.variable, e.g. 'plant.*current'")
+    plot_parser.add_argument("--out", metavar="FILE", help="output image, .png, .svg or .pdf (default: the trace's name with .png)")
     plot_parser.set_defaults(handler=_run_plot)
+
+    layout_parser = commands.add_parser(
+        "layout", help="write the Foxglove layout for the default cascade",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write a Foxglove layout (JSON, for Foxglove's 'Import from file...'): a 3D view following "
+                    "the truck with the path and pallet, plots of e_y and e_theta, steer angle against its "
+                    "reference and limits, speed, each current loop's current and voltage, fork height, tip "
+                    "margin, and a log of /events. With --trace, its limits and current loops come from that trace.",
+        epilog="examples:\n  forklift-cosim trace layout --out layout.json\n"
+               "  forklift-cosim trace layout --trace runs/demo/trace.mcap --out runs/demo/layout.json")
+    layout_parser.add_argument("--out", metavar="FILE", default="layout.json", help="output file (default: layout.json)")
+    layout_parser.add_argument("--trace", metavar="FILE", help="take the limits and the current loops from this trace")
+    layout_parser.set_defaults(handler=_run_layout)
 
     export_parser = commands.add_parser(
         "export", help="write each component's signals to CSV or Parquet",

@@ -8,13 +8,14 @@ from dataclasses import replace
 import orjson
 import pytest
 
-from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.demo import demo_system
-from forklift_cosim.orchestration.layout import foxglove_layout, layout_leaves, layout_references, trace_layout
-from forklift_cosim.orchestration.plots import match_signals, plot, preset_panels, presets
-from forklift_cosim.orchestration.run import run_system
-from forklift_cosim.orchestration.system import NS_PER_S
-from forklift_cosim.orchestration.trace import Trace, TraceError
+from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.forklift.demo import demo_system
+from forklift_cosim.orchestration.forklift.layout import (PLOT_PRESETS, foxglove_layout, layout_leaves,
+                                                         layout_references, trace_layout)
+from forklift_cosim.orchestration.trace.plots import match_signals, plot, preset_panels, presets
+from forklift_cosim.orchestration.engine.run import run_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 
 
 @pytest.fixture(scope="module")
@@ -65,31 +66,34 @@ def test_layout_takes_the_steer_limit_from_the_trace(demo_trace):
 
 
 def test_trace_layout_command_writes_the_default_layout(tmp_path, capsys):
+    """Without a trace: the plant's default steer limit and the default cascade's two current loops."""
     out = tmp_path / "sub" / "layout.json"
     assert main(["trace", "layout", "--out", str(out)]) == 0
     assert json.loads(out.read_text()) == json.loads(json.dumps(foxglove_layout()))
     assert str(out) in capsys.readouterr().out
+    assert main(["trace", "layout", "--trace", str(tmp_path / "missing.mcap"), "--out", str(out)]) == 2
+    assert "no such trace file" in capsys.readouterr().err
 
 
 def test_cascade_preset_draws_the_layout_panels(demo_trace, tmp_path):
     trace = Trace(demo_trace)
-    panels = preset_panels(trace, "cascade")
+    panels = preset_panels(trace, "cascade", PLOT_PRESETS)
     assert [p.key for p in panels] == [key.partition("!")[2] for key in trace_layout(trace)["configById"]
                                        if key.startswith("Plot!")]
     for suffix in (".png", ".svg"):
-        out = plot(demo_trace, preset="cascade", out=tmp_path / f"cascade{suffix}")
+        out = plot(demo_trace, preset="cascade", out=tmp_path / f"cascade{suffix}", named=PLOT_PRESETS)
         assert out.stat().st_size > 10_000
     assert (tmp_path / "cascade.svg").read_text().lstrip().startswith("<?xml")
 
 
 def test_one_preset_per_component(demo_trace, tmp_path):
     trace = Trace(demo_trace)
-    assert presets(trace) == ["cascade", *trace.components()]
+    assert presets(trace, PLOT_PRESETS) == ["cascade", *trace.components()]
     panels = preset_panels(trace, "steer_current")
     assert [p.series[0].signal for p in panels] == [f"steer_current.{v}" for v in trace.variables("steer_current")[1:]]
     assert plot(demo_trace, preset="fork", out=tmp_path / "fork.png").is_file()
     with pytest.raises(TraceError, match="unknown preset 'nope'; presets: cascade, "):
-        preset_panels(trace, "nope")
+        preset_panels(trace, "nope", PLOT_PRESETS)
 
 
 def test_signal_globs(demo_trace):

@@ -10,15 +10,15 @@ import time
 import orjson
 import pytest
 
-from forklift_cosim.orchestration.observer import ComponentInfo, RunInfo
-from forklift_cosim.orchestration.recorder import McapFileWriter, McapRecorder
-from forklift_cosim.orchestration.trace import Trace
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.engine.recorder import McapFileWriter, McapRecorder
+from forklift_cosim.orchestration.trace.reader import Trace
 
 foxglove = pytest.importorskip("foxglove", reason="the live extra (foxglove-sdk) is not installed")
 websockets_client = pytest.importorskip("websockets.sync.client")
 
-from forklift_cosim.orchestration.live import LiveServer, LiveView, RealTimePacer  # noqa: E402
-from forklift_cosim.orchestration.sdk_writer import SdkWriter  # noqa: E402
+from forklift_cosim.orchestration.engine.live import LiveServer, LiveView, RealTimePacer  # noqa: E402
+from forklift_cosim.orchestration.engine.sdk_writer import SdkWriter  # noqa: E402
 
 PERIOD_NS = 10_000_000
 SUBPROTOCOL = "foxglove.sdk.v1"  # the protocol the SDK's server speaks (Foxglove's WebSocket protocol)
@@ -182,7 +182,7 @@ def test_sdk_writer_killed_keeps_its_complete_chunks(tmp_path):
     path = tmp_path / "killed.mcap"
     script = f"""
 import os, signal
-from forklift_cosim.orchestration.sdk_writer import SdkWriter
+from forklift_cosim.orchestration.engine.sdk_writer import SdkWriter
 writer = SdkWriter({str(path)!r}, chunk_size=16384)
 writer.add_metadata("run", {{"system": "x"}})
 schema = writer.register_schema("s", "jsonschema", b'{{"type": "object", "properties": {{"t": {{"type": "number"}}}}}}')
@@ -199,7 +199,7 @@ os.kill(os.getpid(), signal.SIGKILL)
 
 
 def test_failed_and_unfinished_traces_plot_to_their_end(tmp_path):
-    from forklift_cosim.orchestration.plots import plot
+    from forklift_cosim.orchestration.trace.plots import plot
 
     run = synthetic_run()
     failed = tmp_path / "failed.mcap"

@@ -1,7 +1,8 @@
-"""`trace plot` presets: the cascade's panels, one component's signals, or signals picked by glob patterns.
+"""`trace plot`: named presets, one preset per component, signals picked by name or by glob pattern.
 
-- `cascade`: the panels of the Foxglove layout (layout.cascade_panels) in one figure, next to the
-  x-y track over the path and the pallet (what the layout's 3D panel shows from above);
+- named presets that an application brings, such as the forklift's `cascade` (forklift/layout.py:
+  the panels of its Foxglove layout), drawn next to the x-y track over the path and the pallet
+  (what the layout's 3D panel shows from above);
 - a component's name (e.g. `plant`, `steer_current`): each of its recorded variables on its own axis;
 - `--signals` patterns (fnmatch globs on "component.variable", e.g. `plant.*current`).
 
@@ -15,17 +16,52 @@ from __future__ import annotations
 import fnmatch
 import math
 from pathlib import Path
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
 
-from .layout import PlotPanel, Series, cascade_panels
-from .trace import Trace, TraceError
+from forklift_cosim.orchestration.engine.recorder import SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 
-CASCADE_PRESET = "cascade"
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
+Preset = Callable[[Trace], "list[PlotPanel]"]  # the panels it draws from a trace (those it has)
 
 
-def presets(trace: Trace) -> list[str]:
-    return [CASCADE_PRESET, *trace.components()]
+@dataclass(frozen=True)
+class Series:
+    """One curve: the signal "component.variable" and its legend label; reference curves are dashed."""
+
+    signal: str
+    label: str
+    reference: bool = False
+
+    @property
+    def component(self) -> str:
+        return self.signal.partition(".")[0]
+
+    @property
+    def variable(self) -> str:
+        return self.signal.partition(".")[2]
+
+    @property
+    def message_path(self) -> str:
+        """Foxglove's message path: the topic, then the field."""
+        return f"{SIGNALS_TOPIC_PREFIX}{self.component}.{self.variable}"
+
+
+@dataclass(frozen=True)
+class PlotPanel:
+    """A time plot; `limits` is the symmetric bound ±value drawn with it (None: none)."""
+
+    key: str
+    title: str
+    series: tuple[Series, ...]
+    limits: float | None = None
+    limits_label: str = ""
+
+
+def presets(trace: Trace, named: Mapping[str, Preset] | None = None) -> list[str]:
+    """The named presets (an application's, e.g. the forklift's `cascade`), then one per component."""
+    return [*(named or {}), *trace.components()]
 
 
 def _all_signals(trace: Trace) -> list[str]:
@@ -45,26 +81,17 @@ def match_signals(trace: Trace, patterns: Sequence[str]) -> list[str]:
     return chosen
 
 
-def _models(trace: Trace) -> dict[str, str]:
-    return {c["metadata"]["component"]: c["metadata"].get("model_name", "")
-            for c in trace.info()["channels"] if "component" in c["metadata"]}
-
-
-def preset_panels(trace: Trace, preset: str) -> list[PlotPanel]:
-    """The panels of a preset, keeping only the series the trace has."""
-    if preset == CASCADE_PRESET:
-        available = set(_all_signals(trace))
-        panels = []
-        for panel in cascade_panels(trace.metadata().get("parameters"), _models(trace)):
-            series = tuple(s for s in panel.series if s.signal in available)
-            if series:
-                panels.append(PlotPanel(panel.key, panel.title, series, panel.limits, panel.limits_label))
+def preset_panels(trace: Trace, preset: str, named: Mapping[str, Preset] | None = None) -> list[PlotPanel]:
+    """The panels of a named preset (keeping the series the trace has) or of a component."""
+    named = named or {}
+    if preset in named:
+        panels = named[preset](trace)
         if not panels:
-            raise TraceError(f"{trace.path}: preset '{CASCADE_PRESET}' finds none of its signals "
-                             f"(is this a forklift cascade trace?); try --preset <component> or --signals")
+            raise TraceError(f"{trace.path}: preset '{preset}' finds none of its signals; "
+                             f"try --preset <component> or --signals")
         return panels
     if preset not in trace.components():
-        raise TraceError(f"{trace.path}: unknown preset '{preset}'; presets: {', '.join(presets(trace))}")
+        raise TraceError(f"{trace.path}: unknown preset '{preset}'; presets: {', '.join(presets(trace, named))}")
     return signal_panels(trace, [f"{preset}.{v}" for v in trace.variables(preset)[1:]])
 
 
@@ -80,8 +107,6 @@ def signal_panels(trace: Trace, signals: Sequence[str]) -> list[PlotPanel]:
 def _pallet_outline(trace: Trace):
     """Corners of the pallet's footprint from /scene/static, or None."""
     import orjson
-
-    from .recorder import STATIC_SCENE_TOPIC
 
     for _, message in trace._messages([STATIC_SCENE_TOPIC]):
         for entity in orjson.loads(message.data).get("entities", []):
@@ -172,16 +197,22 @@ def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out, *, track: bool =
     return out
 
 
-def plot(path, preset: str | None = None, signals: Sequence[str] = (), patterns: Sequence[str] = (), out=None) -> Path:
-    """`trace plot`: a preset, explicit signals and/or glob patterns; none of them: the cascade preset
-    where the trace has its signals, else the first component's."""
+def plot(path, preset: str | None = None, signals: Sequence[str] = (), patterns: Sequence[str] = (), out=None,
+         named: Mapping[str, Preset] | None = None) -> Path:
+    """`trace plot`: a preset, explicit signals and/or glob patterns.
+
+    named: the application's presets ({name: Preset}); with none of preset, signals, patterns,
+    the first named preset that finds its signals, else the first component's first outputs.
+    Named presets are drawn next to the x-y track when the trace has a plant with x and y.
+    """
     trace = Trace(path)
     if not trace.components():
         raise TraceError(f"{trace.path}: no signals recorded")
     out = Path(out) if out else trace.path.with_suffix(".png")
+    named = dict(named or {})
     panels: list[PlotPanel] = []
     if preset:
-        panels += preset_panels(trace, preset)
+        panels += preset_panels(trace, preset, named)
     chosen = list(signals)
     available = set(_all_signals(trace))
     for signal in chosen:
@@ -196,11 +227,13 @@ def plot(path, preset: str | None = None, signals: Sequence[str] = (), patterns:
     if patterns:
         chosen += [s for s in match_signals(trace, patterns) if s not in chosen]
     panels += signal_panels(trace, chosen)
-    track = preset == CASCADE_PRESET
+    track = preset in named
     if not panels:
-        try:
-            panels, track = preset_panels(trace, CASCADE_PRESET), True
-        except TraceError:
-            first = trace.components()[0]
-            panels = signal_panels(trace, [f"{first}.{v}" for v in trace.variables(first)[1:7]])
+        for name, make in named.items():
+            panels, track = make(trace), True
+            if panels:
+                break
+    if not panels:
+        first = trace.components()[0]
+        panels, track = signal_panels(trace, [f"{first}.{v}" for v in trace.variables(first)[1:7]]), False
     return plot_panels(trace, panels, out, track=track)

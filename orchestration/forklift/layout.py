@@ -4,7 +4,7 @@
 against its reference and its limits, speed, each current loop's current and voltage, fork
 height, tip margin). `foxglove_layout()` turns them, with a 3D panel that follows the truck and
 a log panel on /events, into the JSON that Foxglove's "Import layout" accepts; `trace plot
---preset cascade` draws the same panels with matplotlib (trace.plot_panels).
+--preset cascade` draws the same panels with matplotlib (`cascade_preset`, trace/plots.py).
 
 Foxglove's layout format: "configById" maps panel ids "<Type>!<name>" to each panel's settings,
 and "layout" is a binary tree of splits {"direction": "row" | "column", "first", "second",
@@ -17,50 +17,19 @@ the log time, which in our traces is the simulation time.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Mapping
 
-from .foxglove import MAP_FRAME, TRUCK_FRAME
-from .recorder import EVENTS_TOPIC, SCENE_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC, TF_TOPIC
+from forklift_cosim.orchestration.engine.foxglove import MAP_FRAME, TRUCK_FRAME
+from forklift_cosim.orchestration.engine.recorder import (EVENTS_TOPIC, SCENE_TOPIC, STATIC_SCENE_TOPIC,
+                                                          TF_TOPIC)
+from forklift_cosim.orchestration.trace.plots import PlotPanel, Series
 
 CURRENT_LOOP_MODEL = "CurrentLoop"
 DEFAULT_CURRENT_LOOPS = ("steer_current", "drive_current")  # the default cascade's current loops
 STEER_LIMIT_PARAMETER = "plant.steer_angle_max"
 
 _COLORS = ("#4e98e2", "#f5774d", "#7fc97f", "#a27bd8", "#e8c547")
-
-
-@dataclass(frozen=True)
-class Series:
-    """One curve: the signal "component.variable" and its legend label; reference curves are dashed."""
-
-    signal: str
-    label: str
-    reference: bool = False
-
-    @property
-    def component(self) -> str:
-        return self.signal.partition(".")[0]
-
-    @property
-    def variable(self) -> str:
-        return self.signal.partition(".")[2]
-
-    @property
-    def message_path(self) -> str:
-        return f"{SIGNALS_TOPIC_PREFIX}{self.component}.{self.variable}"
-
-
-@dataclass(frozen=True)
-class PlotPanel:
-    """A time plot; `limits` is the symmetric bound ±value drawn with it (None: none)."""
-
-    key: str
-    title: str
-    series: tuple[Series, ...]
-    limits: float | None = None
-    limits_label: str = ""
 
 
 def current_loops(models: Mapping[str, str] | None) -> tuple[str, ...]:
@@ -226,14 +195,16 @@ def layout_references(layout: dict) -> dict[str, set[str]]:
     return references
 
 
+def trace_models(trace) -> dict[str, str] | None:
+    """{component: model name} of a trace's /signals channels, or None when they do not say."""
+    models = {c["metadata"]["component"]: c["metadata"].get("model_name", "")
+              for c in trace.info()["channels"] if "component" in c["metadata"]}
+    return models or None
+
+
 def trace_layout(trace) -> dict:
     """The layout for one trace: its limits and its current loops."""
-    models = {}
-    for channel in trace.info()["channels"]:
-        metadata = channel["metadata"]
-        if "component" in metadata:
-            models[metadata["component"]] = metadata.get("model_name", "")
-    return foxglove_layout(trace.metadata().get("parameters"), models or None)
+    return foxglove_layout(trace.metadata().get("parameters"), trace_models(trace))
 
 
 def write_layout(path, layout: dict | None = None) -> Path:
@@ -243,5 +214,15 @@ def write_layout(path, layout: dict | None = None) -> Path:
     return path
 
 
-def plotted_signals(panels: Iterable[PlotPanel]) -> list[str]:
-    return [series.signal for panel in panels for series in panel.series]
+def cascade_preset(trace) -> list[PlotPanel]:
+    """`trace plot --preset cascade`: the layout's plots with the series the trace has."""
+    available = {f"{c}.{v}" for c in trace.components() for v in trace.variables(c)[1:]}
+    panels = []
+    for panel in cascade_panels(trace.metadata().get("parameters"), trace_models(trace)):
+        series = tuple(s for s in panel.series if s.signal in available)
+        if series:
+            panels.append(PlotPanel(panel.key, panel.title, series, panel.limits, panel.limits_label))
+    return panels
+
+
+PLOT_PRESETS = {"cascade": cascade_preset}  # trace/plots.py draws them next to the x-y track
