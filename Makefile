@@ -13,7 +13,7 @@ $(PY):
 
 $(INSTALLED): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,trace,dask,interop]"
+	$(PY) -m pip install --quiet -e ".[test,trace,dask,interop,live]"
 	touch $(INSTALLED)
 
 # Rebuilds only when the staged sources' digest changed (forklift-cosim build --if-stale).

@@ -28,7 +28,7 @@ from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
 from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
-from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
 

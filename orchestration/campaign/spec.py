@@ -631,7 +631,7 @@ def _plant_name(system: SystemSpec, where: str) -> str:
 def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> SystemSpec:
     """The system of one run: tracker swapped, settings assigned to parameters or input start
     values (by the FMU's causality), rates, seeds and events applied."""
-    from forklift_cosim.orchestration.engine.run import with_tracker
+    from forklift_cosim.orchestration.forklift.app import with_tracker
 
     settings = point.settings
     system = base
@@ -850,7 +850,7 @@ def worker_main() -> None:
     if parent and os.getppid() != parent:
         sys.exit(EXIT_INTERRUPTED)  # the parent died before we could follow it
     task: RunTask = pickle.load(sys.stdin.buffer)
-    from forklift_cosim.orchestration.engine.run import run_system
+    from forklift_cosim.orchestration.forklift.app import run_system
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     run_dir = Path(task.run_dir)
@@ -1081,7 +1081,7 @@ def _warn(message: str) -> None:
 def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
             build: bool = True) -> tuple[Campaign, list[Run]]:
     """Load, expand, select and resolve a campaign's runs, checked against the FMUs."""
-    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus
+    from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus
 
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
@@ -1100,7 +1100,7 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
 
 
 def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
-    from forklift_cosim.orchestration.engine.run import with_tracker
+    from forklift_cosim.orchestration.forklift.app import with_tracker
 
     tracker = point.settings.get("tracker")
     try:

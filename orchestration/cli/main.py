@@ -27,6 +27,16 @@ examples:
 """
 
 
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a port number 0..65535")
+    return port
+
+
 def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
@@ -66,13 +76,32 @@ def cmd_build(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+    from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
                             tracker=args.tracker, step=args.step)
     trace = None if args.no_trace else Path(args.out or f"runs/{system.name}/trace.mcap")
-    result = run_system(system, trace_path=trace, fmu_dir=args.fmu_dir, jacobi=True if args.jacobi else None,
-                        progress=not args.quiet, warn=_warn)
+    live, pacing = None, []
+    if args.realtime:
+        from forklift_cosim.orchestration.engine.live import RealTimePacer
+
+        pacing = [RealTimePacer()]
+    if args.live is not None:
+        from forklift_cosim.orchestration.engine.live import LiveServer, LiveUnavailable
+
+        try:
+            live = LiveServer(args.live)
+        except LiveUnavailable as error:
+            print(f"error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"live: {live.url} (Foxglove: Open connection > Foxglove WebSocket); "
+              f"{'paced to real time' if args.realtime else 'free-running'}", flush=True)
+    try:
+        result = run_system(system, trace_path=trace, fmu_dir=args.fmu_dir, jacobi=True if args.jacobi else None,
+                            progress=not args.quiet, warn=_warn, extra_observers=pacing, live=live)
+    finally:
+        if live is not None:
+            live.stop()
     _print_summary(result, trace)
     if args.metrics:
         Path(args.metrics).write_text(json.dumps(result.metrics, indent=2, default=str))
@@ -109,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run a system: a TOML system file, an .ssp archive, or (omitted) the built-in "
                     "'forklift' cascade. Writes an MCAP trace and prints the run's metrics.",
         epilog="examples:\n  forklift-cosim run --stop-time 10\n"
-               "  forklift-cosim run sys.toml --set plant.payload_mass=1500 --jacobi --out out.mcap")
+               "  forklift-cosim run sys.toml --set plant.payload_mass=1500 --jacobi --out out.mcap\n"
+               "  forklift-cosim run --live --realtime      watch it in Foxglove at ws://localhost:8765")
     run.add_argument("system", nargs="?", help="system file (.toml or .ssp), default: the built-in 'forklift'")
     run.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
     run.add_argument("--step", type=float, metavar="S",
@@ -124,13 +154,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--metrics", metavar="FILE.json", help="also write the metrics as JSON")
     run.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--live", type=_port, nargs="?", const=8765, metavar="PORT",
+                     help="serve the run to Foxglove over its WebSocket protocol on 127.0.0.1:PORT (default 8765; "
+                          "0: any free port) while it runs; needs the 'live' extra")
+    run.add_argument("--realtime", action="store_true", help="pace the run to the wall clock (default: as fast as it goes)")
     run.set_defaults(handler=cmd_run)
 
     demo = commands.add_parser(
         "demo", help="run the default cascade on a pallet approach with a fork lift",
         description="Run the default system on the pallet_approach path with a fork lift at the end; write "
-                    "trace.mcap and summary.png (path against the driven track, errors over time) to --out and "
-                    "print a summary.")
+                    "trace.mcap, summary.png (path against the driven track, errors over time) and layout.json "
+                    "(the Foxglove layout for the trace) to --out and print a summary.")
     demo.add_argument("--out", default="runs/demo", help="output directory (default: runs/demo)")
     demo.add_argument("--tracker", choices=("lqr", "mppi", "pid"), default=None, help="path tracker (default: lqr)")
     demo.add_argument("--fmu-dir", type=Path, help=fmu_dir_help)

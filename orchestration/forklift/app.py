@@ -99,24 +99,30 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
 def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, build: bool = True,
-               extra_observers: Sequence = ()) -> RunResult:
+               extra_observers: Sequence = (), live=None) -> RunResult:
+    """live: an engine.live.LiveServer to publish the run to, with the trace's channels, while it runs."""
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
     if build:
         ensure_builtin_fmus(system, fmu_dir, log=warn or print)
     execution = Execution(system, fmu_dir=fmu_dir, jacobi=jacobi, warn=warn)
     metrics = MetricsObserver()
     observers = [metrics, *extra_observers]
+    recording = system.recording
+    recorder_options = dict(
+        decimation={c.name: c.record_every for c in system.components if c.record_every is not None},
+        record_period_ns=round(float(recording.get("record_period", 0.01)) * 1e9),
+        scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
+        plant_component=execution.plant or "plant")
     if trace_path is not None:
         from forklift_cosim.orchestration.engine.recorder import McapRecorder
 
         trace_path = Path(trace_path)
         trace_path.parent.mkdir(parents=True, exist_ok=True)
-        recording = system.recording
-        decimation = {c.name: c.record_every for c in system.components if c.record_every is not None}
-        observers.append(McapRecorder(trace_path, decimation=decimation,
-                                      record_period_ns=round(float(recording.get("record_period", 0.01)) * 1e9),
-                                      scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
-                                      plant_component=execution.plant or "plant"))
+        observers.append(McapRecorder(trace_path, **recorder_options))
+    if live is not None:
+        from forklift_cosim.orchestration.engine.live import LiveView
+
+        observers.append(LiveView(live, **recorder_options))
     if progress:
         from forklift_cosim.orchestration.engine.progress import ProgressBar
 

@@ -1,7 +1,7 @@
 """`forklift-cosim demo`: the default cascade drives a pallet approach, then lifts the pallet.
 
-Writes trace.mcap and summary.png (the path against the driven track, and the errors over
-time) and prints a short summary.
+Writes trace.mcap, summary.png (the path against the driven track, and the errors over
+time) and layout.json (the Foxglove layout to read the trace with), and prints a short summary.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 POCKET_HEIGHT = 0.05  # m: fork underside for an EPAL pocket (22 mm boards, 100 mm opening, 45 mm forks)
@@ -82,4 +82,9 @@ def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None 
         plot_summary(trace, out_dir / "summary.png",
                      f"forklift-cosim demo: {result.status}, {result.real_time_factor:.1f}x real time")
         print(f"summary plot: {out_dir / 'summary.png'}")
+        from forklift_cosim.orchestration.forklift.layout import trace_layout, write_layout
+        from forklift_cosim.orchestration.trace.reader import Trace
+
+        layout = write_layout(out_dir / "layout.json", trace_layout(Trace(trace)))
+        print(f"Foxglove layout: {layout} (open the trace in Foxglove, then Import layout from this file)")
     return _exit_code(result)

@@ -564,7 +564,7 @@ def _run_export(args) -> int:
     import sys
 
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
-    from forklift_cosim.orchestration.engine.run import ensure_builtin_fmus, prepare_system
+    from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus, prepare_system
 
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)

@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
-from forklift_cosim.orchestration.engine.run import prepare_system, run_system
+from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 

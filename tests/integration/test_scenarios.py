@@ -8,7 +8,7 @@ import numpy as np
 
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
-from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
 

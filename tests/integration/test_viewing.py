@@ -13,7 +13,7 @@ from forklift_cosim.orchestration.forklift.demo import demo_system
 from forklift_cosim.orchestration.forklift.layout import (PLOT_PRESETS, foxglove_layout, layout_leaves,
                                                          layout_references, trace_layout)
 from forklift_cosim.orchestration.trace.plots import match_signals, plot, preset_panels, presets
-from forklift_cosim.orchestration.engine.run import run_system
+from forklift_cosim.orchestration.forklift.app import run_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S
 from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 

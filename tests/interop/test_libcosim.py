@@ -29,7 +29,7 @@ from libcosimpy._internal import get_last_error_message  # noqa: E402
 from forklift_cosim.orchestration.engine.execution import Execution  # noqa: E402
 from forklift_cosim.orchestration.engine.observer import Observer  # noqa: E402
 from forklift_cosim.orchestration.interop.osp import export_osp  # noqa: E402
-from forklift_cosim.orchestration.engine.run import prepare_system  # noqa: E402
+from forklift_cosim.orchestration.forklift.app import prepare_system  # noqa: E402
 from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp  # noqa: E402
 
 SAMPLED = ("x", "y", "yaw", "v", "steer_angle")

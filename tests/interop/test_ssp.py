@@ -27,7 +27,7 @@ from interop_support import DATA, zip_ssp
 from forklift_cosim.orchestration.cli.main import main
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
-from forklift_cosim.orchestration.engine.run import prepare_system
+from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.interop.ssp import NS, add_export_parser, export_ssp, load_ssp, seconds_text
 from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_system
 

@@ -1,0 +1,83 @@
+"""`forklift-cosim run --live`: a Foxglove WebSocket client watches a real run, and the trace is still written."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+import subprocess
+import sys
+import time
+
+import orjson
+import pytest
+
+from forklift_cosim.orchestration.trace.reader import Trace
+
+pytest.importorskip("foxglove", reason="the live extra (foxglove-sdk) is not installed")
+websockets_client = pytest.importorskip("websockets.sync.client")
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+TOPICS = ("/signals/plant", "/signals/tracker", "/tf", "/scene", "/scene/static", "/events")
+
+
+def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
+    trace_path = tmp_path / "trace.mcap"
+    command = [sys.executable, "-m", "forklift_cosim.orchestration.cli.main", "run", "--stop-time", "2",
+               "--live", "0", "--realtime", "--quiet", "--out", str(trace_path), "--fmu-dir", str(fmu_dir)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        first = process.stdout.readline()
+        match = re.match(r"live: (ws://127\.0\.0\.1:\d+) ", first)
+        assert match, first + process.stderr.read()
+        channels: dict[str, dict] = {}
+        received: dict[str, list] = {}
+        with websockets_client.connect(match.group(1), subprotocols=[SUBPROTOCOL], open_timeout=10) as socket:
+            deadline = time.monotonic() + 60  # FMUs load before the channels are advertised
+            while not set(TOPICS) <= set(channels):
+                message = socket.recv(timeout=max(0.01, deadline - time.monotonic()))
+                if isinstance(message, str) and json.loads(message)["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in json.loads(message)["channels"]})
+            topic_of = {number: topic for number, topic in enumerate(TOPICS, start=1)}
+            socket.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": number, "channelId": channels[topic]["id"]} for number, topic in topic_of.items()]}))
+            try:
+                while True:
+                    frame = socket.recv(timeout=30)
+                    if isinstance(frame, bytes) and frame[0] == 0x01:
+                        subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                        received.setdefault(topic_of[subscription], []).append((log_time, orjson.loads(frame[13:])))
+            except Exception:  # the run ends, the server closes the connection
+                pass
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    simulated, wall = map(float, re.search(r"simulated ([\d.]+) s in ([\d.]+) s", out).groups())
+    assert simulated == 2.0 and wall >= 1.9  # --realtime: paced to the wall clock
+
+    trace = Trace(trace_path)
+    schemas = {c["topic"]: c["schema"] for c in trace.info()["channels"]}
+    assert {topic: channels[topic]["schemaName"] for topic in TOPICS} == {topic: schemas[topic] for topic in TOPICS}
+    plant = received["/signals/plant"]
+    times = [t for t, _ in plant]
+    assert len(plant) > 50 and times == sorted(times) and times[-1] == 2_000_000_000
+    assert set(plant[-1][1]) == set(trace.variables("plant"))
+    recorded = trace.signals("plant")
+    index = list(recorded["t"]).index(plant[-1][1]["t"])
+    assert plant[-1][1]["x"] == recorded["x"][index]  # the same values as the trace
+    assert received["/tf"][-1][1]["child_frame_id"] == "base_link"
+    assert any(e["id"] == "path" for _, m in received["/scene/static"] for e in m["entities"])
+
+
+def test_live_without_the_sdk_is_a_clear_error():
+    code = ("import sys; sys.modules['foxglove'] = None\n"
+            "from forklift_cosim.orchestration.cli.main import main\n"
+            "sys.exit(main(['run', '--live', '--stop-time', '0.1', '--no-trace']))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "--live needs the Foxglove SDK (foxglove-sdk)" in result.stderr and "forklift-cosim[live]" in result.stderr
+    assert "Traceback" not in result.stderr
