@@ -132,17 +132,30 @@ def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tm
     assert [data["message"] for _, data in by_topic["/events"]] == ["saturated"]
 
 
+def listening_addresses(port: int) -> set[str]:
+    """Local addresses with a listening TCP socket on `port`, from /proc/net/tcp{,6} (Linux)."""
+    addresses = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            address, _, hex_port = local.partition(":")
+            if state == "0A" and int(hex_port, 16) == port:  # 0A: LISTEN
+                addresses.add(address)
+    return addresses
+
+
 def test_live_server_binds_localhost_only():
     live = LiveServer(port=0)
     try:
         assert live.url == f"ws://127.0.0.1:{live.port}"
-        import socket
-
-        addresses = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
-        for address in addresses - {"127.0.0.1"}:
-            with socket.socket() as probe:
-                probe.settimeout(1.0)
-                assert probe.connect_ex((address, live.port)) != 0, address
+        addresses = listening_addresses(live.port)
+        if not addresses:
+            pytest.skip("no /proc/net/tcp to read the listening sockets from")
+        assert addresses == {"0100007F"}  # 127.0.0.1, little-endian hex: not 0.0.0.0, not ::
     finally:
         live.stop()
 
