@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from typing import Sequence
 
+from .errors import BadInput
 from .observer import Observer, RunInfo
 from .recorder import STATIC_SCENE_TOPIC, McapRecorder
 from .sdk_writer import SdkWriter
@@ -25,7 +26,7 @@ LATCHED_TOPICS = frozenset({STATIC_SCENE_TOPIC})
 INSTALL_HINT = "pip install 'forklift-cosim[live]' (make installs it)"
 
 
-class LiveUnavailable(Exception):
+class LiveUnavailable(BadInput):
     """The live view cannot start: the SDK is missing or the port is taken; the message says which."""
 
 

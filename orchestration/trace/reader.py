@@ -27,6 +27,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
 from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
 
@@ -34,8 +35,6 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_ROWS = 10_000
 
 
-class TraceError(Exception):
-    """A trace is missing, unreadable, or lacks what was asked for; the message names the file."""
 
 
 def _read_errors() -> tuple[type[BaseException], ...]:
