@@ -17,6 +17,12 @@ Layout of the file (DESIGN.md, "Traces (MCAP)"):
 - `/events` (foxglove.Log): scenario events, warnings and errors, and the final status.
 Every message has log_time = publish_time = simulation time [ns].
 
+Writer: the Foxglove SDK's MCAP writer (sdk_writer.SdkWriter, Rust) when foxglove-sdk is
+installed, the `mcap` package's (McapFileWriter) otherwise; the SDK-backed recorder takes about
+half the time (benchmarks/recording_sdk.py). Both write the same channels, schemas, chunks and
+summary; the SDK stores channel records in first-message order, so each /signals channel carries
+its component's index in the system ("index" metadata), which Trace.components() sorts by.
+
 Crash safety: messages go into zstd chunks of `chunk_size` bytes (uncompressed), each written to
 disk when full. A process killed before finish() leaves a file without summary or footer; its
 header, metadata, attachments and every complete chunk remain readable (trace.Trace reads
