@@ -28,7 +28,7 @@ import orjson
 from mcap.writer import CompressionType, Writer
 
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
-from forklift_cosim.orchestration.engine.recorder import McapRecorder
+from forklift_cosim.orchestration.engine.recorder import McapRecorder, default_writer_factory
 from forklift_cosim.orchestration.trace.reader import Trace
 
 COMPONENTS = 10
@@ -50,9 +50,9 @@ def synthetic_run(steps: int, outputs: int) -> RunInfo:
     return RunInfo("synthetic", components, PERIOD_NS, steps * PERIOD_NS)
 
 
-def record(path: Path, steps: int, outputs: int) -> tuple[float, list[float]]:
+def record(path: Path, steps: int, outputs: int, writer_factory=None) -> tuple[float, list[float]]:
     run = synthetic_run(steps, outputs)
-    recorder = McapRecorder(path)
+    recorder = McapRecorder(path, writer_factory=writer_factory)
     assert all(every == 1 for every in recorder.subscriptions(run).values())
     inputs = [0.1 * i for i in range(INPUTS)]
     block_costs = []
@@ -112,6 +112,7 @@ def main() -> None:
     messages = steps * COMPONENTS
     print(json.dumps({
         "messages": messages,
+        "writer": default_writer_factory().__name__,
         "values_per_message": 1 + INPUTS + args.outputs,
         "record_seconds": round(seconds, 3),
         "on_step_us": round(statistics.median(block_costs), 2),

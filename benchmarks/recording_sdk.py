@@ -4,8 +4,9 @@ Both write the same 600k signal messages (10 components x 60k steps, 4 inputs + 
 the synthetic run of benchmarks/recording.py) as JSON with the same JSON schemas into zstd
 chunks of 1 MiB, and both files are read back with Trace to check they hold every message.
 
-- recorder_seconds: McapRecorder (python `mcap` Writer), start + every on_step + finish;
-- recorder_on_sdk_seconds: the same McapRecorder writing through sdk_writer.SdkWriter;
+- recorder_seconds: McapRecorder on McapFileWriter (the python `mcap` Writer), start + every
+  on_step + finish, as before the SDK;
+- recorder_on_sdk_seconds: the same McapRecorder on SdkWriter, its default when the SDK is installed;
 - raw_mcap_writer_seconds: a bare loop of orjson + the python `mcap` Writer (recording.py's floor);
 - sdk_seconds: the SDK (foxglove-sdk, a Rust core): one Channel per component in a private
   Context, each row serialised with orjson (the SDK's own dict path uses json.dumps) and
@@ -27,8 +28,9 @@ from pathlib import Path
 
 import orjson
 
-from forklift_cosim.orchestration.recorder import SIGNALS_TOPIC_PREFIX, signal_schema
-from forklift_cosim.orchestration.trace import Trace
+from forklift_cosim.orchestration.engine.recorder import SIGNALS_TOPIC_PREFIX, McapFileWriter, signal_schema
+from forklift_cosim.orchestration.engine.sdk_writer import SdkWriter
+from forklift_cosim.orchestration.trace.reader import Trace
 
 from recording import COMPONENTS, INPUTS, PERIOD_NS, raw_writer, record, synthetic_run
 
@@ -61,21 +63,6 @@ def sdk_record(path: Path, steps: int, outputs: int, threads: int | None) -> flo
     return time.perf_counter() - begin
 
 
-def recorder_on_sdk(path: Path, steps: int, outputs: int) -> float:
-    """McapRecorder itself, its mcap Writer swapped for SdkWriter: what recording would cost on the SDK."""
-    from unittest import mock
-
-    from forklift_cosim.orchestration import recorder
-    from forklift_cosim.orchestration.sdk_writer import SdkWriter
-
-    def writer(stream, chunk_size, compression):
-        return SdkWriter(stream.name, chunk_size=chunk_size)
-
-    with mock.patch.object(recorder, "Writer", writer):
-        seconds, _ = record(path, steps, outputs)
-    return seconds
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=60_000, help="steps per component (default 60000)")
@@ -83,8 +70,8 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = {name: Path(folder) / f"{name}.mcap" for name in ("recorder", "recorder_sdk", "raw", "sdk", "sdk1")}
-        recorder_seconds, _ = record(paths["recorder"], args.steps, args.outputs)
-        recorder_sdk_seconds = recorder_on_sdk(paths["recorder_sdk"], args.steps, args.outputs)
+        recorder_seconds, _ = record(paths["recorder"], args.steps, args.outputs, writer_factory=McapFileWriter)
+        recorder_sdk_seconds, _ = record(paths["recorder_sdk"], args.steps, args.outputs, writer_factory=SdkWriter)
         raw_seconds = raw_writer(paths["raw"], args.steps, args.outputs)
         sdk_seconds = sdk_record(paths["sdk"], args.steps, args.outputs, threads=None)
         sdk1_seconds = sdk_record(paths["sdk1"], args.steps, args.outputs, threads=0)
