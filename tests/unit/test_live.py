@@ -237,3 +237,16 @@ def test_failed_and_unfinished_traces_plot_to_their_end(tmp_path):
     out = plot(unfinished, patterns=["plant.*"], out=tmp_path / "unfinished.svg")
     text = out.read_text()
     assert "status incomplete" in text and "ends at t = " in text
+
+
+def test_a_taken_port_is_a_clear_error():
+    from forklift_cosim.orchestration.engine.errors import BadInput
+    from forklift_cosim.orchestration.engine.live import LiveUnavailable
+
+    first = LiveServer(port=0)
+    try:
+        with pytest.raises(LiveUnavailable, match=f"cannot serve on 127.0.0.1:{first.port} .*in use") as error:
+            LiveServer(port=first.port)
+        assert isinstance(error.value, BadInput)  # the command line exits 2
+    finally:
+        first.stop()
