@@ -24,7 +24,7 @@ TOPICS = ("/signals/plant", "/signals/tracker", "/tf", "/scene", "/scene/static"
 
 def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
     trace_path = tmp_path / "trace.mcap"
-    command = [sys.executable, "-m", "forklift_cosim.orchestration.cli.main", "run", "--stop-time", "2",
+    command = [sys.executable, "-m", "forklift_cosim.orchestration.cli.commands", "run", "--stop-time", "2",
                "--live", "0", "--realtime", "--quiet", "--out", str(trace_path), "--fmu-dir", str(fmu_dir)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -75,7 +75,7 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
 
 def test_live_without_the_sdk_is_a_clear_error():
     code = ("import sys; sys.modules['foxglove'] = None\n"
-            "from forklift_cosim.orchestration.cli.main import main\n"
+            "from forklift_cosim.orchestration.cli import main\n"
             "sys.exit(main(['run', '--live', '--stop-time', '0.1', '--no-trace']))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

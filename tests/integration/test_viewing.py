@@ -8,7 +8,7 @@ from dataclasses import replace
 import orjson
 import pytest
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.forklift.demo import demo_system
 from forklift_cosim.orchestration.forklift.layout import (PLOT_PRESETS, foxglove_layout, layout_leaves,
                                                          layout_references, trace_layout)
