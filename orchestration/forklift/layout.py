@@ -42,7 +42,7 @@ def current_loops(models: Mapping[str, str] | None) -> tuple[str, ...]:
 def steer_limit(parameters: Mapping[str, object] | None = None) -> float:
     """plant.steer_angle_max [rad] from a trace's "parameters" metadata, else the plant's default."""
     if parameters and STEER_LIMIT_PARAMETER in parameters:
-        return float(parameters[STEER_LIMIT_PARAMETER])
+        return float(str(parameters[STEER_LIMIT_PARAMETER]))  # metadata values are strings
     from forklift_cosim.plant.params import PlantParams
 
     return PlantParams().steer_angle_max
