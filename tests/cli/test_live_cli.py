@@ -24,8 +24,10 @@ TOPICS = ("/signals/plant", "/signals/tracker", "/tf", "/scene", "/scene/static"
 
 def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
     trace_path = tmp_path / "trace.mcap"
-    command = [sys.executable, "-m", "forklift_cosim.orchestration.cli.commands", "run", "--stop-time", "2",
-               "--live", "0", "--realtime", "--quiet", "--out", str(trace_path), "--fmu-dir", str(fmu_dir)]
+    arguments = ["run", "--stop-time", "2", "--live", "0", "--realtime", "--quiet", "--out", str(trace_path),
+                 "--fmu-dir", str(fmu_dir)]
+    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.cli import main; "
+               f"sys.exit(main({arguments!r}))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
