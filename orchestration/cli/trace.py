@@ -1,16 +1,18 @@
-"""`forklift-cosim trace info|plot|export|diff`: the trace tools (orchestration/trace/)."""
+"""`forklift-cosim trace info|plot|export|diff|layout`: the trace tools (orchestration/trace/)."""
 
 from __future__ import annotations
 
 import argparse
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
-from forklift_cosim.orchestration.trace.reader import diff, export, info_text, plot
+from forklift_cosim.orchestration.trace.reader import diff, export, info_text
 
 _TRACE_EXAMPLES = """\
 examples:
   forklift-cosim trace info runs/demo/trace.mcap
   forklift-cosim trace plot runs/demo/trace.mcap plant.v tracker.lateral_error --out errors.png
+  forklift-cosim trace plot runs/demo/trace.mcap --preset cascade --out cascade.svg
+  forklift-cosim trace layout --out runs/demo/layout.json
   forklift-cosim trace export runs/demo/trace.mcap --csv runs/demo/csv
   forklift-cosim trace diff old.mcap new.mcap --tol 1e-9 --signal-tol plant.x=1e-3
 """
@@ -57,7 +59,22 @@ def _run_info(args) -> int:
 
 @_command
 def _run_plot(args) -> int:
-    print(f"wrote {plot(args.file, args.signals, args.out)}")
+    from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
+    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
+
+    out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
+                       out=args.out, named=PLOT_PRESETS)
+    print(f"wrote {out}")
+    return ExitCode.OK
+
+
+@_command
+def _run_layout(args) -> int:
+    from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
+    from forklift_cosim.orchestration.trace.reader import Trace
+
+    layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
+    print(f"wrote {write_layout(args.out, layout)}")
     return ExitCode.OK
 
 
@@ -83,7 +100,7 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
     """
     trace = subparsers.add_parser(
-        "trace", help="inspect MCAP traces (info, plot, export, diff)",
+        "trace", help="inspect MCAP traces (info, plot, export, diff, layout)",
         description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
         epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
@@ -97,16 +114,39 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     info.set_defaults(handler=_run_info)
 
     plot_parser = commands.add_parser(
-        "plot", help="plot signals against time into a PNG", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Plot signals against time, one axis each; warnings and errors are marked. Without "
-                    "signals: speed, steer angle, tracking errors, fork height and drive current, next to "
-                    "the x-y track over the path.",
+        "plot", help="plot signals against time into a PNG or SVG",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Plot signals against time, one axis each; warnings and errors are marked, and a failed "
+                    "or unfinished trace is drawn up to its end with the end and the error marked. Presets: "
+                    "'cascade' (the panels of the Foxglove layout, next to the x-y track over the path and "
+                    "pallet) and one per component (its every signal). Without signals, preset or pattern: "
+                    "'cascade' where the trace has its signals.",
         epilog="examples:\n  forklift-cosim trace plot trace.mcap\n"
-               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png")
+               "  forklift-cosim trace plot trace.mcap plant.v speed_pid.u --out speed.png\n"
+               "  forklift-cosim trace plot trace.mcap --preset cascade --out cascade.svg\n"
+               "  forklift-cosim trace plot trace.mcap --preset steer_current\n"
+               "  forklift-cosim trace plot trace.mcap --signals 'plant.*current' '*.i_ref'")
     plot_parser.add_argument("file", help="MCAP trace")
     plot_parser.add_argument("signals", nargs="*", metavar="SIGNAL", help="component.variable, e.g. plant.v")
-    plot_parser.add_argument("--out", metavar="PNG", help="output image (default: the trace's name with .png)")
+    plot_parser.add_argument("--preset", metavar="NAME", help="cascade, or a component's name")
+    plot_parser.add_argument("--signals", dest="patterns", nargs="+", metavar="GLOB",
+                             help="signals matching these fnmatch patterns on component.variable, e.g. 'plant.*current'")
+    plot_parser.add_argument("--out", metavar="FILE",
+                             help="output image, .png, .svg or .pdf (default: the trace's name with .png)")
     plot_parser.set_defaults(handler=_run_plot)
+
+    layout_parser = commands.add_parser(
+        "layout", help="write the Foxglove layout for the default cascade",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Write a Foxglove layout (JSON, for Foxglove's layout import): a 3D view following "
+                    "the truck with the path and pallet, plots of e_y and e_theta, steer angle against its "
+                    "reference and limits, speed, each current loop's current and voltage, fork height, tip "
+                    "margin, and a log of /events. With --trace, its limits and current loops come from that trace.",
+        epilog="examples:\n  forklift-cosim trace layout --out layout.json\n"
+               "  forklift-cosim trace layout --trace runs/demo/trace.mcap --out runs/demo/layout.json")
+    layout_parser.add_argument("--out", metavar="FILE", default="layout.json", help="output file (default: layout.json)")
+    layout_parser.add_argument("--trace", metavar="FILE", help="take the limits and the current loops from this trace")
+    layout_parser.set_defaults(handler=_run_layout)
 
     export_parser = commands.add_parser(
         "export", help="write each component's signals to CSV or Parquet",

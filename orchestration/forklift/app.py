@@ -68,8 +68,11 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
 def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, build: bool = True,
-               extra_observers: Sequence = ()) -> RunResult:
-    """The engine's run_system, with the forklift's metrics and scene for systems that have its components."""
+               extra_observers: Sequence = (), live=None) -> RunResult:
+    """The engine's run_system, with the forklift's metrics and scene for systems that have its components.
+
+    live: an engine.live.LiveServer to publish the run to while it runs (`run --live`).
+    """
     from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
     from forklift_cosim.orchestration.forklift.scene import forklift_scene
 
@@ -81,7 +84,8 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     metrics = MetricsObserver() if ours else None
     observers = [metrics, *extra_observers] if metrics is not None else list(extra_observers)
     result = run_engine(system, trace_path=trace_path, fmu_dir=fmu_dir, jacobi=jacobi, progress=progress,
-                        metadata=metadata, warn=warn, observers=observers, scene=forklift_scene if ours else None)
+                        metadata=metadata, warn=warn, observers=observers, scene=forklift_scene if ours else None,
+                        live=live)
     if metrics is not None:
         result.metrics = metrics.metrics
     return result

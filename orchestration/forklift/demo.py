@@ -1,7 +1,7 @@
 """`forklift-cosim demo`: the default cascade drives a pallet approach, then lifts the pallet.
 
-Writes trace.mcap and summary.png (the path against the driven track, and the errors over
-time) and prints a short summary.
+Writes trace.mcap, summary.png (the path against the driven track, and the errors over
+time) and layout.json (the Foxglove layout to read the trace with), and prints a short summary.
 """
 
 from __future__ import annotations
@@ -85,4 +85,9 @@ def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None 
         plot_summary(trace, out_dir / "summary.png",
                      f"forklift-cosim demo: {result.status}, {result.real_time_factor:.1f}x real time")
         print(f"summary plot: {out_dir / 'summary.png'}")
+        from forklift_cosim.orchestration.forklift.layout import trace_layout, write_layout
+        from forklift_cosim.orchestration.trace.reader import Trace
+
+        layout = write_layout(out_dir / "layout.json", trace_layout(Trace(trace)))
+        print(f"Foxglove layout: {layout} (open the trace in Foxglove, then import this layout)")
     return result

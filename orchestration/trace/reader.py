@@ -31,11 +31,6 @@ from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_T
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_ROWS = 10_000
-# Shown by `trace plot` when no signal is named, those present in the trace.
-DEFAULT_PLOT_SIGNALS = (
-    "plant.v", "plant.steer_angle", "tracker.lateral_error", "tracker.heading_error",
-    "plant.fork_height", "plant.drive_current",
-)
 
 
 
@@ -185,9 +180,11 @@ class Trace:
             return {record.name: record.data for record in SeekingReader(stream).iter_attachments()}
 
     def components(self) -> list[str]:
-        """Names of the components whose signals are recorded."""
-        return [c.topic[len(SIGNALS_TOPIC_PREFIX):] for c in self._index.channels.values()
-                if c.topic.startswith(SIGNALS_TOPIC_PREFIX)]
+        """Names of the components whose signals are recorded, in the system's order."""
+        channels = [c for c in self._index.channels.values() if c.topic.startswith(SIGNALS_TOPIC_PREFIX)]
+        order = {c.id: int(c.metadata["index"]) if c.metadata.get("index", "").isdigit() else position
+                 for position, c in enumerate(channels)}
+        return [c.topic[len(SIGNALS_TOPIC_PREFIX):] for c in sorted(channels, key=lambda c: order[c.id])]
 
     def _signal_channel(self, component: str) -> Channel:
         for channel in self._index.channels.values():
@@ -321,13 +318,6 @@ def _time_ordered(columns: dict) -> dict:
     return {name: values[order] for name, values in columns.items()}
 
 
-def _split_signal(name: str) -> tuple[str, str]:
-    component, dot, variable = name.partition(".")
-    if not (dot and component and variable):
-        raise TraceError(f"signal '{name}' must be written component.variable, e.g. plant.v")
-    return component, variable
-
-
 # --- info -----------------------------------------------------------------------------------
 def info_text(path) -> str:
     """A human-readable summary of a trace."""
@@ -361,64 +351,13 @@ def info_text(path) -> str:
 
 # --- plot -----------------------------------------------------------------------------------
 def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
-    """Plot `signals` ("component.variable") against time into a PNG; returns its path.
+    """Plot `signals` ("component.variable") against time into a PNG or SVG; returns its path.
 
-    Without signals: those of DEFAULT_PLOT_SIGNALS the trace has (or the first component's
-    first outputs), next to the plant's x-y track over the reference path. Warnings and
-    errors from /events are marked on every time axis. Default PNG: the trace's name + .png.
+    The presets and glob patterns of `trace plot` are in trace/plots.py; this is its plain form.
     """
-    import matplotlib
+    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    trace = Trace(path)
-    components = trace.components()
-    if not components:
-        raise TraceError(f"{trace.path}: no signals recorded")
-    draw_track = not signals
-    if not signals:
-        available = {f"{c}.{v}" for c in components for v in trace.variables(c)}
-        signals = [s for s in DEFAULT_PLOT_SIGNALS if s in available]
-        if not signals:
-            signals = [f"{components[0]}.{v}" for v in trace.variables(components[0])[1:7]]
-    wanted = [_split_signal(s) for s in signals]
-    for component, variable in wanted:
-        if variable not in trace.variables(component):
-            raise TraceError(f"{trace.path}: component '{component}' has no variable '{variable}'; "
-                             f"it has {', '.join(trace.variables(component)[1:])}")
-    data = trace.all_signals(sorted({c for c, _ in wanted} | ({"plant"} if "plant" in components else set())))
-    draw_track = draw_track and "plant" in data and {"x", "y"} <= set(data["plant"])
-    notable = [e for e in trace.events() if e["level"] not in ("info", "debug")]
-
-    rows = len(wanted)
-    figure = plt.figure(figsize=(13 if draw_track else 9, max(3.0, 1.9 * rows)), constrained_layout=True)
-    grid = figure.add_gridspec(rows, 2 if draw_track else 1, width_ratios=[1, 1.4] if draw_track else [1])
-    if draw_track:
-        track = figure.add_subplot(grid[:, 0])
-        reference = trace.scene_path()
-        track.plot(data["plant"]["x"], data["plant"]["y"], label="plant")
-        if reference:  # on top: the track often hides it
-            track.plot(*zip(*reference), "--", color="0.3", lw=1, label="path")
-        track.set(xlabel="x [m]", ylabel="y [m]", title="track")
-        track.set_aspect("equal", adjustable="datalim")
-        track.legend(loc="best")
-    axes = None
-    for row, (component, variable) in enumerate(wanted):
-        axes = figure.add_subplot(grid[row, -1], sharex=axes)
-        values = data[component]
-        unit = trace.units(component).get(variable, "")
-        axes.plot(values["t"], values[variable])
-        axes.set_ylabel(f"{component}.{variable}" + (f" [{unit}]" if unit else ""), fontsize=8)
-        axes.grid(True, alpha=0.3)
-        for event in notable:
-            axes.axvline(event["t"], color="red" if event["level"] in ("error", "fatal") else "orange", lw=0.8, ls=":")
-    axes.set_xlabel("t [s]")
-    figure.suptitle(f"{trace.path.name}: {trace.metadata().get('run', {}).get('system', '')}")
-    out = Path(out_png) if out_png else trace.path.with_suffix(".png")
-    figure.savefig(out, dpi=110)
-    plt.close(figure)
-    return out
+    return plot_signals(path, signals=signals or (), out=out_png)
 
 
 # --- export ---------------------------------------------------------------------------------
