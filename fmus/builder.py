@@ -9,9 +9,14 @@ entry script (DESIGN.md: "give every FMU a unique script name").
 from __future__ import annotations
 
 import hashlib
+import os
+import re
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,8 +57,15 @@ def available_specs() -> tuple[FmuSpec, ...]:
     return tuple(spec for spec in FMU_SPECS if (fmus_dir / f"{spec.module}.py").exists())
 
 
+LOADER_SOURCE = Path(__file__).resolve().parent / "loader" / "fmu_loader.c"
+# Read by the loader (fmus/loader/fmu_loader.c): what it needs to start Python in a C host.
+RUNTIME_CONFIG = "forklift_cosim_runtime.txt"
+# pythonfmu's export library, shipped beside the loader, which takes <Model>.so's place.
+RUNTIME_LIBRARY = "pythonfmu-export.so"
+
+
 def _source_files() -> list[Path]:
-    files = [PACKAGE_ROOT / "__init__.py"]
+    files = [PACKAGE_ROOT / "__init__.py", LOADER_SOURCE]
     for name in STAGED_SUBPACKAGES:
         files += sorted(p for p in _subpackage_dir(name).rglob("*.py") if "__pycache__" not in p.parts)
     return files
@@ -81,20 +93,51 @@ def _stage_package(dest: Path) -> Path:
 REQUIREMENTS = "numpy>=1.24\nscipy>=1.10\n"
 
 
-def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path) -> Path:
+ENTRY_SCRIPT = '''"""Entry script of the {model} FMU (pythonfmu loads it by name)."""
+import sys as _sys
+from pathlib import Path as _Path
+
+# The bundled runtime always wins: in a host that already imported another pythonfmu (cofmupy
+# pulls in 0.6.3) this FMU's classes are still built on the pythonfmu shipped in its resources/,
+# whose calling convention matches the export library; the host's modules are put back after.
+_BUNDLED = _Path(__file__).resolve().parent / "pythonfmu"
+_VERSION = {pythonfmu_version!r}
+_foreign = {{name: module for name, module in _sys.modules.items()
+            if name == "pythonfmu" or name.startswith("pythonfmu.")}}
+_loaded = _foreign.get("pythonfmu")
+if _loaded is None or getattr(_loaded, "__version__", None) == _VERSION:
+    _foreign = {{}}  # none, or the same runtime (e.g. forklift-cosim's own orchestrator)
+elif "forklift_cosim.fmus.base" in _sys.modules:
+    raise ImportError(
+        "{model} FMU: this process imported forklift_cosim.fmus on pythonfmu "
+        f"{{getattr(_loaded, '__version__', '?')}} ({{getattr(_loaded, '__file__', '?')}}), but the FMU "
+        f"needs pythonfmu {{_VERSION}} (bundled in {{_BUNDLED}}): load it in a process without that import")
+else:
+    for _name in _foreign:
+        del _sys.modules[_name]
+try:
+    from forklift_cosim.fmus.{module} import {model}  # noqa: F401
+finally:
+    if _foreign:
+        for _name in [n for n in _sys.modules if n == "pythonfmu" or n.startswith("pythonfmu.")]:
+            del _sys.modules[_name]
+        _sys.modules.update(_foreign)
+
+# pythonfmu 0.7 drops one reference to this dict per instantiation; this one is held in
+# advance and each instance repays it (forklift_cosim.fmus.base._repay_entry_module_reference).
+_REFERENCE_HELD_FOR_PYTHONFMU = globals()
+'''
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path, loader: Path | None = None) -> Path:
     """Build one FMU into out_dir/<ModelName>.fmu and return its path."""
+    import pythonfmu
     from pythonfmu.builder import FmuBuilder
 
     with tempfile.TemporaryDirectory(prefix=f"fcs_{spec.model_name}_") as tmp:
         script = Path(tmp) / f"forklift_cosim_{spec.module}_fmu.py"
-        script.write_text(
-            f'"""Entry script of the {spec.model_name} FMU (pythonfmu loads it by name)."""\n'
-            f"from forklift_cosim.fmus.{spec.module} import {spec.model_name}  # noqa: F401\n"
-            "\n"
-            "# pythonfmu 0.7 drops one reference to this dict per instantiation; this one is held in\n"
-            "# advance and each instance repays it (forklift_cosim.fmus.base._repay_entry_module_reference).\n"
-            "_REFERENCE_HELD_FOR_PYTHONFMU = globals()\n"
-        )
+        script.write_text(ENTRY_SCRIPT.format(model=spec.model_name, module=spec.module,
+                                              pythonfmu_version=pythonfmu.__version__))
         requirements = Path(tmp) / "requirements.txt"
         requirements.write_text(REQUIREMENTS)
         sys.path.insert(0, str(staged_package.parent))
@@ -110,14 +153,121 @@ def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path) -> Path:
             )
         finally:
             sys.path.remove(str(staged_package.parent))
+        _install_loader(fmu, spec, loader or compile_loader(Path(tmp)))
     _check_archive(fmu, spec)
     return fmu
+
+
+def compile_loader(directory: Path) -> Path:
+    """Compile fmus/loader/fmu_loader.c with the system's C compiler into directory/."""
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise RuntimeError("building the FMUs needs a C compiler for their loader (fmus/loader/fmu_loader.c): "
+                           "install one (e.g. apt-get install gcc) or set CC")
+    output = Path(directory) / "fmu_loader.so"
+    command = [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Wextra",
+               "-o", str(output), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling the FMU loader failed ({' '.join(command)}):\n{done.stderr}")
+    return output
+
+
+def runtime_record() -> dict[str, str]:
+    """Where this interpreter's libpython, home and packages are: what the FMU loads in a C host."""
+    import numpy
+    import scipy
+
+    libpython = ""
+    name, directory = sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LIBDIR")
+    if name and directory and ".so" in name and (Path(directory) / name).exists():
+        libpython = str(Path(directory) / name)
+    paths = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    paths += [str(Path(module.__file__).resolve().parent.parent) for module in (numpy, scipy)]
+    paths = [p for p in dict.fromkeys(paths) if Path(p).is_dir()]
+    for path in paths:
+        if ":" in path or "'''" in path or "\n" in path:
+            raise RuntimeError(f"site directory {path!r} has a ':', ''' or newline: the FMU loader cannot record it")
+    return {"libpython": libpython, "home": sys.base_prefix, "path": ":".join(paths)}
+
+
+_TYPE_LETTERS = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S", "Enumeration": "I"}
+
+
+def _variable_types(model_description: str) -> str:
+    """One letter per value reference (R, I, B, S), for the loader's type check."""
+    from xml.etree import ElementTree
+
+    root = ElementTree.fromstring(model_description)
+    types: dict[int, str] = {}
+    for variable in root.iter("ScalarVariable"):
+        kind = next(child.tag for child in variable if child.tag in _TYPE_LETTERS)
+        types[int(variable.get("valueReference"))] = _TYPE_LETTERS[kind]
+    if sorted(types) != list(range(len(types))):
+        raise RuntimeError("value references are not 0..n-1: the loader's type table needs them contiguous")
+    return "".join(types[vr] for vr in range(len(types)))
+
+
+_GUID = re.compile(r'(<fmiModelDescription[^>]*?\sguid=")([^"]*)(")')
+_DATE = re.compile(r'\sgenerationDateAndTime="[^"]*"')
+_TOOL = re.compile(r'(\sgenerationTool=")([^"]*)(")')
+
+
+def content_guid(entries: dict[str, bytes]) -> str:
+    """A GUID from the FMU's content: every file, with the GUID and the build time left out."""
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        data = entries[name]
+        if name == "modelDescription.xml":
+            data = _DATE.sub("", _GUID.sub(r"\g<1>\g<3>", data.decode("utf-8"))).encode("utf-8")
+        digest.update(name.encode() + b"\0" + len(data).to_bytes(8, "little") + data)
+    return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
+
+
+def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
+    """Put the loader in <Model>.so's place, pythonfmu's library beside it, and the content GUID."""
+    import pythonfmu
+
+    from forklift_cosim import __version__
+
+    binary = f"binaries/linux64/{spec.model_name}.so"
+    config = f"resources/{RUNTIME_CONFIG}"
+    with zipfile.ZipFile(fmu) as archive:
+        entries = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
+    entries[f"binaries/linux64/{RUNTIME_LIBRARY}"] = entries[binary]
+    entries[binary] = loader.read_bytes()
+    description = entries["modelDescription.xml"].decode("utf-8")
+    description = _TOOL.sub(rf"\g<1>forklift-cosim {__version__} (PythonFMU {pythonfmu.__version__})\g<3>",
+                            description, count=1)
+    entries["modelDescription.xml"] = description.encode("utf-8")
+    # The GUID covers what the FMU is, not where the building machine keeps its Python.
+    guid = content_guid({name: data for name, data in entries.items() if name != config})
+    description = _GUID.sub(rf"\g<1>{guid}\g<3>", description, count=1)
+    entries["modelDescription.xml"] = description.encode("utf-8")
+    record = runtime_record() | {"guid": guid, "types": _variable_types(description)}
+    entries[config] = _config_text(record).encode()
+    temporary = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, entries[name])
+    temporary.replace(fmu)
+
+
+def _config_text(record: dict[str, str]) -> str:
+    return ("# forklift-cosim FMU runtime record, read by binaries/linux64/<Model>.so (fmus/loader/fmu_loader.c).\n"
+            "# On another machine override it with FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and\n"
+            "# FORKLIFT_COSIM_PYTHONPATH (':'-separated site directories holding numpy and scipy).\n"
+            + "".join(f"{key}={record[key]}\n" for key in ("guid", "libpython", "home", "path", "types")))
 
 
 def _check_archive(fmu: Path, spec: FmuSpec) -> None:
     with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
     for required in ("modelDescription.xml", f"binaries/linux64/{spec.model_name}.so",
+                     f"binaries/linux64/{RUNTIME_LIBRARY}", f"resources/{RUNTIME_CONFIG}",
                      "resources/forklift_cosim/__init__.py", "resources/requirements.txt"):
         if required not in names:
             raise RuntimeError(f"{fmu}: missing {required}")
@@ -137,8 +287,9 @@ def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, qu
     built = []
     with tempfile.TemporaryDirectory(prefix="fcs_stage_") as stage:
         staged = _stage_package(Path(stage))
+        loader = compile_loader(Path(stage))
         for spec in specs:
-            built.append(build_fmu(spec, out_dir, staged))
+            built.append(build_fmu(spec, out_dir, staged, loader))
             if not quiet:
                 print(f"built {built[-1]}", flush=True)
     (out_dir / "SOURCE_DIGEST").write_text(source_digest() + "\n")

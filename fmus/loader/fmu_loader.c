@@ -1,0 +1,423 @@
+/* forklift-cosim FMU loader: the binaries/linux64/<Model>.so of every forklift-cosim FMU.
+ *
+ * It exports the FMI 2.0 co-simulation functions and forwards each one to pythonfmu's export
+ * library, shipped beside it as pythonfmu-export.so. Before the first instance it makes sure
+ * the process has a Python interpreter:
+ *   - a Python host (fmpy, libcosimpy, ...) already runs one: the FMU uses it and never
+ *     finalizes it;
+ *   - a C host has none: the loader loads the libpython recorded at build time with
+ *     RTLD_GLOBAL (so Python's own extension modules find its symbols even when the host
+ *     loaded this file with RTLD_LOCAL), initializes it with the recorded home and
+ *     site-packages, and leaves it running until the process exits. It never calls
+ *     Py_Finalize: pythonfmu only finalizes an interpreter it started itself, and this one it
+ *     finds running.
+ * The build records what it found in resources/forklift_cosim_runtime.txt (key=value lines);
+ * the environment variables FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and
+ * FORKLIFT_COSIM_PYTHONPATH override it on another machine.
+ *
+ * The loader also checks what pythonfmu does not: the GUID given to fmi2Instantiate, and the
+ * type of every value reference in a get/set call (a wrong one is fmi2Error, logged, and the
+ * instance survives). Forwarding is one indirect call through a pointer resolved once.
+ *
+ * No Python headers are needed: the few Python C-API functions used are looked up by name and
+ * their signatures are those of the stable ABI.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <wchar.h>
+
+#define EXPORT __attribute__((visibility("default")))
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef struct {
+    fmi2CallbackLogger logger;
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+/* ---- the real (pythonfmu) functions, resolved once ------------------------------------- */
+#define FMI_FUNCTIONS(X)                                                                                   \
+    X(fmi2Component, Instantiate, (fmi2String, fmi2Type, fmi2String, fmi2String,                           \
+                                   const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))               \
+    X(void, FreeInstance, (fmi2Component))                                                                 \
+    X(fmi2Status, SetDebugLogging, (fmi2Component, fmi2Boolean, size_t, const fmi2String[]))              \
+    X(fmi2Status, SetupExperiment, (fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real)) \
+    X(fmi2Status, EnterInitializationMode, (fmi2Component))                                               \
+    X(fmi2Status, ExitInitializationMode, (fmi2Component))                                                \
+    X(fmi2Status, Terminate, (fmi2Component))                                                              \
+    X(fmi2Status, Reset, (fmi2Component))                                                                  \
+    X(fmi2Status, GetReal, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]))               \
+    X(fmi2Status, GetInteger, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Integer[]))         \
+    X(fmi2Status, GetBoolean, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]))         \
+    X(fmi2Status, GetString, (fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]))           \
+    X(fmi2Status, SetReal, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]))         \
+    X(fmi2Status, SetInteger, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[]))   \
+    X(fmi2Status, SetBoolean, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Boolean[]))   \
+    X(fmi2Status, SetString, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]))     \
+    X(fmi2Status, GetFMUstate, (fmi2Component, fmi2FMUstate *))                                            \
+    X(fmi2Status, SetFMUstate, (fmi2Component, fmi2FMUstate))                                              \
+    X(fmi2Status, FreeFMUstate, (fmi2Component, fmi2FMUstate *))                                           \
+    X(fmi2Status, SerializedFMUstateSize, (fmi2Component, fmi2FMUstate, size_t *))                         \
+    X(fmi2Status, SerializeFMUstate, (fmi2Component, fmi2FMUstate, fmi2Byte[], size_t))                    \
+    X(fmi2Status, DeSerializeFMUstate, (fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *))          \
+    X(fmi2Status, GetDirectionalDerivative, (fmi2Component, const fmi2ValueReference[], size_t,            \
+                                             const fmi2ValueReference[], size_t, const fmi2Real[], fmi2Real[])) \
+    X(fmi2Status, SetRealInputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,             \
+                                            const fmi2Integer[], const fmi2Real[]))                        \
+    X(fmi2Status, GetRealOutputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,            \
+                                             const fmi2Integer[], fmi2Real[]))                             \
+    X(fmi2Status, DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))                                \
+    X(fmi2Status, CancelStep, (fmi2Component))                                                             \
+    X(fmi2Status, GetStatus, (fmi2Component, const fmi2StatusKind, fmi2Status *))                          \
+    X(fmi2Status, GetRealStatus, (fmi2Component, const fmi2StatusKind, fmi2Real *))                        \
+    X(fmi2Status, GetIntegerStatus, (fmi2Component, const fmi2StatusKind, fmi2Integer *))                  \
+    X(fmi2Status, GetBooleanStatus, (fmi2Component, const fmi2StatusKind, fmi2Boolean *))                  \
+    X(fmi2Status, GetStringStatus, (fmi2Component, const fmi2StatusKind, fmi2String *))
+
+#define DECLARE_POINTER(ret, name, args) static ret(*real_##name) args;
+FMI_FUNCTIONS(DECLARE_POINTER)
+
+/* ---- what the build recorded ------------------------------------------------------------ */
+#define VALUE_MAX 8192
+static struct {
+    char guid[128];
+    char libpython[PATH_MAX];
+    char home[PATH_MAX];
+    char path[VALUE_MAX];  /* ':'-separated site directories */
+    char types[VALUE_MAX]; /* one letter per value reference: R, I, B, S */
+    size_t n_types;
+} config;
+
+static pthread_mutex_t setup_lock = PTHREAD_MUTEX_INITIALIZER;
+static int ready;             /* the runtime is loaded and every real_* resolved */
+static char setup_error[VALUE_MAX + 256];
+
+typedef struct {
+    fmi2Component real;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment environment;
+    char name[256];
+} Instance;
+
+static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
+                   const char *format, ...) {
+    char message[sizeof setup_error + 512];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    if (logger) {
+        logger(env, name, status, status == fmi2OK ? "logAll" : "logStatusError", "%s", message);
+    } else {
+        fprintf(stderr, "[%s] %s\n", name, message);
+    }
+}
+
+static void read_config(const char *resources) {
+    char file[PATH_MAX + 64];
+    snprintf(file, sizeof file, "%s/forklift_cosim_runtime.txt", resources);
+    FILE *stream = fopen(file, "r");
+    if (!stream) {
+        snprintf(setup_error, sizeof setup_error, "cannot read %s: the FMU was not built by forklift-cosim's builder",
+                 file);
+        return;
+    }
+    static char line[VALUE_MAX + 64];
+    while (fgets(line, sizeof line, stream)) {
+        line[strcspn(line, "\r\n")] = '\0';
+        char *value = strchr(line, '=');
+        if (!value) continue;
+        *value++ = '\0';
+        struct { const char *key; char *dest; size_t size; } keys[] = {
+            {"guid", config.guid, sizeof config.guid},          {"libpython", config.libpython, sizeof config.libpython},
+            {"home", config.home, sizeof config.home},          {"path", config.path, sizeof config.path},
+            {"types", config.types, sizeof config.types},
+        };
+        for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++) {
+            if (strcmp(line, keys[k].key) == 0) snprintf(keys[k].dest, keys[k].size, "%s", value);
+        }
+    }
+    fclose(stream);
+    config.n_types = strlen(config.types);
+    /* Another machine: its own libpython, home and site-packages. */
+    const char *override;
+    if ((override = getenv("FORKLIFT_COSIM_LIBPYTHON")) && *override)
+        snprintf(config.libpython, sizeof config.libpython, "%s", override);
+    if ((override = getenv("FORKLIFT_COSIM_PYTHONHOME")) && *override)
+        snprintf(config.home, sizeof config.home, "%s", override);
+    if ((override = getenv("FORKLIFT_COSIM_PYTHONPATH")) && *override)
+        snprintf(config.path, sizeof config.path, "%s", override);
+}
+
+/* Python C-API functions, looked up once libpython is in the process. */
+typedef int (*IntVoid)(void);
+typedef wchar_t *(*DecodeLocale)(const char *, size_t *);
+typedef void (*SetWide)(const wchar_t *);
+typedef void (*InitializeEx)(int);
+typedef int (*RunString)(const char *);
+typedef void *(*SaveThread)(void);
+
+static void *python_symbol(const char *name) {
+    void *symbol = dlsym(RTLD_DEFAULT, name);
+    if (!symbol && !setup_error[0])
+        snprintf(setup_error, sizeof setup_error, "the Python C-API function %s is missing from %s", name,
+                 config.libpython);
+    return symbol;
+}
+
+/* Start an interpreter for a host that has none; 0 on success. */
+static int start_python(void) {
+    IntVoid is_initialized = (IntVoid)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_initialized && is_initialized()) return 0; /* the host's own interpreter: use it */
+    if (!is_initialized) {
+        if (!config.libpython[0]) {
+            snprintf(setup_error, sizeof setup_error,
+                     "the process has no Python and no libpython was recorded; set FORKLIFT_COSIM_LIBPYTHON");
+            return -1;
+        }
+        if (!dlopen(config.libpython, RTLD_NOW | RTLD_GLOBAL)) {
+            snprintf(setup_error, sizeof setup_error,
+                     "cannot load libpython %s (%s); on another machine set FORKLIFT_COSIM_LIBPYTHON to a shared "
+                     "libpython of the same minor version",
+                     config.libpython, dlerror());
+            return -1;
+        }
+    }
+    DecodeLocale decode = (DecodeLocale)python_symbol("Py_DecodeLocale");
+    SetWide set_home = (SetWide)python_symbol("Py_SetPythonHome");
+    InitializeEx initialize = (InitializeEx)python_symbol("Py_InitializeEx");
+    RunString run = (RunString)python_symbol("PyRun_SimpleString");
+    SaveThread save_thread = (SaveThread)python_symbol("PyEval_SaveThread");
+    if (!(decode && set_home && initialize && run && save_thread)) return -1;
+    if (config.home[0]) {
+        static wchar_t *home; /* Py_SetPythonHome keeps the pointer */
+        home = decode(config.home, NULL);
+        if (home) set_home(home);
+    }
+    initialize(0); /* 0: leave the host's signal handlers alone */
+    /* site.addsitedir also reads the .pth files of the recorded site-packages */
+    static char script[VALUE_MAX * 2 + 256];
+    snprintf(script, sizeof script, "import site\nfor p in r'''%s'''.split(':'):\n    p and site.addsitedir(p)\n",
+             config.path);
+    int failed = run(script);
+    save_thread(); /* release the GIL: pythonfmu takes it per call (PyGILState_Ensure) */
+    if (failed) {
+        snprintf(setup_error, sizeof setup_error, "adding the site directories %s failed", config.path);
+        return -1;
+    }
+    return 0;
+}
+
+static int load_runtime(void) {
+    Dl_info self;
+    if (!dladdr((void *)&load_runtime, &self) || !self.dli_fname) {
+        snprintf(setup_error, sizeof setup_error, "cannot find the FMU binary's own directory");
+        return -1;
+    }
+    char runtime[PATH_MAX];
+    snprintf(runtime, sizeof runtime, "%s", self.dli_fname);
+    char *slash = strrchr(runtime, '/');
+    size_t dir_length = slash ? (size_t)(slash - runtime + 1) : 0;
+    snprintf(runtime + dir_length, sizeof runtime - dir_length, "pythonfmu-export.so");
+    void *library = dlopen(runtime, RTLD_NOW | RTLD_LOCAL);
+    if (!library) {
+        snprintf(setup_error, sizeof setup_error, "cannot load the FMU runtime %s: %s", runtime, dlerror());
+        return -1;
+    }
+#define RESOLVE(ret, name, args)                                                                       \
+    real_##name = (ret(*) args)dlsym(library, "fmi2" #name);                                          \
+    if (!real_##name) {                                                                                \
+        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks fmi2" #name, runtime);    \
+        return -1;                                                                                     \
+    }
+    FMI_FUNCTIONS(RESOLVE)
+    return 0;
+}
+
+static void resource_path(const char *location, char *path, size_t size) {
+    const char *p = location ? location : "";
+    if (strncmp(p, "file://", 7) == 0) {
+        p += 7;
+        if (strncmp(p, "localhost/", 10) == 0) p += 9;
+    } else if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+    }
+    size_t n = 0;
+    for (; *p && n + 1 < size; p++) { /* percent-decoding, e.g. %20 */
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            path[n++] = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else {
+            path[n++] = *p;
+        }
+    }
+    while (n > 1 && path[n - 1] == '/') n--;
+    path[n] = '\0';
+}
+
+EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
+                                     const fmi2CallbackFunctions *callbacks, fmi2Boolean visible,
+                                     fmi2Boolean logging_on) {
+    fmi2CallbackLogger logger = callbacks ? callbacks->logger : NULL;
+    fmi2ComponentEnvironment env = callbacks ? callbacks->componentEnvironment : NULL;
+    const char *who = name ? name : "?";
+    char resources[PATH_MAX];
+    resource_path(location, resources, sizeof resources);
+
+    pthread_mutex_lock(&setup_lock);
+    if (!ready && !setup_error[0]) {
+        read_config(resources);
+        if (!setup_error[0] && start_python() == 0 && load_runtime() == 0) ready = 1;
+    }
+    pthread_mutex_unlock(&setup_lock);
+    if (!ready) {
+        log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s", setup_error);
+        return NULL;
+    }
+    if (type != fmi2CoSimulation) {
+        log_to(logger, env, who, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
+        return NULL;
+    }
+    if (!guid || strcmp(guid, config.guid) != 0) {
+        log_to(logger, env, who, fmi2Error,
+               "fmi2Instantiate: GUID %s does not match this FMU's %s (modelDescription.xml of another build?)",
+               guid ? guid : "(null)", config.guid);
+        return NULL;
+    }
+    Instance *instance = calloc(1, sizeof *instance);
+    if (!instance) return NULL;
+    instance->logger = logger;
+    instance->environment = env;
+    snprintf(instance->name, sizeof instance->name, "%s", who);
+    instance->real = real_Instantiate(name, type, guid, location, callbacks, visible, logging_on);
+    if (!instance->real) {
+        free(instance);
+        return NULL;
+    }
+    return instance;
+}
+
+#define REAL(c) (((Instance *)(c))->real)
+
+EXPORT void fmi2FreeInstance(fmi2Component c) {
+    if (!c) return;
+    real_FreeInstance(REAL(c));
+    free(c);
+}
+
+/* A get or set naming a value reference of another type: fmi2Error, and the instance lives on. */
+static int wrong_types(fmi2Component c, const fmi2ValueReference vr[], size_t n, char type, const char *call) {
+    const char *types = config.types;
+    for (size_t k = 0; k < n; k++) {
+        if (vr[k] >= config.n_types || types[vr[k]] != type) {
+            Instance *instance = c;
+            static const char *names[] = {['R'] = "Real", ['I'] = "Integer", ['B'] = "Boolean", ['S'] = "String"};
+            if (vr[k] >= config.n_types) {
+                log_to(instance->logger, instance->environment, instance->name, fmi2Error,
+                       "%s: value reference %u does not exist (this FMU has %zu)", call, vr[k], config.n_types);
+            } else {
+                log_to(instance->logger, instance->environment, instance->name, fmi2Error,
+                       "%s: value reference %u is a %s, not a %s", call, vr[k], names[(int)types[vr[k]]],
+                       names[(int)type]);
+            }
+            return 1;
+        }
+    }
+    return 0;
+}
+
+#define ACCESS(name, letter, value_type)                                                                     \
+    EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) { \
+        if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                                 \
+        return real_##name(REAL(c), vr, n, v);                                                               \
+    }
+ACCESS(GetReal, 'R', fmi2Real)
+ACCESS(GetInteger, 'I', fmi2Integer)
+ACCESS(GetBoolean, 'B', fmi2Boolean)
+ACCESS(GetString, 'S', fmi2String)
+ACCESS(SetReal, 'R', const fmi2Real)
+ACCESS(SetInteger, 'I', const fmi2Integer)
+ACCESS(SetBoolean, 'B', const fmi2Boolean)
+ACCESS(SetString, 'S', const fmi2String)
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]) {
+    return real_SetDebugLogging(REAL(c), on, n, categories);
+}
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_defined, fmi2Real tolerance,
+                                      fmi2Real start, fmi2Boolean stop_defined, fmi2Real stop) {
+    return real_SetupExperiment(REAL(c), tolerance_defined, tolerance, start, stop_defined, stop);
+}
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return real_EnterInitializationMode(REAL(c)); }
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return real_ExitInitializationMode(REAL(c)); }
+EXPORT fmi2Status fmi2Terminate(fmi2Component c) { return real_Terminate(REAL(c)); }
+EXPORT fmi2Status fmi2Reset(fmi2Component c) { return real_Reset(REAL(c)); }
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return real_GetFMUstate(REAL(c), s); }
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return real_SetFMUstate(REAL(c), s); }
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return real_FreeFMUstate(REAL(c), s); }
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size) {
+    return real_SerializedFMUstateSize(REAL(c), s, size);
+}
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size) {
+    return real_SerializeFMUstate(REAL(c), s, bytes, size);
+}
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s) {
+    return real_DeSerializeFMUstate(REAL(c), bytes, size, s);
+}
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                               const fmi2ValueReference z[], size_t nz, const fmi2Real du[],
+                                               fmi2Real dz[]) {
+    return real_GetDirectionalDerivative(REAL(c), u, nu, z, nz, du, dz);
+}
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                              const fmi2Integer order[], const fmi2Real value[]) {
+    return real_SetRealInputDerivatives(REAL(c), vr, n, order, value);
+}
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                               const fmi2Integer order[], fmi2Real value[]) {
+    return real_GetRealOutputDerivatives(REAL(c), vr, n, order, value);
+}
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
+    return real_DoStep(REAL(c), t, h, no_prior_state);
+}
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return real_CancelStep(REAL(c)); }
+EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    return real_GetStatus(REAL(c), k, v);
+}
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    return real_GetRealStatus(REAL(c), k, v);
+}
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    return real_GetIntegerStatus(REAL(c), k, v);
+}
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    return real_GetBooleanStatus(REAL(c), k, v);
+}
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    return real_GetStringStatus(REAL(c), k, v);
+}
