@@ -1,9 +1,9 @@
 """Every FMU runs in a plain C host and gives the numbers it gives through fmpy, to the last bit.
 
 The host (tests/interop/c/fmu_host.c) is compiled here with gcc; it dlopens the FMU's
-binaries/linux64/<Model>.so with no FMI library and no Python of its own. The FMUs' binaries leave
-every Python symbol undefined, so the host runs with libpython preloaded, PYTHONHOME at the
-interpreter's base prefix and PYTHONPATH at a site-packages holding numpy and scipy (this venv's).
+binaries/linux64/<Model>.so (RTLD_LOCAL, or RTLD_GLOBAL) with no FMI library and no Python of its
+own, in an empty environment (no LD_PRELOAD, PYTHONHOME or PYTHONPATH), and exits normally, running
+every exit handler. The FMU's loader starts Python from what the build recorded.
 """
 
 from __future__ import annotations
@@ -36,6 +36,9 @@ STIMULI = {
 }
 
 
+EMPTY_ENVIRONMENT: dict[str, str] = {}  # like `env -i`
+
+
 def libpython() -> Path | None:
     """The running interpreter's shared libpython (libpython3.X.so.1.0), or None for a static build."""
     name, directory = sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LIBDIR")
@@ -43,15 +46,6 @@ def libpython() -> Path | None:
         return None
     path = Path(directory) / name
     return path if path.exists() else None
-
-
-def host_environment(preload: bool = True) -> dict[str, str]:
-    site_packages = dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])
-    env = {key: value for key, value in os.environ.items() if not key.startswith("PYTHON")}
-    env.update(PYTHONHOME=sys.base_prefix, PYTHONPATH=os.pathsep.join(site_packages))
-    if preload:
-        env["LD_PRELOAD"] = str(libpython())
-    return env
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +77,10 @@ class Case:
         self.outputs = [v.valueReference for v in outputs]
         self.output_starts = [float(v.start) for v in outputs]
 
-    def in_c_host(self, host: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
-        argv = [str(host), str(self.directory), self.model, self.description.guid, repr(self.step), str(STEPS)]
+    def in_c_host(self, host: Path, env: dict[str, str], options=(), guid: str | None = None,
+                  steps: int = STEPS) -> subprocess.CompletedProcess:
+        argv = [str(host), *options, str(self.directory), self.model, guid or self.description.guid,
+                repr(self.step), str(steps)]
         for vr, value in self.sets:
             argv += ["set", str(vr), repr(value)]
         for vr in self.outputs:
@@ -112,7 +108,7 @@ class Case:
 @pytest.mark.parametrize("model", MODELS)
 def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
     case = Case(fmu_dir / f"{model}.fmu", tmp_path / model)
-    done = case.in_c_host(host, host_environment())
+    done = case.in_c_host(host, EMPTY_ENVIRONMENT)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
     through_fmpy = case.through_fmpy()
@@ -120,8 +116,41 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
     assert in_c[-1][1:] != case.output_starts  # the law computed something
 
 
-def test_without_libpython_preloaded_the_binary_does_not_load(host, fmu_dir, tmp_path):
+@pytest.mark.parametrize("options", [("--global",), ("--dlclose",), ("--global", "--dlclose")])
+def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
+    # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
+    case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI")
+    done = case.in_c_host(host, EMPTY_ENVIRONMENT, options, steps=2)
+    assert done.returncode == 0, done.stderr
+    assert len(done.stdout.splitlines()) == 2
+
+
+def test_a_wrong_guid_is_refused_with_a_reason(host, fmu_dir, tmp_path):
     case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
-    done = case.in_c_host(host, host_environment(preload=False))
-    assert done.returncode == 2
-    assert "undefined symbol: _Py_NoneStruct" in done.stderr
+    done = case.in_c_host(host, EMPTY_ENVIRONMENT, guid="{00000000-0000-4000-8000-000000000000}")
+    assert done.returncode == 1
+    assert "fmi2Instantiate: GUID {00000000-0000-4000-8000-000000000000} does not match" in done.stderr
+    assert case.description.guid in done.stderr
+
+
+def test_a_missing_libpython_is_named(host, fmu_dir, tmp_path):
+    case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
+    done = case.in_c_host(host, {"FORKLIFT_COSIM_LIBPYTHON": "/nonexistent/libpython3.so"})
+    assert done.returncode == 1
+    assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
+    assert "FORKLIFT_COSIM_LIBPYTHON" in done.stderr
+
+
+def test_the_recorded_runtime_can_be_overridden(host, fmu_dir, tmp_path):
+    # What another machine does: name its own libpython, home and site-packages.
+    case = Case(fmu_dir / "PathLQR.fmu", tmp_path / "PathLQR")
+    record = case.directory / "resources" / "forklift_cosim_runtime.txt"
+    kept = [line for line in record.read_text().splitlines() if line.startswith(("guid=", "types="))]
+    record.write_text("\n".join(kept) + "\n")  # as if built elsewhere: nothing of this machine's Python
+    site = os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]))
+    done = case.in_c_host(host, EMPTY_ENVIRONMENT)
+    assert done.returncode == 1 and "no libpython was recorded" in done.stderr
+    done = case.in_c_host(host, {"FORKLIFT_COSIM_LIBPYTHON": str(libpython()),
+                                 "FORKLIFT_COSIM_PYTHONHOME": sys.base_prefix, "FORKLIFT_COSIM_PYTHONPATH": site})
+    assert done.returncode == 0, done.stderr
+    assert len(done.stdout.splitlines()) == STEPS

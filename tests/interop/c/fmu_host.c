@@ -1,13 +1,16 @@
 /* A plain C co-simulation host for one FMI 2.0 FMU, with no FMI library: it dlopens the
  * FMU's binary, resolves the functions it needs, and steps the FMU with fixed inputs.
  *
- *   fmu_host UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID STEP_SIZE STEPS [set VR VALUE]... [get VR]...
+ *   fmu_host [--global] [--dlclose] UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID STEP_SIZE STEPS
+ *            [set VR VALUE]... [get VR]...
  *
+ * The binary is loaded with RTLD_LOCAL (--global: RTLD_GLOBAL); at the end the process exits
+ * normally, running every exit handler and library destructor (--dlclose: after dlclose).
  * "set VR VALUE" sets a Real (parameter or input) in initialization mode; "get VR" names a Real
  * output printed after each step. Each printed line is "time value value ...", %.17g so
  * that a Python reader gets the doubles back exactly. Exit code 0 on success, 1 on an FMI
  * error, 2 on bad arguments or a missing binary. Compile with: gcc -o fmu_host fmu_host.c -ldl
- * A pythonfmu FMU needs libpython preloaded: see docs/interop.md.
+ * It needs no environment: a forklift-cosim FMU starts its own Python (README, "C hosts").
  */
 #include <dlfcn.h>
 #include <limits.h>
@@ -74,6 +77,19 @@ static void check(fmi2Status status, const char *call) {
 }
 
 int main(int argc, char **argv) {
+    int mode = RTLD_LOCAL, unload = 0;
+    while (argc > 1 && strncmp(argv[1], "--", 2) == 0) {
+        if (strcmp(argv[1], "--global") == 0) {
+            mode = RTLD_GLOBAL;
+        } else if (strcmp(argv[1], "--dlclose") == 0) {
+            unload = 1;
+        } else {
+            fprintf(stderr, "fmu_host: unknown option %s\n", argv[1]);
+            return 2;
+        }
+        argv++;
+        argc--;
+    }
     if (argc < 6) {
         fprintf(stderr, "usage: %s FMU_DIR MODEL_IDENTIFIER GUID STEP_SIZE STEPS [set VR VALUE]... [get VR]...\n",
                 argv[0]);
@@ -101,7 +117,7 @@ int main(int argc, char **argv) {
     char binary[PATH_MAX], resources[PATH_MAX + 16];
     snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", fmu_dir, model);
     snprintf(resources, sizeof resources, "file://%s/resources", fmu_dir);
-    void *library = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
+    void *library = dlopen(binary, RTLD_NOW | mode);
     if (!library) {
         fprintf(stderr, "fmu_host: cannot load %s: %s\n", binary, dlerror());
         return 2;
@@ -136,10 +152,7 @@ int main(int argc, char **argv) {
     }
     check(terminate(fmu), "fmi2Terminate");
     free_instance(fmu);
-    /* pythonfmu 0.7 finalizes its embedded interpreter from a static destructor when the process
-     * exits, and with scipy loaded Py_FinalizeEx can corrupt the heap (SIGSEGV, or "free():
-     * corrupted unsorted chunks") after every FMI call has succeeded. So: no dlclose, flush what
-     * we printed, and leave without running the exit handlers. */
-    fflush(stdout);
-    _exit(0);
+    /* A normal exit that runs every exit handler and library destructor, with or without dlclose. */
+    if (unload) dlclose(library);
+    return 0;
 }
