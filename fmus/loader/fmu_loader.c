@@ -114,12 +114,46 @@ static pthread_mutex_t setup_lock = PTHREAD_MUTEX_INITIALIZER;
 static int ready;             /* the runtime is loaded and every real_* resolved */
 static char setup_error[VALUE_MAX + 256];
 
+static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
+                   const char *format, ...) __attribute__((format(printf, 5, 6)));
+
 typedef struct {
     fmi2Component real;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment environment;
+    fmi2CallbackFunctions relayed; /* what pythonfmu gets: our relay as logger, this as environment */
+    int debug_logging;             /* the host's loggingOn / fmi2SetDebugLogging */
+    int reported;                  /* a warning or error was logged during the current call */
     char name[256];
 } Instance;
+
+/* pythonfmu drops every message, errors included, while debug logging is off. FMI 2.0 only
+ * makes debug messages optional: pythonfmu logs everything to this relay, which passes on
+ * warnings and errors always and the rest only with debug logging on. */
+static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                  fmi2String format, ...) {
+    Instance *instance = env;
+    if (!instance || !instance->logger) return;
+    if (status == fmi2OK && !instance->debug_logging) return;
+    if (status > fmi2OK) instance->reported = 1;
+    char message[4096];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format ? format : "", args);
+    va_end(args);
+    instance->logger(instance->environment, name, status, category, "%s", message);
+}
+
+static const char *status_names[] = {"fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"};
+
+/* Every non-OK status says why: if the call logged nothing itself, say which call it was. */
+static fmi2Status checked(Instance *instance, fmi2Status status, const char *call) {
+    if (status != fmi2OK && !instance->reported && instance->logger) {
+        log_to(instance->logger, instance->environment, instance->name, status, "%s returned %s", call,
+               status <= fmi2Pending ? status_names[status] : "an unknown status");
+    }
+    return status;
+}
 
 static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
                    const char *format, ...) {
@@ -230,6 +264,23 @@ static int start_python(void) {
     return 0;
 }
 
+/* pythonfmu 0.7's export library keeps its interpreter state in a namespace-scope
+ * std::shared_ptr whose destructor is registered with __cxa_atexit when the library loads, and it
+ * also resets that shared_ptr from an ELF destructor (finalizePythonInterpreter, in .fini_array).
+ * At exit (or dlclose) the atexit destructor runs first and frees the state; the ELF destructor
+ * then releases the dangling pointer again: a read and a decrement inside a freed 128-byte block
+ * (valgrind: "Invalid read of size 4 at finalizePythonInterpreter ... inside a block of size 128
+ * free'd by __run_exit_handlers"). Once that block is in a small bin the decrement hits its bk
+ * link, and glibc aborts with "corrupted double-linked list"; whether it is there depends on
+ * earlier frees, hence an abort in some exits only. The fix: reset the shared_ptr ourselves,
+ * from an exit handler registered after the library's own (so it runs before both). The two
+ * destructors then find it empty. Live instances keep the state alive through their own copies. */
+static void (*real_finalizePythonInterpreter)(void);
+
+static void release_runtime_state(void) {
+    if (real_finalizePythonInterpreter) real_finalizePythonInterpreter();
+}
+
 static int load_runtime(void) {
     Dl_info self;
     if (!dladdr((void *)&load_runtime, &self) || !self.dli_fname) {
@@ -241,7 +292,7 @@ static int load_runtime(void) {
     char *slash = strrchr(runtime, '/');
     size_t dir_length = slash ? (size_t)(slash - runtime + 1) : 0;
     snprintf(runtime + dir_length, sizeof runtime - dir_length, "pythonfmu-export.so");
-    void *library = dlopen(runtime, RTLD_NOW | RTLD_LOCAL);
+    void *library = dlopen(runtime, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!library) {
         snprintf(setup_error, sizeof setup_error, "cannot load the FMU runtime %s: %s", runtime, dlerror());
         return -1;
@@ -253,6 +304,12 @@ static int load_runtime(void) {
         return -1;                                                                                     \
     }
     FMI_FUNCTIONS(RESOLVE)
+    real_finalizePythonInterpreter = (void (*)(void))dlsym(library, "finalizePythonInterpreter");
+    if (!real_finalizePythonInterpreter) {
+        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks finalizePythonInterpreter", runtime);
+        return -1;
+    }
+    atexit(release_runtime_state); /* after the library's own exit handler: runs before it */
     return 0;
 }
 
@@ -300,6 +357,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s", setup_error);
         return NULL;
     }
+    if (!callbacks) {
+        log_to(logger, env, who, fmi2Error, "fmi2Instantiate: no callback functions given");
+        return NULL;
+    }
     if (type != fmi2CoSimulation) {
         log_to(logger, env, who, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
         return NULL;
@@ -314,8 +375,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     if (!instance) return NULL;
     instance->logger = logger;
     instance->environment = env;
+    instance->debug_logging = logging_on;
     snprintf(instance->name, sizeof instance->name, "%s", who);
-    instance->real = real_Instantiate(name, type, guid, location, callbacks, visible, logging_on);
+    instance->relayed = *callbacks;
+    instance->relayed.logger = relay;
+    instance->relayed.componentEnvironment = instance;
+    instance->real = real_Instantiate(name, type, guid, location, &instance->relayed, visible, 1);
     if (!instance->real) {
         free(instance);
         return NULL;
@@ -324,6 +389,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 }
 
 #define REAL(c) (((Instance *)(c))->real)
+/* Forward one call: reset the "reported" flag, call through the resolved pointer, and make sure a
+ * non-OK status was explained. */
+#define FORWARD(name, call) \
+    Instance *instance = c; \
+    instance->reported = 0; \
+    return checked(instance, real_##name call, "fmi2" #name)
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
@@ -355,7 +426,7 @@ static int wrong_types(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 #define ACCESS(name, letter, value_type)                                                                     \
     EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) { \
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                                 \
-        return real_##name(REAL(c), vr, n, v);                                                               \
+        FORWARD(name, (instance->real, vr, n, v));                                                           \
     }
 ACCESS(GetReal, 'R', fmi2Real)
 ACCESS(GetInteger, 'I', fmi2Integer)
@@ -367,57 +438,62 @@ ACCESS(SetBoolean, 'B', const fmi2Boolean)
 ACCESS(SetString, 'S', const fmi2String)
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]) {
-    return real_SetDebugLogging(REAL(c), on, n, categories);
+    ((Instance *)c)->debug_logging = on; /* pythonfmu itself stays on: the relay filters */
+    (void)n;
+    (void)categories;
+    return fmi2OK;
 }
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_defined, fmi2Real tolerance,
                                       fmi2Real start, fmi2Boolean stop_defined, fmi2Real stop) {
-    return real_SetupExperiment(REAL(c), tolerance_defined, tolerance, start, stop_defined, stop);
+    FORWARD(SetupExperiment, (instance->real, tolerance_defined, tolerance, start, stop_defined, stop));
 }
-EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return real_EnterInitializationMode(REAL(c)); }
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return real_ExitInitializationMode(REAL(c)); }
-EXPORT fmi2Status fmi2Terminate(fmi2Component c) { return real_Terminate(REAL(c)); }
-EXPORT fmi2Status fmi2Reset(fmi2Component c) { return real_Reset(REAL(c)); }
-EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return real_GetFMUstate(REAL(c), s); }
-EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return real_SetFMUstate(REAL(c), s); }
-EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return real_FreeFMUstate(REAL(c), s); }
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    FORWARD(EnterInitializationMode, (instance->real));
+}
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(ExitInitializationMode, (instance->real)); }
+EXPORT fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate, (instance->real)); }
+EXPORT fmi2Status fmi2Reset(fmi2Component c) { FORWARD(Reset, (instance->real)); }
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(GetFMUstate, (instance->real, s)); }
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { FORWARD(SetFMUstate, (instance->real, s)); }
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(FreeFMUstate, (instance->real, s)); }
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size) {
-    return real_SerializedFMUstateSize(REAL(c), s, size);
+    FORWARD(SerializedFMUstateSize, (instance->real, s, size));
 }
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size) {
-    return real_SerializeFMUstate(REAL(c), s, bytes, size);
+    FORWARD(SerializeFMUstate, (instance->real, s, bytes, size));
 }
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s) {
-    return real_DeSerializeFMUstate(REAL(c), bytes, size, s);
+    FORWARD(DeSerializeFMUstate, (instance->real, bytes, size, s));
 }
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                                const fmi2ValueReference z[], size_t nz, const fmi2Real du[],
                                                fmi2Real dz[]) {
-    return real_GetDirectionalDerivative(REAL(c), u, nu, z, nz, du, dz);
+    FORWARD(GetDirectionalDerivative, (instance->real, u, nu, z, nz, du, dz));
 }
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                               const fmi2Integer order[], const fmi2Real value[]) {
-    return real_SetRealInputDerivatives(REAL(c), vr, n, order, value);
+    FORWARD(SetRealInputDerivatives, (instance->real, vr, n, order, value));
 }
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                                const fmi2Integer order[], fmi2Real value[]) {
-    return real_GetRealOutputDerivatives(REAL(c), vr, n, order, value);
+    FORWARD(GetRealOutputDerivatives, (instance->real, vr, n, order, value));
 }
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
-    return real_DoStep(REAL(c), t, h, no_prior_state);
+    FORWARD(DoStep, (instance->real, t, h, no_prior_state));
 }
-EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return real_CancelStep(REAL(c)); }
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(CancelStep, (instance->real)); }
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
-    return real_GetStatus(REAL(c), k, v);
+    FORWARD(GetStatus, (instance->real, k, v));
 }
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
-    return real_GetRealStatus(REAL(c), k, v);
+    FORWARD(GetRealStatus, (instance->real, k, v));
 }
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
-    return real_GetIntegerStatus(REAL(c), k, v);
+    FORWARD(GetIntegerStatus, (instance->real, k, v));
 }
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
-    return real_GetBooleanStatus(REAL(c), k, v);
+    FORWARD(GetBooleanStatus, (instance->real, k, v));
 }
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
-    return real_GetStringStatus(REAL(c), k, v);
+    FORWARD(GetStringStatus, (instance->real, k, v));
 }
