@@ -62,6 +62,7 @@ LOADER_SOURCE = Path(__file__).resolve().parent / "loader" / "fmu_loader.c"
 RUNTIME_CONFIG = "forklift_cosim_runtime.txt"
 # pythonfmu's export library, shipped beside the loader, which takes <Model>.so's place.
 RUNTIME_LIBRARY = "pythonfmu-export.so"
+RUNTIME_SWAP_SCRIPT = "forklift_cosim_runtime_swap.py"
 
 
 def _source_files() -> list[Path]:
@@ -95,37 +96,53 @@ REQUIREMENTS = "numpy>=1.24\nscipy>=1.10\n"
 
 ENTRY_SCRIPT = '''"""Entry script of the {model} FMU (pythonfmu loads it by name)."""
 import sys as _sys
-from pathlib import Path as _Path
 
-# The bundled runtime always wins: in a host that already imported another pythonfmu (cofmupy
-# pulls in 0.6.3) this FMU's classes are still built on the pythonfmu shipped in its resources/,
-# whose calling convention matches the export library; the host's modules are put back after.
-_BUNDLED = _Path(__file__).resolve().parent / "pythonfmu"
-_VERSION = {pythonfmu_version!r}
-_foreign = {{name: module for name, module in _sys.modules.items()
-            if name == "pythonfmu" or name.startswith("pythonfmu.")}}
-_loaded = _foreign.get("pythonfmu")
-if _loaded is None or getattr(_loaded, "__version__", None) == _VERSION:
-    _foreign = {{}}  # none, or the same runtime (e.g. forklift-cosim's own orchestrator)
-elif "forklift_cosim.fmus.base" in _sys.modules:
+if "forklift_cosim.fmus.base" in _sys.modules and "pythonfmu" in _sys.modules and \\
+        _sys.modules["forklift_cosim.fmus.base"].Fmi2Slave is not _sys.modules["pythonfmu"].Fmi2Slave:
     raise ImportError(
-        "{model} FMU: this process imported forklift_cosim.fmus on pythonfmu "
-        f"{{getattr(_loaded, '__version__', '?')}} ({{getattr(_loaded, '__file__', '?')}}), but the FMU "
-        f"needs pythonfmu {{_VERSION}} (bundled in {{_BUNDLED}}): load it in a process without that import")
-else:
-    for _name in _foreign:
-        del _sys.modules[_name]
-try:
-    from forklift_cosim.fmus.{module} import {model}  # noqa: F401
-finally:
-    if _foreign:
-        for _name in [n for n in _sys.modules if n == "pythonfmu" or n.startswith("pythonfmu.")]:
-            del _sys.modules[_name]
-        _sys.modules.update(_foreign)
+        "{model} FMU: this process imported forklift_cosim.fmus on another pythonfmu "
+        f"({{_sys.modules['forklift_cosim.fmus.base'].Fmi2Slave.__module__}}) than the FMU's bundled "
+        "pythonfmu {pythonfmu_version}: load the FMU in a process without that import")
+from forklift_cosim.fmus.{module} import {model}  # noqa: E402,F401
 
+del _sys
 # pythonfmu 0.7 drops one reference to this dict per instantiation; this one is held in
 # advance and each instance repays it (forklift_cosim.fmus.base._repay_entry_module_reference).
 _REFERENCE_HELD_FOR_PYTHONFMU = globals()
+'''
+
+# Run by the loader around pythonfmu's fmi2Instantiate (run_name "swap_in", then "swap_out"), in
+# a process whose interpreter already imported another pythonfmu (cofmupy pulls in 0.6.3): the
+# bundled runtime always wins. pythonfmu's instantiation imports the entry script and checks the
+# slave class against sys.modules["pythonfmu"], so the bundled pythonfmu is put there for the
+# call and the host's modules are put back after. Each FMU keeps its bundled modules for later.
+RUNTIME_SWAP = '''"""forklift-cosim: the bundled pythonfmu wins over one the host imported (see fmu_loader.c)."""
+import sys
+from pathlib import Path
+
+VERSION = {pythonfmu_version!r}
+BUNDLED = str(Path(__file__).resolve().parent)
+kept = sys.__dict__.setdefault("_forklift_cosim_runtimes", {{}})  # resources dir -> bundled modules
+stash = sys.__dict__.setdefault("_forklift_cosim_foreign", {{}})
+
+
+def runtime_modules():
+    return {{name: module for name, module in sys.modules.items()
+            if name == "pythonfmu" or name.startswith("pythonfmu.")}}
+
+
+if __name__ == "swap_in":
+    loaded = sys.modules.get("pythonfmu")
+    if loaded is not None and getattr(loaded, "__version__", None) != VERSION:
+        stash[BUNDLED] = runtime_modules()
+        for name in stash[BUNDLED]:
+            del sys.modules[name]
+        sys.modules.update(kept.get(BUNDLED, {{}}))
+elif __name__ == "swap_out" and BUNDLED in stash:
+    kept[BUNDLED] = runtime_modules()
+    for name in kept[BUNDLED]:
+        del sys.modules[name]
+    sys.modules.update(stash.pop(BUNDLED))
 '''
 
 
@@ -240,6 +257,7 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     description = _TOOL.sub(rf"\g<1>forklift-cosim {__version__} (PythonFMU {pythonfmu.__version__})\g<3>",
                             description, count=1)
     entries["modelDescription.xml"] = description.encode("utf-8")
+    entries[f"resources/{RUNTIME_SWAP_SCRIPT}"] = RUNTIME_SWAP.format(pythonfmu_version=pythonfmu.__version__).encode()
     # The GUID covers what the FMU is, not where the building machine keeps its Python.
     guid = content_guid({name: data for name, data in entries.items() if name != config})
     description = _GUID.sub(rf"\g<1>{guid}\g<3>", description, count=1)

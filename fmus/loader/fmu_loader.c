@@ -335,6 +335,33 @@ static void resource_path(const char *location, char *path, size_t size) {
     path[n] = '\0';
 }
 
+/* The bundled pythonfmu wins over one the host's interpreter imported: resources/
+ * forklift_cosim_runtime_swap.py puts it in sys.modules for pythonfmu's instantiation, which
+ * imports the entry script and checks its class against sys.modules["pythonfmu"]. */
+typedef int (*GILEnsure)(void);
+typedef void (*GILRelease)(int);
+
+static void swap_runtime(const char *resources, const char *phase) {
+    static GILEnsure ensure;
+    static GILRelease release;
+    static RunString run;
+    if (!run) {
+        ensure = (GILEnsure)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+        release = (GILRelease)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+        run = (RunString)dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
+        if (!ensure || !release || !run) return;
+    }
+    char script[PATH_MAX + 256];
+    snprintf(script, sizeof script,
+             "import runpy as _forklift_cosim_runpy\n"
+             "_forklift_cosim_runpy.run_path(r'''%s/forklift_cosim_runtime_swap.py''', run_name='%s')\n"
+             "del _forklift_cosim_runpy\n",
+             resources, phase);
+    int gil = ensure();
+    run(script);
+    release(gil);
+}
+
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
@@ -380,7 +407,9 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     instance->relayed = *callbacks;
     instance->relayed.logger = relay;
     instance->relayed.componentEnvironment = instance;
+    swap_runtime(resources, "swap_in");
     instance->real = real_Instantiate(name, type, guid, location, &instance->relayed, visible, 1);
+    swap_runtime(resources, "swap_out");
     if (!instance->real) {
         free(instance);
         return NULL;
