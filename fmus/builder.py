@@ -251,6 +251,9 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     config = f"resources/{RUNTIME_CONFIG}"
     with zipfile.ZipFile(fmu) as archive:
         entries = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
+    if binary not in entries:
+        raise RuntimeError(f"pythonfmu ({pythonfmu.__file__}) built {fmu} without {binary}: it is not an installed "
+                           "pythonfmu with its export library (an FMU's bundled copy?); build in a fresh process")
     entries[f"binaries/linux64/{RUNTIME_LIBRARY}"] = entries[binary]
     entries[binary] = loader.read_bytes()
     description = entries["modelDescription.xml"].decode("utf-8")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
@@ -44,3 +45,109 @@ def test_runs_under_fmpy_simulate_fmu(fmu_dir, model):
     step = float(description.defaultExperiment.stepSize)
     result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=50 * step, output_interval=step)
     assert len(result) == 51
+
+
+# --- GUID, type checks and error messages (the loader, fmus/loader/fmu_loader.c) -------------------
+
+def _raw_slave(fmu_dir, tmp_path, model, messages, guid=None, logging_on=False):
+    """An instantiated FMU2Slave whose raw (unchecked) dll functions return the status."""
+    import ctypes
+
+    from fmpy import extract
+    from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmpy.logging import addLoggerProxy
+
+    path = fmu_dir / f"{model}.fmu"
+    description = read_model_description(str(path))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message:
+                                              messages.append((status, message.decode())))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    slave = FMU2Slave(guid=guid or description.guid, unzipDirectory=extract(str(path), str(tmp_path / model)),
+                      modelIdentifier=model, instanceName="probe")
+    slave.keep_alive = callbacks
+    slave.component = slave.dll.fmi2Instantiate(b"probe", 1, (guid or description.guid).encode(),
+                                                ("file://" + str(slave.unzipDirectory) + "/resources").encode(),
+                                                ctypes.byref(callbacks), 0, 1 if logging_on else 0)
+    return slave, {v.name: v for v in description.modelVariables}
+
+
+def test_the_guid_is_checked_at_instantiation(fmu_dir, tmp_path):
+    messages = []
+    slave, _ = _raw_slave(fmu_dir, tmp_path, "PID", messages, guid="{00000000-0000-4000-8000-000000000000}")
+    assert not slave.component
+    assert any("GUID {00000000-0000-4000-8000-000000000000} does not match" in text for _, text in messages)
+
+
+def test_the_guid_follows_from_the_content(fmu_dir):
+    from forklift_cosim.fmus.builder import content_guid
+
+    with zipfile.ZipFile(fmu_dir / "PID.fmu") as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    guid = read_model_description(str(fmu_dir / "PID.fmu")).guid
+    entries.pop("resources/forklift_cosim_runtime.txt")  # where this machine's Python is: not content
+    assert content_guid(entries) == guid
+    changed = dict(entries)
+    changed["resources/forklift_cosim/fmus/pid.py"] += b"\n# changed\n"
+    assert content_guid(changed) != guid
+
+
+@pytest.mark.slow
+def test_rebuilding_the_same_sources_gives_the_same_fmu(tmp_path):
+    import subprocess
+    import sys
+
+    for name in ("a", "b"):  # in a fresh process: this one may have imported an FMU's bundled pythonfmu
+        subprocess.run([str(Path(sys.executable).with_name("forklift-cosim")), "build", "--out", str(tmp_path / name),
+                        "--only", "PID"], check=True, capture_output=True)
+    first, second = tmp_path / "a" / "PID.fmu", tmp_path / "b" / "PID.fmu"
+    assert read_model_description(str(first)).guid == read_model_description(str(second)).guid
+    import re
+
+    def content(fmu):  # every file, the build time left out
+        with zipfile.ZipFile(fmu) as archive:
+            entries = {name: archive.read(name) for name in archive.namelist()}
+        entries["modelDescription.xml"] = re.sub(rb'generationDateAndTime="[^"]*"', b"",
+                                                 entries["modelDescription.xml"])
+        return entries
+
+    assert content(first) == content(second)
+
+
+def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(fmu_dir, tmp_path):
+    import ctypes
+
+    messages = []
+    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    dll, component = slave.dll, slave.component
+    string_vr = next(v.valueReference for v in variables.values() if v.type == "String")
+    vr, value = (ctypes.c_uint * 1)(string_vr), (ctypes.c_double * 1)()
+    assert dll.fmi2SetupExperiment(component, 0, 0.0, 0.0, 0, 0.0) == 0
+    assert dll.fmi2GetReal(component, vr, 1, value) == 3  # fmi2Error, not fmi2Fatal
+    assert any(f"value reference {string_vr} is a String, not a Real" in text for _, text in messages)
+    assert dll.fmi2EnterInitializationMode(component) == 0
+    assert dll.fmi2ExitInitializationMode(component) == 0
+    assert dll.fmi2DoStep(component, 0.0, 0.01, 1) == 0  # the instance lives on
+    assert dll.fmi2GetReal(component, (ctypes.c_uint * 1)(variables["u"].valueReference), 1, value) == 0
+    dll.fmi2Terminate(component)
+    dll.fmi2FreeInstance(component)
+
+
+def test_a_discarded_step_says_why_with_debug_logging_off(fmu_dir, tmp_path):
+    import ctypes
+
+    messages = []
+    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages, logging_on=False)
+    dll, component = slave.dll, slave.component
+    for call in (dll.fmi2EnterInitializationMode, dll.fmi2ExitInitializationMode):
+        assert call(component) == 0
+    assert dll.fmi2DoStep(component, 0.0, 0.01, 1) == 0
+    kp = (ctypes.c_uint * 1)(variables["kp"].valueReference)
+    assert dll.fmi2SetReal(component, kp, 1, (ctypes.c_double * 1)(-1.0)) == 0
+    assert dll.fmi2DoStep(component, 0.01, 0.01, 1) == 2  # fmi2Discard
+    assert any(status == 3 and "'kp' = -1.0 is invalid" in text for status, text in messages), messages
+    dll.fmi2Terminate(component)
+    dll.fmi2FreeInstance(component)
