@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, ClassVar, Sequence
-from xml.etree.ElementTree import Element
+from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.default_experiment import DefaultExperiment
@@ -298,7 +298,57 @@ class FmuBase(Fmi2Slave):
             # FMI 2.0 order: CoSimulation, UnitDefinitions, ..., LogCategories, DefaultExperiment
             position = list(root).index(root.find("CoSimulation")) + 1
             root.insert(position, units)
+        _describe_release(root)
+        self._declare_initial_values_and_structure(root)
         return root
+
+    def _calculated_outputs(self) -> set[int]:
+        """Outputs that do not simply keep their start value through initialization.
+
+        A module with initial_outputs() computes its Real outputs from the parameters; any other
+        output that differs from its start after initialization with the default parameters is
+        computed too. Those are initial="calculated"; the rest hold their start: "exact"."""
+        computed = type(self).initial_outputs is not FmuBase.initial_outputs
+        probe = type(self)(instance_name="modelDescription probe")
+        probe.exit_initialization_mode()
+        return {i for i, v in enumerate(self._vars) if v.causality == OUTPUT
+                and ((computed and v.fmi_type is Real) or probe._values[i] != v.start)}
+
+    def _declare_initial_values_and_structure(self, root: Element) -> None:
+        calculated = self._calculated_outputs()
+        variables = list(root.find("ModelVariables"))
+        for index in calculated:
+            node = variables[index]
+            node.set("initial", "calculated")
+            node[0].attrib.pop("start", None)  # a calculated variable has no start value
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        outputs = [i for i, v in enumerate(self._vars) if v.causality == OUTPUT]
+        if outputs:
+            # Co-simulation outputs change only in doStep: none depends directly on an input.
+            node = SubElement(structure, "Outputs")
+            for i in outputs:
+                SubElement(node, "Unknown", index=str(i + 1), dependencies="")
+        if calculated:
+            node = SubElement(structure, "InitialUnknowns")
+            for i in sorted(calculated):
+                SubElement(node, "Unknown", index=str(i + 1))
+
+
+def _describe_release(root: Element) -> None:
+    """forklift-cosim's version and license on the model description (build time only)."""
+    from importlib import metadata
+
+    from forklift_cosim import __version__
+
+    root.set("version", __version__)
+    try:
+        license_ = metadata.metadata("forklift-cosim").get("License")
+    except metadata.PackageNotFoundError:
+        license_ = None
+    if license_:
+        root.set("license", license_)
 
 
 def _repay_entry_module_reference(resources: str | None) -> None:

@@ -151,3 +151,33 @@ def test_a_discarded_step_says_why_with_debug_logging_off(fmu_dir, tmp_path):
     assert any(status == 3 and "'kp' = -1.0 is invalid" in text for status, text in messages), messages
     dll.fmi2Terminate(component)
     dll.fmi2FreeInstance(component)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_exact_outputs_hold_their_start_and_the_structure_is_declared(fmu_dir, tmp_path, model):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmu_dir / f"{model}.fmu"
+    description = read_model_description(str(path))
+    variables = description.modelVariables
+    outputs = [v for v in variables if v.causality == "output"]
+    structure = {variables.index(u.variable): u for u in description.outputs}
+    assert sorted(structure) == sorted(variables.index(v) for v in outputs)
+    assert all(u.dependencies == [] for u in description.outputs)  # co-simulation: outputs change in doStep
+    calculated = [v for v in outputs if v.initial == "calculated"]
+    assert sorted(u.variable.name for u in description.initialUnknowns) == sorted(v.name for v in calculated)
+    exact = [v for v in outputs if v.initial == "exact" and v.type == "Real"]
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path), str(tmp_path / model)),
+                      modelIdentifier=model, instanceName="initial")
+    slave.instantiate()
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    values = slave.getReal([v.valueReference for v in exact]) if exact else []
+    slave.terminate()
+    slave.freeInstance()
+    assert {v.name: value for v, value in zip(exact, values)} == {v.name: float(v.start) for v in exact}
+    with zipfile.ZipFile(path) as archive:
+        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    assert root.get("version") and root.get("license")
+    assert root.get("generationTool").startswith("forklift-cosim ")

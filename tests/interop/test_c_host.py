@@ -75,7 +75,7 @@ class Case:
         self.sets = [(variables[name].valueReference, value) for name, value in stimuli.items() if name in variables]
         outputs = [v for v in self.description.modelVariables if v.causality == "output" and v.type == "Real"]
         self.outputs = [v.valueReference for v in outputs]
-        self.output_starts = [float(v.start) for v in outputs]
+        self.output_starts = [None if v.start is None else float(v.start) for v in outputs]  # None: calculated
 
     def in_c_host(self, host: Path, env: dict[str, str], options=(), guid: str | None = None,
                   steps: int = STEPS) -> subprocess.CompletedProcess:
@@ -96,6 +96,7 @@ class Case:
         if self.sets:
             slave.setReal([vr for vr, _ in self.sets], [value for _, value in self.sets])
         slave.exitInitializationMode()
+        self.initial_outputs = slave.getReal(self.outputs)
         rows = []
         for n in range(STEPS):
             slave.doStep(currentCommunicationPoint=n * self.step, communicationStepSize=self.step)
@@ -113,7 +114,7 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
     through_fmpy = case.through_fmpy()
     assert len(in_c) == STEPS and in_c == through_fmpy  # %.17g: the same doubles
-    assert in_c[-1][1:] != case.output_starts  # the law computed something
+    assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
 @pytest.mark.parametrize("options", [("--global",), ("--dlclose",), ("--global", "--dlclose")])
