@@ -155,3 +155,23 @@ def test_the_recorded_runtime_can_be_overridden(host, fmu_dir, tmp_path):
                                  "FORKLIFT_COSIM_PYTHONHOME": sys.base_prefix, "FORKLIFT_COSIM_PYTHONPATH": site})
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.splitlines()) == STEPS
+
+
+def test_a_python_host_runs_the_fmu_in_its_own_interpreter(fmu_dir, tmp_path):
+    # The loader finds the host's interpreter running and maps no libpython of its own: pointed at
+    # a copy under another name, it would map a second one.
+    if libpython() is None:
+        pytest.skip("this Python has no shared libpython")
+    other = tmp_path / "libpython-other.so"
+    shutil.copy(libpython(), other)
+    script = (
+        "import sys\n"
+        "from fmpy import simulate_fmu\n"
+        "simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02)\n"
+        "maps = {line.split()[-1] for line in open('/proc/self/maps') if 'libpython' in line}\n"
+        "print(len(maps))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, str(fmu_dir / "PathLQR.fmu")], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "FORKLIFT_COSIM_LIBPYTHON": str(other)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert int(done.stdout.split()[-1]) == 1
