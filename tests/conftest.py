@@ -23,3 +23,15 @@ def fmu_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("fmus")
     build_all(out, quiet=True)
     return out
+
+
+@pytest.fixture(scope="session")
+def c_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The project's own C test FMUs (tests/fmus_c), compiled with gcc for this session: name -> .fmu."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    from fmus_c.build import build_c_fmus
+
+    return build_c_fmus(tmp_path_factory.mktemp("c_fmus"))
