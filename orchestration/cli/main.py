@@ -48,7 +48,8 @@ def _print_summary(result, trace: Path | None) -> None:
 
 
 def _exit_code(result) -> int:
-    return {"ok": EXIT_OK, "failed": EXIT_FAILED, "interrupted": EXIT_INTERRUPTED}[result.status]
+    return {"ok": EXIT_OK, "terminated": EXIT_OK, "failed": EXIT_FAILED,
+            "interrupted": EXIT_INTERRUPTED}[result.status]
 
 
 def cmd_build(args) -> int:

@@ -26,6 +26,15 @@ class SimulationError(CosimError, RuntimeError):
         super().__init__(f"{instance}{where}: {message}")
 
 
+class SimulationTerminated(CosimError):
+    """A simulator ended the simulation itself (fmi2Discard with fmi2Terminated): the run ends at `time`."""
+
+    def __init__(self, instance: str, message: str, time: float):
+        self.instance = instance
+        self.time = time
+        super().__init__(f"{instance} at t={time:.9g} s: {message}")
+
+
 class RunFailed(CosimError, RuntimeError):
     """The run stopped on a simulator failure; the observers were finished with 'failed'."""
 

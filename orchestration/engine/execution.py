@@ -20,6 +20,9 @@ from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
 from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec
+from forklift_cosim.orchestration.engine.values import FMI_TYPES, coerce, start_value
+
+__all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 
@@ -66,35 +69,23 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
         if simulators is not None:
             info = simulators[instance].variable(variable, "--set: ")
             if info.causality == "input":
-                if not isinstance(value, (int, float)) or isinstance(value, bool):
-                    raise BadInput(f"--set {text}: input {instance}.{variable} needs a number")
-                system = system.with_component(instance, inputs={**component.inputs, variable: float(value)})
+                if info.type == "String" and not isinstance(value, str):
+                    value = text.split("=", 1)[1].strip()  # --set s=123 on a String input is the text "123"
+                value = coerce(value, info, f"--set {text}")
+                system = system.with_component(instance, inputs={**component.inputs, variable: value})
+                system = replace(system, overridden=system.overridden | {(instance, variable)})
                 continue
             if info.causality != "parameter":
                 raise BadInput(f"--set {text}: {instance}.{variable} is an {info.causality}, not a parameter or input")
         system = system.with_component(instance, parameters={**component.parameters, variable: value})
-        system = replace(system, overridden=system.overridden | {(instance, variable)})
+        system = replace(system, overridden=system.overridden | {(instance, variable)},
+                         set_texts=system.set_texts + (((instance, variable), text.split("=", 1)[1].strip()),))
     return system
-
-
-def coerce(value: Any, fmi_type: str, where: str) -> Any:
-    """A TOML value as the FMI type of its variable; a wrong type is a BadInput."""
-    if fmi_type == "Real" and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if fmi_type == "Integer" and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if fmi_type == "Integer" and isinstance(value, float) and value.is_integer():
-        return int(value)
-    if fmi_type == "Boolean" and isinstance(value, bool):
-        return value
-    if fmi_type == "String" and isinstance(value, str):
-        return value
-    raise BadInput(f"{where}: expects a value of type {fmi_type}, got {value!r} ({type(value).__name__})")
 
 
 @dataclass
 class RunResult:
-    status: str  # ok, failed, interrupted
+    status: str  # ok, terminated (an FMU ended the simulation), failed, interrupted
     ticks: int
     wall_time: float
     sim_time: float
@@ -146,8 +137,11 @@ class Execution:
             if target.causality != "input":
                 raise BadInput(f"{connection.key} '{connection}': {connection.target}.{connection.target_var} is "
                                f"an {target.causality}, not an input; a connection goes output -> input")
-            if source.type != target.type:
-                raise BadInput(f"{connection.key} '{connection}': type {source.type} cannot feed type {target.type}")
+            if source.type != target.type or source.items != target.items:
+                what = "Enumerations with other items" if source.type == target.type else "types"
+                raise BadInput(f"{connection.key} '{connection}': {what} differ: {connection.source}.{connection.source_var} "
+                               f"is {_a(source.type)}, {connection.target}.{connection.target_var} is {_a(target.type)}"
+                               f"{_items_text(source, target)}; a connection joins equal types")
         self.parameters: dict[str, dict[str, Any]] = {}
         self.input_starts: dict[str, dict[str, float]] = {}
         for component in system.components:
@@ -158,12 +152,14 @@ class Execution:
                 key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
                              else f"{where}.parameters.{key}")
                 info = simulator.variable(key, f"{key_where}: ")
+                if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
+                    value = dict(system.set_texts).get((component.name, key), value)  # --set s=123: the text
                 if info.causality == "input" and (component.name, key) in system.overridden:
-                    starts[key] = coerce(value, info.type, key_where)  # --set on an input: its start value
+                    starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
                     continue
                 if info.causality != "parameter":
                     raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
-                params[key] = coerce(value, info.type, f"{key_where} ({component.name}.{key})")
+                params[key] = coerce(value, info, f"{key_where} ({component.name}.{key})")
             self.parameters[component.name] = params
             for key, value in component.inputs.items():
                 if key in starts:  # --set wins over the file
@@ -171,13 +167,18 @@ class Execution:
                 info = simulator.variable(key, f"{where}.inputs.{key}: ")
                 if info.causality != "input":
                     raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
-                starts[key] = coerce(value, info.type, f"{where}.inputs.{key}")
+                key_where = (f"--set {component.name}.{key}" if (component.name, key) in system.overridden
+                             else f"{where}.inputs.{key}")
+                starts[key] = coerce(value, info, key_where)
             self.input_starts[component.name] = starts
-        # Each simulator is given all its Real inputs and returns all its Real outputs.
+        # Each simulator is given all its inputs and returns all its outputs, Real ones first and
+        # String ones last (the master checks the numeric ones for NaN and infinity).
         for name, simulator in self.simulators.items():
-            inputs = [v.name for v in simulator.variables.values() if v.causality == "input" and v.type == "Real"]
-            outputs = [v.name for v in simulator.variables.values() if v.causality == "output" and v.type == "Real"]
-            simulator.configure(inputs, outputs)
+            def of(causality):
+                chosen = [v for v in simulator.variables.values() if v.causality == causality and v.type in FMI_TYPES]
+                return [v.name for v in sorted(chosen, key=lambda v: _TYPE_ORDER[v.type])]
+
+            simulator.configure(of("input"), of("output"))
         connected = {(c.target, c.target_var) for c in system.connections}
         event_targets = {(e.instance, e.variable) for e in system.events}
         for name, simulator in self.simulators.items():
@@ -199,7 +200,9 @@ class Execution:
         simulator = self.simulators[event.instance]
         info = simulator.variable(event.variable, f"{event.key}.target: ")
         k = index[event.instance]
-        text = f"{event.action} {event.target}" + (f" = {event.value:g}" if event.value is not None else "") + (
+        value = None if event.value is None else coerce(event.value, info, f"{event.key}.value ({event.target})")
+        shown = f"{value:g}" if isinstance(value, float) else repr(value)
+        text = f"{event.action} {event.target}" + (f" = {shown}" if value is not None else "") + (
             f" over {event.duration_ns / 1e9:g} s" if event.action == "ramp" else "")
         if info.causality == "parameter":
             if info.variability != "tunable":
@@ -207,11 +210,14 @@ class Execution:
                                f"and tunable parameters")
             if event.action != "override":
                 raise BadInput(f"{event.key}.action: a parameter can only be overridden, not '{event.action}'")
-            return Action(0, "override", k, parameter=event.variable, value=event.value, description=text)
-        if info.causality != "input" or info.type != "Real":
-            raise BadInput(f"{event.key}.target: {event.target} is a {info.type} {info.causality}; events act on Real "
+            return Action(0, "override", k, parameter=event.variable, value=value, description=text)
+        if info.causality != "input":
+            raise BadInput(f"{event.key}.target: {event.target} is {_a(info.type)} {info.causality}; events act on "
                            f"inputs and tunable parameters")
-        return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=event.value,
+        if event.action in ("bias", "ramp") and info.type != "Real":
+            raise BadInput(f"{event.key}.action: '{event.action}' needs a Real input; {event.target} is a "
+                           f"{info.type} (override and reset act on every type)")
+        return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=value,
                       description=text)
 
     def _order(self, index) -> list[int]:
@@ -269,7 +275,8 @@ class Execution:
                 except Exception as error:  # reported; the others are still terminated
                     self.warn(f"{name}: terminate failed: {error}")
         wall = wallclock.perf_counter() - started
-        return RunResult("ok", ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        status = "terminated" if master.terminated is not None else "ok"
+        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
     def run_info(self, master: Master, stop_ns: int, metadata: dict[str, str]) -> RunInfo:
         components = []
@@ -279,6 +286,7 @@ class Execution:
                 name=name, model_name=simulator.model_name, period_ns=self.system.component(name).period_ns,
                 input_names=tuple(simulator.input_names), output_names=tuple(simulator.output_names),
                 units={v.name: v.unit for v in variables.values()},
+                types={v.name: v.type for v in variables.values()},
                 parameters={**{v.name: v.start for v in variables.values() if v.causality == "parameter"},
                             **self.parameters[name]},
                 role=self.system.component(name).role,
@@ -304,12 +312,22 @@ class Execution:
         return scene
 
 
-def _start(simulator: Simulator, name: str) -> float:
-    start = simulator.variables[name].start
-    try:
-        return float(start)
-    except (TypeError, ValueError):
-        return 0.0
+_TYPE_ORDER = {"Real": 0, "Integer": 1, "Enumeration": 2, "Boolean": 3, "String": 4}  # String last
+
+
+def _a(word: str) -> str:
+    """'a Real', 'an Integer'."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _items_text(source, target) -> str:
+    if source.type == target.type == "Enumeration":
+        return f" ({', '.join(n for n, _ in source.items)} against {', '.join(n for n, _ in target.items)})"
+    return ""
+
+
+def _start(simulator: Simulator, name: str):
+    return start_value(simulator.variables[name])
 
 
 def _depth(name: str, graph: dict[str, set[str]], seen: frozenset = frozenset()) -> int:

@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 from forklift_cosim.orchestration.engine.errors import (BadInput, ObserverFailed, RunFailed, RunInterrupted,
-                                                       SimulationError)
+                                                       SimulationError, SimulationTerminated)
 from forklift_cosim.orchestration.engine.simulators import Simulator
 
 MAX_HYPERPERIOD_TICKS = 1_000_000
@@ -116,7 +116,7 @@ class Master:
         for k in range(count):
             sources = []
             for i in range(self.n_inputs[k]):
-                sources.append(self._new_slot(float(starts[k][i])))
+                sources.append(self._new_slot(starts[k][i]))
             self.input_source.append(sources)
         self._transfers: list[list[tuple[int, int]]] = [[] for _ in range(self.hyperperiod)]
         self._initial_copies: list[tuple[int, int]] = []  # Jacobi: start values of connection slots
@@ -145,7 +145,9 @@ class Master:
         if action.parameter is not None:
             self.simulators[k].set_parameter(action.parameter, action.value)
             return
-        current = self.values[self.input_source[k][i]] + self.biases[k].get(i, 0.0)
+        current = self.values[self.input_source[k][i]]
+        if i in self.biases[k]:
+            current += self.biases[k][i]
         active[:] = [entry for entry in active if entry[0] != (k, i)]
         self.biases[k].pop(i, None)
         if action.kind == "reset":
@@ -189,6 +191,7 @@ class Master:
             for observer in observers:
                 observer.on_event(tick * self.base_tick, level, source, message)
 
+        self.terminated: SimulationTerminated | None = None
         schedule = sorted(actions, key=lambda a: a.tick)
         next_action = 0
         active: list = []
@@ -196,6 +199,12 @@ class Master:
         tick = 0
         try:
             self._publish_initial_outputs()
+            for k in range(count):
+                if subscribers[k]:
+                    inputs = [self.values[i] for i in self.input_source[k]]
+                    outputs = self.values[self.output_offset[k]:self.output_offset[k] + self.n_outputs[k]]
+                    for observer in observers:
+                        observer.on_initial(k, inputs, outputs)
             values, sources, offsets, n_outputs = self.values, self.input_source, self.output_offset, self.n_outputs
             simulators, due, transfers, hyper = self.simulators, self.due, self._transfers, self.hyperperiod
             biases = self.biases
@@ -205,6 +214,12 @@ class Master:
             pending: list[list[float] | None] = [None] * count
             base = self.base_tick
             jacobi = self.jacobi
+            # An FMU that cannot handle variable communication step sizes gets h = period / 1e9, the
+            # same double at every step; the others get libcosim's h (see the comment below).
+            fixed_h = [self.periods[k] / 1e9 if getattr(s, "fixed_step", False) else None
+                       for k, s in enumerate(simulators)]
+            numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
+            numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
             next_tick = schedule[0].tick if schedule else ticks + 1
             for tick in range(ticks):
                 if tick >= next_tick:
@@ -228,10 +243,10 @@ class Master:
                             inputs[i] += bias
                     simulator.set_inputs(inputs)
                     # libcosim's arithmetic: t = n/1e9, h = (n + d)/1e9 - t, so Jacobi runs are bit-identical
-                    step = (t_ns + periods[k]) / 1e9 - t
+                    step = fixed_h[k] or (t_ns + periods[k]) / 1e9 - t
                     simulator.do_step(t, step)
                     outputs = simulator.get_outputs()
-                    total = sum(outputs)
+                    total = sum(outputs) if numeric[k] is None else sum(outputs[:numeric[k]])
                     if total - total != 0.0:
                         self._raise_non_finite(k, outputs, t + step)
                     offset = offsets[k]
@@ -251,6 +266,11 @@ class Master:
                         values[destination] = values[source]
             tick = ticks
             status = "ok"
+        except SimulationTerminated as end:
+            # FMI 2.0: the slave ended the simulation; every step up to this tick is complete.
+            status = "terminated"
+            self.terminated = end
+            log_event(tick, "info", end.instance, str(end))
         except SimulationError as error:
             log_event(tick, "error", error.instance, str(error))
             raise RunFailed(error) from None
@@ -275,7 +295,8 @@ class Master:
         for k, simulator in enumerate(self.simulators):
             if self.n_outputs[k]:
                 outputs = simulator.get_outputs()
-                total = sum(outputs)
+                numeric = getattr(simulator, "numeric_outputs", None)
+                total = sum(outputs if numeric is None else outputs[:numeric])
                 if total - total != 0.0:
                     self._raise_non_finite(k, outputs, 0.0)
                 self.values[self.output_offset[k]:self.output_offset[k] + self.n_outputs[k]] = outputs
@@ -284,5 +305,6 @@ class Master:
 
     def _raise_non_finite(self, k: int, outputs: list[float], time: float):
         names = getattr(self.simulators[k], "output_names", [str(i) for i in range(len(outputs))])
-        name, value = next((n, v) for n, v in zip(names, outputs) if not math.isfinite(v))
+        name, value = next((n, v) for n, v in zip(names, outputs)
+                           if not isinstance(v, str) and not math.isfinite(v))
         raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 EVENT_LEVELS = ("info", "warning", "error")
-FINISH_STATUSES = ("ok", "failed", "interrupted")
+FINISH_STATUSES = ("ok", "terminated", "failed", "interrupted")  # terminated: an FMU ended the run (fmi2Terminated)
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,7 @@ class ComponentInfo:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     units: dict[str, str] = field(default_factory=dict)  # variable name -> unit, '' when none
+    types: dict[str, str] = field(default_factory=dict)  # variable name -> FMI type (Real when not given)
     parameters: dict[str, object] = field(default_factory=dict)  # parameter values in force
     role: str | None = None  # the component's role (ComponentSpec.role), e.g. "plant"
 
@@ -78,6 +79,10 @@ class Observer:
         order of the component's input_names and output_names. They may be reused buffers:
         copy what you keep.
         """
+
+    def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:
+        """The values at t = 0, after initialization and before the first step: the inputs held at 0
+        and the outputs the component published on leaving initialization mode."""
 
     def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
         """A scenario event, warning or error at simulation time `t_ns` [ns].

@@ -35,6 +35,7 @@ import orjson
 from mcap.writer import CompressionType, Writer
 
 from . import foxglove
+from .values import JSON_TYPES
 from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo
 
 SIGNALS_TOPIC_PREFIX = "/signals/"
@@ -48,7 +49,7 @@ POSE_OUTPUTS = ("x", "y", "yaw")
 FORK_HEIGHT_OUTPUT = "fork_height"
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
-_STATUS_LEVEL = {"ok": "info", "failed": "error", "interrupted": "warning"}
+_STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
 
 
 def signal_schema(component: ComponentInfo) -> dict:
@@ -60,11 +61,13 @@ def signal_schema(component: ComponentInfo) -> dict:
                 raise ValueError(f"component '{component.name}': variable name '{name}' appears twice "
                                  "(or is 't', which the trace reserves for time)")
             unit = component.units.get(name, "")
+            fmi_type = component.types.get(name, "Real")
             properties[name] = {
-                "type": "number",
+                "type": JSON_TYPES[fmi_type],  # a non-finite Real is written null (JSON has no NaN)
                 "description": f"{causality} [{unit}]" if unit else causality,
                 "unit": unit,
                 "causality": causality,
+                "fmi_type": fmi_type,
             }
     return {
         "title": f"{component.model_name} signals",
@@ -134,6 +137,7 @@ class McapRecorder(Observer):
         self._writer: Writer | None = None
         self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
         self._handlers: list[Callable] = []
+        self._initial_writers: dict[int, Callable] = {}
         self._lines: dict[str, list] = {}
         self._last_t_ns = 0
         self._finished = False
@@ -215,6 +219,7 @@ class McapRecorder(Observer):
         self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
         self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
         self._handlers = [self._ignore] * len(run.components)
+        self._initial_writers: dict[int, Callable] = {}
         for index, (call_every, signal_stride, scene_stride) in plan.items():
             component = run.components[index]
             write_signals = None
@@ -226,6 +231,7 @@ class McapRecorder(Observer):
                     "record_every": str(call_every * signal_stride),
                 })
                 write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
+                self._initial_writers[index] = write_signals
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
@@ -277,6 +283,12 @@ class McapRecorder(Observer):
         entities = [foxglove.truck_entity(t_ns, fork_height, plant.shape)]
         entities += [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
+
+    def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:
+        """The t = 0 row of every recorded component (its signals only; the scene starts with the steps)."""
+        writer = self._initial_writers.get(component)
+        if writer is not None:
+            writer(0, inputs, outputs)
 
     def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         if t_ns > self._last_t_ns:

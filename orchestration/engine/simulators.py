@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import functools
 import shutil
 import tempfile
 import zipfile
@@ -19,22 +20,63 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError
+from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError, SimulationTerminated
 from forklift_cosim.orchestration.engine.system import suggest
+from forklift_cosim.orchestration.engine.values import coerce
 
 FMI_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+@functools.cache
+def _calls() -> dict[str, tuple[str, str, Any]]:
+    """The FMI setter, getter and C type of each variable type (fmpy is imported on first use)."""
+    from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String
+
+    return {"Real": ("fmi2SetReal", "fmi2GetReal", fmi2Real),
+            "Integer": ("fmi2SetInteger", "fmi2GetInteger", fmi2Integer),
+            "Enumeration": ("fmi2SetInteger", "fmi2GetInteger", fmi2Integer),  # FMI 2.0: Enumerations are Integers
+            "Boolean": ("fmi2SetBoolean", "fmi2GetBoolean", fmi2Boolean),
+            "String": ("fmi2SetString", "fmi2GetString", fmi2String)}
+
+
+_FROM_C = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
+           "String": lambda value: value.decode("utf-8", "replace") if value else ""}
 
 
 @dataclass(frozen=True)
 class VariableInfo:
     name: str
     causality: str  # parameter, calculatedParameter, input, output, local, independent
-    type: str  # Real, Integer, Boolean, String
+    type: str  # Real, Integer, Boolean, String, Enumeration
     value_reference: int
     start: Any = None
-    unit: str = ""
+    unit: str = ""  # its own, else its declaredType's
     description: str = ""
     variability: str = ""
+    min: float | int | None = None  # its own, else its declaredType's
+    max: float | int | None = None
+    items: tuple[tuple[str, int], ...] = ()  # Enumeration: (name, value) of each item
+
+
+def variable_info(v) -> VariableInfo:
+    """An fmpy ModelVariable as a VariableInfo, with what its declaredType gives resolved."""
+    declared = v.declaredType
+    number = float if v.type == "Real" else int
+
+    def bound(name):
+        text = getattr(v, name, None)
+        if text is None and declared is not None:
+            text = getattr(declared, name, None)
+        try:
+            return None if text is None else number(float(text)) if number is int else float(text)
+        except (TypeError, ValueError):
+            return None
+
+    unit = v.unit or (getattr(declared, "unit", None) if declared is not None else None) or ""
+    items = tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ()) \
+        if v.type == "Enumeration" else ()
+    return VariableInfo(v.name, v.causality, v.type, v.valueReference, v.start, unit, v.description or "",
+                        v.variability or "", bound("min"), bound("max"), items)
 
 
 
@@ -47,6 +89,8 @@ class Simulator(ABC):
     variables: dict[str, VariableInfo]
     input_names: tuple[str, ...] = ()  # fixed by configure()
     output_names: tuple[str, ...] = ()
+    numeric_outputs: int | None = None  # the outputs before the first String one (None: all numeric)
+    fixed_step: bool = False  # canHandleVariableCommunicationStepSize = false: every step the same size
 
     def variable(self, name: str, where: str = "") -> VariableInfo:
         try:
@@ -68,7 +112,8 @@ class Simulator(ABC):
         """Instantiate, set parameters and input start values, and leave initialization mode."""
 
     @abstractmethod
-    def set_inputs(self, values: list[float]) -> None: ...
+    def set_inputs(self, values: list) -> None:
+        """Set the configured inputs (Python values of their types, in input_names order)."""
 
     @abstractmethod
     def do_step(self, time: float, step: float) -> None: ...
@@ -124,11 +169,9 @@ class FmuArchive:
         binary = self.unzip_dir / "binaries" / "linux64" / f"{self.model_identifier}.so"
         if not binary.exists():
             raise BadInput(f"{path}: has no linux64 binary ({binary.name})")
-        self.variables = {
-            v.name: VariableInfo(v.name, v.causality, v.type, v.valueReference, v.start, v.unit or "",
-                                 v.description or "", v.variability or "")
-            for v in self.description.modelVariables
-        }
+        self.variables = {v.name: variable_info(v) for v in self.description.modelVariables}
+        # FMI 2.0: false means every fmi2DoStep must get the same communication step size.
+        self.fixed_step = not self.description.coSimulation.canHandleVariableCommunicationStepSize
 
     @classmethod
     def open(cls, path: str | Path) -> "FmuArchive":
@@ -166,20 +209,44 @@ class FmiSimulator(Simulator):
             return None
         return round(float(experiment.stepSize) * 1e9)
 
+    @property
+    def fixed_step(self) -> bool:
+        return self.archive.fixed_step
+
     def configure(self, input_names, output_names):
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
         for name in list(input_names) + list(output_names):
-            if self.variables[name].type != "Real":
-                raise BadInput(f"{self.name}.{name}: only Real variables can be connected or recorded "
-                               f"(it is {self.variables[name].type})")
-        self._in_vr = (fmi2ValueReference * len(input_names))(*[self.variables[n].value_reference for n in input_names])
-        self._in_val = (fmi2Real * len(input_names))()
-        self._n_in = len(input_names)
+            if self.variables[name].type not in _calls():
+                raise BadInput(f"{self.name}.{name}: variables of type {self.variables[name].type} cannot be "
+                               f"connected or recorded")
         self.input_names, self.output_names = tuple(input_names), tuple(output_names)
-        self._out_vr = (fmi2ValueReference * len(output_names))(*[self.variables[n].value_reference for n in output_names])
-        self._out_val = (fmi2Real * len(output_names))()
-        self._n_out = len(output_names)
+        types = [self.variables[n].type for n in self.input_names + self.output_names]
+        self._all_real = all(t == "Real" for t in types)
+        self.numeric_outputs = sum(1 for n in self.output_names if self.variables[n].type != "String")
+        if self._all_real:
+            self._in_vr = (fmi2ValueReference * len(input_names))(*[self.variables[n].value_reference for n in input_names])
+            self._in_val = (fmi2Real * len(input_names))()
+            self._n_in = len(input_names)
+            self._out_vr = (fmi2ValueReference * len(output_names))(*[self.variables[n].value_reference for n in output_names])
+            self._out_val = (fmi2Real * len(output_names))()
+            self._n_out = len(output_names)
+        else:
+            self._in_groups = self._groups(self.input_names)
+            self._out_groups = self._groups(self.output_names)
+
+    def _groups(self, names) -> list[list]:
+        """[FMI type, value references, buffer, positions in `names`] per type present, for batched calls."""
+        from fmpy.fmi2 import fmi2ValueReference
+
+        groups = []
+        for fmi_type, (_, _, ctype) in _calls().items():
+            positions = [i for i, n in enumerate(names) if self.variables[n].type == fmi_type]
+            if positions:
+                vrs = (fmi2ValueReference * len(positions))(*[self.variables[names[i]].value_reference
+                                                               for i in positions])
+                groups.append([fmi_type, vrs, (ctype * len(positions))(), positions])
+        return groups
 
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
@@ -230,43 +297,77 @@ class FmiSimulator(Simulator):
         self._check(dll.fmi2ExitInitializationMode(component), "fmi2ExitInitializationMode")
 
     def _set_typed(self, name: str, value, what: str):
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
+        from fmpy.fmi2 import fmi2ValueReference
 
         info = self.variable(name)
+        value = coerce(value, info, f"{self.name}.{name}")
         vr = (fmi2ValueReference * 1)(info.value_reference)
-        expected = {"Real": (int, float), "Integer": int, "Boolean": bool, "String": str}[info.type]
-        if isinstance(value, bool) and info.type != "Boolean" or not isinstance(value, expected):
-            raise BadInput(f"{self.name}.{name}: {what} of type {info.type} cannot be set to {value!r}")
-        dll, component = self._dll, self._component
-        if info.type == "Real":
-            status = dll.fmi2SetReal(component, vr, 1, (fmi2Real * 1)(float(value)))
-        elif info.type == "Integer":
-            status = dll.fmi2SetInteger(component, vr, 1, (fmi2Integer * 1)(value))
-        elif info.type == "Boolean":
-            status = dll.fmi2SetBoolean(component, vr, 1, (fmi2Boolean * 1)(1 if value else 0))
-        else:
-            status = dll.fmi2SetString(component, vr, 1, (fmi2String * 1)(value.encode()))
+        setter, _, ctype = _calls()[info.type]
+        raw = value.encode("utf-8") if info.type == "String" else value
+        status = getattr(self._dll, setter)(self._component, vr, 1, (ctype * 1)(raw))
         self._check(status, f"setting {what} {name} = {value!r}")
 
     # The hot path: raw ctypes calls on preallocated arrays; fmpy's checked wrappers cost more.
+    # Simulators with only Real inputs and outputs take one fmi2SetReal and one fmi2GetReal;
+    # the others one batched call per type.
     def set_inputs(self, values):
+        if not self._all_real:
+            return self._set_typed_inputs(values)
         buffer = self._in_val
         buffer[:] = values
         status = self._set_real(self._component, self._in_vr, self._n_in, buffer)
         if status > 1:
             self._check(status, "fmi2SetReal", self._time)
 
+    def _set_typed_inputs(self, values):
+        for fmi_type, vrs, buffer, positions in self._in_groups:
+            if fmi_type == "String":
+                buffer[:] = [values[i].encode("utf-8") for i in positions]
+            else:
+                buffer[:] = [values[i] for i in positions]
+            status = getattr(self._dll, _calls()[fmi_type][0])(self._component, vrs, len(positions), buffer)
+            if status > 1:
+                self._check(status, _calls()[fmi_type][0], self._time)
+
     def do_step(self, time, step):
         self._time = time
         status = self._do_step(self._component, time, step, 1)
         if status > 1:
+            if status == 2 and self._terminated():
+                from fmpy.fmi2 import fmi2Real
+
+                last = fmi2Real(time)
+                if self._dll.fmi2GetRealStatus(self._component, 2, ctypes.byref(last)) != 0:  # fmi2LastSuccessfulTime
+                    last.value = time
+                raise SimulationTerminated(self.name, "the FMU ended the simulation (fmi2Terminated)", last.value)
             self._check(status, "fmi2DoStep", time)
 
+    def _terminated(self) -> bool:
+        """fmi2GetBooleanStatus(fmi2Terminated): after fmi2Discard, whether the slave ended the simulation."""
+        from fmpy.fmi2 import fmi2Boolean
+
+        value = fmi2Boolean(0)
+        status = self._dll.fmi2GetBooleanStatus(self._component, 3, ctypes.byref(value))  # 3: fmi2Terminated
+        return status == 0 and bool(value.value)
+
     def get_outputs(self):
+        if not self._all_real:
+            return self._get_typed_outputs()
         status = self._get_real(self._component, self._out_vr, self._n_out, self._out_val)
         if status > 1:
             self._check(status, "fmi2GetReal", self._time)
         return self._out_val[:]
+
+    def _get_typed_outputs(self):
+        outputs: list = [None] * len(self.output_names)
+        for fmi_type, vrs, buffer, positions in self._out_groups:
+            status = getattr(self._dll, _calls()[fmi_type][1])(self._component, vrs, len(positions), buffer)
+            if status > 1:
+                self._check(status, _calls()[fmi_type][1], self._time)
+            convert = _FROM_C[fmi_type]
+            for i, value in zip(positions, buffer[:]):
+                outputs[i] = convert(value)
+        return outputs
 
     def set_parameter(self, name, value):
         self._set_typed(name, value, "parameter")

@@ -40,7 +40,7 @@ class ComponentSpec:
     fmu: str  # a built-in model name (e.g. "PID") or a path to an .fmu file
     period_ns: int
     parameters: dict[str, Any] = field(default_factory=dict)
-    inputs: dict[str, float] = field(default_factory=dict)  # start values of inputs
+    inputs: dict[str, Any] = field(default_factory=dict)  # start values of inputs
     delay: bool = False  # one-sample computational delay
     role: str | None = None  # "plant" steps last in a tick (Gauss-Seidel); an application may add its own
     record_every: int | None = None  # record every n-th step (None: recorder default)
@@ -64,7 +64,7 @@ class EventSpec:
     action: str  # override, bias, reset, ramp
     instance: str
     variable: str
-    value: float | None = None
+    value: float | int | bool | str | None = None  # as the file gives it; coerced to the target's type
     duration_ns: int = 0  # ramp duration
     key: str = ""
 
@@ -87,6 +87,7 @@ class SystemSpec:
     base_dir: Path = Path(".")  # FMU paths are relative to this
     text: str = ""  # the file's text, attached to traces
     overridden: frozenset = frozenset()  # (instance, variable) set on the command line, for messages
+    set_texts: tuple = ()  # ((instance, variable), text as given to --set): a String variable takes the text
 
     def component(self, name: str) -> ComponentSpec:
         for component in self.components:
@@ -143,6 +144,15 @@ def _as_tuple(types):
     return types if isinstance(types, tuple) else (types,)
 
 
+def _value(value: Any, where: str) -> Any:
+    """A start value as a TOML file gives it: a finite number, a boolean or a string (its FMI type is
+    checked against the FMU later, in values.coerce)."""
+    _expect(value, (int, float, bool, str), where, "a number, boolean or string")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise BadInput(f"{where}: expected a finite number, got {value!r}")
+    return value
+
+
 def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
     _expect(table, dict, where, "a table")
     unknown = set(table) - _COMPONENT_KEYS
@@ -163,10 +173,10 @@ def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
             raise BadInput(f"{where}.period: must be > 0")
     parameters = dict(_expect(table.get("parameters", {}), dict, f"{where}.parameters", "a table"))
     for key, value in parameters.items():
-        _expect(value, (int, float, bool, str), f"{where}.parameters.{key}", "a number, boolean or string")
+        _value(value, f"{where}.parameters.{key}")
     inputs = dict(_expect(table.get("inputs", {}), dict, f"{where}.inputs", "a table"))
     for key, value in inputs.items():
-        _expect(value, (int, float), f"{where}.inputs.{key}", "a number")
+        _value(value, f"{where}.inputs.{key}")
     record_every = table.get("record_every")
     if record_every is not None and (not isinstance(record_every, int) or isinstance(record_every, bool)
                                      or record_every < 0):
@@ -211,12 +221,18 @@ def parse_event(table: Any, where: str) -> EventSpec:
     if action in ("override", "bias", "ramp"):
         if value is None:
             raise BadInput(f"{where}: action '{action}' needs a 'value'")
-        _expect(value, (int, float), f"{where}.value", "a number")
+        if action == "override":
+            _value(value, f"{where}.value")  # any type: checked against the target's type on resolution
+        else:
+            _expect(value, (int, float), f"{where}.value", "a number")
+            _value(value, f"{where}.value")
     duration = seconds_to_ns(table.get("duration", 0.0), f"{where}.duration")
     if action == "ramp" and duration <= 0:
         raise BadInput(f"{where}: action 'ramp' needs a 'duration' > 0 (seconds)")
+    if isinstance(value, int) and not isinstance(value, bool) and action != "override":
+        value = float(value)
     return EventSpec(seconds_to_ns(table["time"], f"{where}.time"), action, instance, variable,
-                     None if value is None else float(value), duration, where)
+                     value, duration, where)
 
 
 def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."), text: str = "") -> SystemSpec:

@@ -308,7 +308,17 @@ class Trace:
 def _columns(names: list[str], rows: list[list]) -> dict:
     import numpy as np
 
-    table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
+    try:
+        table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
+    except (TypeError, ValueError):  # a String column: it stays an object array, the others are floats
+        columns = {}
+        for column, name in enumerate(names):
+            values = [row[column] for row in rows]
+            try:
+                columns[name] = np.array(values, dtype=float)
+            except (TypeError, ValueError):
+                columns[name] = np.array(values, dtype=object)
+        return columns
     return {name: table[:, column].copy() for column, name in enumerate(names)}
 
 

@@ -159,7 +159,8 @@ def test_round_trip_through_mcap_reader(finished_trace):
         ("ForkliftPlant signals", "jsonschema", "json")
     properties = json.loads(schema.data)["properties"]
     assert list(properties) == ["t", "drive_voltage", *PLANT_OUTPUTS]
-    assert properties["v"] == {"type": "number", "description": "output [m/s]", "unit": "m/s", "causality": "output"}
+    assert properties["v"] == {"type": "number", "description": "output [m/s]", "unit": "m/s", "causality": "output",
+                             "fmi_type": "Real"}
     assert properties["drive_voltage"]["unit"] == "V" and "[V]" in properties["drive_voltage"]["description"]
     assert json.loads(summary.schemas[channels["/signals/speed_pid"].schema_id].data)["properties"]["u"]["unit"] == ""
     assert channels["/signals/plant"].metadata["record_every"] == "100"

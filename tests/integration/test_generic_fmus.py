@@ -1,0 +1,213 @@
+"""The orchestrator runs FMI 2.0 co-simulation FMUs it did not build: the project's C test FMUs
+(tests/fmus_c), with every FMI type, self-termination, fixed step sizes and faults on demand."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.engine.errors import BadInput
+from forklift_cosim.orchestration.engine.run import run_system
+from forklift_cosim.orchestration.engine.system import load_system
+from forklift_cosim.orchestration.trace.reader import Trace
+
+
+def system_file(tmp_path: Path, c_fmus, body: str, name: str = "generic") -> Path:
+    path = tmp_path / f"{name}.toml"
+    text = textwrap.dedent(body).replace("TYPES", str(c_fmus["Types"])).replace("COUNTER", str(c_fmus["Counter"]))
+    path.write_text(f'name = "{name}"\n' + text)
+    return path
+
+
+TWO_TYPES = """
+stop_time = 0.5
+connections = [
+    "a.r_out -> b.r_in",
+    "a.i_out -> b.i_in",
+    "a.e_out -> b.e_in",
+    "a.b_out -> b.b_in",
+    "a.s_out -> b.s_in",
+]
+[components.a]
+fmu = "TYPES"
+period = 0.1
+[components.a.parameters]
+gain = 3.0
+offset = 10
+mode = "rotate"
+invert = true
+prefix = "A:"
+[components.a.inputs]
+r_in = 1.5
+i_in = -4
+e_in = "blue"
+b_in = true
+s_in = "hello"
+
+[components.b]
+fmu = "TYPES"
+period = 0.1
+[components.b.parameters]
+prefix = "B:"
+{extra}
+"""
+
+
+def run(path: Path, tmp_path: Path, *extra: str) -> int:
+    return main(["run", str(path), "--out", str(tmp_path / "trace.mcap"), "--quiet", *extra])
+
+
+@pytest.mark.parametrize("jacobi", [False, True])
+def test_every_type_flows_through_connections_and_into_the_trace(tmp_path, c_fmus, jacobi):
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
+    assert run(path, tmp_path, *(["--jacobi"] if jacobi else [])) == 0
+    trace = Trace(tmp_path / "trace.mcap")
+    a, b = trace.signals("a"), trace.signals("b")
+    assert a["t"][0] == 0.0 and a["t"][-1] == pytest.approx(0.5)   # a t = 0 row, then one per step
+    assert list(a["s_out"]) == ["A:hello"] * len(a["t"])
+    assert a["i_out"][-1] == 6 and a["e_out"][-1] == 1 and a["b_out"][-1] == 0   # -4 + 10; blue -> red; not(true)
+    assert a["r_out"][-1] == 4.5
+    assert b["s_out"][-1] == "B:A:hello" and b["i_out"][-1] == 7 and b["e_out"][-1] == 1
+    assert b["b_out"][-1] == 0 and b["r_out"][-1] == 9.0
+    properties = trace._signal_properties("a")
+    assert properties["i_out"]["type"] == "integer" and properties["i_out"]["fmi_type"] == "Integer"
+    assert properties["e_in"]["fmi_type"] == "Enumeration"
+    assert properties["b_out"]["type"] == "boolean" and properties["s_out"]["type"] == "string"
+    assert trace.units("a")["x"] == "m" and trace.units("a")["r_in"] == "m/s"   # through declaredType
+
+
+def test_override_events_and_set_on_every_type(tmp_path, c_fmus):
+    events = """
+    [[events]]
+    time = 0.2
+    action = "override"
+    target = "b.s_in"
+    value = "late"
+    [[events]]
+    time = 0.2
+    action = "override"
+    target = "b.e_in"
+    value = "green"
+    [[events]]
+    time = 0.2
+    action = "override"
+    target = "b.b_in"
+    value = true
+    [[events]]
+    time = 0.2
+    action = "override"
+    target = "b.gain"
+    value = 1.0
+    """
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=events))
+    assert run(path, tmp_path, "--set", "a.s_in=123", "--set", "a.b_in=false", "--set", "b.offset=0") == 0
+    b = Trace(tmp_path / "trace.mcap").signals("b")
+    assert b["s_out"][-1] == "B:late" and b["e_out"][-1] == 2 and b["b_out"][-1] == 1
+    assert b["i_out"][-1] == 6        # a.i_out (6) + offset 0
+    a = Trace(tmp_path / "trace.mcap").signals("a")
+    assert a["s_out"][-1] == "A:123" and a["b_out"][-1] == 1
+
+
+@pytest.mark.parametrize("connection, message", [
+    ("a.i_out -> b.r_in", "a.i_out is an Integer, b.r_in is a Real"),
+    ("a.e_out -> b.fault", "Enumerations with other items"),
+    ("a.b_out -> b.i_in", "a.b_out is a Boolean, b.i_in is an Integer"),
+])
+def test_a_type_mismatch_names_both_ends(tmp_path, c_fmus, capsys, connection, message):
+    body = TWO_TYPES.format(extra="").replace('"a.r_out -> b.r_in",', f'"{connection}",')
+    body = body.replace('"a.i_out -> b.i_in",', "").replace('"a.b_out -> b.b_in",', "")
+    path = system_file(tmp_path, c_fmus, body)
+    assert run(path, tmp_path) == 2
+    err = capsys.readouterr().err
+    assert "connections[0]" in err and message in err
+
+
+COUNTER = """
+stop_time = 20
+[components.counter]
+fmu = "COUNTER"
+period = 0.1
+"""
+
+
+@pytest.mark.parametrize("jacobi", [False, True])
+def test_an_fmu_that_terminates_ends_the_run_cleanly(tmp_path, c_fmus, capsys, jacobi):
+    path = system_file(tmp_path, c_fmus, COUNTER)
+    # the counter refuses any step size that differs from its first in the last bit
+    assert run(path, tmp_path, *(["--jacobi"] if jacobi else [])) == 0
+    assert "status: terminated" in capsys.readouterr().out
+    trace = Trace(tmp_path / "trace.mcap")
+    counter = trace.signals("counter")
+    assert counter["t"][-1] == pytest.approx(9.0) and counter["count"][-1] == 90
+    assert set(counter["step_size"][1:]) == {0.1}
+    assert trace.info()["status"] == "terminated"
+    assert any("fmi2Terminated" in event["message"] for event in trace.events())
+
+
+def test_fixed_step_fmu_gets_the_same_double_every_step_at_a_rate_that_varies_for_others(tmp_path, c_fmus):
+    # 0.1 s as libcosim's (t+h)/1e9 - t/1e9 takes 8 different doubles over 90 steps: the counter would refuse
+    path = system_file(tmp_path, c_fmus, COUNTER.replace("stop_time = 20", "stop_time = 5") + """
+[components.other]
+fmu = "TYPES"
+period = 0.1
+""")
+    result = run_system(load_system(path), trace_path=tmp_path / "t.mcap")
+    assert result.status == "ok", result.error
+
+
+@pytest.mark.parametrize("fault, status_word", [("error", "error"), ("fatal", "fatal")])
+def test_fmi_error_and_fatal_fail_the_run_with_the_fmus_message(tmp_path, c_fmus, capsys, fault, status_word):
+    events = f"""
+    [[events]]
+    time = 0.3
+    action = "override"
+    target = "b.fault"
+    value = "{fault}"
+    """
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=events))
+    assert run(path, tmp_path) == 1
+    out = capsys.readouterr().out
+    assert f"fmi2DoStep returned {status_word}" in out and f"fault = {fault} at t = 0.29999999999999999" in out
+    trace = Trace(tmp_path / "trace.mcap")
+    assert trace.info()["status"] == "failed"
+    assert trace.signals("b")["t"][-1] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("where, value, message", [
+    ("inputs", "i_in = 5000", "above the variable's max 1000"),
+    ("inputs", "i_in = 4294967296", "does not fit a 32-bit Integer"),
+    ("inputs", "e_in = \"purple\"", "not an item of this Enumeration"),
+    ("inputs", "e_in = 7", "7 is not an item"),
+    ("inputs", "b_in = 1", "expects a value of type Boolean"),
+    ("inputs", "s_in = 3", "expects a value of type String"),
+    ("inputs", "r_in = nan", "expected a finite number"),
+    ("parameters", "gain = -11.0", "below the variable's min -10"),
+    ("parameters", "offset = 1.5", "expects a value of type Integer"),
+])
+def test_start_values_are_checked_against_type_range_and_items(tmp_path, c_fmus, capsys, where, value, message):
+    body = f"""
+    stop_time = 0.2
+    [components.a]
+    fmu = "TYPES"
+    period = 0.1
+    [components.a.{where}]
+    {value}
+    """
+    path = system_file(tmp_path, c_fmus, body)
+    assert run(path, tmp_path) == 2
+    err = capsys.readouterr().err
+    assert message in err and str(path) in err and f"components.a.{where}.{value.split()[0]}" in err
+
+
+def test_set_and_events_enforce_the_same_limits(tmp_path, c_fmus, capsys):
+    body = "stop_time = 0.2\n[components.a]\nfmu = \"TYPES\"\nperiod = 0.1\n"
+    path = system_file(tmp_path, c_fmus, body)
+    assert run(path, tmp_path, "--set", "a.gain=50") == 2
+    assert "--set a.gain=50" in capsys.readouterr().err
+    event = body + '[[events]]\ntime = 0.1\naction = "override"\ntarget = "a.gain"\nvalue = 50.0\n'
+    path = system_file(tmp_path, c_fmus, event, name="ev")
+    with pytest.raises(BadInput, match=r"events\[0\].value .*above the variable's max 10"):
+        run_system(load_system(path), trace_path=None)
