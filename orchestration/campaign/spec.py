@@ -858,10 +858,13 @@ def worker_main() -> None:
     metadata = {"campaign": task.campaign, "run_id": task.run_id, "run_hash": task.hash,
                 "scenario": task.scenario, "seed": str(task.seed), "settings": json.dumps(task.labels, default=str)}
     started = time.perf_counter()
+    from forklift_cosim.orchestration.engine import signals
+
     try:
-        result = run_system(task.system, trace_path=run_dir / "trace.mcap", fmu_dir=Path(task.fmu_dir),
-                            progress=False, build=False, metadata=metadata,
-                            warn=lambda message: print(f"warning: {message}", file=sys.stderr))
+        with signals.installed((signal.SIGTERM,)):  # the campaign stops us by SIGTERM: finish the trace first
+            result = run_system(task.system, trace_path=run_dir / "trace.mcap", fmu_dir=Path(task.fmu_dir),
+                                progress=False, build=False, metadata=metadata,
+                                warn=lambda message: print(f"warning: {message}", file=sys.stderr))
         metrics = dict(result.metrics)
         metrics.setdefault("status", result.status)
         record = _record(task, result.status, result.error, wall_time=time.perf_counter() - started,

@@ -67,16 +67,22 @@ def cmd_build(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from forklift_cosim.orchestration.engine.errors import BadInput
     from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 
+    from forklift_cosim.orchestration.engine.files import atomic_write, output_file
+
+    if args.fmu_dir is not None and args.fmu_dir.exists() and not args.fmu_dir.is_dir():
+        raise BadInput(f"--fmu-dir {args.fmu_dir}: is a file, not a directory of FMUs")
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
                             tracker=args.tracker, step=args.step)
     trace = None if args.no_trace else Path(args.out or f"runs/{system.name}/trace.mcap")
+    metrics = output_file(args.metrics, "--metrics") if args.metrics else None  # checked before the run
     result = run_system(system, trace_path=trace, fmu_dir=args.fmu_dir, jacobi=True if args.jacobi else None,
                         progress=not args.quiet, warn=_warn)
     _print_summary(result, trace)
-    if args.metrics:
-        Path(args.metrics).write_text(json.dumps(result.metrics, indent=2, default=str))
+    if metrics is not None:
+        atomic_write(metrics, json.dumps(result.metrics, indent=2, default=str), "--metrics")
     return _exit_code(result)
 
 
@@ -153,16 +159,23 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from forklift_cosim.orchestration.engine.system import BadInput
 
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    from forklift_cosim.orchestration.engine import signals
+
     try:
-        return args.handler(args)
+        with signals.installed():  # SIGINT and SIGTERM: "interrupted", exit 130, at any moment
+            args = build_parser().parse_args(argv)
+            return args.handler(args)
     except BadInput as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `forklift-cosim trace info x.mcap | head`: the reader is gone, so are we
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

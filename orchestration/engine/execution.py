@@ -16,10 +16,11 @@ from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import FMI_TYPES, coerce, start_value
 
 __all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
@@ -35,8 +36,18 @@ def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> P
     """A built-in model name maps to fmu_dir/<Model>.fmu; anything else is a path."""
     if component.fmu.endswith(".fmu") or "/" in component.fmu:
         path = Path(component.fmu)
-        return path if path.is_absolute() else system.base_dir / path
-    return Path(fmu_dir) / f"{component.fmu}.fmu"
+        path = path if path.is_absolute() else system.base_dir / path
+    else:
+        path = Path(fmu_dir) / f"{component.fmu}.fmu"
+        if Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
+            raise BadInput(f"--fmu-dir {fmu_dir}: is a file, not a directory of FMUs")
+        if not path.exists():
+            known = sorted(p.stem for p in Path(fmu_dir).glob("*.fmu")) if Path(fmu_dir).is_dir() else []
+            raise BadInput(f"{system.source}: components.{component.name}.fmu: no FMU '{component.fmu}' "
+                           f"({path} not found){suggest(component.fmu, known)}")
+    if path.is_dir():
+        raise BadInput(f"{system.source}: components.{component.name}.fmu: {path} is a directory, not an .fmu")
+    return path
 
 
 def parse_assignment(text: str) -> tuple[str, str, Any]:
@@ -175,7 +186,8 @@ class Execution:
         # String ones last (the master checks the numeric ones for NaN and infinity).
         for name, simulator in self.simulators.items():
             def of(causality):
-                chosen = [v for v in simulator.variables.values() if v.causality == causality and v.type in FMI_TYPES]
+                chosen = [v for v in simulator.variables.values()
+                          if v.causality == causality and v.type in simulator.supported_types]
                 return [v.name for v in sorted(chosen, key=lambda v: _TYPE_ORDER[v.type])]
 
             simulator.configure(of("input"), of("output"))
@@ -193,6 +205,10 @@ class Execution:
             self.links.append(Link(index[connection.source], source.output_names.index(connection.source_var),
                                    index[connection.target], target.input_names.index(connection.target_var)))
         self.actions = [self._action(event, index) for event in system.events]
+        for event in system.events:
+            if event.time_ns >= system.stop_time_ns:
+                self.warn(f"{event.key}.time: {event.time_ns / 1e9:g} s is not before the stop time "
+                          f"{system.stop_time_ns / 1e9:g} s; the event never fires")
         self.order = self._order(index)
         self.plant = next((c.name for c in system.components if c.role == "plant"), None)
 
@@ -243,10 +259,17 @@ class Execution:
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
             delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
-        system = self.system
-        stop_ns = stop_ns or system.stop_time_ns
-        names = list(self.simulators)
+        stop_ns = stop_ns or self.system.stop_time_ns
         started = wallclock.perf_counter()
+        with signals.deferred():  # no KeyboardInterrupt inside an FMU's code: the master acts between ticks
+            ticks, master = self._run(stop_ns, observers, delays, metadata)
+        wall = wallclock.perf_counter() - started
+        status = "terminated" if master.terminated is not None else "ok"
+        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+
+    def _run(self, stop_ns, observers, delays, metadata):
+        system = self.system
+        names = list(self.simulators)
         try:
             for component in system.components:
                 try:
@@ -274,9 +297,7 @@ class Execution:
                     simulator.terminate()
                 except Exception as error:  # reported; the others are still terminated
                     self.warn(f"{name}: terminate failed: {error}")
-        wall = wallclock.perf_counter() - started
-        status = "terminated" if master.terminated is not None else "ok"
-        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        return ticks, master
 
     def run_info(self, master: Master, stop_ns: int, metadata: dict[str, str]) -> RunInfo:
         components = []

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from functools import reduce
 from typing import Callable, Sequence
 
+from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 from forklift_cosim.orchestration.engine.errors import (BadInput, ObserverFailed, RunFailed, RunInterrupted,
                                                        SimulationError, SimulationTerminated)
@@ -59,6 +60,12 @@ class Action:
     description: str = ""
 
 
+
+
+def signal_name(signum: int | None) -> str:
+    import signal as signal_module
+
+    return signal_module.Signals(signum).name if signum else "SIGINT"
 
 
 def lcm(a: int, b: int) -> int:
@@ -221,7 +228,10 @@ class Master:
             numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
             numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
             next_tick = schedule[0].tick if schedule else ticks + 1
+            pending = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
             for tick in range(ticks):
+                if pending[0] is not None:
+                    raise KeyboardInterrupt(signal_name(signals.take()))
                 if tick >= next_tick:
                     while next_action < len(schedule) and schedule[next_action].tick <= tick:
                         action = schedule[next_action]
@@ -274,10 +284,15 @@ class Master:
         except SimulationError as error:
             log_event(tick, "error", error.instance, str(error))
             raise RunFailed(error) from None
-        except KeyboardInterrupt:
+        except OSError as error:  # an observer could not write (a full disk): the run fails, cleanly
+            failure = SimulationError("master", f"an observer could not write: {error.strerror or error}",
+                                      tick * self.base_tick * 1e-9)
+            raise RunFailed(failure) from None
+        except KeyboardInterrupt as interrupt:
             status = "interrupted"
-            log_event(tick, "warning", "master", f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s")
-            raise RunInterrupted(f"interrupted at t={tick * self.base_tick * 1e-9:.6g} s") from None
+            by = f" by {interrupt.args[0]}" if interrupt.args else ""
+            log_event(tick, "warning", "master", f"interrupted{by} at t={tick * self.base_tick * 1e-9:.6g} s")
+            raise RunInterrupted(f"interrupted{by} at t={tick * self.base_tick * 1e-9:.6g} s") from None
         finally:
             # Every observer is finished even if one fails (its failure must not lose the others'
             # files); the failures are kept, and they fail a run that would otherwise have passed.

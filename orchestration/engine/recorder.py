@@ -17,8 +17,12 @@ Layout of the file (DESIGN.md, "Traces (MCAP)"):
 - `/events` (foxglove.Log): scenario events, warnings and errors, and the final status.
 Every message has log_time = publish_time = simulation time [ns].
 
+Atomic: the file is written as `<path>.<pid>.partial` and renamed to `path` by finish(), so a
+reader of `path` never sees a run in progress, and a run that fails to start leaves the previous
+trace in place.
+
 Crash safety: messages go into zstd chunks of `chunk_size` bytes (uncompressed), each written to
-disk when full. A process killed before finish() leaves a file without summary or footer; its
+disk when full. A process killed before finish() leaves its .partial file without summary or footer; its
 header, metadata, attachments and every complete chunk remain readable (trace.Trace reads
 such files in a lenient streaming mode). What is lost is the chunk in progress, a few seconds
 of simulated time at the default rates.
@@ -28,6 +32,8 @@ from __future__ import annotations
 
 import math
 import mimetypes
+import os
+from pathlib import Path
 from math import gcd
 from typing import Callable, Sequence
 
@@ -35,6 +41,8 @@ import orjson
 from mcap.writer import CompressionType, Writer
 
 from . import foxglove
+from .errors import BadInput
+from .files import partial_path
 from .values import JSON_TYPES
 from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo
 
@@ -193,7 +201,11 @@ class McapRecorder(Observer):
         if run.scene.get("pallet"):
             static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
 
-        self._stream = open(self.path, "wb")
+        self._partial = partial_path(Path(self.path))
+        try:
+            self._stream = open(self._partial, "wb")
+        except OSError as error:
+            raise BadInput(f"{self.path}: cannot write the trace: {error.strerror or error}") from None
         writer = self._writer = Writer(self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         writer.start(library="forklift-cosim")
         writer.add_metadata("run", {
@@ -325,5 +337,6 @@ class McapRecorder(Observer):
                 self._writer.finish()
         finally:
             self._stream.close()
+            os.replace(self._partial, self.path)
         if status not in FINISH_STATUSES:
             raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")

@@ -17,6 +17,7 @@ from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
 from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
+from forklift_cosim.orchestration.engine.files import OutputLock, output_file
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.simulators import Simulator
 from forklift_cosim.orchestration.engine.system import SystemSpec
@@ -63,11 +64,11 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
     execution = Execution(system, fmu_dir=fmu_dir, jacobi=jacobi, warn=warn, scene=scene)
     observers = list(observers)
+    lock = None
     if trace_path is not None:
         from forklift_cosim.orchestration.engine.recorder import McapRecorder
 
-        trace_path = Path(trace_path)
-        trace_path.parent.mkdir(parents=True, exist_ok=True)
+        trace_path = output_file(trace_path, "--out")
         recording = system.recording
         decimation = {c.name: c.record_every for c in system.components if c.record_every is not None}
         observers.append(McapRecorder(trace_path, decimation=decimation,
@@ -78,6 +79,8 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
         from forklift_cosim.orchestration.engine.progress import ProgressBar
 
         observers.append(ProgressBar())
+    if trace_path is not None:
+        lock = OutputLock(trace_path, "--out").acquire()  # two runs never write one trace
     try:
         return execution.run(observers=observers, metadata=run_metadata(system, metadata))
     except RunFailed as failure:
@@ -88,3 +91,6 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     except ObserverFailed as failure:  # e.g. the trace could not be finished: the run fails
         return RunResult("failed", 0, 0.0, 0.0, f"could not finish the run's observers: {failure}",
                          warnings=execution.warnings)
+    finally:
+        if lock is not None:
+            lock.release()

@@ -22,7 +22,7 @@ from typing import Any, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError, SimulationTerminated
 from forklift_cosim.orchestration.engine.system import suggest
-from forklift_cosim.orchestration.engine.values import coerce
+from forklift_cosim.orchestration.engine.values import FMI_TYPES, coerce
 
 FMI_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -91,6 +91,7 @@ class Simulator(ABC):
     output_names: tuple[str, ...] = ()
     numeric_outputs: int | None = None  # the outputs before the first String one (None: all numeric)
     fixed_step: bool = False  # canHandleVariableCommunicationStepSize = false: every step the same size
+    supported_types: tuple[str, ...] = FMI_TYPES  # the variable types it can set and get at every step
 
     def variable(self, name: str, where: str = "") -> VariableInfo:
         try:
@@ -164,11 +165,15 @@ class FmuArchive:
                     if not target.is_relative_to(self.unzip_dir.resolve()):
                         raise BadInput(f"{path}: archive entry '{member}' escapes the archive")
                 archive.extractall(self.unzip_dir)
+            binary = self.unzip_dir / "binaries" / "linux64" / f"{self.model_identifier}.so"
+            if not binary.exists():
+                raise BadInput(f"{path}: has no linux64 binary ({binary.name})")
         except zipfile.BadZipFile as error:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
             raise BadInput(f"{path}: corrupt FMU: {error}") from None
-        binary = self.unzip_dir / "binaries" / "linux64" / f"{self.model_identifier}.so"
-        if not binary.exists():
-            raise BadInput(f"{path}: has no linux64 binary ({binary.name})")
+        except BaseException:  # a bad archive or Ctrl-C: leave no unpacked folder behind
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            raise
         self.variables = {v.name: variable_info(v) for v in self.description.modelVariables}
         # FMI 2.0: false means every fmi2DoStep must get the same communication step size.
         self.fixed_step = not self.description.coSimulation.canHandleVariableCommunicationStepSize

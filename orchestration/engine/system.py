@@ -20,6 +20,13 @@ from forklift_cosim.orchestration.engine.errors import BadInput
 
 
 NS_PER_S = 1_000_000_000
+# Longest time a run may name (stop time, period, event time): 10^9 s, 31.7 years, far inside the
+# int64 nanosecond clock (9.2e9 s) and the doubles that carry t and h to the FMUs.
+MAX_SECONDS = 1e9
+# Instance names become file names (trace export, SSP resources) and MCAP topics: identifier-like.
+NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
+SYSTEM_NAME_PATTERN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$")
+RECORDING_KEYS = {"record_period", "scene_rate_hz"}
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
@@ -112,10 +119,27 @@ _TOP_KEYS = {"name", "stop_time", "algorithm", "order", "components", "connectio
              "description"}
 
 
+def check_name(name: Any, where: str, what: str = "an instance name") -> str:
+    """An instance name: a letter or _, then letters, digits or _, at most 64 characters."""
+    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+        raise BadInput(f"{where}: {name!r} is not valid as {what}: use a letter or '_' followed by letters, "
+                       f"digits or '_' (at most 64 characters)")
+    return name
+
+
+def check_system_name(name: Any, where: str) -> str:
+    if not isinstance(name, str) or not SYSTEM_NAME_PATTERN.match(name) or ".." in name:
+        raise BadInput(f"{where}: {name!r} is not valid as a system name (it names the default trace folder): "
+                       f"use letters, digits, '_', '-' and '.', at most 100 characters, no '..'")
+    return name
+
+
 def seconds_to_ns(value: float, where: str) -> int:
     """Seconds to whole nanoseconds; a value that is not a whole number of ns is an error."""
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
         raise BadInput(f"{where}: expected a time in seconds >= 0, got {value!r}")
+    if value > MAX_SECONDS:
+        raise BadInput(f"{where}: {value!r} s is longer than the longest time a run can name, {MAX_SECONDS:g} s")
     ns = round(value * NS_PER_S)
     if abs(ns - value * NS_PER_S) > 1e-3:
         raise BadInput(f"{where}: {value!r} s is not a whole number of nanoseconds")
@@ -126,6 +150,8 @@ def period_from_rate(rate_hz: float, where: str) -> int:
     if not isinstance(rate_hz, (int, float)) or isinstance(rate_hz, bool) or not rate_hz > 0 \
             or not math.isfinite(rate_hz):
         raise BadInput(f"{where}: rate_hz must be a number > 0, got {rate_hz!r}")
+    if NS_PER_S / rate_hz > MAX_SECONDS * NS_PER_S:
+        raise BadInput(f"{where}: {rate_hz!r} Hz gives a period longer than {MAX_SECONDS:g} s")
     exact = NS_PER_S / rate_hz
     period = round(exact)
     if period == 0 or abs(period - exact) > 1e-3:
@@ -155,6 +181,7 @@ def _value(value: Any, where: str) -> Any:
 
 def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
     _expect(table, dict, where, "a table")
+    check_name(name, where)
     unknown = set(table) - _COMPONENT_KEYS
     if unknown:
         key = sorted(unknown)[0]
@@ -235,6 +262,26 @@ def parse_event(table: Any, where: str) -> EventSpec:
                      value, duration, where)
 
 
+def _parse_recording(table: Any, where: str) -> dict:
+    _expect(table, dict, where, "a table")
+    unknown = set(table) - RECORDING_KEYS
+    if unknown:
+        key = sorted(unknown)[0]
+        raise BadInput(f"{where}.{key}: unknown key{suggest(key, RECORDING_KEYS)}; allowed: "
+                       f"{', '.join(sorted(RECORDING_KEYS))}")
+    recording = dict(table)
+    if "record_period" in recording:
+        value = recording["record_period"]
+        if seconds_to_ns(value, f"{where}.record_period") <= 0:
+            raise BadInput(f"{where}.record_period: must be > 0 s, got {value!r}")
+    if "scene_rate_hz" in recording:
+        value = recording["scene_rate_hz"]
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) \
+                or not 0 < value <= 1e6:
+            raise BadInput(f"{where}.scene_rate_hz: expected a rate in Hz, 0 < rate <= 1e6, got {value!r}")
+    return recording
+
+
 def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."), text: str = "") -> SystemSpec:
     """Build a SystemSpec from parsed TOML, checking everything that needs no FMU."""
     unknown = set(data) - _TOP_KEYS
@@ -276,16 +323,22 @@ def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."
         for name in order:
             if name not in names:
                 raise BadInput(f"{source}: order: unknown component '{name}'{suggest(str(name), names)}")
+        twice = sorted({name for name in order if order.count(name) > 1})
+        if twice:
+            raise BadInput(f"{source}: order lists {', '.join(repr(n) for n in twice)} more than once; "
+                           f"it must list every component once")
         if sorted(order) != sorted(names):
             missing = sorted(names - set(order))
             raise BadInput(f"{source}: order must list every component once; missing {missing}")
         order = tuple(order)
-    recording = dict(_expect(data.get("recording", {}), dict, f"{source}: recording", "a table"))
+    recording = _parse_recording(data.get("recording", {}), f"{source}: recording")
     stop = seconds_to_ns(data.get("stop_time", 60.0), f"{source}: stop_time")
     if stop == 0:
         raise BadInput(f"{source}: stop_time must be > 0")
+    name = check_system_name(_expect(data.get("name", Path(source).stem), str, f"{source}: name", "a string"),
+                             f"{source}: name")
     return SystemSpec(
-        name=_expect(data.get("name", Path(source).stem), str, f"{source}: name", "a string"),
+        name=name,
         components=components, connections=connections, events=events, stop_time_ns=stop,
         algorithm=algorithm, order=order, recording=recording, source=source, base_dir=base_dir, text=text,
     )

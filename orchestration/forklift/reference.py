@@ -29,6 +29,8 @@ def fmu_class(model_name: str) -> type[FmuBase]:
 class InProcessSimulator(Simulator):
     """An FMU class instantiated directly in this interpreter."""
 
+    supported_types = ("Real",)  # its step moves Reals only, as the monolithic reference needs
+
     def __init__(self, name: str, model_name: str):
         self.name, self.model_name = name, model_name
         self._class = fmu_class(model_name)

@@ -36,8 +36,8 @@ from typing import Any, Callable, Sequence
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, Connection, SystemSpec,
-                                                 suggest)
+from forklift_cosim.orchestration.engine.system import (MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec, Connection,
+                                                 SystemSpec, check_name, suggest)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -342,6 +342,8 @@ def _seconds(text: str | None, where: str) -> float:
         raise BadInput(f"{where}: '{text}' is not a time in seconds") from None
     if not math.isfinite(seconds):
         raise BadInput(f"{where}: '{text}' is not a finite time")
+    if abs(seconds) > MAX_SECONDS:
+        raise BadInput(f"{where}: {text} s is longer than the longest time a run can name, {MAX_SECONDS:g} s")
     return seconds
 
 
@@ -412,6 +414,8 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
     path = Path(path)
+    if path.is_dir():
+        raise BadInput(f"{path}: is a directory, not an SSP archive")
     if not path.is_file():
         raise BadInput(f"{path}: no such file")
     step_ns = None if step is None else _duration_ns(str(step), "--step")
@@ -468,11 +472,12 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
                 raise BadInput(f"{here}: {name}.{variable} is a {info.type}, the parameter set gives a {fmi_type}")
             if info.causality == "parameter":
                 parameters[variable] = value
-            elif info.causality == "input" and fmi_type == "Real":
+            elif info.causality == "input":
                 inputs[variable] = value
             else:
-                raise BadInput(f"{here}: {name}.{variable} is a {info.type} {info.causality}; parameter sets "
-                               f"can set parameters and Real inputs")
+                raise BadInput(f"{here}: {name}.{variable} is {'an' if info.type[0] in 'AEIOU' else 'a'} "
+                               f"{info.type} {info.causality}; parameter sets can set parameters and inputs")
+        check_name(name, f"{path}: ssd:Component name")
         components.append(ComponentSpec(name=name, fmu=str(fmu_path),
                                         period_ns=_period(element, where, step_ns, base_step_ns, fmu),
                                         parameters=parameters, inputs=inputs))

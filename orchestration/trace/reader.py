@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import re
 import struct
 import sys
 from dataclasses import dataclass, field
@@ -372,6 +373,21 @@ def info_text(path) -> str:
 
 
 # --- plot -----------------------------------------------------------------------------------
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
+
+def plot_path(trace_path: Path, out=None) -> Path:
+    """Where plot() writes: `out` (with .png added when it has no suffix) or the trace's name as .png."""
+    if not out:
+        return Path(trace_path).with_suffix(".png")
+    out = Path(out)
+    if not out.suffix:
+        return out.with_name(out.name + ".png")
+    if out.suffix.lower() not in PLOT_FORMATS:
+        raise TraceError(f"--out {out}: a plot is written as {', '.join(PLOT_FORMATS)}, not '{out.suffix}'")
+    return out
+
+
 def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
     """Plot `signals` ("component.variable") against time into a PNG; returns its path.
 
@@ -427,7 +443,7 @@ def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
             axes.axvline(event["t"], color="red" if event["level"] in ("error", "fatal") else "orange", lw=0.8, ls=":")
     axes.set_xlabel("t [s]")
     figure.suptitle(f"{trace.path.name}: {trace.metadata().get('run', {}).get('system', '')}")
-    out = Path(out_png) if out_png else trace.path.with_suffix(".png")
+    out = plot_path(trace.path, out_png)
     figure.savefig(out, dpi=110)
     plt.close(figure)
     return out
@@ -444,9 +460,17 @@ def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS
         raise TraceError(f"unknown export format '{fmt}': csv or parquet")
     trace = Trace(path)
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise TraceError(f"{out_dir}: is a file, not a directory")
+    components = trace.components()
+    if not components:
+        raise TraceError(f"{trace.path}: no signals recorded; nothing to export")
+    for component in components:  # the names come from the file: none may leave out_dir
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", component):
+            raise TraceError(f"{trace.path}: component name {component!r} is not identifier-like; not exported")
     out_dir.mkdir(parents=True, exist_ok=True)
     writers = {c: (_CsvSink if fmt == "csv" else _ParquetSink)(out_dir / f"{c}.{fmt}", trace.variables(c), trace.units(c))
-               for c in trace.components()}
+               for c in components}
     buffers: dict[str, list] = {c: [] for c in writers}
     try:
         for component, row in trace._rows(writers):
@@ -646,6 +670,13 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _suggest(name: str, candidates) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, sorted(candidates), n=3, cutoff=0.5)
+    return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+
+
 def _command(function):
     """Run a trace command; bad input (TraceError, unreadable files) exits with 2 and one clear line."""
 
@@ -667,6 +698,7 @@ def _run_info(args) -> int:
 
 @_command
 def _run_plot(args) -> int:
+    plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     print(f"wrote {plot(args.file, args.signals, args.out)}")
     return 0
 
@@ -681,6 +713,12 @@ def _run_export(args) -> int:
 @_command
 def _run_diff(args) -> int:
     tolerances = {"*": args.tol, **dict(args.signal_tol)}
+    trace_a = Trace(args.a)
+    known = set(trace_a.components()) | {f"{c}.{v}" for c in trace_a.components() for v in trace_a.variables(c)}
+    for name, _ in args.signal_tol:
+        if name not in known:
+            raise TraceError(f"--signal-tol {name}: {args.a} has no signal or component '{name}'"
+                             f"{_suggest(name, known)}")
     result = diff(args.a, args.b, tolerances, args.signal or None)
     print(result.text())
     return 0 if result.ok else 1

@@ -117,12 +117,12 @@ def test_bad_set_and_unknown_event_target(tmp_path, fmu_dir, capsys):
     assert "events[0].target" in capsys.readouterr().err
 
 
-def test_bad_parameter_value_is_rejected_by_the_fmu_with_its_message(tmp_path, fmu_dir, capsys):
+def test_parameter_below_its_min_is_refused_before_the_fmu_sees_it(tmp_path, fmu_dir, capsys):
+    # min/max from modelDescription.xml are enforced on every value a user gives (engine/values.py)
     path = write_system(tmp_path, kp="-1.0")
     assert run(tmp_path, fmu_dir, path) == 2
     err = capsys.readouterr().err
-    assert "components.ctrl" in err and "fmi2ExitInitializationMode" in err
-    assert "parameter 'kp' = -1.0 is invalid: allowed a finite value >= 0" in err
+    assert "components.ctrl.parameters.kp" in err and "-1.0 is below the variable's min 0" in err
     assert "Traceback" not in err and "Fatal py exception" not in err
 
 

@@ -36,11 +36,11 @@ name = "cases"
 [[scenarios.list]]
 name = "nominal"
 [[scenarios.list]]
-name = "nan_payload"
-events = [{ time = 0.5, action = "override", target = "plant.payload_mass", value = nan }]
+name = "bad_steer"  # within the variable's min/max, refused by the FMU at initialization
+set = { "plant.steer_angle_max" = 1.5 }
 [[scenarios.list]]
 name = "bad_mass"
-set = { "plant.mass_empty" = -5.0 }
+set = { "plant.mass_empty" = 0.0 }
 
 [[scenarios]]
 name = "missed"  # runs fine, but 2 s are not enough to finish half the path
@@ -79,10 +79,10 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
     out = tmp_path / "out"
     assert run(source, out, fmu_dir, "--workers", "2") == 1
     records = {name: json.loads(data) for name, (_, data) in metrics_files(out).items()}
-    assert set(records) == {"cases-nominal", "missed", "cases-nan_payload", "cases-bad_mass"}
+    assert set(records) == {"cases-nominal", "missed", "cases-bad_steer", "cases-bad_mass"}
     assert records["cases-nominal"]["status"] == "ok"
-    assert records["cases-nan_payload"]["status"] == "failed"
-    assert "payload_mass" in records["cases-nan_payload"]["error"] and "nan" in records["cases-nan_payload"]["error"]
+    assert records["cases-bad_steer"]["status"] == "failed"
+    assert "steer_angle_max" in records["cases-bad_steer"]["error"]
     assert records["cases-bad_mass"]["status"] == "failed" and "mass_empty" in records["cases-bad_mass"]["error"]
     assert all(len(r["hash"]) == 64 for r in records.values())
     stdout = capsys.readouterr().out

@@ -8,6 +8,8 @@ from dataclasses import replace
 import pytest
 from mcap.reader import make_reader
 
+from forklift_cosim.orchestration.engine.errors import BadInput
+
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
@@ -53,23 +55,15 @@ def test_jacobi_runs_and_differs_from_gauss_seidel_by_its_extra_delays(fmu_dir):
     assert plant[-1][2][0] > 0.1
 
 
-def test_nan_from_a_model_stops_the_run_and_leaves_a_readable_trace(fmu_dir, tmp_path):
+def test_a_nan_event_value_is_refused_before_the_run(fmu_dir, tmp_path):
+    # NaN and infinity are refused at load (engine/values.py); a model's own NaN output still stops
+    # a run with a readable trace (tests/unit/test_master.py, tests/integration/test_generic_fmus.py)
     system = prepare_system("forklift", stop_time=3.0)
-    # a NaN payload input makes the plant raise; the FMU reports it and the run stops
     event = EventSpec(int(1.0 * NS_PER_S), "override", "plant", "payload_mass", float("nan"), key="test")
     system = replace(system, events=system.events + (event,))
-    trace = tmp_path / "trace.mcap"
-    result = run_system(system, trace_path=trace, fmu_dir=fmu_dir, build=False)
-    assert result.status == "failed"
-    assert "plant" in result.error and "payload_mass" in result.error and "t=1" in result.error
-    with open(trace, "rb") as stream:
-        reader = make_reader(stream)
-        topics = {}
-        for schema, channel, message in reader.iter_messages():
-            topics.setdefault(channel.topic, []).append(message.log_time)
-    assert max(topics["/signals/plant"]) <= 1.0 * NS_PER_S + 100_000
-    assert max(topics["/signals/plant"]) >= 0.9 * NS_PER_S
-    assert "/events" in topics and max(topics["/events"]) >= NS_PER_S
+    with pytest.raises(BadInput, match=r"test.value \(plant.payload_mass\): expected a finite number, got nan"):
+        run_system(system, trace_path=tmp_path / "trace.mcap", fmu_dir=fmu_dir, build=False)
+    assert not (tmp_path / "trace.mcap").exists()
 
 
 def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
@@ -100,17 +94,14 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
 
 
 @pytest.mark.parametrize("model, parameter, value, words", [
-    ("ForkliftPlant", "wheelbase", -1.0, "parameter 'wheelbase' = -1.0"),
+    ("ForkliftPlant", "wheelbase", 0.0, "parameter 'wheelbase' = 0.0"),
     ("ForkliftPlant", "mass_empty", 0.0, "parameter 'mass_empty' = 0.0"),
     ("ForkliftPlant", "configuration", "tricycle", "parameter 'configuration' = 'tricycle'"),
     ("ForkliftPlant", "model", "magic", "parameter 'model' = 'magic'"),
     ("ForkliftPlant", "steer_angle_max", 1.5, "parameter 'steer_angle_max' = 1.5"),
     ("PID", "antiwindup", "sometimes", "'antiwindup'"),
     ("PID", "u_min", 1e10, "u_min"),
-    ("CurrentLoop", "inductance", -1.0, "inductance"),
-    ("ForkLoop", "kp_up", -2.0, "kp_up"),
     ("PathLQR", "path", "no_such_path", "parameter 'path' = 'no_such_path'"),
-    ("PathLQR", "lateral_error_max", -0.1, "lateral_error_max"),
 ])
 def test_bad_parameters_give_an_error_status_and_a_message(fmu_dir, model, parameter, value, words):
     simulator = FmiSimulator("dut", fmu_dir / f"{model}.fmu")
@@ -120,6 +111,18 @@ def test_bad_parameters_give_an_error_status_and_a_message(fmu_dir, model, param
     text = str(error.value)
     assert "fmi2ExitInitializationMode returned" in text and words in text
     assert "Traceback" not in text
+    simulator.terminate()
+
+
+@pytest.mark.parametrize("model, parameter, value", [
+    ("ForkliftPlant", "wheelbase", -1.0), ("CurrentLoop", "inductance", -1.0), ("ForkLoop", "kp_up", -2.0),
+    ("PathLQR", "lateral_error_max", -0.1),
+])
+def test_values_outside_min_max_are_refused_before_the_fmu_sees_them(fmu_dir, model, parameter, value):
+    simulator = FmiSimulator("dut", fmu_dir / f"{model}.fmu")
+    simulator.configure([], [])
+    with pytest.raises(BadInput, match=f"dut.{parameter}: {value} is below the variable's min 0"):
+        simulator.initialize({parameter: value}, {}, 0.0)
     simulator.terminate()
 
 

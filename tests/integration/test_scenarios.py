@@ -28,8 +28,8 @@ class Signals(Observer):
 
     def series(self, component, name):
         info = next(c for c in self.components.values() if c.name == component)
-        data = np.array(self.rows[component])
-        return data[:, 0], data[:, 1 + info.output_names.index(name)]
+        data = np.array(self.rows[component], dtype=object)  # String outputs too
+        return data[:, 0].astype(float), data[:, 1 + info.output_names.index(name)].astype(float)
 
 
 def run_with(events, stop=6.0, path="straight"):

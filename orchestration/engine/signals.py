@@ -1,0 +1,67 @@
+"""Ctrl-C (SIGINT) and SIGTERM end a run cleanly at any moment.
+
+The FMUs run Python code in this process (pythonfmu), so a KeyboardInterrupt raised by Python's
+default handler can land inside an FMU's own code and turn into a fake "FMU fatal error", or
+leave an instance half-freed. Instead, while `install()` is in force:
+
+- outside `deferred()` blocks a signal raises KeyboardInterrupt at once (loading, checking);
+- inside them (every FMI call: instantiation, the master's loop, termination) it is only noted;
+  the master looks at `PENDING` between ticks and stops there, as "interrupted", and a
+  `deferred()` block that ends with a signal noted raises KeyboardInterrupt on leaving.
+
+So an interrupted run always finishes its observers (a complete trace with status
+"interrupted"), terminates its FMUs and, on exit, removes its unpacked FMUs. The command line
+exits 130 for both signals (README, "Exit codes").
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+from typing import Iterator
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+PENDING: list[int | None] = [None]  # the signal noted inside a deferred block; the master reads PENDING[0]
+_depth = [0]
+
+
+def _handler(signum, frame) -> None:
+    if _depth[0] > 0:
+        PENDING[0] = signum
+        return
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def take() -> int | None:
+    """The pending signal, cleared: whoever acts on it takes it."""
+    signum, PENDING[0] = PENDING[0], None
+    return signum
+
+
+@contextmanager
+def deferred() -> Iterator[None]:
+    """Note SIGINT/SIGTERM instead of raising inside this block; raise on leaving it if one came."""
+    _depth[0] += 1
+    try:
+        yield
+    finally:
+        _depth[0] -= 1
+        if _depth[0] == 0 and PENDING[0] is not None:
+            name = signal.Signals(take()).name
+            raise KeyboardInterrupt(name)
+
+
+@contextmanager
+def installed(signals=HANDLED) -> Iterator[None]:
+    """Handle `signals` as above for the duration of the block (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, _handler) for signum in signals}
+    PENDING[0] = None
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -1,0 +1,88 @@
+"""SIGINT and SIGTERM end a run as "interrupted", exit 130, with a complete trace, at any moment,
+including inside the FMUs' own (Python) code: the signal is deferred during FMI calls and acted on
+between ticks (orchestration/engine/signals.py)."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.trace.reader import Trace
+
+# Two pythonfmu FMUs at 10 kHz: most of the wall time is spent inside their Python doStep.
+SYSTEM = """
+name = "sig"
+stop_time = 1000.0
+connections = ["ctrl.u -> loop.i_ref"]
+[components.ctrl]
+fmu = "PID"
+rate_hz = 10000
+[components.ctrl.inputs]
+ref = 1.0
+[components.loop]
+fmu = "CurrentLoop"
+rate_hz = 10000
+"""
+TRIES = 50
+
+
+@pytest.fixture
+def system(tmp_path) -> Path:
+    path = tmp_path / "sig.toml"
+    path.write_text(SYSTEM)
+    return path
+
+
+def check_trace(path: Path) -> None:
+    if path.exists():  # no trace when the signal came before the run began
+        info = Trace(path).info()
+        assert info["complete"] and info["status"] == "interrupted", info["status"]
+
+
+def test_signals_at_random_moments_always_end_as_interrupted(tmp_path, fmu_dir, system, capsys):
+    rng = random.Random(13)
+    main(["run", str(system), "--fmu-dir", str(fmu_dir), "--no-trace", "--quiet", "--stop-time", "0.001"])
+    for attempt in range(TRIES):
+        trace = tmp_path / f"t{attempt}.mcap"
+        signum = rng.choice([signal.SIGINT, signal.SIGTERM])
+        timer = threading.Timer(rng.uniform(0.0, 0.12), os.kill, (os.getpid(), signum))
+        timer.start()
+        code = main(["run", str(system), "--fmu-dir", str(fmu_dir), "--out", str(trace), "--quiet"])
+        timer.join()
+        out, err = capsys.readouterr()
+        assert code == 130, (attempt, signum, out, err)
+        assert "Fatal" not in out + err and "Traceback" not in out + err
+        check_trace(trace)
+        assert signals.PENDING[0] is None
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # restored
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_dir, system, signum):
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    trace = tmp_path / "t.mcap"
+    process = subprocess.Popen([sys.executable, "-m", "forklift_cosim.orchestration.cli.main", "run", str(system),
+                                "--fmu-dir", str(fmu_dir), "--out", str(trace), "--quiet"],
+                               env={**os.environ, "TMPDIR": str(temp)}, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not trace.exists() and time.monotonic() < deadline:   # the run has begun
+        time.sleep(0.05)
+    time.sleep(0.2)
+    process.send_signal(signum)
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 130, (out, err)
+    assert "status: interrupted" in out and f"by {signal.Signals(signum).name}" in out
+    check_trace(trace)
+    assert list(temp.iterdir()) == []     # the unpacked FMUs are removed
