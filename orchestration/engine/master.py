@@ -228,9 +228,9 @@ class Master:
             numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
             numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
             next_tick = schedule[0].tick if schedule else ticks + 1
-            pending = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
+            interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
             for tick in range(ticks):
-                if pending[0] is not None:
+                if interrupt[0] is not None:
                     raise KeyboardInterrupt(signal_name(signals.take()))
                 if tick >= next_tick:
                     while next_action < len(schedule) and schedule[next_action].tick <= tick:

@@ -44,7 +44,8 @@ def export_osp(system: SystemSpec, out_dir: str | Path, *, fmu_dir: Path | None 
                          stepSize=seconds_text(component.period_ns))
         if component.values:
             initial_values = _sub(simulator, "InitialValues")
-            for variable, fmi_type, value in component.values:
+            for variable, fmi_type, value, _ in component.values:
+                fmi_type = "Integer" if fmi_type == "Enumeration" else fmi_type  # OSP: an Enumeration's value
                 initial_value = _sub(initial_values, "InitialValue", variable=variable)
                 _sub(initial_value, fmi_type, value=value_text(fmi_type, value))
     if system.connections:

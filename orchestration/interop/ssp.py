@@ -36,21 +36,26 @@ from typing import Any, Callable, Sequence
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.engine.system import (MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec, Connection,
-                                                 SystemSpec, check_name, suggest)
+from forklift_cosim.orchestration.engine.system import (ALGORITHMS, MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec,
+                                                 Connection, SystemSpec, check_name, parse_event, suggest)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "fcs": "urn:forklift-cosim:ssp-annotations:1",
 }
 OSP_ANNOTATION = "com.opensimulationplatform"
+# Our vendor annotation carries what the system format means and SSP 1.0 has no element for:
+# a component's role, computational delay and recording decimation; the system's algorithm, step
+# order, scenario events and recording settings. Other tools ignore it (SSP 1.0 §"Annotations").
+VENDOR_ANNOTATION = "forklift-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
 SSD_NAME = "SystemStructure.ssd"
 CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
-VALUE_TYPES = ("Real", "Integer", "Boolean", "String")
+VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 for _prefix, _uri in NS.items():
@@ -90,6 +95,15 @@ def value_text(fmi_type: str, value: Any) -> str:
     if fmi_type == "Boolean":
         return "true" if value else "false"
     return str(value)
+
+
+def _value_type(value: Any) -> str:
+    """The FMI type a scenario event's value is written with."""
+    if isinstance(value, bool):
+        return "Boolean"
+    if isinstance(value, int):
+        return "Integer"
+    return "String" if isinstance(value, str) else "Real"
 
 
 def parse_value(fmi_type: str, text: str | None, where: str) -> Any:
@@ -142,11 +156,12 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
 
     execution = Execution(system, fmu_dir=fmu_dir, warn=warn)
     if system.events:
-        warn(f"{system.source}: {len(system.events)} scenario event(s) are not part of SSP/OSP and are left out")
+        warn(f"{system.source}: {len(system.events)} scenario event(s) have no SSP/OSP form; they are kept in "
+             f"the '{VENDOR_ANNOTATION}' annotation, which other tools ignore")
     for component in system.components:
         if component.delay:
             warn(f"{system.source}: components.{component.name}.delay (one-sample computational delay) has no "
-                 f"SSP/OSP form and is left out")
+                 f"SSP/OSP form; it is kept in the '{VENDOR_ANNOTATION}' annotation, which other tools ignore")
     fmu_files: dict[Path, str] = {}
     components, units = [], {}
     for component in system.components:
@@ -156,9 +171,9 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
             fmu_files[archive.path] = _unique_file_name(archive.path.name, set(fmu_files.values()))
         for unit in archive.description.unitDefinitions:
             units.setdefault(unit.name, unit)
-        values = [(name, simulator.variables[name].type, value)
+        values = [(name, simulator.variables[name].type, value, simulator.variables[name].items)
                   for name, value in execution.parameters[component.name].items()]
-        values += [(name, simulator.variables[name].type, value)
+        values += [(name, simulator.variables[name].type, value, simulator.variables[name].items)
                    for name, value in execution.input_starts[component.name].items()]
         components.append(ExportedComponent(component.name, component.period_ns, fmu_files[archive.path],
                                             dict(simulator.variables), tuple(values)))
@@ -178,16 +193,25 @@ def _sub(parent: ET.Element, prefixed: str, **attributes: str) -> ET.Element:
     return ET.SubElement(parent, _q(prefixed), {k: v for k, v in attributes.items() if v not in (None, "")})
 
 
+def _annotation(parent: ET.Element, kind: str) -> ET.Element:
+    """A new ssc:Annotation of `kind` in the parent's ssd:Annotations (made once, as its last child)."""
+    annotations = parent.find("ssd:Annotations", NS)
+    if annotations is None:
+        annotations = _sub(parent, "ssd:Annotations")
+    return _sub(annotations, "ssc:Annotation", type=kind)
+
+
 def _osp_annotation(parent: ET.Element) -> ET.Element:
-    annotations = _sub(parent, "ssd:Annotations")
-    return _sub(annotations, "ssc:Annotation", type=OSP_ANNOTATION)
+    return _annotation(parent, OSP_ANNOTATION)
 
 
 def _parameter_set(name: str, values: Sequence[tuple[str, str, Any]]) -> ET.Element:
     parameter_set = ET.Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": name})
     parameters = _sub(parameter_set, "ssv:Parameters")
-    for variable, fmi_type, value in values:
+    for variable, fmi_type, value, items in values:
         parameter = _sub(parameters, "ssv:Parameter", name=variable)
+        if fmi_type == "Enumeration":  # SSP 1.0: an ssv:Enumeration value is the item's name
+            value = next((n for n, v in items if v == value), value)
         ET.SubElement(parameter, _q(f"ssv:{fmi_type}"), {"value": value_text(fmi_type, value)})
     return parameter_set
 
@@ -217,10 +241,25 @@ def system_structure(plan: ExportPlan) -> ET.Element:
             bindings = _sub(element, "ssd:ParameterBindings")
             _sub(bindings, "ssd:ParameterBinding", type=PARAMETER_SET_TYPE, source=f"resources/{component.name}.ssv")
         _sub(_osp_annotation(element), "osp:StepSizeHint", value=seconds_text(component.period_ns))
+        spec = system.component(component.name)
+        if spec.role or spec.delay or spec.record_every is not None:
+            _sub(_annotation(element, VENDOR_ANNOTATION), "fcs:Component", role=spec.role,
+                 delay="true" if spec.delay else None,
+                 recordEvery=None if spec.record_every is None else str(spec.record_every))
     connections = _sub(ssd_system, "ssd:Connections") if system.connections else None
     for connection in system.connections:
         _sub(connections, "ssd:Connection", startElement=connection.source, startConnector=connection.source_var,
              endElement=connection.target, endConnector=connection.target_var)
+    # one element per ssc:Annotation (SSP 1.0): fcs:System holds the recording settings and the events
+    vendor = _sub(_annotation(ssd_system, VENDOR_ANNOTATION), "fcs:System", algorithm=system.algorithm,
+                  order=" ".join(system.order) if system.order else None)
+    if system.recording:
+        _sub(vendor, "fcs:Recording", **{key: repr(float(value)) for key, value in system.recording.items()})
+    for event in system.events:
+        _sub(vendor, "fcs:Event", time=seconds_text(event.time_ns), action=event.action, target=event.target,
+             type=None if event.value is None else _value_type(event.value),
+             value=None if event.value is None else value_text(_value_type(event.value), event.value),
+             duration=seconds_text(event.duration_ns) if event.duration_ns else None)
     used_units = {v.unit for c in plan.components for v in c.variables.values() if v.unit}
     if used_units & set(plan.unit_definitions):
         units = _sub(root, "ssd:Units")
@@ -478,9 +517,16 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
                 raise BadInput(f"{here}: {name}.{variable} is {'an' if info.type[0] in 'AEIOU' else 'a'} "
                                f"{info.type} {info.causality}; parameter sets can set parameters and inputs")
         check_name(name, f"{path}: ssd:Component name")
+        ours = _vendor(element, "Component")
+        record_every = ours.get("recordEvery")
+        try:
+            record_every = None if record_every is None else int(record_every)
+        except ValueError:
+            raise BadInput(f"{where}: {VENDOR_ANNOTATION} recordEvery='{record_every}' is not a whole number") from None
         components.append(ComponentSpec(name=name, fmu=str(fmu_path),
                                         period_ns=_period(element, where, step_ns, base_step_ns, fmu),
-                                        parameters=parameters, inputs=inputs))
+                                        parameters=parameters, inputs=inputs, role=ours.get("role"),
+                                        delay=ours.get("delay") == "true", record_every=record_every))
     if not components:
         raise BadInput(f"{path}: the system has no components")
     if base_step_ns is not None:
@@ -488,11 +534,56 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
             if component.period_ns % base_step_ns:
                 raise BadInput(f"{path}: component '{component.name}': period {component.period_ns / NS_PER_S:g} s is "
                                f"not a multiple of osp:FixedStepAlgorithm baseStepSize {base_step_ns / NS_PER_S:g} s")
+    names = {c.name for c in components}
+    ours = _vendor(system, "System")
+    algorithm = ours.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise BadInput(f"{path}: {VENDOR_ANNOTATION} algorithm '{algorithm}' is not one of {', '.join(ALGORITHMS)}")
+    order = tuple(ours["order"].split()) if ours.get("order") else None
+    if order is not None and sorted(order) != sorted(names):
+        raise BadInput(f"{path}: {VENDOR_ANNOTATION} order '{ours['order']}' must list every component once")
+    recording = {key: _seconds(value, f"{path}: {VENDOR_ANNOTATION} Recording {key}")
+                 for element in _vendor_children(system, "Recording")[:1] for key, value in element.attrib.items()}
+    events = []
+    for i, event in enumerate(_vendor_children(system, "Event")):
+        here = f"{path}: {VENDOR_ANNOTATION} Event[{i}]"
+        table: dict[str, Any] = {key: event.get(key) for key in ("action", "target") if event.get(key) is not None}
+        table["time"] = _seconds(event.get("time"), f"{here} time")
+        if event.get("duration"):
+            table["duration"] = _seconds(event.get("duration"), f"{here} duration")
+        if event.get("value") is not None:
+            kind = event.get("type") or "Real"
+            if kind not in VALUE_TYPES:
+                raise BadInput(f"{here}: type '{kind}' is not one of {', '.join(VALUE_TYPES)}")
+            table["value"] = parse_value(kind, event.get("value"), f"{here} value")
+        events.append(parse_event(table, here))
+        if events[-1].instance not in names:
+            raise BadInput(f"{here}: target '{events[-1].target}' names no component{suggest(events[-1].instance, names)}")
     return SystemSpec(
         name=root.get("name") or path.stem, components=tuple(components),
-        connections=_connections(system, path, {c.name for c in components}), **timing, source=str(path),
+        connections=_connections(system, path, names), events=tuple(events), algorithm=algorithm, order=order,
+        recording=recording, **timing, source=str(path),
         base_dir=ssd_path.parent, text=ssd_path.read_text(encoding="utf-8", errors="replace"),
     )
+
+
+def _vendor_all(element: ET.Element, tag: str) -> list[ET.Element]:
+    """Our annotation's `tag` children of an element (ssd:Annotations/ssc:Annotation type=forklift-cosim)."""
+    found = []
+    for annotation in element.findall("ssd:Annotations/ssc:Annotation", NS):
+        if annotation.get("type") == VENDOR_ANNOTATION:
+            found.extend(child for child in annotation if child.tag == _q(f"fcs:{tag}"))
+    return found
+
+
+def _vendor_children(system: ET.Element, tag: str) -> list[ET.Element]:
+    """`tag` children of our fcs:System annotation."""
+    return [child for ours in _vendor_all(system, "System") for child in ours if child.tag == _q(f"fcs:{tag}")]
+
+
+def _vendor(element: ET.Element, tag: str) -> dict[str, str]:
+    found = _vendor_all(element, tag)
+    return dict(found[0].attrib) if found else {}
 
 
 def _period(element: ET.Element, where: str, step_ns: int | None, base_step_ns: int | None, fmu) -> int:

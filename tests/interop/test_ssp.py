@@ -244,7 +244,7 @@ def test_later_parameter_bindings_take_priority(tmp_path, speed_loop_fmus):
     ('name="kq"><ssv:Real value="1"', "speed_ctrl (PID) has no variable 'kq' (did you mean 'kp'"),
     ('name="antiwindup"><ssv:Real value="1"', "speed_ctrl.antiwindup is a String, the parameter set gives a Real"),
     ('name="u"><ssv:Real value="1"',
-     "speed_ctrl.u is a Real output; parameter sets can set parameters and Real inputs"),
+     "speed_ctrl.u is a Real output; parameter sets can set parameters and inputs"),
     ('name="kp"><ssv:Real value="fast"', "'fast' is not a valid Real"),
 ])
 def test_bad_parameter_values_name_the_binding(tmp_path, speed_loop_fmus, parameter, message):
@@ -347,3 +347,22 @@ def test_run_command_accepts_an_ssp(speed_loop_ssp, fmu_dir, tmp_path):
     assert main(["run", str(speed_loop_ssp), "--step", "0.001", "--quiet", "--fmu-dir", str(fmu_dir),
                  "--out", str(tmp_path / "t.mcap")]) == 0
     assert (tmp_path / "t.mcap").stat().st_size > 0
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_exported_ssp_keeps_role_order_delays_and_events_and_runs_bit_identically(tmp_path, fmu_dir, algorithm):
+    system = prepare_system("forklift", stop_time=0.3, assignments=["tracker.path=s_curve", "plant.y0=0.3"])
+    execution = Execution(system, fmu_dir=fmu_dir)
+    names = list(execution.simulators)
+    events = (EventSpec(NS_PER_S // 10, "override", "plant", "payload_mass", 500.0, key="e0"),
+              EventSpec(NS_PER_S // 20, "ramp", "fork", "height_ref", 0.2, NS_PER_S // 10, key="e1"))
+    system = replace(system, algorithm=algorithm, order=tuple(names[i] for i in execution.order), events=events,
+                     recording={"record_period": 0.02, "scene_rate_hz": 10.0})
+    system = system.with_component("steer_pid", delay=True).with_component("plant", record_every=5)
+    imported = load_ssp(export_ssp(system, tmp_path / "f.ssp", fmu_dir=fmu_dir))
+    assert (imported.algorithm, imported.order, imported.recording) == (algorithm, system.order, system.recording)
+    assert [replace(e, key="") for e in imported.events] == [replace(e, key="") for e in events]
+    for original, read in zip(system.components, imported.components, strict=True):
+        assert (read.role, read.delay, read.record_every) == (original.role, original.delay, original.record_every)
+    every = {"plant": 10, "tracker": 1, "steer_pid": 1, "steer_current": 10, "fork": 1}
+    assert run_steps(imported, fmu_dir, every) == run_steps(system, fmu_dir, every)
