@@ -77,8 +77,9 @@ def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_di
                                env={**os.environ, "TMPDIR": str(temp)}, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not trace.exists() and time.monotonic() < deadline:   # the run has begun
+    while not list(tmp_path.glob("t.mcap.*.partial")) and time.monotonic() < deadline:   # the run has begun
         time.sleep(0.05)
+    assert time.monotonic() < deadline, "the run did not start"
     time.sleep(0.2)
     process.send_signal(signum)
     out, err = process.communicate(timeout=60)
