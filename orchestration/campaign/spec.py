@@ -19,6 +19,7 @@ metrics.json; metrics.json is written atomically and records the run's hash, whi
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
 import hashlib
 import itertools
@@ -39,6 +40,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from forklift_cosim.orchestration.engine.execution import coerce, locate_fmu
+from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, TRACKER_MODELS, resolve_roles, tracker_names_text
 from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, ComponentSpec, EventSpec,
                                                  SystemSpec, parse_event, load_system, period_from_rate,
@@ -124,6 +126,7 @@ NAMED_TARGETS = {
 }
 TABLE_SETTINGS = ("rates", "set", "events")
 SETTING_KEYS = tuple(SCALAR_SETTINGS) + TABLE_SETTINGS
+MAX_RUNS = 100_000  # the most runs one campaign may expand to (README, campaigns/README.md)
 CAMPAIGN_KEYS = ("name", "description", "system", "out", "repeats", "seed", "timeout", "criteria")
 SCENARIO_KEYS = ("name", "description", "grid", "zip", "list", "criteria", "repeats", "seed")
 TOP_KEYS = ("campaign", "defaults", "scenarios")
@@ -443,7 +446,12 @@ def _parse_scenario(table, index: int, where: str, defaults: tuple[dict[str, Val
         raise BadInput(f"{where}: sets both 'slope' [rad] and 'grade' [%]; give one of them")
     default_settings, default_events = defaults
     repeats = _int(f"{where}.repeats", table.get("repeats", campaign_table.get("repeats", 1)), 1)
+    if repeats > MAX_RUNS:
+        raise BadInput(f"{where}.repeats: {repeats} is more than a campaign may run ({MAX_RUNS})")
     seed = _int(f"{where}.seed", table.get("seed", campaign_table.get("seed", 0)), 0)
+    if seed + repeats - 1 > INT32_MAX:  # seeds are FMU Integers: 32 bits, no wrap-around
+        raise BadInput(f"{where}.seed: seeds {seed} .. {seed + repeats - 1} do not fit a 32-bit Integer "
+                       f"(at most {INT32_MAX})")
     criteria = _criteria(campaign_table.get("criteria", []), f"{campaign_where}.criteria", None) + \
         _criteria(table.get("criteria", []), f"{where}.criteria", warn)
     return Scenario(name, where, merge(default_settings, own), default_events + events, grid, zipped, cases, criteria,
@@ -524,6 +532,11 @@ def _run_id(scenario: str, parts: Sequence[str]) -> str:
 
 def expand(campaign: Campaign) -> list[RunPoint]:
     """Every run of the campaign, in order: scenarios, list cases, zip, grid (last key fastest), repeats."""
+    total = sum(max(1, len(s.cases)) * (len(s.zipped[0][1]) if s.zipped else 1)
+                * math.prod(len(values) for _, values in s.grid) * s.repeats for s in campaign.scenarios)
+    if total > MAX_RUNS:  # checked before anything is built: a typo must not fill the memory
+        raise BadInput(f"{campaign.source}: the campaign expands to {total} runs, more than {MAX_RUNS}; "
+                       f"split it or narrow its sweeps")
     points = []
     for scenario in campaign.scenarios:
         cases = scenario.cases or (None,)
@@ -1135,7 +1148,11 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn)
     finally:
         FmuArchive.clear_cache()
-    out_dir = Path(out if out is not None else default_out(campaign)).resolve()
+    from forklift_cosim.orchestration.engine.files import OutputLock, output_dir
+
+    out_dir = output_dir(Path(out if out is not None else default_out(campaign)), "--out").resolve()
+    lock = OutputLock(out_dir, "--out").acquire()  # a second campaign into this folder: "in use by process N"
+    atexit.register(lock.release)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     records: dict[str, dict] = {}
@@ -1186,6 +1203,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
             else:
                 reasons = [v.reason for v in verdicts if not v.passed]
             print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
+    lock.release()
     if interrupted:
         return EXIT_INTERRUPTED
     return EXIT_OK if passed == len(runs) else EXIT_FAILED

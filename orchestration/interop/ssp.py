@@ -671,13 +671,17 @@ def _run_export(args) -> int:
                             tracker=args.tracker)
     fmu_dir = args.fmu_dir or fmu_dir_default()
     ensure_builtin_fmus(system, fmu_dir, log=lambda message: print(message, file=sys.stderr))
+    from forklift_cosim.orchestration.engine.files import output_dir, output_file
+
     if args.ssp is not None:
+        output_file(args.ssp, "--ssp")
         if args.ssp.suffix.lower() != ".ssp":
             raise BadInput(f"--ssp {args.ssp}: the file name must end in .ssp")
         written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn)
     else:
         from forklift_cosim.orchestration.interop.osp import export_osp
 
+        output_dir(args.osp, "--osp")
         written = export_osp(system, args.osp, fmu_dir=fmu_dir, warn=warn)
     print(f"wrote {written}")
     return 0
