@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli import main
 
 GOOD = """
 name = "good"

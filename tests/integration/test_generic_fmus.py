@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.run import run_system
 from forklift_cosim.orchestration.engine.system import load_system

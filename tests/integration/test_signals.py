@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.cli.main import main
+from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.trace.reader import Trace
 
@@ -72,7 +72,7 @@ def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_di
     temp = tmp_path / "tmp"
     temp.mkdir()
     trace = tmp_path / "t.mcap"
-    process = subprocess.Popen([sys.executable, "-m", "forklift_cosim.orchestration.cli.main", "run", str(system),
+    process = subprocess.Popen([sys.executable, "-m", "forklift_cosim.orchestration.cli.commands", "run", str(system),
                                 "--fmu-dir", str(fmu_dir), "--out", str(trace), "--quiet"],
                                env={**os.environ, "TMPDIR": str(temp)}, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
