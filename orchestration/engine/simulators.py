@@ -39,6 +39,38 @@ def _calls() -> dict[str, tuple[str, str, Any]]:
             "String": ("fmi2SetString", "fmi2GetString", fmi2String)}
 
 
+# FMU log messages by instance name. One logger serves every instance: fmpy's native proxy (which
+# formats the printf-style arguments) keeps a single target, so a logger per simulator would be
+# called after its simulator is gone (a freed ctypes thunk: a segfault) or for another instance.
+_MESSAGES: dict[str, deque] = {}
+
+
+def _log_message(env, instance, status, category, message) -> None:
+    name = instance.decode("utf-8", "replace") if instance else ""
+    text = message.decode("utf-8", "replace") if message else ""
+    line = f"[{FMI_STATUS[status] if 0 <= status < 6 else status}] {text}"
+    messages = _MESSAGES.get(name)
+    if messages is None:
+        print(f"{name}: {line}")  # an FMU instance this module does not drive (as fmpy's default logger)
+    else:
+        messages.append(line)
+
+
+@functools.cache
+def _shared_callbacks():
+    """The one fmi2CallbackFunctions of the process (kept alive by the cache)."""
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE, calloc, free)
+    from fmpy.logging import addLoggerProxy
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(_log_message)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    return callbacks
+
+
 _FROM_C = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
            "String": lambda value: value.decode("utf-8", "replace") if value else ""}
 
@@ -253,10 +285,6 @@ class FmiSimulator(Simulator):
                 groups.append([fmi_type, vrs, (ctype * len(positions))(), positions])
         return groups
 
-    def _log(self, env, instance, status, category, message):
-        text = message.decode("utf-8", "replace") if message else ""
-        self._messages.append(f"[{FMI_STATUS[status] if 0 <= status < 6 else status}] {text}")
-
     def _check(self, status: int, call: str, time: float | None = None):
         if status == 4:
             # FMI 2.0 §2.1.3: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
@@ -272,15 +300,10 @@ class FmiSimulator(Simulator):
                                   time if time is not None else None)
 
     def initialize(self, parameters, inputs, start_time):
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, calloc, free)
-        from fmpy.logging import addLoggerProxy
+        from fmpy.fmi2 import FMU2Slave
 
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(self._callbacks))
+        self._callbacks = _shared_callbacks()
+        _MESSAGES[self.name] = self._messages
         fmu = FMU2Slave(guid=self.archive.description.guid, unzipDirectory=str(self.archive.unzip_dir),
                         modelIdentifier=self.archive.model_identifier, instanceName=self.name)
         try:
@@ -387,6 +410,13 @@ class FmiSimulator(Simulator):
         return value[0].decode("utf-8") if value[0] else ""
 
     def terminate(self):
+        try:
+            self._terminate()
+        finally:
+            if _MESSAGES.get(self.name) is self._messages:
+                _MESSAGES.pop(self.name)
+
+    def _terminate(self):
         fmu, self._fmu = self._fmu, None
         if fmu is None or self._fatal:
             return
