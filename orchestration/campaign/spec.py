@@ -47,6 +47,7 @@ from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_
                                                  seconds_to_ns, suggest)
 
 COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
+# (--resume runs crashed and timed-out runs again, see run_campaign)
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
 
@@ -1165,11 +1166,19 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     atexit.register(lock.release)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("summary.csv", "summary.json", "junit.xml", "report.html"):  # rewritten at the end; a
+        (out_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
     records: dict[str, dict] = {}
     if resume:
         for run in runs:
             record = read_record(runs_dir / run.id / "metrics.json")
-            if record and record.get("hash") == run.hash and record.get("status") in COMPLETED_STATUSES:
+            # --resume keeps a run that ended (ok with its trace still there, or failed in the simulation);
+            # crashed and timed-out runs, and ok runs whose trace was deleted, run again
+            timed_out = "timed out" in str(record.get("error") or "") if record else False
+            trace_kept = record is not None and (record.get("status") != "ok"
+                                                 or (runs_dir / run.id / "trace.mcap").exists())
+            if record and record.get("hash") == run.hash and record.get("status") in ("ok", "failed") \
+                    and not timed_out and trace_kept:
                 records[run.id] = record
     todo = [run for run in runs if run.id not in records]
     workers = workers or cpu_count()

@@ -39,15 +39,20 @@ def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> P
         path = path if path.is_absolute() else system.base_dir / path
     else:
         path = Path(fmu_dir) / f"{component.fmu}.fmu"
-        if Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
-            raise BadInput(f"--fmu-dir {fmu_dir}: is a file, not a directory of FMUs")
-        if not path.exists():
-            known = sorted(p.stem for p in Path(fmu_dir).glob("*.fmu")) if Path(fmu_dir).is_dir() else []
-            raise BadInput(f"{system.source}: components.{component.name}.fmu: no FMU '{component.fmu}' "
-                           f"({path} not found){suggest(component.fmu, known)}")
-    if path.is_dir():
-        raise BadInput(f"{system.source}: components.{component.name}.fmu: {path} is a directory, not an .fmu")
     return path
+
+
+def missing_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path, path: Path) -> BadInput | None:
+    """The error for an FMU path that is no file (with the closest model names), or None."""
+    where = f"{system.source}: components.{component.name}.fmu"
+    if Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
+        return BadInput(f"--fmu-dir {fmu_dir}: is a file, not a directory of FMUs")
+    if path.is_dir():
+        return BadInput(f"{where}: {path} is a directory, not an .fmu")
+    if not path.exists():
+        known = sorted(p.stem for p in Path(fmu_dir).glob("*.fmu")) if Path(fmu_dir).is_dir() else []
+        return BadInput(f"{where}: {path}: FMU not found{suggest(component.fmu, known)}")
+    return None
 
 
 def parse_assignment(text: str) -> tuple[str, str, Any]:
@@ -125,7 +130,10 @@ class Execution:
         self.simulators: dict[str, Simulator] = {}
         for component in system.components:
             path = locate_fmu(component, system, self.fmu_dir)
-            self.simulators[component.name] = simulator_factory(component.name, path)
+            try:
+                self.simulators[component.name] = simulator_factory(component.name, path)
+            except BadInput as error:
+                raise missing_fmu(component, system, self.fmu_dir, path) or error from None
         self._resolve()
 
     def warn(self, message: str) -> None:
@@ -185,7 +193,7 @@ class Execution:
         # Each simulator is given all its inputs and returns all its outputs, Real ones first and
         # String ones last (the master checks the numeric ones for NaN and infinity).
         for name, simulator in self.simulators.items():
-            def of(causality):
+            def of(causality: str, simulator: Simulator = simulator) -> list[str]:
                 chosen = [v for v in simulator.variables.values()
                           if v.causality == causality and v.type in simulator.supported_types]
                 return [v.name for v in sorted(chosen, key=lambda v: _TYPE_ORDER[v.type])]

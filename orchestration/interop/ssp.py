@@ -498,7 +498,11 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
         if element.get("type", FMU_TYPE) != FMU_TYPE:
             raise BadInput(f"{where}: type '{element.get('type')}' is not supported (only FMUs, {FMU_TYPE})")
         fmu_path = _inside(root_dir, ssd_path.parent, element.get("source") or "", f"{where} source")
-        fmu = FmuArchive.open(fmu_path)
+        try:
+            fmu = FmuArchive.open(fmu_path)
+        except BadInput as error:  # named as the archive's entry, not by the temp folder it was unpacked to
+            raise BadInput(str(error).replace(str(fmu_path.resolve()), f"{where} source '{element.get('source')}'")
+                           .replace(str(fmu_path), f"{where} source '{element.get('source')}'")) from None
         parameters: dict[str, Any] = {}
         inputs: dict[str, float] = {}
         for variable, fmi_type, value, here in _bindings(element, root_dir, ssd_path.parent, where):

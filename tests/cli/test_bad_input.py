@@ -5,6 +5,7 @@ words the message must hold. The systems use the project's C test FMUs (tests/fm
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -85,6 +86,7 @@ CASES = [
     ("fmu_suggestion", replaced('fmu = "TYPES"\nperiod = 0.1\n[components.b]', 'fmu = "PIDX"\nperiod = 0.1\n[components.b]')
      .replace('"a.i_out -> b.i_in"', ""), "run SYS --fmu-dir FMUS", ["components.a.fmu", "did you mean 'PID'"]),
     ("ssp_directory", None, "run {tmp}/dir.ssp", ["dir.ssp", "is a directory"]),
+    ("ssp_corrupt_fmu", None, "run {tmp}/bad.ssp --step 0.1", ["bad.ssp", "source 'resources/bad.fmu'", "not an FMU"]),
     # output paths
     ("out_is_a_directory", GOOD, "run SYS --out {tmp}", ["--out", "is a directory"]),
     ("out_below_a_file", GOOD, "run SYS --out {tmp}/afile/t.mcap", ["--out", "afile is a file"]),
@@ -104,6 +106,14 @@ CASES = [
     ("trace_unknown_signal_tol", None, "trace diff {tmp}/good.mcap {tmp}/good.mcap --signal-tol a.nope=1",
      ["--signal-tol a.nope", "no signal"]),
 ]
+
+BAD_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="bad">
+  <ssd:System name="bad"><ssd:Elements>
+    <ssd:Component name="c" type="application/x-fmu-sharedlibrary" source="resources/bad.fmu"/>
+  </ssd:Elements></ssd:System>
+</ssd:SystemStructureDescription>
+"""
 
 CAMPAIGN = """
 [campaign]
@@ -135,6 +145,9 @@ def test_bad_input_ends_in_exit_2_with_a_message_naming_the_key(case, tmp_path, 
         system.write_text(text.replace("TYPES", str(c_fmus["Types"])))
     (tmp_path / "afile").write_text("a file")
     (tmp_path / "dir.ssp").mkdir()
+    with zipfile.ZipFile(tmp_path / "bad.ssp", "w") as archive:
+        archive.writestr("SystemStructure.ssd", BAD_SSD)
+        archive.writestr("resources/bad.fmu", "not a zip")
     for trace in ("good.mcap", "empty.mcap"):
         (tmp_path / trace).write_bytes((traces / trace).read_bytes())
     campaign = tmp_path / "c.toml"
@@ -156,7 +169,7 @@ def test_bad_input_ends_in_exit_2_with_a_message_naming_the_key(case, tmp_path, 
     code = main(argv)
     out, err = capsys.readouterr()
     assert code == 2, (out, err)
-    assert "Traceback" not in out + err
+    assert "Traceback" not in out + err and "fcs_" not in err   # no temp path in a message
     message = [line for line in err.splitlines() if "error" in line]
     assert message, err
     for word in words:

@@ -62,8 +62,11 @@ def test_assignments_parse_values_and_types_are_checked():
     assert parse_assignment("i.mode=fast") == ("i", "mode", "fast")
     assert parse_assignment("x.flag=true") == ("x", "flag", True)
     system = parse_system(tomllib.loads(SYSTEM), "test.toml")
-    with pytest.raises(BadInput, match="--set i.mode=3.*expects a value of type String"):
-        Execution(apply_assignments(system, ["i.mode=3"]), simulator_factory=factory(MODELS))
+    # a String variable takes --set's text as it is; other types are checked
+    execution = Execution(apply_assignments(system, ["i.mode=3"]), simulator_factory=factory(MODELS))
+    assert execution.parameters["i"]["mode"] == "3"
+    with pytest.raises(BadInput, match="--set o.gain=fast.*expects a value of type Real"):
+        Execution(apply_assignments(system, ["o.gain=fast"]), simulator_factory=factory(MODELS))
     with pytest.raises(BadInput, match="expected instance.variable=value"):
         parse_assignment("gain=2")
 

@@ -20,6 +20,7 @@ from mcap.stream_reader import StreamReader
 
 from forklift_cosim.orchestration.engine import foxglove
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
+from forklift_cosim.orchestration.engine.files import partial_path
 from forklift_cosim.orchestration.engine.recorder import McapRecorder, signal_schema
 from forklift_cosim.orchestration.trace.reader import Trace
 from forklift_cosim.plant.params import ParameterError
@@ -389,6 +390,9 @@ def test_killed_writer_leaves_its_complete_chunks_readable(tmp_path):
     code = _KILLED_WRITER.format(tests=str(Path(__file__).parent), path=str(path))
     process = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert process.returncode == -9, process.stderr.decode()
+    # the trace is renamed into place only by finish(): a killed writer leaves its .partial file
+    assert not path.exists()
+    (path,) = tmp_path.glob("killed.mcap.*.partial")
 
     # mcap's seeking reader needs the footer; its stream reader reads on until the cut.
     with open(path, "rb") as stream, pytest.raises(Exception):
@@ -417,12 +421,13 @@ def test_writer_killed_before_its_first_chunk_keeps_header_and_metadata(tmp_path
     recorder = McapRecorder(path)
     recorder.subscriptions(run)
     recorder.start(run)  # then nothing: simulate the crash by reading the file as it is
-    size = os.path.getsize(path)
-    assert size > 0
-    trace = Trace(path)
+    size = os.path.getsize(partial_path(path))
+    assert size > 0 and not path.exists()
+    trace = Trace(partial_path(path))
     assert trace.metadata()["run"]["system"] == "forklift"
     assert trace.info()["messages"] == 0
     recorder.finish("interrupted")
+    assert path.exists() and not partial_path(path).exists()
 
 
 def test_signal_schema_is_valid_json_schema_and_accepts_the_messages(finished_trace):
