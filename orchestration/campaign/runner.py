@@ -15,7 +15,7 @@ from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
 
-from forklift_cosim.orchestration.campaign.spec import (COMPLETED_STATUSES, Verdict, Campaign, RunPoint, Run,
+from forklift_cosim.orchestration.campaign.spec import (Verdict, Campaign, RunPoint, Run,
                                                         campaign_file, load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
 from forklift_cosim.orchestration.campaign.worker import read_record, RunTask

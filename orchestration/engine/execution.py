@@ -21,7 +21,7 @@ from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
 from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
-from forklift_cosim.orchestration.engine.values import FMI_TYPES, coerce, start_value
+from forklift_cosim.orchestration.engine.values import coerce, start_value
 
 __all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 

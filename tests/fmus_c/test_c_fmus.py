@@ -3,7 +3,6 @@ runs them, and a plain FMU2Slave drives each behaviour they exist for."""
 
 from __future__ import annotations
 
-import shutil
 
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
