@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
-from mcap.reader import make_reader
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 
