@@ -111,9 +111,9 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
 
     def crash_the_first_worker():  # a segfault in native FMU code, as the campaign sees it
         deadline = time.monotonic() + 30
-        while not cp._live and time.monotonic() < deadline:
+        # once the worker writes its trace it is running the FMUs, with faulthandler enabled
+        while not list(out.glob("runs/*/trace.mcap.*.partial")) and time.monotonic() < deadline:
             time.sleep(0.02)
-        time.sleep(0.5)
         for pid in list(cp._live)[:1]:
             os.kill(pid, signal.SIGSEGV)
 

@@ -211,3 +211,18 @@ def test_set_and_events_enforce_the_same_limits(tmp_path, c_fmus, capsys):
     path = system_file(tmp_path, c_fmus, event, name="ev")
     with pytest.raises(BadInput, match=r"events\[0\].value .*above the variable's max 10"):
         run_system(load_system(path), trace_path=None)
+
+
+def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder(tmp_path, c_fmus):
+    system = system_file(tmp_path, c_fmus, 'stop_time = 0.3\n[components.a]\nfmu = "TYPES"\nperiod = 0.1\n')
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(f'[campaign]\nname = "c"\nsystem = "{system}"\n[[scenarios]]\nname = "s"\n')
+    out = tmp_path / "out"
+    command = ["campaign", str(campaign), "--out", str(out), "--workers", "1"]
+    assert main(command) == 0
+    (record,) = (out / "runs").glob("*/metrics.json")
+    first = record.stat().st_mtime_ns
+    assert main([*command, "--resume"]) == 0 and record.stat().st_mtime_ns == first   # nothing left to run
+    (record.parent / "trace.mcap").unlink()
+    assert main([*command, "--resume"]) == 0 and record.stat().st_mtime_ns != first   # its trace was lost: rerun
+    assert (record.parent / "trace.mcap").exists() and not (out / ".lock").exists()
