@@ -96,8 +96,10 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     atexit.register(lock.release)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    # A filtered run reports on its selection only, so it writes beside the full summary, not over it.
+    report_dir = out_dir / "filtered" if filters else out_dir
     for stale in ("summary.csv", "summary.json", "junit.xml", "report.html"):  # rewritten at the end; a
-        (out_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
+        (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
     records: dict[str, dict] = {}
     if resume:
         for run in runs:
@@ -136,7 +138,8 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         progress.close()
         _restore_sigterm(previous)
     if report:
-        paths = campaign_report.write_reports(campaign, runs, records, out_dir)
+        report_dir.mkdir(parents=True, exist_ok=True)
+        paths = campaign_report.write_reports(campaign, runs, records, report_dir)
         paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
     results = [judge(run, records.get(run.id)) for run in runs]

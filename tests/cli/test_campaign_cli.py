@@ -17,9 +17,10 @@ from forklift_cosim.orchestration.cli.commands import main
 def test_smoke_campaign_passes_and_writes_every_report(tmp_path, fmu_dir, filters, count):
     out = tmp_path / "smoke"
     assert main(["campaign", "smoke", *filters, "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)]) == 0
+    reports = out / "filtered" if filters else out  # a filtered run never overwrites the full summary
     for name in ("summary.csv", "summary.json", "junit.xml", "report.html"):
-        assert (out / name).stat().st_size > 0, name
-    summary = json.loads((out / "summary.json").read_text())
+        assert (reports / name).stat().st_size > 0, name
+    summary = json.loads((reports / "summary.json").read_text())
     runs = summary["runs"] if isinstance(summary, dict) else summary
     assert len(runs) == count
     for run_dir in (out / "runs").iterdir():
