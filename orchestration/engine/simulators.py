@@ -88,6 +88,7 @@ class VariableInfo:
     min: float | int | None = None  # its own, else its declaredType's
     max: float | int | None = None
     items: tuple[tuple[str, int], ...] = ()  # Enumeration: (name, value) of each item
+    declared_type: str = ""  # the name of its declaredType (TypeDefinitions SimpleType), if any
 
 
 def variable_info(v) -> VariableInfo:
@@ -108,7 +109,8 @@ def variable_info(v) -> VariableInfo:
     items = tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ()) \
         if v.type == "Enumeration" else ()
     return VariableInfo(v.name, v.causality, v.type, v.valueReference, v.start, unit, v.description or "",
-                        v.variability or "", bound("min"), bound("max"), items)
+                        v.variability or "", bound("min"), bound("max"), items,
+                        getattr(declared, "name", "") if declared is not None else "")
 
 
 

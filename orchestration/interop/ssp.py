@@ -134,7 +134,7 @@ class ExportedComponent:
     period_ns: int
     fmu_file: str  # file name of its FMU in the export, e.g. "PID.fmu"
     variables: dict  # name -> simulators.VariableInfo, in model description order
-    values: tuple[tuple[str, str, Any], ...]  # (variable, FMI type, value): parameters, then input starts
+    values: tuple[tuple[str, str, Any, tuple], ...]  # (variable, FMI type, value, items): parameters, then inputs
 
 
 @dataclass(frozen=True)
@@ -178,6 +178,11 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
                                             dict(simulator.variables), tuple(values)))
     return ExportPlan(system, tuple(components), {name: path for path, name in fmu_files.items()}, units,
                       reduce(math.gcd, (c.period_ns for c in components)))
+
+
+def enumeration_name(component: ExportedComponent, variable) -> str:
+    """An Enumeration type's name in the SSD: its FMU's file and declaredType (or the variable)."""
+    return f"{Path(component.fmu_file).stem}.{variable.declared_type or variable.name}"
 
 
 def _unique_file_name(name: str, taken: set[str]) -> str:
@@ -227,6 +232,7 @@ def system_structure(plan: ExportPlan) -> ET.Element:
                       {"version": "1.0", "name": system.name, "generationTool": "forklift-cosim"})
     ssd_system = _sub(root, "ssd:System", name=system.name, description=f"exported from {system.source}")
     elements = _sub(ssd_system, "ssd:Elements")
+    enumerations: dict[str, tuple[tuple[str, int], ...]] = {}
     for component in plan.components:
         element = _sub(elements, "ssd:Component", name=component.name, type=FMU_TYPE,
                        source=f"resources/{component.fmu_file}")
@@ -235,7 +241,12 @@ def system_structure(plan: ExportPlan) -> ET.Element:
             if variable.causality in CONNECTOR_KINDS and variable.type in VALUE_TYPES:
                 connector = _sub(connectors, "ssd:Connector", name=variable.name, kind=variable.causality,
                                  description=variable.description)
-                _sub(connector, f"ssc:{variable.type}", unit=variable.unit if variable.type == "Real" else None)
+                if variable.type == "Enumeration":  # references the root's ssd:Enumerations
+                    name = enumeration_name(component, variable)
+                    enumerations[name] = variable.items
+                    _sub(connector, "ssc:Enumeration", name=name)
+                else:
+                    _sub(connector, f"ssc:{variable.type}", unit=variable.unit if variable.type == "Real" else None)
         if component.values:
             bindings = _sub(element, "ssd:ParameterBindings")
             _sub(bindings, "ssd:ParameterBinding", type=PARAMETER_SET_TYPE, source=f"resources/{component.name}.ssv")
@@ -259,6 +270,12 @@ def system_structure(plan: ExportPlan) -> ET.Element:
              type=None if event.value is None else _value_type(event.value),
              value=None if event.value is None else value_text(_value_type(event.value), event.value),
              duration=seconds_text(event.duration_ns) if event.duration_ns else None)
+    if enumerations:
+        defined = _sub(root, "ssd:Enumerations")
+        for name, items in enumerations.items():
+            enumeration = _sub(defined, "ssc:Enumeration", name=name)
+            for item, value in items:
+                _sub(enumeration, "ssc:Item", name=item, value=str(value))
     used_units = {v.unit for c in plan.components for v in c.variables.values() if v.unit}
     if used_units & set(plan.unit_definitions):
         units = _sub(root, "ssd:Units")

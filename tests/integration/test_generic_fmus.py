@@ -226,3 +226,33 @@ def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder
     (record.parent / "trace.mcap").unlink()
     assert main([*command, "--resume"]) == 0 and record.stat().st_mtime_ns != first   # its trace was lost: rerun
     assert (record.parent / "trace.mcap").exists() and not (out / ".lock").exists()
+
+
+@pytest.mark.parametrize("jacobi", [False, True])
+def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
+    from fmpy.ssp.ssd import read_ssd
+
+    from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp
+
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
+    system = load_system(path)
+    ssp = export_ssp(system, tmp_path / "types.ssp")
+    read_ssd(str(ssp), validate=True)        # valid SSP 1.0, Enumerations and their items included
+    imported = load_ssp(ssp)
+    assert imported.component("a").parameters == {"gain": 3.0, "offset": 10, "mode": "rotate", "invert": True,
+                                                   "prefix": "A:"}
+    runs = {}
+    for name, spec in (("toml", system), ("ssp", imported)):
+        assert run_system(spec, trace_path=tmp_path / f"{name}.mcap", jacobi=jacobi).status == "ok"
+        runs[name] = Trace(tmp_path / f"{name}.mcap").all_signals()
+    for component in ("a", "b"):
+        for variable, values in runs["toml"][component].items():
+            assert list(values) == list(runs["ssp"][component][variable]), (component, variable)
+
+
+def test_an_event_after_the_stop_time_warns(tmp_path, c_fmus, capsys):
+    body = 'stop_time = 0.2\n[components.a]\nfmu = "TYPES"\nperiod = 0.1\n' \
+           '[[events]]\ntime = 0.5\naction = "override"\ntarget = "a.i_in"\nvalue = 3\n'
+    path = system_file(tmp_path, c_fmus, body)
+    assert run(path, tmp_path) == 0
+    assert "events[0].time: 0.5 s is not before the stop time 0.2 s; the event never fires" in capsys.readouterr().err
