@@ -57,12 +57,13 @@ def test_signals_at_random_moments_always_end_as_interrupted(tmp_path, fmu_dir, 
         signum = rng.choice([signal.SIGINT, signal.SIGTERM])
         timer = threading.Timer(rng.uniform(0.0, 0.12), os.kill, (os.getpid(), signum))
         with signals.installed():  # a signal before main() installs its own handlers lands here
-            timer.start()
             try:
+                timer.start()
                 code = main(["run", str(system), "--fmu-dir", str(fmu_dir), "--out", str(trace), "--quiet"])
             except KeyboardInterrupt:
                 code = 130  # it came before the command began (Python's own startup window)
-            timer.join()
+            finally:
+                timer.join()  # the signal has been delivered and handled when this returns
         out, err = capsys.readouterr()
         assert code == 130, (attempt, signum, out, err)
         assert "Fatal" not in out + err and "Traceback" not in out + err
