@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
-from forklift_cosim.orchestration.trace.reader import diff, export, info_text
+from forklift_cosim.orchestration.engine.system import suggest
+from forklift_cosim.orchestration.trace.reader import Trace, diff, export, info_text, plot_path
 
 _TRACE_EXAMPLES = """\
 examples:
@@ -62,6 +65,7 @@ def _run_plot(args) -> int:
     from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
     from forklift_cosim.orchestration.trace.plots import plot as plot_signals
 
+    plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
                        out=args.out, named=PLOT_PRESETS)
     print(f"wrote {out}")
@@ -71,7 +75,6 @@ def _run_plot(args) -> int:
 @_command
 def _run_layout(args) -> int:
     from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
-    from forklift_cosim.orchestration.trace.reader import Trace
 
     layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
     print(f"wrote {write_layout(args.out, layout)}")
@@ -88,6 +91,12 @@ def _run_export(args) -> int:
 @_command
 def _run_diff(args) -> int:
     tolerances = {"*": args.tol, **dict(args.signal_tol)}
+    trace_a = Trace(args.a)
+    known = set(trace_a.components()) | {f"{c}.{v}" for c in trace_a.components() for v in trace_a.variables(c)}
+    for name, _ in args.signal_tol:
+        if name not in known:
+            raise TraceError(f"--signal-tol {name}: {args.a} has no signal or component '{name}'"
+                             f"{suggest(name, known)}")
     result = diff(args.a, args.b, tolerances, args.signal or None)
     print(result.text())
     return ExitCode.OK if result.ok else ExitCode.FAILED
