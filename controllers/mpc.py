@@ -1,0 +1,609 @@
+"""Constrained linear MPC path tracker (article §12), a QP solved by OSQP each control period.
+
+The law extends PathLQR (controllers/path_lqr.py), which is its special case (§12.2): the same
+error model (plant/linearise.py, kinematic or dynamic, with the steer-lag state and the LQI
+integral), the same Bryson weights Q and R, the same curvature feedforward and e_y clamp, and a
+terminal cost x_N' P x_N with P the DARE solution of that model. Without active constraints the
+first move of the QP is then exactly the LQR move u = -K x, for any horizon N (dynamic
+programming: with P as the cost-to-go at step N, the cost-to-go at every earlier step is P again).
+
+What the MPC adds (§12.1, §12.2):
+- preview: the model is linearised at each of the N steps along the path ahead, at the speed the
+  truck will have there (from the measured speed towards the path's speed profile, within its
+  acceleration limits) and about the feedforward steer of the curvature there, so it is
+  time-varying. Coordinates are the LQR's deviations from the feedforward: states x_k (e_y,
+  e_theta, [rates], delta - delta_ff_k, [integral]), input u_k = delta_ref_k - delta_ff_k. Where
+  delta_ff changes from one step to the next, the steer-deviation state jumps by
+  -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). In the kinematic model the
+  steer column is -v/(L cos^2 delta_ff): the exact linearisation of tan(delta) about delta_ff (on
+  a straight path the LQR's -v/L);
+- constraints at every step of the horizon, on the absolute steer:
+    |delta_ref_k| <= steer_angle_max                                   (hard),
+    |delta_ref_k - delta_ref_k-1| <= steer_rate_max * T, delta_ref_-1 = the last command  (hard),
+    |delta_k| <= atan(a_lat_max L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat_max    (soft),
+  the last from the tip-over limit of §11.1 (a_lat_max = tip_safety^2 g d / h of the speed
+  profile: the lateral acceleration at the profile's tip speed bound). It is soft, with one slack
+  per step charged slack_weight*(s + s^2/slack_scale): the measured steer or an over-speed may
+  make it infeasible. The hard ones are always feasible together (hold the last command);
+- the terminal cost from the DARE at the horizon's END speed (and the measured payload),
+  interpolated on the LQR's schedule grid (exact at grid points).
+
+The QP (sparse formulation, OSQP's 1/2 z'Pz + q'z, l <= Az <= u) is set up once; each step
+updates only l, u, the dynamics' values in A (Ax) and the terminal block of P (Px), and OSQP
+refactors numerically. It is warm-started from the previous solution shifted by one step.
+Iterations (max_iter) and time (time_limit) are capped. Fallback (§12.2, "an iteration cap and a
+way out"): if OSQP does not return "solved", the previous plan shifted by one step (at most
+shift_steps_max steps old), then the LQR move of the same state; either clipped to the hard
+constraints. Diagnostics per step: solve time, iterations, OSQP status, fallback used.
+
+The same sign conventions as controllers/path_lqr.py (rear steer: the steering entry of B is
+-v/L; e_y left positive; v < 0 in reverse). SI units. Needs osqp >= 1.0 (the 1.x interface:
+update(Px=, Ax=), solve(raise_error=False), info.status_val).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+
+from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
+
+from .lqr import _bracket, dlqr
+from .path import SpeedProfileSettings, wrap_angle
+from .path_lqr import DESIGN_MODELS, PathLQRSettings, PathLQRTracker
+
+_LQR = PathLQRSettings()  # the shared limits and model settings take PathLQR's defaults
+
+FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 0, 1, 2
+FALLBACKS = ("none", "shifted", "lqr")
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+
+
+@dataclass
+class PathMPCSettings:
+    """Parameters of the MPC path tracker. The first block has PathLQR's names, meaning and defaults
+    (the LQR special case is PathLQRSettings built from them, lqr_settings()). SI units."""
+
+    # --- shared with PathLQR ------------------------------------------------------------------------
+    path: str = _LQR.path
+    model: str = _LQR.model  # "kinematic" or "dynamic" error model
+    lateral_error_max: float = _LQR.lateral_error_max  # m, Bryson allowances (Q = diag 1/max^2)
+    heading_error_max: float = _LQR.heading_error_max  # rad
+    lateral_rate_max: float = _LQR.lateral_rate_max  # m/s, dynamic model only
+    heading_rate_max: float = _LQR.heading_rate_max  # rad/s, dynamic model only
+    steer_deviation_max: float = _LQR.steer_deviation_max  # rad, on delta - delta_ff
+    integral_max: float = _LQR.integral_max  # m s
+    steer_max: float = _LQR.steer_max  # rad: R = 1/steer_max^2
+    use_integral: bool = _LQR.use_integral
+    integral_steer_limit: float = _LQR.integral_steer_limit  # rad
+    approach_angle_max: float = _LQR.approach_angle_max  # rad: the e_y clamp of PathLQR
+    use_feedforward: bool = _LQR.use_feedforward
+    steer_time_constant: float = _LQR.steer_time_constant  # s, steer lag in the model; 0 = none
+    sample_time: float = _LQR.sample_time  # s, the tracker period = one horizon step
+    speeds: tuple = _LQR.speeds  # m/s, grid of the terminal cost and the fallback gains
+    payloads: tuple = _LQR.payloads  # kg
+    speed_floor: float = _LQR.speed_floor  # m/s: the model's speed is at least this (B ~ v)
+    wheelbase: float | None = _LQR.wheelbase
+    steer_angle_max: float | None = _LQR.steer_angle_max  # rad, hard constraint; None: the plant's
+    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
+    goal_tolerance: float = _LQR.goal_tolerance
+    stop_speed: float = _LQR.stop_speed
+    speed_lookahead: float = _LQR.speed_lookahead
+    stop_time: float = _LQR.stop_time
+    # --- the MPC's own ------------------------------------------------------------------------------
+    horizon: int = 20  # N, steps of sample_time: 0.4 s, 0.6 m at cruise (§12.2: 10-20 steps)
+    # rad/s, rate of the steer command (hard); math.inf: none. 1.5 rad/s (lock to lock in 1.6 s)
+    # is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
+    steer_rate_max: float = 1.5
+    # m/s^2 (soft); None: the tip limit of the speed profile, tip_safety^2 g d / h; math.inf: none.
+    lateral_accel_max: float | None = None
+    slack_weight: float = 1.0e5  # 1/rad: linear charge of the lateral-acceleration slack
+    slack_scale: float = 1.0e-3  # rad: the slack's quadratic charge equals the linear one here
+    eps_abs: float = 1.0e-5  # OSQP absolute tolerance
+    eps_rel: float = 1.0e-5  # OSQP relative tolerance
+    max_iter: int = 200  # OSQP iteration cap
+    time_limit: float = 0.01  # s, OSQP time cap (half the 20 ms period); math.inf: none
+    polishing: bool = True  # OSQP solution polishing (exact active-set refinement)
+    shift_steps_max: int = 5  # the fallback uses the last plan while it is at most this many steps old
+
+    def lqr_settings(self) -> PathLQRSettings:
+        """The PathLQR settings of the LQR this MPC extends (its special case and its fallback)."""
+        shared = {f.name: getattr(self, f.name) for f in fields(PathLQRSettings) if hasattr(self, f.name)}
+        return PathLQRSettings(**shared)
+
+    def validate(self) -> None:
+        self.lqr_settings().validate()
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or not 1 <= self.horizon <= 500:
+            raise ParameterError("horizon", self.horizon, "an integer number of steps in [1, 500]")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ParameterError("max_iter", self.max_iter, "an integer >= 1")
+        if (isinstance(self.shift_steps_max, bool) or not isinstance(self.shift_steps_max, int)
+                or self.shift_steps_max < 0):
+            raise ParameterError("shift_steps_max", self.shift_steps_max, "an integer >= 0")
+        for name in ("steer_rate_max", "time_limit"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
+                raise ParameterError(name, value, "a value > 0 (math.inf for none)")
+        value = self.lateral_accel_max
+        if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
+            raise ParameterError("lateral_accel_max", value, "None (the tip limit), a value > 0 or math.inf")
+        for name in ("slack_weight", "slack_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ParameterError(name, value, "a finite value > 0")
+        for name in ("eps_abs", "eps_rel"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 < value <= 0.1):
+                raise ParameterError(name, value, "a tolerance in (0, 0.1]")
+        if not isinstance(self.polishing, bool):
+            raise ParameterError("polishing", self.polishing, "True or False")
+
+
+def tip_lateral_accel(profile: SpeedProfileSettings) -> float:
+    """Lateral acceleration [m/s^2] at the speed profile's tip bound v = tip_safety sqrt(g d R / h) (§11.1)."""
+    return profile.tip_safety**2 * GRAVITY * profile.tip_axis_distance / profile.tip_cg_height
+
+
+def expm_batch(M: np.ndarray) -> np.ndarray:
+    """exp(M[i]) of a stack of small square matrices: scaling and squaring of a degree-18 Taylor series.
+
+    scipy's expm costs ~50 us per small matrix here; this costs about that for the whole stack.
+    With ||M/2^s||_1 <= 1/2 the truncation error is below 0.5^19/19! ~ 1.6e-23 (relative).
+    """
+    norm = float(np.abs(M).sum(axis=-2).max()) if M.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    X = M / 2.0**squarings
+    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
+    result = eye + X / 18.0
+    for k in range(17, 0, -1):  # Horner: I + X/1 (I + X/2 (... (I + X/18)))
+        result = eye + (X @ result) / k
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+class _SpeedBasis:
+    """The continuous design model as A(v) = M0 + v M1 + M2/v for one direction and payload.
+
+    Both error models of plant/linearise.py have this form at a fixed sign of v (the kinematic one
+    is linear in v, the tyre terms of the dynamic one go as 1/|v| and sign(v)). The matrices come
+    from three evaluations and are checked at two more speeds, so a change of the models that
+    breaks the form is caught here rather than steering the truck with a wrong model.
+    """
+
+    def __init__(self, model, sign: int, speed_floor: float):
+        speeds = [sign * speed_floor * f for f in (1.0, 2.5, 8.0)]
+        blocks = [np.hstack(model(v)) for v in speeds]
+        basis = np.array([[1.0, v, 1.0 / v] for v in speeds])
+        self.M = np.einsum("ij,jkl->ikl", np.linalg.inv(basis), np.array(blocks))
+        for v in (sign * speed_floor * 1.7, sign * speed_floor * 15.0):
+            error = np.abs(self.at(np.array([v]))[0] - np.hstack(model(v))).max()
+            if error > 1e-9 * max(1.0, np.abs(self.M).max()):
+                raise ParameterError("model", "design model", f"A(v) = M0 + v M1 + M2/v (off by {error:.3g})")
+
+    def at(self, v: np.ndarray) -> np.ndarray:
+        """[A | B] at each speed of v (same sign as the basis), shape (len(v), n, n + 1)."""
+        return (self.M[0][None] + v[:, None, None] * self.M[1][None] + (1.0 / v)[:, None, None] * self.M[2][None])
+
+
+class TerminalCostSchedule:
+    """DARE solutions P on the LQR's grid of signed speed x payload, bilinear interpolation (exact on the grid).
+
+    A convex combination of positive semi-definite matrices stays positive semi-definite, so the
+    interpolated terminal cost is a valid one. Forward and reverse speeds are not blended.
+    """
+
+    def __init__(self, schedule, design, Q, R):
+        self.speed_floor = schedule.speed_floor
+        self.payloads = schedule.payloads
+        self._forward = tuple(v for v in schedule.speeds if v > 0.0)
+        self._reverse = tuple(v for v in schedule.speeds if v < 0.0)
+        table = {v: [dlqr(*design(v, m), Q, R)[1] for m in self.payloads] for v in schedule.speeds}
+        self._forward_P = [table[v] for v in self._forward]
+        self._reverse_P = [table[v] for v in self._reverse]
+
+    def at(self, v: float, m: float) -> np.ndarray:
+        if v >= 0.0:
+            grid, table, v = self._forward, self._forward_P, max(v, self.speed_floor)
+        else:
+            grid, table, v = self._reverse, self._reverse_P, min(v, -self.speed_floor)
+        i, wv = _bracket(grid, v)
+        j, wm = _bracket(self.payloads, m)
+        i1, j1 = min(i + 1, len(grid) - 1), min(j + 1, len(self.payloads) - 1)
+        return ((1 - wv) * ((1 - wm) * table[i][j] + wm * table[i][j1])
+                + wv * ((1 - wm) * table[i1][j] + wm * table[i1][j1]))
+
+
+class MPCOutput(NamedTuple):
+    steer_ref: float  # rad, within the hard constraints
+    speed_ref: float  # m/s, signed
+    lateral_error: float  # m, e_y
+    heading_error: float  # rad
+    progress: float  # 0..1
+    done: bool
+    curvature: float  # 1/m at the foot point
+    steer_ff: float  # rad, feedforward at the truck
+    integral: float  # m s, LQI state
+    path_index: int
+    segment: int
+    gain_speed: float  # m/s, the model's speed at the first step
+    solve_time: float  # s, QP update + solve (wall clock)
+    iterations: int  # OSQP iterations
+    solver_status: int  # OSQP status value (1 = solved; see osqp.SolverStatus)
+    fallback: int  # 0 none, 1 shifted previous plan, 2 LQR (FALLBACKS)
+    max_slack: float  # rad, largest lateral-acceleration slack of the plan (0: constraint kept)
+
+
+class _Family(NamedTuple):
+    """A block of variables or constraint rows repeated per step: offset, block size, block count."""
+
+    offset: int
+    size: int
+    count: int
+
+
+class PathMPCTracker:
+    """MPC path tracker with PathLQRTracker's step() signature and contract outputs (module docstring)."""
+
+    def __init__(self, settings: PathMPCSettings | None = None, plant: PlantParams | None = None):
+        self.settings = st = settings or PathMPCSettings()
+        st.validate()
+        if st.model not in DESIGN_MODELS:  # (validated above; named for the reader)
+            raise ParameterError("model", st.model, f"one of {', '.join(DESIGN_MODELS)}")
+        # The LQR special case: its path, schedule (fallback gains, e_y clamp) and design model.
+        self.lqr = PathLQRTracker(st.lqr_settings(), plant)
+        self.plant = self.lqr.plant
+        self.path = self.lqr.path
+        self.wheelbase = self.lqr.wheelbase
+        self.steer_angle_max = self.lqr.steer_angle_max
+        self.schedule = self.lqr.schedule
+        self._lag = st.steer_time_constant > 0.0
+        self._dynamic = st.model == "dynamic"
+        self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
+        self.lateral_accel_max = (tip_lateral_accel(st.speed_profile) if st.lateral_accel_max is None
+                                  else float(st.lateral_accel_max))
+        n = self.schedule.Q.shape[0]
+        self.n = n
+        self._steer_index = (4 if self._dynamic else 2) if self._lag else None
+        # The plant's steering column in [A | B]: the lag state's column, or B.
+        self._steer_column = self._steer_index if self._lag else n
+        self._bases: dict = {}
+        self._build_qp()
+        self.reset()
+
+    # --- the QP, built once ------------------------------------------------------------------------------
+    def _build_qp(self) -> None:
+        st, n, N = self.settings, self.n, self.settings.horizon
+        self._x = _Family(0, n, N + 1)
+        self._u = _Family(self._x.offset + n * (N + 1), 1, N)
+        self._s = _Family(self._u.offset + N, 1, N)
+        nz = self._s.offset + N
+        rows, cols, vals = [], [], []
+        row = 0
+
+        def add(r, c, v=1.0):
+            rows.append(r), cols.append(c), vals.append(v)
+
+        # Dynamics: x_0 = x_hat; x_k+1 - Ad_k x_k - Bd_k u_k = c_k. Ad, Bd dense (values set each step).
+        self._dyn = _Family(row, n, N + 1)
+        for i in range(n):
+            add(row + i, i)
+        row += n
+        self._ad_entries, self._bd_entries = [], []
+        for k in range(N):
+            for i in range(n):
+                add(row + i, self._x.offset + (k + 1) * n + i)
+                for j in range(n):
+                    self._ad_entries.append(len(vals))
+                    add(row + i, self._x.offset + k * n + j, 0.0)
+                self._bd_entries.append(len(vals))
+                add(row + i, self._u.offset + k, 0.0)
+            row += n
+        # Steer command box and rate.
+        self._box = _Family(row, 1, N)
+        for k in range(N):
+            add(row + k, self._u.offset + k)
+        row += N
+        self._rate = _Family(row, 1, N)
+        for k in range(N):
+            add(row + k, self._u.offset + k)
+            if k:
+                add(row + k, self._u.offset + k - 1, -1.0)
+        row += N
+        # Lateral acceleration on the steer at steps 1..N: steer - s <= b and steer + s >= -b, s >= 0.
+        self._lat_hi, self._lat_lo, self._slack_rows = _Family(row, 1, N), _Family(row + N, 1, N), \
+            _Family(row + 2 * N, 1, N)
+        for k in range(N):
+            steer_col = (self._x.offset + (k + 1) * n + self._steer_index if self._lag else self._u.offset + k)
+            add(row + k, steer_col), add(row + k, self._s.offset + k, -1.0)
+            add(row + N + k, steer_col), add(row + N + k, self._s.offset + k, 1.0)
+            add(row + 2 * N + k, self._s.offset + k)
+        row += 3 * N
+        m = row
+        # The values' positions in the CSC data: convert with the entry numbers as data.
+        order = sparse.coo_matrix((np.arange(1, len(vals) + 1, dtype=float), (rows, cols)), shape=(m, nz)).tocsc()
+        position = np.empty(len(vals), dtype=np.int64)
+        position[order.data.astype(np.int64) - 1] = np.arange(len(vals))
+        self._A = sparse.csc_matrix((np.array(vals)[order.data.astype(np.int64) - 1], order.indices, order.indptr),
+                                    shape=(m, nz))
+        self._Ax = self._A.data.copy()
+        self._ad_pos = position[np.array(self._ad_entries)].reshape(N, n, n)
+        self._bd_pos = position[np.array(self._bd_entries)].reshape(N, n)
+        # Cost: Q on x_0..x_N-1, P_N on x_N (dense upper triangle), R on u, slack charges.
+        Q, R = self.schedule.Q, float(self.schedule.R[0, 0])
+        p_rows, p_cols, p_vals = [], [], []
+        for k in range(N):
+            for i in range(n):
+                p_rows.append(k * n + i), p_cols.append(k * n + i), p_vals.append(Q[i, i])
+        self._pn_entries = []
+        for j in range(n):
+            for i in range(j + 1):
+                self._pn_entries.append((i, j, len(p_vals)))
+                p_rows.append(N * n + i), p_cols.append(N * n + j), p_vals.append(1.0 if i == j else 0.0)
+        for k in range(N):
+            p_rows.append(self._u.offset + k), p_cols.append(self._u.offset + k), p_vals.append(R)
+        slack_quadratic = st.slack_weight / st.slack_scale
+        for k in range(N):
+            p_rows.append(self._s.offset + k), p_cols.append(self._s.offset + k), p_vals.append(slack_quadratic)
+        if np.abs(Q - np.diag(np.diag(Q))).max() > 0.0:
+            raise ParameterError("Q", Q.tolist(), "diagonal (Bryson weights)")
+        order = sparse.coo_matrix((np.arange(1, len(p_vals) + 1, dtype=float), (p_rows, p_cols)),
+                                  shape=(nz, nz)).tocsc()
+        p_position = np.empty(len(p_vals), dtype=np.int64)
+        p_position[order.data.astype(np.int64) - 1] = np.arange(len(p_vals))
+        self._P = sparse.csc_matrix((np.array(p_vals)[order.data.astype(np.int64) - 1], order.indices, order.indptr),
+                                    shape=(nz, nz))
+        self._Px = self._P.data.copy()
+        self._pn_i = np.array([i for i, _, _ in self._pn_entries])
+        self._pn_j = np.array([j for _, j, _ in self._pn_entries])
+        self._pn_pos = p_position[np.array([e for _, _, e in self._pn_entries])]
+        self._q = np.zeros(nz)
+        self._q[self._s.offset:self._s.offset + N] = st.slack_weight
+        self._l = np.zeros(m)
+        self._u_bounds = np.zeros(m)
+        self._l[self._slack_rows.offset:self._slack_rows.offset + N] = 0.0
+        self._u_bounds[self._slack_rows.offset:self._slack_rows.offset + N] = np.inf
+        self.m, self.nz = m, nz
+        # Warm-start shift maps: block k <- block k+1, the last block repeated.
+        self._z_shift = self._shift_map((self._x, self._u, self._s), nz)
+        self._y_shift = self._shift_map((self._dyn, self._box, self._rate, self._lat_hi, self._lat_lo,
+                                         self._slack_rows), m)
+        self.solver = osqp.OSQP()
+        # A valid model for the setup (the first step overwrites it).
+        self._set_model_values(np.full(N, self._nominal_speed()), np.zeros(N), 0.0)
+        self._Px[self._pn_pos] = self.terminal.at(self._nominal_speed(), 0.0)[self._pn_i, self._pn_j]
+        self.solver.setup(P=sparse.csc_matrix((self._Px, self._P.indices, self._P.indptr), shape=(nz, nz)),
+                          q=self._q, A=sparse.csc_matrix((self._Ax, self._A.indices, self._A.indptr), shape=(m, nz)),
+                          l=np.full(m, -np.inf), u=np.full(m, np.inf),
+                          eps_abs=st.eps_abs, eps_rel=st.eps_rel, max_iter=st.max_iter,
+                          time_limit=st.time_limit if math.isfinite(st.time_limit) else 1e10,
+                          polishing=st.polishing, warm_starting=True, verbose=False,
+                          adaptive_rho=1, adaptive_rho_interval=25, check_termination=5)
+
+    @staticmethod
+    def _shift_map(families, length: int) -> np.ndarray:
+        index = np.arange(length)
+        for fam in families:
+            for k in range(fam.count):
+                src = min(k + 1, fam.count - 1)
+                index[fam.offset + k * fam.size:fam.offset + (k + 1) * fam.size] = \
+                    np.arange(fam.offset + src * fam.size, fam.offset + (src + 1) * fam.size)
+        return index
+
+    def _nominal_speed(self) -> float:
+        return max(self.settings.speed_profile.cruise_speed, self.settings.speed_floor)
+
+    def _basis(self, sign: int, payload: float) -> _SpeedBasis:
+        key = (sign, payload)
+        basis = self._bases.get(key)
+        if basis is None:
+            if len(self._bases) > 8:  # payload changes: keep a few
+                self._bases.clear()
+            basis = self._bases[key] = _SpeedBasis(
+                lambda v: self.lqr.continuous_design_model(v, payload), sign, self.settings.speed_floor)
+        return basis
+
+    def _discrete_models(self, speeds: np.ndarray, steer_gain: np.ndarray, payload: float):
+        """(Ad, Bd) stacks at each step's speed, the steering column scaled by steer_gain (ZOH, exact)."""
+        n = self.n
+        key = np.column_stack([speeds, steer_gain])
+        unique, inverse = np.unique(key, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        sign = 1 if speeds[0] > 0.0 else -1
+        AB = self._basis(sign, payload).at(unique[:, 0])
+        if not self._dynamic:
+            AB[:, :n, self._steer_column] *= unique[:, 1][:, None]
+            if self._lag:  # only the plant rows (the lag row's own entries are not the plant's)
+                AB[:, self._steer_index, self._steer_column] /= unique[:, 1]
+        block = np.zeros((len(unique), n + 1, n + 1))
+        block[:, :n, :] = AB * self.settings.sample_time
+        phi = expm_batch(block)
+        return phi[inverse, :n, :n], phi[inverse, :n, n]
+
+    def _set_model_values(self, speeds, steer_gain, payload) -> None:
+        Ad, Bd = self._discrete_models(speeds, np.where(steer_gain > 0.0, steer_gain, 1.0), payload)
+        self._Ax[self._ad_pos] = -Ad
+        self._Ax[self._bd_pos] = -Bd
+
+    # --- state -------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self._hint: int | None = None
+        self._integral = 0.0
+        self._done = False
+        self._held_steer: float | None = None  # the last command sent (None before the first step)
+        self._plan: np.ndarray | None = None  # absolute steer commands of the last solved plan
+        self._plan_age = 0
+        self._last_z: np.ndarray | None = None
+        self._last_y: np.ndarray | None = None
+        self.prediction: dict | None = None  # the last solved plan (speeds, steer, bounds), for tests and views
+
+    def get_state(self) -> dict:
+        """The mutable state as plain values (for FMU state save). OSQP's internal iterate is not
+        part of it: the next solve is warm-started from last_z/last_y explicitly."""
+        return {"hint": self._hint, "integral": self._integral, "done": self._done, "held_steer": self._held_steer,
+                "plan": None if self._plan is None else self._plan.tolist(), "plan_age": self._plan_age,
+                "last_z": None if self._last_z is None else self._last_z.tolist(),
+                "last_y": None if self._last_y is None else self._last_y.tolist()}
+
+    def set_state(self, state: dict) -> None:
+        self._hint = state["hint"]
+        self._integral = float(state["integral"])
+        self._done = bool(state["done"])
+        self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
+        self._plan = None if state["plan"] is None else np.array(state["plan"], dtype=float)
+        self._plan_age = int(state["plan_age"])
+        self._last_z = None if state["last_z"] is None else np.array(state["last_z"], dtype=float)
+        self._last_y = None if state["last_y"] is None else np.array(state["last_y"], dtype=float)
+
+    # --- one control period ------------------------------------------------------------------------------
+    def _preview(self, proj, v_model: float):
+        """Speeds [m/s, signed] and feedforward steer [rad] at steps 0..N of the horizon, and the
+        kinematic steering gain sec^2(delta_ff) at steps 0..N-1."""
+        st, path, N = self.settings, self.path, self.settings.horizon
+        sigma, segment = proj.direction, proj.segment
+        profile = st.speed_profile
+        T = st.sample_time
+        sign = 1.0 if v_model > 0.0 else -1.0
+        L = self.wheelbase
+        speeds, ff = [], []
+        s, w = proj.s, abs(v_model)
+        end = proj.s + proj.distance_to_stop
+        for _ in range(N + 1):
+            speeds.append(sign * w)
+            kappa = path.curvature_at(s, segment)
+            ff.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
+            target = sigma * path.reference_speed(s, segment, st.speed_lookahead)
+            target = min(target, max(end - s, 0.0) / st.stop_time)
+            s += w * T
+            w = max(st.speed_floor, w + max(-profile.decel_max * T, min(profile.accel_max * T, target - w)))
+        speeds, ff = np.array(speeds), np.array(ff)
+        gain = 1.0 / np.cos(ff[:N]) ** 2 if not self._dynamic else np.ones(N)
+        return speeds, ff, gain
+
+    def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
+             dt: float) -> MPCOutput:
+        """One control period, as PathLQRTracker.step: front-axle pose [m, rad], signed speed [m/s],
+        measured steer angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
+        st, path, lqr = self.settings, self.path, self.lqr
+        proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
+        if crossed:
+            self._integral = 0.0
+            self._plan, self._last_z, self._last_y = None, None, None  # the plan was for the other segment
+        self._hint = proj.index
+        sigma = proj.direction
+        e_y = proj.e_y
+        e_theta = wrap_angle(yaw - proj.heading)
+        self._done = self._done or arrived
+        progress = path.progress(proj)
+        if self._held_steer is None:
+            self._held_steer = max(-self.steer_angle_max, min(self.steer_angle_max, steer_angle))
+        if self._done:
+            return MPCOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0,
+                             self._integral, proj.index, proj.segment, 0.0, 0.0, 0, 0, FALLBACK_NONE, 0.0)
+
+        L = self.wheelbase
+        gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
+        K = self.schedule.gain_values(gain_speed, payload_mass)
+        speeds, ff, steer_gain = self._preview(proj, gain_speed)
+        steer_ff = float(ff[0])
+
+        # The state, as PathLQR's (e_y clamped so a far-off truck converges at approach_angle_max).
+        k_heading = K[2] if self._dynamic else K[1]
+        approach_bound = st.approach_angle_max * abs(k_heading / K[0])
+        e_y_feedback = max(-approach_bound, min(approach_bound, e_y))
+        if self._dynamic:
+            state = [e_y_feedback, v * math.sin(e_theta), e_theta,
+                     -v * math.tan(steer_angle) / L - proj.curvature * sigma * v]
+        else:
+            state = [e_y_feedback, e_theta]
+        if self._lag:
+            state.append(steer_angle - steer_ff)
+        if st.use_integral:
+            state.append(self._integral)
+        x0 = np.array(state)
+
+        t0 = time.perf_counter()
+        status, iterations, z, solved = self._solve(x0, speeds, ff, steer_gain, payload_mass)
+        solve_time = time.perf_counter() - t0
+        limit, rate_step = self.steer_angle_max, st.steer_rate_max * st.sample_time
+        max_slack = 0.0
+        if solved:
+            N = st.horizon
+            u_abs = z[self._u.offset:self._u.offset + N] + ff[:N]
+            self._plan, self._plan_age = u_abs, 0
+            steer, fallback = float(u_abs[0]), FALLBACK_NONE
+            max_slack = float(max(0.0, z[self._s.offset:self._s.offset + N].max()))
+        elif self._plan is not None and self._plan_age + 1 <= min(st.shift_steps_max, st.horizon - 1):
+            self._plan_age += 1
+            steer, fallback = float(self._plan[self._plan_age]), FALLBACK_SHIFTED
+        else:
+            self._plan = None
+            steer, fallback = float(steer_ff - sum(k * s for k, s in zip(K, x0))), FALLBACK_LQR
+        # The hard constraints, enforced on whatever is sent (a no-op on a solved plan, to tolerance).
+        last = self._held_steer
+        steer = max(last - rate_step, min(last + rate_step, steer))
+        steer_ref = max(-limit, min(limit, steer))
+        on_bound = abs(steer_ref) >= limit - 1e-6 or abs(steer_ref - last) >= rate_step - 1e-6
+        if st.use_integral and not on_bound and abs(e_y) <= approach_bound:
+            # PathLQR's conditional integration and clamp of the integral's share of the steer.
+            k_integral = K[-1]
+            bound = st.integral_steer_limit / max(abs(k_integral), 1e-9)
+            self._integral = max(-bound, min(bound, self._integral + e_y * dt))
+        self._held_steer = steer_ref
+
+        lookahead = st.speed_lookahead + abs(v) * st.sample_time
+        profile_speed = sigma * path.reference_speed(proj.s, proj.segment, lookahead)
+        speed_ref = sigma * min(profile_speed, proj.distance_to_stop / st.stop_time)
+        return MPCOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff,
+                         self._integral, proj.index, proj.segment, gain_speed, solve_time, iterations, status,
+                         fallback, max_slack)
+
+    def _solve(self, x0, speeds, ff, steer_gain, payload):
+        """Update the QP to this step and solve it: (status value, iterations, z, solved)."""
+        st, n, N = self.settings, self.n, self.settings.horizon
+        self._set_model_values(speeds[:N], steer_gain, payload)
+        P_N = self.terminal.at(float(speeds[N]), payload)
+        self._Px[self._pn_pos] = P_N[self._pn_i, self._pn_j]
+        l, u = self._l, self._u_bounds
+        # Dynamics: x_0 = x0; jumps of the steer deviation where delta_ff changes.
+        c = np.zeros((N + 1, n))
+        c[0] = x0
+        if self._lag:
+            c[1:, self._steer_index] = -(ff[1:] - ff[:-1])
+        dyn = slice(self._dyn.offset, self._dyn.offset + n * (N + 1))
+        l[dyn] = u[dyn] = c.ravel()
+        limit = self.steer_angle_max
+        box = slice(self._box.offset, self._box.offset + N)
+        l[box], u[box] = -limit - ff[:N], limit - ff[:N]
+        rate_step = st.steer_rate_max * st.sample_time
+        rate = slice(self._rate.offset, self._rate.offset + N)
+        shift = np.empty(N)
+        shift[0] = self._held_steer - ff[0]  # u_0 - (last - ff_0): the last command is a constant
+        shift[1:] = -(ff[1:N] - ff[:N - 1])
+        l[rate], u[rate] = shift - rate_step, shift + rate_step
+        # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N (lag state) or 0..N-1 (no lag).
+        steps = slice(1, N + 1) if self._lag else slice(0, N)
+        bound = np.arctan(self.lateral_accel_max * self.wheelbase / speeds[steps] ** 2)
+        hi = slice(self._lat_hi.offset, self._lat_hi.offset + N)
+        lo = slice(self._lat_lo.offset, self._lat_lo.offset + N)
+        l[hi], u[hi] = -np.inf, bound - ff[steps]
+        l[lo], u[lo] = -bound - ff[steps], np.inf
+        self.solver.update(l=l, u=u, Px=self._Px, Ax=self._Ax)
+        if self._last_z is not None:
+            self.solver.warm_start(x=self._last_z[self._z_shift], y=self._last_y[self._y_shift])
+        result = self.solver.solve(raise_error=False)
+        status = int(result.info.status_val)
+        solved = status == _SOLVED and np.all(np.isfinite(result.x))
+        if solved:
+            self._last_z, self._last_y = np.array(result.x), np.array(result.y)
+            self.prediction = {"speeds": speeds, "steer_ff": ff, "steer_bound": bound,
+                               "steer": (result.x[self._x.offset:self._x.offset + n * (N + 1)].reshape(N + 1, n)
+                                         [1:, self._steer_index] + ff[1:]) if self._lag
+                               else result.x[self._u.offset:self._u.offset + N] + ff[:N]}
+        return status, int(result.info.iter), result.x, solved
