@@ -61,8 +61,10 @@ from .path_lqr import DESIGN_MODELS, PathLQRSettings, PathLQRTracker
 _LQR = PathLQRSettings()  # the shared limits and model settings take PathLQR's defaults
 
 FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 0, 1, 2
+RHO = 0.1  # OSQP's default ADMM step size, restored before every solve
 FALLBACKS = ("none", "shifted", "lqr")
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+# "Solved inaccurate" meets OSQP's tolerances x10; the hard constraints are clipped after it anyway.
+_SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 
 
 @dataclass
@@ -103,12 +105,16 @@ class PathMPCSettings:
     steer_rate_max: float = 1.5
     # m/s^2 (soft); None: the tip limit of the speed profile, tip_safety^2 g d / h; math.inf: none.
     lateral_accel_max: float | None = None
-    slack_weight: float = 1.0e5  # 1/rad: linear charge of the lateral-acceleration slack
-    slack_scale: float = 1.0e-3  # rad: the slack's quadratic charge equals the linear one here
-    eps_abs: float = 1.0e-5  # OSQP absolute tolerance
-    eps_rel: float = 1.0e-5  # OSQP relative tolerance
-    max_iter: int = 200  # OSQP iteration cap
-    time_limit: float = 0.01  # s, OSQP time cap (half the 20 ms period); math.inf: none
+    slack_weight: float = 1.0e3  # 1/rad: linear charge of the lateral-acceleration slack
+    slack_scale: float = 1.0  # rad: the slack's quadratic charge equals the linear one here
+    eps_abs: float = 1.0e-4  # OSQP absolute tolerance
+    eps_rel: float = 1.0e-4  # OSQP relative tolerance
+    # OSQP iteration cap. Warm-started, the QP takes a median of 5-10 iterations, p99 35-75, at most
+    # ~400 on double_lane_change at 2 m/s with a binding steer rate (tests' kinematic loop), ~6 us each at N = 20.
+    max_iter: int = 400
+    # s, OSQP time cap: one period (a longer solve misses the deadline). On a loaded host it can trip and
+    # make two runs differ; math.inf (none) for bit-reproducible runs.
+    time_limit: float = 0.02
     polishing: bool = True  # OSQP solution polishing (exact active-set refinement)
     shift_steps_max: int = 5  # the fallback uses the last plan while it is at most this many steps old
 
@@ -376,14 +382,14 @@ class PathMPCTracker:
                                          self._slack_rows), m)
         self.solver = osqp.OSQP()
         # A valid model for the setup (the first step overwrites it).
-        self._set_model_values(np.full(N, self._nominal_speed()), np.zeros(N), 0.0)
+        self._set_model_values(np.full(N, self._nominal_speed()), np.ones(N), 0.0)
         self._Px[self._pn_pos] = self.terminal.at(self._nominal_speed(), 0.0)[self._pn_i, self._pn_j]
         self.solver.setup(P=sparse.csc_matrix((self._Px, self._P.indices, self._P.indptr), shape=(nz, nz)),
                           q=self._q, A=sparse.csc_matrix((self._Ax, self._A.indices, self._A.indptr), shape=(m, nz)),
                           l=np.full(m, -np.inf), u=np.full(m, np.inf),
                           eps_abs=st.eps_abs, eps_rel=st.eps_rel, max_iter=st.max_iter,
                           time_limit=st.time_limit if math.isfinite(st.time_limit) else 1e10,
-                          polishing=st.polishing, warm_starting=True, verbose=False,
+                          rho=RHO, polishing=st.polishing, warm_starting=True, verbose=False,
                           adaptive_rho=1, adaptive_rho_interval=25, check_termination=5)
 
     @staticmethod
@@ -427,9 +433,10 @@ class PathMPCTracker:
         return phi[inverse, :n, :n], phi[inverse, :n, n]
 
     def _set_model_values(self, speeds, steer_gain, payload) -> None:
-        Ad, Bd = self._discrete_models(speeds, np.where(steer_gain > 0.0, steer_gain, 1.0), payload)
+        Ad, Bd = self._discrete_models(speeds, steer_gain, payload)
         self._Ax[self._ad_pos] = -Ad
         self._Ax[self._bd_pos] = -Bd
+        self._models = (Ad, Bd)
 
     # --- state -------------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -529,7 +536,7 @@ class PathMPCTracker:
         x0 = np.array(state)
 
         t0 = time.perf_counter()
-        status, iterations, z, solved = self._solve(x0, speeds, ff, steer_gain, payload_mass)
+        status, iterations, z, solved = self._solve(x0, speeds, ff, steer_gain, payload_mass, np.array(K))
         solve_time = time.perf_counter() - t0
         limit, rate_step = self.steer_angle_max, st.steer_rate_max * st.sample_time
         max_slack = 0.0
@@ -564,7 +571,20 @@ class PathMPCTracker:
                          self._integral, proj.index, proj.segment, gain_speed, solve_time, iterations, status,
                          fallback, max_slack)
 
-    def _solve(self, x0, speeds, ff, steer_gain, payload):
+    def _lqr_rollout(self, c, K, u_lo, u_hi) -> np.ndarray:
+        """A cold start: the plan of the LQR gain K (clipped to the steer box) through the step models."""
+        Ad, Bd = self._models
+        N, n = self.settings.horizon, self.n
+        z = np.zeros(self.nz)
+        xs = z[self._x.offset:self._x.offset + n * (N + 1)].reshape(N + 1, n)
+        us = z[self._u.offset:self._u.offset + N]
+        xs[0] = c[0]
+        for k in range(N):
+            us[k] = min(u_hi[k], max(u_lo[k], -float(K @ xs[k])))
+            xs[k + 1] = Ad[k] @ xs[k] + Bd[k] * us[k] + c[k + 1]
+        return z
+
+    def _solve(self, x0, speeds, ff, steer_gain, payload, K):
         """Update the QP to this step and solve it: (status value, iterations, z, solved)."""
         st, n, N = self.settings, self.n, self.settings.horizon
         self._set_model_values(speeds[:N], steer_gain, payload)
@@ -595,11 +615,16 @@ class PathMPCTracker:
         l[hi], u[hi] = -np.inf, bound - ff[steps]
         l[lo], u[lo] = -bound - ff[steps], np.inf
         self.solver.update(l=l, u=u, Px=self._Px, Ax=self._Ax)
+        # OSQP adapts rho during a solve and keeps it: start each solve from the same rho, so a step
+        # depends only on the inputs and the saved state (warm start), not on the solves before.
+        self.solver.update_settings(rho=RHO)
         if self._last_z is not None:
             self.solver.warm_start(x=self._last_z[self._z_shift], y=self._last_y[self._y_shift])
+        else:
+            self.solver.warm_start(x=self._lqr_rollout(c, K, l[box], u[box]), y=np.zeros(self.m))
         result = self.solver.solve(raise_error=False)
         status = int(result.info.status_val)
-        solved = status == _SOLVED and np.all(np.isfinite(result.x))
+        solved = status in _SOLVED and np.all(np.isfinite(result.x))
         if solved:
             self._last_z, self._last_y = np.array(result.x), np.array(result.y)
             self.prediction = {"speeds": speeds, "steer_ff": ff, "steer_bound": bound,

@@ -1,0 +1,263 @@
+"""PathMPCTracker (article §12): the LQR special case, constraints in closed loop with the plant,
+the fallback, determinism and parameter errors."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from forklift_cosim.controllers.current_loop import CurrentLoop
+from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, PathMPCSettings,
+                                            PathMPCTracker, expm_batch, tip_lateral_accel)
+from forklift_cosim.controllers.path import SpeedProfileSettings
+from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
+from forklift_cosim.controllers.pid import PID
+from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantModel
+from forklift_cosim.plant.params import ParameterError, PlantParams
+
+T = 0.02
+L = PlantParams().wheelbase
+UNCONSTRAINED = dict(steer_rate_max=math.inf, lateral_accel_max=math.inf, eps_abs=1e-9, eps_rel=1e-9,
+                     max_iter=4000, time_limit=math.inf)
+REPRODUCIBLE = dict(time_limit=math.inf)  # no wall-clock cap: the run cannot depend on the host's load
+
+
+def kinematic_loop(tracker, duration=40.0, substeps=4):
+    """Rear-steer kinematics with first-order steer (0.15 s) and speed (0.3 s) lags, as test_path_lqr.py."""
+    x, y, yaw = tracker.path.pose_at(0.0)
+    v = delta = 0.0
+    h = T / substeps
+    log = []
+    for _ in range(int(round(duration / T))):
+        out = tracker.step(x, y, yaw, v, delta, 0.0, T)
+        log.append(out)
+        if out.done:
+            break
+        for _ in range(substeps):
+            x += h * v * math.cos(yaw)
+            y += h * v * math.sin(yaw)
+            yaw += h * (-v * math.tan(delta) / L)
+            delta += h * (out.steer_ref - delta) / 0.15
+            v += h * (out.speed_ref - v) / 0.3
+    return log
+
+
+# --- the LQR special case (§12.2) ---------------------------------------------------------------------------
+@pytest.mark.parametrize("model, payload", [("kinematic", 0.0), ("dynamic", 500.0)])
+@pytest.mark.parametrize("horizon", [1, 20, 80])
+def test_lqr_is_the_unconstrained_special_case(model, payload, horizon):
+    """Terminal cost = the DARE P of the same model, no active constraint: the first move is u = -K x for any N.
+    At a grid speed and payload of the schedule, on a straight path at constant speed, both are exact."""
+    profile = SpeedProfileSettings(cruise_speed=1.2)  # 1.2 m/s is a grid speed of the schedule
+    settings = PathMPCSettings(path="straight", model=model, horizon=horizon, speed_profile=profile, **UNCONSTRAINED)
+    mpc, lqr = PathMPCTracker(settings), PathLQRTracker(settings.lqr_settings())
+    x0, y0, heading = mpc.path.pose_at(3.0)
+    worst, moves = 0.0, []
+    for e_y, e_theta, steer, integral in [(0.004, 0.002, 0.01, 0.0), (-0.006, 0.01, -0.03, 0.002),
+                                          (0.001, -0.02, 0.05, -0.003), (0.0, 0.0, 0.0, 0.0)]:
+        for tracker in (mpc, lqr):
+            tracker.reset()
+            tracker.step(x0, y0, heading, 1.2, 0.0, payload, T)  # sets the projection hint
+            state = tracker.get_state()
+            tracker.set_state({**state, "integral": integral})
+        args = (x0 - e_y * math.sin(heading), y0 + e_y * math.cos(heading), heading + e_theta, 1.2, steer, payload, T)
+        a, b = mpc.step(*args), lqr.step(*args)
+        assert a.fallback == FALLBACK_NONE and a.gain_speed == b.gain_speed == 1.2
+        assert abs(b.steer_ref) < 0.9 * lqr.steer_angle_max  # not saturated: the unconstrained law
+        moves.append(b.steer_ref)
+        worst = max(worst, abs(a.steer_ref - b.steer_ref))
+    assert max(abs(m) for m in moves) > 0.05  # the states are not trivial
+    assert worst < 1e-6, worst  # measured: ~1e-14 rad
+
+
+def test_expm_batch_matches_scipy():
+    from scipy.linalg import expm
+    M = np.random.default_rng(1).normal(size=(6, 7, 7)) * np.array([0.01, 0.1, 1.0, 3.0, 10.0, 0.0])[:, None, None]
+    for i, result in enumerate(expm_batch(M)):
+        np.testing.assert_allclose(result, expm(M[i]), rtol=1e-12, atol=1e-14)
+
+
+# --- constraints in closed loop with the plant ---------------------------------------------------------------
+def plant_cascade(tracker, duration=30.0, record=None):
+    """The default cascade in-process (no FMI): tracker at 50 Hz, steer and speed PIDs at 100 Hz (the
+    gains of orchestration/systems/forklift.toml), current loops and plant (plant/model.py) at 1 kHz.
+    record(out, plant_outputs) is called after each tracker step."""
+    params = replace(PlantParams(), max_step=5e-4)
+    x0, y0, yaw0 = tracker.path.pose_at(0.0)
+    plant = ForkliftPlantModel(replace(params, x0=x0, y0=y0, yaw0=yaw0))
+    steer_pid = PID(kp=200.0, ki=150.0, kd=25.0, u_min=-60.0, u_max=60.0, antiwindup="backcalc", derivative_filter=10.0)
+    speed_pid = PID(kp=600.0, ki=400.0, u_min=-300.0, u_max=300.0, antiwindup="backcalc")
+    steer_current, drive_current = CurrentLoop.for_steer_motor(params), CurrentLoop.for_drive_motor(params)
+    o = {name: i for i, name in enumerate(OUTPUT_NAMES)}
+    inputs = dict.fromkeys(INPUT_NAMES, 0.0)
+    inputs["steer_friction_scale"] = 1.0
+    h = 1e-3
+    y = plant.outputs()
+    out = None
+    for k in range(int(round(duration / h))):
+        if k % 20 == 0:
+            out = tracker.step(y[o["x"]], y[o["y"]], y[o["yaw"]], y[o["v"]], y[o["steer_angle"]], 0.0, T)
+            if record:
+                record(out, y)
+            if out.done:
+                return out
+        if k % 10 == 0:
+            steer_i = steer_pid.step(out.steer_ref, y[o["steer_angle"]], 0.0, 0.01)
+            drive_i = speed_pid.step(out.speed_ref, y[o["v"]], 0.0, 0.01)
+        inputs["steer_voltage"] = steer_current.step(steer_i, y[o["steer_current"]], y[o["steer_motor_speed"]],
+                                                     y[o["battery_voltage"]], h)
+        inputs["drive_voltage"] = drive_current.step(drive_i, y[o["drive_current"]], y[o["drive_motor_speed"]],
+                                                     y[o["battery_voltage"]], h)
+        plant.step(h, list(inputs.values()))
+        y = plant.outputs()
+    return out
+
+
+def test_constraints_hold_at_every_step_with_the_plant():
+    """double_lane_change at 2 m/s with a slow steer (0.8 rad/s; PathLQR's command reaches 1.6 rad/s there in
+    the kinematic loop): PathMPC keeps the steer box and rate at every step, and its plan keeps the lateral
+    acceleration within 0.72 m/s^2 (the path needs 0.69 at its profile speed; the truck lags the profile in
+    the cascade, so this bound stays inactive here; test_the_slack_... shows it active)."""
+    profile = SpeedProfileSettings(cruise_speed=2.0)
+    limit_lat = 0.72
+    settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, lateral_accel_max=limit_lat,
+                               steer_rate_max=0.8, **REPRODUCIBLE)
+    mpc = PathMPCTracker(settings)
+    rate_step = settings.steer_rate_max * T
+    rows = []
+
+    def record(out, y):
+        plan = mpc.prediction
+        accel = plan["speeds"][1:] ** 2 * np.tan(np.abs(plan["steer"])) / mpc.wheelbase
+        rows.append((out.steer_ref, out.fallback, out.max_slack, float(accel.max()),
+                     float(np.max(np.abs(plan["steer"]) - plan["steer_bound"])), out.lateral_error))
+
+    final = plant_cascade(mpc, duration=25.0, record=record)
+    assert final.done
+    steer, fallback, slack, accel, excess, e_y = (np.array(c) for c in zip(*rows))
+    solved = fallback == FALLBACK_NONE
+    assert solved.mean() > 0.98  # an iteration-capped step falls back, within the hard constraints too
+    assert np.abs(steer).max() <= mpc.steer_angle_max
+    assert np.abs(np.diff(steer)).max() <= rate_step + 1e-9
+    assert np.abs(np.diff(steer)).max() > 0.9 * rate_step  # the rate constraint was reached
+    assert slack[solved].max() < 1e-6  # feasible throughout: the soft constraint was kept, not relaxed
+    assert accel[solved].max() <= limit_lat * (1 + 1e-3)
+    assert excess[solved].max() <= 1e-3
+    assert np.abs(e_y).max() < 0.05
+
+
+def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
+    """At 2.5 m/s the tip bound is |delta| <= atan(a L / v^2) = 0.41 rad; a measured steer of 0.6 rad cannot
+    get inside it within the steer lag and rate: without the slack the QP would be infeasible. With it, the
+    QP is solved (no fallback), the slack takes the excess, and the plan brings the steer inside later."""
+    settings = PathMPCSettings(path="straight", max_iter=4000, **REPRODUCIBLE)  # a hard QP: ~1000 iterations
+    mpc = PathMPCTracker(settings)
+    x, y, yaw = mpc.path.pose_at(3.0)
+    out = mpc.step(x, y, yaw, 2.5, 0.6, 0.0, T)
+    assert out.solver_status == 1 and out.fallback == FALLBACK_NONE
+    assert out.max_slack > 0.1
+    plan = mpc.prediction
+    assert plan["steer_bound"][0] == pytest.approx(math.atan(mpc.lateral_accel_max * L / 2.5**2))
+    assert abs(plan["steer"][0]) > plan["steer_bound"][0]  # the first steps cannot keep it
+    assert abs(plan["steer"][-1]) <= plan["steer_bound"][-1] + 1e-3  # the end of the horizon does
+
+
+def test_tracks_the_s_curve_closer_than_the_lqr():
+    """The preview (§12.1: LQR only reacts once the error has grown). Measured: 0.9 mm against 2.3 mm."""
+    mpc_log = kinematic_loop(PathMPCTracker(PathMPCSettings(path="s_curve", **REPRODUCIBLE)))
+    lqr_log = kinematic_loop(PathLQRTracker(PathLQRSettings(path="s_curve")))
+    assert mpc_log[-1].done and lqr_log[-1].done
+    mpc_peak = max(abs(o.lateral_error) for o in mpc_log)
+    lqr_peak = max(abs(o.lateral_error) for o in lqr_log)
+    assert mpc_peak < 0.6 * lqr_peak
+
+
+# --- fallback ----------------------------------------------------------------------------------------------
+def test_fallback_shifted_plan_then_lqr_when_the_iterations_are_capped():
+    settings = PathMPCSettings(path="s_curve", shift_steps_max=3, **REPRODUCIBLE)
+    mpc = PathMPCTracker(settings)
+    x, y, yaw = mpc.path.pose_at(2.0)
+    args = (x, y + 0.01, yaw, 1.0, 0.0, 0.0, T)
+    first = mpc.step(*args)
+    assert first.fallback == FALLBACK_NONE and first.solver_status == 1
+    plan = mpc.get_state()["plan"]
+    mpc.solver.update_settings(max_iter=1, polishing=False)  # the cap: OSQP stops after one iteration
+    last = first.steer_ref
+    rate_step = settings.steer_rate_max * T
+    for age in (1, 2, 3):
+        out = mpc.step(*args)
+        assert out.solver_status == 7 and out.iterations == 1  # OSQP_MAX_ITER_REACHED
+        assert out.fallback == FALLBACK_SHIFTED
+        assert out.steer_ref == pytest.approx(max(last - rate_step, min(last + rate_step, plan[age])), abs=1e-12)
+        last = out.steer_ref
+    out = mpc.step(*args)  # the plan is too old: the LQR move (next test), within the hard constraints
+    assert out.fallback == FALLBACK_LQR
+    assert abs(out.steer_ref - last) <= rate_step + 1e-12
+    mpc.solver.update_settings(max_iter=settings.max_iter, polishing=True)
+    assert mpc.step(*args).fallback == FALLBACK_NONE  # and back to the QP
+
+
+def test_lqr_fallback_is_the_lqr_move_when_there_is_no_plan():
+    """Capped from the first step (no plan to shift): the command is PathLQR's on the same state."""
+    profile = SpeedProfileSettings(cruise_speed=1.2)
+    settings = PathMPCSettings(path="straight", speed_profile=profile, max_iter=1, polishing=False,
+                               steer_rate_max=math.inf, **REPRODUCIBLE)
+    mpc, lqr = PathMPCTracker(settings), PathLQRTracker(settings.lqr_settings())
+    x, y, yaw = mpc.path.pose_at(3.0)
+    args = (x, y + 0.004, yaw + 0.003, 1.2, 0.01, 0.0, T)
+    a, b = mpc.step(*args), lqr.step(*args)
+    assert a.fallback == FALLBACK_LQR and a.solver_status == 7
+    assert abs(b.steer_ref) < 1.0
+    assert a.steer_ref == pytest.approx(b.steer_ref, abs=1e-12)
+
+
+# --- determinism, state ----------------------------------------------------------------------------------------
+def _outputs_without_timing(log):
+    return [out._replace(solve_time=0.0) for out in log]
+
+
+def test_two_runs_are_bit_identical():
+    settings = PathMPCSettings(path="double_lane_change", speed_profile=SpeedProfileSettings(cruise_speed=2.0),
+                               **REPRODUCIBLE)
+    first = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=8.0))
+    second = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=8.0))
+    assert first == second  # NamedTuple equality: every float bit for bit
+
+
+def test_state_round_trip_reproduces_the_outputs():
+    mpc = PathMPCTracker(PathMPCSettings(path="s_curve", **REPRODUCIBLE))
+    x, y, yaw = mpc.path.pose_at(1.0)
+    for k in range(5):
+        mpc.step(x + 0.02 * k, y + 0.01, yaw, 1.0, 0.0, 0.0, T)
+    saved = mpc.get_state()
+    args = (x + 0.12, y + 0.012, yaw + 0.01, 1.0, 0.02, 0.0, T)
+    reference = mpc.step(*args)._replace(solve_time=0.0)
+    mpc.step(*args)
+    mpc.set_state(saved)
+    assert mpc.step(*args)._replace(solve_time=0.0) == reference
+
+
+# --- parameters -------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name, value", [
+    ("horizon", 0), ("horizon", 2.5), ("horizon", "20"), ("horizon", True), ("horizon", 501),
+    ("steer_rate_max", -1.0), ("steer_rate_max", math.nan), ("time_limit", 0.0),
+    ("lateral_accel_max", 0.0), ("slack_weight", math.inf), ("slack_scale", -1.0),
+    ("eps_abs", 0.0), ("eps_rel", 1.0), ("max_iter", 0), ("shift_steps_max", -1), ("polishing", "yes"),
+    ("model", "bicycle"), ("lateral_error_max", 0.0), ("sample_time", -0.02),
+])
+def test_bad_parameters_name_the_parameter(name, value):
+    with pytest.raises(ParameterError) as error:
+        PathMPCTracker(PathMPCSettings(**{name: value}))
+    assert error.value.name == name
+    assert f"'{name}'" in str(error.value) and "allowed" in str(error.value)
+
+
+def test_defaults_share_the_lqr_limits_and_the_tip_limit():
+    settings = PathMPCSettings()
+    lqr = PathLQRSettings()
+    assert settings.lqr_settings() == lqr
+    profile = settings.speed_profile
+    # At the tip speed bound v = tip_safety sqrt(g d R / h), v^2/R is this acceleration.
+    assert tip_lateral_accel(profile) == pytest.approx(profile.tip_safety**2 * 9.81 * profile.tip_axis_distance
+                                                       / profile.tip_cg_height, rel=1e-3)
