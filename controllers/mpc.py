@@ -61,7 +61,7 @@ from .path_lqr import DESIGN_MODELS, PathLQRSettings, PathLQRTracker
 _LQR = PathLQRSettings()  # the shared limits and model settings take PathLQR's defaults
 
 FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 0, 1, 2
-RHO = 0.1  # OSQP's default ADMM step size, restored before every solve
+RHO = 0.1  # OSQP's default initial ADMM step size (adapted during the solves)
 FALLBACKS = ("none", "shifted", "lqr")
 # "Solved inaccurate" meets OSQP's tolerances x10; the hard constraints are clipped after it anyway.
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
@@ -449,14 +449,16 @@ class PathMPCTracker:
         self._last_z: np.ndarray | None = None
         self._last_y: np.ndarray | None = None
         self.prediction: dict | None = None  # the last solved plan (speeds, steer, bounds), for tests and views
+        self._rho = RHO
+        self._rho_pending = RHO
 
     def get_state(self) -> dict:
-        """The mutable state as plain values (for FMU state save). OSQP's internal iterate is not
-        part of it: the next solve is warm-started from last_z/last_y explicitly."""
+        """The mutable state as plain values (for FMU state save): with the warm start (last_z, last_y)
+        and OSQP's adapted rho, the next solve is the same as without the save and restore."""
         return {"hint": self._hint, "integral": self._integral, "done": self._done, "held_steer": self._held_steer,
                 "plan": None if self._plan is None else self._plan.tolist(), "plan_age": self._plan_age,
                 "last_z": None if self._last_z is None else self._last_z.tolist(),
-                "last_y": None if self._last_y is None else self._last_y.tolist()}
+                "last_y": None if self._last_y is None else self._last_y.tolist(), "rho": self._rho}
 
     def set_state(self, state: dict) -> None:
         self._hint = state["hint"]
@@ -467,6 +469,7 @@ class PathMPCTracker:
         self._plan_age = int(state["plan_age"])
         self._last_z = None if state["last_z"] is None else np.array(state["last_z"], dtype=float)
         self._last_y = None if state["last_y"] is None else np.array(state["last_y"], dtype=float)
+        self._rho = self._rho_pending = float(state["rho"])
 
     # --- one control period ------------------------------------------------------------------------------
     def _preview(self, proj, v_model: float):
@@ -615,9 +618,9 @@ class PathMPCTracker:
         l[hi], u[hi] = -np.inf, bound - ff[steps]
         l[lo], u[lo] = -bound - ff[steps], np.inf
         self.solver.update(l=l, u=u, Px=self._Px, Ax=self._Ax)
-        # OSQP adapts rho during a solve and keeps it: start each solve from the same rho, so a step
-        # depends only on the inputs and the saved state (warm start), not on the solves before.
-        self.solver.update_settings(rho=RHO)
+        if self._rho_pending is not None:  # after reset() or set_state(): the rho that goes with the state
+            self.solver.update_settings(rho=self._rho_pending)
+            self._rho_pending = None
         if self._last_z is not None:
             self.solver.warm_start(x=self._last_z[self._z_shift], y=self._last_y[self._y_shift])
         else:
@@ -625,6 +628,8 @@ class PathMPCTracker:
         result = self.solver.solve(raise_error=False)
         status = int(result.info.status_val)
         solved = status in _SOLVED and np.all(np.isfinite(result.x))
+        # OSQP adapts rho within a solve and keeps it for the next: part of the law's state.
+        self._rho = float(self.solver._solver.get_settings().rho)
         if solved:
             self._last_z, self._last_y = np.array(result.x), np.array(result.y)
             self.prediction = {"speeds": speeds, "steer_ff": ff, "steer_bound": bound,

@@ -158,7 +158,8 @@ def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
     assert out.solver_status == 1 and out.fallback == FALLBACK_NONE
     assert out.max_slack > 0.1
     plan = mpc.prediction
-    assert plan["steer_bound"][0] == pytest.approx(math.atan(mpc.lateral_accel_max * L / 2.5**2))
+    np.testing.assert_allclose(plan["steer_bound"], np.arctan(mpc.lateral_accel_max * L / plan["speeds"][1:] ** 2))
+    assert plan["steer_bound"][0] < 0.42  # (the preview slows from 2.5 m/s towards the 1.5 m/s profile)
     assert abs(plan["steer"][0]) > plan["steer_bound"][0]  # the first steps cannot keep it
     assert abs(plan["steer"][-1]) <= plan["steer_bound"][-1] + 1e-3  # the end of the horizon does
 
