@@ -104,7 +104,7 @@ class PathMPCSettings:
     # is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
     steer_rate_max: float = 1.5
     # m/s^2 (soft); None: the tip limit of the speed profile, tip_safety^2 g d / h; math.inf: none.
-    lateral_accel_max: float | None = None
+    tip_accel_max: float | None = None
     slack_weight: float = 1.0e3  # 1/rad: linear charge of the lateral-acceleration slack
     slack_scale: float = 1.0  # rad: the slack's quadratic charge equals the linear one here
     eps_abs: float = 1.0e-4  # OSQP absolute tolerance
@@ -136,9 +136,9 @@ class PathMPCSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
                 raise ParameterError(name, value, "a value > 0 (math.inf for none)")
-        value = self.lateral_accel_max
+        value = self.tip_accel_max
         if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
-            raise ParameterError("lateral_accel_max", value, "None (the tip limit), a value > 0 or math.inf")
+            raise ParameterError("tip_accel_max", value, "None (the tip limit), a value > 0 or math.inf")
         for name in ("slack_weight", "slack_scale"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
@@ -272,8 +272,8 @@ class PathMPCTracker:
         self._lag = st.steer_time_constant > 0.0
         self._dynamic = st.model == "dynamic"
         self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
-        self.lateral_accel_max = (tip_lateral_accel(st.speed_profile) if st.lateral_accel_max is None
-                                  else float(st.lateral_accel_max))
+        self.tip_accel_max = (tip_lateral_accel(st.speed_profile) if st.tip_accel_max is None
+                                  else float(st.tip_accel_max))
         n = self.schedule.Q.shape[0]
         self.n = n
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
@@ -612,7 +612,7 @@ class PathMPCTracker:
         l[rate], u[rate] = shift - rate_step, shift + rate_step
         # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N (lag state) or 0..N-1 (no lag).
         steps = slice(1, N + 1) if self._lag else slice(0, N)
-        bound = np.arctan(self.lateral_accel_max * self.wheelbase / speeds[steps] ** 2)
+        bound = np.arctan(self.tip_accel_max * self.wheelbase / speeds[steps] ** 2)
         hi = slice(self._lat_hi.offset, self._lat_hi.offset + N)
         lo = slice(self._lat_lo.offset, self._lat_lo.offset + N)
         l[hi], u[hi] = -np.inf, bound - ff[steps]

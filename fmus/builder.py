@@ -38,6 +38,7 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("PathLQR", "path_lqr"),
     FmuSpec("PathMPPI", "path_mppi"),
     FmuSpec("PathPID", "path_pid"),
+    FmuSpec("PathMPC", "path_mpc"),
 )
 
 

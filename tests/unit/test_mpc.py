@@ -18,7 +18,7 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 
 T = 0.02
 L = PlantParams().wheelbase
-UNCONSTRAINED = dict(steer_rate_max=math.inf, lateral_accel_max=math.inf, eps_abs=1e-9, eps_rel=1e-9,
+UNCONSTRAINED = dict(steer_rate_max=math.inf, tip_accel_max=math.inf, eps_abs=1e-9, eps_rel=1e-9,
                      max_iter=4000, time_limit=math.inf)
 REPRODUCIBLE = dict(time_limit=math.inf)  # no wall-clock cap: the run cannot depend on the host's load
 
@@ -121,7 +121,7 @@ def test_constraints_hold_at_every_step_with_the_plant():
     the cascade, so this bound stays inactive here; test_the_slack_... shows it active)."""
     profile = SpeedProfileSettings(cruise_speed=2.0)
     limit_lat = 0.72
-    settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, lateral_accel_max=limit_lat,
+    settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, tip_accel_max=limit_lat,
                                steer_rate_max=0.8, **REPRODUCIBLE)
     mpc = PathMPCTracker(settings)
     rate_step = settings.steer_rate_max * T
@@ -158,7 +158,7 @@ def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
     assert out.solver_status == 1 and out.fallback == FALLBACK_NONE
     assert out.max_slack > 0.1
     plan = mpc.prediction
-    np.testing.assert_allclose(plan["steer_bound"], np.arctan(mpc.lateral_accel_max * L / plan["speeds"][1:] ** 2))
+    np.testing.assert_allclose(plan["steer_bound"], np.arctan(mpc.tip_accel_max * L / plan["speeds"][1:] ** 2))
     assert plan["steer_bound"][0] < 0.42  # (the preview slows from 2.5 m/s towards the 1.5 m/s profile)
     assert abs(plan["steer"][0]) > plan["steer_bound"][0]  # the first steps cannot keep it
     assert abs(plan["steer"][-1]) <= plan["steer_bound"][-1] + 1e-3  # the end of the horizon does
@@ -243,7 +243,7 @@ def test_state_round_trip_reproduces_the_outputs():
 @pytest.mark.parametrize("name, value", [
     ("horizon", 0), ("horizon", 2.5), ("horizon", "20"), ("horizon", True), ("horizon", 501),
     ("steer_rate_max", -1.0), ("steer_rate_max", math.nan), ("time_limit", 0.0),
-    ("lateral_accel_max", 0.0), ("slack_weight", math.inf), ("slack_scale", -1.0),
+    ("tip_accel_max", 0.0), ("slack_weight", math.inf), ("slack_scale", -1.0),
     ("eps_abs", 0.0), ("eps_rel", 1.0), ("max_iter", 0), ("shift_steps_max", -1), ("polishing", "yes"),
     ("model", "bicycle"), ("lateral_error_max", 0.0), ("sample_time", -0.02),
 ])
