@@ -56,7 +56,7 @@ from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
 
 from .lqr import _bracket, dlqr
 from .path import SpeedProfileSettings, wrap_angle
-from .path_lqr import DESIGN_MODELS, PathLQRSettings, PathLQRTracker
+from .path_lqr import PathLQRSettings, PathLQRTracker
 
 _LQR = PathLQRSettings()  # the shared limits and model settings take PathLQR's defaults
 
@@ -260,8 +260,6 @@ class PathMPCTracker:
     def __init__(self, settings: PathMPCSettings | None = None, plant: PlantParams | None = None):
         self.settings = st = settings or PathMPCSettings()
         st.validate()
-        if st.model not in DESIGN_MODELS:  # (validated above; named for the reader)
-            raise ParameterError("model", st.model, f"one of {', '.join(DESIGN_MODELS)}")
         # The LQR special case: its path, schedule (fallback gains, e_y clamp) and design model.
         self.lqr = PathLQRTracker(st.lqr_settings(), plant)
         self.plant = self.lqr.plant
@@ -273,7 +271,7 @@ class PathMPCTracker:
         self._dynamic = st.model == "dynamic"
         self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
         self.tip_accel_max = (tip_lateral_accel(st.speed_profile) if st.tip_accel_max is None
-                                  else float(st.tip_accel_max))
+                              else float(st.tip_accel_max))
         n = self.schedule.Q.shape[0]
         self.n = n
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
@@ -500,7 +498,7 @@ class PathMPCTracker:
              dt: float) -> MPCOutput:
         """One control period, as PathLQRTracker.step: front-axle pose [m, rad], signed speed [m/s],
         measured steer angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
-        st, path, lqr = self.settings, self.path, self.lqr
+        st, path = self.settings, self.path
         proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         if crossed:
             self._integral = 0.0
