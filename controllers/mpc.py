@@ -30,7 +30,9 @@ What the MPC adds (§12.1, §12.2):
 
 The QP (sparse formulation, OSQP's 1/2 z'Pz + q'z, l <= Az <= u) is set up once; each step
 updates only l, u, the dynamics' values in A (Ax) and the terminal block of P (Px), and OSQP
-refactors numerically. It is warm-started from the previous solution shifted by one step.
+refactors numerically. It is warm-started from the previous solution shifted by one step (the
+first solve, or the first after a cusp, from the LQR's rollout through the step models); OSQP's
+adapted rho is kept with the law's state, so a saved and restored state solves the same.
 Iterations (max_iter) and time (time_limit) are capped. Fallback (§12.2, "an iteration cap and a
 way out"): if OSQP does not return "solved", the previous plan shifted by one step (at most
 shift_steps_max steps old), then the LQR move of the same state; either clipped to the hard

@@ -56,13 +56,15 @@ class PathMPC(TrackerFmu):
              min=0.0),
         Var("shift_steps_max", PARAMETER, _MPC.shift_steps_max,
             description="the fallback uses the last plan while it is at most this many steps old"),
+        Var("report_solve_time", PARAMETER, False,
+            description="publish the wall-clock solve_time (off: 0, so that outputs and traces are reproducible)"),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
         real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
         real("steer_ff", OUTPUT, 0.0, "rad", "curvature feedforward at the truck"),
         real("integral", OUTPUT, 0.0, "m.s", "LQI integral of e_y"),
         real("gain_speed", OUTPUT, 0.0, "m/s", "the model's speed at the first step"),
-        real("solve_time", OUTPUT, 0.0, "s", "wall time of the QP update and solve"),
+        real("solve_time", OUTPUT, 0.0, "s", "wall time of the QP update and solve (with report_solve_time)"),
         real("iterations", OUTPUT, 0.0, "1", "OSQP iterations"),
         real("solver_status", OUTPUT, 0.0, "1", "OSQP status value (1 solved, 2 solved inaccurate, 7 max iter, "
                                                  "8 time limit)"),
@@ -81,8 +83,10 @@ class PathMPC(TrackerFmu):
             tip_accel_max=p.tip_accel_max or None, slack_weight=p.slack_weight, eps_abs=p.eps_abs,
             eps_rel=p.eps_rel, max_iter=p.max_iter, time_limit=p.time_limit or math.inf,
             shift_steps_max=p.shift_steps_max, speed_profile=speed_profile(p))
+        self._report_solve_time = bool(p.report_solve_time)
         return PathMPCTracker(settings)
 
     def extra_outputs(self, out):
-        return [out.curvature, out.steer_ff, out.integral, out.gain_speed, out.solve_time, float(out.iterations),
+        solve_time = out.solve_time if self._report_solve_time else 0.0
+        return [out.curvature, out.steer_ff, out.integral, out.gain_speed, solve_time, float(out.iterations),
                 float(out.solver_status), float(out.fallback), out.max_slack]

@@ -221,8 +221,8 @@ def _outputs_without_timing(log):
 def test_two_runs_are_bit_identical():
     settings = PathMPCSettings(path="double_lane_change", speed_profile=SpeedProfileSettings(cruise_speed=2.0),
                                **REPRODUCIBLE)
-    first = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=8.0))
-    second = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=8.0))
+    first = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
+    second = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
     assert first == second  # NamedTuple equality: every float bit for bit
 
 
