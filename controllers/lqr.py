@@ -70,7 +70,7 @@ def _strictly_increasing(name: str, values: Sequence[float], allowed: str) -> tu
     return grid
 
 
-def _bracket(grid: tuple[float, ...], value: float) -> tuple[int, float]:
+def bracket(grid: tuple[float, ...], value: float) -> tuple[int, float]:
     """Index i and weight w so value ~ (1 - w)*grid[i] + w*grid[i + 1]; held constant outside the grid."""
     if len(grid) == 1 or value <= grid[0]:
         return 0, 0.0
@@ -143,8 +143,8 @@ class GainSchedule:
         else:
             grid, table = self._reverse_speeds, self._reverse_gains
             v = min(v, -self.speed_floor)
-        i, wv = _bracket(grid, v)
-        j, wm = _bracket(self.payloads, m)
+        i, wv = bracket(grid, v)
+        j, wm = bracket(self.payloads, m)
         row_lo, row_hi = table[i], table[min(i + 1, len(grid) - 1)]
         j_hi = min(j + 1, len(self.payloads) - 1)
         w00, w01 = (1.0 - wv) * (1.0 - wm), (1.0 - wv) * wm

@@ -14,17 +14,21 @@ What the MPC adds (§12.1, §12.2):
   time-varying. Coordinates are the LQR's deviations from the feedforward: states x_k (e_y,
   e_theta, [rates], delta - delta_ff_k, [integral]), input u_k = delta_ref_k - delta_ff_k. Where
   delta_ff changes from one step to the next, the steer-deviation state jumps by
-  -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). In the kinematic model the
+  -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). With the dynamic model the
+  feedforward and the heading reference are PathLQR's steady turn (understeer, slip angle theta_k,
+  SteadyTurn) at each step, e_theta is taken about theta_k and jumps likewise, and the rates of the
+  initial state are PathLQR's slip estimate. In the kinematic model the
   steer column is -v/(L cos^2 delta_ff): the exact linearisation of tan(delta) about delta_ff (on
   a straight path the LQR's -v/L);
 - constraints at every step of the horizon, on the absolute steer:
     |delta_ref_k| <= steer_angle_max                                   (hard),
     |delta_ref_k - delta_ref_k-1| <= steer_rate_max * T, delta_ref_-1 = the last command  (hard),
-    |delta_k| <= atan(a_lat_max L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat_max    (soft),
-  the last from the tip-over limit of §11.1 (a_lat_max = tip_safety^2 g d / h of the speed
-  profile: the lateral acceleration at the profile's tip speed bound). It is soft, with one slack
-  per step charged slack_weight*(s + s^2/slack_scale): the measured steer or an over-speed may
-  make it infeasible. The hard ones are always feasible together (hold the last command);
+    |delta_k| <= atan(a_lat L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat           (soft),
+  a_lat the speed profile's own lateral-acceleration limit (Path.lateral_accel_limit: its
+  lateral_accel_max, or the tip-over limit of §11.1 of the truck as loaded, which Path.update_load
+  sets every step from the payload and fork height: one limit for the profile and the MPC). It is
+  soft, with one slack per step charged slack_weight*(s + s^2/slack_scale): the measured steer or an
+  over-speed may make it infeasible. The hard ones are always feasible together (hold the last command);
 - the terminal cost from the DARE at the horizon's END speed (and the measured payload),
   interpolated on the LQR's schedule grid (exact at grid points).
 
@@ -47,20 +51,33 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import NamedTuple
 
 import numpy as np
 import osqp
 import scipy.sparse as sparse
 
-from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
+from forklift_cosim.plant.params import ParameterError, PlantParams
 
-from .lqr import _bracket, dlqr
+from .lqr import bracket, dlqr
 from .path import SpeedProfileSettings, wrap_angle
-from .path_lqr import PathLQRSettings, PathLQRTracker
+from .path_lqr import PathLQRSettings, PathLQRTracker, SteadyTurn
+from .tracker_settings import setting
 
-_LQR = PathLQRSettings()  # the shared limits and model settings take PathLQR's defaults
+_LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
+# PathLQR settings the MPC does not take: it has no e_y share cap and no alternative gain designs
+# (its special case is the scheduled DARE design).
+_LQR_ONLY = ("steer_share_max", "gain_design", "fixed_payload_mass")
+
+
+def _shared(name: str):
+    """PathLQR's own declaration of a shared setting (default, unit, description): declared once, there."""
+    f = _LQR_FIELDS[name]
+    if f.default_factory is not MISSING:
+        return field(default_factory=f.default_factory, metadata=f.metadata)
+    return field(default=f.default, metadata=f.metadata)
+
 
 FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 0, 1, 2
 RHO = 0.1  # OSQP's default initial ADMM step size (adapted during the solves)
@@ -71,58 +88,66 @@ _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED
 
 @dataclass
 class PathMPCSettings:
-    """Parameters of the MPC path tracker. The first block has PathLQR's names, meaning and defaults
+    """Parameters of the MPC path tracker. The first block is PathLQR's settings, declared there
     (the LQR special case is PathLQRSettings built from them, lqr_settings()). SI units."""
 
     # --- shared with PathLQR ------------------------------------------------------------------------
-    path: str = _LQR.path
-    model: str = _LQR.model  # "kinematic" or "dynamic" error model
-    lateral_error_max: float = _LQR.lateral_error_max  # m, Bryson allowances (Q = diag 1/max^2)
-    heading_error_max: float = _LQR.heading_error_max  # rad
-    lateral_rate_max: float = _LQR.lateral_rate_max  # m/s, dynamic model only
-    heading_rate_max: float = _LQR.heading_rate_max  # rad/s, dynamic model only
-    steer_deviation_max: float = _LQR.steer_deviation_max  # rad, on delta - delta_ff
-    integral_max: float = _LQR.integral_max  # m s
-    steer_max: float = _LQR.steer_max  # rad: R = 1/steer_max^2
-    use_integral: bool = _LQR.use_integral
-    integral_steer_limit: float = _LQR.integral_steer_limit  # rad
-    approach_angle_max: float = _LQR.approach_angle_max  # rad: the e_y clamp of PathLQR
-    use_feedforward: bool = _LQR.use_feedforward
-    steer_time_constant: float = _LQR.steer_time_constant  # s, steer lag in the model; 0 = none
-    sample_time: float = _LQR.sample_time  # s, the tracker period = one horizon step
-    speeds: tuple = _LQR.speeds  # m/s, grid of the terminal cost and the fallback gains
-    payloads: tuple = _LQR.payloads  # kg
-    speed_floor: float = _LQR.speed_floor  # m/s: the model's speed is at least this (B ~ v)
-    wheelbase: float | None = _LQR.wheelbase
-    steer_angle_max: float | None = _LQR.steer_angle_max  # rad, hard constraint; None: the plant's
-    speed_profile: SpeedProfileSettings = field(default_factory=SpeedProfileSettings)
-    goal_tolerance: float = _LQR.goal_tolerance
-    stop_speed: float = _LQR.stop_speed
-    speed_lookahead: float = _LQR.speed_lookahead
-    stop_time: float = _LQR.stop_time
+    path: str = _shared("path")
+    model: str = _shared("model")
+    lateral_error_max: float = _shared("lateral_error_max")
+    heading_error_max: float = _shared("heading_error_max")
+    lateral_rate_max: float = _shared("lateral_rate_max")
+    heading_rate_max: float = _shared("heading_rate_max")
+    steer_deviation_max: float = _shared("steer_deviation_max")
+    integral_max: float = _shared("integral_max")
+    steer_max: float = _shared("steer_max")
+    use_integral: bool = _shared("use_integral")
+    integral_steer_limit: float = _shared("integral_steer_limit")
+    approach_angle_max: float = _shared("approach_angle_max")
+    use_feedforward: bool = _shared("use_feedforward")
+    steer_time_constant: float = _shared("steer_time_constant")
+    sample_time: float = _shared("sample_time")  # also one horizon step
+    speeds: tuple = _shared("speeds")  # grid of the terminal cost and the fallback gains
+    payloads: tuple = _shared("payloads")
+    speed_floor: float = _shared("speed_floor")  # also the model's least speed (B ~ v)
+    wheelbase: float | None = _shared("wheelbase")
+    steer_angle_max: float | None = _shared("steer_angle_max")  # a hard constraint here
+    speed_profile: SpeedProfileSettings = _shared("speed_profile")
+    goal_tolerance: float = _shared("goal_tolerance")
+    stop_speed: float = _shared("stop_speed")
+    speed_lookahead: float = _shared("speed_lookahead")
+    stop_time: float = _shared("stop_time")
     # --- the MPC's own ------------------------------------------------------------------------------
-    horizon: int = 20  # N, steps of sample_time: 0.4 s, 0.6 m at cruise (§12.2: 10-20 steps)
-    # rad/s, rate of the steer command (hard); math.inf: none. 1.5 rad/s (lock to lock in 1.6 s)
-    # is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
-    steer_rate_max: float = 1.5
-    # m/s^2 (soft); None: the tip limit of the speed profile, tip_safety^2 g d / h; math.inf: none.
-    tip_accel_max: float | None = None
-    slack_weight: float = 1.0e3  # 1/rad: linear charge of the lateral-acceleration slack
-    slack_scale: float = 1.0  # rad: the slack's quadratic charge equals the linear one here
-    eps_abs: float = 1.0e-4  # OSQP absolute tolerance
-    eps_rel: float = 1.0e-4  # OSQP relative tolerance
-    # OSQP iteration cap. Warm-started, the QP takes a median of 5-10 iterations, p99 35-75, at most
-    # ~400 on double_lane_change at 2 m/s with a binding steer rate (tests' kinematic loop), ~6 us each at N = 20.
-    max_iter: int = 400
-    # s, OSQP time cap: one period (a longer solve misses the deadline). On a loaded host it can trip and
-    # make two runs differ; math.inf (none) for bit-reproducible runs.
-    time_limit: float = 0.02
-    polishing: bool = True  # OSQP solution polishing (exact active-set refinement)
-    shift_steps_max: int = 5  # the fallback uses the last plan while it is at most this many steps old
+    # 0.4 s, 0.6 m at cruise (§12.2: 10-20 steps).
+    horizon: int = setting(20, "", "N: steps of sample_time in the prediction, 1..500", min=1, max=500)
+    # 1.5 rad/s (lock to lock in 1.6 s) is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
+    steer_rate_max: float | None = setting(1.5, "rad/s", "rate of the steer command, hard (0 = none)", min=0.0,
+                                           none_is_zero=True)
+    # The bound is the speed profile's own limit (Path.lateral_accel_limit: lateral_accel_max, or the tip-over
+    # limit of the truck as loaded, §11.1), updated every step from the payload and fork height.
+    lateral_accel_constraint: bool = setting(True, "", "constrain v^2 tan|delta|/L to the speed profile's "
+                                             "lateral-acceleration limit (load-aware tip limit), soft")
+    slack_weight: float = setting(1.0e3, "1", "linear charge of the lateral-acceleration slack [1/rad]", min=0.0)
+    slack_scale: float = setting(1.0, "rad", "the slack's quadratic charge equals the linear one here", min=0.0)
+    eps_abs: float = setting(1.0e-4, "1", "OSQP absolute tolerance", min=0.0, max=0.1)
+    eps_rel: float = setting(1.0e-4, "1", "OSQP relative tolerance", min=0.0, max=0.1)
+    # Warm-started, the QP takes a median of 5-10 iterations, p99 35-75, at most ~400 on
+    # double_lane_change at 2 m/s with a binding steer rate (tests' kinematic loop), ~6 us each at N = 20.
+    max_iter: int = setting(400, "", "OSQP iteration cap (then the fallback)", min=1)
+    # One period (a longer solve misses the deadline). On a loaded host it can trip and make two runs
+    # differ; None (no cap) for bit-reproducible runs.
+    time_limit: float | None = setting(0.02, "s", "OSQP time cap (0 = none: reproducible runs)", min=0.0,
+                                       none_is_zero=True)
+    polishing: bool = setting(True, "", "OSQP solution polishing (exact active-set refinement)")
+    shift_steps_max: int = setting(5, "", "the fallback uses the last plan while it is at most this many steps old",
+                                   min=0)
+    # The FMU's output; the law always measures it.
+    report_solve_time: bool = setting(False, "", "publish the wall-clock solve_time (off: 0, so that outputs and "
+                                      "traces are reproducible)")
 
     def lqr_settings(self) -> PathLQRSettings:
         """The PathLQR settings of the LQR this MPC extends (its special case and its fallback)."""
-        shared = {f.name: getattr(self, f.name) for f in fields(PathLQRSettings) if hasattr(self, f.name)}
+        shared = {name: getattr(self, name) for name in _LQR_FIELDS if name not in _LQR_ONLY}
         return PathLQRSettings(**shared)
 
     def validate(self) -> None:
@@ -136,11 +161,8 @@ class PathMPCSettings:
             raise ParameterError("shift_steps_max", self.shift_steps_max, "an integer >= 0")
         for name in ("steer_rate_max", "time_limit"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
-                raise ParameterError(name, value, "a value > 0 (math.inf for none)")
-        value = self.tip_accel_max
-        if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
-            raise ParameterError("tip_accel_max", value, "None (the tip limit), a value > 0 or math.inf")
+            if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
+                raise ParameterError(name, value, "a value > 0 (None or math.inf for none)")
         for name in ("slack_weight", "slack_scale"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
@@ -149,13 +171,14 @@ class PathMPCSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 < value <= 0.1):
                 raise ParameterError(name, value, "a tolerance in (0, 0.1]")
-        if not isinstance(self.polishing, bool):
-            raise ParameterError("polishing", self.polishing, "True or False")
+        for name in ("polishing", "lateral_accel_constraint", "report_solve_time"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(name, getattr(self, name), "True or False")
 
-
-def tip_lateral_accel(profile: SpeedProfileSettings) -> float:
-    """Lateral acceleration [m/s^2] at the speed profile's tip bound v = tip_safety sqrt(g d R / h) (§11.1)."""
-    return profile.tip_safety**2 * GRAVITY * profile.tip_axis_distance / profile.tip_cg_height
+    @property
+    def steer_rate(self) -> float:
+        """rad/s, the hard rate bound (math.inf: none)."""
+        return math.inf if self.steer_rate_max is None else float(self.steer_rate_max)
 
 
 def expm_batch(M: np.ndarray) -> np.ndarray:
@@ -221,8 +244,8 @@ class TerminalCostSchedule:
             grid, table, v = self._forward, self._forward_P, max(v, self.speed_floor)
         else:
             grid, table, v = self._reverse, self._reverse_P, min(v, -self.speed_floor)
-        i, wv = _bracket(grid, v)
-        j, wm = _bracket(self.payloads, m)
+        i, wv = bracket(grid, v)
+        j, wm = bracket(self.payloads, m)
         i1, j1 = min(i + 1, len(grid) - 1), min(j + 1, len(self.payloads) - 1)
         return ((1 - wv) * ((1 - wm) * table[i][j] + wm * table[i][j1])
                 + wv * ((1 - wm) * table[i1][j] + wm * table[i1][j1]))
@@ -272,8 +295,7 @@ class PathMPCTracker:
         self._lag = st.steer_time_constant > 0.0
         self._dynamic = st.model == "dynamic"
         self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
-        self.tip_accel_max = (tip_lateral_accel(st.speed_profile) if st.tip_accel_max is None
-                              else float(st.tip_accel_max))
+        self._design_plant = replace(self.plant, wheelbase=self.wheelbase)  # PathLQR's (SteadyTurn)
         n = self.schedule.Q.shape[0]
         self.n = n
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
@@ -388,7 +410,7 @@ class PathMPCTracker:
                           q=self._q, A=sparse.csc_matrix((self._Ax, self._A.indices, self._A.indptr), shape=(m, nz)),
                           l=np.full(m, -np.inf), u=np.full(m, np.inf),
                           eps_abs=st.eps_abs, eps_rel=st.eps_rel, max_iter=st.max_iter,
-                          time_limit=st.time_limit if math.isfinite(st.time_limit) else 1e10,
+                          time_limit=st.time_limit if st.time_limit and math.isfinite(st.time_limit) else 1e10,
                           rho=RHO, polishing=st.polishing, warm_starting=True, verbose=False,
                           adaptive_rho=1, adaptive_rho_interval=25, check_termination=5)
 
@@ -472,35 +494,56 @@ class PathMPCTracker:
         self._rho = self._rho_pending = float(state["rho"])
 
     # --- one control period ------------------------------------------------------------------------------
-    def _preview(self, proj, v_model: float):
-        """Speeds [m/s, signed] and feedforward steer [rad] at steps 0..N of the horizon, and the
-        kinematic steering gain sec^2(delta_ff) at steps 0..N-1."""
+    def _preview(self, proj, v_model: float, payload: float):
+        """Speeds [m/s, signed], feedforward steer [rad] and heading reference [rad] at steps 0..N of the
+        horizon, and the kinematic steering gain sec^2(delta_ff) at steps 0..N-1.
+
+        The feedforward is PathLQR's at each step's curvature and speed: -atan(sigma L kappa) and, with
+        the dynamic model, the steady turn of the same single-track model (SteadyTurn.cornering, here
+        from the design model's rows, vectorised over the horizon): the understeer term and the
+        front-axle slip angle theta the body crabs by (the heading reference of e_theta)."""
         st, path, N = self.settings, self.path, self.settings.horizon
         sigma, segment = proj.direction, proj.segment
         profile = st.speed_profile
         T = st.sample_time
         sign = 1.0 if v_model > 0.0 else -1.0
         L = self.wheelbase
-        speeds, ff = [], []
+        speeds, ff, kappas = [], [], []
         s, w = proj.s, abs(v_model)
         end = proj.s + proj.distance_to_stop
         for _ in range(N + 1):
             speeds.append(sign * w)
             kappa = path.curvature_at(s, segment)
+            kappas.append(kappa)
             ff.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
             target = sigma * path.reference_speed(s, segment, st.speed_lookahead)
             target = min(target, max(end - s, 0.0) / st.stop_time)
             s += w * T
             w = max(st.speed_floor, w + max(-profile.decel_max * T, min(profile.accel_max * T, target - w)))
         speeds, ff = np.array(speeds), np.array(ff)
+        theta = np.zeros(N + 1)
+        if self._dynamic and st.use_feedforward:
+            kappa = np.array(kappas)
+            AB = self._basis(int(sign), payload).at(speeds)
+            col = self._steer_column
+            a12, a13, b1 = AB[:, 1, 2], AB[:, 1, 3], AB[:, 1, col]
+            a32, a33, b3 = AB[:, 3, 2], AB[:, 3, 3], AB[:, 3, col]
+            r = kappa * np.abs(speeds)  # the path's yaw rate
+            r1, r3 = (speeds - a13) * r, -a33 * r
+            det = a12 * b3 - b1 * a32
+            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * kappa
+            theta = (r1 * b3 - b1 * r3) / det
         gain = 1.0 / np.cos(ff[:N]) ** 2 if not self._dynamic else np.ones(N)
-        return speeds, ff, gain
+        return speeds, ff, gain, theta
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
-             dt: float) -> MPCOutput:
+             dt: float, fork_height: float = 0.0) -> MPCOutput:
         """One control period, as PathLQRTracker.step: front-axle pose [m, rad], signed speed [m/s],
-        measured steer angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state)."""
+        measured steer angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI
+        state), fork height [m] (the speed profile's tip-over limit, which is also the lateral-acceleration
+        bound here)."""
         st, path = self.settings, self.path
+        path.update_load(self.plant, payload_mass, fork_height)
         proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         if crossed:
             self._integral = 0.0
@@ -520,7 +563,7 @@ class PathMPCTracker:
         L = self.wheelbase
         gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
         K = self.schedule.gain_values(gain_speed, payload_mass)
-        speeds, ff, steer_gain = self._preview(proj, gain_speed)
+        speeds, ff, steer_gain, theta_ref = self._preview(proj, gain_speed, payload_mass)
         steer_ff = float(ff[0])
 
         # The state, as PathLQR's (e_y clamped so a far-off truck converges at approach_angle_max).
@@ -528,8 +571,14 @@ class PathMPCTracker:
         approach_bound = st.approach_angle_max * abs(k_heading / K[0])
         e_y_feedback = max(-approach_bound, min(approach_bound, e_y))
         if self._dynamic:
-            state = [e_y_feedback, v * math.sin(e_theta), e_theta,
-                     -v * math.tan(steer_angle) / L - proj.curvature * sigma * v]
+            # PathLQR's rate estimate: the steady response of the single-track model to the measured
+            # steer (no slip below speed_floor, where the linear model is singular).
+            lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
+            if abs(v) >= st.speed_floor:
+                lateral_velocity, r_linear = SteadyTurn(v, self._design_plant, payload_mass).slip(steer_angle)
+                yaw_rate += r_linear + v * steer_angle / L
+            state = [e_y_feedback, v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta),
+                     e_theta - float(theta_ref[0]), yaw_rate - proj.curvature * sigma * v]
         else:
             state = [e_y_feedback, e_theta]
         if self._lag:
@@ -539,9 +588,10 @@ class PathMPCTracker:
         x0 = np.array(state)
 
         t0 = time.perf_counter()
-        status, iterations, z, solved = self._solve(x0, speeds, ff, steer_gain, payload_mass, np.array(K))
+        status, iterations, z, solved = self._solve(x0, speeds, ff, theta_ref, steer_gain, payload_mass,
+                                                    np.array(K))
         solve_time = time.perf_counter() - t0
-        limit, rate_step = self.steer_angle_max, st.steer_rate_max * st.sample_time
+        limit, rate_step = self.steer_angle_max, st.steer_rate * st.sample_time
         max_slack = 0.0
         if solved:
             N = st.horizon
@@ -587,7 +637,7 @@ class PathMPCTracker:
             xs[k + 1] = Ad[k] @ xs[k] + Bd[k] * us[k] + c[k + 1]
         return z
 
-    def _solve(self, x0, speeds, ff, steer_gain, payload, K):
+    def _solve(self, x0, speeds, ff, theta_ref, steer_gain, payload, K):
         """Update the QP to this step and solve it: (status value, iterations, z, solved)."""
         st, n, N = self.settings, self.n, self.settings.horizon
         self._set_model_values(speeds[:N], steer_gain, payload)
@@ -599,12 +649,14 @@ class PathMPCTracker:
         c[0] = x0
         if self._lag:
             c[1:, self._steer_index] = -(ff[1:] - ff[:-1])
+        if self._dynamic:  # and of the heading deviation where the steady turn's slip angle changes
+            c[1:, 2] = -(theta_ref[1:] - theta_ref[:-1])
         dyn = slice(self._dyn.offset, self._dyn.offset + n * (N + 1))
         l[dyn] = u[dyn] = c.ravel()
         limit = self.steer_angle_max
         box = slice(self._box.offset, self._box.offset + N)
         l[box], u[box] = -limit - ff[:N], limit - ff[:N]
-        rate_step = st.steer_rate_max * st.sample_time
+        rate_step = st.steer_rate * st.sample_time
         rate = slice(self._rate.offset, self._rate.offset + N)
         shift = np.empty(N)
         shift[0] = self._held_steer - ff[0]  # u_0 - (last - ff_0): the last command is a constant
@@ -612,7 +664,8 @@ class PathMPCTracker:
         l[rate], u[rate] = shift - rate_step, shift + rate_step
         # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N (lag state) or 0..N-1 (no lag).
         steps = slice(1, N + 1) if self._lag else slice(0, N)
-        bound = np.arctan(self.tip_accel_max * self.wheelbase / speeds[steps] ** 2)
+        accel = self.path.lateral_accel_limit if st.lateral_accel_constraint else math.inf
+        bound = np.arctan(accel * self.wheelbase / speeds[steps] ** 2)
         hi = slice(self._lat_hi.offset, self._lat_hi.offset + N)
         lo = slice(self._lat_lo.offset, self._lat_lo.offset + N)
         l[hi], u[hi] = -np.inf, bound - ff[steps]
@@ -628,7 +681,9 @@ class PathMPCTracker:
         result = self.solver.solve(raise_error=False)
         status = int(result.info.status_val)
         solved = status in _SOLVED and np.all(np.isfinite(result.x))
-        # OSQP adapts rho within a solve and keeps it for the next: part of the law's state.
+        # OSQP adapts rho within a solve and keeps it for the next: part of the law's state. osqp 1.x has
+        # no public getter of the current settings (info.rho_estimate is the candidate, not the rho in
+        # use), so this reads the extension object's get_settings().
         self._rho = float(self.solver._solver.get_settings().rho)
         if solved:
             self._last_z, self._last_y = np.array(result.x), np.array(result.y)

@@ -33,6 +33,7 @@ STIMULI = {
     "ForkLoop": {"height_ref": 0.12, "height": 0.1, "payload_mass": 300.0},
     "PathLQR": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
     "PathMPPI": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
+    "PathMPC": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
 }
 
 

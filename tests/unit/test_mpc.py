@@ -9,8 +9,8 @@ import pytest
 
 from forklift_cosim.controllers.current_loop import CurrentLoop
 from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, PathMPCSettings,
-                                            PathMPCTracker, expm_batch, tip_lateral_accel)
-from forklift_cosim.controllers.path import SpeedProfileSettings
+                                            PathMPCTracker, expm_batch)
+from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 from forklift_cosim.controllers.pid import PID
 from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantModel
@@ -18,9 +18,9 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 
 T = 0.02
 L = PlantParams().wheelbase
-UNCONSTRAINED = dict(steer_rate_max=math.inf, tip_accel_max=math.inf, eps_abs=1e-9, eps_rel=1e-9,
-                     max_iter=4000, time_limit=math.inf)
-REPRODUCIBLE = dict(time_limit=math.inf)  # no wall-clock cap: the run cannot depend on the host's load
+UNCONSTRAINED = dict(steer_rate_max=None, lateral_accel_constraint=False, eps_abs=1e-9, eps_rel=1e-9,
+                     max_iter=4000, time_limit=None)
+REPRODUCIBLE = dict(time_limit=None)  # no wall-clock cap: the run cannot depend on the host's load
 
 
 def kinematic_loop(tracker, duration=40.0, substeps=4):
@@ -119,10 +119,9 @@ def test_constraints_hold_at_every_step_with_the_plant():
     the kinematic loop): PathMPC keeps the steer box and rate at every step, and its plan keeps the lateral
     acceleration within 0.72 m/s^2 (the path needs 0.69 at its profile speed; the truck lags the profile in
     the cascade, so this bound stays inactive here; test_the_slack_... shows it active)."""
-    profile = SpeedProfileSettings(cruise_speed=2.0)
     limit_lat = 0.72
-    settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, tip_accel_max=limit_lat,
-                               steer_rate_max=0.8, **REPRODUCIBLE)
+    profile = SpeedProfileSettings(cruise_speed=2.0, lateral_accel_max=limit_lat)
+    settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, steer_rate_max=0.8, **REPRODUCIBLE)
     mpc = PathMPCTracker(settings)
     rate_step = settings.steer_rate_max * T
     rows = []
@@ -158,7 +157,8 @@ def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
     assert out.solver_status == 1 and out.fallback == FALLBACK_NONE
     assert out.max_slack > 0.1
     plan = mpc.prediction
-    np.testing.assert_allclose(plan["steer_bound"], np.arctan(mpc.tip_accel_max * L / plan["speeds"][1:] ** 2))
+    limit = mpc.path.lateral_accel_limit
+    np.testing.assert_allclose(plan["steer_bound"], np.arctan(limit * L / plan["speeds"][1:] ** 2))
     assert plan["steer_bound"][0] < 0.42  # (the preview slows from 2.5 m/s towards the 1.5 m/s profile)
     assert abs(plan["steer"][0]) > plan["steer_bound"][0]  # the first steps cannot keep it
     assert abs(plan["steer"][-1]) <= plan["steer_bound"][-1] + 1e-3  # the end of the horizon does
@@ -243,7 +243,7 @@ def test_state_round_trip_reproduces_the_outputs():
 @pytest.mark.parametrize("name, value", [
     ("horizon", 0), ("horizon", 2.5), ("horizon", "20"), ("horizon", True), ("horizon", 501),
     ("steer_rate_max", -1.0), ("steer_rate_max", math.nan), ("time_limit", 0.0),
-    ("tip_accel_max", 0.0), ("slack_weight", math.inf), ("slack_scale", -1.0),
+    ("lateral_accel_constraint", 1), ("time_limit", -1.0), ("slack_weight", math.inf), ("slack_scale", -1.0),
     ("eps_abs", 0.0), ("eps_rel", 1.0), ("max_iter", 0), ("shift_steps_max", -1), ("polishing", "yes"),
     ("model", "bicycle"), ("lateral_error_max", 0.0), ("sample_time", -0.02),
 ])
@@ -256,9 +256,32 @@ def test_bad_parameters_name_the_parameter(name, value):
 
 def test_defaults_share_the_lqr_limits_and_the_tip_limit():
     settings = PathMPCSettings()
-    lqr = PathLQRSettings()
-    assert settings.lqr_settings() == lqr
-    profile = settings.speed_profile
-    # At the tip speed bound v = tip_safety sqrt(g d R / h), v^2/R is this acceleration.
-    assert tip_lateral_accel(profile) == pytest.approx(profile.tip_safety**2 * 9.81 * profile.tip_axis_distance
-                                                       / profile.tip_cg_height, rel=1e-3)
+    assert settings.lqr_settings() == PathLQRSettings()
+    # The lateral-acceleration bound is the speed profile's load-aware limit, raised forks with 1500 kg:
+    profile = SpeedProfileSettings(lateral_accel_max=3.0)
+    mpc = PathMPCTracker(PathMPCSettings(path="straight", speed_profile=profile, **REPRODUCIBLE))
+    x, y, yaw = mpc.path.pose_at(3.0)
+    mpc.step(x, y, yaw, 1.5, 0.0, 1500.0, T, 3.0)
+    limit = tip_lateral_accel(mpc.plant, 1500.0, 3.0, profile.decel_max, profile.tip_safety)
+    assert limit < 3.0 and mpc.path.lateral_accel_limit == pytest.approx(limit, rel=1e-12)
+    plan = mpc.prediction
+    np.testing.assert_allclose(plan["steer_bound"], np.arctan(limit * L / plan["speeds"][1:] ** 2))
+
+
+def test_dynamic_feedforward_is_pathlqrs_steady_turn():
+    """On the arc of aisle_turn_90 at a constant speed the preview's feedforward and heading reference
+    are PathLQR's steady turn (SteadyTurn.cornering) at each step."""
+    from forklift_cosim.controllers.path_lqr import SteadyTurn
+    settings = PathMPCSettings(path="aisle_turn_90", model="dynamic", **REPRODUCIBLE)
+    mpc = PathMPCTracker(settings)
+    path = mpc.path
+    s_arc = float(path.s[np.argmax(np.abs(path.curvature - 0.4) < 1e-4)]) + 0.2
+    proj = path.project(*path.pose_at(s_arc)[:2], None)
+    v = abs(float(path.speed[proj.index]))
+    speeds, ff, _, theta = mpc._preview(proj, v, 500.0)
+    turn = SteadyTurn(v, mpc._design_plant, 500.0)
+    kappa = path.curvature_at(proj.s, proj.segment)
+    delta, theta0 = turn.cornering(kappa * v)
+    assert speeds[0] == v and abs(theta0) > 1e-4
+    assert ff[0] == pytest.approx(-math.atan(L * kappa) + delta + L * kappa, abs=1e-12)
+    assert theta[0] == pytest.approx(theta0, abs=1e-12)

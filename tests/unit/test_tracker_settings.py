@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from forklift_cosim.controllers.mpc import PathMPCSettings, PathMPCTracker
 from forklift_cosim.controllers.mppi import CriticWeights, PathMPPISettings, PathMPPITracker
 from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
@@ -15,6 +16,7 @@ from forklift_cosim.controllers.tracker_settings import (NESTED, SETTING, PathTr
                                                          setting_fields, settings_from_values)
 from forklift_cosim.fmus.base import PARAMETER
 from forklift_cosim.fmus.path_lqr import PathLQR
+from forklift_cosim.fmus.path_mpc import PathMPC
 from forklift_cosim.fmus.path_mppi import PathMPPI
 from forklift_cosim.fmus.path_pid import PathPID
 from forklift_cosim.fmus.tracker import TRACKER_INPUTS, settings_from_parameters
@@ -22,11 +24,12 @@ from forklift_cosim.fmus.units import SI_EXPONENTS
 from forklift_cosim.plant.params import PlantParams
 
 TRACKERS = [(PathLQR, PathLQRSettings, PathLQRTracker), (PathMPPI, PathMPPISettings, PathMPPITracker),
-            (PathPID, PathPIDSettings, PathPIDTracker)]
-IDS = ["PathLQR", "PathMPPI", "PathPID"]
+            (PathPID, PathPIDSettings, PathPIDTracker), (PathMPC, PathMPCSettings, PathMPCTracker)]
+IDS = ["PathLQR", "PathMPPI", "PathPID", "PathMPC"]
 # What stays out of the FMU tables, and why: unbounded Bryson allowances (an FMU Real start of inf
 # is not portable) and the gain-schedule grids (tuples).
-INTERNAL = {PathLQRSettings: {"lateral_rate_max", "heading_rate_max", "steer_deviation_max", "speeds", "payloads"},
+_LQR_INTERNAL = {"lateral_rate_max", "heading_rate_max", "steer_deviation_max", "speeds", "payloads"}
+INTERNAL = {PathLQRSettings: _LQR_INTERNAL, PathMPCSettings: _LQR_INTERNAL,
             PathMPPISettings: set(), PathPIDSettings: set(), SpeedProfileSettings: set(), CriticWeights: set()}
 
 
@@ -89,8 +92,9 @@ def test_trackers_follow_the_protocol_and_take_fork_height(fmu, settings_cls, tr
 
 
 @pytest.mark.parametrize("settings_cls, tracker_cls", [(s, t) for _, s, t in TRACKERS], ids=IDS)
-def test_the_three_trackers_share_the_load_aware_tip_limit(settings_cls, tracker_cls):
-    """Raised forks with 1500 kg: every tracker's profile on the 2.5 m arc drops to the same tip limit."""
+def test_the_trackers_share_the_load_aware_tip_limit(settings_cls, tracker_cls):
+    """Raised forks with 1500 kg: every tracker's profile on the 2.5 m arc drops to the same tip limit
+    (PathMPC's lateral-acceleration constraint is that limit too: tests/unit/test_mpc.py)."""
     profile = SpeedProfileSettings(lateral_accel_max=3.0, cruise_speed=2.0)
     settings = settings_cls(path="aisle_turn_90", speed_profile=profile)
     if settings_cls is PathMPPISettings:
