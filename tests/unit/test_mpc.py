@@ -285,3 +285,37 @@ def test_dynamic_feedforward_is_pathlqrs_steady_turn():
     assert speeds[0] == v and abs(theta0) > 1e-4
     assert ff[0] == pytest.approx(-math.atan(L * kappa) + delta + L * kappa, abs=1e-12)
     assert theta[0] == pytest.approx(theta0, abs=1e-12)
+
+
+# --- the FMU ------------------------------------------------------------------------------------------------------
+def test_fmu_steps_like_the_law_and_restores_its_state(fmu_dir):
+    """PathMPC.fmu through fmpy: its parameters rebuild the settings (horizon, steer rate, no time cap), its
+    outputs are the law's in-process to the bit, and an FMU state saved and set again replays the same."""
+    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+
+    sim = FmiSimulator("mpc", fmu_dir / "PathMPC.fmu")
+    names = ["steer_ref", "lateral_error", "iterations", "fallback", "solve_time"]
+    sim.configure(["x", "y", "yaw", "v", "steer_angle", "payload_mass", "fork_height"], names)
+    sim.initialize({"path": "s_curve", "horizon": 15, "steer_rate_max": 1.2, "time_limit": 0.0}, {}, 0.0)
+    law = PathMPCTracker(PathMPCSettings(path="s_curve", horizon=15, steer_rate_max=1.2, time_limit=None))
+    x, y, yaw = law.path.pose_at(1.0)
+
+    def run(k0, steps):
+        rows = []
+        for k in range(k0, k0 + steps):
+            inputs = [x + 0.02 * k, y + 0.01, yaw, 1.0, 0.01 * math.sin(k), 300.0, 0.5]
+            sim.set_inputs(inputs)
+            sim.do_step(k * T, T)
+            rows.append(sim.get_outputs())
+        return rows
+
+    first = run(0, 8)
+    for k, row in enumerate(first):
+        out = law.step(x + 0.02 * k, y + 0.01, yaw, 1.0, 0.01 * math.sin(k), 300.0, T, 0.5)
+        assert row == [out.steer_ref, out.lateral_error, float(out.iterations), float(out.fallback), 0.0]
+    assert any(row[2] > 0 for row in first)
+    fmu = sim._fmu
+    state = fmu.getFMUstate()
+    again = run(8, 6)
+    fmu.setFMUstate(state)
+    assert run(8, 6) == again
