@@ -24,9 +24,13 @@ What the MPC adds (§12.1, §12.2):
     |delta_ref_k| <= steer_angle_max                                   (hard),
     |delta_ref_k - delta_ref_k-1| <= steer_rate_max * T, delta_ref_-1 = the last command  (hard),
     |delta_k| <= atan(a_lat L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat           (soft),
-  a_lat the speed profile's own lateral-acceleration limit (Path.lateral_accel_limit: its
-  lateral_accel_max, or the tip-over limit of §11.1 of the truck as loaded, which Path.update_load
-  sets every step from the payload and fork height: one limit for the profile and the MPC). It is
+  a_lat the tip-over limit of §11.1 of the truck as loaded (controllers/path.py tip_lateral_accel at
+  the payload and fork height of this step, with the speed profile's tip_safety and braking margin:
+  the function and settings the profile's own limit Path.lateral_accel_limit takes its tip part
+  from). Not the profile's comfort limit lateral_accel_max: the profile shapes the speed with it,
+  but as a steer bound it leaves no room to correct a truck running faster than the profile (at
+  3 m/s on double_lane_change the bound atan(0.8 L/v^2) = 0.14 rad held the correction back, the
+  slack took 0.08 rad and e_y reached 0.12 m, against 1.4 mm without it). It is
   soft, with one slack per step charged slack_weight*(s + s^2/slack_scale): the measured steer or an
   over-speed may make it infeasible. The hard ones are always feasible together (hold the last command);
 - the terminal cost from the DARE at the horizon's END speed (and the measured payload),
@@ -61,7 +65,7 @@ import scipy.sparse as sparse
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .lqr import bracket, dlqr
-from .path import SpeedProfileSettings, wrap_angle
+from .path import SpeedProfileSettings, tip_lateral_accel, wrap_angle
 from .path_lqr import PathLQRSettings, PathLQRTracker, SteadyTurn
 from .tracker_settings import setting
 
@@ -123,10 +127,10 @@ class PathMPCSettings:
     # 1.5 rad/s (lock to lock in 1.6 s) is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
     steer_rate_max: float | None = setting(1.5, "rad/s", "rate of the steer command, hard (0 = none)", min=0.0,
                                            none_is_zero=True)
-    # The bound is the speed profile's own limit (Path.lateral_accel_limit: lateral_accel_max, or the tip-over
-    # limit of the truck as loaded, §11.1), updated every step from the payload and fork height.
-    lateral_accel_constraint: bool = setting(True, "", "constrain v^2 tan|delta|/L to the speed profile's "
-                                             "lateral-acceleration limit (load-aware tip limit), soft")
+    # The bound is the tip-over limit of the truck as loaded (§11.1, tip_lateral_accel: payload and fork height
+    # of each step), with the speed profile's tip_safety and braking margin (module docstring).
+    lateral_accel_constraint: bool = setting(True, "", "constrain v^2 tan|delta|/L to the tip-over limit of the "
+                                             "truck as loaded (the speed profile's tip limit), soft")
     slack_weight: float = setting(1.0e3, "1", "linear charge of the lateral-acceleration slack [1/rad]", min=0.0)
     slack_scale: float = setting(1.0, "rad", "the slack's quadratic charge equals the linear one here", min=0.0)
     eps_abs: float = setting(1.0e-4, "1", "OSQP absolute tolerance", min=0.0, max=0.1)
@@ -296,6 +300,8 @@ class PathMPCTracker:
         self._dynamic = st.model == "dynamic"
         self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
         self._design_plant = replace(self.plant, wheelbase=self.wheelbase)  # PathLQR's (SteadyTurn)
+        self.lateral_accel_bound = math.inf  # m/s^2, the tip limit at the load of the last step (step())
+        self._load: tuple | None = None
         n = self.schedule.Q.shape[0]
         self.n = n
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
@@ -544,6 +550,11 @@ class PathMPCTracker:
         bound here)."""
         st, path = self.settings, self.path
         path.update_load(self.plant, payload_mass, fork_height)
+        if st.lateral_accel_constraint and (payload_mass, fork_height) != self._load:
+            profile = st.speed_profile
+            self._load = (payload_mass, fork_height)
+            self.lateral_accel_bound = max(1e-3, tip_lateral_accel(self.plant, payload_mass, fork_height,
+                                                                   profile.decel_max, profile.tip_safety))
         proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
         if crossed:
             self._integral = 0.0
@@ -664,8 +675,7 @@ class PathMPCTracker:
         l[rate], u[rate] = shift - rate_step, shift + rate_step
         # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N (lag state) or 0..N-1 (no lag).
         steps = slice(1, N + 1) if self._lag else slice(0, N)
-        accel = self.path.lateral_accel_limit if st.lateral_accel_constraint else math.inf
-        bound = np.arctan(accel * self.wheelbase / speeds[steps] ** 2)
+        bound = np.arctan(self.lateral_accel_bound * self.wheelbase / speeds[steps] ** 2)
         hi = slice(self._lat_hi.offset, self._lat_hi.offset + N)
         lo = slice(self._lat_lo.offset, self._lat_lo.offset + N)
         l[hi], u[hi] = -np.inf, bound - ff[steps]

@@ -117,12 +117,12 @@ def plant_cascade(tracker, duration=30.0, record=None):
 def test_constraints_hold_at_every_step_with_the_plant():
     """double_lane_change at 2 m/s with a slow steer (0.8 rad/s; PathLQR's command reaches 1.6 rad/s there in
     the kinematic loop): PathMPC keeps the steer box and rate at every step, and its plan keeps the lateral
-    acceleration within 0.72 m/s^2 (the path needs 0.69 at its profile speed; the truck lags the profile in
-    the cascade, so this bound stays inactive here; test_the_slack_... shows it active)."""
-    limit_lat = 0.72
-    profile = SpeedProfileSettings(cruise_speed=2.0, lateral_accel_max=limit_lat)
+    acceleration within the tip limit (1.66 m/s^2 empty; the path needs 0.69 at its profile speed, so this
+    bound stays inactive here; test_the_slack_... shows it active)."""
+    profile = SpeedProfileSettings(cruise_speed=2.0)
     settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, steer_rate_max=0.8, **REPRODUCIBLE)
     mpc = PathMPCTracker(settings)
+    limit_lat = tip_lateral_accel(mpc.plant, 0.0, 0.0, profile.decel_max, profile.tip_safety)
     rate_step = settings.steer_rate_max * T
     rows = []
 
@@ -141,6 +141,7 @@ def test_constraints_hold_at_every_step_with_the_plant():
     assert np.abs(np.diff(steer)).max() <= rate_step + 1e-9
     assert np.abs(np.diff(steer)).max() > 0.9 * rate_step  # the rate constraint was reached
     assert slack[solved].max() < 1e-6  # feasible throughout: the soft constraint was kept, not relaxed
+    assert mpc.lateral_accel_bound == limit_lat
     assert accel[solved].max() <= limit_lat * (1 + 1e-3)
     assert excess[solved].max() <= 1e-3
     assert np.abs(e_y).max() < 0.05
@@ -157,7 +158,7 @@ def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
     assert out.solver_status == 1 and out.fallback == FALLBACK_NONE
     assert out.max_slack > 0.1
     plan = mpc.prediction
-    limit = mpc.path.lateral_accel_limit
+    limit = mpc.lateral_accel_bound
     np.testing.assert_allclose(plan["steer_bound"], np.arctan(limit * L / plan["speeds"][1:] ** 2))
     assert plan["steer_bound"][0] < 0.42  # (the preview slows from 2.5 m/s towards the 1.5 m/s profile)
     assert abs(plan["steer"][0]) > plan["steer_bound"][0]  # the first steps cannot keep it
@@ -257,15 +258,18 @@ def test_bad_parameters_name_the_parameter(name, value):
 def test_defaults_share_the_lqr_limits_and_the_tip_limit():
     settings = PathMPCSettings()
     assert settings.lqr_settings() == PathLQRSettings()
-    # The lateral-acceleration bound is the speed profile's load-aware limit, raised forks with 1500 kg:
-    profile = SpeedProfileSettings(lateral_accel_max=3.0)
+    # The lateral-acceleration bound is the tip limit of the truck as loaded, which the speed profile takes
+    # too (its limit is the smaller of that and its comfort limit lateral_accel_max = 0.8 m/s^2).
+    profile = SpeedProfileSettings()
     mpc = PathMPCTracker(PathMPCSettings(path="straight", speed_profile=profile, **REPRODUCIBLE))
     x, y, yaw = mpc.path.pose_at(3.0)
-    mpc.step(x, y, yaw, 1.5, 0.0, 1500.0, T, 3.0)
-    limit = tip_lateral_accel(mpc.plant, 1500.0, 3.0, profile.decel_max, profile.tip_safety)
-    assert limit < 3.0 and mpc.path.lateral_accel_limit == pytest.approx(limit, rel=1e-12)
-    plan = mpc.prediction
-    np.testing.assert_allclose(plan["steer_bound"], np.arctan(limit * L / plan["speeds"][1:] ** 2))
+    for payload, fork_height in [(0.0, 0.0), (1500.0, 3.0), (1500.0, 0.0)]:
+        mpc.step(x, y, yaw, 1.5, 0.0, payload, T, fork_height)
+        limit = tip_lateral_accel(mpc.plant, payload, fork_height, profile.decel_max, profile.tip_safety)
+        assert mpc.lateral_accel_bound == limit
+        assert mpc.path.lateral_accel_limit == pytest.approx(min(limit, profile.lateral_accel_max), rel=3e-2)
+        plan = mpc.prediction
+        np.testing.assert_allclose(plan["steer_bound"], np.arctan(limit * L / plan["speeds"][1:] ** 2))
 
 
 def test_dynamic_feedforward_is_pathlqrs_steady_turn():

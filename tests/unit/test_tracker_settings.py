@@ -94,7 +94,7 @@ def test_trackers_follow_the_protocol_and_take_fork_height(fmu, settings_cls, tr
 @pytest.mark.parametrize("settings_cls, tracker_cls", [(s, t) for _, s, t in TRACKERS], ids=IDS)
 def test_the_trackers_share_the_load_aware_tip_limit(settings_cls, tracker_cls):
     """Raised forks with 1500 kg: every tracker's profile on the 2.5 m arc drops to the same tip limit
-    (PathMPC's lateral-acceleration constraint is that limit too: tests/unit/test_mpc.py)."""
+    (PathMPC's lateral-acceleration bound is the same tip limit: tests/unit/test_mpc.py)."""
     profile = SpeedProfileSettings(lateral_accel_max=3.0, cruise_speed=2.0)
     settings = settings_cls(path="aisle_turn_90", speed_profile=profile)
     if settings_cls is PathMPPISettings:
