@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration import campaign as cp
+from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.campaign.report import _rows, write_junit, write_reports
 from forklift_cosim.orchestration.engine.simulators import VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput, load_system
@@ -71,7 +73,7 @@ BAD_FILES = [
     ("[defaults]\npayloads = 1000", ["test.toml: defaults.payloads", "did you mean 'payload'"]),
     ("[defaults]\npayload = 'heavy'", ["test.toml: defaults.payload", "expected a number"]),
     ("[defaults]\npayload = -1.0", ["defaults.payload", ">= 0"]),
-    ("[defaults]\ntracker = 'pdi'", ["defaults.tracker", "not one of lqr, mppi, pid"]),
+    ("[defaults]\ntracker = 'pdi'", ["defaults.tracker", "not one of lqr, mpc, mppi, pid"]),
     ("[defaults]\nslope = 0.01\ngrade = 1.0", ["defaults", "'slope' [rad] or 'grade' [%], not both"]),
     ("[[scenarios]]\nname = 'a'\nslope = 0.01\ngrid = {grade = [1.0]}", ["scenarios[0]", "both 'slope' [rad] and"]),
     ("[defaults]\nrates = {tracker = -50}", ["defaults.rates.tracker", "> 0"]),
@@ -349,7 +351,7 @@ def test_a_runs_hash_is_the_same_in_another_process(forklift, tmp_path):
 import json, sys
 from pathlib import Path
 sys.path.insert(0, {str(Path(__file__).parent)!r})
-from forklift_cosim.orchestration.campaign import spec as cp
+from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.engine.system import load_system
 from test_campaign import fake_variables
 c = cp.load_campaign(Path({str(tmp_path / 'c.toml')!r}))
@@ -463,7 +465,7 @@ def test_summaries_hold_every_run_with_its_verdicts(tmp_path, forklift):
 def test_the_command_exits_2_on_a_bad_file_and_names_it(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[defaults]\npayload = 'heavy'\n")
-    assert cp.main([str(bad)]) == 2
+    assert main(["campaign", str(bad)]) == 2
     assert f"{bad}: defaults.payload: expected a number" in capsys.readouterr().err
 
 
@@ -471,12 +473,12 @@ def test_add_campaign_parser_wires_the_command_into_a_parent_parser():
     import argparse
 
     parser = argparse.ArgumentParser()
-    cp.add_campaign_parser(parser.add_subparsers(dest="command"))
+    add_campaign_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["campaign", "c.toml", "--workers", "2", "--dask", "local", "--filter", "payload=0",
                               "--filter", "s_curve", "--resume", "--out", "o"])
     assert (args.file, args.workers, args.dask, args.filter, args.resume, args.out) == (
         "c.toml", 2, "local", ["payload=0", "s_curve"], True, Path("o"))
-    assert args.handler is cp.cmd_campaign
+    assert args.handler is cmd_campaign
 
 
 def test_the_hash_follows_the_sources_the_fmus_were_built_from(forklift):

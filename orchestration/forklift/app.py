@@ -1,0 +1,87 @@
+"""The forklift application's run: a system prepared (roles resolved once, tracker swapped,
+overrides applied), our FMUs built when stale, and the engine's run with the forklift's
+metrics and scene when the system has the application's components.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+from forklift_cosim.orchestration.engine.errors import BadInput
+from forklift_cosim.orchestration.engine.execution import RunResult, apply_assignments, fmu_dir_default
+from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
+from forklift_cosim.orchestration.engine.system import SystemSpec, load_system, seconds_to_ns
+from forklift_cosim.orchestration.forklift.roles import (MODELS, TRACKER, has_application_components, resolve_roles,
+                                                         tracker_model, tracker_names_text)
+
+__all__ = ["ensure_builtin_fmus", "prepare_system", "run_metadata", "run_system", "with_tracker"]
+
+
+def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:
+    """Build our FMUs into fmu_dir when a system needs them and they are missing or stale."""
+    from forklift_cosim.fmus import builder  # a build tool; the run itself only talks FMI
+
+    ours = {c.fmu for c in system.components} & {model.name for model in MODELS}
+    buildable = {spec.model_name for spec in builder.available_specs()}
+    missing = sorted(m for m in ours - buildable if not (Path(fmu_dir) / f"{m}.fmu").exists())
+    if missing:
+        raise BadInput(f"{', '.join(missing)}: no {missing[0]}.fmu in {fmu_dir}, and this checkout has no FMU "
+                       f"source to build it from")
+    if not ours & buildable:
+        return
+    if builder.is_up_to_date(fmu_dir):
+        return
+    log(f"building FMUs into {fmu_dir} (sources changed or FMUs missing) ...")
+    builder.build_all(fmu_dir, quiet=True)
+
+
+def with_tracker(system: SystemSpec, tracker: str | None) -> SystemSpec:
+    """Swap the tracker component's FMU (--tracker lqr|mpc|mppi|pid), keeping its path."""
+    system = resolve_roles(system)
+    if tracker is None:
+        return system
+    model = tracker_model(tracker)
+    trackers = [c for c in system.components if c.role == TRACKER]
+    if not trackers:
+        raise BadInput(f"--tracker: {system.source} has no {tracker_names_text()} component to swap")
+    for component in trackers:
+        keep = {k: v for k, v in component.parameters.items() if k == "path"}
+        system = system.with_component(component.name, fmu=model, parameters=keep)
+    return system
+
+
+def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Sequence[str] = (),
+                   stop_time: float | None = None, tracker: str | None = None,
+                   step: float | None = None) -> SystemSpec:
+    system = source if isinstance(source, SystemSpec) else load_system(source or "forklift", step)
+    system = with_tracker(system, tracker)
+    if stop_time is not None:
+        stop = seconds_to_ns(stop_time, "--stop-time")
+        if stop == 0:
+            raise BadInput("--stop-time must be > 0")
+        system = replace(system, stop_time_ns=stop)
+    return apply_assignments(system, assignments)
+
+
+def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
+               jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
+               warn: Callable[[str], None] | None = None, build: bool = True,
+               extra_observers: Sequence = ()) -> RunResult:
+    """The engine's run_system, with the forklift's metrics and scene for systems that have its components."""
+    from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
+    from forklift_cosim.orchestration.forklift.scene import forklift_scene
+
+    system = resolve_roles(system)
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
+    if build:
+        ensure_builtin_fmus(system, fmu_dir, log=warn or print)
+    ours = has_application_components(system)
+    metrics = MetricsObserver() if ours else None
+    observers = [metrics, *extra_observers] if metrics is not None else list(extra_observers)
+    result = run_engine(system, trace_path=trace_path, fmu_dir=fmu_dir, jacobi=jacobi, progress=progress,
+                        metadata=metadata, warn=warn, observers=observers, scene=forklift_scene if ours else None)
+    if metrics is not None:
+        result.metrics = metrics.metrics
+    return result
