@@ -1,7 +1,9 @@
 """Cost of one PathMPCTracker.step() over the horizon N = 10, 20, 40, 80, as JSON.
 
 A closed-loop run (rear-steer kinematics, steer and speed lags, as tests/unit/test_mpc.py) of
-double_lane_change at 2 m/s is recorded once with PathLQR; its tracker inputs are then replayed in
+double_lane_change at 2 m/s is recorded once with PathMPC at N = 20 (its own closed loop, where the
+steer-rate bound binds: OSQP's p99 is a few hundred iterations here, against ~55 at most in the
+plant cascade); its tracker inputs are then replayed in
 order through each MPC (the law is stateful: warm start, last command), every call timed on its
 own. Figures per N: median and p99 of the whole step [ms], of its QP part (update + solve), OSQP
 iterations (median, p99, max) and the steps that fell back. PathLQR's step on the same inputs is
@@ -41,8 +43,8 @@ PROFILE = SpeedProfileSettings(cruise_speed=2.0)
 
 
 def closed_loop_inputs() -> list[tuple]:
-    """Tracker inputs along a PathLQR run of PATH (kinematics, 0.15 s steer and 0.3 s speed lags)."""
-    tracker = PathLQRTracker(PathLQRSettings(path=PATH, speed_profile=PROFILE))
+    """Tracker inputs along a PathMPC run of PATH (kinematics, 0.15 s steer and 0.3 s speed lags)."""
+    tracker = PathMPCTracker(PathMPCSettings(path=PATH, speed_profile=PROFILE, time_limit=None))
     x, y, yaw = tracker.path.pose_at(0.0)
     y += 0.05
     v = delta = 0.0
