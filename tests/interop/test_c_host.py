@@ -33,7 +33,8 @@ STIMULI = {
     "ForkLoop": {"height_ref": 0.12, "height": 0.1, "payload_mass": 300.0},
     "PathLQR": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
     "PathMPPI": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
-    "PathMPC": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5},
+    # time_limit 0: no wall-clock cap on OSQP, whose trips on a loaded host would make the two runs differ.
+    "PathMPC": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5, "time_limit": 0.0},
 }
 
 
