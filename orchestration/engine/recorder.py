@@ -231,7 +231,7 @@ class McapRecorder(Observer):
         if run.scene.get("pallet"):
             static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
 
-        self._partial = partial_path(Path(self.path))
+        self._partial = None if self.path is None else partial_path(Path(self.path))  # None: a live view
         try:
             writer = self._writer = self.writer_factory(self._partial, self.chunk_size)
         except OSError as error:
@@ -366,6 +366,7 @@ class McapRecorder(Observer):
             self._writer.finish()
         finally:
             self._writer.close()
-            os.replace(self._partial, self.path)
+            if self._partial is not None:
+                os.replace(self._partial, self.path)
         if status not in FINISH_STATUSES:
             raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")
