@@ -138,10 +138,11 @@ class PathMPCSettings:
     # Warm-started, the QP takes a median of 5-10 iterations, p99 35-75, at most ~400 on
     # double_lane_change at 2 m/s with a binding steer rate (tests' kinematic loop), ~6 us each at N = 20.
     max_iter: int = setting(400, "", "OSQP iteration cap (then the fallback)", min=1)
-    # One period (a longer solve misses the deadline). On a loaded host it can trip and make two runs
-    # differ; None (no cap) for bit-reproducible runs.
-    time_limit: float | None = setting(0.02, "s", "OSQP time cap (0 = none: reproducible runs)", min=0.0,
-                                       none_is_zero=True)
+    # Off by default: a wall-clock cap trips on a loaded host and makes two runs of one system differ,
+    # and a co-simulation reference must be reproducible; max_iter bounds the solve instead. On a
+    # real-time target set it to the period (a longer solve misses the deadline).
+    time_limit: float | None = setting(None, "s", "OSQP time cap (0 = none, the default: reproducible runs)",
+                                       min=0.0, none_is_zero=True)
     polishing: bool = setting(True, "", "OSQP solution polishing (exact active-set refinement)")
     shift_steps_max: int = setting(5, "", "the fallback uses the last plan while it is at most this many steps old",
                                    min=0)
