@@ -35,3 +35,14 @@ def c_fmus(tmp_path_factory) -> dict[str, Path]:
     from fmus_c.build import build_c_fmus
 
     return build_c_fmus(tmp_path_factory.mktemp("c_fmus"))
+
+
+@pytest.fixture(autouse=True)
+def _fmu_logger_armed():
+    """fmpy.simulate_fmu leaves fmpy's one native logging target pointing at a freed logger; a later
+    test whose FMU logs through fmpy's default callbacks would then segfault its worker. Re-arm it
+    after every test (engine.simulators.arm_fmu_logger)."""
+    yield
+    from forklift_cosim.orchestration.engine.simulators import arm_fmu_logger
+
+    arm_fmu_logger()

@@ -57,17 +57,38 @@ def _log_message(env, instance, status, category, message) -> None:
 
 
 @functools.cache
+def _logger_thunk():
+    """The ctypes thunk of _log_message, alive as long as the process."""
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+    return fmi2CallbackLoggerTYPE(_log_message)
+
+
+def arm_fmu_logger() -> None:
+    """Point fmpy's native logging proxy (one target per process) at _log_message.
+
+    fmpy.simulate_fmu(logger=...) points the proxy at a logger of its own that is freed when it returns,
+    and an FMU message after that calls freed memory (a segfault). Every instantiation re-arms it, so a
+    process that ran simulate_fmu before a run is safe."""
+    from fmpy.fmi2 import fmi2CallbackFunctions
+    from fmpy.logging import addLoggerProxy
+
+    scratch = fmi2CallbackFunctions()  # addLoggerProxy takes the target from it, then overwrites it
+    scratch.logger = _logger_thunk()
+    addLoggerProxy(ctypes.byref(scratch))
+
+
+@functools.cache
 def _shared_callbacks():
     """The one fmi2CallbackFunctions of the process (kept alive by the cache)."""
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE, calloc, free)
+    from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, calloc, free
     from fmpy.logging import addLoggerProxy
 
     callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(_log_message)
+    callbacks.logger = _logger_thunk()
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
+    addLoggerProxy(ctypes.byref(callbacks))  # callbacks.logger becomes the proxy, which formats the message
     return callbacks
 
 
@@ -305,6 +326,7 @@ class FmiSimulator(Simulator):
         from fmpy.fmi2 import FMU2Slave
 
         self._callbacks = _shared_callbacks()
+        arm_fmu_logger()  # the proxy's one target may have been re-pointed since (fmpy.simulate_fmu)
         _MESSAGES[self.name] = self._messages
         fmu = FMU2Slave(guid=self.archive.description.guid, unzipDirectory=str(self.archive.unzip_dir),
                         modelIdentifier=self.archive.model_identifier, instanceName=self.name)
