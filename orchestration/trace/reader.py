@@ -372,7 +372,7 @@ def plot_path(trace_path: Path, out=None) -> Path:
     if not out.suffix:
         return out.with_name(out.name + ".png")
     if out.suffix.lower() not in PLOT_FORMATS:
-        raise TraceError(f"--out {out}: a plot is written as {', '.join(PLOT_FORMATS)}, not '{out.suffix}'")
+        raise TraceError(f"--out {out}: the image format comes from the suffix, one of {', '.join(PLOT_FORMATS)}, not '{out.suffix}'")
     return out
 
 

@@ -231,10 +231,11 @@ def test_failed_and_unfinished_traces_plot_to_their_end(tmp_path):
     recorder.start(run)
     for k in range(1, 101):
         step(recorder, k)
-    recorder._writer.flush()  # as a killed process leaves it: no summary, no footer
-    trace = Trace(unfinished)
+    recorder._writer.flush()  # as a killed process leaves it: no summary, no footer, still .partial
+    partial = recorder._partial
+    trace = Trace(partial)
     assert trace.info()["status"] == "incomplete"
-    out = plot(unfinished, patterns=["plant.*"], out=tmp_path / "unfinished.svg")
+    out = plot(partial, patterns=["plant.*"], out=tmp_path / "unfinished.svg")
     text = out.read_text()
     assert "status incomplete" in text and "ends at t = " in text
 
