@@ -127,6 +127,55 @@ def battery_terminal_voltage(open_circuit_voltage: float, internal_resistance: f
     return 0.5 * (open_circuit_voltage + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * open_circuit_voltage
 
 
+def _clamp_to_bus(drive_v: float, steer_v: float, i_d: float, i_s: float, other_power: float, ocv: float,
+                  four_r_internal: float, bus: float) -> tuple[float, float]:
+    """The applied motor voltages when a command exceeds the bus (the guess bus): a clamped
+    inverter connects its motor to the battery, so its voltage v is the terminal voltage that
+    delivers the power at the step's start currents, v = OCV - R_int (v sum(sign i) + rest) / v,
+    solved exactly. (Clamping to the previous step's voltage instead makes a one-step loop that
+    oscillates at the Nyquist rate under a heavy load.)"""
+    r_internal = 0.25 * four_r_internal
+    clamped_current, rest = 0.0, other_power
+    if drive_v > bus or drive_v < -bus:
+        clamped_current += i_d if drive_v > 0.0 else -i_d
+    else:
+        rest += drive_v * i_d
+    if steer_v > bus or steer_v < -bus:
+        clamped_current += i_s if steer_v > 0.0 else -i_s
+    else:
+        rest += steer_v * i_s
+    source = ocv - r_internal * clamped_current
+    discriminant = source * source - four_r_internal * rest
+    v = 0.5 * (source + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * source
+    if drive_v > v or drive_v < -v:
+        drive_v = v if drive_v > 0.0 else -v
+    if steer_v > v or steer_v < -v:
+        steer_v = v if steer_v > 0.0 else -v
+    return drive_v, steer_v
+
+
+def _rl_decay(r_over_l: float, dt: float) -> tuple[float, float, float, float]:
+    """Exact solution of i' = -a i + s over dt and dt/2 (a = R/L, s held): i(t) = E i0 + G s with
+    E = exp(-a t), G = (1 - E)/a; returns (E(dt), G(dt), E(dt/2), G(dt/2))."""
+    out = []
+    for t in (dt, 0.5 * dt):
+        x = r_over_l * t
+        decay = math.exp(-x)
+        out += [decay, -math.expm1(-x) / r_over_l if x else t]
+    return tuple(out)
+
+
+def _fork_rate(spool: float, dead_zone: float, lift_gain: float, lower_gain: float, lower_limit: float,
+               droop: float) -> float:
+    """Fork velocity [m/s] at a spool position, the leakage droop included."""
+    if spool > dead_zone:
+        return (spool - dead_zone) * lift_gain - droop
+    if spool < -dead_zone:
+        lowering = (spool + dead_zone) * lower_gain
+        return (lowering if lowering > -lower_limit else -lower_limit) - droop
+    return -droop
+
+
 class _OperatingPoint:
     """Quantities that depend on the slowly varying inputs payload, slope and friction scale."""
 
@@ -206,6 +255,15 @@ class ForkliftPlantModel:
         self._measured = self._noise_on or bool(params.steer_encoder_counts or params.drive_encoder_counts)
         self._plan_h = None
         self._inv_scrub_speed = 1.0 / params.steer_scrub_speed
+        gear_per_radius = params.drive_gear_ratio / params.wheel_radius
+        steer_inertia = params.steer_rotor_inertia * params.steer_gear_ratio**2 + params.steer_wheel_inertia
+        self._electrical = (  # back-EMF per speed over L [A/s per m/s, per rad/s], steer torque per amp / J
+            params.drive_motor_constant * gear_per_radius / params.drive_inductance,
+            params.steer_motor_constant * params.steer_gear_ratio / params.steer_inductance,
+            params.steer_motor_constant * params.steer_gear_ratio / steer_inertia,
+            1.0 / steer_inertia)
+        self._chassis_op = [0.0] * 11  # operating-point numbers the chassis closure reads
+        self._chassis = self._build_chassis()
         self.reset()
 
     @classmethod
@@ -314,18 +372,23 @@ class ForkliftPlantModel:
 
         (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal,
          inv_drive_l, inv_steer_l, nominal_drive_rl) = self._step_constants
-        rates, fork_velocity = self._rates, self._fork_velocity
-        pump_power_per_speed, droop = self._op.pump_power_per_speed, self._op.droop
+        drive_emf, steer_emf, steer_torque, inv_steer_inertia = self._electrical
+        chassis = self._chassis
+        op = self._op
+        pump_power_per_speed, droop = op.pump_power_per_speed, op.droop
+        dead_zone, lift_gain, lower_gain, lower_limit, _ = self._fork_constants
         n, dt = self._substeps, self._dt
-        half, sixth = 0.5 * dt, dt / 6.0
+        half = 0.5 * dt
+        sixth = dt / 6.0
         spool_decay, spool_decay_half = self._spool_decay, self._spool_decay_half
+        steer_e, steer_g, steer_e_half, steer_g_half = self._steer_decay
+        drive_e, drive_g, drive_e_half, drive_g_half = self._drive_decay
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
         args = self._args
         c_front, c_rear, f_external, scrub = args
         kinematic_steer_drive = self._kinematic_steer_drive
         # The per-internal-step loads of _update_args(), inlined (same arithmetic).
-        op = self._op
         p = self.params
         tilt = math.cos(self._inputs[7])
         weight, static_rear = op.weight * tilt, op.static_rear * tilt
@@ -333,58 +396,65 @@ class ForkliftPlantModel:
         height_moment, lifted_mass, op_mass = op.height_moment, op.lifted_mass, op.mass
         coefficient_front, coefficient_rear = p.cornering_coefficient_front, p.cornering_coefficient_rear
         scrub_per_newton, inv_scrub_speed = op.scrub_per_newton, self._inv_scrub_speed
+        steer_viscous = op.steer_viscous
+        inv_smooth = 1.0 / SMOOTH_SIGN_SPEED
+        tanh = math.tanh
         u_previous = self._u
         accel = self._accel
+        pump_power = self._pump_power
         cg_height = self._cg_height
         rear = self._steer_wheel_load
-        first = self._end_rates  # the derivative outputs() evaluated at this very state, if any
+        first = self._end_rates  # the chassis derivative outputs() evaluated at this very state, if any
         self._end_rates = None
-        fork_rate_start = fork_velocity(spool)
+        if jammed:
+            fork_rate_start = 0.0
+        else:
+            fork_rate_start = _fork_rate(spool, dead_zone, lift_gain, lower_gain, lower_limit, droop)
         for _ in range(n):
+            # Exponential midpoint rule. Mechanics: explicit midpoint (RK2) on the chassis and steer
+            # accelerations. Electrics: each motor's R-L circuit solved exactly over the step with
+            # its applied voltage held and its back-EMF at the midpoint (at the start for the
+            # half-step predictor). Second order overall; the electrics are exact for a held EMF.
             # The inverters cannot exceed the bus: clamp with the previous internal step's voltage.
-            vd = -bus if drive_v < -bus else (bus if drive_v > bus else drive_v)
-            vs = -bus if steer_v < -bus else (bus if steer_v > bus else steer_v)
-            # The voltage terms V/L of the current derivatives are constant over the internal
-            # step, so they are added here rather than in rates() (which can then be reused).
+            vd, vs = drive_v, steer_v
+            if vd > bus or vd < -bus or vs > bus or vs < -bus:
+                vd, vs = _clamp_to_bus(vd, vs, i_d, i_s, auxiliary_power + pump_power, ocv,
+                                       four_r_internal, bus)
             drive_source, steer_source = vd * inv_drive_l, vs * inv_steer_l
-            drive_r_l = self._drive_r_over_l(temperature) if thermal else nominal_drive_rl
+            if thermal:
+                drive_e, drive_g, drive_e_half, drive_g_half = _rl_decay(self._drive_r_over_l(temperature), dt)
             i_start = i_d
 
-            if first is not None and first[1] == drive_r_l and first[2] is args:
-                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = first[0]
+            if first is not None and first[1] is args:
+                d_speed, d_lateral, d_yaw_rate, u, r, wheel = first[0]
             else:
-                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = rates(
-                    yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l,
-                    c_front, c_rear, f_external, scrub)
+                d_speed, d_lateral, d_yaw_rate, u, r, wheel = chassis(
+                    speed, lateral, yaw_rate, i_d, delta, rate, c_front, c_rear, f_external)
             first = None
-            a6 += drive_source
-            a9 += steer_source
-            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = rates(
-                yaw + half * a2, speed + half * a3, lateral + half * a4, yaw_rate + half * a5,
-                i_d + half * a6, delta + half * a7, rate + half * a8, i_s + half * a9, drive_r_l,
-                c_front, c_rear, f_external, scrub)
-            b6 += drive_source
-            b9 += steer_source
-            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = rates(
-                yaw + half * b2, speed + half * b3, lateral + half * b4, yaw_rate + half * b5,
-                i_d + half * b6, delta + half * b7, rate + half * b8, i_s + half * b9, drive_r_l,
-                c_front, c_rear, f_external, scrub)
-            c6 += drive_source
-            c9 += steer_source
-            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = rates(
-                yaw + dt * c2, speed + dt * c3, lateral + dt * c4, yaw_rate + dt * c5,
-                i_d + dt * c6, delta + dt * c7, rate + dt * c8, i_s + dt * c9, drive_r_l,
-                c_front, c_rear, f_external, scrub)
-            x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
-            y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
-            yaw += sixth * (a2 + 2.0 * (b2 + c2) + d2)
-            speed += sixth * (a3 + 2.0 * (b3 + c3) + d3)
-            lateral += sixth * (a4 + 2.0 * (b4 + c4) + d4)
-            yaw_rate += sixth * (a5 + 2.0 * (b5 + c5) + d5)
-            i_d += sixth * (a6 + 2.0 * (b6 + c6) + d6 + drive_source)
-            delta += sixth * (a7 + 2.0 * (b7 + c7) + d7)
-            rate += sixth * (a8 + 2.0 * (b8 + c8) + d8)
-            i_s += sixth * (a9 + 2.0 * (b9 + c9) + d9 + steer_source)
+            d_rate = (steer_torque * i_s - (steer_viscous * rate + scrub * tanh(rate * inv_smooth))
+                      * inv_steer_inertia)
+            # The half-step predictor.
+            i_d_mid = drive_e_half * i_d + drive_g_half * (drive_source - drive_emf * wheel)
+            i_s_mid = steer_e_half * i_s + steer_g_half * (steer_source - steer_emf * rate)
+            yaw_mid = yaw + half * r
+            lateral_mid = lateral + half * d_lateral
+            rate_mid = rate + half * d_rate
+            d_speed, d_lateral, d_yaw_rate, u, r, wheel = chassis(
+                speed + half * d_speed, lateral_mid, yaw_rate + half * d_yaw_rate, i_d_mid,
+                delta + half * rate, rate_mid, c_front, c_rear, f_external)
+            d_rate = (steer_torque * i_s_mid - (steer_viscous * rate_mid + scrub * tanh(rate_mid * inv_smooth))
+                      * inv_steer_inertia)
+            cy, sy = math.cos(yaw_mid), math.sin(yaw_mid)
+            x += dt * (u * cy - lateral_mid * sy)
+            y += dt * (u * sy + lateral_mid * cy)
+            yaw += dt * r
+            speed += dt * d_speed
+            lateral += dt * d_lateral
+            yaw_rate += dt * d_yaw_rate
+            i_d = drive_e * i_d + drive_g * (drive_source - drive_emf * wheel)
+            delta += dt * rate_mid
+            rate += dt * d_rate
+            i_s = steer_e * i_s + steer_g * (steer_source - steer_emf * rate_mid)
             if delta > delta_max:  # mechanical steer stops
                 delta = delta_max
                 if rate > 0.0:
@@ -394,12 +464,14 @@ class ForkliftPlantModel:
                 if rate < 0.0:
                     rate = 0.0
 
+            # Fork: Simpson's rule over the exact spool trajectory.
             spool_end = valve + (spool - valve) * spool_decay
-            fork_rate_end = fork_velocity(spool_end)
             lift_speed = 0.0
             if not jammed:
-                fork += sixth * (fork_rate_start + 4.0 * fork_velocity(valve + (spool - valve) * spool_decay_half)
-                                 + fork_rate_end)
+                fork_rate_end = _fork_rate(spool_end, dead_zone, lift_gain, lower_gain, lower_limit, droop)
+                fork += sixth * (fork_rate_start + fork_rate_end + 4.0 * _fork_rate(
+                    valve + (spool - valve) * spool_decay_half, dead_zone, lift_gain, lower_gain, lower_limit,
+                    droop))
                 if fork >= fork_max:
                     fork = fork_max
                 else:
@@ -407,7 +479,8 @@ class ForkliftPlantModel:
                         lift_speed = fork_rate_end + droop
                     if fork < fork_min:
                         fork = fork_min
-            spool, fork_rate_start = spool_end, fork_rate_end
+                fork_rate_start = fork_rate_end
+            spool = spool_end
 
             pump_power = lift_speed * pump_power_per_speed
             # battery_terminal_voltage(), inlined for speed.
@@ -423,7 +496,6 @@ class ForkliftPlantModel:
             c_front, c_rear = coefficient_front * (weight - rear), coefficient_rear * rear
             scrub = scrub_per_newton * rear / (1.0 + (u_end if u_end > 0.0 else -u_end) * inv_scrub_speed)
             if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
-                p = self.params
                 loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
                 temperature += dt * (loss - (temperature - p.ambient_temperature)
                                      / p.winding_thermal_resistance) / p.winding_thermal_capacity
@@ -453,6 +525,8 @@ class ForkliftPlantModel:
         tau = self.params.valve_time_constant
         self._spool_decay = math.exp(-self._dt / tau)
         self._spool_decay_half = math.exp(-0.5 * self._dt / tau)
+        self._steer_decay = _rl_decay(self.params.steer_resistance / self.params.steer_inductance, self._dt)
+        self._drive_decay = _rl_decay(self._nominal_drive_r_over_l, self._dt)
         self._plan_h = h
 
     def _check_finite(self, inputs: Sequence[float]) -> None:
@@ -476,9 +550,17 @@ class ForkliftPlantModel:
 
     # --- operating point and the derivative ---------------------------------------------------
     def _set_operating_point(self, payload: float, slope: float, friction_scale: float) -> None:
-        self._op = _OperatingPoint(self.params, payload, slope, friction_scale)
-        self._rates = self._build_rates(self._op)
-        self._fork_velocity = self._build_fork(self._op)
+        p = self.params
+        op = self._op = _OperatingPoint(p, payload, slope, friction_scale)
+        gear_per_radius = p.drive_gear_ratio / p.wheel_radius
+        rotor_mass = p.drive_rotor_inertia * gear_per_radius**2  # kg at the wheel
+        mass = op.mass
+        # Yaw inertia about the front axle over L^2: the kinetic energy of yaw tied to the speed.
+        yaw_mass = (op.yaw_inertia + mass * op.cg_x**2) / p.wheelbase**2
+        self._chassis_op[:] = (op.rolling_force, op.grade_force, mass, rotor_mass, mass + rotor_mass,
+                               1.0 / (mass + rotor_mass), yaw_mass, op.cg_x, p.wheelbase - op.cg_x,
+                               1.0 / mass, 1.0 / op.yaw_inertia)
+        self._fork_constants = (p.valve_dead_zone, op.lift_gain, op.lower_gain, p.lower_speed_limit, op.droop)
         self._end_rates = None
         self._args = None  # recomputed by step() or reset() from the new operating point
 
@@ -502,12 +584,14 @@ class ForkliftPlantModel:
         self._args_inputs = (cross_slope, lateral_force)
         return self._args
 
-    def _build_rates(self, op: _OperatingPoint):
-        """The RK4 derivative as a closure over this operating point's constants.
+    def _build_chassis(self):
+        """The chassis derivative as a closure over the parameter constants, built once per model.
 
-        rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, R_d/L_d) -> the 10 state
-        derivatives, those of the currents without their applied-voltage terms V/L (step() adds
-        them), so the derivative at a state does not depend on the inputs and can be reused.
+        chassis(speed, lateral, yaw_rate, i_d, delta, delta_rate, C_front, C_rear, F_external)
+        -> (speed', lateral', yaw_rate', u, yaw', wheel): the accelerations, the front axle's
+        forward speed, the yaw rate and the driven wheel's rolling speed (the drive back-EMF's).
+        The operating-point numbers are read from the list self._chassis_op, which
+        _set_operating_point() updates in place: a payload ramp rebuilds no closure.
         """
         p = self.params
         dynamic, steer_drive = self._dynamic, self._steer_drive
@@ -516,31 +600,19 @@ class ForkliftPlantModel:
         gear_per_radius = p.drive_gear_ratio / p.wheel_radius  # motor rad/s per m/s of the wheel
         force_per_amp = p.drive_motor_constant * gear_per_radius
         viscous_force = p.drive_viscous_friction * gear_per_radius**2  # N per m/s
-        emf_per_speed = p.drive_motor_constant * gear_per_radius / p.drive_inductance  # (V/L) per m/s
-        rotor_mass = p.drive_rotor_inertia * gear_per_radius**2  # kg at the wheel
-        rolling_force, grade_force, mass = op.rolling_force, op.grade_force, op.mass
         inv_smooth = 1.0 / SMOOTH_SIGN_SPEED
-        drive_mass = mass + rotor_mass
-        inv_drive_mass = 1.0 / drive_mass
-        # Yaw inertia about the front axle over L^2: the kinetic energy of yaw tied to the speed.
-        yaw_mass = (op.yaw_inertia + mass * op.cg_x**2) / wheelbase**2
-        cg_x, rear_arm = op.cg_x, wheelbase - op.cg_x
-        inv_mass, inv_yaw_inertia = 1.0 / mass, 1.0 / op.yaw_inertia
         # Brush-model limits 3 mu N = stiffness * 3 mu / coefficient (stiffness = coefficient * N).
         limit_front = 3.0 * p.friction_coefficient / p.cornering_coefficient_front
         limit_rear = 3.0 * p.friction_coefficient / p.cornering_coefficient_rear
         third = 1.0 / 3.0
         floor = SLIP_SPEED_FLOOR
-        steer_inertia = p.steer_rotor_inertia * p.steer_gear_ratio**2 + p.steer_wheel_inertia
-        inv_steer_inertia = 1.0 / steer_inertia
-        steer_torque_per_amp = p.steer_motor_constant * p.steer_gear_ratio
-        steer_viscous = op.steer_viscous
-        steer_emf = p.steer_motor_constant * p.steer_gear_ratio / p.steer_inductance
-        steer_rl = p.steer_resistance / p.steer_inductance
         cos, sin, tan, tanh = math.cos, math.sin, math.tan, math.tanh
+        k = self._chassis_op
 
-        def rates(yaw, speed, lateral, yaw_rate, i_d, delta, delta_rate, i_s, drive_rl,
-                  stiffness_front, stiffness_rear, f_external, steer_coulomb):
+        def chassis(speed, lateral, yaw_rate, i_d, delta, delta_rate, stiffness_front, stiffness_rear,
+                    f_external):
+            (rolling_force, grade_force, mass, rotor_mass, drive_mass, inv_drive_mass, yaw_mass, cg_x,
+             rear_arm, inv_mass, inv_yaw_inertia) = k
             if dynamic:
                 cd, sd = cos(delta), sin(delta)
                 u = speed
@@ -580,50 +652,27 @@ class ForkliftPlantModel:
                     f_x = f_drive - f_rear * sd
                     rear_f_y = f_rear * cd
                 r = yaw_rate
-                d_speed = (f_x - grade_force + mass * (lateral - cg_x * r) * r) * inv_drive_mass
                 d_yaw_rate = (cg_x * f_front - rear_arm * rear_f_y) * inv_yaw_inertia
-                d_lateral = (f_front + rear_f_y + f_external) * inv_mass - u * r + cg_x * d_yaw_rate
+                return ((f_x - grade_force + mass * (lateral - cg_x * r) * r) * inv_drive_mass,
+                        (f_front + rear_f_y + f_external) * inv_mass - u * r + cg_x * d_yaw_rate,
+                        d_yaw_rate, u, r, wheel)
+            if steer_drive:
+                cd, sd = cos(delta), sin(delta)
+                u = speed * cd
+                r = -speed * sd * inv_wheelbase
+                m_eff = rotor_mass + mass * cd * cd + yaw_mass * sd * sd
+                half_dm = (yaw_mass - mass) * sd * cd
+                generalized = f_drive - grade_force * cd
             else:
-                if steer_drive:
-                    cd, sd = cos(delta), sin(delta)
-                    u = speed * cd
-                    r = -speed * sd * inv_wheelbase
-                    m_eff = rotor_mass + mass * cd * cd + yaw_mass * sd * sd
-                    half_dm = (yaw_mass - mass) * sd * cd
-                    generalized = f_drive - grade_force * cd
-                else:
-                    t = tan(delta)
-                    u = speed
-                    r = -speed * t * inv_wheelbase
-                    m_eff = drive_mass + yaw_mass * t * t
-                    half_dm = yaw_mass * t * (1.0 + t * t)
-                    generalized = f_drive - grade_force
-                d_speed = (generalized - half_dm * delta_rate * speed) / m_eff
-                d_lateral = d_yaw_rate = 0.0
-            cy, sy = cos(yaw), sin(yaw)
-            return (u * cy - lateral * sy, u * sy + lateral * cy, r, d_speed, d_lateral, d_yaw_rate,
-                    -drive_rl * i_d - emf_per_speed * wheel, delta_rate,
-                    (steer_torque_per_amp * i_s - steer_viscous * delta_rate
-                     - steer_coulomb * tanh(delta_rate * inv_smooth)) * inv_steer_inertia,
-                    -steer_rl * i_s - steer_emf * delta_rate)
+                t = tan(delta)
+                u = speed
+                r = -speed * t * inv_wheelbase
+                m_eff = drive_mass + yaw_mass * t * t
+                half_dm = yaw_mass * t * (1.0 + t * t)
+                generalized = f_drive - grade_force
+            return (generalized - half_dm * delta_rate * speed) / m_eff, 0.0, 0.0, u, r, wheel
 
-        return rates
-
-    def _build_fork(self, op: _OperatingPoint):
-        """fork_velocity(spool) [m/s], the leakage droop included."""
-        dead_zone = self.params.valve_dead_zone
-        lift_gain, lower_gain, droop = op.lift_gain, op.lower_gain, op.droop
-        lower_limit = self.params.lower_speed_limit
-
-        def fork_velocity(spool):
-            if spool > dead_zone:
-                return (spool - dead_zone) * lift_gain - droop
-            if spool < -dead_zone:
-                lowering = (spool + dead_zone) * lower_gain
-                return (lowering if lowering > -lower_limit else -lower_limit) - droop
-            return -droop
-
-        return fork_velocity
+        return chassis
 
     # --- outputs ------------------------------------------------------------------------------
     def _drive_motor_speed(self, state) -> float:
@@ -659,11 +708,10 @@ class ForkliftPlantModel:
         if self._dynamic:
             v = speed
             # The derivative at this state; the next step reuses it as its first RK4 stage.
-            drive_r_l = self._drive_r_over_l(self._temperature)
             args = self._args
-            d = self._rates(yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s, drive_r_l, *args)
-            self._end_rates = (d, drive_r_l, args)
-            lateral_accel = d[_LATERAL] - op.cg_x * d[_YAW_RATE] + speed * yaw_rate
+            d = self._chassis(speed, lateral, yaw_rate, i_d, delta, rate, args[0], args[1], args[2])
+            self._end_rates = (d, args)
+            lateral_accel = d[1] - op.cg_x * d[2] + speed * yaw_rate
             front_slip = math.atan2(lateral, abs(speed))
             rear_lateral = lateral - p.wheelbase * yaw_rate
             cd, sd = math.cos(delta), math.sin(delta)
@@ -678,7 +726,7 @@ class ForkliftPlantModel:
             lateral_accel = v * yaw_rate
             front_slip = rear_slip = 0.0
         fork = self._fork_height
-        fork_velocity = 0.0 if self._inputs[5] else self._fork_velocity(self._spool)
+        fork_velocity = 0.0 if self._inputs[5] else _fork_rate(self._spool, *self._fork_constants)
         if (fork >= p.fork_height_max and fork_velocity > 0.0) or (fork <= p.fork_height_min and fork_velocity < 0.0):
             fork_velocity = 0.0
         cg_height = self._cg_height
