@@ -254,6 +254,8 @@ class ForkliftPlantModel:
                               params.speed_noise_std, params.fork_height_noise_std))
         self._measured = self._noise_on or bool(params.steer_encoder_counts or params.drive_encoder_counts)
         self._plan_h = None
+        self._hot = None
+        self._output_constants = None
         self._inv_scrub_speed = 1.0 / params.steer_scrub_speed
         gear_per_radius = params.drive_gear_ratio / params.wheel_radius
         steer_inertia = params.steer_rotor_inertia * params.steer_gear_ratio**2 + params.steer_wheel_inertia
@@ -370,34 +372,20 @@ class ForkliftPlantModel:
         if not h:
             return
 
-        (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal,
-         inv_drive_l, inv_steer_l, nominal_drive_rl) = self._step_constants
-        drive_emf, steer_emf, steer_torque, inv_steer_inertia = self._electrical
-        chassis = self._chassis
-        op = self._op
-        pump_power_per_speed, droop = op.pump_power_per_speed, op.droop
-        dead_zone, lift_gain, lower_gain, lower_limit, _ = self._fork_constants
-        n, dt = self._substeps, self._dt
-        half = 0.5 * dt
-        sixth = dt / 6.0
-        spool_decay, spool_decay_half = self._spool_decay, self._spool_decay_half
-        steer_e, steer_g, steer_e_half, steer_g_half = self._steer_decay
-        drive_e, drive_g, drive_e_half, drive_g_half = self._drive_decay
+        hot = self._hot
+        if hot is None:
+            hot = self._build_hot()
+        (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal, inv_drive_l,
+         inv_steer_l, drive_emf, steer_emf, steer_torque, inv_steer_inertia, chassis, pump_power_per_speed,
+         droop, dead_zone, lift_gain, lower_gain, lower_limit, n, dt, inv_dt, half, sixth, spool_decay,
+         spool_decay_half, steer_e, steer_g, steer_e_half, steer_g_half, drive_e, drive_g, drive_e_half,
+         drive_g_half, kinematic_steer_drive, weight, static_rear, transfer, grade_accel, height_moment,
+         lifted_mass, op_mass, coefficient_front, coefficient_rear, scrub_per_newton, inv_scrub_speed,
+         steer_viscous, inv_smooth) = hot
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
         args = self._args
         c_front, c_rear, f_external, scrub = args
-        kinematic_steer_drive = self._kinematic_steer_drive
-        # The per-internal-step loads of _update_args(), inlined (same arithmetic).
-        p = self.params
-        tilt = math.cos(self._inputs[7])
-        weight, static_rear = op.weight * tilt, op.static_rear * tilt
-        transfer, grade_accel = op.transfer_per_height, op.grade_accel
-        height_moment, lifted_mass, op_mass = op.height_moment, op.lifted_mass, op.mass
-        coefficient_front, coefficient_rear = p.cornering_coefficient_front, p.cornering_coefficient_rear
-        scrub_per_newton, inv_scrub_speed = op.scrub_per_newton, self._inv_scrub_speed
-        steer_viscous = op.steer_viscous
-        inv_smooth = 1.0 / SMOOTH_SIGN_SPEED
         tanh = math.tanh
         u_previous = self._u
         accel = self._accel
@@ -406,9 +394,8 @@ class ForkliftPlantModel:
         rear = self._steer_wheel_load
         first = self._end_rates  # the chassis derivative outputs() evaluated at this very state, if any
         self._end_rates = None
-        if jammed:
-            fork_rate_start = 0.0
-        else:
+        fork_rate_start = self._fork_rate_now
+        if fork_rate_start is None and not jammed:
             fork_rate_start = _fork_rate(spool, dead_zone, lift_gain, lower_gain, lower_limit, droop)
         for _ in range(n):
             # Exponential midpoint rule. Mechanics: explicit midpoint (RK2) on the chassis and steer
@@ -488,7 +475,7 @@ class ForkliftPlantModel:
             bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
             # Forward acceleration over the internal step: the load transfer of the next one.
             u_end = speed * math.cos(delta) if kinematic_steer_drive else speed
-            accel = (u_end - u_previous) / dt
+            accel = (u_end - u_previous) * inv_dt
             u_previous = u_end
             cg_height = (height_moment + lifted_mass * fork) / op_mass
             rear = static_rear + transfer * cg_height * (accel + grade_accel)
@@ -496,6 +483,7 @@ class ForkliftPlantModel:
             c_front, c_rear = coefficient_front * (weight - rear), coefficient_rear * rear
             scrub = scrub_per_newton * rear / (1.0 + (u_end if u_end > 0.0 else -u_end) * inv_scrub_speed)
             if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
+                p = self.params
                 loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
                 temperature += dt * (loss - (temperature - p.ambient_temperature)
                                      / p.winding_thermal_resistance) / p.winding_thermal_capacity
@@ -507,6 +495,7 @@ class ForkliftPlantModel:
         self._temperature = temperature
         self._applied_voltages = (vd, vs)
         self._pump_power = pump_power
+        self._fork_rate_now = None if jammed else fork_rate_start
         self._ticks += self._plan_ticks
         # Forward acceleration over the step: the load transfer of the next step (held over it).
         if self._measured:
@@ -528,6 +517,24 @@ class ForkliftPlantModel:
         self._steer_decay = _rl_decay(self.params.steer_resistance / self.params.steer_inductance, self._dt)
         self._drive_decay = _rl_decay(self._nominal_drive_r_over_l, self._dt)
         self._plan_h = h
+        self._hot = None
+
+    def _build_hot(self) -> tuple:
+        """Every constant step() reads, for this parameter set, operating point, step plan and
+        cross slope, as one tuple (one unpack per step instead of ~50 attribute reads)."""
+        p, op = self.params, self._op
+        tilt = math.cos(self._inputs[7])
+        self._hot = (
+            p.steer_angle_max, p.fork_height_min, p.fork_height_max, p.thermal_model, p.auxiliary_power,
+            p.battery_open_circuit_voltage, 4.0 * p.battery_internal_resistance, self._inv_drive_inductance,
+            1.0 / p.steer_inductance, *self._electrical, self._chassis, op.pump_power_per_speed, op.droop,
+            *self._fork_constants[:4], self._substeps, self._dt, 1.0 / self._dt, 0.5 * self._dt,
+            self._dt / 6.0, self._spool_decay, self._spool_decay_half, *self._steer_decay, *self._drive_decay,
+            self._kinematic_steer_drive, op.weight * tilt, op.static_rear * tilt, op.transfer_per_height,
+            op.grade_accel, op.height_moment, op.lifted_mass, op.mass, p.cornering_coefficient_front,
+            p.cornering_coefficient_rear, op.scrub_per_newton, self._inv_scrub_speed, op.steer_viscous,
+            1.0 / SMOOTH_SIGN_SPEED)
+        return self._hot
 
     def _check_finite(self, inputs: Sequence[float]) -> None:
         for name, value in zip(INPUT_NAMES, inputs):
@@ -562,6 +569,9 @@ class ForkliftPlantModel:
                                1.0 / mass, 1.0 / op.yaw_inertia)
         self._fork_constants = (p.valve_dead_zone, op.lift_gain, op.lower_gain, p.lower_speed_limit, op.droop)
         self._end_rates = None
+        self._hot = None
+        self._fork_rate_now = None
+        self._output_constants = None  # the fork velocity at the present spool, once step() knows it
         self._args = None  # recomputed by step() or reset() from the new operating point
 
     def _update_args(self) -> None:
@@ -582,6 +592,8 @@ class ForkliftPlantModel:
         self._args = (p.cornering_coefficient_front * front, p.cornering_coefficient_rear * rear,
                       lateral_force - op.mass * GRAVITY * math.sin(cross_slope), scrub)
         self._args_inputs = (cross_slope, lateral_force)
+        self._hot = None  # its loads follow the cross slope
+        self._output_constants = None
         return self._args
 
     def _build_chassis(self):
@@ -703,49 +715,58 @@ class ForkliftPlantModel:
 
     def outputs(self) -> list[float]:
         """Measured outputs in OUTPUT_NAMES order (see the module docstring for units)."""
-        p, op = self.params, self._op
+        constants = self._output_constants
+        if constants is None:
+            constants = self._build_output_constants()
+        (wheelbase, cg_x, fork_min, fork_max, gear_per_radius, steer_gear, auxiliary_power, tip,
+         mass_gravity_cross, inv_mass, grade_accel, tip_distance_g, tip_longitudinal, tip_lateral,
+         front_edge_g) = constants
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
+        inputs = self._inputs
         if self._dynamic:
-            v = speed
-            # The derivative at this state; the next step reuses it as its first RK4 stage.
+            v = wheel = speed
+            # The derivative at this state; the next step reuses it as its first stage.
             args = self._args
             d = self._chassis(speed, lateral, yaw_rate, i_d, delta, rate, args[0], args[1], args[2])
             self._end_rates = (d, args)
-            lateral_accel = d[1] - op.cg_x * d[2] + speed * yaw_rate
+            lateral_accel = d[1] - cg_x * d[2] + speed * yaw_rate
             front_slip = math.atan2(lateral, abs(speed))
-            rear_lateral = lateral - p.wheelbase * yaw_rate
+            rear_lateral = lateral - wheelbase * yaw_rate
             cd, sd = math.cos(delta), math.sin(delta)
-            rear_slip = math.atan2(rear_lateral * cd - speed * sd, abs(speed * cd + rear_lateral * sd))
+            rear_lon = speed * cd + rear_lateral * sd
+            rear_slip = math.atan2(rear_lateral * cd - speed * sd, abs(rear_lon))
+            if self._steer_drive:  # the rear wheel's rolling speed
+                wheel = rear_lon
         else:
+            wheel = speed
             if self._steer_drive:
                 v = speed * math.cos(delta)
-                yaw_rate = -speed * math.sin(delta) / p.wheelbase
+                yaw_rate = -speed * math.sin(delta) / wheelbase
             else:
                 v = speed
-                yaw_rate = -speed * math.tan(delta) / p.wheelbase
+                yaw_rate = -speed * math.tan(delta) / wheelbase
             lateral_accel = v * yaw_rate
             front_slip = rear_slip = 0.0
+        motor_speed = wheel * gear_per_radius
         fork = self._fork_height
-        fork_velocity = 0.0 if self._inputs[5] else _fork_rate(self._spool, *self._fork_constants)
-        if (fork >= p.fork_height_max and fork_velocity > 0.0) or (fork <= p.fork_height_min and fork_velocity < 0.0):
+        fork_velocity = 0.0 if inputs[5] else self._fork_rate_now
+        if fork_velocity is None:
+            fork_velocity = self._fork_rate_now = _fork_rate(self._spool, *self._fork_constants)
+        if (fork >= fork_max and fork_velocity > 0.0) or (fork <= fork_min and fork_velocity < 0.0):
             fork_velocity = 0.0
         cg_height = self._cg_height
         # Stability triangle: specific in-plane force on the CoG (inertial + gravity on the
         # slopes + the disturbance), its moment about each edge over gravity's restoring one.
-        cross_slope = self._inputs[7]
-        f_x = -self._accel - op.grade_accel
-        f_y = -lateral_accel - GRAVITY * math.sin(cross_slope) + self._inputs[8] / op.mass
-        g_normal = GRAVITY * math.cos(op.slope) * math.cos(cross_slope)
-        diagonal = cg_height / (g_normal * op.tip_distance)
-        along, across = -op.tip_longitudinal_share * f_x, op.tip_lateral_share * f_y
-        ltr = diagonal * (along + (across if across > 0.0 else -across))
-        front_edge = cg_height * f_x / (g_normal * op.cg_x)
+        f_x = -self._accel - grade_accel
+        f_y = -lateral_accel + (inputs[8] - mass_gravity_cross) * inv_mass
+        across = tip_lateral * f_y
+        ltr = cg_height * tip_distance_g * (tip_longitudinal * f_x + (across if across > 0.0 else -across))
+        front_edge = cg_height * f_x * front_edge_g
         if front_edge > ltr:
             ltr = front_edge
-        motor_speed = self._drive_motor_speed(self._state)
         bus = self._battery_voltage
         vd, vs = self._applied_voltages
-        battery_current = (vd * i_d + vs * i_s + p.auxiliary_power + self._pump_power) / bus
+        battery_current = (vd * i_d + vs * i_s + auxiliary_power + self._pump_power) / bus
 
         if self._measured:
             nx, ny, nyaw, nv, nfork = self._noise
@@ -755,8 +776,20 @@ class ForkliftPlantModel:
             if self._drive_quantum:
                 motor_speed = self._motor_speed_measured
         cy, sy = math.cos(yaw), math.sin(yaw)
-        tip = self._fork_tip_ahead
-        return [x, y, yaw, v, yaw_rate, delta, rate, i_d, i_s, motor_speed, rate * p.steer_gear_ratio,
+        return [x, y, yaw, v, yaw_rate, delta, rate, i_d, i_s, motor_speed, rate * steer_gear,
                 fork, fork_velocity, bus, 1.0 - ltr, x + tip * cy, y + tip * sy, ltr, lateral_accel,
-                y - p.wheelbase * sy, self._temperature, self._steer_wheel_load, cg_height, lateral,
-                front_slip, rear_slip, battery_current, self._inputs[3]]
+                y - wheelbase * sy, self._temperature, self._steer_wheel_load, cg_height, lateral,
+                front_slip, rear_slip, battery_current, inputs[3]]
+
+    def _build_output_constants(self) -> tuple:
+        """The constants outputs() reads, for this parameter set, operating point and cross slope."""
+        p, op = self.params, self._op
+        cross_slope = self._inputs[7]
+        g_normal = GRAVITY * math.cos(op.slope) * math.cos(cross_slope)
+        self._output_constants = (
+            p.wheelbase, op.cg_x, p.fork_height_min, p.fork_height_max, p.drive_gear_ratio / p.wheel_radius,
+            p.steer_gear_ratio, p.auxiliary_power, self._fork_tip_ahead,
+            op.mass * GRAVITY * math.sin(cross_slope), 1.0 / op.mass, op.grade_accel,
+            1.0 / (g_normal * op.tip_distance), -op.tip_longitudinal_share, op.tip_lateral_share,
+            1.0 / (g_normal * op.cg_x))
+        return self._output_constants
