@@ -80,7 +80,7 @@ _PARAMETERS: tuple[tuple[str, str, str], ...] = (
     ("steer_viscous_friction", "N.m.s/rad", "steer viscous friction at the king pin"),
     ("valve_dead_zone", "1", "valve dead zone"),
     ("valve_time_constant", "s", "valve spool time constant"),
-    ("max_step", "s", "largest internal RK4 step"),
+    ("max_step", "s", "largest internal step"),
     ("x0", "m", "initial x"),
     ("y0", "m", "initial y"),
     ("yaw0", "rad", "initial yaw"),

@@ -49,9 +49,11 @@ angle has hard stops at +-steer_angle_max (angle clamped, rate into the stop zer
 
 Battery: v_bat = OCV - R_int * P / v_bat, P = V_d i_d + V_s i_s + auxiliary_power + pump
 power (pump flow * load pressure / 0.7 while lifting: a load-sensing pump works against the load
-pressure). This quadratic is solved exactly after every internal step. The algebraic loop through
-the inverters is broken by clamping the applied motor voltages to the battery voltage of the
-previous internal step.
+pressure). This quadratic is solved exactly after every internal step. A motor command beyond
+the previous step's battery voltage is clamped to the terminal voltage the battery has while
+feeding that motor directly, solved from the same quadratic with the step's start currents
+(the applied voltages are then held over the internal step). Clamping to the previous step's
+voltage itself would close a one-step loop that oscillates at the Nyquist rate under heavy load.
 
 Fork (§15)
 ----------
@@ -59,7 +61,7 @@ Spool s' = (cmd - s)/tau, integrated exactly; opening e = sign(s) max(|s| - dz, 
 Lifting: e * lift_speed_max * sqrt((P_s - P)/(P_s - P_empty)); lowering: e * lower_speed_max *
 sqrt(P/P_empty), at most lower_speed_limit; always minus the leakage droop cylinder_leakage * P.
 The fork has no inertia, so its height is the integral of that velocity (Simpson's rule over the
-exact spool trajectory, which is what RK4 does for a quadrature). Height limits stop it;
+exact spool trajectory). Height limits stop it;
 fork_stuck > 0.5 freezes it.
 
 Tip margin (§11.1)
@@ -77,8 +79,16 @@ a_lat is the CoG's lateral acceleration: v * yaw_rate in the kinematic model (st
 transient of a steer-rate step is not included), the tyre forces / mass in the dynamic model;
 a_x is the front axle's forward acceleration over the last internal step.
 
-Integration: fixed-step RK4, n = ceil(h / max_step) equal internal steps per step(h), hard stops
-after each. Time is accumulated exactly (integer multiples of 2**-100 s), so it never drifts.
+Integration: n = ceil(h / max_step) equal internal steps per step(h), hard stops after each, by
+the exponential midpoint rule (second order): the mechanics by explicit midpoint (two chassis
+derivative evaluations; the dynamic model's first one is the one outputs() already made), each
+motor's R-L circuit solved exactly over the step with its voltage held and its back-EMF at the
+half-step predictor's state (exp(-R h/L) folded once per plan). The mechanical time constants
+(steer electromechanical pole ~2 ms, tyre damper ~5 ms) are >> h = 0.1 ms. The model's own holds
+per internal step (loads from the previous step's acceleration, the inverter clamp at the start
+currents) are first order, so results converge as O(h) (tests/unit/test_plant_accuracy.py).
+A command beyond the bus clamps to the terminal voltage solved with the start currents
+(_clamp_to_bus). Time is accumulated exactly (integer multiples of 2**-100 s), so it never drifts.
 
 Outputs (OUTPUT_NAMES order), units:
     x, y [m], yaw [rad], v [m/s], yaw_rate [rad/s], steer_angle [rad], steer_rate [rad/s],
@@ -114,7 +124,7 @@ PUMP_EFFICIENCY = 0.7  # hydraulic pump + motor, while lifting
 RESISTANCE_REFERENCE_TEMPERATURE = 20.0  # degC at which drive_resistance is given
 _TIME_SCALE = 2.0**100  # time is an integer count of 2**-100 s: every float h >= 2**-47 s is exact
 
-# Indices into the RK4 state tuple.
+# Indices into the state tuple.
 _X, _Y, _YAW, _SPEED, _LATERAL, _YAW_RATE, _DRIVE_I, _DELTA, _DELTA_RATE, _STEER_I = range(10)
 
 
@@ -240,12 +250,6 @@ class ForkliftPlantModel:
         self._fork_tip_ahead = params.fork_length - params.fork_heel_x  # > 0: ahead of the front axle
         self._inv_drive_inductance = 1.0 / params.drive_inductance
         self._nominal_drive_r_over_l = params.drive_resistance * self._inv_drive_inductance
-        self._step_constants = (  # unpacked into locals once per step()
-            params.steer_angle_max, params.fork_height_min, params.fork_height_max, params.thermal_model,
-            params.auxiliary_power, params.battery_open_circuit_voltage,
-            4.0 * params.battery_internal_resistance, self._inv_drive_inductance,
-            1.0 / params.steer_inductance, self._nominal_drive_r_over_l,
-        )
         self._steer_quantum = (2.0 * math.pi / params.steer_encoder_counts
                                if params.steer_encoder_counts else 0.0)
         self._drive_quantum = (2.0 * math.pi / params.drive_encoder_counts
@@ -402,7 +406,7 @@ class ForkliftPlantModel:
             # accelerations. Electrics: each motor's R-L circuit solved exactly over the step with
             # its applied voltage held and its back-EMF at the midpoint (at the start for the
             # half-step predictor). Second order overall; the electrics are exact for a held EMF.
-            # The inverters cannot exceed the bus: clamp with the previous internal step's voltage.
+            # The inverters cannot exceed the bus: a clamped one connects its motor to the battery.
             vd, vs = drive_v, steer_v
             if vd > bus or vd < -bus or vs > bus or vs < -bus:
                 vd, vs = _clamp_to_bus(vd, vs, i_d, i_s, auxiliary_power + pump_power, ocv,
@@ -542,7 +546,7 @@ class ForkliftPlantModel:
                 raise ValueError(f"input '{name}' = {value!r} is not a finite number")
 
     def _drive_r_over_l(self, temperature: float) -> float:
-        """R/L [1/s] of the drive winding, the rates() argument."""
+        """R/L [1/s] of the drive winding (the thermal model's exact-decay argument)."""
         if not self.params.thermal_model:
             return self._nominal_drive_r_over_l
         return self._drive_resistance(temperature) * self._inv_drive_inductance
@@ -575,7 +579,7 @@ class ForkliftPlantModel:
         self._args = None  # recomputed by step() or reset() from the new operating point
 
     def _update_args(self) -> None:
-        """The per-step arguments of rates(), from the state and the held inputs: cornering
+        """The per-step arguments of the chassis derivative, from the state and the held inputs: cornering
         stiffnesses from the axle loads with the longitudinal load transfer of the last step's
         acceleration, the external lateral force (disturbance + cross slope) and the scrub torque."""
         p, op = self.params, self._op

@@ -170,7 +170,7 @@ class PlantParams:
     cylinder_leakage: float = 6.0e-10  # m/s of droop per Pa of load pressure
 
     # --- integration ---------------------------------------------------------------------------------
-    max_step: float = 1.0e-4  # s, the largest internal RK4 step
+    max_step: float = 1.0e-4  # s, the largest internal step
 
     # --- initial state -------------------------------------------------------------------------------
     x0: float = 0.0
