@@ -137,14 +137,15 @@ class ForkliftPlant(FmuBase):
     def initialize(self, params):
         self.model = ForkliftPlantModel(replace(_DEFAULTS, **vars(params)))
         self.model.reset()
+        self._model_step, self._model_outputs = self.model.step, self.model.outputs  # bound once, not per step
 
     def initial_outputs(self):
         self.model.step(0.0, self.inputs())  # take in the input start values (payload) at t = 0
         return self.model.outputs()
 
     def step(self, t, h, inputs):
-        self.model.step(h, inputs)
-        return self.model.outputs()
+        self._model_step(h, inputs)
+        return self._model_outputs()
 
     def law_state(self):
         return self.model.get_state()
