@@ -140,6 +140,15 @@ def test_battery_sags_by_its_internal_resistance_and_limits_the_motor_voltage():
     assert huge[-1][OUT["battery_voltage"]] < idle - 5.0
 
 
+def test_clamped_inverter_and_battery_do_not_oscillate():
+    """A command beyond the bus connects the motor to the battery: the terminal voltage follows
+    the current smoothly (second differences ~ R_int i'' h^2, micro-volts), never a period-2 swing."""
+    p = PlantParams()
+    bus = column(run(ForkliftPlantModel(p), 0.5, h=1e-4, drive=1e3), "battery_voltage")
+    assert min(bus) > 0.5 * p.battery_open_circuit_voltage + 1.0  # OCV - R i, peak i ~1700 A < OCV / (2 R)
+    assert max(abs(c - 2.0 * b + a) for a, b, c in zip(bus, bus[1:], bus[2:])) < 0.01
+
+
 # --- steer actuator ------------------------------------------------------------------------------
 def test_steer_stops_at_its_mechanical_limit_with_zero_rate():
     plant = ForkliftPlantModel.from_overrides()
