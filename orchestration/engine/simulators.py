@@ -444,8 +444,7 @@ class FmiSimulator(Simulator):
         fmu, self._fmu = self._fmu, None
         if fmu is None or self._fatal:
             return
-        # The shared library stays loaded (no dlclose): unloading pythonfmu's library runs its
-        # interpreter-finalizing destructor, and loading it again later in the same process
-        # corrupts the heap ("corrupted double-linked list" at exit).
+        # The shared library stays loaded (no dlclose): a foreign FMU may not survive being unloaded
+        # and loaded again in one process. (Ours can: fmus/loader keeps pythonfmu's library resident.)
         self._dll.fmi2Terminate(self._component)  # may fail after an error: free regardless
         self._dll.fmi2FreeInstance(self._component)
