@@ -1,13 +1,22 @@
-"""The default cascade with 10 kHz current loops: speed through FMI, with and without recording.
+"""The default cascade through FMI: real-time factors and where a tick's time goes.
 
-Prints JSON with, for a run of --stop-time simulated seconds (default 60):
-- wall time and real-time factor, through FMI without and with MCAP recording;
-- the ratio to the monolithic reference (the same FMU classes stepped in-process, no FMI);
-- the share of the loop's time spent in FMU calls (doStep, and set/get) against the
-  orchestration's own overhead, from a run whose simulators time every call;
-and with --memory-minutes M, the resident memory sampled over M simulated minutes.
+Prints JSON, for runs of --stop-time simulated seconds (default 30):
+- wall time and real-time factor through FMI without and with MCAP recording, of the
+  monolithic reference (the same FMU classes stepped in-process, no FMI) and the ratio
+  FMI / reference; the same with 20 kHz current loops (plant still 10 kHz);
+- the split of one 0.1 ms tick, each part measured on its own:
+    law        each component's own step() (the module's law call), in-process;
+    fmu_base   FmuBase's set_real + do_step + get_real called directly (no FMI), minus the law;
+    c_bridge   the FMI cycle through ctypes (fmi2SetReal + fmi2DoStep + fmi2GetReal on the
+               FMU binary, what FmiSimulator does) minus the two above;
+    master     the master's loop with simulators that do nothing;
+    recording  the recorded run minus the bare one.
+  The per-component figures come from replaying inputs captured in a cascade run, so the laws
+  see realistic signals; each cost is counted as often per tick as the component steps.
+- per FMU model, the per-call overhead: FMI cycle minus the law's own step [us].
 The runs are interleaved in one process so the ratios are fair on a shared machine; the FMU
-loading and the tracker's gain design (one-off, ~0.5 s) are excluded by timing the loop only.
+loading and the tracker's gain design (one-off) are excluded by timing the loop only.
+With --memory-minutes M it also samples the resident memory over M simulated minutes.
 Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--memory-minutes M]
 """
 
@@ -16,20 +25,23 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import tempfile
 import time
-from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 from _common import fmu_dir
 
 from forklift_cosim.orchestration.engine.execution import Execution
-from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
-from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
-from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+from forklift_cosim.orchestration.forklift.app import prepare_system
+from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
+from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
+
+TICK_NS = 100_000  # the default cascade's base tick (10 kHz)
 
 
 class LoopClock(Observer):
@@ -56,30 +68,42 @@ class MemorySampler(Observer):
         self.samples.append((round(t_ns * 1e-9), round(rss_pages * os.sysconf("SC_PAGE_SIZE") / 2**20, 1)))
 
 
-CALL_TIME: dict[str, float] = defaultdict(float)
+class CapturingSimulator(InProcessSimulator):
+    """The reference simulator, keeping every step's (t, h, inputs) for the replays."""
 
+    captured: dict[str, list] = {}
 
-class TimedFmiSimulator(FmiSimulator):
     def set_inputs(self, values):
-        start = time.perf_counter()
+        self._last = list(values)
         super().set_inputs(values)
-        CALL_TIME["set_get"] += time.perf_counter() - start
 
-    def do_step(self, t, h):
-        start = time.perf_counter()
-        super().do_step(t, h)
-        CALL_TIME["do_step"] += time.perf_counter() - start
+    def do_step(self, time_, step):
+        CapturingSimulator.captured.setdefault(self.name, []).append((time_, step, self._last))
+        super().do_step(time_, step)
+
+
+class IdleSimulator(FmiSimulator):
+    """The FMU's interface and nothing else: what the master costs on its own."""
+
+    def initialize(self, parameters, inputs, start_time):
+        self._zeros = [0.0] * len(self.output_names)
+
+    def set_inputs(self, values):
+        pass
+
+    def do_step(self, time_, step):
+        pass
 
     def get_outputs(self):
-        start = time.perf_counter()
-        outputs = super().get_outputs()
-        CALL_TIME["set_get"] += time.perf_counter() - start
-        return outputs
+        return self._zeros[:]
+
+    def terminate(self):
+        pass
 
 
-def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimulator, extra=()):
+def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimulator, metrics=True, extra=()):
     clock = LoopClock()
-    observers = [clock, MetricsObserver(), *extra]
+    observers = [clock, *([MetricsObserver()] if metrics else []), *extra]
     execution = Execution(system, fmu_dir=directory, simulator_factory=factory)
     if record is not None:
         observers.append(McapRecorder(record, plant_component=execution.plant))
@@ -87,21 +111,91 @@ def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimul
     return clock.elapsed
 
 
+def _median_us(function, samples, repeats=3) -> float:
+    """Median over `repeats` passes of the mean time per sample [us]."""
+    passes = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for sample in samples:
+            function(*sample)
+        passes.append((time.perf_counter() - start) / len(samples) * 1e6)
+    return statistics.median(passes)
+
+
+def component_costs(system, directory, steps: int) -> dict:
+    """Per component: law, FmuBase and FMI-cycle cost per step [us], on captured inputs."""
+    CapturingSimulator.captured = {}
+    capture_stop = min(system.stop_time_ns, 2_000_000_000)
+    execution = Execution(replace(system, stop_time_ns=capture_stop), fmu_dir=directory,
+                          simulator_factory=CapturingSimulator.factory)
+    execution.run()
+    costs = {}
+    for component in system.components:
+        name = component.name
+        samples = CapturingSimulator.captured[name][:steps]
+        made = {}
+        for layer, factory in (("in_process", InProcessSimulator.factory), ("fmi", FmiSimulator)):
+            simulator = execution.simulators[name]
+            fresh = factory(name, Path(directory) / f"{component.fmu}.fmu")
+            fresh.configure(simulator.input_names, simulator.output_names)
+            fresh.initialize(execution.parameters[name], execution.input_starts[name], 0.0)
+            made[layer] = fresh
+        instance = made["in_process"].instance
+        law = _median_us(lambda t, h, u: instance.step(t, h, u), samples)
+        # the in-process instance's state is now past the samples; a fresh one for the full cycle
+        base_sim = InProcessSimulator.factory(name, Path(directory) / f"{component.fmu}.fmu")
+        base_sim.configure(made["fmi"].input_names, made["fmi"].output_names)
+        base_sim.initialize(execution.parameters[name], execution.input_starts[name], 0.0)
+        base = base_sim.instance
+        in_vr, out_vr = base_sim._in_vr, base_sim._out_vr
+
+        def base_cycle(t, h, u):
+            base.set_real(in_vr, u)
+            base.do_step(t, h)
+            base.get_real(out_vr)
+
+        full = _median_us(base_cycle, samples)
+        fmi = made["fmi"]
+
+        def fmi_cycle(t, h, u):
+            fmi.set_inputs(u)
+            fmi.do_step(t, h)
+            fmi.get_outputs()
+
+        cycle = _median_us(fmi_cycle, samples)
+        fmi.terminate()
+        costs[name] = {"model": component.fmu, "steps_per_tick": TICK_NS / component.period_ns,
+                       "law_us": law, "fmu_base_us": full - law, "c_bridge_us": cycle - full, "fmi_cycle_us": cycle}
+    return costs
+
+
+def with_current_loops_at(system, rate_hz: int):
+    period = round(1e9 / rate_hz)
+    return replace(system, components=tuple(replace(c, period_ns=period) if c.fmu == "CurrentLoop" else c
+                                            for c in system.components))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stop-time", type=float, default=60.0, help="simulated seconds per run")
+    parser.add_argument("--stop-time", type=float, default=30.0, help="simulated seconds per run")
+    parser.add_argument("--replay-steps", type=int, default=4000, help="captured steps replayed per component")
     parser.add_argument("--memory-minutes", type=float, default=0.0,
                         help="also sample memory over this many simulated minutes (recording on)")
     args = parser.parse_args()
     directory = fmu_dir()
     system = prepare_system("forklift", stop_time=args.stop_time, assignments=["tracker.path=figure_eight"])
+    fast = with_current_loops_at(system, 20_000)
+    sim = args.stop_time
+    ticks = round(sim * 1e9 / TICK_NS)
     with tempfile.TemporaryDirectory() as tmp:
         bare = timed_run(system, directory)
         recorded = timed_run(system, directory, record=Path(tmp) / "trace.mcap")
         trace_bytes = (Path(tmp) / "trace.mcap").stat().st_size
         reference = timed_run(system, directory, factory=InProcessSimulator.factory)
-        CALL_TIME.clear()
-        instrumented = timed_run(system, directory, factory=TimedFmiSimulator)
+        fast_recorded = timed_run(fast, directory, record=Path(tmp) / "fast.mcap")
+        fast_reference = timed_run(fast, directory, factory=InProcessSimulator.factory)
+        master_alone = timed_run(system, directory, factory=IdleSimulator, metrics=False)
+        costs = component_costs(system, directory, args.replay_steps)
         memory = None
         if args.memory_minutes > 0:
             long = prepare_system("forklift", stop_time=60 * args.memory_minutes,
@@ -111,10 +205,17 @@ def main() -> None:
             memory = {"rss_mib_by_sim_time_s": sampler.samples,
                       "growth_mib_after_first_minute": round(sampler.samples[-1][1] - sampler.samples[
                           min(6, len(sampler.samples) - 1)][1], 1)}
-    sim = args.stop_time
-    fmi_share = (CALL_TIME["do_step"] + CALL_TIME["set_get"]) / instrumented
+    split = {part: sum(c[f"{part}_us"] * c["steps_per_tick"] for c in costs.values())
+             for part in ("law", "fmu_base", "c_bridge")}
+    split["master"] = master_alone / ticks * 1e6
+    split["recording"] = (recorded - bare) / ticks * 1e6
+    models: dict[str, dict] = {}
+    for c in costs.values():
+        models.setdefault(c["model"], {"law_us": round(c["law_us"], 3), "fmi_cycle_us": round(c["fmi_cycle_us"], 3),
+                                       "per_call_overhead_us": round(c["fmi_cycle_us"] - c["law_us"], 3)})
     result = {
         "benchmark": "cascade",
+        "load_average": os.getloadavg(),
         "simulated_s": sim,
         "rates_hz": {c.name: 1e9 / c.period_ns for c in system.components},
         "fmi_no_recording": {"wall_s": round(bare, 3), "real_time_factor": round(sim / bare, 2)},
@@ -123,11 +224,14 @@ def main() -> None:
         "recording_overhead": round(recorded / bare - 1, 3),
         "monolithic_reference": {"wall_s": round(reference, 3), "real_time_factor": round(sim / reference, 2)},
         "ratio_fmi_to_reference": round(bare / reference, 2),
-        "time_share_instrumented_run": {
-            "fmu_do_step": round(CALL_TIME["do_step"] / instrumented, 3),
-            "fmu_set_get": round(CALL_TIME["set_get"] / instrumented, 3),
-            "orchestration": round(1 - fmi_share, 3),
-        },
+        "current_loops_20khz": {"fmi_recording_real_time_factor": round(sim / fast_recorded, 2),
+                                "reference_real_time_factor": round(sim / fast_reference, 2),
+                                "ratio_fmi_recording_to_reference": round(fast_recorded / fast_reference, 2)},
+        "tick_split_us": {**{k: round(v, 2) for k, v in split.items()}, "sum": round(sum(split.values()), 2),
+                          "measured_recorded_tick": round(recorded / ticks * 1e6, 2)},
+        "per_model": models,
+        "per_component": {n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in c.items()}
+                          for n, c in costs.items()},
         "memory": memory,
     }
     print(json.dumps(result, indent=1))

@@ -126,8 +126,12 @@ class FmuBase(Fmi2Slave):
         self._tunable = frozenset(i for i, v in enumerate(ordered) if v.tunable)
         self._tunable_changed = False
         self._failed: str | None = None
+        self._n_outputs = real_outputs
+        self._checked_vrs: tuple = ((), ())  # the last value-reference lists get_real/set_real checked
         for i, var in enumerate(ordered):
             self.register_variable(self._scalar_variable(i, var))
+        if "logger" in kwargs:
+            _register_with_loader(self, kwargs.get("resources"))
 
     def _scalar_variable(self, index: int, var: Var):
         causality = getattr(Fmi2Causality, var.causality)
@@ -223,6 +227,7 @@ class FmuBase(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         # Failures return False (fmi2Discard) rather than raising: an exception would make
         # pythonfmu destroy the instance, and the master could no longer restore a state.
+        # The hot path of every FMU: _publish is inlined (one method call less per step).
         if self._failed:
             return False
         try:
@@ -230,7 +235,11 @@ class FmuBase(Fmi2Slave):
                 self._tunable_changed = False
                 self.parameters_changed(self.parameters())
             outputs = self.step(current_time, step_size, self._values[self._inputs])
-            self._publish(outputs, current_time + step_size)
+            if outputs is not None:
+                total = sum(outputs)  # one cheap pass: NaN or Inf anywhere makes total - total non-zero
+                if len(outputs) != self._n_outputs or total - total != 0.0:
+                    self._publish(outputs, current_time + step_size)
+                self._values[self._outputs] = outputs
         except FmuFailure:
             return False
         except ParameterError as error:
@@ -263,22 +272,50 @@ class FmuBase(Fmi2Slave):
         if raise_:
             raise FmuFailure(message)
 
-    # Fast batched access: one list lookup per value instead of pythonfmu's per-variable
-    # isinstance check and lambda call (DESIGN.md, "Per-call cost").
+    # Fast batched access for in-process hosts and pythonfmu's path: one list lookup per value
+    # instead of pythonfmu's per-variable isinstance check and lambda call (DESIGN.md, "Per-call
+    # cost"). A host passes the same value-reference list at every step: it is checked once.
+    # Through FMI the loader's fast path reads and writes _values itself (_fmi_fast_path).
     def get_real(self, vrs):
-        if not self._real_refs.issuperset(vrs):
-            raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
+        if vrs is not self._checked_vrs[0]:
+            self._check_real(vrs)
+            self._checked_vrs = (vrs, self._checked_vrs[1])
         values = self._values
         return [values[vr] for vr in vrs]
 
     def set_real(self, vrs, values):
-        if not self._real_refs.issuperset(vrs):
-            raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
+        if vrs is not self._checked_vrs[1]:
+            self._check_real(vrs)
+            if self._tunable.isdisjoint(vrs):  # a set of a tunable is never taken as checked
+                self._checked_vrs = (self._checked_vrs[0], vrs)
         store = self._values
         for vr, value in zip(vrs, values):
             store[vr] = value
-        if self._tunable and not self._tunable.isdisjoint(vrs):
+        if vrs is not self._checked_vrs[1]:
             self._tunable_changed = True
+
+    def _check_real(self, vrs) -> None:
+        if not self._real_refs.issuperset(vrs):
+            raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
+
+    # --- the loader's fast path (fmus/loader/fmu_loader.c) --------------------------------------
+    def _fmi_fast_path(self) -> tuple | None:
+        """What the FMU loader's fmi2SetReal/fmi2GetReal/fmi2DoStep use instead of pythonfmu's
+        per-call path: the value list (never rebound: state restore assigns into it), the bound
+        do_step, pythonfmu's log queue and its drain, and one tunable flag per value reference
+        (a set of a tunable still goes through set_real). None for a module that overrides
+        get_real or set_real: it keeps pythonfmu's path."""
+        cls = type(self)
+        if cls.get_real is not FmuBase.get_real or cls.set_real is not FmuBase.set_real:
+            return None
+        tunable = bytes(1 if i in self._tunable else 0 for i in range(len(self._vars)))
+        return (self._values, self.do_step, self.log_queue, self._drain_log, tunable)
+
+    def _drain_log(self) -> list[tuple[int, str, str]]:
+        """The messages logged since the last drain, as (status, category, text); clears the queue."""
+        entries = [(int(m.status), m.category, m.msg) for m in self.log_queue]
+        self.log_queue.clear()  # in place: pythonfmu and the loader hold this list
+        return entries
 
     # --- state save and restore ---------------------------------------------------------------
     def _get_fmu_state(self):
@@ -356,6 +393,24 @@ def _describe_release(root: Element) -> None:
         license_ = None
     if license_:
         root.set("license", license_)
+
+
+def _register_with_loader(slave: FmuBase, resources: str | None) -> None:
+    """Hand the loader (binaries/linux64/<Model>.so, our fmu_loader.c) the slave's fast path.
+
+    Called inside the loader's fmi2Instantiate, so it knows which instance this is. ctypes
+    opens the already loaded binary again (the same handle), with the GIL held (PyDLL). A
+    binary without the function (not our loader) leaves pythonfmu's path in place."""
+    fast = slave._fmi_fast_path()
+    if not resources or fast is None:
+        return
+    binary = Path(resources).parent / "binaries" / "linux64" / f"{slave.modelName}.so"
+    try:
+        register = ctypes.PyDLL(str(binary)).forklift_cosim_register
+    except (OSError, AttributeError):
+        return
+    register.argtypes, register.restype = [ctypes.py_object], ctypes.c_int
+    register(fast)
 
 
 def _repay_entry_module_reference(resources: str | None) -> None:

@@ -19,6 +19,14 @@
  * type of every value reference in a get/set call (a wrong one is fmi2Error, logged, and the
  * instance survives). Forwarding is one indirect call through a pointer resolved once.
  *
+ * The hot calls, fmi2SetReal, fmi2GetReal and fmi2DoStep, take a fast path of their own once the
+ * Python slave has registered itself (FmuBase calls forklift_cosim_register from its __init__,
+ * inside our fmi2Instantiate): set and get read and write the slave's value list directly, and
+ * doStep calls its bound do_step with vectorcall. pythonfmu's library would look each method up
+ * by name, build argument lists and flush the log buffer on every call; here the log is drained
+ * only when a message was logged. A set of a tunable parameter still goes through pythonfmu (the
+ * slave must notice the change), and so does everything else.
+ *
  * No Python headers are needed: the few Python C-API functions used are looked up by name and
  * their signatures are those of the stable ABI.
  */
@@ -125,6 +133,13 @@ typedef struct {
     int debug_logging;             /* the host's loggingOn / fmi2SetDebugLogging */
     int reported;                  /* a warning or error was logged during the current call */
     char name[256];
+    /* the fast path (forklift_cosim_register), all NULL until the slave registered */
+    void *values;       /* PyObject list: the slave's values, index = value reference */
+    void *do_step;      /* PyObject: the slave's bound do_step(t, h) -> bool */
+    void *log_queue;    /* PyObject list: pythonfmu's log queue of the slave */
+    void *drain_log;    /* PyObject: bound method returning [(status, category, message)] and clearing it */
+    char *tunable;      /* one flag per value reference: a set goes through pythonfmu */
+    size_t n_values;
 } Instance;
 
 /* pythonfmu drops every message, errors included, while debug logging is off. FMI 2.0 only
@@ -362,6 +377,194 @@ static void swap_runtime(const char *resources, const char *phase) {
     release(gil);
 }
 
+
+/* ---- the fast path ------------------------------------------------------------------------ */
+typedef void *PyObj;
+static struct {
+    int (*gil_ensure)(void);
+    void (*gil_release)(int);
+    PyObj (*float_from_double)(double);
+    double (*float_as_double)(PyObj);
+    int (*list_set_item)(PyObj, ptrdiff_t, PyObj); /* steals the item */
+    PyObj (*list_get_item)(PyObj, ptrdiff_t);      /* borrowed */
+    ptrdiff_t (*list_size)(PyObj);
+    PyObj (*vectorcall)(PyObj, PyObj const *, size_t, PyObj);
+    PyObj (*call_no_args)(PyObj);
+    int (*is_true)(PyObj);
+    void (*inc_ref)(PyObj);
+    void (*dec_ref)(PyObj);
+    PyObj (*err_occurred)(void);
+    void (*err_fetch)(PyObj *, PyObj *, PyObj *);
+    PyObj (*object_str)(PyObj);
+    const char *(*unicode_as_utf8)(PyObj);
+    PyObj (*get_attr)(PyObj, const char *);
+    PyObj (*tuple_get_item)(PyObj, ptrdiff_t);     /* borrowed */
+    ptrdiff_t (*tuple_size)(PyObj);
+    char *(*bytes_as_string)(PyObj);
+    ptrdiff_t (*bytes_size)(PyObj);
+    long (*long_as_long)(PyObj);
+    int resolved;                                  /* 1 all found, -1 some missing */
+} py;
+
+static int resolve_fast_path_api(void) {
+    if (py.resolved) return py.resolved;
+#define PY_API(field, symbol) if (!(*(void **)&py.field = dlsym(RTLD_DEFAULT, symbol))) { py.resolved = -1; return -1; }
+    PY_API(gil_ensure, "PyGILState_Ensure") PY_API(gil_release, "PyGILState_Release")
+    PY_API(float_from_double, "PyFloat_FromDouble") PY_API(float_as_double, "PyFloat_AsDouble")
+    PY_API(list_set_item, "PyList_SetItem") PY_API(list_get_item, "PyList_GetItem") PY_API(list_size, "PyList_Size")
+    PY_API(vectorcall, "PyObject_Vectorcall") PY_API(call_no_args, "PyObject_CallNoArgs")
+    PY_API(is_true, "PyObject_IsTrue") PY_API(inc_ref, "Py_IncRef") PY_API(dec_ref, "Py_DecRef")
+    PY_API(err_occurred, "PyErr_Occurred") PY_API(err_fetch, "PyErr_Fetch") PY_API(object_str, "PyObject_Str")
+    PY_API(unicode_as_utf8, "PyUnicode_AsUTF8") PY_API(get_attr, "PyObject_GetAttrString")
+    PY_API(tuple_get_item, "PyTuple_GetItem") PY_API(tuple_size, "PyTuple_Size")
+    PY_API(bytes_as_string, "PyBytes_AsString") PY_API(bytes_size, "PyBytes_Size") PY_API(long_as_long, "PyLong_AsLong")
+#undef PY_API
+    py.resolved = 1;
+    return 1;
+}
+
+/* The instance whose fmi2Instantiate (or fmi2Reset) is running on this thread: the one a
+ * registering slave belongs to. */
+static __thread Instance *registering;
+
+static void drop_fast_path(Instance *instance) {
+    if (!instance->values) return;
+    int gil = py.gil_ensure();
+    py.dec_ref(instance->values);
+    py.dec_ref(instance->do_step);
+    py.dec_ref(instance->log_queue);
+    py.dec_ref(instance->drain_log);
+    py.gil_release(gil);
+    free(instance->tunable);
+    instance->values = instance->do_step = instance->log_queue = instance->drain_log = NULL;
+    instance->tunable = NULL;
+}
+
+/* Called by the slave (FmuBase.__init__, through ctypes.PyDLL: the GIL is held) with what
+ * FmuBase._fmi_fast_path() returns: (values list, bound do_step, log queue list, bound drain
+ * method, bytes of tunable flags). 0: registered; -1: not inside our fmi2Instantiate, or the
+ * tuple is not as expected (the slow path stays). */
+EXPORT int forklift_cosim_register(PyObj fast) {
+    Instance *instance = registering;
+    if (!instance || !fast || resolve_fast_path_api() < 0 || py.tuple_size(fast) != 5) return -1;
+    PyObj values = py.tuple_get_item(fast, 0), do_step = py.tuple_get_item(fast, 1);
+    PyObj log_queue = py.tuple_get_item(fast, 2), drain_log = py.tuple_get_item(fast, 3);
+    PyObj tunable = py.tuple_get_item(fast, 4);
+    ptrdiff_t n = py.list_size(values);
+    if (n < 0 || py.list_size(log_queue) < 0 || py.bytes_size(tunable) != n || (size_t)n != config.n_types) {
+        if (py.err_occurred()) { PyObj a, b, c; py.err_fetch(&a, &b, &c); if (a) py.dec_ref(a); if (b) py.dec_ref(b); if (c) py.dec_ref(c); }
+        return -1;
+    }
+    char *flags = malloc((size_t)n + 1);
+    if (!flags) return -1;
+    memcpy(flags, py.bytes_as_string(tunable), (size_t)n);
+    drop_fast_path(instance);
+    py.inc_ref(values);
+    py.inc_ref(do_step);
+    py.inc_ref(log_queue);
+    py.inc_ref(drain_log);
+    instance->values = values;
+    instance->do_step = do_step;
+    instance->log_queue = log_queue;
+    instance->drain_log = drain_log;
+    instance->tunable = flags;
+    instance->n_values = (size_t)n;
+    return 0;
+}
+
+/* The pending Python exception as an fmi2Error message; the GIL is held. */
+static void log_python_error(Instance *instance, const char *call) {
+    PyObj type = NULL, value = NULL, traceback = NULL;
+    py.err_fetch(&type, &value, &traceback);
+    PyObj text = value ? py.object_str(value) : NULL;
+    const char *message = text ? py.unicode_as_utf8(text) : NULL;
+    if (!message && py.err_occurred()) { PyObj a, b, c; py.err_fetch(&a, &b, &c); if (a) py.dec_ref(a); if (b) py.dec_ref(b); if (c) py.dec_ref(c); }
+    log_to(instance->logger, instance->environment, instance->name, fmi2Error, "%s: %s", call,
+           message ? message : "a Python exception without a message");
+    instance->reported = 1;
+    if (text) py.dec_ref(text);
+    if (type) py.dec_ref(type);
+    if (value) py.dec_ref(value);
+    if (traceback) py.dec_ref(traceback);
+}
+
+/* What the slave logged during the call, to the relay (as pythonfmu's flush would); GIL held. */
+static void drain_log(Instance *instance) {
+    if (py.list_size(instance->log_queue) <= 0) return;
+    PyObj entries = py.call_no_args(instance->drain_log);
+    if (!entries) {
+        log_python_error(instance, "draining the FMU's log");
+        return;
+    }
+    ptrdiff_t n = py.list_size(entries);
+    for (ptrdiff_t k = 0; k < n; k++) {
+        PyObj entry = py.list_get_item(entries, k);
+        long status = py.long_as_long(py.tuple_get_item(entry, 0));
+        const char *category = py.unicode_as_utf8(py.tuple_get_item(entry, 1));
+        const char *message = py.unicode_as_utf8(py.tuple_get_item(entry, 2));
+        if (category && message && status >= fmi2OK && status <= fmi2Pending)
+            relay(instance, instance->name, (fmi2Status)status, category, "%s", message);
+    }
+    py.dec_ref(entries);
+    if (py.err_occurred()) log_python_error(instance, "draining the FMU's log");
+}
+
+static fmi2Status fast_set_real(Instance *instance, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2OK;
+    for (size_t k = 0; k < n; k++) {
+        PyObj value = py.float_from_double(v[k]);
+        if (!value || py.list_set_item(instance->values, (ptrdiff_t)vr[k], value) < 0) {
+            log_python_error(instance, "fmi2SetReal");
+            status = fmi2Error;
+            break;
+        }
+    }
+    py.gil_release(gil);
+    return status;
+}
+
+static fmi2Status fast_get_real(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2OK;
+    for (size_t k = 0; k < n; k++) {
+        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
+        double value = item ? py.float_as_double(item) : -1.0;
+        if (value == -1.0 && py.err_occurred()) {
+            log_python_error(instance, "fmi2GetReal");
+            status = fmi2Error;
+            break;
+        }
+        v[k] = value;
+    }
+    py.gil_release(gil);
+    return status;
+}
+
+static fmi2Status fast_do_step(Instance *instance, fmi2Real t, fmi2Real h) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2Error;
+    PyObj args[2] = {py.float_from_double(t), py.float_from_double(h)};
+    if (args[0] && args[1]) {
+        PyObj result = py.vectorcall(instance->do_step, args, 2, NULL);
+        if (result) {
+            int ok = py.is_true(result);
+            py.dec_ref(result);
+            status = ok > 0 ? fmi2OK : fmi2Discard;
+            if (ok < 0) log_python_error(instance, "fmi2DoStep");
+        } else {
+            log_python_error(instance, "fmi2DoStep");
+        }
+    } else {
+        log_python_error(instance, "fmi2DoStep");
+    }
+    if (args[0]) py.dec_ref(args[0]);
+    if (args[1]) py.dec_ref(args[1]);
+    drain_log(instance);
+    py.gil_release(gil);
+    return status;
+}
+
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
@@ -408,9 +611,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     instance->relayed.logger = relay;
     instance->relayed.componentEnvironment = instance;
     swap_runtime(resources, "swap_in");
+    registering = instance;
     instance->real = real_Instantiate(name, type, guid, location, &instance->relayed, visible, 1);
+    registering = NULL;
     swap_runtime(resources, "swap_out");
     if (!instance->real) {
+        drop_fast_path(instance);
         free(instance);
         return NULL;
     }
@@ -427,6 +633,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
+    drop_fast_path(c);
     real_FreeInstance(REAL(c));
     free(c);
 }
@@ -457,14 +664,31 @@ static int wrong_types(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                                 \
         FORWARD(name, (instance->real, vr, n, v));                                                           \
     }
-ACCESS(GetReal, 'R', fmi2Real)
 ACCESS(GetInteger, 'I', fmi2Integer)
 ACCESS(GetBoolean, 'B', fmi2Boolean)
 ACCESS(GetString, 'S', fmi2String)
-ACCESS(SetReal, 'R', const fmi2Real)
 ACCESS(SetInteger, 'I', const fmi2Integer)
 ACCESS(SetBoolean, 'B', const fmi2Boolean)
 ACCESS(SetString, 'S', const fmi2String)
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    if (wrong_types(c, vr, n, 'R', "fmi2GetReal")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    if (instance->values) return checked(instance, fast_get_real(instance, vr, n, v), "fmi2GetReal");
+    return checked(instance, real_GetReal(instance->real, vr, n, v), "fmi2GetReal");
+}
+
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    if (wrong_types(c, vr, n, 'R', "fmi2SetReal")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    int tunable = 0;
+    if (instance->values)
+        for (size_t k = 0; k < n && !tunable; k++) tunable = instance->tunable[vr[k]];
+    if (instance->values && !tunable) return checked(instance, fast_set_real(instance, vr, n, v), "fmi2SetReal");
+    return checked(instance, real_SetReal(instance->real, vr, n, v), "fmi2SetReal");
+}
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]) {
     ((Instance *)c)->debug_logging = on; /* pythonfmu itself stays on: the relay filters */
@@ -481,7 +705,16 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(ExitInitializationMode, (instance->real)); }
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate, (instance->real)); }
-EXPORT fmi2Status fmi2Reset(fmi2Component c) { FORWARD(Reset, (instance->real)); }
+EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    /* pythonfmu may make a new slave: drop the old one's fast path; a new slave registers again */
+    drop_fast_path(c);
+    registering = c;
+    Instance *instance = c;
+    instance->reported = 0;
+    fmi2Status status = real_Reset(instance->real);
+    registering = NULL;
+    return checked(instance, status, "fmi2Reset");
+}
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(GetFMUstate, (instance->real, s)); }
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { FORWARD(SetFMUstate, (instance->real, s)); }
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(FreeFMUstate, (instance->real, s)); }
@@ -508,7 +741,12 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueR
     FORWARD(GetRealOutputDerivatives, (instance->real, vr, n, order, value));
 }
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
-    FORWARD(DoStep, (instance->real, t, h, no_prior_state));
+    Instance *instance = c;
+    if (instance->values) {
+        instance->reported = 0;
+        return checked(instance, fast_do_step(instance, t, h), "fmi2DoStep");
+    }
+    return checked(instance, real_DoStep(instance->real, t, h, no_prior_state), "fmi2DoStep");
 }
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(CancelStep, (instance->real)); }
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
