@@ -139,6 +139,7 @@ class CurrentLoop:
         self._tracking_time = tracking_time
         self._pi = PID(kp=1.0, ki=1.0, antiwindup="backcalc", tracking_time=tracking_time)
         self._design_dt = math.nan
+        self._stable_designs: set[tuple] = set()  # designs check_stable() passed (it is pure in them)
         self.design(sample_time)
         self.reset()
 
@@ -216,7 +217,12 @@ class CurrentLoop:
             if not dt > 0.0:
                 raise ValueError(f"CurrentLoop.step: dt must be > 0 s, got {dt!r}")
             self.design(dt)
-            self.check_stable()
+            # The master's h = (n + d)/1e9 - n/1e9 takes ~20 values one ulp apart, alternating from
+            # step to step: check each design once, not at every change (the check costs ~0.3 ms).
+            design = (dt, self.kp, self.ki, self.loop_gain, self.resistance, self.inductance, self.pwm_delay)
+            if design not in self._stable_designs:
+                self.check_stable()
+                self._stable_designs.add(design)
         pi = self._pi
         if v_bus != self._v_bus:
             pi.set_limits(-v_bus, v_bus)

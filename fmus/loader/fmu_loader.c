@@ -544,9 +544,11 @@ static fmi2Status fast_get_real(Instance *instance, const fmi2ValueReference vr[
 static fmi2Status fast_do_step(Instance *instance, fmi2Real t, fmi2Real h) {
     int gil = py.gil_ensure();
     fmi2Status status = fmi2Error;
-    PyObj args[2] = {py.float_from_double(t), py.float_from_double(h)};
+    /* slot 0 is free for the bound method's self (PY_VECTORCALL_ARGUMENTS_OFFSET): no copy */
+    PyObj slots[3] = {NULL, py.float_from_double(t), py.float_from_double(h)};
+    PyObj *args = slots + 1;
     if (args[0] && args[1]) {
-        PyObj result = py.vectorcall(instance->do_step, args, 2, NULL);
+        PyObj result = py.vectorcall(instance->do_step, args, 2 | ((size_t)1 << (8 * sizeof(size_t) - 1)), NULL);
         if (result) {
             int ok = py.is_true(result);
             py.dec_ref(result);
