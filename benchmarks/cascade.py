@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import tempfile
 import time
 from dataclasses import replace
@@ -111,18 +110,15 @@ def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimul
     return clock.elapsed
 
 
-def _median_us(function, samples, repeats=3) -> float:
-    """Median over `repeats` passes of the mean time per sample [us]."""
-    passes = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for sample in samples:
-            function(*sample)
-        passes.append((time.perf_counter() - start) / len(samples) * 1e6)
-    return statistics.median(passes)
+def _pass_us(function, samples) -> float:
+    """Mean time per sample [us] of one pass over the samples."""
+    start = time.perf_counter()
+    for sample in samples:
+        function(*sample)
+    return (time.perf_counter() - start) / len(samples) * 1e6
 
 
-def component_costs(system, directory, steps: int) -> dict:
+def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
     """Per component: law, FmuBase and FMI-cycle cost per step [us], on captured inputs."""
     CapturingSimulator.captured = {}
     capture_stop = min(system.stop_time_ns, 2_000_000_000)
@@ -141,28 +137,31 @@ def component_costs(system, directory, steps: int) -> dict:
             fresh.initialize(execution.parameters[name], execution.input_starts[name], 0.0)
             made[layer] = fresh
         instance = made["in_process"].instance
-        law = _median_us(lambda t, h, u: instance.step(t, h, u), samples)
-        # the in-process instance's state is now past the samples; a fresh one for the full cycle
+        # a second in-process instance for the full FmuBase cycle (the first one's state runs ahead)
         base_sim = InProcessSimulator.factory(name, Path(directory) / f"{component.fmu}.fmu")
         base_sim.configure(made["fmi"].input_names, made["fmi"].output_names)
         base_sim.initialize(execution.parameters[name], execution.input_starts[name], 0.0)
         base = base_sim.instance
         in_vr, out_vr = base_sim._in_vr, base_sim._out_vr
+        fmi = made["fmi"]
 
         def base_cycle(t, h, u):
             base.set_real(in_vr, u)
             base.do_step(t, h)
             base.get_real(out_vr)
 
-        full = _median_us(base_cycle, samples)
-        fmi = made["fmi"]
-
         def fmi_cycle(t, h, u):
             fmi.set_inputs(u)
             fmi.do_step(t, h)
             fmi.get_outputs()
 
-        cycle = _median_us(fmi_cycle, samples)
+        # Interleaved passes, the minimum of each: the least disturbed by the machine's other load.
+        passes: dict[str, list[float]] = {"law": [], "full": [], "cycle": []}
+        for _ in range(rounds):
+            passes["law"].append(_pass_us(lambda t, h, u: instance.step(t, h, u), samples))
+            passes["full"].append(_pass_us(base_cycle, samples))
+            passes["cycle"].append(_pass_us(fmi_cycle, samples))
+        law, full, cycle = (min(passes[k]) for k in ("law", "full", "cycle"))
         fmi.terminate()
         costs[name] = {"model": component.fmu, "steps_per_tick": TICK_NS / component.period_ns,
                        "law_us": law, "fmu_base_us": full - law, "c_bridge_us": cycle - full, "fmi_cycle_us": cycle}
@@ -188,6 +187,10 @@ def main() -> None:
     sim = args.stop_time
     ticks = round(sim * 1e9 / TICK_NS)
     with tempfile.TemporaryDirectory() as tmp:
+        # warm-up (first-call costs of the libraries, the page cache), not timed
+        warm = replace(system, stop_time_ns=min(system.stop_time_ns, 1_000_000_000))
+        timed_run(warm, directory, record=Path(tmp) / "warm.mcap")
+        timed_run(warm, directory, factory=InProcessSimulator.factory)
         bare = timed_run(system, directory)
         recorded = timed_run(system, directory, record=Path(tmp) / "trace.mcap")
         trace_bytes = (Path(tmp) / "trace.mcap").stat().st_size
