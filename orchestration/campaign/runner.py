@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import signal
@@ -14,7 +15,7 @@ from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
 
-from forklift_cosim.orchestration.campaign.spec import (COMPLETED_STATUSES, Verdict, Campaign, RunPoint, Run,
+from forklift_cosim.orchestration.campaign.spec import (Verdict, Campaign, RunPoint, Run,
                                                         campaign_file, load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
 from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
@@ -88,14 +89,28 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn)
     finally:
         FmuArchive.clear_cache()
-    out_dir = Path(out if out is not None else default_out(campaign)).resolve()
+    from forklift_cosim.orchestration.engine.files import OutputLock, output_dir
+
+    out_dir = output_dir(Path(out if out is not None else default_out(campaign)), "--out").resolve()
+    lock = OutputLock(out_dir, "--out").acquire()  # a second campaign into this folder: "in use by process N"
+    atexit.register(lock.release)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    # A filtered run reports on its selection only, so it writes beside the full summary, not over it.
+    report_dir = out_dir / "filtered" if filters else out_dir
+    for stale in ("summary.csv", "summary.json", "junit.xml", "report.html"):  # rewritten at the end; a
+        (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
     records: dict[str, dict] = {}
     if resume:
         for run in runs:
             record = read_record(runs_dir / run.id / "metrics.json")
-            if record and record.get("hash") == run.hash and record.get("status") in COMPLETED_STATUSES:
+            # --resume keeps a run that ended (ok with its trace still there, or failed in the simulation);
+            # crashed and timed-out runs, and ok runs whose trace was deleted, run again
+            timed_out = "timed out" in str(record.get("error") or "") if record else False
+            trace_kept = record is not None and (record.get("status") != "ok"
+                                                 or (runs_dir / run.id / "trace.mcap").exists())
+            if record and record.get("hash") == run.hash and record.get("status") in ("ok", "failed") \
+                    and not timed_out and trace_kept:
                 records[run.id] = record
     todo = [run for run in runs if run.id not in records]
     workers = workers or cpu_count()
@@ -123,7 +138,8 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         progress.close()
         _restore_sigterm(previous)
     if report:
-        paths = campaign_report.write_reports(campaign, runs, records, out_dir)
+        report_dir.mkdir(parents=True, exist_ok=True)
+        paths = campaign_report.write_reports(campaign, runs, records, report_dir)
         paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
     results = [judge(run, records.get(run.id)) for run in runs]
@@ -139,6 +155,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
             else:
                 reasons = [v.reason for v in verdicts if not v.passed]
             print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
+    lock.release()
     if interrupted:
         return ExitCode.INTERRUPTED
     return ExitCode.OK if passed == len(runs) else ExitCode.FAILED

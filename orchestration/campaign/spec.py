@@ -27,11 +27,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
+from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, EventSpec, SystemSpec,
                                                        parse_event, suggest)
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
 COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
+# (--resume runs crashed and timed-out runs again, see runner.run_campaign)
+MAX_RUNS = 100_000  # the most runs one campaign may expand to (campaigns/README.md, "Limits")
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
 
@@ -428,7 +431,12 @@ def _parse_scenario(table, index: int, where: str, defaults: tuple[dict[str, Val
         raise BadInput(f"{where}: sets both 'slope' [rad] and 'grade' [%]; give one of them")
     default_settings, default_events = defaults
     repeats = _int(f"{where}.repeats", table.get("repeats", campaign_table.get("repeats", 1)), 1)
+    if repeats > MAX_RUNS:
+        raise BadInput(f"{where}.repeats: {repeats} is more than a campaign may run ({MAX_RUNS})")
     seed = _int(f"{where}.seed", table.get("seed", campaign_table.get("seed", 0)), 0)
+    if seed + repeats - 1 > INT32_MAX:  # seeds are FMU Integers: 32 bits, no wrap-around
+        raise BadInput(f"{where}.seed: seeds {seed} .. {seed + repeats - 1} do not fit a 32-bit Integer "
+                       f"(at most {INT32_MAX})")
     criteria = _criteria(campaign_table.get("criteria", []), f"{campaign_where}.criteria", None) + \
         _criteria(table.get("criteria", []), f"{where}.criteria", warn)
     return Scenario(name, where, merge(default_settings, own), default_events + events, grid, zipped, cases, criteria,

@@ -23,8 +23,12 @@ half the time (benchmarks/recording_sdk.py). Both write the same channels, schem
 summary; the SDK stores channel records in first-message order, so each /signals channel carries
 its component's index in the system ("index" metadata), which Trace.components() sorts by.
 
+Atomic: the file is written as `<path>.<pid>.partial` and renamed to `path` by finish(), so a
+reader of `path` never sees a run in progress, and a run that fails to start leaves the previous
+trace in place.
+
 Crash safety: messages go into zstd chunks of `chunk_size` bytes (uncompressed), each written to
-disk when full. A process killed before finish() leaves a file without summary or footer; its
+disk when full. A process killed before finish() leaves its .partial file without summary or footer; its
 header, metadata, attachments and every complete chunk remain readable (trace.Trace reads
 such files in a lenient streaming mode). What is lost is the chunk in progress, a few seconds
 of simulated time at the default rates.
@@ -34,6 +38,8 @@ from __future__ import annotations
 
 import math
 import mimetypes
+import os
+from pathlib import Path
 from math import gcd
 from typing import Callable, Sequence
 
@@ -41,6 +47,9 @@ import orjson
 from mcap.writer import CompressionType, Writer
 
 from . import foxglove
+from .errors import BadInput
+from .files import partial_path
+from .values import JSON_TYPES
 from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo
 
 SIGNALS_TOPIC_PREFIX = "/signals/"
@@ -54,7 +63,7 @@ POSE_OUTPUTS = ("x", "y", "yaw")
 FORK_HEIGHT_OUTPUT = "fork_height"
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
-_STATUS_LEVEL = {"ok": "info", "failed": "error", "interrupted": "warning"}
+_STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
 
 
 def signal_schema(component: ComponentInfo) -> dict:
@@ -66,11 +75,13 @@ def signal_schema(component: ComponentInfo) -> dict:
                 raise ValueError(f"component '{component.name}': variable name '{name}' appears twice "
                                  "(or is 't', which the trace reserves for time)")
             unit = component.units.get(name, "")
+            fmi_type = component.types.get(name, "Real")
             properties[name] = {
-                "type": "number",
+                "type": JSON_TYPES[fmi_type],  # a non-finite Real is written null (JSON has no NaN)
                 "description": f"{causality} [{unit}]" if unit else causality,
                 "unit": unit,
                 "causality": causality,
+                "fmi_type": fmi_type,
             }
     return {
         "title": f"{component.model_name} signals",
@@ -164,6 +175,7 @@ class McapRecorder(Observer):
         self._writer = None
         self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
         self._handlers: list[Callable] = []
+        self._initial_writers: dict[int, Callable] = {}
         self._lines: dict[str, list] = {}
         self._last_t_ns = 0
         self._finished = False
@@ -219,7 +231,11 @@ class McapRecorder(Observer):
         if run.scene.get("pallet"):
             static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
 
-        writer = self._writer = self.writer_factory(self.path, self.chunk_size)
+        self._partial = None if self.path is None else partial_path(Path(self.path))  # None: a live view
+        try:
+            writer = self._writer = self.writer_factory(self._partial, self.chunk_size)
+        except OSError as error:
+            raise BadInput(f"{self.path}: cannot write the trace: {error.strerror or error}") from None
         writer.start(library="forklift-cosim")
         writer.add_metadata("run", {
             "system": run.system_name,
@@ -244,6 +260,7 @@ class McapRecorder(Observer):
         self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
         self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
         self._handlers = [self._ignore] * len(run.components)
+        self._initial_writers: dict[int, Callable] = {}
         for index, (call_every, signal_stride, scene_stride) in plan.items():
             component = run.components[index]
             write_signals = None
@@ -256,6 +273,7 @@ class McapRecorder(Observer):
                     "index": str(index),  # the system's order; writers may store channels otherwise
                 })
                 write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
+                self._initial_writers[index] = write_signals
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
@@ -308,6 +326,12 @@ class McapRecorder(Observer):
         entities += [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
 
+    def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:
+        """The t = 0 row of every recorded component (its signals only; the scene starts with the steps)."""
+        writer = self._initial_writers.get(component)
+        if writer is not None:
+            writer(0, inputs, outputs)
+
     def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         if t_ns > self._last_t_ns:
             self._last_t_ns = t_ns
@@ -342,5 +366,7 @@ class McapRecorder(Observer):
             self._writer.finish()
         finally:
             self._writer.close()
+            if self._partial is not None:
+                os.replace(self._partial, self.path)
         if status not in FINISH_STATUSES:
             raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")

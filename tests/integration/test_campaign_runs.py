@@ -38,11 +38,11 @@ name = "cases"
 [[scenarios.list]]
 name = "nominal"
 [[scenarios.list]]
-name = "nan_payload"
-events = [{ time = 0.5, action = "override", target = "plant.payload_mass", value = nan }]
+name = "bad_steer"  # within the variable's min/max, refused by the FMU at initialization
+set = { "plant.steer_angle_max" = 1.5 }
 [[scenarios.list]]
 name = "bad_mass"
-set = { "plant.mass_empty" = -5.0 }
+set = { "plant.mass_empty" = 0.0 }
 
 [[scenarios]]
 name = "missed"  # runs fine, but 2 s are not enough to finish half the path
@@ -81,10 +81,10 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
     out = tmp_path / "out"
     assert run(source, out, fmu_dir, "--workers", "2") == 1
     records = {name: json.loads(data) for name, (_, data) in metrics_files(out).items()}
-    assert set(records) == {"cases-nominal", "missed", "cases-nan_payload", "cases-bad_mass"}
+    assert set(records) == {"cases-nominal", "missed", "cases-bad_steer", "cases-bad_mass"}
     assert records["cases-nominal"]["status"] == "ok"
-    assert records["cases-nan_payload"]["status"] == "failed"
-    assert "payload_mass" in records["cases-nan_payload"]["error"] and "nan" in records["cases-nan_payload"]["error"]
+    assert records["cases-bad_steer"]["status"] == "failed"
+    assert "steer_angle_max" in records["cases-bad_steer"]["error"]
     assert records["cases-bad_mass"]["status"] == "failed" and "mass_empty" in records["cases-bad_mass"]["error"]
     assert all(len(r["hash"]) == 64 for r in records.values())
     stdout = capsys.readouterr().out
@@ -111,9 +111,9 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
 
     def crash_the_first_worker():  # a segfault in native FMU code, as the campaign sees it
         deadline = time.monotonic() + 30
-        while not cp._live and time.monotonic() < deadline:
+        # once the worker writes its trace it is running the FMUs, with faulthandler enabled
+        while not list(out.glob("runs/*/trace.mcap.*.partial")) and time.monotonic() < deadline:
             time.sleep(0.02)
-        time.sleep(0.5)
         for pid in list(cp._live)[:1]:
             os.kill(pid, signal.SIGSEGV)
 
