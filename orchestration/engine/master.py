@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import reduce
+from operator import itemgetter
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
@@ -212,12 +213,9 @@ class Master:
                     outputs = self.values[self.output_offset[k]:self.output_offset[k] + self.n_outputs[k]]
                     for observer in observers:
                         observer.on_initial(k, inputs, outputs)
-            values, sources, offsets, n_outputs = self.values, self.input_source, self.output_offset, self.n_outputs
-            simulators, due, transfers, hyper = self.simulators, self.due, self._transfers, self.hyperperiod
-            biases = self.biases
+            values, sources, n_outputs = self.values, self.input_source, self.n_outputs
+            simulators, transfers, hyper = self.simulators, self._transfers, self.hyperperiod
             steps = [0] * count
-            periods = self.periods
-            delays = self.delays
             pending: list[list[float] | None] = [None] * count
             base = self.base_tick
             jacobi = self.jacobi
@@ -227,6 +225,7 @@ class Master:
                        for k, s in enumerate(simulators)]
             numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
             numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
+            plans = self._plans(sources, subscribers, fixed_h, numeric)
             next_tick = schedule[0].tick if schedule else ticks + 1
             interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
             for tick in range(ticks):
@@ -240,37 +239,36 @@ class Master:
                         next_action += 1
                     next_tick = schedule[next_action].tick if next_action < len(schedule) else ticks + 1
                     sources = self.input_source
+                    plans = self._plans(sources, subscribers, fixed_h, numeric)
                 for _, update in active:
                     update(tick)
                 t_ns = tick * base
                 t = t_ns / 1e9
-                phase = tick % hyper
-                for k in due[phase]:
-                    simulator = simulators[k]
-                    inputs = [values[i] for i in sources[k]]
-                    if biases[k]:
-                        for i, bias in biases[k].items():
-                            inputs[i] += bias
-                    simulator.set_inputs(inputs)
+                for k, gather, bias, set_inputs, do_step, get_outputs, period, h, n_numeric, first, end, delayed, \
+                        subscribed in plans[tick % hyper]:
+                    inputs = gather(values)
+                    if bias:
+                        for i, value in bias.items():
+                            inputs[i] += value
+                    set_inputs(inputs)
                     # libcosim's arithmetic: t = n/1e9, h = (n + d)/1e9 - t, so Jacobi runs are bit-identical
-                    step = fixed_h[k] or (t_ns + periods[k]) / 1e9 - t
-                    simulator.do_step(t, step)
-                    outputs = simulator.get_outputs()
-                    total = sum(outputs) if numeric[k] is None else sum(outputs[:numeric[k]])
+                    step = h or (t_ns + period) / 1e9 - t
+                    do_step(t, step)
+                    outputs = get_outputs()
+                    total = sum(outputs) if n_numeric is None else sum(outputs[:n_numeric])
                     if total - total != 0.0:
                         self._raise_non_finite(k, outputs, t + step)
-                    offset = offsets[k]
-                    if delays[k]:
+                    if delayed:
                         if pending[k] is not None:
-                            values[offset:offset + n_outputs[k]] = pending[k]
+                            values[first:end] = pending[k]
                         pending[k] = outputs
                     else:
-                        values[offset:offset + n_outputs[k]] = outputs
-                    if subscribers[k]:
+                        values[first:end] = outputs
+                    if subscribed:
                         steps[k] += 1
-                        for on_step, every in subscribers[k]:
+                        for on_step, every in subscribed:
                             if steps[k] % every == 0:
-                                on_step(k, t_ns + self.periods[k], inputs, outputs)
+                                on_step(k, t_ns + period, inputs, outputs)
                 if jacobi:
                     for destination, source in transfers[(tick + 1) % hyper]:
                         values[destination] = values[source]
@@ -306,6 +304,19 @@ class Master:
             raise ObserverFailed(self.finish_failures)
         return tick
 
+    def _plans(self, sources, subscribers, fixed_h, numeric) -> list[list[tuple]]:
+        """Per phase of the hyperperiod, what each due component's step needs, in order: its index,
+        a gatherer of its inputs from the slots, its bias dict (kept, the actions edit it), its bound
+        set/step/get, period, fixed h, numeric output count, output slice, delay and subscribers.
+        Rebuilt whenever an action re-routes an input."""
+        steps = []
+        for k, simulator in enumerate(self.simulators):
+            first = self.output_offset[k]
+            steps.append((k, _gatherer(sources[k]), self.biases[k], simulator.set_inputs, simulator.do_step,
+                          simulator.get_outputs, self.periods[k], fixed_h[k], numeric[k], first,
+                          first + self.n_outputs[k], self.delays[k], subscribers[k]))
+        return [[steps[k] for k in due] for due in self.due]
+
     def _publish_initial_outputs(self):
         for k, simulator in enumerate(self.simulators):
             if self.n_outputs[k]:
@@ -323,3 +334,14 @@ class Master:
         name, value = next((n, v) for n, v in zip(names, outputs)
                            if not isinstance(v, str) and not math.isfinite(v))
         raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
+
+
+def _gatherer(slots: Sequence[int]) -> Callable[[list], list]:
+    """A function reading the given slots into a new list (itemgetter: no Python loop)."""
+    if len(slots) >= 2:
+        get = itemgetter(*slots)
+        return lambda values: list(get(values))
+    if len(slots) == 1:
+        slot = slots[0]
+        return lambda values: [values[slot]]
+    return lambda values: []
