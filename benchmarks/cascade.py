@@ -6,14 +6,17 @@ Prints JSON, for runs of --stop-time simulated seconds (default 30):
   FMI / reference; the same with 20 kHz current loops (plant still 10 kHz);
 - the split of one 0.1 ms tick, each part measured on its own:
     law        each component's own step() (the module's law call), in-process;
-    fmu_base   FmuBase's set_real + do_step + get_real called directly (no FMI), minus the law;
+    fmu_base   FmuBase's do_step called directly (no FMI; the inputs written into its value
+               list, as the loader's fmi2SetReal does) minus the law;
     c_bridge   the FMI cycle through ctypes (fmi2SetReal + fmi2DoStep + fmi2GetReal on the
-               FMU binary, what FmiSimulator does) minus the two above;
+               FMU binary, what FmiSimulator does) minus the two above: ctypes, the loader,
+               the GIL, the values in and out;
     master     the master's loop with simulators that do nothing;
     recording  the recorded run minus the bare one.
   The per-component figures come from replaying inputs captured in a cascade run, so the laws
   see realistic signals; each cost is counted as often per tick as the component steps.
-- per FMU model, the per-call overhead: FMI cycle minus the law's own step [us].
+- per FMU model, the per-call overhead: FMI cycle minus the law's own step [us]; per component
+  also in_process_get_set_us, FmuBase's Python get_real/set_real (what the reference runs).
 The runs are interleaved in one process so the ratios are fair on a shared machine; the FMU
 loading and the tracker's gain design (one-off) are excluded by timing the loop only.
 With --memory-minutes M it also samples the resident memory over M simulated minutes.
@@ -150,21 +153,29 @@ def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
             base.do_step(t, h)
             base.get_real(out_vr)
 
+        inputs_slice = base._inputs
+
+        def base_step(t, h, u):  # what the FMI path still runs in Python: the inputs land, do_step
+            base._values[inputs_slice] = u
+            base.do_step(t, h)
+
         def fmi_cycle(t, h, u):
             fmi.set_inputs(u)
             fmi.do_step(t, h)
             fmi.get_outputs()
 
         # Interleaved passes, the minimum of each: the least disturbed by the machine's other load.
-        passes: dict[str, list[float]] = {"law": [], "full": [], "cycle": []}
+        passes: dict[str, list[float]] = {"law": [], "step": [], "full": [], "cycle": []}
         for _ in range(rounds):
             passes["law"].append(_pass_us(lambda t, h, u: instance.step(t, h, u), samples))
+            passes["step"].append(_pass_us(base_step, samples))
             passes["full"].append(_pass_us(base_cycle, samples))
             passes["cycle"].append(_pass_us(fmi_cycle, samples))
-        law, full, cycle = (min(passes[k]) for k in ("law", "full", "cycle"))
+        law, step, full, cycle = (min(passes[k]) for k in ("law", "step", "full", "cycle"))
         fmi.terminate()
         costs[name] = {"model": component.fmu, "steps_per_tick": TICK_NS / component.period_ns,
-                       "law_us": law, "fmu_base_us": full - law, "c_bridge_us": cycle - full, "fmi_cycle_us": cycle}
+                       "law_us": law, "fmu_base_us": step - law, "c_bridge_us": cycle - step, "fmi_cycle_us": cycle,
+                       "in_process_get_set_us": full - step}
     return costs
 
 
