@@ -78,6 +78,12 @@ def phase_margin_deg(g: float, delay: bool = True) -> float:
     return math.degrees(0.5 * math.pi - (1.5 if delay else 0.5) * theta_c)
 
 
+# A step that differs from the designed period by less than this (relative) keeps the design: the
+# master's h = (n + d)/1e9 - n/1e9 takes values some ulps apart from step to step (1e-9 relative at
+# t = 1000 s, h = 0.1 ms), which are one rate, not many. A real rate change is percent-sized.
+RATE_TOLERANCE = 1e-6
+
+
 def closed_loop_poles(resistance, inductance, kp, ki, ts, delay: bool = True) -> np.ndarray:
     """Poles of the sampled loop: PI C(z) on the ZOH RL circuit, with or without the one-sample delay."""
     a = math.exp(-resistance * ts / inductance)
@@ -95,7 +101,7 @@ class CurrentLoop:
 
     With pwm_delay (default) the returned voltage is the one computed at the previous call.
 
-    bandwidth_hz None (or 0) = auto_bandwidth(f_s), redesigned whenever dt changes; kp [V/A] and
+    bandwidth_hz None (or 0) = auto_bandwidth(f_s), redesigned whenever the rate changes (dt beyond RATE_TOLERANCE); kp [V/A] and
     ki [V/(A s)], when given, replace the design (both fixed, whatever dt).
     """
 
@@ -113,7 +119,7 @@ class CurrentLoop:
         pwm_delay: bool = True,
     ):
         """resistance [ohm], inductance [H], motor_constant k_e [V s/rad], bandwidth_hz [Hz] (None/0 = auto),
-        sample_time [s]: the rate designed for until step() is called with another dt."""
+        sample_time [s]: the rate designed for until step() is called at another rate."""
         _check_positive("resistance", resistance)
         _check_positive("inductance", inductance)
         _check_positive("motor_constant", motor_constant)
@@ -139,7 +145,6 @@ class CurrentLoop:
         self._tracking_time = tracking_time
         self._pi = PID(kp=1.0, ki=1.0, antiwindup="backcalc", tracking_time=tracking_time)
         self._design_dt = math.nan
-        self._stable_designs: set[tuple] = set()  # designs check_stable() passed (it is pure in them)
         self.design(sample_time)
         self.reset()
 
@@ -213,16 +218,11 @@ class CurrentLoop:
         """Winding voltage [V] for the next period, within +-v_bus."""
         if not v_bus >= 0.0:  # also rejects NaN
             raise ValueError(f"CurrentLoop.step: v_bus must be >= 0 V, got {v_bus!r}")
-        if dt != self._design_dt:
+        if not abs(dt - self._design_dt) <= RATE_TOLERANCE * dt:  # also true at the first step (NaN)
             if not dt > 0.0:
                 raise ValueError(f"CurrentLoop.step: dt must be > 0 s, got {dt!r}")
             self.design(dt)
-            # The master's h = (n + d)/1e9 - n/1e9 takes ~20 values one ulp apart, alternating from
-            # step to step: check each design once, not at every change (the check costs ~0.3 ms).
-            design = (dt, self.kp, self.ki, self.loop_gain, self.resistance, self.inductance, self.pwm_delay)
-            if design not in self._stable_designs:
-                self.check_stable()
-                self._stable_designs.add(design)
+            self.check_stable()  # ~0.3 ms: once per rate
         pi = self._pi
         if v_bus != self._v_bus:
             pi.set_limits(-v_bus, v_bus)

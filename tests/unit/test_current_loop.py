@@ -76,6 +76,20 @@ def test_auto_bandwidth_follows_the_rate_with_a_cap():
     assert auto_bandwidth(50_000) == 2_000.0
 
 
+def test_a_step_some_ulps_off_keeps_the_design_and_a_new_rate_redesigns():
+    """The master's h = (n + d)/1e9 - n/1e9 is one rate in several doubles: the gains stay; at a
+    rate change (10 kHz -> 5 kHz) the law redesigns for the new rate."""
+    loop = CurrentLoop.for_drive_motor(PlantParams())
+    loop.step(1.0, 0.0, 0.0, 48.0, 1e-4)
+    gains = (loop.kp, loop.ki)
+    for n in range(1, 200):
+        t = n * 100_000
+        loop.step(1.0, 0.0, 0.0, 48.0, (t + 100_000) / 1e9 - t / 1e9)
+        assert (loop.kp, loop.ki) == gains and loop.sample_rate_hz == 10_000.0
+    loop.step(1.0, 0.0, 0.0, 48.0, 2e-4)
+    assert loop.sample_rate_hz == 5_000.0 and loop.bandwidth_hz == 500.0 and loop.kp < gains[0]
+
+
 @pytest.mark.parametrize("motor", MOTORS)
 @pytest.mark.parametrize("rate_hz", RATES_HZ)
 def test_gains_cancel_the_sampled_electrical_pole(motor, rate_hz):
