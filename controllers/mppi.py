@@ -161,17 +161,17 @@ class PathMPPISettings:
     """
 
     path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
-    batch_size: int = setting(1000, "", "K, rollouts per iteration")
-    time_steps: int = setting(56, "", "T, steps per rollout")
+    batch_size: int = setting(1000, "", "K, rollouts per iteration", min=2)
+    time_steps: int = setting(56, "", "T, steps per rollout", min=20, max=1000)
     model_dt: float = setting(0.05, "s", "duration of a rollout step", min=0.0)
-    iteration_count: int = setting(1, "", "MPPI iterations per control period")
+    iteration_count: int = setting(1, "", "MPPI iterations per control period", min=1, max=100)
     temperature: float = setting(0.3, "1", "lambda of the softmax over the costs (§13.5)", min=0.0)
     gamma: float = setting(0.015, "1", "weight of the control cost (gamma/sigma^2) sum eps u (§13.5)", min=0.0)
     speed_std: float = setting(0.6, "m/s", "sampling noise of the speed reference", min=0.0)
     steer_rate_std: float = setting(0.6, "rad/s", "sampling noise of the steer rate", min=0.0)
-    seed: int = setting(0, "", "seed of the sampling noise (same seed, same outputs)")
+    seed: int = setting(0, "", "seed of the sampling noise (same seed, same outputs)", min=0)
     speed_max: float = setting(2.0, "m/s", "forward speed limit (soft)", min=0.0)
-    speed_min: float = setting(-1.2, "m/s", "reverse speed limit, < 0 (soft)")
+    speed_min: float = setting(-1.2, "m/s", "reverse speed limit, < 0 (soft)", max=0.0)
     accel_max: float = setting(3.0, "m/s2", "rate limit of the speed reference", min=0.0)
     steer_rate_max: float = setting(1.5, "rad/s", "rate limit of the steer reference", min=0.0)
     steer_angle_max: float | None = setting(None, "rad", "steer reference limit (0 = the default plant's)",
@@ -185,7 +185,8 @@ class PathMPPISettings:
     speed_time_constant: float = setting(0.3, "s", "lag of the closed speed loop in the rollout model "
                                          "(0 = none)", min=0.0)
     weights: CriticWeights = nested(CriticWeights, "{}_weight")
-    trajectory_point_step: int = setting(2, "", "path, goal and obstacle critics look at every n-th pose")
+    trajectory_point_step: int = setting(2, "", "path, goal and obstacle critics look at every n-th pose",
+                                          min=1)
     obstacles: str = setting("", "", "obstacles: '' (none), JSON polygons [[[x, y], ...], ...] [m], or a .json "
                              "file with 'polygons' and/or 'grid' {resolution, origin, occupied}")
     costmap_resolution: float = setting(0.05, "m", "cell size of the costmap", min=0.0)

@@ -61,7 +61,8 @@ class PathLQRSettings:
 
     path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
     model: str = setting("kinematic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
-                         "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)")
+                         "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)",
+                         choices=DESIGN_MODELS)
     lateral_error_max: float = setting(0.05, "m", "Bryson allowance of e_y (Q = 1/max^2)", min=0.0)  # §4.3, §14.1
     heading_error_max: float = setting(0.2, "rad", "Bryson allowance of e_theta", min=0.0)  # §14.1
     lateral_rate_max: float = math.inf  # m/s, dynamic model only
@@ -95,7 +96,8 @@ class PathLQRSettings:
     speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
     goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
     gain_design: str = setting("scheduled", "", "scheduled, fixed_forward (forward gains in reverse, §10.3), "
-                               "fixed_payload (§11.2) or continuous (CARE gains in the sampled loop, §5.4)")
+                               "fixed_payload (§11.2) or continuous (CARE gains in the sampled loop, §5.4)",
+                               choices=GAIN_DESIGNS)
     fixed_payload_mass: float = setting(0.0, "kg", "the payload every gain is taken at with gain_design "
                                         "fixed_payload", min=0.0)
     stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)

@@ -29,12 +29,13 @@ class Setting(NamedTuple):
     max: float | None = None
     fmu_name: str | None = None  # the FMU variable's name when it is not the field's (contract names win)
     none_is_zero: bool = False  # the field may be None ("the plant's"), written 0 in the FMU
+    choices: tuple[str, ...] = ()  # a string's fixed set of values: the FMU declares an Enumeration
 
 
 def setting(default: Any, unit: str, description: str, *, min: float | None = None, max: float | None = None,
-            fmu_name: str | None = None, none_is_zero: bool = False) -> Any:
+            fmu_name: str | None = None, none_is_zero: bool = False, choices: tuple[str, ...] = ()) -> Any:
     """A dataclass field that is a tracker setting exposed as an FMU parameter."""
-    meta = {SETTING: Setting(unit, description, min, max, fmu_name, none_is_zero)}
+    meta = {SETTING: Setting(unit, description, min, max, fmu_name, none_is_zero, tuple(choices))}
     return dataclasses.field(default=default, metadata=meta)
 
 

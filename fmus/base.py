@@ -54,9 +54,22 @@ class Var:
     min: float | None = None
     max: float | None = None
     tunable: bool = False  # a parameter the master may change during simulation
+    # An Enumeration: its item names (FMI values 1..n, in this order); start is an item name. The FMU
+    # holds and exchanges the Integer value; the law receives the name (FmuBase.parameters).
+    items: tuple[str, ...] = ()
+    item_descriptions: tuple[str, ...] = ()  # one per item, or none
+
+    def __post_init__(self):
+        if self.items and self.start not in self.items:
+            raise ValueError(f"Var {self.name}: start {self.start!r} is not one of its items {self.items}")
+        if self.item_descriptions and len(self.item_descriptions) != len(self.items):
+            raise ValueError(f"Var {self.name}: {len(self.item_descriptions)} item descriptions for "
+                             f"{len(self.items)} items")
 
     @property
     def fmi_type(self) -> type:
+        if self.items:
+            return Enumeration
         if isinstance(self.start, bool):
             return Boolean
         if isinstance(self.start, int):
@@ -71,6 +84,32 @@ class Var:
             return Fmi2Variability.tunable if self.tunable else Fmi2Variability.fixed
         # fmpy validate: only Reals may be continuous.
         return Fmi2Variability.continuous if self.fmi_type is Real else Fmi2Variability.discrete
+
+
+    @property
+    def fmi_start(self) -> float | int | bool | str:
+        """The start value as the FMU holds it: an Enumeration's item value, else the start itself."""
+        return self.items.index(self.start) + 1 if self.items else self.start  # type: ignore[arg-type]
+
+    @property
+    def enumeration_items(self) -> tuple[tuple[str, int], ...]:
+        """(name, value) of each Enumeration item; () for other types."""
+        return tuple((name, value) for value, name in enumerate(self.items, start=1))
+
+    @property
+    def declared_type(self) -> str:
+        """The name of an Enumeration's SimpleType: the variable's name in CamelCase (derivative_on: DerivativeOn)."""
+        return "".join(part.capitalize() for part in self.name.split("_")) if self.items else ""
+
+    def law_value(self, value: Any) -> Any:
+        """What the law receives for the value the FMU holds: an Enumeration's item name."""
+        if not self.items:
+            return value
+        if isinstance(value, str) and value in self.items:  # an in-process host may set the name
+            return value
+        if isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= len(self.items):
+            return self.items[value - 1]
+        raise ParameterError(self.name, value, "one of " + ", ".join(f"{v} ({n})" for n, v in self.enumeration_items))
 
 
 def real(name, causality, start=0.0, unit="", description="", **kw) -> Var:
@@ -94,12 +133,68 @@ class _AnnotatedReal(Real):
         return node
 
 
+class _AnnotatedInteger(Integer):
+    """pythonfmu's Integer with the min and max it does not write itself (FMI 2.0 Integers have no unit)."""
+
+    def __init__(self, var: Var, **kwargs):
+        super().__init__(var.name, **kwargs)
+        self._extra = {key: int(value) for key, value in (("min", var.min), ("max", var.max)) if value is not None}
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        for key, value in self._extra.items():
+            node.find("Integer").set(key, str(value))
+        return node
+
+
+class Enumeration(Integer):
+    """FMI 2.0 Enumeration, which pythonfmu 0.7 lacks: Integer-valued (fmi2Get/SetInteger reach it, as
+    pythonfmu's Integer), written <Enumeration declaredType=...> against a TypeDefinitions SimpleType."""
+
+    def __init__(self, var: Var, **kwargs):
+        super().__init__(var.name, **kwargs)
+        self.declared_type = var.declared_type
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        value_node = node.find("Integer")
+        value_node.tag = "Enumeration"
+        value_node.set("declaredType", self.declared_type)
+        return node
+
+
+def type_definitions_xml(variables: Sequence[Var]) -> Element | None:
+    """<TypeDefinitions> with one Enumeration SimpleType per declared type of the variables, or None."""
+    types: dict[str, Var] = {}
+    for var in variables:
+        if var.items:
+            known = types.setdefault(var.declared_type, var)
+            if known.items != var.items:
+                raise ValueError(f"variables {known.name} and {var.name} declare type {var.declared_type} "
+                                 "with different items")
+    if not types:
+        return None
+    root = Element("TypeDefinitions")
+    for name, var in sorted(types.items()):
+        enumeration = SubElement(SubElement(root, "SimpleType", name=name), "Enumeration")
+        descriptions = var.item_descriptions or ("",) * len(var.items)
+        for (item, value), text in zip(var.enumeration_items, descriptions):
+            attrib = {"name": item, "value": str(value)}
+            if text:
+                attrib["description"] = text
+            SubElement(enumeration, "Item", attrib)
+    return root
+
+
 class FmuBase(Fmi2Slave):
     """Base of all forklift-cosim FMUs: a declarative variable table plus a step."""
 
     variables: ClassVar[tuple[Var, ...]] = ()
     step_size: ClassVar[float] = 1e-3  # design communication step [s], written as DefaultExperiment stepSize
     description: ClassVar[str] = ""
+    # Reals of a generic block whose unit follows from its use (no `unit` exists): name -> the unit
+    # in words, which the variable's description states (tests/unit/test_fmu_tables.py).
+    units_by_use: ClassVar[dict[str, str]] = {}
     author = "forklift-cosim"
     version = None  # set by the builder from the package version
 
@@ -115,7 +210,7 @@ class FmuBase(Fmi2Slave):
         ordered = sorted(self.variables, key=lambda v: (_CAUSALITY_ORDER.index(v.causality),
                                                         v.causality == OUTPUT and v.fmi_type is not Real))
         self._vars: tuple[Var, ...] = tuple(ordered)  # index = value reference
-        self._values: list[Any] = [v.start for v in ordered]
+        self._values: list[Any] = [v.fmi_start for v in ordered]
         self._index = {v.name: i for i, v in enumerate(ordered)}
         counts = [sum(v.causality == c for v in ordered) for c in _CAUSALITY_ORDER]
         real_outputs = sum(v.causality == OUTPUT and v.fmi_type is Real for v in ordered)
@@ -142,6 +237,10 @@ class FmuBase(Fmi2Slave):
             kwargs["initial"] = Fmi2Initial.exact  # fmpy validate wants exact outputs with a start
         if var.fmi_type is Real:
             return _AnnotatedReal(var, **kwargs)
+        if var.fmi_type is Enumeration:
+            return Enumeration(var, **kwargs)
+        if var.fmi_type is Integer:
+            return _AnnotatedInteger(var, **kwargs)
         return var.fmi_type(var.name, **kwargs)
 
     @property
@@ -196,7 +295,7 @@ class FmuBase(Fmi2Slave):
 
     # --- FMI -------------------------------------------------------------------------------
     def parameters(self) -> SimpleNamespace:
-        return SimpleNamespace(**{v.name: self._values[i] for i, v in enumerate(self._vars)
+        return SimpleNamespace(**{v.name: v.law_value(self._values[i]) for i, v in enumerate(self._vars)
                                   if v.causality == PARAMETER})
 
     def exit_initialization_mode(self):
@@ -300,11 +399,13 @@ class FmuBase(Fmi2Slave):
     # --- model description ----------------------------------------------------------------------
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
-        units = unit_definitions_xml(v.unit for v in self._vars if v.unit)
-        if units is not None:
-            # FMI 2.0 order: CoSimulation, UnitDefinitions, ..., LogCategories, DefaultExperiment
-            position = list(root).index(root.find("CoSimulation")) + 1
-            root.insert(position, units)
+        # FMI 2.0 order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment
+        position = list(root).index(root.find("CoSimulation")) + 1
+        for definitions in (unit_definitions_xml(v.unit for v in self._vars if v.unit),
+                            type_definitions_xml(self._vars)):
+            if definitions is not None:
+                root.insert(position, definitions)
+                position += 1
         _describe_release(root)
         self._declare_initial_values_and_structure(root)
         return root
@@ -319,7 +420,7 @@ class FmuBase(Fmi2Slave):
         probe = type(self)(instance_name="modelDescription probe")
         probe.exit_initialization_mode()
         return {i for i, v in enumerate(self._vars) if v.causality == OUTPUT
-                and ((computed and v.fmi_type is Real) or probe._values[i] != v.start)}
+                and ((computed and v.fmi_type is Real) or probe._values[i] != v.fmi_start)}
 
     def _declare_initial_values_and_structure(self, root: Element) -> None:
         calculated = self._calculated_outputs()

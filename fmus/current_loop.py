@@ -30,7 +30,7 @@ class CurrentLoop(FmuBase):
         real("omega", INPUT, 0.0, "rad/s", "motor shaft speed, for the back-EMF feedforward"),
         real("v_bus", INPUT, _PLANT.battery_open_circuit_voltage, "V", "bus (battery) voltage: the output limit"),
         real("voltage", OUTPUT, 0.0, "V", "terminal voltage command"),
-        real("saturated", OUTPUT, 0.0, "1", "1 while the voltage is limited by the bus"),
+        Var("saturated", OUTPUT, False, description="true while the voltage is limited by the bus"),
     )
 
     def initialize(self, p):
@@ -45,7 +45,8 @@ class CurrentLoop(FmuBase):
     def step(self, t, h, inputs):
         i_ref, i_meas, omega, v_bus = inputs
         voltage = self.law.step(i_ref, i_meas, omega, v_bus, h)
-        return [voltage, 1.0 if self.law.saturated else 0.0]
+        self.set_value("saturated", self.law.saturated)
+        return [voltage]
 
     def law_state(self):
         return self.law.get_state()

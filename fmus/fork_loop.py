@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from forklift_cosim.controllers.fork_loop import ForkLoop as ForkLoopLaw
+from forklift_cosim.controllers.pid import ANTIWINDUP_SCHEMES
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
+from forklift_cosim.fmus.pid import ANTIWINDUP_DESCRIPTIONS
 
 
 class ForkLoop(FmuBase):
@@ -17,7 +19,8 @@ class ForkLoop(FmuBase):
         real("kp_down", PARAMETER, 6.0, "1/s", "lowering: proportional gain", min=0.0),
         real("ki_down", PARAMETER, 0.5, "1/s2", "lowering: integral gain", min=0.0),
         real("kd_down", PARAMETER, 0.0, "1", "lowering: derivative gain", min=0.0),
-        Var("antiwindup", PARAMETER, "conditional", description="none, conditional, clamp or backcalc"),
+        Var("antiwindup", PARAMETER, "conditional", description="anti-windup scheme of both PIDs (article §2.3)",
+            items=ANTIWINDUP_SCHEMES, item_descriptions=ANTIWINDUP_DESCRIPTIONS),
         Var("gravity_ff", PARAMETER, True, description="feedforward of the opening that holds the load"),
         Var("rate_ff", PARAMETER, True, description="feedforward of the height reference's rate"),
         Var("dead_zone_compensation", PARAMETER, True, description="jump over the valve dead zone"),

@@ -25,7 +25,7 @@ class PathMPPI(TrackerFmu):
         real("effective_sample_size", OUTPUT, 0.0, "1", "1/sum(w^2) of the softmax weights, 1..batch_size"),
         real("best_cost", OUTPUT, 0.0, "1", "lowest rollout cost of the last iteration"),
         real("mean_cost", OUTPUT, 0.0, "1", "mean rollout cost of the last iteration"),
-        real("blocked", OUTPUT, 0.0, "1", "1 while every rollout collides and the tracker commands a stop"),
+        Var("blocked", OUTPUT, False, description="true while every rollout collides and the tracker commands a stop"),
         real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
         Var("optimal_trajectory", OUTPUT, "",
             description="JSON [[x, y], ...] of the optimal rollout, every 4th pose (with publish_trajectory)"),
@@ -45,5 +45,5 @@ class PathMPPI(TrackerFmu):
         return outputs
 
     def extra_outputs(self, out):
-        return [out.effective_sample_size, out.best_cost, out.mean_cost, 1.0 if out.blocked else 0.0,
-                out.curvature]
+        self.set_value("blocked", bool(out.blocked))
+        return [out.effective_sample_size, out.best_cost, out.mean_cost, out.curvature]

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
 from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantModel
-from forklift_cosim.plant.params import PlantParams
+from forklift_cosim.plant.params import CONFIGURATIONS, MODELS, STEER_LIMIT_BY_CONFIGURATION, PlantParams
 
 _DEFAULTS = PlantParams()
 
@@ -17,7 +18,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "valve_cmd": ("1", "fork proportional valve command, -1 (lower) .. 1 (lift)"),
     "payload_mass": ("kg", "mass on the forks"),
     "slope": ("rad", "road grade, positive uphill in the driving direction"),
-    "fork_stuck": ("1", "fault: > 0.5 jams the mast (fork cannot move)"),
+    "fork_stuck": ("", "fault: true jams the mast (the fork cannot move)"),
     "steer_friction_scale": ("1", "fault: multiplies the steer friction (1 = nominal)"),
     "cross_slope": ("rad", "floor's cross slope, positive when the truck's left side is higher (pushes it right)"),
     "lateral_force": ("N", "lateral disturbance force at the CoG, positive to the truck's left (dynamic model)"),
@@ -94,36 +95,52 @@ _PARAMETERS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-# Parameters that may be negative (positions ahead of the front axle, initial pose); all others are >= 0.
-_SIGNED = {"payload_cg_x", "x0", "y0", "yaw0", "v0", "steer_angle0"}
+# Every plant parameter is >= 0 but these, whose ranges say why. x0 and y0 are floor coordinates:
+# no physical range exists, so they have none (the model checks that they are finite).
+_STEER_LIMIT = max(STEER_LIMIT_BY_CONFIGURATION.values())  # the configuration's own is checked at initialization
+_PARAMETER_RANGES: dict[str, dict[str, float]] = {
+    "x0": {}, "y0": {},
+    "yaw0": {"min": -2 * math.pi, "max": 2 * math.pi},  # a heading either way round; refuses degrees
+    "v0": {"min": -10.0, "max": 10.0},  # beyond the 20 km/h class of electric trucks; refuses km/h
+    "steer_angle0": {"min": -_STEER_LIMIT, "max": _STEER_LIMIT},
+    "steer_angle_max": {"min": 0.0, "max": _STEER_LIMIT},
+    # on the forks, ahead of the front axle: at most the fork heel plus the longest (2.4 m) forks away
+    "payload_cg_x": {"min": -3.0, "max": 0.0},
+    "valve_dead_zone": {"min": 0.0, "max": 0.9},  # as the model checks
+}
 _INPUT_RANGES = {
     "valve_cmd": {"min": -1.0, "max": 1.0},
     "payload_mass": {"min": 0.0},
-    "fork_stuck": {"min": 0.0, "max": 1.0},
+    "slope": {"min": -math.pi / 2, "max": math.pi / 2},
+    "cross_slope": {"min": -math.pi / 2, "max": math.pi / 2},
     "steer_friction_scale": {"min": 0.0},
 }
 
 
 def _variables() -> tuple[Var, ...]:
     table = [
-        Var("configuration", PARAMETER, _DEFAULTS.configuration,
-            description="counterbalance (front drive, rear steer) or steer_drive (rear wheel drives and steers)"),
-        Var("model", PARAMETER, _DEFAULTS.model,
-            description="kinematic, or dynamic (single-track lateral dynamics with tyre saturation)"),
+        Var("configuration", PARAMETER, _DEFAULTS.configuration, description="wheel arrangement",
+            items=CONFIGURATIONS, item_descriptions=("front drive, rear steer", "the rear wheel drives and steers")),
+        Var("model", PARAMETER, _DEFAULTS.model, description="vehicle model",
+            items=MODELS, item_descriptions=("rear-steer kinematics, no slip",
+                                             "single-track lateral dynamics with tyre saturation")),
         Var("thermal_model", PARAMETER, _DEFAULTS.thermal_model,
             description="winding resistance rises with temperature"),
-        Var("noise_seed", PARAMETER, _DEFAULTS.noise_seed, description="seed of the measurement noise"),
+        Var("noise_seed", PARAMETER, _DEFAULTS.noise_seed, description="seed of the measurement noise", min=0),
         Var("steer_encoder_counts", PARAMETER, _DEFAULTS.steer_encoder_counts,
-            description="steer angle quantization, counts per revolution (0 = off)"),
+            description="steer angle quantization, counts per revolution (0 = off)", min=0),
         Var("drive_encoder_counts", PARAMETER, _DEFAULTS.drive_encoder_counts,
-            description="drive motor speed quantization, counts per revolution (0 = off)"),
+            description="drive motor speed quantization, counts per revolution (0 = off)", min=0),
     ]
-    table += [real(name, PARAMETER, getattr(_DEFAULTS, name), unit, text,
-                   **({} if name in _SIGNED else {"min": 0.0}))
+    table += [real(name, PARAMETER, getattr(_DEFAULTS, name), unit, text, **_PARAMETER_RANGES.get(name, {"min": 0.0}))
               for name, unit, text in _PARAMETERS]
-    table += [real(name, INPUT, 1.0 if name == "steer_friction_scale" else 0.0, *SIGNALS[name],
-                   **_INPUT_RANGES.get(name, {}))
-              for name in INPUT_NAMES]
+    for name in INPUT_NAMES:
+        unit, text = SIGNALS[name]
+        if name == "fork_stuck":  # a fault flag: the model reads it as > 0.5
+            table.append(Var(name, INPUT, False, description=text))
+        else:
+            table.append(real(name, INPUT, 1.0 if name == "steer_friction_scale" else 0.0, unit, text,
+                              **_INPUT_RANGES.get(name, {})))
     table += [real(name, OUTPUT, 0.0, *SIGNALS[name]) for name in OUTPUT_NAMES]
     return tuple(table)
 

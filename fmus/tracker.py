@@ -28,7 +28,7 @@ TRACKER_OUTPUTS = (
     real("lateral_error", OUTPUT, 0.0, "m", "e_y: front axle left of the path positive"),
     real("heading_error", OUTPUT, 0.0, "rad", "e_theta = yaw - path heading"),
     real("progress", OUTPUT, 0.0, "1", "arc length done / path length"),
-    real("done", OUTPUT, 0.0, "1", "1 once the end of the path is reached and the truck stopped"),
+    Var("done", OUTPUT, False, description="true once the end of the path is reached and the truck stopped"),
     Var("path_geometry", OUTPUT, "",
         description="JSON {path: [[x, y], ...], pallet: {...}} for viewers; constant after initialization"),
 )
@@ -42,8 +42,10 @@ def setting_parameters(settings_cls) -> tuple[Var, ...]:
         meta = f.meta
         if isinstance(f.default, float):
             rows.append(real(f.name, PARAMETER, f.default, meta.unit, meta.description, min=meta.min, max=meta.max))
-        else:  # str, bool, int: FMI writes no unit for them
-            rows.append(Var(f.name, PARAMETER, f.default, description=meta.description))
+        elif meta.choices:  # a string with a fixed set of values: an Enumeration
+            rows.append(Var(f.name, PARAMETER, f.default, description=meta.description, items=meta.choices))
+        else:  # str, bool, int: FMI 2.0 gives them no unit
+            rows.append(Var(f.name, PARAMETER, f.default, description=meta.description, min=meta.min, max=meta.max))
     return tuple(rows)
 
 
@@ -75,8 +77,9 @@ class TrackerFmu(FmuBase):
     def step(self, t, h, inputs):
         x, y, yaw, v, steer_angle, payload_mass, fork_height = inputs
         out = self.law.step(x, y, yaw, v, steer_angle, payload_mass, h, fork_height)
+        self.set_value("done", bool(out.done))
         return [out.steer_ref, out.speed_ref, out.lateral_error, out.heading_error, out.progress,
-                1.0 if out.done else 0.0, *self.extra_outputs(out)]
+                *self.extra_outputs(out)]
 
 
 def path_geometry(path) -> dict:

@@ -123,11 +123,11 @@ def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(fmu_d
     messages = []
     slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
     dll, component = slave.dll, slave.component
-    string_vr = next(v.valueReference for v in variables.values() if v.type == "String")
-    vr, value = (ctypes.c_uint * 1)(string_vr), (ctypes.c_double * 1)()
+    flag_vr = variables["saturated"].valueReference
+    vr, value = (ctypes.c_uint * 1)(flag_vr), (ctypes.c_double * 1)()
     assert dll.fmi2SetupExperiment(component, 0, 0.0, 0.0, 0, 0.0) == 0
     assert dll.fmi2GetReal(component, vr, 1, value) == 3  # fmi2Error, not fmi2Fatal
-    assert any(f"value reference {string_vr} is a String, not a Real" in text for _, text in messages)
+    assert any(f"value reference {flag_vr} is a Boolean, not a Real" in text for _, text in messages)
     assert dll.fmi2EnterInitializationMode(component) == 0
     assert dll.fmi2ExitInitializationMode(component) == 0
     assert dll.fmi2DoStep(component, 0.0, 0.01, 1) == 0  # the instance lives on
@@ -167,17 +167,56 @@ def test_exact_outputs_hold_their_start_and_the_structure_is_declared(fmu_dir, t
     assert all(u.dependencies == [] for u in description.outputs)  # co-simulation: outputs change in doStep
     calculated = [v for v in outputs if v.initial == "calculated"]
     assert sorted(u.variable.name for u in description.initialUnknowns) == sorted(v.name for v in calculated)
-    exact = [v for v in outputs if v.initial == "exact" and v.type == "Real"]
+    exact = [v for v in outputs if v.initial == "exact"]
     slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path), str(tmp_path / model)),
                       modelIdentifier=model, instanceName="initial")
     slave.instantiate()
     slave.enterInitializationMode()
     slave.exitInitializationMode()
-    values = slave.getReal([v.valueReference for v in exact]) if exact else []
+    getters = {"Real": (slave.getReal, float), "Integer": (slave.getInteger, int),
+               "Enumeration": (slave.getInteger, int), "Boolean": (slave.getBoolean, lambda s: s == "true"),
+               "String": (slave.getString, lambda s: s.encode())}
+    values, starts = {}, {}
+    for v in exact:
+        get, parse = getters[v.type]
+        values[v.name], starts[v.name] = get([v.valueReference])[0], parse(v.start)
     slave.terminate()
     slave.freeInstance()
-    assert {v.name: value for v, value in zip(exact, values)} == {v.name: float(v.start) for v in exact}
+    assert values == starts
+    assert any(v.type == "Boolean" for v in exact) == (model != "ForkliftPlant" and model != "ForkLoop")
     with zipfile.ZipFile(path) as archive:
         root = ElementTree.fromstring(archive.read("modelDescription.xml"))
     assert root.get("version") and root.get("license")
     assert root.get("generationTool").startswith("forklift-cosim ")
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_description_conforms_to_the_fmi2_schema_fmpy_ships(fmu_dir, model):
+    """The whole modelDescription.xml (ModelStructure included) against fmpy's FMI 2.0 XSD, with lxml."""
+    import fmpy
+    from lxml import etree
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"))
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+        document = etree.fromstring(archive.read("modelDescription.xml"))
+    assert schema.validate(document), [f"line {e.line}: {e.message}" for e in schema.error_log]
+    structure = document.find("ModelStructure")
+    assert structure.find("Outputs") is not None
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_enumerations_are_declared_with_their_items(fmu_dir, model):
+    """Each Enumeration names a SimpleType whose items are the law's names valued 1..n, its start the
+    default's value: what the orchestrator maps a name in TOML, --set or an event to."""
+    import importlib
+
+    spec = next(s for s in available_specs() if s.model_name == model)
+    table = getattr(importlib.import_module(f"forklift_cosim.fmus.{spec.module}"), model).variables
+    declared = {v.name: v for v in table if v.items}
+    description = read_model_description(str(fmu_dir / f"{model}.fmu"))
+    found = {v.name: v for v in description.modelVariables if v.type == "Enumeration"}
+    assert sorted(found) == sorted(declared)
+    for name, variable in found.items():
+        items = [(item.name, int(item.value)) for item in variable.declaredType.items]
+        assert items == list(declared[name].enumeration_items)
+        assert int(variable.start) == dict(items)[declared[name].start]
