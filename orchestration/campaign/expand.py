@@ -18,7 +18,7 @@ from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, resolve_
 from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, SystemSpec, load_system,
                                                         period_from_rate, seconds_to_ns, suggest)
 
-from forklift_cosim.orchestration.campaign.spec import (RATES_PREFIX, MAX_ID_LENGTH, Value, _is_number,
+from forklift_cosim.orchestration.campaign.spec import (RATES_PREFIX, MAX_ID_LENGTH, MAX_RUNS, Value, _is_number,
                                                         NAMED_TARGETS, merge, Campaign, RunPoint, Run)
 
 # --- expansion ------------------------------------------------------------------------------------
@@ -38,6 +38,11 @@ def _run_id(scenario: str, parts: Sequence[str]) -> str:
 
 def expand(campaign: Campaign) -> list[RunPoint]:
     """Every run of the campaign, in order: scenarios, list cases, zip, grid (last key fastest), repeats."""
+    total = sum(max(1, len(s.cases)) * (len(s.zipped[0][1]) if s.zipped else 1)
+                * math.prod(len(values) for _, values in s.grid) * s.repeats for s in campaign.scenarios)
+    if total > MAX_RUNS:  # checked before anything is built: a typo must not fill the memory
+        raise BadInput(f"{campaign.source}: the campaign expands to {total} runs, more than {MAX_RUNS}; "
+                       f"split it or narrow its sweeps")
     points = []
     for scenario in campaign.scenarios:
         cases = scenario.cases or (None,)

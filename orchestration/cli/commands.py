@@ -51,10 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    from forklift_cosim.orchestration.engine import signals
+
     try:
-        return int(args.handler(args))
+        with signals.installed():  # SIGINT and SIGTERM: "interrupted", exit 130, at any moment
+            args = build_parser().parse_args(argv)
+            return int(args.handler(args))
+    except BrokenPipeError:  # `forklift-cosim trace info x.mcap | head`: the reader is gone, so are we
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return ExitCode.OK
     except (Exception, KeyboardInterrupt) as error:
         code = for_error(error)
         if code is None:

@@ -9,10 +9,12 @@ class ExitCode(IntEnum):
     OK = 0
     FAILED = 1  # a run failed, a criterion was not met, or two traces differ
     BAD_INPUT = 2  # a file, an argument, an FMU, a parameter an FMU rejects
-    INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+    INTERRUPTED = 130  # Ctrl-C (128 + SIGINT), and SIGTERM too (engine/signals.py)
 
 
-STATUS_CODES = {"ok": ExitCode.OK, "failed": ExitCode.FAILED, "interrupted": ExitCode.INTERRUPTED}
+# "terminated": an FMU ended the simulation itself (fmi2Terminated), a normal end
+STATUS_CODES = {"ok": ExitCode.OK, "terminated": ExitCode.OK, "failed": ExitCode.FAILED,
+                "interrupted": ExitCode.INTERRUPTED}
 
 
 def for_status(status: str) -> ExitCode:

@@ -78,11 +78,16 @@ def add_run_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def cmd_run(args) -> int:
+    from forklift_cosim.orchestration.engine.errors import BadInput
+    from forklift_cosim.orchestration.engine.files import atomic_write, output_file
     from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 
+    if args.fmu_dir is not None and args.fmu_dir.exists() and not args.fmu_dir.is_dir():
+        raise BadInput(f"--fmu-dir {args.fmu_dir}: is a file, not a directory of FMUs")
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
                             tracker=args.tracker, step=args.step)
     trace = None if args.no_trace else Path(args.out or f"runs/{system.name}/trace.mcap")
+    metrics = output_file(args.metrics, "--metrics") if args.metrics else None  # checked before the run
     live, pacing = None, []
     if args.realtime:
         from forklift_cosim.orchestration.engine.live import RealTimePacer
@@ -101,8 +106,8 @@ def cmd_run(args) -> int:
         if live is not None:
             live.stop()
     print_summary(result, trace)
-    if args.metrics:
-        Path(args.metrics).write_text(json.dumps(result.metrics, indent=2, default=str))
+    if metrics is not None:
+        atomic_write(metrics, json.dumps(result.metrics, indent=2, default=str), "--metrics")
     return for_status(result.status)
 
 

@@ -16,10 +16,14 @@ from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
+from forklift_cosim.orchestration.engine.values import coerce, start_value
+
+__all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 
@@ -32,8 +36,23 @@ def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> P
     """A built-in model name maps to fmu_dir/<Model>.fmu; anything else is a path."""
     if component.fmu.endswith(".fmu") or "/" in component.fmu:
         path = Path(component.fmu)
-        return path if path.is_absolute() else system.base_dir / path
-    return Path(fmu_dir) / f"{component.fmu}.fmu"
+        path = path if path.is_absolute() else system.base_dir / path
+    else:
+        path = Path(fmu_dir) / f"{component.fmu}.fmu"
+    return path
+
+
+def missing_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path, path: Path) -> BadInput | None:
+    """The error for an FMU path that is no file (with the closest model names), or None."""
+    where = f"{system.source}: components.{component.name}.fmu"
+    if Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
+        return BadInput(f"--fmu-dir {fmu_dir}: is a file, not a directory of FMUs")
+    if path.is_dir():
+        return BadInput(f"{where}: {path} is a directory, not an .fmu")
+    if not path.exists():
+        known = sorted(p.stem for p in Path(fmu_dir).glob("*.fmu")) if Path(fmu_dir).is_dir() else []
+        return BadInput(f"{where}: {path}: FMU not found{suggest(component.fmu, known)}")
+    return None
 
 
 def parse_assignment(text: str) -> tuple[str, str, Any]:
@@ -66,35 +85,23 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
         if simulators is not None:
             info = simulators[instance].variable(variable, "--set: ")
             if info.causality == "input":
-                if not isinstance(value, (int, float)) or isinstance(value, bool):
-                    raise BadInput(f"--set {text}: input {instance}.{variable} needs a number")
-                system = system.with_component(instance, inputs={**component.inputs, variable: float(value)})
+                if info.type == "String" and not isinstance(value, str):
+                    value = text.split("=", 1)[1].strip()  # --set s=123 on a String input is the text "123"
+                value = coerce(value, info, f"--set {text}")
+                system = system.with_component(instance, inputs={**component.inputs, variable: value})
+                system = replace(system, overridden=system.overridden | {(instance, variable)})
                 continue
             if info.causality != "parameter":
                 raise BadInput(f"--set {text}: {instance}.{variable} is an {info.causality}, not a parameter or input")
         system = system.with_component(instance, parameters={**component.parameters, variable: value})
-        system = replace(system, overridden=system.overridden | {(instance, variable)})
+        system = replace(system, overridden=system.overridden | {(instance, variable)},
+                         set_texts=system.set_texts + (((instance, variable), text.split("=", 1)[1].strip()),))
     return system
-
-
-def coerce(value: Any, fmi_type: str, where: str) -> Any:
-    """A TOML value as the FMI type of its variable; a wrong type is a BadInput."""
-    if fmi_type == "Real" and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if fmi_type == "Integer" and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if fmi_type == "Integer" and isinstance(value, float) and value.is_integer():
-        return int(value)
-    if fmi_type == "Boolean" and isinstance(value, bool):
-        return value
-    if fmi_type == "String" and isinstance(value, str):
-        return value
-    raise BadInput(f"{where}: expects a value of type {fmi_type}, got {value!r} ({type(value).__name__})")
 
 
 @dataclass
 class RunResult:
-    status: str  # ok, failed, interrupted
+    status: str  # ok, terminated (an FMU ended the simulation), failed, interrupted
     ticks: int
     wall_time: float
     sim_time: float
@@ -123,7 +130,10 @@ class Execution:
         self.simulators: dict[str, Simulator] = {}
         for component in system.components:
             path = locate_fmu(component, system, self.fmu_dir)
-            self.simulators[component.name] = simulator_factory(component.name, path)
+            try:
+                self.simulators[component.name] = simulator_factory(component.name, path)
+            except BadInput as error:
+                raise missing_fmu(component, system, self.fmu_dir, path) or error from None
         self._resolve()
 
     def warn(self, message: str) -> None:
@@ -146,8 +156,11 @@ class Execution:
             if target.causality != "input":
                 raise BadInput(f"{connection.key} '{connection}': {connection.target}.{connection.target_var} is "
                                f"an {target.causality}, not an input; a connection goes output -> input")
-            if source.type != target.type:
-                raise BadInput(f"{connection.key} '{connection}': type {source.type} cannot feed type {target.type}")
+            if source.type != target.type or source.items != target.items:
+                what = "Enumerations with other items" if source.type == target.type else "types"
+                raise BadInput(f"{connection.key} '{connection}': {what} differ: {connection.source}.{connection.source_var} "
+                               f"is {_a(source.type)}, {connection.target}.{connection.target_var} is {_a(target.type)}"
+                               f"{_items_text(source, target)}; a connection joins equal types")
         self.parameters: dict[str, dict[str, Any]] = {}
         self.input_starts: dict[str, dict[str, float]] = {}
         for component in system.components:
@@ -158,12 +171,14 @@ class Execution:
                 key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
                              else f"{where}.parameters.{key}")
                 info = simulator.variable(key, f"{key_where}: ")
+                if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
+                    value = dict(system.set_texts).get((component.name, key), value)  # --set s=123: the text
                 if info.causality == "input" and (component.name, key) in system.overridden:
-                    starts[key] = coerce(value, info.type, key_where)  # --set on an input: its start value
+                    starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
                     continue
                 if info.causality != "parameter":
                     raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
-                params[key] = coerce(value, info.type, f"{key_where} ({component.name}.{key})")
+                params[key] = coerce(value, info, f"{key_where} ({component.name}.{key})")
             self.parameters[component.name] = params
             for key, value in component.inputs.items():
                 if key in starts:  # --set wins over the file
@@ -171,13 +186,19 @@ class Execution:
                 info = simulator.variable(key, f"{where}.inputs.{key}: ")
                 if info.causality != "input":
                     raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
-                starts[key] = coerce(value, info.type, f"{where}.inputs.{key}")
+                key_where = (f"--set {component.name}.{key}" if (component.name, key) in system.overridden
+                             else f"{where}.inputs.{key}")
+                starts[key] = coerce(value, info, key_where)
             self.input_starts[component.name] = starts
-        # Each simulator is given all its Real inputs and returns all its Real outputs.
+        # Each simulator is given all its inputs and returns all its outputs, Real ones first and
+        # String ones last (the master checks the numeric ones for NaN and infinity).
         for name, simulator in self.simulators.items():
-            inputs = [v.name for v in simulator.variables.values() if v.causality == "input" and v.type == "Real"]
-            outputs = [v.name for v in simulator.variables.values() if v.causality == "output" and v.type == "Real"]
-            simulator.configure(inputs, outputs)
+            def of(causality: str, simulator: Simulator = simulator) -> list[str]:
+                chosen = [v for v in simulator.variables.values()
+                          if v.causality == causality and v.type in simulator.supported_types]
+                return [v.name for v in sorted(chosen, key=lambda v: _TYPE_ORDER[v.type])]
+
+            simulator.configure(of("input"), of("output"))
         connected = {(c.target, c.target_var) for c in system.connections}
         event_targets = {(e.instance, e.variable) for e in system.events}
         for name, simulator in self.simulators.items():
@@ -192,6 +213,10 @@ class Execution:
             self.links.append(Link(index[connection.source], source.output_names.index(connection.source_var),
                                    index[connection.target], target.input_names.index(connection.target_var)))
         self.actions = [self._action(event, index) for event in system.events]
+        for event in system.events:
+            if event.time_ns >= system.stop_time_ns:
+                self.warn(f"{event.key}.time: {event.time_ns / 1e9:g} s is not before the stop time "
+                          f"{system.stop_time_ns / 1e9:g} s; the event never fires")
         self.order = self._order(index)
         self.plant = next((c.name for c in system.components if c.role == "plant"), None)
 
@@ -199,7 +224,9 @@ class Execution:
         simulator = self.simulators[event.instance]
         info = simulator.variable(event.variable, f"{event.key}.target: ")
         k = index[event.instance]
-        text = f"{event.action} {event.target}" + (f" = {event.value:g}" if event.value is not None else "") + (
+        value = None if event.value is None else coerce(event.value, info, f"{event.key}.value ({event.target})")
+        shown = f"{value:g}" if isinstance(value, float) else repr(value)
+        text = f"{event.action} {event.target}" + (f" = {shown}" if value is not None else "") + (
             f" over {event.duration_ns / 1e9:g} s" if event.action == "ramp" else "")
         if info.causality == "parameter":
             if info.variability != "tunable":
@@ -207,11 +234,14 @@ class Execution:
                                f"and tunable parameters")
             if event.action != "override":
                 raise BadInput(f"{event.key}.action: a parameter can only be overridden, not '{event.action}'")
-            return Action(0, "override", k, parameter=event.variable, value=event.value, description=text)
-        if info.causality != "input" or info.type != "Real":
-            raise BadInput(f"{event.key}.target: {event.target} is a {info.type} {info.causality}; events act on Real "
+            return Action(0, "override", k, parameter=event.variable, value=value, description=text)
+        if info.causality != "input":
+            raise BadInput(f"{event.key}.target: {event.target} is {_a(info.type)} {info.causality}; events act on "
                            f"inputs and tunable parameters")
-        return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=event.value,
+        if event.action in ("bias", "ramp") and info.type != "Real":
+            raise BadInput(f"{event.key}.action: '{event.action}' needs a Real input; {event.target} is a "
+                           f"{info.type} (override and reset act on every type)")
+        return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=value,
                       description=text)
 
     def _order(self, index) -> list[int]:
@@ -237,10 +267,17 @@ class Execution:
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
             delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
-        system = self.system
-        stop_ns = stop_ns or system.stop_time_ns
-        names = list(self.simulators)
+        stop_ns = stop_ns or self.system.stop_time_ns
         started = wallclock.perf_counter()
+        with signals.deferred():  # no KeyboardInterrupt inside an FMU's code: the master acts between ticks
+            ticks, master = self._run(stop_ns, observers, delays, metadata)
+        wall = wallclock.perf_counter() - started
+        status = "terminated" if master.terminated is not None else "ok"
+        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+
+    def _run(self, stop_ns, observers, delays, metadata):
+        system = self.system
+        names = list(self.simulators)
         try:
             for component in system.components:
                 try:
@@ -268,8 +305,7 @@ class Execution:
                     simulator.terminate()
                 except Exception as error:  # reported; the others are still terminated
                     self.warn(f"{name}: terminate failed: {error}")
-        wall = wallclock.perf_counter() - started
-        return RunResult("ok", ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        return ticks, master
 
     def run_info(self, master: Master, stop_ns: int, metadata: dict[str, str]) -> RunInfo:
         components = []
@@ -279,6 +315,7 @@ class Execution:
                 name=name, model_name=simulator.model_name, period_ns=self.system.component(name).period_ns,
                 input_names=tuple(simulator.input_names), output_names=tuple(simulator.output_names),
                 units={v.name: v.unit for v in variables.values()},
+                types={v.name: v.type for v in variables.values()},
                 parameters={**{v.name: v.start for v in variables.values() if v.causality == "parameter"},
                             **self.parameters[name]},
                 role=self.system.component(name).role,
@@ -304,12 +341,22 @@ class Execution:
         return scene
 
 
-def _start(simulator: Simulator, name: str) -> float:
-    start = simulator.variables[name].start
-    try:
-        return float(start)
-    except (TypeError, ValueError):
-        return 0.0
+_TYPE_ORDER = {"Real": 0, "Integer": 1, "Enumeration": 2, "Boolean": 3, "String": 4}  # String last
+
+
+def _a(word: str) -> str:
+    """'a Real', 'an Integer'."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _items_text(source, target) -> str:
+    if source.type == target.type == "Enumeration":
+        return f" ({', '.join(n for n, _ in source.items)} against {', '.join(n for n, _ in target.items)})"
+    return ""
+
+
+def _start(simulator: Simulator, name: str):
+    return start_value(simulator.variables[name])
 
 
 def _depth(name: str, graph: dict[str, set[str]], seen: frozenset = frozenset()) -> int:

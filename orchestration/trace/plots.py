@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 from forklift_cosim.orchestration.engine.recorder import SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
-from forklift_cosim.orchestration.trace.reader import Trace, TraceError
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError, plot_path
 
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
 Preset = Callable[[Trace], "list[PlotPanel]"]  # the panels it draws from a trace (those it has)
@@ -208,7 +208,7 @@ def plot(path, preset: str | None = None, signals: Sequence[str] = (), patterns:
     trace = Trace(path)
     if not trace.components():
         raise TraceError(f"{trace.path}: no signals recorded")
-    out = Path(out) if out else trace.path.with_suffix(".png")
+    out = plot_path(trace.path, out)  # .png added when out has no suffix; a bad suffix is refused
     named = dict(named or {})
     panels: list[PlotPanel] = []
     if preset:

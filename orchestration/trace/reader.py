@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -303,7 +304,17 @@ class Trace:
 def _columns(names: list[str], rows: list[list]) -> dict:
     import numpy as np
 
-    table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
+    try:
+        table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
+    except (TypeError, ValueError):  # a String column: it stays an object array, the others are floats
+        columns = {}
+        for column, name in enumerate(names):
+            values = [row[column] for row in rows]
+            try:
+                columns[name] = np.array(values, dtype=float)
+            except (TypeError, ValueError):
+                columns[name] = np.array(values, dtype=object)
+        return columns
     return {name: table[:, column].copy() for column, name in enumerate(names)}
 
 
@@ -350,6 +361,21 @@ def info_text(path) -> str:
 
 
 # --- plot -----------------------------------------------------------------------------------
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
+
+def plot_path(trace_path: Path, out=None) -> Path:
+    """Where plot() writes: `out` (with .png added when it has no suffix) or the trace's name as .png."""
+    if not out:
+        return Path(trace_path).with_suffix(".png")
+    out = Path(out)
+    if not out.suffix:
+        return out.with_name(out.name + ".png")
+    if out.suffix.lower() not in PLOT_FORMATS:
+        raise TraceError(f"--out {out}: a plot is written as {', '.join(PLOT_FORMATS)}, not '{out.suffix}'")
+    return out
+
+
 def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
     """Plot `signals` ("component.variable") against time into a PNG or SVG; returns its path.
 
@@ -371,9 +397,17 @@ def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS
         raise TraceError(f"unknown export format '{fmt}': csv or parquet")
     trace = Trace(path)
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise TraceError(f"{out_dir}: is a file, not a directory")
+    components = trace.components()
+    if not components:
+        raise TraceError(f"{trace.path}: no signals recorded; nothing to export")
+    for component in components:  # the names come from the file: none may leave out_dir
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", component):
+            raise TraceError(f"{trace.path}: component name {component!r} is not identifier-like; not exported")
     out_dir.mkdir(parents=True, exist_ok=True)
     writers = {c: (_CsvSink if fmt == "csv" else _ParquetSink)(out_dir / f"{c}.{fmt}", trace.variables(c), trace.units(c))
-               for c in trace.components()}
+               for c in components}
     buffers: dict[str, list] = {c: [] for c in writers}
     try:
         for component, row in trace._rows(writers):
