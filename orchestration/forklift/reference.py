@@ -36,8 +36,9 @@ class InProcessSimulator(Simulator):
         self._class = fmu_class(model_name)
         table = self._class(instance_name=name).table
         self.variables = {
-            var.name: VariableInfo(var.name, var.causality, var.fmi_type.__name__, vr, var.start, var.unit,
-                                   var.description, var.variability.name)
+            var.name: VariableInfo(var.name, var.causality, var.fmi_type.__name__, vr, var.fmi_start, var.unit,
+                                   var.description, var.variability.name, var.min, var.max, var.enumeration_items,
+                                   var.declared_type)
             for vr, var in enumerate(table)
         }
 

@@ -38,6 +38,8 @@ from xml.etree import ElementTree as ET
 from forklift_cosim.orchestration.engine.system import (ALGORITHMS, MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec,
                                                  Connection, SystemSpec, check_name, parse_event, suggest)
 
+from forklift_cosim.orchestration.engine.values import start_value
+
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -170,8 +172,18 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
             fmu_files[archive.path] = _unique_file_name(archive.path.name, set(fmu_files.values()))
         for unit in archive.description.unitDefinitions:
             units.setdefault(unit.name, unit)
-        values = [(name, simulator.variables[name].type, value, simulator.variables[name].items)
-                  for name, value in execution.parameters[component.name].items()]
+        values = []
+        for name, value in execution.parameters[component.name].items():
+            info = simulator.variables[name]
+            if info.type == "Enumeration":
+                # libcosim ignores FMI Enumerations (libcosim issue #246) and refuses a value for one: the
+                # FMU's own start needs none; any other value is written, with a warning.
+                if value == start_value(info):
+                    continue
+                warn(f"{system.source}: {component.name}.{name} = {dict((v, n) for n, v in info.items)[value]!r} "
+                     "is an FMI Enumeration, which libcosim ignores: a system file that sets one to other than "
+                     "its default runs in other SSP/OSP tools, not in libcosim")
+            values.append((name, info.type, value, info.items))
         values += [(name, simulator.variables[name].type, value, simulator.variables[name].items)
                    for name, value in execution.input_starts[component.name].items()]
         components.append(ExportedComponent(component.name, component.period_ns, fmu_files[archive.path],
@@ -237,7 +249,14 @@ def system_structure(plan: ExportPlan) -> ET.Element:
         element = _sub(elements, "ssd:Component", name=component.name, type=FMU_TYPE,
                        source=f"resources/{component.fmu_file}")
         connectors = _sub(element, "ssd:Connectors")
+        # libcosim aborts on an Enumeration connector ("Don't know how to handle Enumeration type"): one is
+        # written only for an Enumeration the system connects or gives a value.
+        used = {v[0] for v in component.values} | {c.source_var for c in plan.system.connections
+                                                    if c.source == component.name} | \
+            {c.target_var for c in plan.system.connections if c.target == component.name}
         for variable in component.variables.values():
+            if variable.type == "Enumeration" and variable.name not in used:
+                continue
             if variable.causality in CONNECTOR_KINDS and variable.type in VALUE_TYPES:
                 connector = _sub(connectors, "ssd:Connector", name=variable.name, kind=variable.causality,
                                  description=variable.description)

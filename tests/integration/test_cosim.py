@@ -3,6 +3,7 @@ faults stop the run with a readable trace, and FMU state save/restore is exact."
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import pytest
@@ -70,7 +71,7 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
     inputs = [n for n, v in plant.variables.items() if v.causality == "input"]
     plant.configure(inputs, ["x", "y", "yaw", "v", "steer_angle", "fork_height", "battery_voltage"])
     plant.initialize({"model": "dynamic"}, {}, 0.0)
-    command = [20.0, 3.0, 0.5, 500.0, 0.02, 0.0, 1.0, 0.01, 100.0]  # ..., cross_slope, lateral_force
+    command = [20.0, 3.0, 0.5, 500.0, 0.02, False, 1.0, 0.01, 100.0]  # ..., fork_stuck, ..., lateral_force
 
     def run(steps, t0):
         out = []
@@ -95,11 +96,8 @@ def test_fmu_state_save_and_restore_reproduces_the_plant_bit_for_bit(fmu_dir):
 @pytest.mark.parametrize("model, parameter, value, words", [
     ("ForkliftPlant", "wheelbase", 0.0, "parameter 'wheelbase' = 0.0"),
     ("ForkliftPlant", "mass_empty", 0.0, "parameter 'mass_empty' = 0.0"),
-    ("ForkliftPlant", "configuration", "tricycle", "parameter 'configuration' = 'tricycle'"),
-    ("ForkliftPlant", "model", "magic", "parameter 'model' = 'magic'"),
     ("ForkliftPlant", "steer_angle_max", 1.5, "parameter 'steer_angle_max' = 1.5"),
-    ("PID", "antiwindup", "sometimes", "'antiwindup'"),
-    ("PID", "u_min", 1e10, "u_min"),
+    ("PID", "u_min", 1e9, "u_min"),  # not below u_max
     ("PathLQR", "path", "no_such_path", "parameter 'path' = 'no_such_path'"),
 ])
 def test_bad_parameters_give_an_error_status_and_a_message(fmu_dir, model, parameter, value, words):
@@ -123,6 +121,33 @@ def test_values_outside_min_max_are_refused_before_the_fmu_sees_them(fmu_dir, mo
     with pytest.raises(BadInput, match=f"dut.{parameter}: {value} is below the variable's min 0"):
         simulator.initialize({parameter: value}, {}, 0.0)
     simulator.terminate()
+
+
+@pytest.mark.parametrize("model, parameter, value, items", [
+    ("ForkliftPlant", "configuration", "tricycle", "counterbalance (1), steer_drive (2)"),
+    ("ForkliftPlant", "model", "magic", "kinematic (1), dynamic (2)"),
+    ("PID", "antiwindup", "sometimes", "none (1), conditional (2), clamp (3), backcalc (4)"),
+    ("PID", "antiwindup", 5, "none (1), conditional (2), clamp (3), backcalc (4)"),
+])
+def test_names_outside_an_enumeration_are_refused_before_the_fmu_sees_them(fmu_dir, model, parameter, value,
+                                                                            items):
+    simulator = FmiSimulator("dut", fmu_dir / f"{model}.fmu")
+    simulator.configure([], [])
+    with pytest.raises(BadInput, match=rf"{value!r} is not an item of this Enumeration; items: {re.escape(items)}"):
+        simulator.initialize({parameter: value}, {}, 0.0)
+    simulator.terminate()
+
+
+def test_enumeration_names_reach_the_law(fmu_dir):
+    pid = FmiSimulator("pid", fmu_dir / "PID.fmu")  # antiwindup none: the integral winds up past the limit
+    pid.configure(["ref", "meas", "ff"], ["u", "i_term", "saturated"])
+    pid.initialize({"kp": 1.0, "ki": 10.0, "u_max": 1.0, "antiwindup": "none"}, {}, 0.0)
+    for k in range(50):
+        pid.set_inputs([2.0, 0.0, 0.0])
+        pid.do_step(k * 0.01, 0.01)
+    u, i_term, saturated = pid.get_outputs()
+    assert u == 1.0 and saturated is True and i_term == pytest.approx(10.0)
+    pid.terminate()
 
 
 def test_tunable_gain_change_through_fmi_is_bumpless(fmu_dir):

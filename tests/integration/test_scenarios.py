@@ -64,9 +64,9 @@ def test_payload_slope_and_fork_steps_reach_the_plant_at_their_times(fmu_dir):
 
 def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
     system, signals = run_with([
-        (0.2, "override", "plant.fork_stuck", 1.0, 0.0),
+        (0.2, "override", "plant.fork_stuck", True, 0.0),
         (0.3, "override", "fork.height_ref", 0.8, 0.0),
-        (2.0, "override", "plant.fork_stuck", 0.0, 0.0),
+        (2.0, "override", "plant.fork_stuck", False, 0.0),
     ], stop=6.0)
     execute(system, signals, fmu_dir)
     t, height = signals.series("plant", "fork_height")

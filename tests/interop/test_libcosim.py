@@ -79,9 +79,11 @@ def worst(a, b) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def system():
+    # The kinematic plant: libcosim ignores FMI Enumerations (libcosim issue #246), so it cannot be given
+    # model = "dynamic"; the export leaves out Enumerations at their default (the kinematic model).
     system = prepare_system("forklift", stop_time=STOP_S,
                             assignments=["tracker.path=s_curve", "plant.y0=0.3", "plant.yaw0=0.1",
-                                         "tracker.steer_share_max=0"])  # uncapped: the steer saturates
+                                         "tracker.steer_share_max=0", "plant.model=kinematic"])  # uncapped
     # an input start value that changes the run: libcosim must apply it (osp InitialValue, ssv binding)
     return system.with_component("plant", inputs={**system.component("plant").inputs, "payload_mass": 800.0})
 

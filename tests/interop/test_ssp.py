@@ -97,7 +97,9 @@ def test_exported_archive_is_valid_ssp_and_says_what_the_system_says(tmp_path, f
         return {p.name: (p.type, p.value) for p in binding.parameterValues[0].parameters}
 
     steer = bound("steer_pid")
-    assert steer["kp"] == ("Real", "200.0") and steer["antiwindup"] == ("String", "backcalc")
+    # antiwindup = "backcalc" is the PID's default: an Enumeration at its start is left out (libcosim ignores them)
+    assert steer["kp"] == ("Real", "200.0") and "antiwindup" not in steer
+    assert bound("plant")["model"] == ("Enumeration", "dynamic")  # SSP 1.0: the item's name
     assert steer["ff"] == ("Real", "0.0")  # an input start value
     assert bound("tracker") == {"path": ("String", "pallet_approach"), "steer_share_max": ("Real", "0.8")}
     assert bound("fork") == {"height_ref": ("Real", "0.1")}
@@ -170,7 +172,7 @@ def test_foreign_ssp_runs_with_its_parameter_values_at_the_fmus_design_rates(spe
     ctrl, motor = system.component("speed_ctrl"), system.component("motor_current")
     # no OSP annotations: each FMU's DefaultExperiment stepSize, the design rates 100 Hz and 10 kHz
     assert (ctrl.period_ns, motor.period_ns) == (10_000_000, 100_000)
-    assert ctrl.parameters == {"kp": 2.0, "ki": 0.5, "antiwindup": "none"}  # inline ssv in the .ssd
+    assert ctrl.parameters == {"kp": 2.0, "ki": 0.5}  # inline ssv in the .ssd
     assert ctrl.inputs == {"ref": 1.0, "meas": 0.25}
     assert motor.parameters == {"resistance": 0.2, "inductance": 1e-3, "motor_constant": 0.1}  # resources/motor.ssv
     assert motor.inputs == {"v_bus": 24.0, "i_meas": 0.5}
@@ -191,7 +193,7 @@ def test_foreign_ssp_runs_with_its_parameter_values_at_the_fmus_design_rates(spe
         [components.speed_ctrl]
         fmu = "PID"
         rate_hz = 100
-        parameters = {kp = 2.0, ki = 0.5, antiwindup = "none"}
+        parameters = {kp = 2.0, ki = 0.5}
         inputs = {ref = 1.0, meas = 0.25}
         [components.motor_current]
         fmu = "CurrentLoop"
@@ -238,12 +240,12 @@ def test_later_parameter_bindings_take_priority(tmp_path, speed_loop_fmus):
     ssp = speed_loop_with(tmp_path, speed_loop_fmus, "</ssd:ParameterBinding>\n        </ssd:ParameterBindings>",
                           '</ssd:ParameterBinding><ssd:ParameterBinding source="resources/tuning.ssv"/>'
                           "</ssd:ParameterBindings>", {"resources/tuning.ssv": override})
-    assert load_ssp(ssp).component("speed_ctrl").parameters == {"kp": 2.0, "ki": 0.75, "antiwindup": "none"}
+    assert load_ssp(ssp).component("speed_ctrl").parameters == {"kp": 2.0, "ki": 0.75}
 
 
 @pytest.mark.parametrize("parameter, message", [
     ('name="kq"><ssv:Real value="1"', "speed_ctrl (PID) has no variable 'kq' (did you mean 'kp'"),
-    ('name="antiwindup"><ssv:Real value="1"', "speed_ctrl.antiwindup is a String, the parameter set gives a Real"),
+    ('name="antiwindup"><ssv:Real value="1"', "speed_ctrl.antiwindup is a Enumeration, the parameter set gives a Real"),
     ('name="u"><ssv:Real value="1"',
      "speed_ctrl.u is a Real output; parameter sets can set parameters and inputs"),
     ('name="kp"><ssv:Real value="fast"', "'fast' is not a valid Real"),

@@ -172,7 +172,7 @@ name = "faults"
 grid = {payload = [0, 1000]}
 list = [
   {name = "nominal"},
-  {name = "stuck_fork", events = [{time = 2.0, action = "override", target = "plant.fork_stuck", value = 1.0}]},
+  {name = "stuck_fork", events = [{time = 2.0, action = "override", target = "plant.fork_stuck", value = true}]},
   {name = "slippery", set = {"plant.friction_coefficient" = 0.3}},
 ]
 """)
