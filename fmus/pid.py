@@ -19,7 +19,7 @@ class PID(FmuBase):
     description = ("PID with derivative on the measurement, filtered derivative, feedforward, output "
                    "limits and anti-windup (none, conditional, clamp, backcalc), article §2")
     step_size = 0.01
-    # The PID is generic: ref, meas and u carry the units of the loop it closes (rad in, V out for the
+    # The PID is generic: ref, meas and u carry the units of the loop it closes (rad in, A out for the
     # steer loop; m/s in, A out for the speed loop), which FMI 2.0 cannot parametrize. Those Reals and
     # the gains, whose units follow from them, have no `unit`; each description says how it follows.
     units_by_use = {

@@ -213,7 +213,7 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
         if info is None:
             raise BadInput(f"{setting.where}: {instance} ({component.fmu}) has no variable '{variable}'"
                            f"{suggest(variable, known)}")
-        value = coerce(setting.value, info.type, f"{setting.where} ({instance}.{variable})")
+        value = coerce(setting.value, info, f"{setting.where} ({instance}.{variable})")  # items, min, max too
         if info.causality == "input":
             system = system.with_component(instance, inputs={**component.inputs, variable: value})
         elif info.causality == "parameter":
