@@ -29,6 +29,42 @@ _XML_INVALID = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
+# --- holding a run to its task (issue 17) ---------------------------------------------------------
+
+PROGRESS_DONE = 0.98  # final_progress that counts as the path completed, for a tracker without `done`
+
+
+def task_failure(status: str, metrics: dict) -> str | None:
+    """Why a run did not do its task, or None when it did: a run that failed, or one whose tracker
+    did not complete its path (path_done false, or final_progress short of PROGRESS_DONE). A run
+    whose tracker records neither (no path task) is held only to its status."""
+    if status != "ok":
+        return f"the run {status}"
+    done, progress = metrics.get("path_done"), metrics.get("final_progress")
+    if done is True or (done is None and progress is None):
+        return None
+    if done is None and isinstance(progress, (int, float)) and progress >= PROGRESS_DONE:
+        return None
+    shown = f"{100.0 * progress:.1f} %" if isinstance(progress, (int, float)) and math.isfinite(progress) else "?"
+    return f"did not complete its path (progress {shown})"
+
+
+def rank_runs(rows: Sequence[dict], metric: str) -> list[tuple[dict, str | None]]:
+    """Rows ({"id", "status", "metrics"}) best first by metric (lower is better), each with why it
+    fails its task (task_failure) or None. A run that did not do its task ranks after every run
+    that did, however small its metric (an error is small when the truck does not move), and a run
+    that failed after those."""
+    def key(row):
+        status = row.get("status", "ok")
+        tier = 2 if status != "ok" else (task_failure(status, row.get("metrics", {})) is not None)
+        value = row.get("metrics", {}).get(metric)
+        value = float(value) if _numeric(value) and math.isfinite(value) else math.inf
+        return (tier, value)
+
+    ordered = sorted(rows, key=key)
+    return [(row, task_failure(row.get("status", "ok"), row.get("metrics", {}))) for row in ordered]
+
+
 def _status(record: dict | None) -> str:
     return record["status"] if record is not None else NOT_RUN
 
@@ -48,6 +84,7 @@ def _rows(runs: Sequence[Run], records: dict[str, dict]) -> list[dict]:
             "wall_time": (record or {}).get("wall_time"), "sim_time": (record or {}).get("sim_time"),
             "metrics": (record or {}).get("metrics", {}),
         })
+        rows[-1]["task"] = task_failure(rows[-1]["status"], rows[-1]["metrics"]) if record is not None else NOT_RUN
     return rows
 
 
@@ -291,7 +328,7 @@ def write_html(campaign: Campaign, rows: Sequence[dict], runs_dir: Path, path: P
              "<h2>Runs</h2><table><tr><th>run</th><th>verdict</th><th>status</th>",
              "".join(f"<th>{html.escape(k)}</th>" for k in settings),
              "".join(f"<th>{html.escape(m)}</th>" for m in shown),
-             "<th>wall [s]</th><th>why it failed</th></tr>"]
+             "<th>task</th><th>wall [s]</th><th>why it failed</th></tr>"]
     for row in rows:
         verdict = "pass" if row["passed"] else (NOT_RUN if row["status"] == NOT_RUN else "FAIL")
         css = "pass" if row["passed"] else ("notrun" if row["status"] == NOT_RUN else "fail")
@@ -301,7 +338,7 @@ def write_html(campaign: Campaign, rows: Sequence[dict], runs_dir: Path, path: P
                      f"<td class='verdict'>{verdict}</td><td>{html.escape(row['status'])}</td>"
                      + "".join(f"<td>{_cell(row['settings'].get(k))}</td>" for k in settings)
                      + "".join(f"<td>{_cell(row['metrics'].get(m))}</td>" for m in shown)
-                     + f"<td>{_cell(row['wall_time'])}</td><td class='small'>{html.escape(why)}</td></tr>")
+                     + f"<td>{html.escape(row['task'] or 'done')}</td><td>{_cell(row['wall_time'])}</td><td class='small'>{html.escape(why)}</td></tr>")
     parts.append("</table>")
     figures = _metric_figures(rows)
     if figures:

@@ -40,7 +40,7 @@ KNOWN_METRICS = (
     "status", "rms_lateral_error", "max_lateral_error", "settling_time", "rms_heading_error",
     "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
     "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
-    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done")
+    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal")
 PER_COMPONENT_METRIC_PREFIX = "saturation_time_"
 
 

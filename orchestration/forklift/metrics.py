@@ -15,6 +15,10 @@ from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER
 
 FORK_THICKNESS = 0.045  # m, ISO 2328 class II fork, for the pocket check
 POCKET_LATERAL_CLEARANCE = 0.15  # m each side, EPAL pocket 555 mm wide vs ~180 mm fork
+CURRENT_LOOP_INPUTS = ("i_ref", "i_meas")  # a component with these inputs (and a voltage output) is a current loop
+# Current loops are sampled about every millisecond, on an odd number of their steps, so a limit
+# cycle at the loop's Nyquist rate (sign flipping every step) cannot alias to a constant.
+CURRENT_SAMPLE_PERIOD = 1e-3  # s
 
 
 class _Stats:
@@ -52,6 +56,7 @@ class MetricsObserver(Observer):
                            if c.name == plant_name or (plant_name is None and c.role == PLANT)), None)
         self.every = {}
         self.saturation: dict[int, int] = {}
+        self.current_loops: dict[int, tuple[int, int, int | None]] = {}  # i_ref, i_meas input, voltage output
         for i, component in enumerate(run.components):
             every = max(1, round(self.sample_period * 1e9 / component.period_ns))
             if i == self.tracker:
@@ -61,6 +66,12 @@ class MetricsObserver(Observer):
             if "saturated" in component.output_names:
                 self.every[i] = min(self.every.get(i, every), every)
                 self.saturation[i] = component.output_names.index("saturated")
+            if all(name in component.input_names for name in CURRENT_LOOP_INPUTS):
+                fine = max(1, round(CURRENT_SAMPLE_PERIOD * 1e9 / component.period_ns)) | 1
+                self.every[i] = min(self.every.get(i, fine), fine)
+                self.current_loops[i] = (component.input_names.index("i_ref"), component.input_names.index("i_meas"),
+                                         component.output_names.index("voltage")
+                                         if "voltage" in component.output_names else None)
         return dict(self.every)
 
     def start(self, run: RunInfo) -> None:
@@ -78,11 +89,20 @@ class MetricsObserver(Observer):
         self._tracker_last: Sequence[float] | None = None
         self._plant_at_done: Sequence[float] | None = None
         self._events: list[str] = []
+        self._done_at: float | None = None
+        self._current_error = {i: _Stats() for i in self.current_loops}
+        self._electrical_energy = {i: 0.0 for i in self.current_loops}
 
     def on_step(self, component: int, t_ns: int, inputs, outputs) -> None:
         names = self._index[component]
         if component in self.saturation and outputs[self.saturation[component]] > 0.5:
             self._saturated_samples[component] += 1
+        if component in self.current_loops:
+            ref, meas, volt = self.current_loops[component]
+            self._current_error[component].add(inputs[ref] - inputs[meas])
+            if volt is not None:  # electrical energy into the motor (copper losses of a ripple included)
+                dt = self.every[component] * self.run.components[component].period_ns * 1e-9
+                self._electrical_energy[component] += outputs[volt] * inputs[meas] * dt
         if component == self.tracker:
             t = t_ns * 1e-9
             if "lateral_error" in names:
@@ -103,6 +123,7 @@ class MetricsObserver(Observer):
             self._tracker_last = list(outputs)
             if self._plant_at_done is None and "done" in names and outputs[names["done"]] > 0.5:
                 self._plant_at_done = self._plant_last  # the approach is over: judge the fork tip here
+                self._done_at = t
         if component == self.plant:
             if "tip_margin" in names:
                 self._tip_margin = min(self._tip_margin, outputs[names["tip_margin"]])
@@ -149,6 +170,13 @@ class MetricsObserver(Observer):
                 m["final_progress"] = self._tracker_last[names["progress"]]
             if "done" in names:
                 m["path_done"] = self._tracker_last[names["done"]] > 0.5
+                m["time_to_goal"] = self._done_at if self._done_at is not None else math.inf
+        for i, stats in self._current_error.items():
+            if stats.count:
+                name = self.run.components[i].name
+                m[f"current_error_rms_{name}"] = stats.rms
+                m[f"current_error_max_{name}"] = stats.max_abs
+                m[f"electrical_energy_{name}"] = self._electrical_energy[i]
         if self._events:
             m["errors"] = self._events
         self.metrics = m

@@ -46,3 +46,22 @@ def test_rms_max_and_settling_time_match_hand_computation():
 
 def test_never_settling_is_infinite():
     assert run([0.0, 0.0, 0.3])["settling_time"] == math.inf
+
+
+def test_current_loop_error_is_sampled_on_an_odd_step_so_a_nyquist_limit_cycle_shows():
+    loop = ComponentInfo("steer_current", "CurrentLoop", 100_000, ("i_ref", "i_meas", "omega", "v_bus"),
+                         ("voltage", "saturated"))
+    observer = MetricsObserver()
+    info = RunInfo("test", (TRACKER, loop), 100_000, 10**8, scene={"plant": None})
+    every = observer.subscriptions(info)[1]
+    assert every % 2 == 1 and every * 100_000 <= 1.2e6  # about 1 ms, odd
+    observer.start(info)
+    for k in range(0, 1000, every):
+        error = 2.0 if k % 2 else -2.0  # the current flips around its reference every step
+        observer.on_step(1, (k + 1) * 100_000, [10.0, 10.0 - error, 0.0, 48.0], [5.0, 0.0])
+    observer.on_step(0, 20_000_000, [0.0], [0.0, 0.0, 0.0, 1.0, 1.0])
+    observer.finish("ok")
+    m = observer.metrics
+    assert m["current_error_rms_steer_current"] == pytest.approx(2.0)
+    assert m["current_error_max_steer_current"] == pytest.approx(2.0)
+    assert m["time_to_goal"] == pytest.approx(0.02) and m["path_done"] is True
