@@ -635,6 +635,10 @@ CLAIMS = (
     Claim("c13_fork_alignment", "§15",
           "A heading error at the pallet is amplified at the fork tip: 1.2 m forks 1 degree off put the tip "
           "21 mm aside, 2 degrees 42 mm.", analyse_fork_alignment),
+    Claim("c17_layer_separation", "§8",
+          "Each loop of the cascade may treat its inner loop as ideal only while the inner loop is several times "
+          "faster; as the bandwidth ratio falls to a few, the layers interact (overshoot, ringing, a lost path).",
+          lambda runs: analyse_layer_separation(runs)),
 )
 CLAIMS_BY_KEY = {claim.key: claim for claim in CLAIMS}
 
