@@ -70,7 +70,7 @@ class Finding:
     """What a claim's analysis found: a table of numbers, whether the claim held, a figure."""
 
     held: bool | None  # None: could not be judged (a run failed)
-    verdict: str  # one sentence with the numbers that decide it
+    verdict: str  # what was measured and the verdict (held / contradicted / inconclusive) with its numbers
     columns: list[str]
     rows: list[list]
     figure_png: bytes | None = None
@@ -82,6 +82,8 @@ class Claim:
     section: str  # of the article
     sentence: str
     analyse: Callable[[list[RunResult]], Finding]
+    mechanism: str = ""  # why the effect should appear in the setup and vanish in the control
+    falsified_if: str = ""  # what outcome of the runs would contradict the claim
 
 
 def load_results(out_dir: Path) -> list[RunResult]:
@@ -237,34 +239,6 @@ def analyse_feedforward(runs):
 STEADY_WINDOW = 3.0  # s at the end of a run that count as steady state
 
 
-def analyse_lqi(runs):
-    failed = _failed(runs)
-    if failed:
-        return failed
-    rows, curves = [], []
-    for run in runs:
-        tracker = run.signals("tracker")
-        t, e_y = tracker["t"], tracker["lateral_error"]
-        steady = t >= t[-1] - STEADY_WINDOW
-        rows.append([_label(run, "tracker.use_integral"), float(np.mean(e_y[steady])) * 1000.0,
-                     float(np.abs(e_y).max()) * 1000.0])
-        curves.append((rows[-1][0], t, e_y))
-    by = {str(row[0]): row for row in rows}
-    lqi, lqr = abs(by.get("True", [0, math.nan])[1]), abs(by.get("False", [0, math.nan])[1])
-    held = lqr > 0.2 and lqi < 0.2 * lqr  # 0.2 mm: well above the trace's numerical noise
-    verdict = (f"Steady e_y (last {STEADY_WINDOW:g} s) under the 0.02 rad steer bias: LQR {lqr:.1f} mm, "
-               f"LQI {lqi:.2f} mm.")
-
-    def plot(ax):
-        for name, t, e in curves:
-            ax.plot(t, e * 1000.0, label=("LQI" if name == "True" else "LQR"))
-        ax.axvline(2.0, color="grey", ls=":", label="bias on")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("e_y [mm]")
-
-    return Finding(held, verdict, ["use_integral", "steady e_y [mm]", "max |e_y| [mm]"], rows, _figure(plot))
-
-
 NMP_STEP_TIME = 3.0  # s, as in c07_nonminimum_phase.toml
 
 
@@ -272,49 +246,6 @@ def double_integral(t: np.ndarray, rate: np.ndarray) -> np.ndarray:
     """y(t) = integral of integral of rate, both from t[0], trapezoidal."""
     first = np.concatenate([[0.0], np.cumsum(np.diff(t) * (rate[1:] + rate[:-1]) / 2.0)])
     return np.concatenate([[0.0], np.cumsum(np.diff(t) * (first[1:] + first[:-1]) / 2.0)])
-
-
-def analyse_nonminimum_phase(runs):
-    from forklift_cosim.plant.params import PlantParams
-
-    failed = _failed(runs)
-    if failed:
-        return failed
-    wheelbase = PlantParams().wheelbase
-    rows, curves = [], []
-    for run in runs:
-        plant = run.signals("plant")
-        after = plant["t"] >= NMP_STEP_TIME
-        t = plant["t"][after] - NMP_STEP_TIME
-        front = plant["y"][after] - plant["y"][after][0]
-        rear = plant["rear_axle_y"][after] - plant["rear_axle_y"][after][0]
-        final_sign = math.copysign(1.0, front[-1])
-        wrong_way = float(max(0.0, -(final_sign * rear).min()))
-        # The front axle as a double integrator: y'' = v*omega = -v^2 tan(delta)/L for small yaw
-        # (rear steer, article §7), from the measured v and steer angle.
-        v, delta = plant["v"][after], plant["steer_angle"][after]
-        predicted = double_integral(t, -v * v * np.tan(delta) / wheelbase)
-        fit_error = float(np.abs(front - predicted).max() / max(np.abs(front).max(), 1e-9))
-        rows.append([run.id.rsplit("-", 1)[-1], wrong_way * 1000.0, float(front[-1]) * 1000.0, fit_error * 100.0])
-        curves.append((rows[-1][0], t, front, rear, predicted))
-    by = {row[0]: row for row in rows}
-    forward, reverse = by.get("forward"), by.get("reverse")
-    held = bool(forward and reverse and forward[1] > 1.0 and reverse[1] < 0.1 * forward[1]
-                and max(forward[3], reverse[3]) < 15.0)
-    verdict = (f"Rear axle's wrong-way excursion: forward {forward[1]:.1f} mm, reverse {reverse[1]:.2f} mm; "
-               f"the front axle follows the double integral of -v^2 tan(delta)/L within "
-               f"{max(forward[3], reverse[3]):.1f} % of its excursion." if forward and reverse else "missing runs")
-
-    def plot(ax):
-        for name, t, front, rear, predicted in curves:
-            ax.plot(t, rear * 1000.0, label=f"{name}: rear axle")
-            ax.plot(t, front * 1000.0, "--", label=f"{name}: front axle")
-            ax.plot(t, predicted * 1000.0, ":", color="k")
-        ax.set_xlabel("t after the steer step [s]")
-        ax.set_ylabel("lateral displacement [mm]")
-
-    return Finding(held, verdict, ["direction", "rear wrong-way [mm]", "front y at end [mm]",
-                                   "front vs double integrator [% of excursion]"], rows, _figure(plot))
 
 
 def _metric_table(runs, label: Callable[[RunResult], str], names: Sequence[str]) -> list[list]:
@@ -342,72 +273,6 @@ def analyse_reverse(runs):
         ax.set_ylabel("e_y [mm]")
 
     return Finding(held, verdict, ["gain_design", *names], rows, _figure(plot))
-
-
-def analyse_payload_schedule(runs):
-    names = ("max_lateral_error", "rms_lateral_error", "max_heading_error")
-    rows = _metric_table(runs, lambda r: f"{r.id.split('-')[1]} @ {r.settings.get('payload', 0):g} kg", names)
-    worst: dict[str, float] = {}
-    for run in runs:
-        design = run.id.split("-")[1]
-        value = run.metrics.get("max_lateral_error", math.inf) if run.status == "ok" else math.inf
-        worst[design] = max(worst.get(design, 0.0), value)
-    if "scheduled" not in worst:
-        return Finding(None, "no scheduled run", ["design @ payload", *names], rows)
-    fixed = {k: v for k, v in worst.items() if k != "scheduled"}
-    # The claim is that a single gain is a real compromise: some fixed design must be clearly
-    # (20 %) worse than the schedule at its worst payload, and the schedule never clearly worse.
-    held = bool(fixed) and max(fixed.values()) > 1.2 * worst["scheduled"] \
-        and worst["scheduled"] <= 1.05 * min(fixed.values())
-    verdict = ("Worst max e_y over the payloads: " + ", ".join(f"{k} {v * 1000:.1f} mm" for k, v in worst.items())
-               + ".")
-
-    def plot(ax):
-        for design in worst:
-            points = sorted((r.settings.get("payload", 0.0), r.metrics.get("max_lateral_error", math.nan) * 1000)
-                            for r in runs if r.id.split("-")[1] == design and r.status == "ok")
-            ax.plot([p for p, _ in points], [e for _, e in points], "o-", label=design)
-        ax.set_xlabel("payload [kg]")
-        ax.set_ylabel("max e_y [mm]")
-
-    return Finding(held, verdict, ["design @ payload", *names], rows, _figure(plot))
-
-
-def analyse_tip_over(runs):
-    failed = _failed(runs)
-    if failed:
-        return failed
-    rows = []
-    for run in runs:
-        tracker = run.signals("tracker")
-        kappa = np.abs(tracker["curvature"])
-        on_arc = kappa >= 0.98 * kappa.max()
-        rows.append([float(run.settings.get("speed", math.nan)), float(run.settings.get("fork.height_ref", math.nan)),
-                     float(np.abs(tracker["v"][on_arc]).max()), run.metrics.get("max_load_transfer_ratio", math.nan),
-                     run.metrics.get("min_tip_margin", math.nan)])
-    rows.sort()
-    low = {row[0]: row for row in rows if row[1] < 1.0}
-    high = {row[0]: row for row in rows if row[1] >= 1.0}
-    common = sorted(set(low) & set(high))
-    higher_transfer = all(high[s][3] > low[s][3] for s in common)
-    margin_kept = all(row[4] > 0.0 for row in rows)
-    held = bool(common) and higher_transfer and margin_kept
-    verdict = (f"Forks high raise the peak load transfer at every asked speed ({'yes' if higher_transfer else 'no'}); "
-               f"the least tip margin over all runs is {min(row[4] for row in rows):.2f} "
-               f"({'kept' if margin_kept else 'LOST'}); on the arc the truck drove at most "
-               f"{max(row[2] for row in rows):.2f} m/s "
-               f"whatever the asked speed and fork height.")
-
-    def plot(ax):
-        for name, table in (("forks low", low), ("forks high", high)):
-            speeds = sorted(table)
-            ax.plot(speeds, [table[s][3] for s in speeds], "o-", label=f"{name}: max load transfer")
-        ax.axhline(1.0, color="r", ls=":", label="tip-over (ratio 1)")
-        ax.set_xlabel("asked cruise speed [m/s]")
-        ax.set_ylabel("load transfer ratio")
-
-    return Finding(held, verdict, ["asked speed [m/s]", "fork height [m]", "max |v| on the arc [m/s]",
-                                   "max load transfer ratio", "min tip margin"], rows, _figure(plot))
 
 
 def _tracking_plot(runs: list[RunResult], label: Callable[[RunResult], str]) -> bytes:
@@ -446,30 +311,6 @@ def analyse_discretisation(runs):
     return Finding(held, verdict, ["design @ rate", *names], rows, _tracking_plot(runs, label))
 
 
-def analyse_multirate(runs):
-    names = ("max_lateral_error", "rms_lateral_error", "steer_ref_jitter", "max_heading_error")
-    case = lambda r: r.id.rsplit("-", 1)[-1]
-    rows = _metric_table(runs, case, names)
-    error = {case(r): _max_error(r) for r in runs}
-    groups = {"current": sorted(k for k in error if k.startswith("current_")),
-              "steer": sorted(k for k in error if k.startswith("steer_"))}
-    rate = lambda key: int(key.split("_")[1])
-    findings, held = [], True
-    for name, keys in groups.items():
-        if len(keys) < 2:
-            return Finding(None, f"runs of the {name} loop missing", ["case", *names], rows)
-        keys.sort(key=rate)
-        slowest, fastest = keys[0], keys[-1]
-        held = held and error[slowest] > 1.5 * error[fastest]
-        jitter = {k: next((r.metrics.get("steer_ref_jitter", math.nan) for r in runs if case(r) == k), math.nan)
-                  for k in (slowest, fastest)}
-        findings.append(f"{name} loop at {rate(slowest)} Hz: {error[slowest] * 1000:.1f} mm "
-                        f"(steer_ref jitter {jitter[slowest]:.4f}), at {rate(fastest)} Hz: "
-                        f"{error[fastest] * 1000:.1f} mm (jitter {jitter[fastest]:.4f})")
-    verdict = "Max e_y, " + "; ".join(findings) + " (inf: the run failed)."
-    return Finding(held, verdict, ["case", *names], rows, _tracking_plot(runs, case))
-
-
 def analyse_fork_alignment(runs):
     from forklift_cosim.plant.params import PlantParams
 
@@ -494,11 +335,17 @@ def analyse_fork_alignment(runs):
     parked, loop = displacement("parked"), displacement("loop")
     article = {d: params.fork_length * math.sin(math.radians(d)) for d in parked}
     lever = float(np.mean([parked[d] / math.sin(math.radians(d)) for d in parked]))
-    held = all(abs(parked[d] - article[d]) <= 0.35 * article[d] for d in parked)
-    verdict = ("Parked at the pallet, tip displacement: " + ", ".join(
+    # The claim's numbers (1.2 m x sin) hold only within 10 %; the mechanism (a lever x sin) is judged
+    # separately: the displacement must be linear in sin(heading) with one lever (within 10 %).
+    low = float(np.mean([1.0 - article[d] / parked[d] for d in parked])) * 100.0  # % the article is low by
+    linear = all(abs(parked[d] / math.sin(math.radians(d)) - lever) <= 0.1 * lever for d in parked)
+    held = all(abs(parked[d] - article[d]) <= 0.10 * article[d] for d in parked)
+    verdict = (f"{_verdict(held)}. Parked at the pallet, tip displacement: " + ", ".join(
         f"{d:g} deg {parked[d] * 1000:.0f} mm (article {article[d] * 1000:.0f} mm)" for d in sorted(parked))
-        + f"; lever {lever:.2f} m = front axle to tip (the article's 1.2 m is the fork alone). With the loop "
-        "closed, a yaw-sensor offset of the same size moves the tip only " + ", ".join(
+        + f": the article's figure is {low:.0f} % low for this geometry. The mechanism holds "
+        f"({'linear in sin, one lever' if linear else 'NOT linear in sin'}): the lever is {lever:.2f} m, the front "
+        f"axle (the point on the path) to the tip ({pivot_to_tip:.2f} m), not the fork alone (1.2 m). With the loop "
+        "closed (perturbation), a yaw-sensor offset moves the tip " + ", ".join(
             f"{loop[d] * 1000:.0f} mm ({d:g} deg)" for d in sorted(loop)) + ". Tip in the pocket: "
         + ", ".join(f"{row[0]} {row[1]:g} deg {row[5]}" for row in rows) + ".")
 
@@ -521,73 +368,462 @@ def _steer_jitter(tracker: dict) -> float:
     return float(np.sqrt(np.mean(np.diff(tracker["steer_ref"]) ** 2)))
 
 
+
+# --- issue 17: studies that can fail --------------------------------------------------------------
+
+def _case(run: RunResult) -> str:
+    """The list case of a run (its id after the scenario), e.g. 'pid_riccati' or 'slope-tracker.use_integral=True'."""
+    return run.id.split("-", 1)[1] if "-" in run.id else run.id
+
+
+def _task(run: RunResult) -> str | None:
+    """Why the run failed its task (report.task_failure), None when it did it."""
+    from forklift_cosim.orchestration.campaign.report import task_failure
+
+    return task_failure(run.status, run.metrics)
+
+
+def _ranked(runs: Sequence[RunResult], metric: str) -> list[tuple[RunResult, str | None]]:
+    """The runs best first by metric, every run that failed its task after those that did (report.rank_runs)."""
+    from forklift_cosim.orchestration.campaign.report import rank_runs
+
+    by_id = {r.id: r for r in runs}
+    rows = [{"id": r.id, "status": r.status, "metrics": r.metrics} for r in runs]
+    return [(by_id[row["id"]], why) for row, why in rank_runs(rows, metric)]
+
+
+def _m(run: RunResult | None, name: str, scale: float = 1.0) -> float:
+    if run is None or run.status != "ok":
+        return math.nan
+    value = run.metrics.get(name, math.nan)
+    return float(value) * scale if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+
+
+def _verdict(held: bool | None) -> str:
+    return {True: "held", False: "contradicted", None: "inconclusive"}[held]
+
+
 def analyse_two_pids(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows, curves = [], []
+    by = {_case(r): r for r in runs}
+    rows = []
+    for name, run in by.items():
+        tracker = run.signals("tracker")
+        rows.append([name, _m(run, "rms_lateral_error", 1000), _m(run, "max_lateral_error", 1000),
+                     _steer_jitter(tracker) * 1000.0, _m(run, "settling_time"), _task(run) or "done"])
+    row = {r[0]: r for r in rows}
+    need = ("lqr", "pid_riccati", "pid_heading_2", "pid_heading_50")
+    if any(n not in row for n in need):
+        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in row), [], rows)
+    lqr = row["lqr"]
+
+    def worse(r):  # clearly worse than LQR: tracking, snaking, or the task not done
+        return r[5] != "done" or r[1] > 1.5 * lqr[1] or r[3] > 1.5 * lqr[3]
+
+    control = row["pid_riccati"][5] == "done" and row["pid_riccati"][1] <= 1.5 * lqr[1] + 1.0
+    setup = worse(row["pid_heading_2"]) and worse(row["pid_heading_50"])
+    held = control and setup
+    offset = [row.get(n) for n in ("offset_lqr", "offset_pid_riccati", "offset_pid_heading_2")]
+    survives = None
+    if all(offset):
+        survives = (offset[1][5] == "done" and offset[1][2] <= 1.5 * offset[0][2] + 5.0
+                    and (offset[2][5] != "done" or offset[2][2] > 1.5 * offset[0][2] or offset[2][4] > 1.5 * offset[0][4]))
+    verdict = (f"{_verdict(held)}. RMS e_y / max e_y / steer jitter: " + ", ".join(
+        f"{r[0]} {r[1]:.1f} mm / {r[2]:.0f} mm / {r[3]:.2f} mrad ({r[5]})" for r in rows if not r[0].startswith("offset"))
+        + f". Two P terms at the Riccati ratio (22.5, 10.2) {'match' if control else 'do NOT match'} LQR; off the ratio "
+        f"(k_theta 2 and 50) they are {'both worse' if setup else 'not both worse'}: what matters is the ratio, which "
+        "the Riccati equation gives, not the PID structure. From a 0.2 m offset (settling to 5 cm): " + ", ".join(
+            f"{r[0].removeprefix('offset_')} {r[4]:.1f} s, max {r[2]:.0f} mm ({r[5]})" for r in offset if r)
+        + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'} the offset."))
+
+    def plot(ax):
+        for name, run in by.items():
+            tracker = run.signals("tracker")
+            ax.plot(tracker["t"], tracker["lateral_error"] * 1000.0, ls="--" if name.startswith("offset") else "-",
+                    label=name)
+        ax.set_ylim(-250, 250)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("e_y [mm]")
+
+    return Finding(held, verdict, ["case", "rms e_y [mm]", "max |e_y| [mm]", "steer jitter [mrad/period]",
+                                   "settling to 5 cm [s]", "task"], rows, _figure(plot))
+
+
+def analyse_lqi(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    steady, curves, rows = {}, [], []
     for run in runs:
-        tracker = run.signals("tracker")  # metrics.py knows no PathPID: the numbers come from the trace
-        e_y = tracker["lateral_error"]
-        rows.append([run.id.rsplit("-", 1)[-1], float(np.sqrt(np.mean(e_y ** 2))) * 1000.0,
-                     float(np.abs(e_y).max()) * 1000.0, _steer_jitter(tracker) * 1000.0])
-        curves.append((rows[-1][0], tracker["t"], e_y))
-    by = {row[0]: row for row in rows}
-    lqr = by.get("lqr")
-    off_ratio = [row for name, row in by.items() if name.startswith("pid_") and name != "pid_heading_14.4"]
-    if not lqr or not off_ratio:
-        return Finding(None, "the lqr run or the off-ratio PID runs are missing", [], rows)
-    # held: every PID pair off the Riccati ratio is clearly worse than LQR, in tracking or in snaking
-    held = all(row[1] > 1.5 * lqr[1] or row[3] > 1.5 * lqr[3] for row in off_ratio)
-    verdict = "RMS e_y / steer jitter: " + ", ".join(f"{row[0]} {row[1]:.1f} mm / {row[3]:.2f} mrad"
-                                                     for row in rows) + "."
+        case, _, integral = _case(run).partition("-tracker.use_integral=")
+        tracker = run.signals("tracker")
+        t, e_y = tracker["t"], tracker["lateral_error"]
+        value = float(np.mean(e_y[t >= t[-1] - STEADY_WINDOW])) * 1000.0
+        steady[(case, integral == "True")] = abs(value)
+        rows.append([case, "LQI" if integral == "True" else "LQR", value, float(np.abs(e_y).max()) * 1000.0])
+        curves.append((f"{case} {'LQI' if integral == 'True' else 'LQR'}", t, e_y))
+    rows.sort()
+    if any((c, i) not in steady for c in ("slope", "flat", "slope_loaded") for i in (True, False)):
+        return Finding(None, "runs missing", [], rows)
+
+    def effect(case):  # LQR keeps a standing error (> 0.5 mm, well above noise) and LQI removes 80 % of it
+        return steady[(case, False)] > 0.5 and steady[(case, True)] < 0.2 * steady[(case, False)]
+
+    control = steady[("flat", False)] < 0.2 and steady[("flat", True)] < 0.2
+    held = effect("slope") and control
+    survives = effect("slope_loaded")
+    verdict = (f"{_verdict(held)}. Steady e_y (last {STEADY_WINDOW:g} s): 3 % cross slope LQR "
+               f"{steady[('slope', False)]:.2f} mm, LQI {steady[('slope', True)]:.2f} mm; flat (control) LQR "
+               f"{steady[('flat', False)]:.2f} mm, LQI {steady[('flat', True)]:.2f} mm; 5 % slope with 1500 kg LQR "
+               f"{steady[('slope_loaded', False)]:.2f} mm, LQI {steady[('slope_loaded', True)]:.2f} mm: the verdict "
+               f"{'survives' if survives else 'does NOT survive'} the perturbation. The standing error is small "
+               "because the Bryson weights make the LQR stiff (0.05 m allowance), not zero.")
 
     def plot(ax):
         for name, t, e in curves:
             ax.plot(t, e * 1000.0, label=name)
+        ax.axvline(2.0, color="grey", ls=":", label="cross slope on")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("e_y [mm]")
 
-    return Finding(held, verdict, ["tracker", "rms e_y [mm]", "max |e_y| [mm]", "steer jitter [mrad/period]"], rows,
-                   _figure(plot))
+    return Finding(held, verdict, ["case", "tracker", "steady e_y [mm]", "max |e_y| [mm]"], rows, _figure(plot))
+
+
+def _rear_axle_zero(plant: dict, after: float) -> tuple[float, float, float]:
+    """Fit y_R = a * int(v tan d) + b * int int(-v^2 tan d) to the rear-axle response after the step
+    (transfer v (c L s - v)/(L s^2): a = c, b = 1/L); returns (zero [rad/s] = v b / a, a, b)."""
+    keep = plant["t"] >= after
+    t = plant["t"][keep] - after
+    v, tan_d = plant["v"][keep], np.tan(plant["steer_angle"][keep])
+    rear = plant["rear_axle_y"][keep] - plant["rear_axle_y"][keep][0]
+    first = np.concatenate([[0.0], np.cumsum(np.diff(t) * ((v * tan_d)[1:] + (v * tan_d)[:-1]) / 2.0)])
+    second = double_integral(t, -v * v * tan_d)
+    (a, b), *_ = np.linalg.lstsq(np.column_stack([first, second]), rear, rcond=None)
+    return float(np.mean(v) * b / a), float(a), float(b)
+
+
+def analyse_nonminimum_phase(runs):
+    from forklift_cosim.plant.params import PlantParams
+
+    failed = _failed(runs)
+    if failed:
+        return failed
+    wheelbase = PlantParams().wheelbase
+    rows, curves = [], []
+    for run in runs:
+        plant = run.signals("plant")
+        after = plant["t"] >= NMP_STEP_TIME
+        t = plant["t"][after] - NMP_STEP_TIME
+        front = plant["y"][after] - plant["y"][after][0]
+        rear = plant["rear_axle_y"][after] - plant["rear_axle_y"][after][0]
+        final_sign = math.copysign(1.0, front[-1])
+        wrong_way = float(max(0.0, -(final_sign * rear).min()))
+        v, delta = plant["v"][after], plant["steer_angle"][after]
+        predicted = double_integral(t, -v * v * np.tan(delta) / wheelbase)
+        fit_error = float(np.abs(front - predicted).max() / max(np.abs(front).max(), 1e-9))
+        zero, _, _ = _rear_axle_zero(plant, NMP_STEP_TIME)
+        speed = float(np.mean(v))
+        rows.append([_case(run), speed, wrong_way * 1000.0, float(front[-1]) * 1000.0, fit_error * 100.0, zero,
+                     speed / wheelbase, abs(zero) / 2.0])
+        curves.append((rows[-1][0], t, front, rear, predicted))
+    by = {row[0]: row for row in rows}
+    forward, reverse, slow = by.get("forward"), by.get("reverse"), by.get("forward_slow")
+    if not (forward and reverse and slow):
+        return Finding(None, "runs missing", [], rows)
+    zero_ok = all(abs(r[5] - r[6]) <= 0.25 * abs(r[6]) for r in (forward, reverse, slow))
+    held = bool(forward[2] > 1.0 and slow[2] > 0.5 and reverse[2] < 0.1 * forward[2]
+                and max(r[4] for r in rows) < 15.0 and zero_ok and forward[5] > 0 > reverse[5])
+    verdict = (f"{_verdict(held)}. Rear axle's wrong-way excursion: forward 1 m/s {forward[2]:.1f} mm, 0.5 m/s "
+               f"{slow[2]:.1f} mm, reverse {reverse[2]:.2f} mm. The zero fitted to the rear-axle response: "
+               + ", ".join(f"{r[0]} {r[5]:+.2f} rad/s (v/L {r[6]:+.2f})" for r in rows)
+               + f": right half-plane forward, left in reverse, scaling with v. The front axle follows the double "
+               f"integral of -v^2 tan(delta)/L within {max(r[4] for r in rows):.1f} % (no zero). The bandwidth bound "
+               f"this zero implies for a loop on the rear-axle point, w_c <~ v/2L = {forward[7]:.2f} rad/s at "
+               f"{forward[1]:.1f} m/s, is derived from the measured zero, not run in closed loop: the trackers read "
+               "the front axle.")
+
+    def plot(ax):
+        for name, t, front, rear, predicted in curves:
+            ax.plot(t, rear * 1000.0, label=f"{name}: rear axle")
+            ax.plot(t, front * 1000.0, "--", label=f"{name}: front axle")
+            ax.plot(t, predicted * 1000.0, ":", color="k")
+        ax.set_xlabel("t after the steer step [s]")
+        ax.set_ylabel("lateral displacement [mm]")
+
+    return Finding(held, verdict, ["case", "v [m/s]", "rear wrong-way [mm]", "front y at end [mm]",
+                                   "front vs double integrator [%]", "fitted zero [rad/s]", "v/L [rad/s]",
+                                   "bound |z|/2 [rad/s]"], rows, _figure(plot))
+
+
+def analyse_payload_schedule(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    rows, error = [], {}
+    for run in runs:
+        case, _, design = _case(run).partition("kg_")
+        why = _task(run)
+        value = _m(run, "max_lateral_error", 1000.0)
+        error[(case + "kg", design)] = value if why is None or case.startswith("slow") else math.inf
+        rows.append([case + "kg", design, value, _m(run, "rms_lateral_error", 1000.0), _m(run, "time_to_goal"),
+                     why or "done"])
+    designs = ("scheduled", "fixed_empty", "fixed_full")
+    if any((c, d) not in error for c in ("0kg", "1500kg") for d in designs):
+        return Finding(None, "runs missing", [], rows)
+    worst = {d: max(error[("0kg", d)], error[("1500kg", d)]) for d in designs}
+    fixed = [worst[d] for d in designs[1:]]
+    held = max(fixed) > 1.2 * worst["scheduled"] and worst["scheduled"] <= 1.05 * min(fixed)
+    slow = (error.get(("slow_1500kg", "scheduled"), math.nan), error.get(("slow_1500kg", "fixed_empty"), math.nan))
+    vanishes = abs(slow[0] - slow[1]) <= max(0.2 * max(slow), 2.0)
+    off = (error.get(("offset_1500kg", "scheduled"), math.nan), error.get(("offset_1500kg", "fixed_empty"), math.nan))
+    survives = off[0] <= 1.05 * off[1]
+    show = lambda v: "lost (did not complete)" if math.isinf(v) else f"{v:.0f} mm"
+    verdict = (f"{_verdict(held)}. Worst max e_y over 0 and 1500 kg at 1.2 m/s (dynamic plant): " + ", ".join(
+        f"{d} {show(v)}" for d, v in worst.items()) + f". Control at 0.5 m/s, 1500 kg (small slip): scheduled "
+        f"{slow[0]:.0f} mm, fixed at 0 kg {slow[1]:.0f} mm ({'alike' if vanishes else 'NOT alike'}). From a 0.2 m "
+        f"offset at 1500 kg: scheduled {show(off[0])}, fixed at 0 kg {show(off[1])} (the schedule "
+        f"{'still' if survives else 'NOT'} at least as good).")
+
+    def plot(ax):
+        for design in designs:
+            points = [(0.0, error[("0kg", design)]), (1500.0, error[("1500kg", design)])]
+            ax.plot([p for p, _ in points], [min(e, 2000.0) for _, e in points], "o-", label=design)
+        ax.set_xlabel("payload [kg] (1.2 m/s; a lost path drawn at 2000 mm)")
+        ax.set_ylabel("max e_y [mm]")
+
+    return Finding(held, verdict, ["case", "design", "max e_y [mm]", "rms e_y [mm]", "time to goal [s]", "task"],
+                   rows, _figure(plot))
+
+
+def analyse_tip_over(runs):
+    from forklift_cosim.controllers.path import SpeedProfileSettings
+    from forklift_cosim.plant import linearise
+    from forklift_cosim.plant.params import PlantParams
+
+    failed = _failed(runs)
+    if failed:
+        return failed
+    params, profile = PlantParams(), SpeedProfileSettings()
+    margin = max(profile.accel_max, profile.decel_max)
+    rows, by = [], {}
+    for run in runs:
+        s = run.settings
+        payload, height = float(s.get("payload", 0.0)), float(s.get("fork.height_ref", 0.1))
+        safety, cap = float(s.get("tracker.tip_safety", 0.7)), float(s.get("tracker.lateral_accel_max", 0.8))
+        plant = run.signals("plant")
+        a_tip = linearise.tip_lateral_accel(params, payload, height)
+        allowed = min(cap, safety ** 2 * max(linearise.tip_lateral_accel(params, payload, height, accel=margin), 0.0))
+        a_y, ltr = np.abs(plant["lateral_accel"]), plant["load_transfer_ratio"]
+        turning = a_y > 0.2
+        per_accel = float(np.polyfit(a_y[turning], ltr[turning], 1)[0]) if turning.sum() > 10 else math.nan
+        row = [_case(run), payload, height, safety, cap, allowed / a_tip, float(ltr.max()), _m(run, "min_tip_margin"),
+               float(a_y.max()), per_accel, float(np.abs(plant["v"]).max())]
+        rows.append(row)
+        by[row[0]] = row
+    need = ("tip_0.7_high", "tip_1.0_high", "tip_0.7_low", "cap_0.8_mid", "gust_0.7_high")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing", [], rows)
+    on, off, low, mid, gust = (by[n] for n in need)
+    kept = on[7] > 0.0 and on[6] <= on[5] + 0.15  # measured LTR within 0.15 of what the profile allows
+    binding = off[7] < 0.5 * on[7]  # at the tip-over speed itself the margin (nearly) goes
+    steeper = on[9] > low[9]  # load transfer per m/s^2 grows with the CoG height
+    held = kept and binding and steeper
+    survives = mid[7] > 0.0 and gust[7] > 0.0
+    verdict = (f"{_verdict(held)}. 1500 kg, forks 2.5 m, cap raised to 3 m/s^2: with tip_safety 0.7 the profile "
+               f"allows LTR {on[5]:.2f}, the plant measured {on[6]:.2f} (margin {on[7]:.2f}); with tip_safety 1.0 "
+               f"it allows {off[5]:.2f}, measured {off[6]:.2f} (margin {off[7]:.2f}). Load transfer per m/s^2: "
+               f"forks 2.5 m {on[9]:.3f}, 0.1 m {low[9]:.3f} (the low truck drove {low[10]:.2f} m/s against "
+               f"{on[10]:.2f}). Perturbations: 1000 kg at 1.5 m under the 0.8 cap margin {mid[7]:.2f}; a 2 kN "
+               f"side gust margin {gust[7]:.2f}: the verdict {'survives' if survives else 'does NOT survive'}.")
+
+    def plot(ax):
+        names = [r[0] for r in rows]
+        x = np.arange(len(rows))
+        ax.bar(x - 0.2, [r[5] for r in rows], 0.4, label="LTR the profile allows")
+        ax.bar(x + 0.2, [r[6] for r in rows], 0.4, label="LTR measured (max)")
+        ax.axhline(1.0, color="r", ls=":", label="tip-over")
+        ax.set_xticks(x, names, fontsize=7)
+        ax.set_ylabel("load transfer ratio")
+
+    return Finding(held, verdict, ["case", "payload [kg]", "fork height [m]", "tip_safety", "a_y cap [m/s^2]",
+                                   "allowed LTR", "max LTR", "min tip margin", "max |a_y| [m/s^2]",
+                                   "LTR per m/s^2", "max |v| [m/s]"], rows, _figure(plot))
+
+
+def analyse_multirate(runs):
+    rows, by = [], {}
+    for run in runs:
+        case = _case(run)
+        rate = float(run.settings.get("rates.steer_current", 10000))
+        bandwidth = float(run.settings.get("steer_current.bandwidth", 0.0)) or min(rate / 10.0, 2000.0)
+        energy = _m(run, "electrical_energy_steer_current") + _m(run, "electrical_energy_drive_current")
+        row = [case, rate, bandwidth, _m(run, "current_error_rms_steer_current"),
+               _m(run, "current_error_rms_drive_current"),
+               _m(run, "saturation_time_steer_current") + _m(run, "saturation_time_drive_current"),
+               energy / 1000.0, _m(run, "max_lateral_error", 1000.0),
+               run.status if run.status == "ok" else f"{run.status}: {(run.error or '').splitlines()[-1][:90] if run.error else ''}"]
+        rows.append(row)
+        by[case] = row
+    need = ("auto_10000", "auto_2000", "auto_500", "auto_250", "fixed100_1000", "fixed100_400", "loaded_250")
+    if any(n not in by for n in need) or any(by[n][8] != "ok" for n in need if n != "fixed100_400"):
+        return Finding(None, "runs missing or failed: " + "; ".join(f"{r[0]} {r[8]}" for r in rows if r[8] != "ok"),
+                       ["case", "rate [Hz]", "bandwidth [Hz]", "rms steer current error [A]",
+                        "rms drive current error [A]", "current-loop saturation [s]", "electrical energy [kJ]",
+                        "max e_y [mm]", "status"], rows)
+    fast, slow = by["auto_10000"], by["auto_250"]
+    degrades = slow[3] > 2.0 * fast[3] and slow[4] > 2.0 * fast[4]
+    refused = by["fixed100_400"][8] != "ok" and by["fixed100_1000"][8] == "ok"
+    held = degrades and refused
+    survives = by["loaded_250"][4] > 2.0 * fast[4]
+    tracking = slow[7] / fast[7]
+    verdict = (f"{_verdict(held)}. RMS current error steer / drive: 10 kHz {fast[3]:.2f} / {fast[4]:.2f} A, 2 kHz "
+               f"{by['auto_2000'][3]:.2f} / {by['auto_2000'][4]:.2f} A, 500 Hz {by['auto_500'][3]:.2f} / "
+               f"{by['auto_500'][4]:.2f} A, 250 Hz {slow[3]:.2f} / {slow[4]:.2f} A; saturation {fast[5]:.2f} s -> "
+               f"{slow[5]:.2f} s; energy {fast[6]:.1f} -> {slow[6]:.1f} kJ. A fixed 100 Hz bandwidth runs at 1 kHz "
+               f"and is {'refused' if by['fixed100_400'][8] != 'ok' else 'NOT refused'} at 400 Hz. The path error "
+               f"barely sees it: max e_y x{tracking:.2f} from 10 kHz to 250 Hz, so a study judged on e_y alone would "
+               f"call the claim contradicted. With 1500 kg at 250 Hz the drive current error is "
+               f"{by['loaded_250'][4]:.2f} A (the verdict {'survives' if survives else 'does NOT survive'}).")
+
+    def plot(ax):
+        auto = sorted((r for r in rows if r[0].startswith("auto_")), key=lambda r: r[1])
+        ax.loglog([r[1] for r in auto], [r[3] for r in auto], "o-", label="steer current error rms [A]")
+        ax.loglog([r[1] for r in auto], [r[4] for r in auto], "s-", label="drive current error rms [A]")
+        ax.loglog([r[1] for r in auto], [max(r[7], 1e-3) for r in auto], "^--", label="max e_y [mm]")
+        ax.set_xlabel("current-loop rate [Hz] (bandwidth f_s/10)")
+
+    return Finding(held, verdict, ["case", "rate [Hz]", "bandwidth [Hz]", "rms steer current error [A]",
+                                   "rms drive current error [A]", "current-loop saturation [s]",
+                                   "electrical energy [kJ]", "max e_y [mm]", "status"], rows, _figure(plot))
 
 
 def analyse_mppi(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows = []
+    rows, by = [], {}
     for run in runs:
         tracker = run.signals("tracker")
-        ess = tracker["effective_sample_size"][1:]  # the first sample is before the first iteration
+        ess = tracker["effective_sample_size"][1:]
         batch = float(run.settings.get("tracker.batch_size", 1000))
-        rows.append([run.id.rsplit("-", 1)[-1], float(run.settings.get("tracker.temperature", 0.3)), batch,
-                     run.metrics.get("rms_lateral_error", math.nan) * 1000.0,
-                     run.metrics.get("steer_ref_jitter", math.nan), float(np.mean(ess)), float(np.mean(ess)) / batch])
-    temps = sorted((row for row in rows if row[0].startswith("temperature_")), key=lambda row: row[1])
-    batches = sorted((row for row in rows if row[0].startswith("batch_") or row[0] == "temperature_0.3"),
-                     key=lambda row: row[2])
-    if len(temps) < 3 or len(batches) < 2:
-        return Finding(None, "sweep runs missing", [], rows)
-    best = min(temps, key=lambda row: row[3])
-    low_jitters = temps[0][4] > best[4] and temps[0][6] < 0.01  # lambda -> 0: one rollout, a jittery command
-    high_worse = temps[-1][3] > 1.5 * best[3]  # lambda -> inf: a plain average, poor tracking
-    few_worse = batches[0][3] > batches[-1][3]
-    held = low_jitters and high_worse and few_worse
-    verdict = (f"lambda {temps[0][1]:g}: ESS {temps[0][5]:.1f} of {temps[0][2]:g}, jitter {temps[0][4]:.4f}, "
-               f"rms e_y {temps[0][3]:.3g} mm; best lambda {best[1]:g}: rms e_y {best[3]:.3g} mm, ESS {best[5]:.0f}; "
-               f"lambda {temps[-1][1]:g}: rms e_y {temps[-1][3]:.3g} mm, ESS {temps[-1][5]:.0f}. "
-               f"K {batches[0][2]:g}: {batches[0][3]:.1f} mm, K {batches[-1][2]:g}: {batches[-1][3]:.1f} mm."
-               + ("" if high_worse else " The upper extreme did not degrade tracking in this range."))
+        row = [_case(run), float(run.settings.get("tracker.temperature", 0.3)), batch,
+               _m(run, "rms_lateral_error", 1000.0), _m(run, "steer_ref_jitter"), float(np.mean(ess)) / batch,
+               _m(run, "final_progress", 100.0), _m(run, "time_to_goal"), _task(run) or "done"]
+        rows.append(row)
+        by[row[0]] = row
+    need = ("temperature_0.003", "temperature_0.3", "temperature_3000", "batch_50")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing", [], rows)
+    ranked = _ranked([r for r in runs if _case(r).startswith("temperature_")], "rms_lateral_error")
+    best_run, best_why = ranked[0]
+    best = by[_case(best_run)]
+    low, high, few = by["temperature_0.003"], by["temperature_3000"], by["batch_50"]
+    low_jitters = low[4] > best[4] and low[5] < 0.01
+    high_useless = high[8] != "done" or high[3] > 1.5 * best[3]
+    few_worse = few[8] != "done" or few[3] > best[3]
+    held = best_why is None and low_jitters and high_useless and few_worse
+    perturbed = [by.get(n) for n in ("offset_0.3", "offset_3000", "moving_0.3", "moving_3000")]
+    survives = None
+    if all(perturbed):
+        survives = perturbed[0][8] == "done" and perturbed[2][8] == "done" and \
+            all(r[8] != "done" or r[3] > 1.5 * best[3] for r in (perturbed[1], perturbed[3]))
+    verdict = (f"{_verdict(held)}. Ranked by rms e_y, runs that did not complete the S-curve last: " + ", ".join(
+        f"lambda {by[_case(r)][1]:g} {by[_case(r)][3]:.3g} mm ({why or 'done in %.1f s' % by[_case(r)][7]})"
+        for r, why in ranked) + f". lambda 0.003: ESS/K {low[5]:.4f}, jitter {low[4]:.4f} against {best[4]:.4f}; "
+        f"lambda 3000: progress {high[6]:.0f} % ({high[8]}); K 50: {few[3]:.3g} mm ({few[8]}). Perturbed (0.2 m "
+        "offset, 1.2 m/s start): " + ", ".join(f"{r[0]} {r[3]:.3g} mm, progress {r[6]:.0f} % ({r[8]})"
+                                                for r in perturbed if r)
+        + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'}."))
 
     def plot(ax):
-        ax.semilogx([row[1] for row in temps], [row[3] for row in temps], "o-", label="rms e_y [mm]")
-        ax.semilogx([row[1] for row in temps], [row[4] * 1000 for row in temps], "s--", label="steer jitter x1000")
-        ax.semilogx([row[1] for row in temps], [row[6] * 10 for row in temps], "^:", label="ESS / K x 10")
-        ax.set_xlabel("temperature lambda (K = 1000)")
+        for row in rows:
+            run = next(r for r in runs if _case(r) == row[0])
+            plant = run.signals("plant")
+            ax.plot(plant["x"], plant["y"], lw=1, label=f"{row[0]} ({row[8][:18]})")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
 
-    return Finding(held, verdict, ["case", "temperature", "batch K", "rms e_y [mm]", "steer_ref jitter",
-                                   "mean ESS", "ESS / K"], rows, _figure(plot))
+    return Finding(held, verdict, ["case", "temperature", "batch K", "rms e_y [mm]", "steer_ref jitter", "ESS / K",
+                                   "progress [%]", "time to goal [s]", "task"], rows, _figure(plot))
+
+
+def _step_response(run: RunResult, step_time: float, target: float) -> tuple[float, float, float]:
+    """(overshoot [% of the step], 10-90 % rise time [s], settling time to 5 % [s]) of the steer angle."""
+    plant = run.signals("plant")
+    keep = plant["t"] >= step_time
+    t, angle = plant["t"][keep] - step_time, plant["steer_angle"][keep] - plant["steer_angle"][keep][0]
+    overshoot = max(0.0, float(angle.max()) / target - 1.0) * 100.0
+    above = lambda level: float(t[np.argmax(angle >= level * target)]) if (angle >= level * target).any() else math.inf
+    rise = above(0.9) - above(0.1)
+    settle = settle_time(t, angle, target, 0.05 * target, 0.0)
+    return overshoot, rise, settle
+
+
+LAYER_STEP_TIME, LAYER_STEP = 0.5, 0.1  # s, rad: the steer step of c17_layer_separation.toml
+
+
+def tracker_bandwidth(speed: float, sample_time: float = 0.02) -> float:
+    """Natural frequency [Hz] of the two-state [e_y, e_theta] DARE loop (Bryson 0.05 m, 0.2 rad, 1.2 rad)
+    at speed [m/s]: the tracker layer's bandwidth, to set against the steer loop's."""
+    from forklift_cosim.controllers.lqr import bryson, dlqr
+    from forklift_cosim.plant.params import PlantParams
+
+    wheelbase = PlantParams().wheelbase
+    A = np.array([[0.0, speed], [0.0, 0.0]])
+    B = np.array([[0.0], [-speed / wheelbase]])
+    Ad, Bd = np.eye(2) + A * sample_time, (sample_time * np.eye(2) + sample_time ** 2 * A / 2.0) @ B
+    _, _, poles = dlqr(Ad, Bd, bryson([0.05, 0.2]), bryson([1.2]))
+    return float(np.max(np.abs(np.log(poles.astype(complex))))) / sample_time / (2.0 * math.pi)
+
+
+def analyse_layer_separation(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    by = {_case(r): r for r in runs}
+    need = ("current_auto", "current_20", "current_8", "current_3", "steerstep_1", "steerstep_0.3",
+            "steerstep_0.1", "track_1", "track_0.3", "track_0.1")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    rows = []
+    step = {n: _step_response(by[n], LAYER_STEP_TIME, LAYER_STEP) for n in need if not n.startswith("track")}
+    steer_bw = {n: 0.35 / step[n][1] for n in step}  # Hz, first-order: f = 0.35 / rise time
+    nominal = steer_bw["current_auto"]
+    for n in ("current_auto", "current_20", "current_8", "current_3"):
+        bandwidth = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
+        rows.append([n, "current / steer", bandwidth / nominal, *step[n], math.nan])
+    f_tracker = tracker_bandwidth(1.5)
+    for scale in ("1", "0.3", "0.1"):
+        rows.append([f"steer gains x{scale}", "steer / tracker", steer_bw[f"steerstep_{scale}"] / f_tracker,
+                     *step[f"steerstep_{scale}"], _m(by[f"track_{scale}"], "max_lateral_error", 1000.0)])
+
+    def interacts(row, base):  # the inner loop's lag shows in the outer loop: overshoot or settling grows
+        return row[3] > base[3] + 10.0 or row[5] > 1.5 * base[5] or (not math.isnan(row[6]) and row[6] > 1.5 * base[6])
+
+    current, steer = rows[:4], rows[4:]
+    onset = {name: next((r[2] for r in group[1:] if interacts(r, group[0])), None)
+             for name, group in (("current", current), ("steer", steer))}
+    control_clean = current[0][2] >= 5.0 and steer[0][2] >= 3.0
+    held = control_clean and all(v is not None and v < 10.0 for v in onset.values())
+    show = lambda v: "none in the sweep" if v is None else f"ratio {v:.1f}"
+    verdict = (f"{_verdict(held)}. Steer loop bandwidth (step, 0.35/rise) {nominal:.2f} Hz with the current loop at "
+               f"200 Hz; tracker bandwidth (two-state DARE at 1.5 m/s) {f_tracker:.2f} Hz. Current/steer ratio "
+               + ", ".join(f"{r[2]:.0f}: overshoot {r[3]:.0f} %, settle {r[5]:.2f} s" for r in current)
+               + f"; interaction from {show(onset['current'])}. Steer/tracker ratio " + ", ".join(
+                   f"{r[2]:.1f}: max e_y {r[6]:.0f} mm, steer overshoot {r[3]:.0f} %" for r in steer)
+               + f"; interaction from {show(onset['steer'])}.")
+
+    def plot(ax):
+        for n in ("current_auto", "current_20", "current_8", "current_3", "steerstep_0.3", "steerstep_0.1"):
+            plant = by[n].signals("plant")
+            ax.plot(plant["t"], plant["steer_angle"], label=n)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("steer angle [rad] (step 0.1 at 0.5 s)")
+
+    return Finding(held, verdict, ["case", "layers", "bandwidth ratio", "steer overshoot [%]", "steer rise [s]",
+                                   "steer settling 5 % [s]", "max e_y [mm]"], rows, _figure(plot))
 
 
 CLAIMS = (
@@ -601,44 +837,62 @@ CLAIMS = (
     Claim("c03_two_pids", "§9.2",
           "Two independent PIDs on e_y and e_theta summed into the steer command fight over the one actuator; "
           "off the gain ratio the Riccati equation gives, the truck snakes or responds sluggishly.",
-          analyse_two_pids),
+          analyse_two_pids,
+          mechanism='The ratio k_theta/k_y sets the damping of s^2 + (v k_theta/L) s + v^2 k_y/L; the Riccati equation picks it.',
+          falsified_if='the Riccati-ratio P pair tracking clearly worse than LQR (then the PID structure itself fights), or the off-ratio pairs tracking as well as LQR.'),
     Claim("c04_feedforward", "§9.3",
           "On a constant-radius arc, feedback alone holds the steer angle only with a standing lateral error; "
           "the curvature feedforward delta_ff = -atan(L kappa) removes it.", analyse_feedforward),
     Claim("c05_lqi", "§8.2",
           "Under a constant disturbance LQR leaves a steady lateral error, and the LQI integral state "
-          "removes it.", analyse_lqi),
+          "removes it.", analyse_lqi,
+          mechanism='A constant side force needs a constant steer; u = -Kx makes it only from a standing error, the integral state from its integral.',
+          falsified_if='LQR without a standing error on the cross slope, LQI keeping one, or either keeping one on flat ground.'),
     Claim("c06_discretisation", "§5.4",
           "A continuous-time (CARE) gain run in a loop sampled slower than the system's time constants "
           "destabilises it; the discrete (DARE) gain is what the sampled loop must run.", analyse_discretisation),
     Claim("c07_nonminimum_phase", "§10.2, §10.3",
           "With rear-wheel steering the rear-axle point first moves the wrong way after a steer step when "
           "driving forward (non-minimum phase) but not in reverse, while the front-axle point responds as a "
-          "double integrator.", analyse_nonminimum_phase),
+          "double integrator.", analyse_nonminimum_phase,
+          mechanism='Y_R/Delta = v (L s - v)/(L s^2): a zero at v/L, right half-plane forward, left in reverse; the front axle has none.',
+          falsified_if='no wrong-way excursion forward, one in reverse, or a fitted zero far (> 25 %) from v/L or not scaling with v.'),
     Claim("c08_reverse", "§10.3",
           "Gains designed for forward driving fail in reverse; gains re-solved at the signed (negative) speed "
           "track.", analyse_reverse),
     Claim("c09_payload_schedule", "§11.2",
           "One gain for the empty or the full truck is a compromise across payloads; gains scheduled over the "
-          "payload on the dynamic design model track every load at least as well.", analyse_payload_schedule),
+          "payload on the dynamic design model track every load at least as well.", analyse_payload_schedule,
+          mechanism='Payload unloads the steer wheel, its cornering stiffness and the understeer change; a gain for one payload mispredicts the slip at another.',
+          falsified_if='a fixed gain as good as the schedule at every payload, the schedule worse than a fixed gain, or the designs differing at low speed where slip vanishes.'),
     Claim("c10_tip_over", "§11.1",
           "The load transfer on a turn grows with speed and with the centre of gravity's height (forks raised), "
-          "and the speed profile's curve limit keeps the tip-over margin.", analyse_tip_over),
+          "and the speed profile's curve limit keeps the tip-over margin.", analyse_tip_over,
+          mechanism='LTR grows with a_y and the CoG height; the profile caps a_y at tip_safety^2 of the tip-over a_y for the measured payload and fork height.',
+          falsified_if='the measured LTR exceeding what the profile allows by > 0.15 or the margin lost with the limit on, the margin unchanged at tip_safety 1 (the limit not binding), or LTR per m/s^2 not higher with raised forks.'),
     Claim("c11_multirate", "§8",
           "Each loop of the cascade must be several times faster than the loop around it, and the current loop "
           "fast against the motor; slowing an inner loop degrades tracking and can lose stability.",
-          analyse_multirate),
+          analyse_multirate,
+          mechanism='A sampled PI current loop with a PWM delay reaches about f_s/10; a slower loop follows the current demand worse, a fixed bandwidth needs f_s >~ 4.5 x bandwidth.',
+          falsified_if='the current error not growing (x2) as the rate drops to 250 Hz, or the fixed 100 Hz design running at 400 Hz.'),
     Claim("c12_mppi", "§13.5, §13.8",
           "MPPI's temperature has two useless extremes: lambda -> 0 trusts one rollout and jitters, lambda -> "
           "infinity averages every rollout and tracks poorly; too few samples K find no good rollout.",
-          analyse_mppi),
+          analyse_mppi,
+          mechanism='Weights exp(-S/lambda): ESS 1 at lambda -> 0 (one rollout, jitter), ESS K at lambda -> inf (the mean of the noise: the cost no longer steers).',
+          falsified_if='the best-ranked temperature failing its task, lambda -> 0 not jittering more, or lambda 3000 completing the path as well as the best.'),
     Claim("c13_fork_alignment", "§15",
           "A heading error at the pallet is amplified at the fork tip: 1.2 m forks 1 degree off put the tip "
-          "21 mm aside, 2 degrees 42 mm.", analyse_fork_alignment),
+          "21 mm aside, 2 degrees 42 mm.", analyse_fork_alignment,
+          mechanism='A heading error turns the truck about its front axle (the point on the path): the tip moves lever x sin(error).',
+          falsified_if="a displacement not linear in sin(heading) (the mechanism), or, for the article's numbers, one more than 10 % from 1.2 m x sin."),
     Claim("c17_layer_separation", "§8",
           "Each loop of the cascade may treat its inner loop as ideal only while the inner loop is several times "
           "faster; as the bandwidth ratio falls to a few, the layers interact (overshoot, ringing, a lost path).",
-          lambda runs: analyse_layer_separation(runs)),
+          analyse_layer_separation,
+          mechanism='An inner loop of bandwidth w_i is a lag 1/(1 + s/w_i) in the outer loop: at w_i = r w_o it costs about atan(1/r) of phase margin.',
+          falsified_if='no overshoot, slower settling or lost tracking as the ratio falls to ~1, or interaction already at the nominal ratio.'),
 )
 CLAIMS_BY_KEY = {claim.key: claim for claim in CLAIMS}
 
@@ -711,9 +965,9 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None) -> Path:
     findings = study_findings(load_results(out_dir))
     sections, summary_rows = [], []
     for claim, runs, finding in findings:
-        verdict = {True: "held", False: "contradicted", None: "not judged"}[finding.held]
+        verdict = {True: "held", False: "contradicted", None: "inconclusive"}[finding.held]
         summary_rows.append(f"<tr><td><a href='#{claim.key}'>{claim.key}</a></td><td>{claim.section}</td>"
-                            f"<td class='{verdict.replace(' ', '_')}'>{verdict}</td></tr>")
+                            f"<td class='{verdict}'>{verdict}</td></tr>")
         table = ""
         if finding.columns:
             table = ("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in finding.columns) + "</tr>"
@@ -727,14 +981,17 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None) -> Path:
             f"<p><b>Claim.</b> {html.escape(claim.sentence)}</p>"
             f"<p><b>Setup.</b> {html.escape(descriptions.get(claim.key, ''))}. {len(runs)} runs; settings: "
             f"{html.escape(', '.join(settings))}.</p>"
-            f"{figure}{table}"
-            f"<p><b>Verdict: <span class='{verdict.replace(' ', '_')}'>{verdict}</span>.</b> "
-            f"{html.escape(finding.verdict)}</p></section>")
+            + (f"<p><b>Mechanism.</b> {html.escape(claim.mechanism)}</p>" if claim.mechanism else "")
+            + f"{figure}{table}"
+            f"<p><b>Measured and verdict: <span class='{verdict}'>{verdict}</span>.</b> "
+            f"{html.escape(finding.verdict)}</p>"
+            + (f"<p><b>Would falsify it.</b> {html.escape(claim.falsified_if)}</p>" if claim.falsified_if else "")
+            + "</section>")
     page = (
         "<!doctype html><html><head><meta charset='utf-8'><title>forklift-cosim: the article's claims</title>"
         "<style>body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}.held{color:#070}.contradicted{color:#b00}"
-        ".not_judged{color:#a60}section{border-top:1px solid #999;margin-top:1.5em}</style></head><body>"
+        ".inconclusive{color:#a60}section{border-top:1px solid #999;margin-top:1.5em}</style></head><body>"
         "<h1>The article's claims, reproduced</h1>"
         f"<p>From {html.escape(str(out_dir))}. Each section: the claim, the setup, the figure, the numbers "
         "and whether the claim held in this co-simulation.</p>"

@@ -144,3 +144,21 @@ def test_the_campaign_hook_writes_a_page_only_for_study_campaigns(tmp_path):
     assert studies.write_if_study(studies.STUDIES_DIR.parent / "smoke.toml", tmp_path) == []
     [page] = studies.write_if_study(studies.STUDIES_DIR / "c02_derivative_kick.toml", tmp_path)
     assert page.read_text().startswith("<!doctype html>")
+
+
+# --- issue 17 helpers ------------------------------------------------------------------------------
+
+def test_the_rear_axle_zero_fit_finds_v_over_L_and_its_sign():
+    t = np.linspace(0.0, 2.0, 401)
+    for v in (1.0, 0.5, -1.0):
+        delta = np.where(t > 0.1, 0.1, 0.0) * (1.0 - np.exp(-np.maximum(t - 0.1, 0.0) / 0.15))  # a lagged step
+        first = np.concatenate([[0.0], np.cumsum(np.diff(t) * (v * np.tan(delta))[1:])])
+        rear = first - studies.double_integral(t, v * v * np.tan(delta)) / 1.6  # v (L s - v)/(L s^2), L = 1.6 m
+        plant = {"t": t, "v": np.full_like(t, v), "steer_angle": delta, "rear_axle_y": rear}
+        zero, a, b = studies._rear_axle_zero(plant, 0.0)
+        assert zero == pytest.approx(v / 1.6, rel=0.02) and b == pytest.approx(1 / 1.6, rel=0.02)
+
+
+def test_tracker_bandwidth_grows_with_speed_and_is_below_the_steer_loop():
+    slow, fast = studies.tracker_bandwidth(0.5), studies.tracker_bandwidth(1.5)
+    assert 0.1 < slow < fast < 2.0
