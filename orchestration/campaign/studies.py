@@ -425,23 +425,23 @@ def analyse_two_pids(runs):
     control = row["pid_riccati"][5] == "done" and row["pid_riccati"][1] <= 1.5 * lqr[1] + 1.0
     setup = worse(row["pid_heading_2"]) and worse(row["pid_heading_50"])
     held = control and setup
-    offset = [row.get(n) for n in ("offset_lqr", "offset_pid_riccati", "offset_pid_heading_2")]
+    offset = [row.get(n) for n in ("gust_lqr", "gust_pid_riccati", "gust_pid_heading_50")]
     survives = None
     if all(offset):
-        survives = (offset[1][5] == "done" and offset[1][2] <= 1.5 * offset[0][2] + 5.0
-                    and (offset[2][5] != "done" or offset[2][2] > 1.5 * offset[0][2] or offset[2][4] > 1.5 * offset[0][4]))
+        survives = (offset[1][5] == "done" and offset[1][2] <= 1.5 * offset[0][2] + 2.0
+                    and (offset[2][5] != "done" or offset[2][2] > 1.5 * offset[0][2] or offset[2][3] > 1.5 * offset[0][3]))
     verdict = (f"{_verdict(held)}. RMS e_y / max e_y / steer jitter: " + ", ".join(
-        f"{r[0]} {r[1]:.1f} mm / {r[2]:.0f} mm / {r[3]:.2f} mrad ({r[5]})" for r in rows if not r[0].startswith("offset"))
+        f"{r[0]} {r[1]:.1f} mm / {r[2]:.0f} mm / {r[3]:.2f} mrad ({r[5]})" for r in rows if not r[0].startswith("gust"))
         + f". Two P terms at the Riccati ratio (22.5, 10.2) {'match' if control else 'do NOT match'} LQR; off the ratio "
         f"(k_theta 2 and 50) they are {'both worse' if setup else 'not both worse'}: what matters is the ratio, which "
-        "the Riccati equation gives, not the PID structure. From a 0.2 m offset (settling to 5 cm): " + ", ".join(
-            f"{r[0].removeprefix('offset_')} {r[4]:.1f} s, max {r[2]:.0f} mm ({r[5]})" for r in offset if r)
-        + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'} the offset."))
+        "the Riccati equation gives, not the PID structure. Under a 1.5 kN side push: " + ", ".join(
+            f"{r[0].removeprefix('gust_')} max {r[2]:.1f} mm, jitter {r[3]:.2f} mrad ({r[5]})" for r in offset if r)
+        + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'} the push."))
 
     def plot(ax):
         for name, run in by.items():
             tracker = run.signals("tracker")
-            ax.plot(tracker["t"], tracker["lateral_error"] * 1000.0, ls="--" if name.startswith("offset") else "-",
+            ax.plot(tracker["t"], tracker["lateral_error"] * 1000.0, ls="--" if name.startswith("gust") else "-",
                     label=name)
         ax.set_ylim(-250, 250)
         ax.set_xlabel("t [s]")
@@ -577,13 +577,13 @@ def analyse_payload_schedule(runs):
     held = max(fixed) > 1.2 * worst["scheduled"] and worst["scheduled"] <= 1.05 * min(fixed)
     slow = (error.get(("slow_1500kg", "scheduled"), math.nan), error.get(("slow_1500kg", "fixed_empty"), math.nan))
     vanishes = abs(slow[0] - slow[1]) <= max(0.2 * max(slow), 2.0)
-    off = (error.get(("offset_1500kg", "scheduled"), math.nan), error.get(("offset_1500kg", "fixed_empty"), math.nan))
+    off = (error.get(("gust_1500kg", "scheduled"), math.nan), error.get(("gust_1500kg", "fixed_empty"), math.nan))
     survives = off[0] <= 1.05 * off[1]
     show = lambda v: "lost (did not complete)" if math.isinf(v) else f"{v:.0f} mm"
     verdict = (f"{_verdict(held)}. Worst max e_y over 0 and 1500 kg at 1.2 m/s (dynamic plant): " + ", ".join(
         f"{d} {show(v)}" for d, v in worst.items()) + f". Control at 0.5 m/s, 1500 kg (small slip): scheduled "
-        f"{slow[0]:.0f} mm, fixed at 0 kg {slow[1]:.0f} mm ({'alike' if vanishes else 'NOT alike'}). From a 0.2 m "
-        f"offset at 1500 kg: scheduled {show(off[0])}, fixed at 0 kg {show(off[1])} (the schedule "
+        f"{slow[0]:.0f} mm, fixed at 0 kg {slow[1]:.0f} mm ({'alike' if vanishes else 'NOT alike'}). Under a 1.5 kN "
+        f"side push at 1500 kg: scheduled {show(off[0])}, fixed at 0 kg {show(off[1])} (the schedule "
         f"{'still' if survives else 'NOT'} at least as good).")
 
     def plot(ax):
