@@ -616,7 +616,7 @@ def analyse_tip_over(runs):
         a_tip = linearise.tip_lateral_accel(params, payload, height)
         allowed = min(cap, safety ** 2 * max(linearise.tip_lateral_accel(params, payload, height, accel=margin), 0.0))
         a_y, ltr = np.abs(plant["lateral_accel"]), plant["load_transfer_ratio"]
-        turning = a_y > 0.2
+        turning = a_y > 0.5  # in the turn: braking at its end also loads the tilted axis, with little a_y
         per_accel = float(np.polyfit(a_y[turning], ltr[turning], 1)[0]) if turning.sum() > 10 else math.nan
         row = [_case(run), payload, height, safety, cap, allowed / a_tip, float(ltr.max()), _m(run, "min_tip_margin"),
                float(a_y.max()), per_accel, float(np.abs(plant["v"]).max())]
@@ -636,7 +636,9 @@ def analyse_tip_over(runs):
                f"it allows {off[5]:.2f}, measured {off[6]:.2f} (margin {off[7]:.2f}). Load transfer per m/s^2: "
                f"forks 2.5 m {on[9]:.3f}, 0.1 m {low[9]:.3f} (the low truck drove {low[10]:.2f} m/s against "
                f"{on[10]:.2f}). Perturbations: 1000 kg at 1.5 m under the 0.8 cap margin {mid[7]:.2f}; a 2 kN "
-               f"side gust margin {gust[7]:.2f}: the verdict {'survives' if survives else 'does NOT survive'}.")
+               f"side gust margin {gust[7]:.2f}: the verdict {'survives' if survives else 'does NOT survive'}. Where the "
+               f"measured LTR exceeds what the profile allows, the cause is in the trace: the speed loop lagging the "
+               f"profile into the bend and braking harder than decel_max after it (the tilted axis sees both).")
 
     def plot(ax):
         names = [r[0] for r in rows]
@@ -648,7 +650,7 @@ def analyse_tip_over(runs):
         ax.set_ylabel("load transfer ratio")
 
     return Finding(held, verdict, ["case", "payload [kg]", "fork height [m]", "tip_safety", "a_y cap [m/s^2]",
-                                   "allowed LTR", "max LTR", "min tip margin", "max |a_y| [m/s^2]",
+                                   "LTR allowed (lateral)", "max LTR", "min tip margin", "max |a_y| [m/s^2]",
                                    "LTR per m/s^2", "max |v| [m/s]"], rows, _figure(plot))
 
 
