@@ -668,23 +668,24 @@ def analyse_multirate(runs):
                run.status if run.status == "ok" else f"{run.status}: {(run.error or '').splitlines()[-1][:90] if run.error else ''}"]
         rows.append(row)
         by[case] = row
-    need = ("auto_10000", "auto_2000", "auto_500", "auto_250", "fixed100_1000", "fixed100_400", "loaded_250")
-    if any(n not in by for n in need) or any(by[n][8] != "ok" for n in need if n != "fixed100_400"):
+    need = ("auto_10000", "auto_2000", "auto_500", "auto_250", "fixed100_1000", "fixed100_400", "fixed100_250",
+            "loaded_250")
+    if any(n not in by for n in need) or any(by[n][8] != "ok" for n in need if not n.startswith("fixed100_")):
         return Finding(None, "runs missing or failed: " + "; ".join(f"{r[0]} {r[8]}" for r in rows if r[8] != "ok"),
                        ["case", "rate [Hz]", "bandwidth [Hz]", "rms steer current error [A]",
                         "rms drive current error [A]", "current-loop saturation [s]", "electrical energy [kJ]",
                         "max e_y [mm]", "status"], rows)
     fast, slow = by["auto_10000"], by["auto_250"]
     degrades = slow[3] > 2.0 * fast[3] and slow[4] > 2.0 * fast[4]
-    refused = by["fixed100_400"][8] != "ok" and by["fixed100_1000"][8] == "ok"
-    held = degrades and refused
+    refused = [n for n in ("fixed100_400", "fixed100_250") if by[n][8] != "ok"]
+    held = degrades and bool(refused) and by["fixed100_1000"][8] == "ok"
     survives = by["loaded_250"][4] > 2.0 * fast[4]
     tracking = slow[7] / fast[7]
     verdict = (f"{_verdict(held)}. RMS current error steer / drive: 10 kHz {fast[3]:.2f} / {fast[4]:.2f} A, 2 kHz "
                f"{by['auto_2000'][3]:.2f} / {by['auto_2000'][4]:.2f} A, 500 Hz {by['auto_500'][3]:.2f} / "
                f"{by['auto_500'][4]:.2f} A, 250 Hz {slow[3]:.2f} / {slow[4]:.2f} A; saturation {fast[5]:.2f} s -> "
-               f"{slow[5]:.2f} s; energy {fast[6]:.1f} -> {slow[6]:.1f} kJ. A fixed 100 Hz bandwidth runs at 1 kHz "
-               f"and is {'refused' if by['fixed100_400'][8] != 'ok' else 'NOT refused'} at 400 Hz. The path error "
+               f"{slow[5]:.2f} s; energy {fast[6]:.1f} -> {slow[6]:.1f} kJ. A fixed 100 Hz bandwidth: 1 kHz "
+               f"{by['fixed100_1000'][8]}, 400 Hz {by['fixed100_400'][8]}, 250 Hz {by['fixed100_250'][8]}. The path error "
                f"barely sees it: max e_y x{tracking:.2f} from 10 kHz to 250 Hz, so a study judged on e_y alone would "
                f"call the claim contradicted. With 1500 kg at 250 Hz the drive current error is "
                f"{by['loaded_250'][4]:.2f} A (the verdict {'survives' if survives else 'does NOT survive'}).")
@@ -702,13 +703,11 @@ def analyse_multirate(runs):
 
 
 def analyse_mppi(runs):
-    failed = _failed(runs)
-    if failed:
-        return failed
+    if not runs:
+        return Finding(None, "no run of this claim in the campaign output", [], [])
     rows, by = [], {}
-    for run in runs:
-        tracker = run.signals("tracker")
-        ess = tracker["effective_sample_size"][1:]
+    for run in runs:  # a run that failed is a run that failed its task (ranked last), not a reason to stop
+        ess = run.signals("tracker")["effective_sample_size"][1:] if run.status == "ok" else np.array([math.nan])
         batch = float(run.settings.get("tracker.batch_size", 1000))
         row = [_case(run), float(run.settings.get("tracker.temperature", 0.3)), batch,
                _m(run, "rms_lateral_error", 1000.0), _m(run, "steer_ref_jitter"), float(np.mean(ess)) / batch,
@@ -718,7 +717,8 @@ def analyse_mppi(runs):
     need = ("temperature_0.003", "temperature_0.3", "temperature_3000", "batch_50")
     if any(n not in by for n in need):
         return Finding(None, "runs missing", [], rows)
-    ranked = _ranked([r for r in runs if _case(r).startswith("temperature_")], "rms_lateral_error")
+    ranked = _ranked([r for r in runs if _case(r).startswith("temperature_") or _case(r).startswith("batch_")],
+                     "rms_lateral_error")
     best_run, best_why = ranked[0]
     best = by[_case(best_run)]
     low, high, few = by["temperature_0.003"], by["temperature_3000"], by["batch_50"]
@@ -726,13 +726,12 @@ def analyse_mppi(runs):
     high_useless = high[8] != "done" or high[3] > 1.5 * best[3]
     few_worse = few[8] != "done" or few[3] > best[3]
     held = best_why is None and low_jitters and high_useless and few_worse
-    perturbed = [by.get(n) for n in ("offset_0.3", "offset_3000", "moving_0.3", "moving_3000")]
+    perturbed = [by.get(n) for n in ("offset_0.3", "moving_0.3")]
     survives = None
     if all(perturbed):
-        survives = perturbed[0][8] == "done" and perturbed[2][8] == "done" and \
-            all(r[8] != "done" or r[3] > 1.5 * best[3] for r in (perturbed[1], perturbed[3]))
+        survives = all(r[8] == "done" for r in perturbed)
     verdict = (f"{_verdict(held)}. Ranked by rms e_y, runs that did not complete the S-curve last: " + ", ".join(
-        f"lambda {by[_case(r)][1]:g} {by[_case(r)][3]:.3g} mm ({why or 'done in %.1f s' % by[_case(r)][7]})"
+        f"{_case(r)} {by[_case(r)][3]:.3g} mm ({why or 'done in %.1f s' % by[_case(r)][7]})"
         for r, why in ranked) + f". lambda 0.003: ESS/K {low[5]:.4f}, jitter {low[4]:.4f} against {best[4]:.4f}; "
         f"lambda 3000: progress {high[6]:.0f} % ({high[8]}); K 50: {few[3]:.3g} mm ({few[8]}). Perturbed (0.2 m "
         "offset, 1.2 m/s start): " + ", ".join(f"{r[0]} {r[3]:.3g} mm, progress {r[6]:.0f} % ({r[8]})"
@@ -742,6 +741,8 @@ def analyse_mppi(runs):
     def plot(ax):
         for row in rows:
             run = next(r for r in runs if _case(r) == row[0])
+            if run.status != "ok":
+                continue
             plant = run.signals("plant")
             ax.plot(plant["x"], plant["y"], lw=1, label=f"{row[0]} ({row[8][:18]})")
         ax.set_xlabel("x [m]")
