@@ -752,19 +752,19 @@ def analyse_mppi(runs):
                                    "progress [%]", "time to goal [s]", "task"], rows, _figure(plot))
 
 
-def _step_response(run: RunResult, step_time: float, target: float) -> tuple[float, float, float]:
-    """(overshoot [% of the step], 10-90 % rise time [s], settling time to 5 % [s]) of the steer angle."""
-    plant = run.signals("plant")
-    keep = plant["t"] >= step_time
-    t, angle = plant["t"][keep] - step_time, plant["steer_angle"][keep] - plant["steer_angle"][keep][0]
-    overshoot = max(0.0, float(angle.max()) / target - 1.0) * 100.0
-    above = lambda level: float(t[np.argmax(angle >= level * target)]) if (angle >= level * target).any() else math.inf
-    rise = above(0.9) - above(0.1)
-    settle = settle_time(t, angle, target, 0.05 * target, 0.0)
-    return overshoot, rise, settle
+def steer_lag(run: RunResult) -> float:
+    """The first-order lag tau [s] from the tracker's steer_ref to the plant's steer angle, fitted by least
+    squares to d(angle)/dt = (ref - angle)/tau over the run (the steer loop as the tracker sees it)."""
+    tracker, plant = run.signals("tracker"), run.signals("plant")
+    return fit_lag(tracker["t"], tracker["steer_ref"], plant["t"], plant["steer_angle"])
 
 
-LAYER_STEP_TIME, LAYER_STEP = 0.5, 0.1  # s, rad: the steer step of c17_layer_separation.toml
+def fit_lag(t_ref: np.ndarray, ref: np.ndarray, t: np.ndarray, y: np.ndarray) -> float:
+    """tau [s] minimising |y' - (ref - y)/tau|^2 (ref sampled at t_ref, held between samples)."""
+    index = np.clip(np.searchsorted(t_ref, t, side="right") - 1, 0, len(t_ref) - 1)
+    error = ref[index] - y
+    rate = np.gradient(y, t)
+    return float(np.dot(error, error) / max(np.dot(error, rate), 1e-12))
 
 
 def tracker_bandwidth(speed: float, sample_time: float = 0.02) -> float:
@@ -786,47 +786,51 @@ def analyse_layer_separation(runs):
     if failed:
         return failed
     by = {_case(r): r for r in runs}
-    need = ("current_auto", "current_20", "current_8", "current_3", "steerstep_1", "steerstep_0.3",
-            "steerstep_0.1", "track_1", "track_0.3", "track_0.1")
+    need = ("nominal", "current_3", "current_1", "current_0.3", "steer_0.3", "steer_0.1")
     if any(n not in by for n in need):
         return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
-    rows = []
-    step = {n: _step_response(by[n], LAYER_STEP_TIME, LAYER_STEP) for n in need if not n.startswith("track")}
-    steer_bw = {n: 0.35 / step[n][1] for n in step}  # Hz, first-order: f = 0.35 / rise time
-    nominal = steer_bw["current_auto"]
-    for n in ("current_auto", "current_20", "current_8", "current_3"):
-        bandwidth = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
-        rows.append([n, "current / steer", bandwidth / nominal, *step[n], math.nan])
+    lag = {n: steer_lag(by[n]) for n in need}
+    steer_bw = {n: 1.0 / (2.0 * math.pi * lag[n]) for n in need}
     f_tracker = tracker_bandwidth(1.5)
-    for scale in ("1", "0.3", "0.1"):
-        rows.append([f"steer gains x{scale}", "steer / tracker", steer_bw[f"steerstep_{scale}"] / f_tracker,
-                     *step[f"steerstep_{scale}"], _m(by[f"track_{scale}"], "max_lateral_error", 1000.0)])
+    rows = []
+    for n in need:
+        current = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
+        rows.append([n, current, steer_bw[n], current / steer_bw[n], steer_bw[n] / f_tracker, lag[n] * 1000.0,
+                     _m(by[n], "max_lateral_error", 1000.0), _m(by[n], "rms_lateral_error", 1000.0)])
+    row = {r[0]: r for r in rows}
+    base = row["nominal"]
 
-    def interacts(row, base):  # the inner loop's lag shows in the outer loop: overshoot or settling grows
-        return row[3] > base[3] + 10.0 or row[5] > 1.5 * base[5] or (not math.isnan(row[6]) and row[6] > 1.5 * base[6])
+    def interacts(r):  # the inner loop's lag shows in the outer loop's task
+        return r[6] > 1.5 * base[6] + 1.0
 
-    current, steer = rows[:4], rows[4:]
-    onset = {name: next((r[2] for r in group[1:] if interacts(r, group[0])), None)
-             for name, group in (("current", current), ("steer", steer))}
-    control_clean = current[0][2] >= 5.0 and steer[0][2] >= 3.0
-    held = control_clean and all(v is not None and v < 10.0 for v in onset.values())
+    current = [row[n] for n in ("current_3", "current_1", "current_0.3")]
+    steer = [row[n] for n in ("steer_0.3", "steer_0.1")]
+    onset_current = next((r[3] for r in current if interacts(r)), None)
+    onset_steer = next((r[4] for r in steer if interacts(r)), None)
+    clean = [r[0] for r in current + steer if not interacts(r)]
+    control = base[3] >= 5.0 and base[4] >= 3.0
+    held = control and onset_current is not None and onset_steer is not None
     show = lambda v: "none in the sweep" if v is None else f"ratio {v:.1f}"
-    verdict = (f"{_verdict(held)}. Steer loop bandwidth (step, 0.35/rise) {nominal:.2f} Hz with the current loop at "
-               f"200 Hz; tracker bandwidth (two-state DARE at 1.5 m/s) {f_tracker:.2f} Hz. Current/steer ratio "
-               + ", ".join(f"{r[2]:.0f}: overshoot {r[3]:.0f} %, settle {r[5]:.2f} s" for r in current)
-               + f"; interaction from {show(onset['current'])}. Steer/tracker ratio " + ", ".join(
-                   f"{r[2]:.1f}: max e_y {r[6]:.0f} mm, steer overshoot {r[3]:.0f} %" for r in steer)
-               + f"; interaction from {show(onset['steer'])}.")
+    verdict = (f"{_verdict(held)}. Nominal: current loop 200 Hz, steer loop {base[2]:.2f} Hz (lag {base[5]:.0f} ms, "
+               f"fitted while driving), tracker {f_tracker:.2f} Hz (two-state DARE at 1.5 m/s): ratios "
+               f"{base[3]:.0f} and {base[4]:.1f}, max e_y {base[6]:.1f} mm. Current/steer ratio " + ", ".join(
+                   f"{r[3]:.1f}: max e_y {r[6]:.1f} mm (steer lag {r[5]:.0f} ms)" for r in current)
+               + f"; interaction from {show(onset_current)}. Steer/tracker ratio " + ", ".join(
+                   f"{r[4]:.2f}: max e_y {r[6]:.0f} mm" for r in steer)
+               + f"; interaction from {show(onset_steer)}. The tracker's design model assumes a 150 ms steer lag, "
+               "so a slower steer loop is also a model error.")
 
     def plot(ax):
-        for n in ("current_auto", "current_20", "current_8", "current_3", "steerstep_0.3", "steerstep_0.1"):
-            plant = by[n].signals("plant")
-            ax.plot(plant["t"], plant["steer_angle"], label=n)
+        for n in need:
+            tracker = by[n].signals("tracker")
+            ax.plot(tracker["t"], tracker["lateral_error"] * 1000.0, label=n)
+        ax.set_yscale("symlog", linthresh=1.0)
         ax.set_xlabel("t [s]")
-        ax.set_ylabel("steer angle [rad] (step 0.1 at 0.5 s)")
+        ax.set_ylabel("e_y [mm]")
 
-    return Finding(held, verdict, ["case", "layers", "bandwidth ratio", "steer overshoot [%]", "steer rise [s]",
-                                   "steer settling 5 % [s]", "max e_y [mm]"], rows, _figure(plot))
+    return Finding(held, verdict, ["case", "current loop [Hz]", "steer loop [Hz]", "current / steer",
+                                   "steer / tracker", "steer lag [ms]", "max e_y [mm]", "rms e_y [mm]"], rows,
+                   _figure(plot))
 
 
 CLAIMS = (
@@ -955,7 +959,8 @@ def study_findings(results: list[RunResult]) -> list[tuple[Claim, list[RunResult
         if runs:
             try:
                 finding = claim.analyse(runs)
-            except (OSError, KeyError, ValueError) as error:  # a trace unreadable or without a signal
+            except (OSError, KeyError, ValueError, ArithmeticError, IndexError) as error:  # a trace unreadable,
+                # without a signal, or too short for the analysis
                 finding = Finding(None, f"not judged: {type(error).__name__}: {error}", [], [])
             found.append((claim, runs, finding))
     return found

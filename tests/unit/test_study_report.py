@@ -162,3 +162,12 @@ def test_the_rear_axle_zero_fit_finds_v_over_L_and_its_sign():
 def test_tracker_bandwidth_grows_with_speed_and_is_below_the_steer_loop():
     slow, fast = studies.tracker_bandwidth(0.5), studies.tracker_bandwidth(1.5)
     assert 0.1 < slow < fast < 2.0
+
+
+def test_fit_lag_recovers_a_first_order_lag():
+    t = np.arange(0.0, 5.0, 1e-3)
+    ref = np.sin(2.0 * t) * 0.2
+    y = np.zeros_like(t)
+    for k in range(1, len(t)):  # y' = (ref - y)/0.15, explicit Euler at 1 ms
+        y[k] = y[k - 1] + 1e-3 * (ref[k - 1] - y[k - 1]) / 0.15
+    assert studies.fit_lag(t, ref, t[::10], y[::10]) == pytest.approx(0.15, rel=0.05)
