@@ -337,12 +337,13 @@ def analyse_fork_alignment(runs):
     lever = float(np.mean([parked[d] / math.sin(math.radians(d)) for d in parked]))
     # The claim's numbers (1.2 m x sin) hold only within 10 %; the mechanism (a lever x sin) is judged
     # separately: the displacement must be linear in sin(heading) with one lever (within 10 %).
-    low = float(np.mean([1.0 - article[d] / parked[d] for d in parked])) * 100.0  # % the article is low by
+    low = float(np.mean([parked[d] / article[d] - 1.0 for d in parked])) * 100.0  # % the article is low by
     linear = all(abs(parked[d] / math.sin(math.radians(d)) - lever) <= 0.1 * lever for d in parked)
     held = all(abs(parked[d] - article[d]) <= 0.10 * article[d] for d in parked)
     verdict = (f"{_verdict(held)}. Parked at the pallet, tip displacement: " + ", ".join(
         f"{d:g} deg {parked[d] * 1000:.0f} mm (article {article[d] * 1000:.0f} mm)" for d in sorted(parked))
-        + f": the article's figure is {low:.0f} % low for this geometry. The mechanism holds "
+        + f": the article's figure is {low:.0f} % low for this geometry (the tip moves {1 + low / 100:.2f} x as far as "
+        "1.2 m x sin says). The mechanism holds "
         f"({'linear in sin, one lever' if linear else 'NOT linear in sin'}): the lever is {lever:.2f} m, the front "
         f"axle (the point on the path) to the tip ({pivot_to_tip:.2f} m), not the fork alone (1.2 m). With the loop "
         "closed (perturbation), a yaw-sensor offset moves the tip " + ", ".join(
