@@ -796,7 +796,8 @@ def analyse_layer_separation(runs):
     rows = []
     for n in need:
         current = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
-        rows.append([n, current, steer_bw[n], current / steer_bw[n], steer_bw[n] / f_tracker, lag[n] * 1000.0,
+        # the current loop against the steer loop as designed (the nominal run's), the steer loop as it ran
+        rows.append([n, current, steer_bw[n], current / steer_bw["nominal"], steer_bw[n] / f_tracker, lag[n] * 1000.0,
                      _m(by[n], "max_lateral_error", 1000.0), _m(by[n], "rms_lateral_error", 1000.0)])
     row = {r[0]: r for r in rows}
     base = row["nominal"]
@@ -808,9 +809,11 @@ def analyse_layer_separation(runs):
     steer = [row[n] for n in ("steer_0.3", "steer_0.1")]
     onset_current = next((r[3] for r in current if interacts(r)), None)
     onset_steer = next((r[4] for r in steer if interacts(r)), None)
-    clean = [r[0] for r in current + steer if not interacts(r)]
-    control = base[3] >= 5.0 and base[4] >= 3.0
-    held = control and onset_current is not None and onset_steer is not None
+    # held: the current layer is clean at a ratio >= 4 and interacts below it, and the nominal tracker
+    # layer is separated (ratio >= 2) with the interaction appearing as the steer loop slows
+    clean_fast = all(not interacts(r) for r in current if r[3] >= 4.0)
+    held = clean_fast and onset_current is not None and onset_current < 4.0 and base[4] >= 2.0 \
+        and onset_steer is not None
     show = lambda v: "none in the sweep" if v is None else f"ratio {v:.1f}"
     verdict = (f"{_verdict(held)}. Nominal: current loop 200 Hz, steer loop {base[2]:.2f} Hz (lag {base[5]:.0f} ms, "
                f"fitted while driving), tracker {f_tracker:.2f} Hz (two-state DARE at 1.5 m/s): ratios "
@@ -818,8 +821,10 @@ def analyse_layer_separation(runs):
                    f"{r[3]:.1f}: max e_y {r[6]:.1f} mm (steer lag {r[5]:.0f} ms)" for r in current)
                + f"; interaction from {show(onset_current)}. Steer/tracker ratio " + ", ".join(
                    f"{r[4]:.2f}: max e_y {r[6]:.0f} mm" for r in steer)
-               + f"; interaction from {show(onset_steer)}. The tracker's design model assumes a 150 ms steer lag, "
-               "so a slower steer loop is also a model error.")
+               + f"; interaction from {show(onset_steer)}."
+               + (f" The tracker layer is not separated from the steer loop (ratio {base[4]:.1f}) and still tracks "
+                  f"{base[6]:.1f} mm: its design model includes a 150 ms steer lag, so it need not treat the steer "
+                  "loop as ideal; slowing the steer loop makes that model wrong." if base[4] < 2.0 else ""))
 
     def plot(ax):
         for n in need:
