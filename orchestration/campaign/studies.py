@@ -839,6 +839,135 @@ def analyse_layer_separation(runs):
                    _figure(plot))
 
 
+
+# --- §12 with PathMPC (issue 17) ------------------------------------------------------------------
+
+def _command_difference(a: RunResult, b: RunResult) -> float:
+    """RMS of the difference of two runs' steer commands over the RMS of the first's deviation
+    from its feedforward-free mean (relative: 0 = the same command)."""
+    ta, tb = a.signals("tracker"), b.signals("tracker")
+    n = min(len(ta["steer_ref"]), len(tb["steer_ref"]))
+    ua, ub = ta["steer_ref"][:n], tb["steer_ref"][:n]
+    return float(np.sqrt(np.mean((ua - ub) ** 2)) / max(np.sqrt(np.mean(ua ** 2)), 1e-9))
+
+
+def analyse_lqr_is_mpc(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    by = {_case(r): r for r in runs}
+    need = ("lqr_1.0", "mpc_1.0", "mpcrate_1.0", "lqr_1.5", "mpc_1.5")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    pairs = (("unconstrained, 0.1 m, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
+             ("unconstrained, 0.3 m, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
+    rows = []
+    for name, a, b in pairs:
+        rows.append([name, _command_difference(by[a], by[b]) * 100.0, _m(by[a], "max_lateral_error", 1000.0),
+                     _m(by[b], "max_lateral_error", 1000.0), _m(by[b], "settling_time")])
+    same, control, perturbed = rows
+    held = same[1] < 10.0 and control[1] > 3.0 * same[1] and control[1] > 10.0
+    survives = perturbed[1] < 10.0
+    verdict = (f"{_verdict(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
+               f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
+               f"{control[1]:.1f} %; at 1.5 m/s from 0.3 m {perturbed[1]:.1f} % (the verdict "
+               f"{'survives' if survives else 'does NOT survive'}).")
+
+    def plot(ax):
+        for n in need:
+            tracker = by[n].signals("tracker")
+            ax.plot(tracker["t"], tracker["steer_ref"], ls="--" if n.startswith("mpc") else "-", label=n)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("steer_ref [rad]")
+
+    return Finding(held, verdict, ["comparison", "rms command difference [%]", "LQR max e_y [mm]",
+                                   "MPC max e_y [mm]", "MPC settling [s]"], rows, _figure(plot))
+
+
+def analyse_sharp_bend(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    by, rows = {_case(r): r for r in runs}, []
+    need = ("lqr_fast", "mpc_fast", "lqr_feasible", "lqr_slow", "mpc_slow", "mpc_fast_1500", "lqr_feasible_1500")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    for n in need:
+        run = by[n]
+        tracker = run.signals("tracker")
+        rows.append([n, _m(run, "max_lateral_error", 1000.0), _m(run, "rms_lateral_error", 1000.0),
+                     _m(run, "saturation_time_steer_pid"),
+                     float(np.abs(tracker["steer_ref"]).max()), _m(run, "time_to_goal"), _task(run) or "done"])
+    row = {r[0]: r for r in rows}
+    score = lambda r: math.inf if r[6] != "done" else r[1]  # a lost path is worse than any error
+    ladder = score(row["lqr_feasible"]) < score(row["mpc_fast"]) < score(row["lqr_fast"]) or \
+        (score(row["lqr_feasible"]) <= score(row["mpc_fast"]) and math.isinf(score(row["lqr_fast"])))
+    alike_slow = abs(row["lqr_slow"][1] - row["mpc_slow"][1]) <= max(0.3 * row["lqr_slow"][1], 5.0)
+    held = ladder and alike_slow
+    survives = score(row["lqr_feasible_1500"]) <= score(row["mpc_fast_1500"]) or \
+        math.isfinite(score(row["lqr_feasible_1500"]))
+    show = lambda r: f"{r[1]:.0f} mm ({r[6]}{'' if r[6] != 'done' else ', %.1f s' % r[5]})"
+    verdict = (f"{_verdict(held)}. Max e_y near the 2.5 m bend asked at 2 m/s: clamped LQR on the infeasible reference "
+               f"{show(row['lqr_fast'])}, MPC {show(row['mpc_fast'])}, LQR on the reference that respects the limits "
+               f"{show(row['lqr_feasible'])}. Control at 1 m/s: LQR {row['lqr_slow'][1]:.0f} mm, MPC "
+               f"{row['mpc_slow'][1]:.0f} mm ({'alike' if alike_slow else 'NOT alike'}). With 1500 kg: MPC "
+               f"{show(row['mpc_fast_1500'])}, LQR on the feasible reference {show(row['lqr_feasible_1500'])} (the "
+               f"verdict {'survives' if survives else 'does NOT survive'}).")
+
+    def plot(ax):
+        for n in need:
+            plant = by[n].signals("plant")
+            ax.plot(plant["x"], plant["y"], lw=1, label=n)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+
+    return Finding(held, verdict, ["case", "max e_y [mm]", "rms e_y [mm]", "steer PID saturated [s]", "max |steer_ref| [rad]",
+                                   "time to goal [s]", "task"], rows, _figure(plot))
+
+
+def analyse_qp_solve_time(runs):
+    failed = _failed(runs)
+    if failed:
+        return failed
+    by, rows, samples = {_case(r): r for r in runs}, [], {}
+    need = ("cap_400", "cap_10", "cap_3", "straight_400")
+    if any(n not in by for n in need):
+        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    for n in need:
+        tracker = by[n].signals("tracker")
+        solve = tracker["solve_time"][1:] * 1000.0
+        iterations = tracker["iterations"][1:]
+        fallback = tracker["fallback"][1:]
+        samples[n] = solve
+        rows.append([n, float(np.median(solve)), float(np.percentile(solve, 99)), float(solve.max()),
+                     float(np.median(iterations)), float(iterations.max()), int(np.sum(fallback > 0)),
+                     _m(by[n], "max_lateral_error", 1000.0), _task(by[n]) or "done"])
+    row = {r[0]: r for r in rows}
+    spread = row["cap_400"][3] > 3.0 * row["cap_400"][1]  # not a constant: the worst case far above the median
+    more_iterations = row["cap_400"][5] > 2.0 * row["straight_400"][5]
+    fallback_acts = row["cap_3"][6] > 0 and row["cap_400"][6] <= row["cap_3"][6]
+    bounded = row["cap_3"][8] == "done"
+    held = spread and more_iterations and fallback_acts
+    verdict = (f"{_verdict(held)}. Solve time on double_lane_change at 2 m/s (cap 400): median {row['cap_400'][1]:.2f} "
+               f"ms, p99 {row['cap_400'][2]:.2f} ms, max {row['cap_400'][3]:.2f} ms; iterations median "
+               f"{row['cap_400'][4]:.0f}, max {row['cap_400'][5]:.0f}, against max {row['straight_400'][5]:.0f} on the "
+               f"straight (control). Fallbacks: cap 400 {row['cap_400'][6]}, cap 10 {row['cap_10'][6]}, cap 3 "
+               f"{row['cap_3'][6]} steps; max e_y {row['cap_400'][7]:.0f} / {row['cap_10'][7]:.0f} / "
+               f"{row['cap_3'][7]:.0f} mm (with the fallback the run {'still completes' if bounded else 'FAILS its task'}). "
+               "Solve times are wall clock on a shared host: their tail includes preemption.")
+
+    def plot(ax):
+        for n in need:
+            ax.hist(samples[n], bins=40, histtype="step", label=n)
+        ax.set_yscale("log")
+        ax.set_xlabel("QP solve time per step [ms]")
+        ax.set_ylabel("steps")
+
+    return Finding(held, verdict, ["case", "median solve [ms]", "p99 [ms]", "max [ms]", "median iterations",
+                                   "max iterations", "fallback steps", "max e_y [mm]", "task"], rows, _figure(plot))
+
+
 CLAIMS = (
     Claim("c01_antiwindup", "§2.3",
           "Without anti-windup the integrator winds up while the actuator cannot act, and the loop overshoots "
@@ -900,6 +1029,28 @@ CLAIMS = (
           "21 mm aside, 2 degrees 42 mm.", analyse_fork_alignment,
           mechanism='A heading error turns the truck about its front axle (the point on the path): the tip moves lever x sin(error).',
           falsified_if="a displacement not linear in sin(heading) (the mechanism), or, for the article's numbers, one more than 10 % from 1.2 m x sin."),
+    Claim("c14_lqr_is_mpc", "§12.2",
+          "LQR is the special case of MPC: without inequality constraints (and with the Riccati P as terminal "
+          "cost) the MPC's first move is u = -Kx.", analyse_lqr_is_mpc,
+          mechanism="Unconstrained, the QP's optimum is the Riccati recursion from x_N' P x_N, stationary at P: "
+                    "every stage's gain is K, whatever the horizon.",
+          falsified_if="the unconstrained MPC's command differing from LQR's by more than 10 % rms, or a binding "
+                       "constraint leaving them alike (the comparison could not see a difference)."),
+    Claim("c15_sharp_bend", "§12.1, §12.3",
+          "Near a sharp bend at speed a clamped LQR reacts late, MPC sees the bend coming, and a reference that "
+          "already satisfies the constraints is the highest-return rung: under it plain LQR rarely saturates.",
+          analyse_sharp_bend,
+          mechanism="LQR acts on the present error only and its clamped command voids its guarantees; MPC plans "
+                    "within the limits over its horizon; a feasible reference removes the cause.",
+          falsified_if="MPC no better than the clamped LQR on the infeasible reference, LQR on the feasible "
+                       "reference worse than MPC, or the three differing at 1 m/s where nothing binds."),
+    Claim("c16_qp_solve_time", "§12.2",
+          "MPC's QP solve time is not constant: a real-time loop must budget the worst case, or cap the iterations "
+          "and have a fallback ready.", analyse_qp_solve_time,
+          mechanism="OSQP needs more iterations when constraints change activity; a cap cuts the solve short and "
+                    "the tracker falls back to the shifted last plan or the clamped LQR law.",
+          falsified_if="a worst-case solve within 3x the median, iterations on the lane change no higher than on "
+                       "the straight, or a cap of 3 iterations never triggering the fallback."),
     Claim("c17_layer_separation", "§8",
           "Each loop of the cascade may treat its inner loop as ideal only while the inner loop is several times "
           "faster; as the bandwidth ratio falls to a few, the layers interact (overshoot, ringing, a lost path).",
