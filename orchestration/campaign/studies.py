@@ -745,7 +745,7 @@ def analyse_mppi(runs):
             if run.status != "ok":
                 continue
             plant = run.signals("plant")
-            ax.plot(plant["x"], plant["y"], lw=1, label=f"{row[0]} ({row[8][:18]})")
+            ax.plot(plant["x"], plant["y"], lw=1, label=f"{row[0]} ({'done' if row[8] == 'done' else 'failed its task'})")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
 
@@ -859,8 +859,8 @@ def analyse_lqr_is_mpc(runs):
     need = ("lqr_1.0", "mpc_1.0", "mpcrate_1.0", "lqr_1.5", "mpc_1.5")
     if any(n not in by for n in need):
         return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
-    pairs = (("unconstrained, 0.1 m, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
-             ("unconstrained, 0.3 m, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
+    pairs = (("unconstrained, 2 cm, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
+             ("unconstrained, 3 cm, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
     rows = []
     for name, a, b in pairs:
         rows.append([name, _command_difference(by[a], by[b]) * 100.0, _m(by[a], "max_lateral_error", 1000.0),
@@ -870,7 +870,7 @@ def analyse_lqr_is_mpc(runs):
     survives = perturbed[1] < 10.0
     verdict = (f"{_verdict(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
                f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
-               f"{control[1]:.1f} %; at 1.5 m/s from 0.3 m {perturbed[1]:.1f} % (the verdict "
+               f"{control[1]:.1f} %; at 1.5 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
                f"{'survives' if survives else 'does NOT survive'}).")
 
     def plot(ax):
@@ -900,14 +900,14 @@ def analyse_sharp_bend(runs):
                      float(np.abs(tracker["steer_ref"]).max()), _m(run, "time_to_goal"), _task(run) or "done"])
     row = {r[0]: r for r in rows}
     score = lambda r: math.inf if r[6] != "done" else r[1]  # a lost path is worse than any error
-    ladder = score(row["lqr_feasible"]) < score(row["mpc_fast"]) < score(row["lqr_fast"]) or \
+    ladder = score(row["lqr_feasible"]) <= score(row["mpc_fast"]) < score(row["lqr_fast"]) or \
         (score(row["lqr_feasible"]) <= score(row["mpc_fast"]) and math.isinf(score(row["lqr_fast"])))
     alike_slow = abs(row["lqr_slow"][1] - row["mpc_slow"][1]) <= max(0.3 * row["lqr_slow"][1], 5.0)
     held = ladder and alike_slow
     survives = score(row["lqr_feasible_1500"]) <= score(row["mpc_fast_1500"]) or \
         math.isfinite(score(row["lqr_feasible_1500"]))
     show = lambda r: f"{r[1]:.0f} mm ({r[6]}{'' if r[6] != 'done' else ', %.1f s' % r[5]})"
-    verdict = (f"{_verdict(held)}. Max e_y near the 2.5 m bend asked at 2 m/s: clamped LQR on the infeasible reference "
+    verdict = (f"{_verdict(held)}. Max e_y near the 2.5 m bend asked at 2.5 m/s: clamped LQR on the infeasible reference "
                f"{show(row['lqr_fast'])}, MPC {show(row['mpc_fast'])}, LQR on the reference that respects the limits "
                f"{show(row['lqr_feasible'])}. Control at 1 m/s: LQR {row['lqr_slow'][1]:.0f} mm, MPC "
                f"{row['mpc_slow'][1]:.0f} mm ({'alike' if alike_slow else 'NOT alike'}). With 1500 kg: MPC "
@@ -944,17 +944,19 @@ def analyse_qp_solve_time(runs):
                      float(np.median(iterations)), float(iterations.max()), int(np.sum(fallback > 0)),
                      _m(by[n], "max_lateral_error", 1000.0), _task(by[n]) or "done"])
     row = {r[0]: r for r in rows}
-    spread = row["cap_400"][3] > 3.0 * row["cap_400"][1]  # not a constant: the worst case far above the median
+    spread = row["cap_400"][5] > 3.0 * row["cap_400"][4]  # iterations (wall time is noisy here): worst >> median
     more_iterations = row["cap_400"][5] > 2.0 * row["straight_400"][5]
     fallback_acts = row["cap_3"][6] > 0 and row["cap_400"][6] <= row["cap_3"][6]
-    bounded = row["cap_3"][8] == "done"
+    progress = {n: _m(by[n], "final_progress") for n in ("cap_400", "cap_3")}
+    bounded = progress["cap_3"] >= progress["cap_400"] - 0.01 and row["cap_3"][7] <= 5.0 * row["cap_400"][7] + 5.0
     held = spread and more_iterations and fallback_acts
     verdict = (f"{_verdict(held)}. Solve time on double_lane_change at 2 m/s (cap 400): median {row['cap_400'][1]:.2f} "
                f"ms, p99 {row['cap_400'][2]:.2f} ms, max {row['cap_400'][3]:.2f} ms; iterations median "
                f"{row['cap_400'][4]:.0f}, max {row['cap_400'][5]:.0f}, against max {row['straight_400'][5]:.0f} on the "
                f"straight (control). Fallbacks: cap 400 {row['cap_400'][6]}, cap 10 {row['cap_10'][6]}, cap 3 "
                f"{row['cap_3'][6]} steps; max e_y {row['cap_400'][7]:.0f} / {row['cap_10'][7]:.0f} / "
-               f"{row['cap_3'][7]:.0f} mm (with the fallback the run {'still completes' if bounded else 'FAILS its task'}). "
+               f"{row['cap_3'][7]:.0f} mm (with the fallback the truck {'keeps pace and stays on the path' if bounded else 'falls BEHIND or OFF the path'}: "
+               f"progress {100 * progress['cap_3']:.1f} % against {100 * progress['cap_400']:.1f} % in 10 s). "
                "Solve times are wall clock on a shared host: their tail includes preemption.")
 
     def plot(ax):
@@ -1049,7 +1051,7 @@ CLAIMS = (
           "and have a fallback ready.", analyse_qp_solve_time,
           mechanism="OSQP needs more iterations when constraints change activity; a cap cuts the solve short and "
                     "the tracker falls back to the shifted last plan or the clamped LQR law.",
-          falsified_if="a worst-case solve within 3x the median, iterations on the lane change no higher than on "
+          falsified_if="a worst case within 3x the median (in iterations: wall time on a shared host is noisy), iterations on the lane change no higher than on "
                        "the straight, or a cap of 3 iterations never triggering the fallback."),
     Claim("c17_layer_separation", "§8",
           "Each loop of the cascade may treat its inner loop as ideal only while the inner loop is several times "

@@ -25,7 +25,7 @@ def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
     assert claim.key == key and len(runs) == len(expand(load_campaign(studies.study_file(key))))
     assert finding.held is True, finding.verdict
     page = (out / "studies.html").read_text()
-    assert f"id='{key}'" in page and "data:image/png;base64," in page and "Verdict" in page
+    assert f"id='{key}'" in page and "data:image/png;base64," in page and "Measured and verdict" in page
 
 
 @pytest.mark.slow
