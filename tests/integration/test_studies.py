@@ -1,5 +1,5 @@
 """The article's claims as campaigns (campaigns/studies/): a smoke subset runs through FMI and
-must hold (c02 fast, c07 slow: 3 runs, 18 s simulated); the full study (every claim, 75 runs, about 10
+must hold (c02 fast, c07 slow: 3 runs, 18 s simulated); the full study (every claim, 86 runs, about 10
 minutes on 2 idle cores) is marked slow."""
 
 from __future__ import annotations
