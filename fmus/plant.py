@@ -110,7 +110,9 @@ _PARAMETER_RANGES: dict[str, dict[str, float]] = {
 }
 _INPUT_RANGES = {
     "valve_cmd": {"min": -1.0, "max": 1.0},
-    "payload_mass": {"min": 0.0},
+    # Ten times the reference truck's 1.5 t rating: far past tipping forwards, still a finite physics
+    # (1e308 kg overflowed the axle loads into NaN).
+    "payload_mass": {"min": 0.0, "max": 15_000.0},
     "slope": {"min": -math.pi / 2, "max": math.pi / 2},
     "cross_slope": {"min": -math.pi / 2, "max": math.pi / 2},
     "steer_friction_scale": {"min": 0.0},

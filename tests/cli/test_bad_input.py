@@ -174,3 +174,15 @@ def test_bad_input_ends_in_exit_2_with_a_message_naming_the_key(case, tmp_path, 
     assert message, err
     for word in words:
         assert word in err, (word, err)
+
+
+def test_a_payload_event_beyond_the_plants_range_is_bad_input(tmp_path, fmu_dir, capsys):
+    """1e308 kg used to overflow the plant's axle loads into NaN at run time (exit 1); the input's
+    max (15 t, ten times the rated load) refuses it at load."""
+    system = tmp_path / "payload.toml"
+    system.write_text('name = "payload"\nstop_time = 0.2\n[components.plant]\nfmu = "ForkliftPlant"\n'
+                      'rate_hz = 1000\nrole = "plant"\n'
+                      + EVENT.format(action="override", target="plant.payload_mass", value="1e308") + "\n")
+    code = main(["run", str(system), "--fmu-dir", str(fmu_dir), "--quiet", "--out", str(tmp_path / "t.mcap")])
+    assert code == 2
+    assert "events[0].value (plant.payload_mass)" in capsys.readouterr().err
