@@ -122,8 +122,9 @@ def replay_fmi(tracker, inputs) -> dict:
             slave.setBoolean([refs["report_solve_time"]], [True])
         slave.exitInitializationMode()
         inputs_vr = [refs[n] for n in ("x", "y", "yaw", "v", "steer_angle", "payload_mass", "fork_height")]
-        names = ["done"] + (["solve_time", "iterations", "fallback"] if name == "PathMPC" else [])
+        names = ["progress"] + (["solve_time", "iterations", "fallback"] if name == "PathMPC" else [])
         outputs_vr = [refs[n] for n in names]
+        done_vr = [refs["done"]]  # a Boolean, read outside the timed cycle
         walls, cpus, rows = [], [], []
         t = 0.0
         for x, y, yaw, v, steer, payload, dt in inputs:
@@ -133,7 +134,7 @@ def replay_fmi(tracker, inputs) -> dict:
             row = slave.getReal(outputs_vr)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.thread_time() - c0)
-            rows.append(row)
+            rows.append([float(slave.getBoolean(done_vr)[0]), *row[1:]])
             t += dt
         slave.terminate()
         slave.freeInstance()
