@@ -164,10 +164,17 @@ def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
             fmi.do_step(t, h)
             fmi.get_outputs()
 
+        # The law takes every input in its table's order (Booleans and Enumerations too), the master
+        # sets only the Real inputs it drives: complete each sample once, before the timed passes.
+        law_samples = []
+        for t, h, u in samples:
+            base.set_real(in_vr, u)
+            law_samples.append((t, h, list(base._values[inputs_slice])))
+
         # Interleaved passes, the minimum of each: the least disturbed by the machine's other load.
         passes: dict[str, list[float]] = {"law": [], "step": [], "full": [], "cycle": []}
         for _ in range(rounds):
-            passes["law"].append(_pass_us(lambda t, h, u: instance.step(t, h, u), samples))
+            passes["law"].append(_pass_us(lambda t, h, u: instance.step(t, h, u), law_samples))
             passes["step"].append(_pass_us(base_step, samples))
             passes["full"].append(_pass_us(base_cycle, samples))
             passes["cycle"].append(_pass_us(fmi_cycle, samples))
