@@ -17,7 +17,7 @@ from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES, ForkliftPlantM
 from forklift_cosim.plant.params import PlantParams
 
 STEP = 1e-4
-INPUTS = [20.0, 2.0, 0.3, 500.0, 0.0, 0.0, 1.0, 0.0, 0.0]  # INPUT_NAMES order
+INPUTS = [20.0, 2.0, 0.3, 500.0, 0.0, False, 1.0, 0.0, 0.0]  # INPUT_NAMES order (fork_stuck is a Boolean)
 
 
 def main() -> None:
