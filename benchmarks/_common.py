@@ -28,3 +28,29 @@ def per_call_us(function, calls: int, repeats: int = 5) -> dict:
         batches.append((time.perf_counter() - start) / calls * 1e6)
     return {"median_us": round(statistics.median(batches), 3), "min_us": round(min(batches), 3),
             "max_us": round(max(batches), 3)}
+
+
+def closed_loop_inputs(tracker, payload_mass: float, period: float, offset: float = 0.05) -> list[tuple]:
+    """The tracker's inputs along its own run of its path from `offset` [m] to the left, on rear-steer
+    kinematics with 0.15 s steer and 0.3 s speed lags (4 Euler substeps a period): replayable args."""
+    import math
+
+    x, y, yaw = tracker.path.pose_at(0.0)
+    y += offset
+    v = delta = 0.0
+    L = tracker.wheelbase
+    h = period / 4
+    inputs = []
+    for _ in range(5000):
+        args = (x, y, yaw, v, delta, payload_mass, period)
+        out = tracker.step(*args)
+        inputs.append(args)
+        if out.done:
+            break
+        for _ in range(4):
+            x += h * v * math.cos(yaw)
+            y += h * v * math.sin(yaw)
+            yaw -= h * v * math.tan(delta) / L
+            delta += h * (out.steer_ref - delta) / 0.15
+            v += h * (out.speed_ref - v) / 0.3
+    return inputs

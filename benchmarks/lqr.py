@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import json
-import math
 import platform
 import statistics
 import time
@@ -35,24 +34,10 @@ def _best_seconds(make) -> float:
 
 
 def _closed_loop_inputs(tracker: PathLQRTracker) -> list[tuple]:
-    """Tracker inputs along a run of the tracker's path, with a 5 cm initial offset."""
-    x, y, yaw = tracker.path.pose_at(0.0)
-    y += 0.05
-    v = delta = 0.0
-    L = tracker.wheelbase
-    inputs = []
-    for _ in range(5000):
-        args = (x, y, yaw, v, delta, 500.0, T)
-        out = tracker.step(*args)
-        inputs.append(args)
-        if out.done:
-            break
-        for _ in range(4):
-            x += T / 4 * v * math.cos(yaw)
-            y += T / 4 * v * math.sin(yaw)
-            yaw -= T / 4 * v * math.tan(delta) / L
-            delta += T / 4 * (out.steer_ref - delta) / 0.15
-            v += T / 4 * (out.speed_ref - v) / 0.3
+    """Tracker inputs along a run of the tracker's path with 500 kg, a 5 cm initial offset."""
+    from _common import closed_loop_inputs
+
+    inputs = closed_loop_inputs(tracker, 500.0, T)
     tracker.reset()
     return inputs
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
@@ -44,25 +43,9 @@ PROFILE = SpeedProfileSettings(cruise_speed=2.0)
 
 def closed_loop_inputs() -> list[tuple]:
     """Tracker inputs along a PathMPC run of PATH (kinematics, 0.15 s steer and 0.3 s speed lags)."""
-    tracker = PathMPCTracker(PathMPCSettings(path=PATH, speed_profile=PROFILE, time_limit=None))
-    x, y, yaw = tracker.path.pose_at(0.0)
-    y += 0.05
-    v = delta = 0.0
-    L = tracker.wheelbase
-    inputs = []
-    for _ in range(5000):
-        args = (x, y, yaw, v, delta, 0.0, T)
-        out = tracker.step(*args)
-        inputs.append(args)
-        if out.done:
-            break
-        for _ in range(4):
-            x += T / 4 * v * math.cos(yaw)
-            y += T / 4 * v * math.sin(yaw)
-            yaw -= T / 4 * v * math.tan(delta) / L
-            delta += T / 4 * (out.steer_ref - delta) / 0.15
-            v += T / 4 * (out.speed_ref - v) / 0.3
-    return inputs
+    from _common import closed_loop_inputs as replay
+
+    return replay(PathMPCTracker(PathMPCSettings(path=PATH, speed_profile=PROFILE, time_limit=None)), 0.0, T)
 
 
 def _ms(values) -> dict:
