@@ -7,6 +7,13 @@ from pathlib import Path
 
 import pytest
 
+# One BLAS thread per process, set before numpy loads (in the xdist workers and every subprocess, which
+# inherit it). The laws' matrices are tiny: OpenBLAS's threads spinning against the other worker on two
+# cores cost up to ten times the CPU (PathMPCTracker's construction, DARE and expm: 1.6 s -> 0.17 s).
+# Campaign workers already run with one thread (campaign/worker.py WORKER_ENVIRONMENT).
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
