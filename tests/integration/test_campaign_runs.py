@@ -2,7 +2,8 @@
 an interrupted campaign resumes with nothing lost or run twice, local processes and a Dask
 LocalCluster give bit-identical metrics, and the reports are complete and valid.
 
-Runs are short (1.5-2 s simulated, about 1-1.5 s of wall time each) so the file stays near 30 s."""
+Runs are short (0.3-0.5 s simulated: a worker's start, the FMUs' instantiation and a trace are most of
+their cost) and no test waits on a timer to find a run under way: each watches the files the runs write."""
 
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ name = "failures"
 criteria = ['status == "ok"', "max_lateral_error < 0.05"]
 
 [defaults]
-stop_time = 2.0
+stop_time = 0.5
 path = "s_curve"
 
 [[scenarios]]
@@ -45,7 +46,7 @@ name = "bad_mass"
 set = { "plant.mass_empty" = 0.0 }
 
 [[scenarios]]
-name = "missed"  # runs fine, but 2 s are not enough to finish half the path
+name = "missed"  # runs fine, but 0.5 s are not enough to finish half the path
 criteria = ["final_progress > 0.5"]
 """
 
@@ -53,11 +54,23 @@ THREE = """
 [campaign]
 name = "three"
 [defaults]
-stop_time = 1.5
+stop_time = 0.3
 path = "straight"
 [[scenarios]]
 name = "p"
 grid = { payload = [0.0, 500.0, 1000.0] }
+"""
+
+# Three runs, one of them long enough (5 s simulated) to be surely running when the test kills it.
+CRASH = """
+[campaign]
+name = "crash"
+[defaults]
+stop_time = 0.3
+path = "straight"
+[[scenarios]]
+name = "c"
+list = [{ name = "long", stop_time = 5.0 }, { name = "a" }, { name = "b" }]
 """
 
 
@@ -105,24 +118,31 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
     assert (out / "runs" / "cases-nominal" / "trace.mcap").stat().st_size > 0
 
 
+def partial_trace_writer(run_dir: Path, deadline: float) -> int | None:
+    """The pid of the worker writing run_dir's trace (its `trace.mcap.<pid>.partial`), once it writes it."""
+    while time.monotonic() < deadline:
+        for partial in run_dir.glob("trace.mcap.*.partial"):
+            return int(partial.name.split(".")[-2])
+        time.sleep(0.02)
+    return None
+
+
 def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
-    source = write(tmp_path, THREE)
+    source = write(tmp_path, CRASH)
     out = tmp_path / "out"
 
-    def crash_the_first_worker():  # a segfault in native FMU code, as the campaign sees it
-        deadline = time.monotonic() + 30
+    def crash_the_long_run():  # a segfault in native FMU code, as the campaign sees it
         # once the worker writes its trace it is running the FMUs, with faulthandler enabled
-        while not list(out.glob("runs/*/trace.mcap.*.partial")) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        for pid in list(cp._live)[:1]:
+        pid = partial_trace_writer(out / "runs" / "c-long", time.monotonic() + 60)
+        if pid is not None and pid in cp._live:
             os.kill(pid, signal.SIGSEGV)
 
-    threading.Thread(target=crash_the_first_worker, daemon=True).start()
+    threading.Thread(target=crash_the_long_run, daemon=True).start()
     assert run(source, out, fmu_dir, "--workers", "1") == 1
-    records = [json.loads(data) for _, data in metrics_files(out).values()]
-    assert sorted(r["status"] for r in records) == ["crashed", "ok", "ok"]
-    crashed = next(r for r in records if r["status"] == "crashed")
-    assert "killed by SIGSEGV" in crashed["error"] and "Segmentation fault" in crashed["error"]  # faulthandler's
+    records = {name: json.loads(data) for name, (_, data) in metrics_files(out).items()}
+    assert {name: r["status"] for name, r in records.items()} == {"c-long": "crashed", "c-a": "ok", "c-b": "ok"}
+    error = records["c-long"]["error"]
+    assert "killed by SIGSEGV" in error and "Segmentation fault" in error  # faulthandler's
 
 
 def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
@@ -164,9 +184,10 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
-        while not list((out / "runs").glob("*/metrics.json")) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(0.3)  # the second run is under way
+        # one run done and the next under way (writing its trace): then the kill
+        while time.monotonic() < deadline and not (
+                list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
+            time.sleep(0.02)
         process.send_signal(signal.SIGTERM)
         _, stderr = process.communicate(timeout=30)
     finally:
@@ -193,7 +214,7 @@ name = "executors"
 repeats = 2
 seed = 3
 [defaults]
-stop_time = 1.5
+stop_time = 0.3
 path = "s_curve"
 set = { "plant.position_noise_std" = 0.01, "plant.yaw_noise_std" = 0.005 }
 """)

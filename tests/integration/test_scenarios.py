@@ -67,7 +67,7 @@ def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
         (0.2, "override", "plant.fork_stuck", True, 0.0),
         (0.3, "override", "fork.height_ref", 0.8, 0.0),
         (2.0, "override", "plant.fork_stuck", False, 0.0),
-    ], stop=6.0)
+    ], stop=4.0)  # released at 2 s, the fork is at 0.8 m by 3.5 s and past its overshoot (measured: 0.8016 m)
     execute(system, signals, fmu_dir)
     t, height = signals.series("plant", "fork_height")
     assert np.ptp(height[(t > 0.2) & (t < 2.0)]) < 1e-3  # jammed: the mast does not move
@@ -80,8 +80,8 @@ def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
 
 def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
     results = []
-    for scale in (1.0, 4.0):
-        system, signals = run_with([(0.5, "ramp", "plant.steer_friction_scale", scale, 1.0)], stop=5.0,
+    for scale in (1.0, 4.0):  # the s_curve's first bend starts at about 2.5 s (measured ratio over 2-4 s: 3.8)
+        system, signals = run_with([(0.5, "ramp", "plant.steer_friction_scale", scale, 1.0)], stop=4.0,
                                    path="s_curve")
         execute(system, signals, fmu_dir)
         t, current = signals.series("plant", "steer_current")
@@ -91,12 +91,14 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
 
 def test_starting_off_the_path_converges_and_the_uncapped_tracker_limit_cycles(fmu_dir):
     settled = {}
+    # Capped, the 0.3 m offset is gone by 4 s (measured: |e_y| < 8 mm after 4 s); uncapped, the error swings
+    # past the start offset with a period of about 4 s (measured: 0.98 m at 4.5 s, -0.67 m at 6 s).
     for share in (0.8, 0.0):  # the default system's cap, and none
-        system = prepare_system("forklift", stop_time=8.0,
+        system = prepare_system("forklift", stop_time=6.0,
                                 assignments=["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
         signals = Signals("tracker")
         execute(system, signals, fmu_dir)
         t, e_y = signals.series("tracker", "lateral_error")
-        settled[share] = np.abs(e_y[t > 5.0]).max()
+        settled[share] = np.abs(e_y[t > 4.0]).max()
     assert settled[0.8] < 0.02
     assert settled[0.0] > 0.3  # saturated, slew-limited steer + high-gain LQR: a limit cycle

@@ -2,8 +2,8 @@
 
 The host (tests/interop/c/fmu_host.c) is compiled here with gcc; it dlopens the FMU's
 binaries/linux64/<Model>.so (RTLD_LOCAL, or RTLD_GLOBAL) with no FMI library and no Python of its
-own, in an empty environment (no LD_PRELOAD, PYTHONHOME or PYTHONPATH), and exits normally, running
-every exit handler. The FMU's loader starts Python from what the build recorded.
+own, in a bare environment (no LD_PRELOAD, PYTHONHOME or PYTHONPATH; only one BLAS thread), and exits
+normally, running every exit handler. The FMU's loader starts Python from what the build recorded.
 """
 
 from __future__ import annotations
@@ -38,7 +38,9 @@ STIMULI = {
 }
 
 
-EMPTY_ENVIRONMENT: dict[str, str] = {}  # like `env -i`
+# Like `env -i`, but for one BLAS thread (as in every test process, tests/conftest.py): nothing the
+# loader reads, and PathMPC's gain schedule takes a tenth of the time.
+BARE_ENVIRONMENT: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1"}
 
 
 def libpython() -> Path | None:
@@ -111,7 +113,7 @@ class Case:
 @pytest.mark.parametrize("model", MODELS)
 def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
     case = Case(fmu_dir / f"{model}.fmu", tmp_path / model)
-    done = case.in_c_host(host, EMPTY_ENVIRONMENT)
+    done = case.in_c_host(host, BARE_ENVIRONMENT)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
     through_fmpy = case.through_fmpy()
@@ -123,14 +125,14 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
     # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
     case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI")
-    done = case.in_c_host(host, EMPTY_ENVIRONMENT, options, steps=2)
+    done = case.in_c_host(host, BARE_ENVIRONMENT, options, steps=2)
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.splitlines()) == 2
 
 
 def test_a_wrong_guid_is_refused_with_a_reason(host, fmu_dir, tmp_path):
     case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
-    done = case.in_c_host(host, EMPTY_ENVIRONMENT, guid="{00000000-0000-4000-8000-000000000000}")
+    done = case.in_c_host(host, BARE_ENVIRONMENT, guid="{00000000-0000-4000-8000-000000000000}")
     assert done.returncode == 1
     assert "fmi2Instantiate: GUID {00000000-0000-4000-8000-000000000000} does not match" in done.stderr
     assert case.description.guid in done.stderr
@@ -138,7 +140,7 @@ def test_a_wrong_guid_is_refused_with_a_reason(host, fmu_dir, tmp_path):
 
 def test_a_missing_libpython_is_named(host, fmu_dir, tmp_path):
     case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
-    done = case.in_c_host(host, {"FORKLIFT_COSIM_LIBPYTHON": "/nonexistent/libpython3.so"})
+    done = case.in_c_host(host, {**BARE_ENVIRONMENT, "FORKLIFT_COSIM_LIBPYTHON": "/nonexistent/libpython3.so"})
     assert done.returncode == 1
     assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
     assert "FORKLIFT_COSIM_LIBPYTHON" in done.stderr
@@ -151,9 +153,9 @@ def test_the_recorded_runtime_can_be_overridden(host, fmu_dir, tmp_path):
     kept = [line for line in record.read_text().splitlines() if line.startswith(("guid=", "types="))]
     record.write_text("\n".join(kept) + "\n")  # as if built elsewhere: nothing of this machine's Python
     site = os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]))
-    done = case.in_c_host(host, EMPTY_ENVIRONMENT)
+    done = case.in_c_host(host, BARE_ENVIRONMENT)
     assert done.returncode == 1 and "no libpython was recorded" in done.stderr
-    done = case.in_c_host(host, {"FORKLIFT_COSIM_LIBPYTHON": str(libpython()),
+    done = case.in_c_host(host, {**BARE_ENVIRONMENT, "FORKLIFT_COSIM_LIBPYTHON": str(libpython()),
                                  "FORKLIFT_COSIM_PYTHONHOME": sys.base_prefix, "FORKLIFT_COSIM_PYTHONPATH": site})
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.splitlines()) == STEPS
