@@ -1,4 +1,9 @@
-"""Scenario events on the full cascade through FMI: payload and slope changes, fork steps and faults."""
+"""Scenario events on the full cascade through FMI: payload and slope changes, fork steps and faults.
+
+The electrical layer (plant and current loops) runs at 2 kHz instead of 10 kHz: what these tests see is
+mechanical and tracker-level, which the current-loop rate does not change (study c11). Measured at 2 against
+10 kHz, at a fifth of the steps: slope current +89.3 A both, friction current ratio 3.85 against 3.84,
+settled |e_y| 7.5 against 7.6 mm, uncapped swing 0.97 against 0.98 m, fork peak 0.8016 m both."""
 
 from __future__ import annotations
 
@@ -32,8 +37,21 @@ class Signals(Observer):
         return data[:, 0].astype(float), data[:, 1 + info.output_names.index(name)].astype(float)
 
 
+ELECTRICAL = ("plant", "steer_current", "drive_current")
+ELECTRICAL_PERIOD_NS = 500_000  # 2 kHz
+
+
+def forklift(stop, assignments):
+    """The built-in forklift system with the electrical layer at 2 kHz."""
+    system = prepare_system("forklift", stop_time=stop, assignments=assignments)
+    components = tuple(replace(c, period_ns=ELECTRICAL_PERIOD_NS) if c.name in ELECTRICAL else c
+                       for c in system.components)
+    assert sum(c.name in ELECTRICAL for c in components) == len(ELECTRICAL)
+    return replace(system, components=components)
+
+
 def run_with(events, stop=6.0, path="straight"):
-    system = prepare_system("forklift", stop_time=stop, assignments=[f"tracker.path={path}"])
+    system = forklift(stop, [f"tracker.path={path}"])
     system = replace(system, events=tuple(EventSpec(int(t * NS_PER_S), action, target.split(".")[0],
                                                     target.split(".")[1], value, int(duration * NS_PER_S), "test")
                                           for t, action, target, value, duration in events))
@@ -94,8 +112,7 @@ def test_starting_off_the_path_converges_and_the_uncapped_tracker_limit_cycles(f
     # Capped, the 0.3 m offset is gone by 4 s (measured: |e_y| < 8 mm after 4 s); uncapped, the error swings
     # past the start offset with a period of about 4 s (measured: 0.98 m at 4.5 s, -0.67 m at 6 s).
     for share in (0.8, 0.0):  # the default system's cap, and none
-        system = prepare_system("forklift", stop_time=6.0,
-                                assignments=["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
+        system = forklift(6.0, ["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
         signals = Signals("tracker")
         execute(system, signals, fmu_dir)
         t, e_y = signals.series("tracker", "lateral_error")
