@@ -53,3 +53,39 @@ def _fmu_logger_armed():
     from forklift_cosim.orchestration.engine.simulators import arm_fmu_logger
 
     arm_fmu_logger()
+
+
+# The modules whose tests take longest (CPU seconds per module, `--durations`), longest first. They run
+# first; with `--maxschedchunk 1` (pyproject addopts) xdist hands out one test at a time, so the long
+# ones spread over both workers and short ones fill in at the end: no long test is left to run alone.
+LONG_MODULES = (
+    "integration/test_campaign_runs.py",
+    "cli/test_campaign_cli.py",
+    "integration/test_process_health.py",
+    "unit/test_mppi.py",
+    "interop/test_c_host.py",
+    "integration/test_scenarios.py",
+    "integration/test_studies.py",
+    "interop/test_libcosim.py",
+    "integration/test_viewing.py",
+    "unit/test_mpc.py",
+    "integration/test_cosim.py",
+    "unit/test_plant_accuracy.py",
+    "interop/test_ssp.py",
+    "cli/test_live_cli.py",
+    "integration/test_signals.py",
+)
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture scope
+def pytest_collection_modifyitems(items):
+    tests = Path(__file__).parent
+    rank = {name: i for i, name in enumerate(LONG_MODULES)}
+
+    def key(item):
+        try:
+            return rank.get(item.path.relative_to(tests).as_posix(), len(rank))
+        except ValueError:
+            return len(rank)
+
+    items.sort(key=key)  # stable: the order within a module stays

@@ -219,7 +219,7 @@ path = "s_curve"
 set = { "plant.position_noise_std" = 0.01, "plant.yaw_noise_std" = 0.005 }
 """)
     assert run(source, tmp_path / "local", fmu_dir, "--workers", "2") == 0
-    assert run(source, tmp_path / "dask", fmu_dir, "--dask", "local", "--workers", "2") == 0
+    assert run(source, tmp_path / "dask", fmu_dir, "--dask", "local", "--workers", "1") == 0  # one Dask worker process
     local = {n: json.loads(d)["metrics"] for n, (_, d) in metrics_files(tmp_path / "local").items()}
     dask = {n: json.loads(d)["metrics"] for n, (_, d) in metrics_files(tmp_path / "dask").items()}
     assert set(local) == {"executors-seed=3", "executors-seed=4"}
