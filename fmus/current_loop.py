@@ -41,11 +41,12 @@ class CurrentLoop(FmuBase):
                                   backemf_feedforward=p.backemf_feedforward, sample_time=self.step_size,
                                   pwm_delay=p.pwm_delay)
         self.law.check_stable()
+        self._law_step, self._saturated_slot = self.law.step, self._index["saturated"]
 
     def step(self, t, h, inputs):
         i_ref, i_meas, omega, v_bus = inputs
-        voltage = self.law.step(i_ref, i_meas, omega, v_bus, h)
-        self.set_value("saturated", self.law.saturated)
+        voltage = self._law_step(i_ref, i_meas, omega, v_bus, h)
+        self._values[self._saturated_slot] = self.law.saturated  # the Boolean output, beside step()'s Reals
         return [voltage]
 
     def law_state(self):

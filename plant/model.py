@@ -258,6 +258,7 @@ class ForkliftPlantModel:
                               params.speed_noise_std, params.fork_height_noise_std))
         self._measured = self._noise_on or bool(params.steer_encoder_counts or params.drive_encoder_counts)
         self._plan_h = None
+        self._plans: dict[float, tuple[int, tuple]] = {}
         self._hot = None
         self._output_constants = None
         self._inv_scrub_speed = 1.0 / params.steer_scrub_speed
@@ -381,11 +382,11 @@ class ForkliftPlantModel:
             hot = self._build_hot()
         (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal, inv_drive_l,
          inv_steer_l, drive_emf, steer_emf, steer_torque, inv_steer_inertia, chassis, pump_power_per_speed,
-         droop, dead_zone, lift_gain, lower_gain, lower_limit, n, dt, inv_dt, half, sixth, spool_decay,
-         spool_decay_half, steer_e, steer_g, steer_e_half, steer_g_half, drive_e, drive_g, drive_e_half,
-         drive_g_half, kinematic_steer_drive, weight, static_rear, transfer, grade_accel, height_moment,
+         droop, dead_zone, lift_gain, lower_gain, lower_limit, kinematic_steer_drive, weight, static_rear, transfer, grade_accel, height_moment,
          lifted_mass, op_mass, coefficient_front, coefficient_rear, scrub_per_newton, inv_scrub_speed,
          steer_viscous, inv_smooth) = hot
+        (n, dt, inv_dt, half, sixth, spool_decay, spool_decay_half, steer_e, steer_g, steer_e_half, steer_g_half,
+         drive_e, drive_g, drive_e_half, drive_g_half) = self._step_plan
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
         args = self._args
@@ -506,25 +507,34 @@ class ForkliftPlantModel:
             self._measure(h)
 
     def _plan(self, h: float) -> None:
-        """Internal step count, step size and spool decay for a communication step h."""
+        """Internal step count, step size and decays for a communication step h, kept per h: a
+        master's h = (n + d)/1e9 - n/1e9 takes a few neighbouring doubles in turn."""
+        plan = self._plans.get(h)
+        if plan is None:
+            plan = self._make_plan(h)
+            if len(self._plans) >= 16:  # a variable-step host: keep the cache small
+                self._plans.clear()
+            self._plans[h] = plan
+        self._plan_ticks, self._step_plan = plan
+        self._plan_h = h
+
+    def _make_plan(self, h: float) -> tuple[int, tuple]:
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h >= 0.0):
             raise ValueError(f"step size h = {h!r} must be a finite number >= 0")
         if 0.0 < h < 2.0**-47:  # below it, h is no whole number of time ticks
             raise ValueError(f"step size h = {h!r} is below 2**-47 s")
-        self._plan_ticks = int(h * _TIME_SCALE)
         # The small tolerance keeps h = k * max_step (up to rounding) at exactly k steps.
-        self._substeps = max(1, math.ceil(h / self.params.max_step * (1.0 - 1e-12))) if h else 0
-        self._dt = h / self._substeps if h else 0.0
+        substeps = max(1, math.ceil(h / self.params.max_step * (1.0 - 1e-12))) if h else 0
+        dt = h / substeps if h else 0.0
         tau = self.params.valve_time_constant
-        self._spool_decay = math.exp(-self._dt / tau)
-        self._spool_decay_half = math.exp(-0.5 * self._dt / tau)
-        self._steer_decay = _rl_decay(self.params.steer_resistance / self.params.steer_inductance, self._dt)
-        self._drive_decay = _rl_decay(self._nominal_drive_r_over_l, self._dt)
-        self._plan_h = h
-        self._hot = None
+        step_plan = (substeps, dt, 1.0 / dt if dt else math.inf, 0.5 * dt, dt / 6.0, math.exp(-dt / tau),
+                     math.exp(-0.5 * dt / tau),
+                     *_rl_decay(self.params.steer_resistance / self.params.steer_inductance, dt),
+                     *_rl_decay(self._nominal_drive_r_over_l, dt))
+        return int(h * _TIME_SCALE), step_plan
 
     def _build_hot(self) -> tuple:
-        """Every constant step() reads, for this parameter set, operating point, step plan and
+        """Every constant step() reads, for this parameter set, operating point and
         cross slope, as one tuple (one unpack per step instead of ~50 attribute reads)."""
         p, op = self.params, self._op
         tilt = math.cos(self._inputs[7])
@@ -532,9 +542,7 @@ class ForkliftPlantModel:
             p.steer_angle_max, p.fork_height_min, p.fork_height_max, p.thermal_model, p.auxiliary_power,
             p.battery_open_circuit_voltage, 4.0 * p.battery_internal_resistance, self._inv_drive_inductance,
             1.0 / p.steer_inductance, *self._electrical, self._chassis, op.pump_power_per_speed, op.droop,
-            *self._fork_constants[:4], self._substeps, self._dt, 1.0 / self._dt, 0.5 * self._dt,
-            self._dt / 6.0, self._spool_decay, self._spool_decay_half, *self._steer_decay, *self._drive_decay,
-            self._kinematic_steer_drive, op.weight * tilt, op.static_rear * tilt, op.transfer_per_height,
+            *self._fork_constants[:4], self._kinematic_steer_drive, op.weight * tilt, op.static_rear * tilt, op.transfer_per_height,
             op.grade_accel, op.height_moment, op.lifted_mass, op.mass, p.cornering_coefficient_front,
             p.cornering_coefficient_rear, op.scrub_per_newton, self._inv_scrub_speed, op.steer_viscous,
             1.0 / SMOOTH_SIGN_SPEED)

@@ -19,7 +19,8 @@
  * type of every value reference in a get/set call (a wrong one is fmi2Error, logged, and the
  * instance survives). Forwarding is one indirect call through a pointer resolved once.
  *
- * The hot calls, fmi2SetReal, fmi2GetReal and fmi2DoStep, take a fast path of their own once the
+ * The hot calls, fmi2Set/GetReal, fmi2Set/GetInteger, fmi2Set/GetBoolean and fmi2DoStep, take a
+ * fast path of their own once the
  * Python slave has registered itself (FmuBase calls forklift_cosim_register from its __init__,
  * inside our fmi2Instantiate): set and get read and write the slave's value list directly, and
  * doStep calls its bound do_step with vectorcall. pythonfmu's library would look each method up
@@ -403,6 +404,8 @@ static struct {
     char *(*bytes_as_string)(PyObj);
     ptrdiff_t (*bytes_size)(PyObj);
     long (*long_as_long)(PyObj);
+    PyObj (*long_from_long)(long);
+    PyObj (*bool_from_long)(long);
     int resolved;                                  /* 1 all found, -1 some missing */
 } py;
 
@@ -418,6 +421,7 @@ static int resolve_fast_path_api(void) {
     PY_API(unicode_as_utf8, "PyUnicode_AsUTF8") PY_API(get_attr, "PyObject_GetAttrString")
     PY_API(tuple_get_item, "PyTuple_GetItem") PY_API(tuple_size, "PyTuple_Size")
     PY_API(bytes_as_string, "PyBytes_AsString") PY_API(bytes_size, "PyBytes_Size") PY_API(long_as_long, "PyLong_AsLong")
+    PY_API(long_from_long, "PyLong_FromLong") PY_API(bool_from_long, "PyBool_FromLong")
 #undef PY_API
     py.resolved = 1;
     return 1;
@@ -539,6 +543,71 @@ static fmi2Status fast_get_real(Instance *instance, const fmi2ValueReference vr[
     }
     py.gil_release(gil);
     return status;
+}
+
+/* Integers (and Enumerations) and Booleans as pythonfmu's get_integer/get_boolean would give
+ * them (int(value), bool(value)), and set as the Python int or bool its set path would store. */
+static fmi2Status fast_get_integer(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2OK;
+    for (size_t k = 0; k < n; k++) {
+        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
+        long value = item ? py.long_as_long(item) : -1;
+        if (value == -1 && py.err_occurred()) {
+            log_python_error(instance, "fmi2GetInteger");
+            status = fmi2Error;
+            break;
+        }
+        if (value > INT_MAX || value < INT_MIN) {
+            log_to(instance->logger, instance->environment, instance->name, fmi2Error,
+                   "fmi2GetInteger: value reference %u holds %ld, outside fmi2Integer", vr[k], value);
+            instance->reported = 1;
+            status = fmi2Error;
+            break;
+        }
+        v[k] = (fmi2Integer)value;
+    }
+    py.gil_release(gil);
+    return status;
+}
+
+static fmi2Status fast_get_boolean(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2OK;
+    for (size_t k = 0; k < n; k++) {
+        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
+        int truth = item ? py.is_true(item) : -1;
+        if (truth < 0) {
+            log_python_error(instance, "fmi2GetBoolean");
+            status = fmi2Error;
+            break;
+        }
+        v[k] = truth ? 1 : 0; /* fmi2True, fmi2False */
+    }
+    py.gil_release(gil);
+    return status;
+}
+
+static fmi2Status fast_set_integer(Instance *instance, const fmi2ValueReference vr[], size_t n,
+                                   const fmi2Integer v[], int boolean) {
+    int gil = py.gil_ensure();
+    fmi2Status status = fmi2OK;
+    for (size_t k = 0; k < n; k++) {
+        PyObj value = boolean ? py.bool_from_long(v[k] != 0) : py.long_from_long(v[k]);
+        if (!value || py.list_set_item(instance->values, (ptrdiff_t)vr[k], value) < 0) {
+            log_python_error(instance, boolean ? "fmi2SetBoolean" : "fmi2SetInteger");
+            status = fmi2Error;
+            break;
+        }
+    }
+    py.gil_release(gil);
+    return status;
+}
+
+static int any_tunable(const Instance *instance, const fmi2ValueReference vr[], size_t n) {
+    for (size_t k = 0; k < n; k++)
+        if (instance->tunable[vr[k]]) return 1;
+    return 0;
 }
 
 static fmi2Status fast_do_step(Instance *instance, fmi2Real t, fmi2Real h) {
@@ -666,12 +735,43 @@ static int wrong_types(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                                 \
         FORWARD(name, (instance->real, vr, n, v));                                                           \
     }
-ACCESS(GetInteger, 'I', fmi2Integer)
-ACCESS(GetBoolean, 'B', fmi2Boolean)
 ACCESS(GetString, 'S', fmi2String)
-ACCESS(SetInteger, 'I', const fmi2Integer)
-ACCESS(SetBoolean, 'B', const fmi2Boolean)
 ACCESS(SetString, 'S', const fmi2String)
+
+/* Integers and Booleans take the fast path as Reals do (a set of a tunable goes through pythonfmu). */
+EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    if (wrong_types(c, vr, n, 'I', "fmi2GetInteger")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    if (instance->values) return checked(instance, fast_get_integer(instance, vr, n, v), "fmi2GetInteger");
+    return checked(instance, real_GetInteger(instance->real, vr, n, v), "fmi2GetInteger");
+}
+
+EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
+    if (wrong_types(c, vr, n, 'B', "fmi2GetBoolean")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    if (instance->values) return checked(instance, fast_get_boolean(instance, vr, n, v), "fmi2GetBoolean");
+    return checked(instance, real_GetBoolean(instance->real, vr, n, v), "fmi2GetBoolean");
+}
+
+EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
+    if (wrong_types(c, vr, n, 'I', "fmi2SetInteger")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    if (instance->values && !any_tunable(instance, vr, n))
+        return checked(instance, fast_set_integer(instance, vr, n, v, 0), "fmi2SetInteger");
+    return checked(instance, real_SetInteger(instance->real, vr, n, v), "fmi2SetInteger");
+}
+
+EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
+    if (wrong_types(c, vr, n, 'B', "fmi2SetBoolean")) return fmi2Error;
+    Instance *instance = c;
+    instance->reported = 0;
+    if (instance->values && !any_tunable(instance, vr, n))
+        return checked(instance, fast_set_integer(instance, vr, n, v, 1), "fmi2SetBoolean");
+    return checked(instance, real_SetBoolean(instance->real, vr, n, v), "fmi2SetBoolean");
+}
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     if (wrong_types(c, vr, n, 'R', "fmi2GetReal")) return fmi2Error;

@@ -232,6 +232,9 @@ class FmuArchive:
         self.variables = {v.name: variable_info(v) for v in self.description.modelVariables}
         # FMI 2.0: false means every fmi2DoStep must get the same communication step size.
         self.fixed_step = not self.description.coSimulation.canHandleVariableCommunicationStepSize
+        # A pythonfmu FMU runs its slave in the calling thread's interpreter: it takes the GIL on
+        # every call anyway, so it is called holding it (no release and re-take per call).
+        self.runs_python = (self.unzip_dir / "resources" / "slavemodule.txt").is_file()
 
     @classmethod
     def open(cls, path: str | Path) -> "FmuArchive":
@@ -281,32 +284,63 @@ class FmiSimulator(Simulator):
                 raise BadInput(f"{self.name}.{name}: variables of type {self.variables[name].type} cannot be "
                                f"connected or recorded")
         self.input_names, self.output_names = tuple(input_names), tuple(output_names)
-        types = [self.variables[n].type for n in self.input_names + self.output_names]
-        self._all_real = all(t == "Real" for t in types)
         self.numeric_outputs = sum(1 for n in self.output_names if self.variables[n].type != "String")
-        if self._all_real:
-            self._in_vr = (fmi2ValueReference * len(input_names))(*[self.variables[n].value_reference for n in input_names])
-            self._in_val = (fmi2Real * len(input_names))()
-            self._n_in = len(input_names)
-            self._out_vr = (fmi2ValueReference * len(output_names))(*[self.variables[n].value_reference for n in output_names])
-            self._out_val = (fmi2Real * len(output_names))()
-            self._n_out = len(output_names)
-        else:
-            self._in_groups = self._groups(self.input_names)
-            self._out_groups = self._groups(self.output_names)
+        # All-Real inputs (outputs) take one fmi2SetReal (fmi2GetReal) per step; the others one
+        # batched call per type present.
+        self._real_inputs = all(self.variables[n].type == "Real" for n in self.input_names)
+        self._real_outputs = all(self.variables[n].type == "Real" for n in self.output_names)
+        self._in_vr = (fmi2ValueReference * len(input_names))(*[self.variables[n].value_reference for n in input_names])
+        self._in_val = (fmi2Real * len(input_names))()
+        self._n_in = ctypes.c_size_t(len(input_names))
+        self._out_vr = (fmi2ValueReference * len(output_names))(*[self.variables[n].value_reference for n in output_names])
+        self._out_val = (fmi2Real * len(output_names))()
+        self._n_out = ctypes.c_size_t(len(output_names))
+        self._in_groups = self._groups(self.input_names)
+        self._out_groups = self._groups(self.output_names)
+        if self._fmu is not None:  # configured again after initialization
+            self._bind_groups(self._raw)
 
     def _groups(self, names) -> list[list]:
-        """[FMI type, value references, buffer, positions in `names`] per type present, for batched calls."""
+        """Per FMI call present (Enumerations share the Integer calls), for batched calls:
+        [setter name, getter name, value references, count, C buffer, picker of the group's
+        values from a list in `names` order, conversion of what the getter gives (None: none needed),
+        FMI type]. The functions are bound at initialization (_bind_groups)."""
+        from operator import itemgetter
+
         from fmpy.fmi2 import fmi2ValueReference
 
+        by_call: dict[str, list[int]] = {}
+        for i, name in enumerate(names):
+            by_call.setdefault(_calls()[self.variables[name].type][0], []).append(i)
         groups = []
-        for fmi_type, (_, _, ctype) in _calls().items():
-            positions = [i for i, n in enumerate(names) if self.variables[n].type == fmi_type]
-            if positions:
-                vrs = (fmi2ValueReference * len(positions))(*[self.variables[names[i]].value_reference
-                                                               for i in positions])
-                groups.append([fmi_type, vrs, (ctype * len(positions))(), positions])
+        for setter, positions in by_call.items():
+            fmi_type = next(t for t, (s, _, _) in _calls().items() if s == setter)
+            _, getter, ctype = _calls()[fmi_type]
+            vrs = (fmi2ValueReference * len(positions))(*[self.variables[names[i]].value_reference
+                                                           for i in positions])
+            contiguous = positions == list(range(positions[0], positions[-1] + 1))
+            # itemgetter of a slice is one C call; of several indices, it gives their tuple
+            pick = itemgetter(slice(positions[0], positions[-1] + 1)) if contiguous else itemgetter(*positions)
+            convert = {"Boolean": bool, "String": _FROM_C["String"]}.get(fmi_type)
+            groups.append([setter, getter, vrs, ctypes.c_size_t(len(positions)), (ctype * len(positions))(), pick,
+                           convert, fmi_type, positions])
         return groups
+
+    def _bind_groups(self, raw) -> None:
+        """The typed hot path's plans: raw C functions, and how the outputs are put back in order."""
+        from operator import itemgetter
+
+        # [function, name, vrs, n, buffer, pick, strings, values last sent (Reals: None, always sent)]
+        self._in_plan = [[raw(g[0]), g[0], g[2], g[3], g[4], g[5], g[7] == "String", g[7] != "Real" or None]
+                         for g in self._in_groups]
+        self._out_plan = [(raw(g[1]), g[1], g[2], g[3], g[4], g[6]) for g in self._out_groups]
+        # The getters' values concatenated, in group order; the permutation back to output order.
+        order = [i for g in self._out_groups for i in g[8]]
+        if order == list(range(len(order))):
+            self._out_order = None
+        else:
+            position = {output: k for k, output in enumerate(order)}
+            self._out_order = itemgetter(*[position[i] for i in range(len(order))])
 
     def _check(self, status: int, call: str, time: float | None = None):
         if status == 4:
@@ -339,7 +373,22 @@ class FmiSimulator(Simulator):
         # fmpy's methods raise on any error status; the raw functions (argtypes set by fmpy)
         # return it, so every call is checked in one place, _check.
         self._dll = dll = fmu.dll
-        self._set_real, self._get_real, self._do_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+        # The hot path calls the library's functions without fmpy's argtypes, on arguments that are
+        # C objects already (half the cost of a call); a second handle on the loaded library, with
+        # the GIL held for FMUs that run Python anyway (FmuArchive.runs_python).
+        library = (ctypes.PyDLL if self.archive.runs_python else ctypes.CDLL)(dll._name, handle=dll._handle)
+
+        def raw(name: str):
+            function = getattr(library, name)
+            function.restype = ctypes.c_int
+            return function
+
+        self._raw = raw
+        self._c_component = ctypes.c_void_p(component)
+        self._c_true = ctypes.c_int(1)
+        self._set_real, self._get_real, self._do_step = raw("fmi2SetReal"), raw("fmi2GetReal"), raw("fmi2DoStep")
+        self._c_time, self._c_step = ctypes.c_double(), ctypes.c_double()
+        self._bind_groups(raw)
         self._check(dll.fmi2SetupExperiment(component, 0, 0.0, start_time, 0, 0.0), "fmi2SetupExperiment")
         self._check(dll.fmi2EnterInitializationMode(component), "fmi2EnterInitializationMode")
         for name, value in parameters.items():
@@ -350,6 +399,10 @@ class FmiSimulator(Simulator):
 
     def _set_typed(self, name: str, value, what: str):
         from fmpy.fmi2 import fmi2ValueReference
+
+        for plan in getattr(self, "_in_plan", ()):
+            if plan[7] is not None:
+                plan[7] = True  # set by name: the next set_inputs sends every held input again
 
         info = self.variable(name)
         value = coerce(value, info, f"{self.name}.{name}")
@@ -363,27 +416,35 @@ class FmiSimulator(Simulator):
     # Simulators with only Real inputs and outputs take one fmi2SetReal and one fmi2GetReal;
     # the others one batched call per type.
     def set_inputs(self, values):
-        if not self._all_real:
+        if not self._real_inputs:
             return self._set_typed_inputs(values)
         buffer = self._in_val
         buffer[:] = values
-        status = self._set_real(self._component, self._in_vr, self._n_in, buffer)
+        status = self._set_real(self._c_component, self._in_vr, self._n_in, buffer)
         if status > 1:
             self._check(status, "fmi2SetReal", self._time)
 
     def _set_typed_inputs(self, values):
-        for fmi_type, vrs, buffer, positions in self._in_groups:
-            if fmi_type == "String":
-                buffer[:] = [values[i].encode("utf-8") for i in positions]
-            else:
-                buffer[:] = [values[i] for i in positions]
-            status = getattr(self._dll, _calls()[fmi_type][0])(self._component, vrs, len(positions), buffer)
+        component = self._c_component
+        for plan in self._in_plan:
+            function, name, vrs, n, buffer, pick, strings, last = plan
+            picked = pick(values)  # a sequence: a slice, or the tuple of two or more indices
+            if last is not None:
+                # Booleans, Integers and Strings are mostly held (a fault flag, a mode): sent when they
+                # change. An FMU keeps an input until it is set again, so an equal set is no news.
+                if picked == last:
+                    continue
+                plan[7] = picked
+            buffer[:] = [v.encode("utf-8") for v in picked] if strings else picked
+            status = function(component, vrs, n, buffer)
             if status > 1:
-                self._check(status, _calls()[fmi_type][0], self._time)
+                self._check(status, name, self._time)
 
     def do_step(self, time, step):
         self._time = time
-        status = self._do_step(self._component, time, step, 1)
+        c_time, c_step = self._c_time, self._c_step
+        c_time.value, c_step.value = time, step
+        status = self._do_step(self._c_component, c_time, c_step, self._c_true)
         if status > 1:
             if status == 2 and self._terminated():
                 from fmpy.fmi2 import fmi2Real
@@ -403,23 +464,25 @@ class FmiSimulator(Simulator):
         return status == 0 and bool(value.value)
 
     def get_outputs(self):
-        if not self._all_real:
+        if not self._real_outputs:
             return self._get_typed_outputs()
-        status = self._get_real(self._component, self._out_vr, self._n_out, self._out_val)
+        status = self._get_real(self._c_component, self._out_vr, self._n_out, self._out_val)
         if status > 1:
             self._check(status, "fmi2GetReal", self._time)
         return self._out_val[:]
 
     def _get_typed_outputs(self):
-        outputs: list = [None] * len(self.output_names)
-        for fmi_type, vrs, buffer, positions in self._out_groups:
-            status = getattr(self._dll, _calls()[fmi_type][1])(self._component, vrs, len(positions), buffer)
+        component = self._c_component
+        outputs: list = []
+        for function, name, vrs, n, buffer, convert in self._out_plan:
+            status = function(component, vrs, n, buffer)
             if status > 1:
-                self._check(status, _calls()[fmi_type][1], self._time)
-            convert = _FROM_C[fmi_type]
-            for i, value in zip(positions, buffer[:]):
-                outputs[i] = convert(value)
-        return outputs
+                self._check(status, name, self._time)
+            outputs += buffer[:] if convert is None else map(convert, buffer[:])
+        order = self._out_order
+        if order is None:
+            return outputs
+        return list(order(outputs)) if len(outputs) > 1 else outputs
 
     def set_parameter(self, name, value):
         self._set_typed(name, value, "parameter")
