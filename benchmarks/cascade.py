@@ -1,26 +1,28 @@
 """The default cascade through FMI: real-time factors and where a tick's time goes.
 
 Prints JSON, for runs of --stop-time simulated seconds (default 30):
-- wall time and real-time factor through FMI without and with MCAP recording, of the
+- loop time (by --clock) and real-time factor through FMI without and with MCAP recording, of the
   monolithic reference (the same FMU classes stepped in-process, no FMI) and the ratio
   FMI / reference; the same with 20 kHz current loops (plant still 10 kHz);
-- the split of one 0.1 ms tick, each part measured on its own:
-    law        each component's own step() (the module's law call), in-process;
-    fmu_base   FmuBase's do_step called directly (no FMI; the inputs written into its value
-               list, as the loader's fmi2SetReal does) minus the law;
-    c_bridge   the FMI cycle through ctypes (fmi2SetReal + fmi2DoStep + fmi2GetReal on the
-               FMU binary, what FmiSimulator does) minus the two above: ctypes, the loader,
-               the GIL, the values in and out;
-    master     the master's loop with simulators that do nothing;
-    recording  the recorded run minus the bare one.
-  The per-component figures come from replaying inputs captured in a cascade run, so the laws
-  see realistic signals; each cost is counted as often per tick as the component steps.
-- per FMU model, the per-call overhead: FMI cycle minus the law's own step [us]; per component
-  also in_process_get_set_us, FmuBase's Python get_real/set_real (what the reference runs).
+- tick_split_us, the split of one recorded 0.1 ms tick, by ablation (each part measured on its own):
+    law        each component's own step() (the law and its FMU module's wrapper) in-process, on
+               inputs captured in a cascade run, counted as often per tick as the component steps;
+    master     the master's loop and the observers (metrics) with simulators that do nothing;
+    c_bridge   the FMI cycle through ctypes and the loader minus FmuBase's do_step, in the same replay;
+    fmu_base   the rest of the FMI layer: the bare FMI run minus law, master and c_bridge (FmuBase,
+               and what the laws cost more inside the whole cascade than in a replay loop);
+    recording  the recorded run minus the bare one;
+  so the parts add up to the measured recorded tick;
+- per FMU model, from replaying inputs captured in a cascade run: the law's step in-process, the
+  full FMI cycle (fmi2SetReal + fmi2DoStep + fmi2GetReal through ctypes and the loader), and the
+  per-call overhead (cycle minus law); per component also FmuBase's share and the C bridge's.
 The runs are interleaved in one process so the ratios are fair on a shared machine; the FMU
 loading and the tracker's gain design (one-off) are excluded by timing the loop only.
+--clock cpu times with the process's CPU clock instead of the wall clock: on a machine
+shared with other work the CPU time of this single-threaded process is the steadier figure
+(a real-time factor is then "simulated seconds per CPU second").
 With --memory-minutes M it also samples the resident memory over M simulated minutes.
-Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--memory-minutes M]
+Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--clock wall|cpu] [--memory-minutes M]
 """
 
 from __future__ import annotations
@@ -44,16 +46,18 @@ from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
 
 TICK_NS = 100_000  # the default cascade's base tick (10 kHz)
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = time.perf_counter  # set by --clock
 
 
 class LoopClock(Observer):
     """Wall time of the stepping loop alone: from start() to finish()."""
 
     def start(self, run):
-        self.started = time.perf_counter()
+        self.started = clock()
 
     def finish(self, status):
-        self.elapsed = time.perf_counter() - self.started
+        self.elapsed = clock() - self.started
 
 
 class MemorySampler(Observer):
@@ -115,10 +119,10 @@ def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimul
 
 def _pass_us(function, samples) -> float:
     """Mean time per sample [us] of one pass over the samples."""
-    start = time.perf_counter()
+    start = clock()
     for sample in samples:
         function(*sample)
-    return (time.perf_counter() - start) / len(samples) * 1e6
+    return (clock() - start) / len(samples) * 1e6
 
 
 def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
@@ -198,7 +202,11 @@ def main() -> None:
     parser.add_argument("--replay-steps", type=int, default=4000, help="captured steps replayed per component")
     parser.add_argument("--memory-minutes", type=float, default=0.0,
                         help="also sample memory over this many simulated minutes (recording on)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                        help="wall clock (default), or the process's CPU time on a shared machine")
     args = parser.parse_args()
+    global clock
+    clock = CLOCKS[args.clock]
     directory = fmu_dir()
     system = prepare_system("forklift", stop_time=args.stop_time, assignments=["tracker.path=figure_eight"])
     fast = with_current_loops_at(system, 20_000)
@@ -215,7 +223,7 @@ def main() -> None:
         reference = timed_run(system, directory, factory=InProcessSimulator.factory)
         fast_recorded = timed_run(fast, directory, record=Path(tmp) / "fast.mcap")
         fast_reference = timed_run(fast, directory, factory=InProcessSimulator.factory)
-        master_alone = timed_run(system, directory, factory=IdleSimulator, metrics=False)
+        master_alone = timed_run(system, directory, factory=IdleSimulator)
         costs = component_costs(system, directory, args.replay_steps)
         memory = None
         if args.memory_minutes > 0:
@@ -226,10 +234,13 @@ def main() -> None:
             memory = {"rss_mib_by_sim_time_s": sampler.samples,
                       "growth_mib_after_first_minute": round(sampler.samples[-1][1] - sampler.samples[
                           min(6, len(sampler.samples) - 1)][1], 1)}
-    split = {part: sum(c[f"{part}_us"] * c["steps_per_tick"] for c in costs.values())
-             for part in ("law", "fmu_base", "c_bridge")}
-    split["master"] = master_alone / ticks * 1e6
-    split["recording"] = (recorded - bare) / ticks * 1e6
+    # Ablation: each part measured on its own; the FMI layer is what the bare run adds to them.
+    law = sum(c["law_us"] * c["steps_per_tick"] for c in costs.values())
+    master = master_alone / ticks * 1e6
+    fmi_layer = bare / ticks * 1e6 - master - law
+    bridge = sum(c["c_bridge_us"] * c["steps_per_tick"] for c in costs.values())
+    split = {"law": law, "fmu_base": fmi_layer - bridge, "c_bridge": bridge, "master": master,
+             "recording": (recorded - bare) / ticks * 1e6}
     models: dict[str, dict] = {}
     for c in costs.values():
         models.setdefault(c["model"], {"law_us": round(c["law_us"], 3), "fmi_cycle_us": round(c["fmi_cycle_us"], 3),
@@ -239,17 +250,19 @@ def main() -> None:
         "load_average": os.getloadavg(),
         "simulated_s": sim,
         "rates_hz": {c.name: 1e9 / c.period_ns for c in system.components},
-        "fmi_no_recording": {"wall_s": round(bare, 3), "real_time_factor": round(sim / bare, 2)},
-        "fmi_recording": {"wall_s": round(recorded, 3), "real_time_factor": round(sim / recorded, 2),
+        "fmi_no_recording": {"loop_s": round(bare, 3), "real_time_factor": round(sim / bare, 2)},
+        "fmi_recording": {"loop_s": round(recorded, 3), "real_time_factor": round(sim / recorded, 2),
                           "trace_mib": round(trace_bytes / 2**20, 2)},
         "recording_overhead": round(recorded / bare - 1, 3),
-        "monolithic_reference": {"wall_s": round(reference, 3), "real_time_factor": round(sim / reference, 2)},
+        "monolithic_reference": {"loop_s": round(reference, 3), "real_time_factor": round(sim / reference, 2)},
         "ratio_fmi_to_reference": round(bare / reference, 2),
         "current_loops_20khz": {"fmi_recording_real_time_factor": round(sim / fast_recorded, 2),
                                 "reference_real_time_factor": round(sim / fast_reference, 2),
                                 "ratio_fmi_recording_to_reference": round(fast_recorded / fast_reference, 2)},
+        "clock": args.clock,
         "tick_split_us": {**{k: round(v, 2) for k, v in split.items()}, "sum": round(sum(split.values()), 2),
-                          "measured_recorded_tick": round(recorded / ticks * 1e6, 2)},
+                          "measured_recorded_tick": round(recorded / ticks * 1e6, 2),
+                          "fmi_layer": round(fmi_layer, 2)},
         "per_model": models,
         "per_component": {n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in c.items()}
                           for n, c in costs.items()},

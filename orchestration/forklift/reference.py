@@ -69,7 +69,9 @@ class InProcessSimulator(Simulator):
             raise SimulationError(self.name, f"doStep failed: {self.instance.failure}", time)
 
     def get_outputs(self):
-        return self.instance.get_real(self._out_vr)
+        # Python floats, as fmi2GetReal's C doubles arrive: a law's numpy scalar (np.float64) would
+        # otherwise flow on into the other FMUs and make their scalar arithmetic several times slower.
+        return list(map(float, self.instance.get_real(self._out_vr)))
 
     def set_parameter(self, name, value):
         self.instance.set_real([self.variables[name].value_reference], [value])
