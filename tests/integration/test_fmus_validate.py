@@ -136,6 +136,44 @@ def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(fmu_d
     dll.fmi2FreeInstance(component)
 
 
+def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(fmu_dir, tmp_path):
+    import ctypes
+
+    messages = []
+    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    dll, component = slave.dll, slave.component
+
+    def vr(name):
+        return (ctypes.c_uint * 1)(variables[name].valueReference)
+
+    integer, boolean, real = (ctypes.c_int * 1)(), (ctypes.c_int * 1)(), (ctypes.c_double * 1)()
+    assert dll.fmi2SetupExperiment(component, 0, 0.0, 0.0, 0, 0.0) == 0
+    assert dll.fmi2EnterInitializationMode(component) == 0
+    items = [item.name for item in variables["antiwindup"].declaredType.items]
+    clamp = (ctypes.c_int * 1)(items.index("clamp") + 1)  # FMI 2.0 Enumeration values count from 1
+    assert dll.fmi2SetInteger(component, vr("antiwindup"), 1, clamp) == 0
+    assert dll.fmi2GetInteger(component, vr("antiwindup"), 1, integer) == 0 and integer[0] == clamp[0]
+    assert dll.fmi2SetReal(component, vr("u_max"), 1, (ctypes.c_double * 1)(1.0)) == 0
+    assert dll.fmi2ExitInitializationMode(component) == 0
+    for ref, saturated in ((10.0, 1), (0.5, 0), (10.0, 1)):
+        assert dll.fmi2SetReal(component, vr("ref"), 1, (ctypes.c_double * 1)(ref)) == 0
+        assert dll.fmi2DoStep(component, 0.0, 0.01, 1) == 0
+        assert dll.fmi2GetBoolean(component, vr("saturated"), 1, boolean) == 0 and boolean[0] == saturated
+        assert dll.fmi2GetReal(component, vr("u"), 1, real) == 0 and real[0] == min(ref, 1.0)
+    assert dll.fmi2GetBoolean(component, vr("u"), 1, boolean) == 3  # a Real: fmi2Error, logged
+    assert any("is a Real, not a Boolean" in text for _, text in messages)
+    dll.fmi2Terminate(component)
+    dll.fmi2FreeInstance(component)
+
+    plant, plant_variables = _raw_slave(fmu_dir, tmp_path, "ForkliftPlant", messages)
+    stuck = (ctypes.c_uint * 1)(plant_variables["fork_stuck"].valueReference)
+    assert plant.dll.fmi2SetupExperiment(plant.component, 0, 0.0, 0.0, 0, 0.0) == 0
+    for value in (1, 0, 1):
+        assert plant.dll.fmi2SetBoolean(plant.component, stuck, 1, (ctypes.c_int * 1)(value)) == 0
+        assert plant.dll.fmi2GetBoolean(plant.component, stuck, 1, boolean) == 0 and boolean[0] == value
+    plant.dll.fmi2FreeInstance(plant.component)
+
+
 def test_a_discarded_step_says_why_with_debug_logging_off(fmu_dir, tmp_path):
     import ctypes
 
