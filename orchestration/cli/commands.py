@@ -65,9 +65,21 @@ def main(argv: list[str] | None = None) -> int:
     except (Exception, KeyboardInterrupt) as error:
         code = for_error(error)
         if code is None:
-            raise  # a bug, not the user's input: keep the traceback
+            return _report_unexpected(error)
         print("interrupted" if code == ExitCode.INTERRUPTED else f"error: {error}", file=sys.stderr)
         return code
+
+
+def _report_unexpected(error: BaseException) -> int:
+    """One line for the user, the traceback in a file for the bug report: no traceback on the terminal."""
+    import tempfile
+    import traceback
+
+    with tempfile.NamedTemporaryFile("w", prefix="forklift-cosim-error-", suffix=".txt", delete=False) as log:
+        traceback.print_exception(error, file=log)
+    print(f"error: {type(error).__name__}: {error}\n(unexpected: the traceback is in {log.name}; "
+          "please include it when you report this)", file=sys.stderr)
+    return ExitCode.FAILED
 
 
 if __name__ == "__main__":

@@ -137,3 +137,21 @@ def test_builtin_system_loads():
     system = load_system("forklift")
     assert {c.name for c in system.components} == {"plant", "tracker", "steer_pid", "speed_pid", "steer_current",
                                                     "drive_current", "fork"}
+
+
+def test_an_unexpected_error_is_one_line_and_a_traceback_file(tmp_path, monkeypatch, capsys):
+    import forklift_cosim.fmus.builder as builder
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("compiling the FMU loader failed")
+
+    monkeypatch.setattr(builder, "build_all", broken)
+    assert main(["build", "--out", str(tmp_path / "fmus")]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.startswith("error: RuntimeError: compiling the FMU loader failed")
+    log = Path(err.split("the traceback is in ")[1].split(";")[0])
+    try:
+        assert "Traceback (most recent call last)" in log.read_text() and "broken" in log.read_text()
+    finally:
+        log.unlink()
