@@ -7,6 +7,10 @@ import statistics
 import time
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.blas import one_blas_thread
+
+one_blas_thread()  # as the command line does, before numpy is imported
+
 
 def fmu_dir() -> Path:
     """The FMU directory (FORKLIFT_COSIM_FMU_DIR or build/fmus), built if stale."""

@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from forklift_cosim.orchestration.cli.blas import one_blas_thread
+
+    one_blas_thread()  # before anything imports numpy
     from forklift_cosim.orchestration.engine import signals
 
     try:
