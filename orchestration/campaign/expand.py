@@ -15,8 +15,9 @@ from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.execution import coerce, locate_fmu
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, resolve_roles, tracker_names_text
-from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, SystemSpec, load_system,
+from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, SystemSpec,
                                                         period_from_rate, seconds_to_ns, suggest)
+from forklift_cosim.orchestration.forklift.app import load_system
 
 from forklift_cosim.orchestration.campaign.spec import (RATES_PREFIX, MAX_ID_LENGTH, MAX_RUNS, Value, _is_number,
                                                         NAMED_TARGETS, merge, Campaign, RunPoint, Run)

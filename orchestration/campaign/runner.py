@@ -13,7 +13,8 @@ from typing import Sequence
 
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
-from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
+from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
+from forklift_cosim.orchestration.forklift.app import load_system
 
 from forklift_cosim.orchestration.campaign.spec import (Verdict, Campaign, RunPoint, Run,
                                                         campaign_file, load_campaign)

@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from forklift_cosim.orchestration.engine.values import INT32_MAX
-from forklift_cosim.orchestration.engine.system import (BUILTIN_SYSTEMS, NS_PER_S, BadInput, EventSpec, SystemSpec,
+from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, EventSpec, SystemSpec,
                                                        parse_event, suggest)
+from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
 COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not

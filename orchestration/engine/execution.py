@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
@@ -120,9 +121,11 @@ class Execution:
     def __init__(self, system: SystemSpec, *, fmu_dir: Path | None = None, jacobi: bool | None = None,
                  simulator_factory: Callable[[str, Path], Simulator] = FmiSimulator,
                  warn: Callable[[str], None] | None = None,
-                 scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None):
+                 scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
+                 drawing: SceneDrawing | None = None):
         self.system = system
         self._scene = scene
+        self._drawing = drawing
         self.fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
         self.jacobi = system.algorithm == "jacobi" if jacobi is None else jacobi
         self.warnings: list[str] = []
@@ -324,7 +327,7 @@ class Execution:
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
             attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
-            scene=self.scene(),
+            scene=self.scene(), drawing=self._drawing,
         )
 
     def _attachment_name(self) -> str:
@@ -335,7 +338,7 @@ class Execution:
 
     def scene(self) -> dict:
         """What the trace's 3D view draws: the plant, and what the application's scene gives."""
-        scene: dict[str, Any] = {"path": None, "pallet": None, "plant": self.plant}
+        scene: dict[str, Any] = {"path": None, "plant": self.plant}
         if self._scene is not None:
             scene.update(self._scene(self.simulators))
         return scene

@@ -8,18 +8,17 @@ messages by schema name; the schema text lets other tools decode them.
 The builders return plain dicts (serialised with orjson by the recorder) that fill every
 field the published schemas require. Lengths in m, angles in rad, times in integer ns.
 
-The forklift drawing lives here too: the truck in its own frame `base_link` (x forward,
-towards the forks; y left; z up; origin at the front-axle centre, the plant's pose point),
-and the path, pallet and extra lines in the fixed frame `map`.
+The scene: the engine draws the reference path and extra lines in the fixed frame `map` and
+poses the plant's frame `base_link` (x forward, y left, z up, at the plant's pose point);
+what else is drawn (the truck, the pallet) is the application's, through SceneDrawing.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
-from forklift_cosim.plant.params import ParameterError, PlantParams
+from .observer import ComponentInfo
 
 MAP_FRAME = "map"
 TRUCK_FRAME = "base_link"
@@ -215,54 +214,37 @@ def scene_update(entities: Sequence[dict]) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# The forklift scene
+# The scene: what the engine draws, and the application's hook
 # ---------------------------------------------------------------------------------------------
 
-TRUCK_COLOR: Color = (1.0, 0.72, 0.1, 1.0)
-MAST_COLOR: Color = (0.35, 0.35, 0.38, 1.0)
-FORK_COLOR: Color = (0.15, 0.15, 0.17, 1.0)
 PATH_COLOR: Color = (0.1, 0.8, 0.9, 1.0)
-PALLET_COLOR: Color = (0.62, 0.45, 0.25, 1.0)
 LINE_COLOR: Color = (0.9, 0.2, 0.8, 1.0)
 
-_DEFAULT_PLANT = PlantParams()
+# (t_ns, the plant's outputs) -> entities in TRUCK_FRAME for one /scene message, or None when the
+# outputs cannot be drawn (then that scene step writes neither /tf nor /scene).
+BodyDrawer = Callable[[int, Sequence[float]], "list[dict] | None"]
 
 
-@dataclass(frozen=True)
-class TruckShape:
-    """Dimensions used to draw the truck [m]; the first four are plant parameters (PlantParams)."""
+class SceneDrawing:
+    """How an application draws its run in the 3D view: the hook the recorder calls.
 
-    wheelbase: float = _DEFAULT_PLANT.wheelbase
-    track_front: float = _DEFAULT_PLANT.track_front
-    fork_heel_x: float = _DEFAULT_PLANT.fork_heel_x  # plant convention: negative = ahead of the front axle
-    fork_length: float = _DEFAULT_PLANT.fork_length
-    fork_spread: float = 0.6  # centre to centre of the two forks
-    rear_overhang: float = 0.45  # counterweight behind the steer axle
-    mast_height: float = 2.2
+    The engine draws what every system has: the plant's frame TRUCK_FRAME on /tf (posed by the
+    plant's x, y, yaw outputs), the reference path (RunInfo.scene["path"]) on /scene/static and
+    the lines given to the recorder's add_line on /scene. An application adds its own entities
+    by passing a subclass as RunInfo.drawing (the forklift's: orchestration/forklift/scene.py).
+    This base adds nothing.
+    """
 
-    @classmethod
-    def from_parameters(cls, parameters: dict[str, object]) -> "TruckShape":
-        """Take the plant's geometry parameters where present, the defaults elsewhere."""
-        names = ("wheelbase", "track_front", "fork_heel_x", "fork_length")
-        return cls(**{name: float(parameters[name]) for name in names if name in parameters})
+    def static_entities(self, scene: dict) -> list[dict]:
+        """Entities in MAP_FRAME for /scene/static (written once, at t = 0), from the run's scene.
 
+        Called before the trace file is created; raise to reject the run.
+        """
+        return []
 
-def truck_entity(t_ns: int, fork_height: float, shape: TruckShape) -> dict:
-    """The truck in base_link: body, mast, carriage and two forks whose underside is at `fork_height` [m]."""
-    heel = -shape.fork_heel_x  # base_link x points forwards, the plant's longitudinal axis backwards
-    body_rear = -(shape.wheelbase + shape.rear_overhang)
-    body_front = heel - 0.15
-    body_width = shape.track_front + 0.15
-    fork_size = (shape.fork_length, 0.12, 0.045)
-    cubes = [
-        cube(pose(0.5 * (body_front + body_rear), 0.0, 0.7), (body_front - body_rear, body_width, 1.1), TRUCK_COLOR),
-        cube(pose(heel - 0.1, 0.0, 0.5 * shape.mast_height), (0.08, body_width - 0.2, shape.mast_height), MAST_COLOR),
-        cube(pose(heel - 0.025, 0.0, fork_height + 0.25), (0.05, body_width - 0.1, 0.5), FORK_COLOR),
-    ]
-    for side in (-0.5, 0.5):
-        center = pose(heel + 0.5 * shape.fork_length, side * shape.fork_spread, fork_height + 0.5 * fork_size[2])
-        cubes.append(cube(center, fork_size, FORK_COLOR))
-    return entity(t_ns, TRUCK_FRAME, "truck", cubes=cubes, frame_locked=True)
+    def body(self, plant: ComponentInfo) -> BodyDrawer | None:
+        """What draws the plant in its own frame at each /scene step; None: nothing."""
+        return None
 
 
 def path_entity(t_ns: int, points: Sequence[Sequence[float]]) -> dict:
@@ -273,31 +255,3 @@ def path_entity(t_ns: int, points: Sequence[Sequence[float]]) -> dict:
 def line_entity(t_ns: int, name: str, points: Sequence[Sequence[float]]) -> dict:
     """An extra line in the map frame, e.g. a tracker's predicted trajectory; id "line/<name>"."""
     return entity(t_ns, MAP_FRAME, f"line/{name}", lines=[line_strip(points, LINE_COLOR, thickness=0.03, z=0.02)])
-
-
-def pallet_entity(t_ns: int, pallet: dict) -> dict:
-    """The pallet in the map frame: top and bottom decks joined by three stringers, leaving two pockets.
-
-    The pockets run along the pallet's local x (its yaw), each a quarter of the width wide,
-    centred a quarter width either side of the centre line; `pocket_height` is their opening.
-    """
-    x, y, yaw = (float(pallet[key]) for key in ("x", "y", "yaw"))
-    width, depth, height, opening = (float(pallet[key]) for key in ("width", "depth", "height", "pocket_height"))
-    for key, value in (("width", width), ("depth", depth), ("height", height), ("pocket_height", opening)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise ParameterError(f"pallet.{key}", value, "a finite value > 0 m")
-    if opening >= height:
-        raise ParameterError("pallet.pocket_height", opening, f"< pallet height ({height:g} m)")
-    deck = 0.5 * (height - opening)
-    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-
-    def block(local_y: float, z_low: float, block_width: float, block_height: float) -> dict:
-        center = pose(x - sin_yaw * local_y, y + cos_yaw * local_y, z_low + 0.5 * block_height, yaw)
-        return cube(center, (depth, block_width, block_height), PALLET_COLOR)
-
-    cubes = [block(0.0, 0.0, width, deck), block(0.0, height - deck, width, deck)]
-    stringer = width / 8.0
-    for local_y, stringer_width in ((-0.5 * width + 0.5 * stringer, stringer), (0.0, 2.0 * stringer),
-                                    (0.5 * width - 0.5 * stringer, stringer)):
-        cubes.append(block(local_y, deck, stringer_width, opening))
-    return entity(t_ns, MAP_FRAME, "pallet", cubes=cubes)

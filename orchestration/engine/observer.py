@@ -9,7 +9,10 @@ recorder, metrics, progress) need nothing else.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:
+    from .foxglove import SceneDrawing
 
 EVENT_LEVELS = ("info", "warning", "error")
 FINISH_STATUSES = ("ok", "terminated", "failed", "interrupted")  # terminated: an FMU ended the run (fmi2Terminated)
@@ -38,12 +41,12 @@ class ComponentInfo:
 class RunInfo:
     """A run about to start.
 
-    `scene` describes what a 3D view draws besides the truck (all lengths in m, angles in rad):
+    `scene` describes what a 3D view draws (all lengths in m, angles in rad):
     - "path": [[x, y], ...] in the map frame, or None;
-    - "pallet": {"x", "y": centre of its footprint, "yaw": direction of its pockets,
-      "width": across the pockets, "depth": along the pockets, "height": overall,
-      "pocket_height": vertical opening of each pocket}, or None;
-    - "plant": the component whose outputs x, y, yaw, fork_height pose the truck, or None.
+    - "plant": the component whose outputs x, y, yaw pose its frame (base_link), or None;
+    - what the application's `drawing` reads (the forklift's "pallet": orchestration/forklift/scene.py).
+    `drawing` is the application's hook that draws its own entities (foxglove.SceneDrawing);
+    None draws only the path, the plant's frame and added lines.
     """
 
     system_name: str
@@ -53,6 +56,7 @@ class RunInfo:
     metadata: dict[str, str] = field(default_factory=dict)  # run metadata: scenario, seed, versions, commit
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. {"system.toml": b"..."}
     scene: dict = field(default_factory=dict)
+    drawing: SceneDrawing | None = None
 
 
 class Observer:

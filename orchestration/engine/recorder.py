@@ -8,12 +8,14 @@ Layout of the file (docs/architecture.md, "Traces"):
 - `/signals/<component>`: JSON {"t": s, "<var>": value, ...} per recorded step, inputs then
   outputs; its JSON schema gives every variable's unit (a "unit" keyword and the description);
   non-finite values are written as null (JSON has no NaN) and read back as NaN by trace.py;
-- `/tf` (foxglove.FrameTransform map -> base_link) and `/scene` (foxglove.SceneUpdate: the
-  truck with its forks at their current height, plus the lines given to add_line), both at
+- `/tf` (foxglove.FrameTransform map -> base_link, the plant's pose) and `/scene`
+  (foxglove.SceneUpdate: what the run's drawing draws of the plant, e.g. the forklift's truck
+  with its forks at their current height, plus the lines given to add_line), both at
   `scene_rate_hz` from the plant's steps;
-- `/scene/static` (foxglove.SceneUpdate): the path and the pallet, once, at t = 0. They live on
-  their own topic because Foxglove restores only the latest message of each topic after a
-  seek: on /scene they would vanish; on their own topic that latest message is them;
+- `/scene/static` (foxglove.SceneUpdate): the path and what the drawing adds (the forklift's
+  pallet), once, at t = 0. They live on their own topic because Foxglove restores only the
+  latest message of each topic after a seek: on /scene they would vanish; on their own topic
+  that latest message is them;
 - `/events` (foxglove.Log): scenario events, warnings and errors, and the final status.
 Every message has log_time = publish_time = simulation time [ns].
 
@@ -60,7 +62,6 @@ EVENTS_TOPIC = "/events"
 
 DEFAULT_RECORD_PERIOD_NS = 10_000_000  # 100 Hz
 POSE_OUTPUTS = ("x", "y", "yaw")
-FORK_HEIGHT_OUTPUT = "fork_height"
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 _STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
@@ -120,13 +121,12 @@ def default_writer_factory() -> Callable:
 
 
 class _PlantView:
-    """Where the plant's pose and fork height sit in its output list."""
+    """Where the plant's pose sits in its output list, and what draws the plant (the run's drawing)."""
 
-    def __init__(self, component: ComponentInfo):
+    def __init__(self, component: ComponentInfo, drawing: foxglove.SceneDrawing):
         outputs = component.output_names
         self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
-        self.fork_index = outputs.index(FORK_HEIGHT_OUTPUT) if FORK_HEIGHT_OUTPUT in outputs else None
-        self.shape = foxglove.TruckShape.from_parameters(component.parameters)
+        self.body = drawing.body(component)
 
     @staticmethod
     def has_pose(component: ComponentInfo) -> bool:
@@ -140,9 +140,9 @@ class McapRecorder(Observer):
         components not named are recorded every max(1, round(record_period_ns / period)) steps,
         i.e. about 100 Hz by default: a 10 kHz loop every 100th step, 50-100 Hz loops every step.
     scene_rate_hz: rate of /tf and /scene, taken from the plant's steps.
-    plant_component: the component whose outputs x, y, yaw [m, m, rad] and fork_height [m]
-        pose the truck; the run's scene["plant"] overrides it when set. Without such a component
-        there is no /tf and no truck.
+    plant_component: the component whose outputs x, y, yaw [m, m, rad] pose base_link (and
+        which the run's drawing draws there); the run's scene["plant"] overrides it when set.
+        Without such a component there is no /tf and no body.
     chunk_size: uncompressed bytes per zstd chunk: what a crash can lose.
     writer_factory: (path, chunk_size) -> the writer; default: the Foxglove SDK's (SdkWriter, the
         faster, benchmarks/recording_sdk.py) when installed, else the `mcap` package's (McapFileWriter).
@@ -225,11 +225,11 @@ class McapRecorder(Observer):
         plant, plan = self._plan(run)
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
+        drawing = run.drawing or foxglove.SceneDrawing()
         static = []
         if run.scene.get("path"):
             static.append(foxglove.path_entity(0, run.scene["path"]))
-        if run.scene.get("pallet"):
-            static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
+        static += drawing.static_entities(run.scene)
 
         self._partial = None if self.path is None else partial_path(Path(self.path))  # None: a live view
         try:
@@ -277,7 +277,7 @@ class McapRecorder(Observer):
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
-                    _PlantView(component), write_signals, signal_stride, scene_stride)
+                    _PlantView(component, drawing), write_signals, signal_stride, scene_stride)
             else:
                 self._handlers[index] = write_signals
         if static:
@@ -318,12 +318,13 @@ class McapRecorder(Observer):
 
     def _write_scene(self, t_ns: int, plant: _PlantView, outputs: Sequence[float]) -> None:
         x, y, yaw = (float(outputs[i]) for i in plant.pose_indices)
-        fork_height = float(outputs[plant.fork_index]) if plant.fork_index is not None else 0.0
-        if not all(math.isfinite(value) for value in (x, y, yaw, fork_height)):
+        if not all(math.isfinite(value) for value in (x, y, yaw)):
             return  # a diverged plant: the signals show it; Foxglove cannot draw NaN
+        body = plant.body(t_ns, outputs) if plant.body is not None else []
+        if body is None:
+            return  # the drawing cannot draw these outputs (non-finite)
         self._write(self._tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
-        entities = [foxglove.truck_entity(t_ns, fork_height, plant.shape)]
-        entities += [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
+        entities = body + [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
 
     def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:

@@ -18,6 +18,7 @@ from typing import Any, Callable, Sequence
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
 from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
 from forklift_cosim.orchestration.engine.files import OutputLock, output_file
+from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.simulators import Simulator
 from forklift_cosim.orchestration.engine.system import SystemSpec
@@ -56,14 +57,16 @@ def run_metadata(system: SystemSpec, extra: dict[str, str] | None = None) -> dic
 def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, observers: Sequence[Observer] = (),
-               scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None, live=None) -> RunResult:
+               scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
+               drawing: SceneDrawing | None = None, live=None) -> RunResult:
     """Run `system` with `observers` (plus a recorder when trace_path is set, and a progress bar).
 
-    `scene(simulators)` gives what a 3D view draws besides the plant (RunInfo.scene).
+    `scene(simulators)` gives what a 3D view draws besides the plant (RunInfo.scene), `drawing`
+    the application's entities (RunInfo.drawing).
     `live`: an engine.live.LiveServer that gets the trace's channels while the run goes.
     """
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
-    execution = Execution(system, fmu_dir=fmu_dir, jacobi=jacobi, warn=warn, scene=scene)
+    execution = Execution(system, fmu_dir=fmu_dir, jacobi=jacobi, warn=warn, scene=scene, drawing=drawing)
     observers = list(observers)
     lock = None
     recording = system.recording

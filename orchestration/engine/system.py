@@ -12,9 +12,8 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Mapping
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 
@@ -30,7 +29,6 @@ RECORDING_KEYS = {"record_period", "scene_rate_hz"}
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
-BUILTIN_SYSTEMS = ("forklift",)
 
 
 
@@ -344,22 +342,24 @@ def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."
     )
 
 
-def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
+def load_system(path: str | Path, step: float | None = None,
+                builtins: Mapping[str, Callable[[], str]] | None = None) -> SystemSpec:
     """Load a system: a TOML file, an SSP archive (`step`: period of components it gives none for),
-    or the name of a built-in system."""
+    or the name of one of an application's `builtins` (name -> its TOML text)."""
     if str(path).endswith(".ssp"):
         from forklift_cosim.orchestration.interop.ssp import load_ssp  # ssp.py builds on this module
 
         return load_ssp(path, step)
     if step is not None:
         raise BadInput(f"--step applies to .ssp systems only, not to {path}")
-    if str(path) in BUILTIN_SYSTEMS:
-        text = resources.files("forklift_cosim.orchestration.forklift").joinpath(f"systems/{path}.toml").read_text()
+    builtins = builtins or {}
+    if str(path) in builtins:
+        text = builtins[str(path)]()
         return parse_system(tomllib.loads(text), f"<built-in system '{path}'>", Path("."), text)
     path = Path(path)
     if not path.exists():
-        raise BadInput(f"{path}: no such file (systems are TOML files, .ssp archives, or one of "
-                       f"{', '.join(BUILTIN_SYSTEMS)})")
+        also = f", or one of {', '.join(builtins)}" if builtins else ""
+        raise BadInput(f"{path}: no such file (systems are TOML files, .ssp archives{also})")
     try:
         text = path.read_text()
         data = tomllib.loads(text)

@@ -1,22 +1,35 @@
-"""The forklift application's run: a system prepared (roles resolved once, tracker swapped,
-overrides applied), our FMUs built when stale, and the engine's run with the forklift's
-metrics and scene when the system has the application's components.
+"""The forklift application's run: its built-in systems (systems/*.toml), a system prepared
+(roles resolved once, tracker swapped, overrides applied), our FMUs built when stale, and the
+engine's run with the forklift's metrics and scene when the system has the application's components.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+from importlib import resources
 from pathlib import Path
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import RunResult, apply_assignments, fmu_dir_default
 from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
-from forklift_cosim.orchestration.engine.system import SystemSpec, load_system, seconds_to_ns
+from forklift_cosim.orchestration.engine.system import SystemSpec, load_system as load_engine_system, seconds_to_ns
 from forklift_cosim.orchestration.forklift.roles import (MODELS, TRACKER, has_application_components, resolve_roles,
                                                          tracker_model, tracker_names_text)
 
-__all__ = ["ensure_builtin_fmus", "prepare_system", "run_metadata", "run_system", "with_tracker"]
+__all__ = ["BUILTIN_SYSTEMS", "ensure_builtin_fmus", "load_system", "prepare_system", "run_metadata", "run_system",
+           "with_tracker"]
+
+BUILTIN_SYSTEMS = ("forklift",)  # systems/<name>.toml, package data
+
+
+def _builtin_text(name: str) -> Callable[[], str]:
+    return lambda: resources.files("forklift_cosim.orchestration.forklift").joinpath(f"systems/{name}.toml").read_text()
+
+
+def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
+    """The engine's load_system (a TOML file or an SSP archive), or one of the built-in systems by name."""
+    return load_engine_system(path, step, builtins={name: _builtin_text(name) for name in BUILTIN_SYSTEMS})
 
 
 def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:
@@ -74,7 +87,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     live: an engine.live.LiveServer to publish the run to while it runs (`run --live`).
     """
     from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
-    from forklift_cosim.orchestration.forklift.scene import forklift_scene
+    from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing, forklift_scene
 
     system = resolve_roles(system)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
@@ -85,7 +98,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     observers = [metrics, *extra_observers] if metrics is not None else list(extra_observers)
     result = run_engine(system, trace_path=trace_path, fmu_dir=fmu_dir, jacobi=jacobi, progress=progress,
                         metadata=metadata, warn=warn, observers=observers, scene=forklift_scene if ours else None,
-                        live=live)
+                        drawing=ForkliftDrawing() if ours else None, live=live)
     if metrics is not None:
         result.metrics = metrics.metrics
     return result

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration.cli.commands import main
-from forklift_cosim.orchestration.engine.system import load_system
+from forklift_cosim.orchestration.forklift.app import load_system
 
 BASE = """
 name = "mini"

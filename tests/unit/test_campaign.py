@@ -19,7 +19,8 @@ from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.campaign.report import _rows, write_junit, write_reports
 from forklift_cosim.orchestration.engine.simulators import VariableInfo
-from forklift_cosim.orchestration.engine.system import BadInput, load_system
+from forklift_cosim.orchestration.engine.system import BadInput
+from forklift_cosim.orchestration.forklift.app import load_system
 
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
 JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
@@ -352,7 +353,7 @@ import json, sys
 from pathlib import Path
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from forklift_cosim.orchestration import campaign as cp
-from forklift_cosim.orchestration.engine.system import load_system
+from forklift_cosim.orchestration.forklift.app import load_system
 from test_campaign import fake_variables
 c = cp.load_campaign(Path({str(tmp_path / 'c.toml')!r}))
 print(json.dumps([r.hash for r in cp.resolve_all(c, cp.expand(c), fake_variables, load_system('forklift'))]))

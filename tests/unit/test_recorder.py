@@ -22,6 +22,7 @@ from forklift_cosim.orchestration.engine import foxglove
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.files import partial_path
 from forklift_cosim.orchestration.engine.recorder import McapRecorder, signal_schema
+from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing, pallet_entity
 from forklift_cosim.orchestration.trace.reader import Trace
 from forklift_cosim.plant.params import ParameterError
 
@@ -50,6 +51,7 @@ def make_run(path=PATH, pallet=PALLET, controller_outputs=("u",)) -> RunInfo:
         system_name="forklift", components=(plant, controller), base_tick_ns=PLANT_PERIOD_NS,
         stop_time_ns=2_000_000_000, metadata={"scenario": "straight", "seed": "7", "git_commit": "abc123"},
         attachments={"system.toml": SYSTEM_TOML}, scene={"path": path, "pallet": pallet, "plant": "plant"},
+        drawing=ForkliftDrawing(),
     )
 
 
@@ -289,7 +291,7 @@ def test_static_scene_holds_path_and_pallet(finished_trace):
 
 def test_pallet_has_two_pockets_of_the_given_opening():
     pallet = dict(PALLET, yaw=0.0, x=0.0, y=0.0)
-    cubes = foxglove.pallet_entity(0, pallet)["cubes"]
+    cubes = pallet_entity(0, pallet)["cubes"]
     width, height, opening = pallet["width"], pallet["height"], pallet["pocket_height"]
     deck = (height - opening) / 2
     decks = [c for c in cubes if c["size"]["y"] == width]
@@ -304,7 +306,7 @@ def test_pallet_has_two_pockets_of_the_given_opening():
 
 
 def test_pallet_is_placed_and_turned_by_its_pose():
-    cubes = foxglove.pallet_entity(0, dict(PALLET, x=12.0, y=3.0, yaw=math.pi / 2))["cubes"]
+    cubes = pallet_entity(0, dict(PALLET, x=12.0, y=3.0, yaw=math.pi / 2))["cubes"]
     # with yaw = 90 degrees, the pallet's local +y (across the pockets) points along world -x
     outer = [c for c in cubes if c["size"]["y"] == pytest.approx(PALLET["width"] / 8)]
     assert sorted(c["pose"]["position"]["x"] for c in outer) == pytest.approx([12.0 - 0.525, 12.0 + 0.525])
