@@ -92,3 +92,16 @@ def test_the_check_sees_every_kind_of_import(tmp_path, monkeypatch, source, caug
     path.write_text(source + "\n")
     monkeypatch.setattr(__import__(__name__), "ROOT", tmp_path)
     assert any(forbidden(name) for _, name in imported_modules(path)) is caught
+
+
+def test_the_type_checkers_tree_maps_every_package_like_the_wheel():
+    """typecheck/forklift_cosim/ (mypy_path) must link each package where pyproject's package-dir puts it."""
+    import tomllib
+
+    package_dir = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    tree = ROOT / "typecheck"
+    for package, folder in package_dir.items():
+        linked = tree.joinpath(*package.split("."), "__init__.py")
+        assert linked.resolve() == (ROOT / folder / "__init__.py").resolve(), package
+    for child in (tree / PACKAGE).iterdir():
+        assert child.name == "__init__.py" or f"{PACKAGE}.{child.name}" in package_dir, f"stale link {child}"

@@ -1,0 +1,1 @@
+../../forklift_cosim/__init__.py
