@@ -281,7 +281,7 @@ class _Family(NamedTuple):
 
     offset: int
     size: int
-    count: int
+    count: int  # type: ignore[assignment]  # shadows tuple.count, which nothing here calls
 
 
 class PathMPCTracker:
@@ -375,17 +375,25 @@ class PathMPCTracker:
         p_rows, p_cols, p_vals = [], [], []
         for k in range(N):
             for i in range(n):
-                p_rows.append(k * n + i), p_cols.append(k * n + i), p_vals.append(Q[i, i])
+                p_rows.append(k * n + i)
+                p_cols.append(k * n + i)
+                p_vals.append(Q[i, i])
         self._pn_entries = []
         for j in range(n):
             for i in range(j + 1):
                 self._pn_entries.append((i, j, len(p_vals)))
-                p_rows.append(N * n + i), p_cols.append(N * n + j), p_vals.append(1.0 if i == j else 0.0)
+                p_rows.append(N * n + i)
+                p_cols.append(N * n + j)
+                p_vals.append(1.0 if i == j else 0.0)
         for k in range(N):
-            p_rows.append(self._u.offset + k), p_cols.append(self._u.offset + k), p_vals.append(R)
+            p_rows.append(self._u.offset + k)
+            p_cols.append(self._u.offset + k)
+            p_vals.append(R)
         slack_quadratic = st.slack_weight / st.slack_scale
         for k in range(N):
-            p_rows.append(self._s.offset + k), p_cols.append(self._s.offset + k), p_vals.append(slack_quadratic)
+            p_rows.append(self._s.offset + k)
+            p_cols.append(self._s.offset + k)
+            p_vals.append(slack_quadratic)
         if np.abs(Q - np.diag(np.diag(Q))).max() > 0.0:
             raise ParameterError("Q", Q.tolist(), "diagonal (Bryson weights)")
         order = sparse.coo_matrix((np.arange(1, len(p_vals) + 1, dtype=float), (p_rows, p_cols)),
@@ -515,30 +523,32 @@ class PathMPCTracker:
         T = st.sample_time
         sign = 1.0 if v_model > 0.0 else -1.0
         L = self.wheelbase
-        speeds, ff, kappas = [], [], []
+        speed_list: list[float] = []
+        ff_list: list[float] = []
+        kappas: list[float] = []
         s, w = proj.s, abs(v_model)
         end = proj.s + proj.distance_to_stop
         for _ in range(N + 1):
-            speeds.append(sign * w)
+            speed_list.append(sign * w)
             kappa = path.curvature_at(s, segment)
             kappas.append(kappa)
-            ff.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
+            ff_list.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
             target = sigma * path.reference_speed(s, segment, st.speed_lookahead)
             target = min(target, max(end - s, 0.0) / st.stop_time)
             s += w * T
             w = max(st.speed_floor, w + max(-profile.decel_max * T, min(profile.accel_max * T, target - w)))
-        speeds, ff = np.array(speeds), np.array(ff)
+        speeds, ff = np.array(speed_list), np.array(ff_list)
         theta = np.zeros(N + 1)
         if self._dynamic and st.use_feedforward:
-            kappa = np.array(kappas)
+            curvatures = np.array(kappas)
             AB = self._basis(int(sign), payload).at(speeds)
             col = self._steer_column
             a12, a13, b1 = AB[:, 1, 2], AB[:, 1, 3], AB[:, 1, col]
             a32, a33, b3 = AB[:, 3, 2], AB[:, 3, 3], AB[:, 3, col]
-            r = kappa * np.abs(speeds)  # the path's yaw rate
+            r = curvatures * np.abs(speeds)  # the path's yaw rate
             r1, r3 = (speeds - a13) * r, -a33 * r
             det = a12 * b3 - b1 * a32
-            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * kappa
+            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * curvatures
             theta = (r1 * b3 - b1 * r3) / det
         gain = 1.0 / np.cos(ff[:N]) ** 2 if not self._dynamic else np.ones(N)
         return speeds, ff, gain, theta

@@ -432,11 +432,11 @@ class Footprint:
         pitch = length / count
         self.circle_offsets = (-rear + pitch * (np.arange(count) + 0.5)).astype(FLOAT)
         self.circle_radius = float(math.hypot(0.5 * pitch, half_width))
-        outline = []
+        sides = []
         for start, end in zip(self._corners_local(), np.roll(self._corners_local(), -1, axis=0)):
             samples = max(1, math.ceil(np.hypot(*(end - start)) / spacing))
-            outline.append(start + (np.arange(samples)[:, None] / samples) * (end - start))
-        outline = np.concatenate(outline).astype(FLOAT)
+            sides.append(start + (np.arange(samples)[:, None] / samples) * (end - start))
+        outline = np.concatenate(sides).astype(FLOAT)
         owner = np.clip(np.floor((outline[:, 0] + rear) / pitch).astype(int), 0, count - 1)
         self.outline_slices = [(outline[owner == k, 0], outline[owner == k, 1]) for k in range(count)]
 
@@ -1077,9 +1077,9 @@ class PathMPPITracker:
         speed_ref, steer_rate = (float(u) for u in self._sequence[:, 0])
         steer_ref = last_steer + steer_rate * dt  # within the stops: _constrain saw to it
         if st.publish_trajectory:
-            self.optimal_trajectory = self._optimal_trajectory(state, proj.direction)
+            self.optimal_trajectory = self._optimal_trajectory(self._sequence, state, proj.direction)
         self._send(speed_ref, steer_rate, steer_ref, dt)
-        self._shift(dt)
+        self._sequence = self._shifted(self._sequence, dt)
         return MPPIOutput(steer_ref, speed_ref, proj.e_y, e_theta, progress, False, proj.curvature, proj.index,
                           proj.segment, float(1.0 / np.sum(weights**2)), float(costs.min()), float(costs.mean()),
                           blocked)
@@ -1157,17 +1157,17 @@ class PathMPPITracker:
         while len(self._sent) > 1 and self._sent[1][0] >= horizon:
             self._sent.pop(0)
 
-    def _shift(self, dt: float) -> None:
-        """Advance the warm start by dt: u(t) <- u(t + dt/model_dt steps), the last value held."""
+    def _shifted(self, sequence: np.ndarray, dt: float) -> np.ndarray:
+        """The warm start advanced by dt: u(t) <- u(t + dt/model_dt steps), the last value held."""
         steps = self.settings.time_steps
         grid = np.arange(steps, dtype=float)
         shifted = np.minimum(grid + dt / self.settings.model_dt, steps - 1)
-        self._sequence = np.stack([np.interp(shifted, grid, row) for row in self._sequence])
+        return np.stack([np.interp(shifted, grid, row) for row in sequence])
 
-    def _optimal_trajectory(self, state, direction) -> np.ndarray:
-        """(T, 2) front-axle positions of the optimal sequence rolled out from the measured state."""
+    def _optimal_trajectory(self, sequence: np.ndarray, state, direction) -> np.ndarray:
+        """(T, 2) front-axle positions of the optimal `sequence` rolled out from the measured state."""
         pose, v, steer_angle, last_speed, last_steer, dt = state
-        controls = self._sequence.T[:, :, None].astype(FLOAT)
+        controls = sequence.T[:, :, None].astype(FLOAT)
         references = self.model.bound(controls, last_speed, last_steer, dt)
         rollout = self.model.rollout(pose, v, steer_angle, controls, references, direction)
         return np.column_stack([rollout.x[:, 0], rollout.y[:, 0]]).astype(float)

@@ -100,7 +100,7 @@ def tip_lateral_accel(plant: PlantParams, payload_mass: float, fork_height: floa
 class Projection(NamedTuple):
     """Where a point projects onto the path. Lengths in m, angles in rad, speed in m/s."""
 
-    index: int  # nearest sample (pass it back as the next hint)
+    index: int  # type: ignore[assignment]  # nearest sample (pass it back as the next hint); shadows tuple.index
     s: float  # arc length of the foot point
     e_y: float  # lateral offset, positive left of the path heading
     heading: float  # path (body) heading at the foot point
@@ -216,7 +216,7 @@ class Path:
 
         cusps = [k for k in range(1, n - 1) if leg_dirs[k] != leg_dirs[k - 1]]
         bounds = [0, *cusps, n - 1]
-        columns = {key: [] for key in ("s", "x", "y", "heading", "curvature", "direction")}
+        columns: dict[str, list[float]] = {key: [] for key in ("s", "x", "y", "heading", "curvature", "direction")}
         segments = []
         s_start = 0.0
         for first, last in zip(bounds, bounds[1:]):

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
@@ -44,6 +44,8 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 from .lqr import GainSchedule, bryson
 from .path import SpeedProfileSettings, load_path, wrap_angle
 from .tracker_settings import nested, setting
+
+ErrorModel = tuple[np.ndarray, np.ndarray]  # continuous (A, B) of an error model
 
 DESIGN_MODELS = ("kinematic", "dynamic")
 # Which gain the tracker uses. "scheduled": K(v, m) from the schedule (signed speed, measured
@@ -152,7 +154,8 @@ class ContinuousGainSchedule(GainSchedule):
     continuous (A, B).
     """
 
-    def __init__(self, speeds, payloads, design, continuous_design, Q, R, speed_floor: float = 0.2):
+    def __init__(self, speeds, payloads, design, continuous_design: Callable[[float, float], ErrorModel], Q, R,
+                 speed_floor: float = 0.2):
         super().__init__(speeds, payloads, design, Q, R, speed_floor)
         gains = np.array([[continuous_lqr_gain(*continuous_design(v, m), self.Q, self.R)[0] for m in self.payloads]
                           for v in self.speeds])
@@ -257,14 +260,14 @@ class PathLQRTracker:
             allowances.append(settings.integral_max)
         Q, R = bryson(allowances), bryson([settings.steer_max])
         if settings.gain_design == "continuous":
-            self.schedule = ContinuousGainSchedule(settings.speeds, settings.payloads, self.design_model,
+            self.schedule: GainSchedule = ContinuousGainSchedule(settings.speeds, settings.payloads, self.design_model,
                                                    self.continuous_design_model, Q, R, settings.speed_floor)
         else:
             self.schedule = GainSchedule(settings.speeds, settings.payloads, self.design_model, Q, R,
                                          settings.speed_floor)
         self.reset()
 
-    def continuous_design_model(self, v: float, payload_mass: float):
+    def continuous_design_model(self, v: float, payload_mass: float) -> ErrorModel:
         """Continuous (A, B) of the design model at speed v [m/s] and payload [kg]."""
         tau = self.settings.steer_time_constant or None
         if self._dynamic:

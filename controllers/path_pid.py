@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
@@ -73,9 +74,9 @@ class PathPIDTracker:
         self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
         self.path = load_path(settings.path, settings.speed_profile, plant)
         # derivative on the error: the PIDs' set point is the path itself, it never steps
-        common = dict(antiwindup="conditional", derivative_on="error", derivative_filter=settings.derivative_filter)
-        self.lateral = PID(settings.lateral_kp, settings.lateral_ki, settings.lateral_kd, **common)
-        self.heading = PID(settings.heading_kp, settings.heading_ki, settings.heading_kd, **common)
+        pid = partial(PID, antiwindup="conditional", derivative_on="error", derivative_filter=settings.derivative_filter)
+        self.lateral = pid(settings.lateral_kp, settings.lateral_ki, settings.lateral_kd)
+        self.heading = pid(settings.heading_kp, settings.heading_ki, settings.heading_kd)
         self.reset()
 
     def reset(self) -> None:

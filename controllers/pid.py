@@ -76,6 +76,11 @@ class PID:
     p_term, i_term, d_term, u_unsat (before saturation), u (after) and saturated hold diagnostics.
     """
 
+    # Set by reset(); declared here so that methods above it in the class see their types.
+    u: float
+    u_unsat: float
+    saturated: bool
+
     def __init__(
         self,
         kp: float,

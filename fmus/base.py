@@ -89,7 +89,7 @@ class Var:
     @property
     def fmi_start(self) -> float | int | bool | str:
         """The start value as the FMU holds it: an Enumeration's item value, else the start itself."""
-        return self.items.index(self.start) + 1 if self.items else self.start  # type: ignore[arg-type]
+        return self.items.index(self.start) + 1 if self.items else self.start
 
     @property
     def enumeration_items(self) -> tuple[tuple[str, int], ...]:
@@ -461,12 +461,12 @@ class FmuBase(Fmi2Slave):
 
     def _declare_initial_values_and_structure(self, root: Element) -> None:
         calculated = self._calculated_outputs()
-        variables = list(root.find("ModelVariables"))
+        variables = list(_child(root, "ModelVariables"))
         for index in calculated:
             node = variables[index]
             node.set("initial", "calculated")
             node[0].attrib.pop("start", None)  # a calculated variable has no start value
-        structure = root.find("ModelStructure")
+        structure = _child(root, "ModelStructure")
         for child in list(structure):
             structure.remove(child)
         outputs = [i for i, v in enumerate(self._vars) if v.causality == OUTPUT]
@@ -481,6 +481,14 @@ class FmuBase(Fmi2Slave):
                 SubElement(node, "Unknown", index=str(i + 1))
 
 
+def _child(parent: Element, tag: str) -> Element:
+    """The first <tag> child of a model description node (pythonfmu always writes the ones we edit)."""
+    node = parent.find(tag)
+    if node is None:
+        raise ValueError(f"the model description has no <{tag}> below <{parent.tag}>")
+    return node
+
+
 def _describe_release(root: Element) -> None:
     """forklift-cosim's version and license on the model description (build time only)."""
     from importlib import metadata
@@ -489,9 +497,10 @@ def _describe_release(root: Element) -> None:
 
     root.set("version", __version__)
     try:
-        license_ = metadata.metadata("forklift-cosim").get("License")
+        licenses = metadata.metadata("forklift-cosim").get_all("License") or []
     except metadata.PackageNotFoundError:
-        license_ = None
+        licenses = []
+    license_ = licenses[0] if licenses else None
     if license_:
         root.set("license", license_)
 

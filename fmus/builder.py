@@ -20,6 +20,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import forklift_cosim
 
@@ -47,9 +48,14 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
 )
 
 
-def _subpackage_dir(name: str) -> Path:
-    module = __import__(f"forklift_cosim.{name}", fromlist=["__file__"])
+def _module_dir(module: ModuleType) -> Path:
+    if module.__file__ is None:
+        raise RuntimeError(f"{module.__name__} is not a regular package (no __init__.py): it cannot be staged")
     return Path(module.__file__).resolve().parent
+
+
+def _subpackage_dir(name: str) -> Path:
+    return _module_dir(__import__(f"forklift_cosim.{name}", fromlist=["__file__"]))
 
 
 def available_specs() -> tuple[FmuSpec, ...]:
@@ -201,7 +207,7 @@ def runtime_record() -> dict[str, str]:
     if name and directory and ".so" in name and (Path(directory) / name).exists():
         libpython = str(Path(directory) / name)
     paths = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
-    paths += [str(Path(module.__file__).resolve().parent.parent) for module in (numpy, scipy)]
+    paths += [str(_module_dir(module).parent) for module in (numpy, scipy)]
     paths = [p for p in dict.fromkeys(paths) if Path(p).is_dir()]
     for path in paths:
         if ":" in path or "'''" in path or "\n" in path:
@@ -220,7 +226,7 @@ def _variable_types(model_description: str) -> str:
     types: dict[int, str] = {}
     for variable in root.iter("ScalarVariable"):
         kind = next(child.tag for child in variable if child.tag in _TYPE_LETTERS)
-        types[int(variable.get("valueReference"))] = _TYPE_LETTERS[kind]
+        types[int(variable.attrib["valueReference"])] = _TYPE_LETTERS[kind]
     if sorted(types) != list(range(len(types))):
         raise RuntimeError("value references are not 0..n-1: the loader's type table needs them contiguous")
     return "".join(types[vr] for vr in range(len(types)))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 from abc import abstractmethod
+from typing import Any
 
 from forklift_cosim.controllers.tracker_settings import setting_fields, settings_from_values
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
@@ -87,7 +88,7 @@ def path_geometry(path) -> dict:
     stride = max(1, math.ceil(len(path.x) / PATH_POINTS_MAX))
     points = [[round(float(x), 4), round(float(y), 4)] for x, y in zip(path.x[::stride], path.y[::stride])]
     points.append([round(float(path.x[-1]), 4), round(float(path.y[-1]), 4)])
-    geometry = {"path": points, "pallet": None}
+    geometry: dict[str, Any] = {"path": points, "pallet": None}
     if getattr(path, "pallet", None) is not None:
         face_x, face_y, heading = path.pallet
         geometry["pallet"] = {

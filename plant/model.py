@@ -164,7 +164,7 @@ def _clamp_to_bus(drive_v: float, steer_v: float, i_d: float, i_s: float, other_
     return drive_v, steer_v
 
 
-def _rl_decay(r_over_l: float, dt: float) -> tuple[float, float, float, float]:
+def _rl_decay(r_over_l: float, dt: float) -> tuple[float, ...]:
     """Exact solution of i' = -a i + s over dt and dt/2 (a = R/L, s held): i(t) = E i0 + G s with
     E = exp(-a t), G = (1 - E)/a; returns (E(dt), G(dt), E(dt/2), G(dt/2))."""
     out = []
@@ -240,6 +240,17 @@ class ForkliftPlantModel:
     payload_mass [kg], slope [rad], fork_stuck (> 0.5 jams the mast), steer_friction_scale [1],
     cross_slope [rad] (> 0: the truck's left side higher), lateral_force [N] (at the CoG, to the left).
     """
+
+    # Caches rebuilt on demand (None until then), declared for the type checker only.
+    _plan_h: float | None
+    _hot: tuple | None  # _build_hot()
+    _output_constants: tuple | None  # _build_output_constants()
+    _args: tuple[float, float, float, float] | None  # _update_args(): c_front, c_rear, f_external, scrub
+    _args_inputs: tuple[float, float]  # the cross slope and lateral force _args were made for
+    _end_rates: tuple[tuple, tuple[float, float, float, float]] | None  # (chassis derivative, its _args)
+    _fork_rate_now: float | None
+    _cg_height: float
+    _steer_wheel_load: float
 
     def __init__(self, params: PlantParams):
         params.validate()
@@ -388,7 +399,7 @@ class ForkliftPlantModel:
          steer_viscous, inv_smooth) = hot
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
-        args = self._args
+        args: tuple[float, float, float, float] = self._args  # type: ignore[assignment]  # _update_args() ran above
         c_front, c_rear, f_external, scrub = args
         tanh = math.tanh
         u_previous = self._u
@@ -460,7 +471,7 @@ class ForkliftPlantModel:
             lift_speed = 0.0
             if not jammed:
                 fork_rate_end = _fork_rate(spool_end, dead_zone, lift_gain, lower_gain, lower_limit, droop)
-                fork += sixth * (fork_rate_start + fork_rate_end + 4.0 * _fork_rate(
+                fork += sixth * (fork_rate_start + fork_rate_end + 4.0 * _fork_rate(  # type: ignore[operator]  # set when not jammed
                     valve + (spool - valve) * spool_decay_half, dead_zone, lift_gain, lower_gain, lower_limit,
                     droop))
                 if fork >= fork_max:
@@ -578,7 +589,7 @@ class ForkliftPlantModel:
         self._output_constants = None  # the fork velocity at the present spool, once step() knows it
         self._args = None  # recomputed by step() or reset() from the new operating point
 
-    def _update_args(self) -> None:
+    def _update_args(self) -> tuple[float, float, float, float]:
         """The per-step arguments of the chassis derivative, from the state and the held inputs: cornering
         stiffnesses from the axle loads with the longitudinal load transfer of the last step's
         acceleration, the external lateral force (disturbance + cross slope) and the scrub torque."""
@@ -730,7 +741,7 @@ class ForkliftPlantModel:
         if self._dynamic:
             v = wheel = speed
             # The derivative at this state; the next step reuses it as its first stage.
-            args = self._args
+            args: tuple[float, float, float, float] = self._args  # type: ignore[assignment]  # set by reset()/step()
             d = self._chassis(speed, lateral, yaw_rate, i_d, delta, rate, args[0], args[1], args[2])
             self._end_rates = (d, args)
             lateral_accel = d[1] - cg_x * d[2] + speed * yaw_rate
