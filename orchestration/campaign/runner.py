@@ -61,8 +61,10 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
     from forklift_cosim.orchestration.forklift.app import with_tracker
 
     tracker = point.settings.get("tracker")
+    if tracker is None:
+        return with_tracker(base, None)
     try:
-        return with_tracker(base, tracker.value if tracker else None)
+        return with_tracker(base, tracker.value)
     except BadInput as error:
         raise BadInput(f"{tracker.where}: {error}") from None
 

@@ -401,12 +401,12 @@ def _parse_scenario(table, index: int, where: str, defaults: tuple[dict[str, Val
         if len(set(lengths.values())) > 1:
             shown = ", ".join(f"{key} has {n}" for key, n in lengths.items())
             raise BadInput(f"{where}.zip: the lists of a zip must have equal lengths ({shown})")
-    cases = ()
+    cases: tuple[Case, ...] = ()
     if "list" in table:
         entries = table["list"]
         if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
             raise BadInput(f"{where}.list: expected a non-empty array of tables (one per case), got {entries!r}")
-        parsed = []
+        parsed: list[Case] = []
         for i, entry in enumerate(entries):
             case_where = f"{where}.list[{i}]"
             settings, case_events = _parse_settings(entry, case_where, ("name",))

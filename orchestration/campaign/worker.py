@@ -151,9 +151,11 @@ def execute_run(task: RunTask) -> dict | None:
         with _live_lock:
             _live[process.pid] = process
         try:
+            stdin = process.stdin
+            assert stdin is not None  # stdin=PIPE
             try:
-                process.stdin.write(pickle.dumps(task))
-                process.stdin.close()
+                stdin.write(pickle.dumps(task))
+                stdin.close()
             except BrokenPipeError:
                 pass
             try:
@@ -174,8 +176,8 @@ def execute_run(task: RunTask) -> dict | None:
     if timed_out:
         record = _record(task, "failed", f"timed out after {task.timeout:g} s of wall time (killed)",
                          wall_time=wall, sim_time=0.0, metrics={"status": "failed"}, warnings=[])
-    elif code == 0 and (record := read_record(metrics_path)) is not None:
-        return record
+    elif code == 0 and (written := read_record(metrics_path)) is not None:
+        return written
     elif code == ExitCode.INTERRUPTED:
         return None
     else:

@@ -29,7 +29,7 @@ from operator import itemgetter
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
-from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.errors import (BadInput, ObserverFailed, RunFailed, RunInterrupted,
                                                        SimulationError, SimulationTerminated)
 from forklift_cosim.orchestration.engine.simulators import Simulator
@@ -149,10 +149,16 @@ class Master:
 
     # --- scenario actions ---------------------------------------------------------------------
     def _apply(self, action: Action, tick: int, active: list):
-        k, i = action.component, action.input
+        k, i, value = action.component, action.input, action.value
         if action.parameter is not None:
-            self.simulators[k].set_parameter(action.parameter, action.value)
+            self.simulators[k].set_parameter(action.parameter, value)
             return
+        if i is None:
+            raise ValueError(f"{action}: names neither an input nor a parameter")
+        if value is None:
+            if action.kind != "reset":
+                raise ValueError(f"{action}: needs a value")
+            value = 0.0  # a reset carries none
         current = self.values[self.input_source[k][i]]
         if i in self.biases[k]:
             current += self.biases[k][i]
@@ -163,14 +169,14 @@ class Master:
             return
         if action.kind == "bias":  # added when the input is read, so it follows a live source
             self.input_source[k][i] = self._original_source[k][i]
-            self.biases[k][i] = action.value
+            self.biases[k][i] = value
             return
         slot = self._new_slot(current)
         self.input_source[k][i] = slot
         if action.kind == "override":
-            self.values[slot] = action.value
+            self.values[slot] = value
         elif action.kind == "ramp":
-            start, end, length = current, action.value, max(1, action.duration_ticks)
+            start, end, length = current, value, max(1, action.duration_ticks)
 
             def ramp(n, s=slot, t0=tick):
                 fraction = min(1.0, (n - t0) / length)
@@ -178,6 +184,13 @@ class Master:
 
             active.append(((k, i), ramp))
             ramp(tick)
+
+    def _bare_run_info(self, stop_ns: int) -> RunInfo:
+        """What observers are told of a run whose caller gave no RunInfo: names, periods, variables."""
+        return RunInfo("system", tuple(
+            ComponentInfo(name, getattr(s, "model_name", name), period, tuple(getattr(s, "input_names", ())),
+                          tuple(getattr(s, "output_names", ())))
+            for name, period, s in zip(self.names, self.periods, self.simulators)), self.base_tick, stop_ns)
 
     # --- the run ------------------------------------------------------------------------------------
     def run(self, stop_ns: int, observers: Sequence[Observer] = (), actions: Sequence[Action] = (),
@@ -187,6 +200,8 @@ class Master:
             raise BadInput(f"stop time {stop_ns} ns is not a multiple of the base tick {self.base_tick} ns")
         ticks = stop_ns // self.base_tick
         count = len(self.simulators)
+        if run_info is None:
+            run_info = self._bare_run_info(stop_ns)
         subscribers: list[list[tuple[Callable, int]]] = [[] for _ in range(count)]
         for observer in observers:
             for k, every in observer.subscriptions(run_info).items():

@@ -43,7 +43,7 @@ import mimetypes
 import os
 from pathlib import Path
 from math import gcd
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import orjson
 from mcap.writer import CompressionType, Writer
@@ -123,7 +123,8 @@ def default_writer_factory() -> Callable:
 class _PlantView:
     """Where the plant's pose sits in its output list, and what draws the plant (the run's drawing)."""
 
-    def __init__(self, component: ComponentInfo, drawing: foxglove.SceneDrawing):
+    def __init__(self, component: ComponentInfo, drawing: foxglove.SceneDrawing, tf_channel: int):
+        self.tf_channel = tf_channel
         outputs = component.output_names
         self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
         self.body = drawing.body(component)
@@ -172,7 +173,7 @@ class McapRecorder(Observer):
         self.plant_component = plant_component
         self.chunk_size = chunk_size
         self.writer_factory = writer_factory or default_writer_factory()
-        self._writer = None
+        self._writer: Any = None  # the writer_factory's (duck-typed: McapFileWriter, SdkWriter, ...) once started
         self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
         self._handlers: list[Callable] = []
         self._initial_writers: dict[int, Callable] = {}
@@ -192,12 +193,12 @@ class McapRecorder(Observer):
             if name not in names:
                 raise ValueError(f"decimation names unknown component '{name}'; components: {', '.join(names)}")
         requested = run.scene.get("plant")
-        name = requested or self.plant_component
-        if name not in names:
+        plant_name = requested or self.plant_component
+        if plant_name not in names:
             if requested:
                 raise ValueError(f"scene plant '{requested}' is not a component; components: {', '.join(names)}")
             return None
-        index = names.index(name)
+        index = names.index(plant_name)
         return index if _PlantView.has_pose(run.components[index]) else None
 
     def _plan(self, run: RunInfo) -> tuple[int | None, dict[int, tuple[int, int, int]]]:
@@ -260,7 +261,7 @@ class McapRecorder(Observer):
         self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
         self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
         self._handlers = [self._ignore] * len(run.components)
-        self._initial_writers: dict[int, Callable] = {}
+        self._initial_writers = {}
         for index, (call_every, signal_stride, scene_stride) in plan.items():
             component = run.components[index]
             write_signals = None
@@ -277,8 +278,8 @@ class McapRecorder(Observer):
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
-                    _PlantView(component, drawing), write_signals, signal_stride, scene_stride)
-            else:
+                    _PlantView(component, drawing, self._tf_channel), write_signals, signal_stride, scene_stride)
+            elif write_signals is not None:  # always: a component is planned for its signals or as the plant
                 self._handlers[index] = write_signals
         if static:
             self._write(channel(STATIC_SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA), 0, foxglove.scene_update(static))
@@ -323,7 +324,7 @@ class McapRecorder(Observer):
         body = plant.body(t_ns, outputs) if plant.body is not None else []
         if body is None:
             return  # the drawing cannot draw these outputs (non-finite)
-        self._write(self._tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
+        self._write(plant.tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
         entities = body + [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
 

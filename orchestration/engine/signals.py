@@ -47,9 +47,9 @@ def deferred() -> Iterator[None]:
         yield
     finally:
         _depth[0] -= 1
-        if _depth[0] == 0 and PENDING[0] is not None:
-            name = signal.Signals(take()).name
-            raise KeyboardInterrupt(name)
+        signum = take() if _depth[0] == 0 else None
+        if signum is not None:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 @contextmanager

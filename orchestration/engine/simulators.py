@@ -257,6 +257,7 @@ class FmiSimulator(Simulator):
         self.archive = FmuArchive.open(fmu_path)
         self.model_name = self.archive.description.modelName
         self.variables = self.archive.variables
+        self.fixed_step = self.archive.fixed_step
         self._fmu = None
         self._fatal = False
         self._messages: deque[str] = deque(maxlen=20)
@@ -268,10 +269,6 @@ class FmiSimulator(Simulator):
         if experiment is None or not experiment.stepSize:
             return None
         return round(float(experiment.stepSize) * 1e9)
-
-    @property
-    def fixed_step(self) -> bool:
-        return self.archive.fixed_step
 
     def configure(self, input_names, output_names):
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference

@@ -221,7 +221,8 @@ def parse_connection(text: Any, where: str) -> Connection:
     match = _CONNECTION.match(text)
     if not match:
         raise BadInput(f"{where}: '{text}' is not of the form 'instance.output -> instance.input'")
-    return Connection(*match.groups(), key=where)
+    source, source_var, target, target_var = match.groups()
+    return Connection(source, source_var, target, target_var, key=where)
 
 
 def parse_event(table: Any, where: str) -> EventSpec:

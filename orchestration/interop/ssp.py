@@ -154,6 +154,7 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
                 warn: Callable[[str], None] = lambda message: None) -> ExportPlan:
     """Check the system against its FMUs exactly as `run` does, and collect what the files need."""
     from forklift_cosim.orchestration.engine.execution import Execution
+    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
     execution = Execution(system, fmu_dir=fmu_dir, warn=warn)
     if system.events:
@@ -164,9 +165,12 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
             warn(f"{system.source}: components.{component.name}.delay (one-sample computational delay) has no "
                  f"SSP/OSP form; it is kept in the '{VENDOR_ANNOTATION}' annotation, which other tools ignore")
     fmu_files: dict[Path, str] = {}
-    components, units = [], {}
+    components: list[ExportedComponent] = []
+    units: dict[str, Any] = {}  # unit name -> fmpy's unit definition
     for component in system.components:
         simulator = execution.simulators[component.name]
+        if not isinstance(simulator, FmiSimulator):
+            raise TypeError(f"{component.name}: an export needs FMU files, not a {type(simulator).__name__}")
         archive = simulator.archive
         if archive.path not in fmu_files:
             fmu_files[archive.path] = _unique_file_name(archive.path.name, set(fmu_files.values()))
@@ -205,7 +209,8 @@ def _unique_file_name(name: str, taken: set[str]) -> str:
     return candidate
 
 
-def _sub(parent: ET.Element, prefixed: str, **attributes: str) -> ET.Element:
+def _sub(parent: ET.Element, prefixed: str, **attributes: str | None) -> ET.Element:
+    """A new child element; attributes that are None or empty are left out."""
     return ET.SubElement(parent, _q(prefixed), {k: v for k, v in attributes.items() if v not in (None, "")})
 
 
@@ -221,7 +226,7 @@ def _osp_annotation(parent: ET.Element) -> ET.Element:
     return _annotation(parent, OSP_ANNOTATION)
 
 
-def _parameter_set(name: str, values: Sequence[tuple[str, str, Any]]) -> ET.Element:
+def _parameter_set(name: str, values: Sequence[tuple[str, str, Any, tuple]]) -> ET.Element:
     parameter_set = ET.Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": name})
     parameters = _sub(parameter_set, "ssv:Parameters")
     for variable, fmi_type, value, items in values:
@@ -275,10 +280,11 @@ def system_structure(plan: ExportPlan) -> ET.Element:
             _sub(_annotation(element, VENDOR_ANNOTATION), "fcs:Component", role=spec.role,
                  delay="true" if spec.delay else None,
                  recordEvery=None if spec.record_every is None else str(spec.record_every))
-    connections = _sub(ssd_system, "ssd:Connections") if system.connections else None
-    for connection in system.connections:
-        _sub(connections, "ssd:Connection", startElement=connection.source, startConnector=connection.source_var,
-             endElement=connection.target, endConnector=connection.target_var)
+    if system.connections:
+        connections = _sub(ssd_system, "ssd:Connections")
+        for connection in system.connections:
+            _sub(connections, "ssd:Connection", startElement=connection.source, startConnector=connection.source_var,
+                 endElement=connection.target, endConnector=connection.target_var)
     # one element per ssc:Annotation (SSP 1.0): fcs:System holds the recording settings and the events
     vendor = _sub(_annotation(ssd_system, VENDOR_ANNOTATION), "fcs:System", algorithm=system.algorithm,
                   order=" ".join(system.order) if system.order else None)
@@ -402,7 +408,7 @@ def _local(tag: str) -> str:
 
 def _osp_annotations(element: ET.Element) -> list[ET.Element]:
     """The children of an element's OSP annotations (ssd:Annotations/ssc:Annotation type=...)."""
-    found = []
+    found: list[ET.Element] = []
     for annotation in element.findall("ssd:Annotations/ssc:Annotation", NS):
         if annotation.get("type") == OSP_ANNOTATION:
             found.extend(annotation)
@@ -504,16 +510,16 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
 
     experiment = root.find("ssd:DefaultExperiment", NS)
     base_step_ns = None
-    timing: dict[str, int] = {}  # stop_time_ns when the SSP gives one
+    stop_time_ns = SystemSpec.stop_time_ns  # the default unless the SSP gives one
     if experiment is not None:
         where = f"{path}: ssd:DefaultExperiment"
         if experiment.get("startTime") not in (None, "") and _seconds(experiment.get("startTime"),
                                                                        f"{where} startTime") != 0:
             raise BadInput(f"{where}: startTime={experiment.get('startTime')}; runs start at 0 s")
         if experiment.get("stopTime"):
-            timing["stop_time_ns"] = _duration_ns(experiment.get("stopTime"), f"{where} stopTime")
-        for algorithm in _osp_annotations(experiment):
-            for fixed in algorithm:
+            stop_time_ns = _duration_ns(experiment.get("stopTime"), f"{where} stopTime")
+        for annotation in _osp_annotations(experiment):
+            for fixed in annotation:
                 if _local(fixed.tag) != "FixedStepAlgorithm":
                     raise BadInput(f"{where}: osp algorithm '{_local(fixed.tag)}' is not supported "
                                    f"(only FixedStepAlgorithm)")
@@ -557,11 +563,11 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
                                f"{info.type} {info.causality}; parameter sets can set parameters and inputs")
         check_name(name, f"{path}: ssd:Component name")
         ours = _vendor(element, "Component")
-        record_every = ours.get("recordEvery")
+        record_text = ours.get("recordEvery")
         try:
-            record_every = None if record_every is None else int(record_every)
+            record_every = None if record_text is None else int(record_text)
         except ValueError:
-            raise BadInput(f"{where}: {VENDOR_ANNOTATION} recordEvery='{record_every}' is not a whole number") from None
+            raise BadInput(f"{where}: {VENDOR_ANNOTATION} recordEvery='{record_text}' is not a whole number") from None
         components.append(ComponentSpec(name=name, fmu=str(fmu_path),
                                         period_ns=_period(element, where, step_ns, base_step_ns, fmu),
                                         parameters=parameters, inputs=inputs, role=ours.get("role"),
@@ -601,14 +607,14 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
     return SystemSpec(
         name=root.get("name") or path.stem, components=tuple(components),
         connections=_connections(system, path, names), events=tuple(events), algorithm=algorithm, order=order,
-        recording=recording, **timing, source=str(path),
+        recording=recording, stop_time_ns=stop_time_ns, source=str(path),
         base_dir=ssd_path.parent, text=ssd_path.read_text(encoding="utf-8", errors="replace"),
     )
 
 
 def _vendor_all(element: ET.Element, tag: str) -> list[ET.Element]:
     """Our annotation's `tag` children of an element (ssd:Annotations/ssc:Annotation type=forklift-cosim)."""
-    found = []
+    found: list[ET.Element] = []
     for annotation in element.findall("ssd:Annotations/ssc:Annotation", NS):
         if annotation.get("type") == VENDOR_ANNOTATION:
             found.extend(child for child in annotation if child.tag == _q(f"fcs:{tag}"))
@@ -641,18 +647,20 @@ def _period(element: ET.Element, where: str, step_ns: int | None, base_step_ns: 
 
 
 def _connections(system: ET.Element, path: Path, names: set[str]) -> tuple[Connection, ...]:
-    connections, writers = [], {}
+    connections: list[Connection] = []
+    writers: dict[tuple[str, str], Connection] = {}
     for i, element in enumerate(system.findall("ssd:Connections/ssd:Connection", NS)):
         key = f"{path}: ssd:Connection[{i}]"
-        ends = [element.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
-        if not ends[1] or not ends[3]:
+        source, source_var, target, target_var = (
+            element.get(a) or "" for a in ("startElement", "startConnector", "endElement", "endConnector"))
+        if not source_var or not target_var:
             raise BadInput(f"{key}: needs startConnector and endConnector")
-        if not ends[0] or not ends[2]:
+        if not source or not target:
             raise BadInput(f"{key}: connects a connector of the system itself; only connections between "
                            f"components are supported")
         if any(_local(child.tag).endswith("Transformation") for child in element):
             raise BadInput(f"{key}: transformations on connections are not supported")
-        connection = Connection(*ends, key=key)  # type: ignore[arg-type]
+        connection = Connection(source, source_var, target, target_var, key=key)
         for instance in (connection.source, connection.target):
             if instance not in names:
                 raise BadInput(f"{key} '{connection}': unknown component '{instance}'{suggest(instance, names)}")

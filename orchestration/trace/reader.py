@@ -498,7 +498,7 @@ class DiffResult:
         return "\n".join(lines)
 
 
-def _tolerance(tol, signal: str) -> float:
+def _tolerance(tol: float | dict[str, float], signal: str) -> float:
     if isinstance(tol, dict):
         component = signal.partition(".")[0]
         return float(tol.get(signal, tol.get(component, tol.get("*", 0.0))))
@@ -541,9 +541,9 @@ def diff(path_a, path_b, tol: float | dict = 0.0, signals: list[str] | None = No
         if component not in components_a and component not in components_b:
             raise TraceError(f"signal '{name}': no component '{component}' in {trace_a.path} or {trace_b.path}")
         if variable:
-            requested.setdefault(component, set())
-            if requested[component] is not None:
-                requested[component].add(variable)
+            wanted = requested.setdefault(component, set())
+            if wanted is not None:  # None: the whole component, asked for already
+                wanted.add(variable)
         else:
             requested[component] = None
     components = list(requested) if requested else sorted(set(components_a) | set(components_b))
