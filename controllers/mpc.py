@@ -56,7 +56,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import MISSING, dataclass, field, fields, replace
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import osqp
@@ -235,7 +235,7 @@ class TerminalCostSchedule:
     interpolated terminal cost is a valid one. Forward and reverse speeds are not blended.
     """
 
-    def __init__(self, schedule, design, Q, R):
+    def __init__(self, schedule, design: Callable[[float, float], tuple[np.ndarray, np.ndarray]], Q, R):
         self.speed_floor = schedule.speed_floor
         self.payloads = schedule.payloads
         self._forward = tuple(v for v in schedule.speeds if v > 0.0)
@@ -323,7 +323,9 @@ class PathMPCTracker:
         row = 0
 
         def add(r, c, v=1.0):
-            rows.append(r), cols.append(c), vals.append(v)
+            rows.append(r)
+            cols.append(c)
+            vals.append(v)
 
         # Dynamics: x_0 = x_hat; x_k+1 - Ad_k x_k - Bd_k u_k = c_k. Ad, Bd dense (values set each step).
         self._dyn = _Family(row, n, N + 1)
@@ -487,7 +489,7 @@ class PathMPCTracker:
         self._last_y: np.ndarray | None = None
         self.prediction: dict | None = None  # the last solved plan (speeds, steer, bounds), for tests and views
         self._rho = RHO
-        self._rho_pending = RHO
+        self._rho_pending: float | None = RHO  # the rho to set before the next solve, if any
 
     def get_state(self) -> dict:
         """The mutable state as plain values (for FMU state save): with the warm start (last_z, last_y)
@@ -695,8 +697,9 @@ class PathMPCTracker:
         if self._rho_pending is not None:  # after reset() or set_state(): the rho that goes with the state
             self.solver.update_settings(rho=self._rho_pending)
             self._rho_pending = None
-        if self._last_z is not None:
-            self.solver.warm_start(x=self._last_z[self._z_shift], y=self._last_y[self._y_shift])
+        last_z, last_y = self._last_z, self._last_y  # set together
+        if last_z is not None and last_y is not None:
+            self.solver.warm_start(x=last_z[self._z_shift], y=last_y[self._y_shift])
         else:
             self.solver.warm_start(x=self._lqr_rollout(c, K, l[box], u[box]), y=np.zeros(self.m))
         result = self.solver.solve(raise_error=False)

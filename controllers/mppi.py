@@ -1069,7 +1069,7 @@ class PathMPPITracker:
         history = self._history(v)
         state = ((x, y, yaw), v, steer_angle, last_speed, last_steer, dt)
         for _ in range(st.iteration_count):
-            costs, weights = self._iterate(context, state, history)
+            costs, weights = self._iterate(self._sequence, context, state, history)
         # The control cost is tiny next to collision_cost, and may be negative.
         blocked = self.costmap is not None and costs.min() >= 0.5 * st.collision_cost
         if blocked:  # stop where the truck is, steer held; start afresh from rest
@@ -1107,11 +1107,12 @@ class PathMPPITracker:
                              (float(schedule_x[-1]), float(schedule_y[-1])), schedule_x, schedule_y, free,
                              blocked, stride, st, self.costmap, self.footprint)
 
-    def _iterate(self, context, state, history):
-        """One MPPI iteration on self._sequence: noise, bound, roll out, cost, softmax, average, smooth."""
+    def _iterate(self, sequence: np.ndarray, context, state, history):
+        """One MPPI iteration on `sequence` (self._sequence), which it replaces: noise, bound, roll out, cost,
+        softmax, average, smooth."""
         st = self.settings
         pose, v, steer_angle, last_speed, last_steer, dt = state
-        nominal = self._sequence.T[:, :, None].astype(FLOAT)  # (T, 2, 1)
+        nominal = sequence.T[:, :, None].astype(FLOAT)  # (T, 2, 1)
         controls = self._rng.standard_normal((st.time_steps, 2, st.batch_size), dtype=FLOAT)
         controls *= self._std
         controls += nominal

@@ -206,15 +206,15 @@ class Execution:
         event_targets = {(e.instance, e.variable) for e in system.events}
         for name, simulator in self.simulators.items():
             for input_name in simulator.input_names:
-                key = (name, input_name)
-                if key not in connected and input_name not in self.input_starts[name] and key not in event_targets:
+                pair = (name, input_name)
+                if pair not in connected and input_name not in self.input_starts[name] and pair not in event_targets:
                     self.warn(f"{system.source}: input {name}.{input_name} is not connected; it keeps its start "
                               f"value {simulator.variables[input_name].start}")
         self.links = []
         for connection in system.connections:
-            source, target = self.simulators[connection.source], self.simulators[connection.target]
-            self.links.append(Link(index[connection.source], source.output_names.index(connection.source_var),
-                                   index[connection.target], target.input_names.index(connection.target_var)))
+            producer, consumer = self.simulators[connection.source], self.simulators[connection.target]
+            self.links.append(Link(index[connection.source], producer.output_names.index(connection.source_var),
+                                   index[connection.target], consumer.input_names.index(connection.target_var)))
         self.actions = [self._action(event, index) for event in system.events]
         for event in system.events:
             if event.time_ns >= system.stop_time_ns:

@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError, SimulationTerminated
 from forklift_cosim.orchestration.engine.system import suggest
@@ -92,8 +92,9 @@ def _shared_callbacks():
     return callbacks
 
 
-_FROM_C = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
-           "String": lambda value: value.decode("utf-8", "replace") if value else ""}
+_FROM_C: dict[str, Callable[[Any], Any]] = {
+    "Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
+    "String": lambda value: value.decode("utf-8", "replace") if value else ""}
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,6 @@ class InProcessSimulator(Simulator):
         return str(self.instance.value(name))
 
     def terminate(self):
-        self.instance = None
+        self.instance = None  # type: ignore[assignment]  # released: nothing steps a terminated simulator
 
 
