@@ -77,7 +77,7 @@ class InProcessSimulator(Simulator):
     def get_string(self, name):
         return str(self.instance.value(name))
 
-    def terminate(self):
+    def terminate(self) -> None:
         self.instance = None  # type: ignore[assignment]  # released: nothing steps a terminated simulator
 
 
