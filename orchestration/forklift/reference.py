@@ -30,6 +30,7 @@ class InProcessSimulator(Simulator):
     """An FMU class instantiated directly in this interpreter."""
 
     supported_types = ("Real",)  # its step moves Reals only, as the monolithic reference needs
+    instance: FmuBase  # made by initialize()
 
     def __init__(self, name: str, model_name: str):
         self.name, self.model_name = name, model_name
