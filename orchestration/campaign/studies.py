@@ -23,7 +23,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -65,6 +65,9 @@ class RunResult:
         return Trace(self.trace_path).signals(component)
 
 
+Row = list[Any]  # a table row: the case, then numbers or words
+
+
 @dataclass
 class Finding:
     """What a claim's analysis found: a table of numbers, whether the claim held, a figure."""
@@ -72,7 +75,7 @@ class Finding:
     held: bool | None  # None: could not be judged (a run failed)
     verdict: str  # what was measured and the verdict (held / contradicted / inconclusive) with its numbers
     columns: list[str]
-    rows: list[list]
+    rows: list[Row]
     figure_png: bytes | None = None
 
 
@@ -152,7 +155,8 @@ def analyse_antiwindup(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows, curves = [], []
+    rows: list[Row] = []
+    curves = []
     for run in runs:
         fork = run.signals("plant")
         t, h = fork["t"], fork["fork_height"]
@@ -184,7 +188,8 @@ def analyse_derivative_kick(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows, curves = [], []
+    rows: list[Row] = []
+    curves = []
     for run in runs:
         pid = run.signals("steer_pid")
         t = pid["t"]
@@ -212,7 +217,8 @@ def analyse_feedforward(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows, curves = [], []
+    rows: list[Row] = []
+    curves = []
     for run in runs:
         tracker = run.signals("tracker")
         kappa = np.abs(tracker["curvature"])
@@ -248,7 +254,7 @@ def double_integral(t: np.ndarray, rate: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.diff(t) * (first[1:] + first[:-1]) / 2.0)])
 
 
-def _metric_table(runs, label: Callable[[RunResult], str], names: Sequence[str]) -> list[list]:
+def _metric_table(runs, label: Callable[[RunResult], str], names: Sequence[str]) -> list[Row]:
     return [[label(run), *(run.metrics.get(name, math.nan) if run.status == "ok" else run.status
                            for name in names)] for run in runs]
 
@@ -316,7 +322,8 @@ def analyse_fork_alignment(runs):
 
     params = PlantParams()
     pivot_to_tip = abs(params.fork_heel_x) + params.fork_length  # m, from the front axle, the point on the path
-    rows, lateral = [], {}  # lateral[(group, degrees)] = fork-tip lateral error [m]
+    rows: list[Row] = []
+    lateral = {}  # lateral[(group, degrees)] = fork-tip lateral error [m]
     for run in runs:
         group, degrees = run.id.rsplit("-", 1)[-1].removesuffix("deg").split("_")
         degrees = float(degrees)
@@ -409,7 +416,7 @@ def analyse_two_pids(runs):
     if failed:
         return failed
     by = {_case(r): r for r in runs}
-    rows = []
+    rows: list[Row] = []
     for name, run in by.items():
         tracker = run.signals("tracker")
         rows.append([name, _m(run, "rms_lateral_error", 1000), _m(run, "max_lateral_error", 1000),
@@ -426,9 +433,9 @@ def analyse_two_pids(runs):
     control = row["pid_riccati"][5] == "done" and row["pid_riccati"][1] <= 1.5 * lqr[1] + 1.0
     setup = worse(row["pid_heading_2"]) and worse(row["pid_heading_50"])
     held = control and setup
-    offset = [row.get(n) for n in ("gust_lqr", "gust_pid_riccati", "gust_pid_heading_50")]
+    offset = [row[n] for n in ("gust_lqr", "gust_pid_riccati", "gust_pid_heading_50") if n in row]
     survives = None
-    if all(offset):
+    if len(offset) == 3:
         survives = (offset[1][5] == "done" and offset[1][2] <= 1.5 * offset[0][2] + 2.0
                     and (offset[2][5] != "done" or offset[2][2] > 1.5 * offset[0][2] or offset[2][3] > 1.5 * offset[0][3]))
     verdict = (f"{_verdict(held)}. RMS e_y / max e_y / steer jitter: " + ", ".join(
@@ -436,7 +443,7 @@ def analyse_two_pids(runs):
         + f". Two P terms at the Riccati ratio (22.5, 10.2) {'match' if control else 'do NOT match'} LQR; off the ratio "
         f"(k_theta 2 and 50) they are {'both worse' if setup else 'not both worse'}: what matters is the ratio, which "
         "the Riccati equation gives, not the PID structure. Under a 1.5 kN side push: " + ", ".join(
-            f"{r[0].removeprefix('gust_')} max {r[2]:.1f} mm, jitter {r[3]:.2f} mrad ({r[5]})" for r in offset if r)
+            f"{r[0].removeprefix('gust_')} max {r[2]:.1f} mm, jitter {r[3]:.2f} mrad ({r[5]})" for r in offset)
         + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'} the push."))
 
     def plot(ax):
@@ -456,7 +463,8 @@ def analyse_lqi(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    steady, curves, rows = {}, [], []
+    steady, curves = {}, []
+    rows: list[Row] = []
     for run in runs:
         case, _, integral = _case(run).partition("-tracker.use_integral=")
         tracker = run.signals("tracker")
@@ -512,7 +520,8 @@ def analyse_nonminimum_phase(runs):
     if failed:
         return failed
     wheelbase = PlantParams().wheelbase
-    rows, curves = [], []
+    rows: list[Row] = []
+    curves = []
     for run in runs:
         plant = run.signals("plant")
         after = plant["t"] >= NMP_STEP_TIME
@@ -562,7 +571,8 @@ def analyse_payload_schedule(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    rows, error = [], {}
+    rows: list[Row] = []
+    error = {}
     for run in runs:
         case, _, design = _case(run).partition("kg_")
         why = _task(run)
@@ -608,7 +618,8 @@ def analyse_tip_over(runs):
         return failed
     params, profile = PlantParams(), SpeedProfileSettings()
     margin = max(profile.accel_max, profile.decel_max)
-    rows, by = [], {}
+    rows: list[Row] = []
+    by = {}
     for run in runs:
         s = run.settings
         payload, height = float(s.get("payload", 0.0)), float(s.get("fork.height_ref", 0.1))
@@ -619,7 +630,7 @@ def analyse_tip_over(runs):
         a_y, ltr = np.abs(plant["lateral_accel"]), plant["load_transfer_ratio"]
         turning = a_y > 0.5  # in the turn: braking at its end also loads the tilted axis, with little a_y
         per_accel = float(np.polyfit(a_y[turning], ltr[turning], 1)[0]) if turning.sum() > 10 else math.nan
-        row = [_case(run), payload, height, safety, cap, allowed / a_tip, float(ltr.max()), _m(run, "min_tip_margin"),
+        row: Row = [_case(run), payload, height, safety, cap, allowed / a_tip, float(ltr.max()), _m(run, "min_tip_margin"),
                float(a_y.max()), per_accel, float(np.abs(plant["v"]).max())]
         rows.append(row)
         by[row[0]] = row
@@ -656,13 +667,14 @@ def analyse_tip_over(runs):
 
 
 def analyse_multirate(runs):
-    rows, by = [], {}
+    rows: list[Row] = []
+    by = {}
     for run in runs:
         case = _case(run)
         rate = float(run.settings.get("rates.steer_current", 10000))
         bandwidth = float(run.settings.get("steer_current.bandwidth", 0.0)) or min(rate / 10.0, 2000.0)
         energy = _m(run, "electrical_energy_steer_current") + _m(run, "electrical_energy_drive_current")
-        row = [case, rate, bandwidth, _m(run, "current_error_rms_steer_current"),
+        row: Row = [case, rate, bandwidth, _m(run, "current_error_rms_steer_current"),
                _m(run, "current_error_rms_drive_current"),
                _m(run, "saturation_time_steer_current") + _m(run, "saturation_time_drive_current"),
                energy / 1000.0, _m(run, "max_lateral_error", 1000.0),
@@ -706,11 +718,12 @@ def analyse_multirate(runs):
 def analyse_mppi(runs):
     if not runs:
         return Finding(None, "no run of this claim in the campaign output", [], [])
-    rows, by = [], {}
+    rows: list[Row] = []
+    by = {}
     for run in runs:  # a run that failed is a run that failed its task (ranked last), not a reason to stop
         ess = run.signals("tracker")["effective_sample_size"][1:] if run.status == "ok" else np.array([math.nan])
         batch = float(run.settings.get("tracker.batch_size", 1000))
-        row = [_case(run), float(run.settings.get("tracker.temperature", 0.3)), batch,
+        row: Row = [_case(run), float(run.settings.get("tracker.temperature", 0.3)), batch,
                _m(run, "rms_lateral_error", 1000.0), _m(run, "steer_ref_jitter"), float(np.mean(ess)) / batch,
                _m(run, "final_progress", 100.0), _m(run, "time_to_goal"), _task(run) or "done"]
         rows.append(row)
@@ -727,16 +740,16 @@ def analyse_mppi(runs):
     high_useless = high[8] != "done" or high[3] > 1.5 * best[3]
     few_worse = few[8] != "done" or few[3] > best[3]
     held = best_why is None and low_jitters and high_useless and few_worse
-    perturbed = [by.get(n) for n in ("offset_0.3", "moving_0.3")]
+    perturbed = [by[n] for n in ("offset_0.3", "moving_0.3") if n in by]
     survives = None
-    if all(perturbed):
+    if len(perturbed) == 2:
         survives = all(r[8] == "done" for r in perturbed)
     verdict = (f"{_verdict(held)}. Ranked by rms e_y, runs that did not complete the S-curve last: " + ", ".join(
         f"{_case(r)} {by[_case(r)][3]:.3g} mm ({why or 'done in %.1f s' % by[_case(r)][7]})"
         for r, why in ranked) + f". lambda 0.003: ESS/K {low[5]:.4f}, jitter {low[4]:.4f} against {best[4]:.4f}; "
         f"lambda 3000: progress {high[6]:.0f} % ({high[8]}); K 50: {few[3]:.3g} mm ({few[8]}). Perturbed (0.2 m "
         "offset, 1.2 m/s start): " + ", ".join(f"{r[0]} {r[3]:.3g} mm, progress {r[6]:.0f} % ({r[8]})"
-                                                for r in perturbed if r)
+                                                for r in perturbed)
         + ("" if survives is None else f"; the verdict {'survives' if survives else 'does NOT survive'}."))
 
     def plot(ax):
@@ -793,11 +806,11 @@ def analyse_layer_separation(runs):
     lag = {n: steer_lag(by[n]) for n in need}
     steer_bw = {n: 1.0 / (2.0 * math.pi * lag[n]) for n in need}
     f_tracker = tracker_bandwidth(1.5)
-    rows = []
+    rows: list[Row] = []
     for n in need:
-        current = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
+        current_hz = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
         # the current loop against the steer loop as designed (the nominal run's), the steer loop as it ran
-        rows.append([n, current, steer_bw[n], current / steer_bw["nominal"], steer_bw[n] / f_tracker, lag[n] * 1000.0,
+        rows.append([n, current_hz, steer_bw[n], current_hz / steer_bw["nominal"], steer_bw[n] / f_tracker, lag[n] * 1000.0,
                      _m(by[n], "max_lateral_error", 1000.0), _m(by[n], "rms_lateral_error", 1000.0)])
     row = {r[0]: r for r in rows}
     base = row["nominal"]
@@ -861,7 +874,7 @@ def analyse_lqr_is_mpc(runs):
         return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
     pairs = (("unconstrained, 2 cm, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
              ("unconstrained, 3 cm, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
-    rows = []
+    rows: list[Row] = []
     for name, a, b in pairs:
         rows.append([name, _command_difference(by[a], by[b]) * 100.0, _m(by[a], "max_lateral_error", 1000.0),
                      _m(by[b], "max_lateral_error", 1000.0), _m(by[b], "settling_time")])
@@ -888,7 +901,8 @@ def analyse_sharp_bend(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    by, rows = {_case(r): r for r in runs}, []
+    by = {_case(r): r for r in runs}
+    rows: list[Row] = []
     need = ("lqr_fast", "mpc_fast", "lqr_feasible", "lqr_slow", "mpc_slow", "mpc_fast_1500", "lqr_feasible_1500")
     if any(n not in by for n in need):
         return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
@@ -930,7 +944,8 @@ def analyse_qp_solve_time(runs):
     failed = _failed(runs)
     if failed:
         return failed
-    by, rows, samples = {_case(r): r for r in runs}, [], {}
+    by, samples = {_case(r): r for r in runs}, {}
+    rows: list[Row] = []
     need = ("cap_400", "cap_10", "cap_3", "straight_400")
     if any(n not in by for n in need):
         return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
