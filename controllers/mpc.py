@@ -67,7 +67,7 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 from .lqr import bracket, dlqr
 from .path import SpeedProfileSettings, tip_lateral_accel, wrap_angle
 from .path_lqr import PathLQRSettings, PathLQRTracker, SteadyTurn
-from .tracker_settings import setting
+from .tracker_settings import check_finite, setting
 
 _LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
 # PathLQR settings the MPC does not take: it has no e_y share cap and no alternative gain designs
@@ -168,10 +168,7 @@ class PathMPCSettings:
             value = getattr(self, name)
             if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
                 raise ParameterError(name, value, "a value > 0 (None or math.inf for none)")
-        for name in ("slack_weight", "slack_scale"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
+        check_finite(self, ("slack_weight", "slack_scale"), positive=True)
         for name in ("eps_abs", "eps_rel"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 < value <= 0.1):

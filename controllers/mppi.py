@@ -103,15 +103,15 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
 from pathlib import Path as FilePath
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
-from .path import SpeedProfileSettings, load_path, wrap_angle
-from .tracker_settings import nested, setting
+from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
+from .tracker_settings import check_finite, check_positive_or_none, nested, setting
 
 FLOAT = np.float32
 SAVITZKY_GOLAY = np.array([-21.0, 14.0, 39.0, 54.0, 59.0, 54.0, 39.0, 14.0, -21.0]) / 231.0
@@ -119,20 +119,25 @@ SAVITZKY_GOLAY_HISTORY = 4  # controls sent before the sequence that pad the fil
 
 
 # --- settings ----------------------------------------------------------------------------------------------
+def _weight(default: float, critic: str) -> Any:
+    """The setting of one critic's weight (dimensionless, 0 disables it)."""
+    return setting(default, "1", f"weight of the {critic} critic (0 = off)", min=0.0)
+
+
 @dataclass
 class CriticWeights:
     """Weight of each critic (Nav2's defaults but path_align; see the module docstring). 0 disables a critic."""
 
-    path_align: float = setting(20.0, "1", "weight of the path_align critic (0 = off)", min=0.0)
-    path_follow: float = setting(5.0, "1", "weight of the path_follow critic (0 = off)", min=0.0)
-    path_angle: float = setting(2.2, "1", "weight of the path_angle critic (0 = off)", min=0.0)
-    goal: float = setting(5.0, "1", "weight of the goal critic (0 = off)", min=0.0)
-    goal_angle: float = setting(3.0, "1", "weight of the goal_angle critic (0 = off)", min=0.0)
-    obstacle: float = setting(3.81, "1", "weight of the obstacle critic (0 = off)", min=0.0)
-    constraint: float = setting(4.0, "1", "weight of the constraint critic (0 = off)", min=0.0)
-    path_speed: float = setting(4.0, "1", "weight of the path_speed critic (0 = off)", min=0.0)
-    prefer_forward: float = setting(5.0, "1", "weight of the prefer_forward critic (0 = off)", min=0.0)
-    twirling: float = setting(0.0, "1", "weight of the twirling critic (0 = off)", min=0.0)
+    path_align: float = _weight(20.0, "path_align")
+    path_follow: float = _weight(5.0, "path_follow")
+    path_angle: float = _weight(2.2, "path_angle")
+    goal: float = _weight(5.0, "goal")
+    goal_angle: float = _weight(3.0, "goal_angle")
+    obstacle: float = _weight(3.81, "obstacle")
+    constraint: float = _weight(4.0, "constraint")
+    path_speed: float = _weight(4.0, "path_speed")
+    prefer_forward: float = _weight(5.0, "prefer_forward")
+    twirling: float = _weight(0.0, "twirling")
 
     def validate(self) -> None:
         for f in fields(self):
@@ -160,7 +165,7 @@ class PathMPPISettings:
     steer_rate_max: 1.5 rad/s, lock to lock (2.4 rad) in 1.6 s, within the steer motor's 3 rad/s.
     """
 
-    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    path: str = shared_setting("path")
     batch_size: int = setting(1000, "", "K, rollouts per iteration", min=2)
     time_steps: int = setting(56, "", "T, steps per rollout", min=20, max=1000)
     model_dt: float = setting(0.05, "s", "duration of a rollout step", min=0.0)
@@ -199,11 +204,11 @@ class PathMPPISettings:
     body_rear_overhang: float = setting(0.45, "m", "counterweight behind the steer axle", min=0.0)
     footprint_sample_spacing: float = setting(0.1, "m", "outline sample spacing of the exact footprint check",
                                               min=0.0)
-    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
+    speed_profile: SpeedProfileSettings = shared_setting("speed_profile")
     speed_lookahead: float = setting(0.3, "m", "the profile's acceleration envelope is read this far ahead",
                                      min=0.0)
-    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
-    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    goal_tolerance: float = shared_setting("goal_tolerance")
+    stop_speed: float = shared_setting("stop_speed")
     publish_trajectory: bool = setting(False, "", "publish the optimal trajectory in optimal_trajectory "
                                        "(costs a rollout per step)")
 
@@ -222,28 +227,19 @@ class PathMPPISettings:
             raise ParameterError("trajectory_point_step", self.trajectory_point_step, "an integer in [1, time_steps]")
         if self.seed < 0:
             raise ParameterError("seed", self.seed, "an integer >= 0")
-        for name in ("model_dt", "temperature", "speed_std", "steer_rate_std", "speed_max", "accel_max",
-                     "steer_rate_max", "lateral_accel_max", "costmap_resolution", "inflation_radius",
-                     "cost_scaling", "collision_cost", "body_width", "footprint_sample_spacing",
-                     "goal_tolerance", "stop_speed"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
-        for name in ("gamma", "steer_time_constant", "speed_time_constant", "critical_cost",
-                     "body_rear_overhang", "speed_lookahead"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ParameterError(name, value, "a finite value >= 0")
+        check_finite(self, ("model_dt", "temperature", "speed_std", "steer_rate_std", "speed_max", "accel_max",
+                            "steer_rate_max", "lateral_accel_max", "costmap_resolution", "inflation_radius",
+                            "cost_scaling", "collision_cost", "body_width", "footprint_sample_spacing",
+                            "goal_tolerance", "stop_speed"), positive=True)
+        check_finite(self, ("gamma", "steer_time_constant", "speed_time_constant", "critical_cost",
+                            "body_rear_overhang", "speed_lookahead"), positive=False)
         if not (isinstance(self.speed_min, (int, float)) and math.isfinite(self.speed_min) and self.speed_min < 0.0):
             raise ParameterError("speed_min", self.speed_min, "a finite value < 0 (the reverse speed limit)")
         if self.model_dt > 0.5:
             raise ParameterError("model_dt", self.model_dt, "(0, 0.5] s")
         if not 0.005 <= self.costmap_resolution <= 1.0:
             raise ParameterError("costmap_resolution", self.costmap_resolution, "[0.005, 1] m")
-        for name in ("wheelbase", "steer_angle_max"):
-            value = getattr(self, name)
-            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
+        check_positive_or_none(self, ("wheelbase", "steer_angle_max"))
         if not isinstance(self.obstacles, str):
             raise ParameterError("obstacles", self.obstacles, "a string: JSON polygons, a .json file or ''")
         self.weights.validate()

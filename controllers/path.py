@@ -27,7 +27,7 @@ import json
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path as FilePath
-from typing import NamedTuple, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 from scipy.interpolate import splev, splprep
@@ -35,7 +35,7 @@ from scipy.interpolate import splev, splprep
 from forklift_cosim.plant import linearise
 from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
 
-from .tracker_settings import setting
+from .tracker_settings import check_finite, nested, setting
 
 BUILTIN_PATHS = ("straight", "s_curve", "aisle_turn_90", "double_lane_change", "figure_eight",
                  "pallet_approach", "reverse_to_pallet")
@@ -72,10 +72,7 @@ class SpeedProfileSettings:
                                     max=0.2)
 
     def validate(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(f.name, value, "a finite value > 0")
+        check_finite(self, (f.name for f in fields(self)), positive=True)
         if self.tip_safety > 1.0:
             raise ParameterError("tip_safety", self.tip_safety, "(0, 1]")
         slowest = min(self.cruise_speed, self.reverse_speed)
@@ -84,6 +81,23 @@ class SpeedProfileSettings:
                                  f"<= cruise_speed and reverse_speed ({slowest:g} m/s)")
         if not 0.005 <= self.sample_spacing <= 0.2:
             raise ParameterError("sample_spacing", self.sample_spacing, "[0.005, 0.2] m")
+
+
+# Settings the path trackers declare alike (default, unit, description, range): declared once, here.
+_SHARED_SETTINGS: dict[str, Callable[[], Any]] = {
+    "path": lambda: setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file"),
+    "steer_angle_max": lambda: setting(None, "rad", "steer command limit (0 = the default plant's)", min=0.0,
+                                       none_is_zero=True),
+    "speed_profile": lambda: nested(SpeedProfileSettings),
+    "goal_tolerance": lambda: setting(0.05, "m", "distance to the end that counts as arrived", min=0.0),
+    "stop_speed": lambda: setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0),
+    "stop_time": lambda: setting(0.5, "s", "near a stop, |speed_ref| <= distance_to_stop/stop_time", min=0.0),
+}
+
+
+def shared_setting(name: str) -> Any:
+    """The dataclass field of a setting every path tracker that has it declares alike."""
+    return _SHARED_SETTINGS[name]()
 
 
 def tip_lateral_accel(plant: PlantParams, payload_mass: float, fork_height: float, longitudinal_accel: float,

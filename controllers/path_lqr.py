@@ -42,8 +42,8 @@ from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kin
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .lqr import GainSchedule, bryson
-from .path import SpeedProfileSettings, load_path, wrap_angle
-from .tracker_settings import nested, setting
+from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
+from .tracker_settings import check_finite, check_positive_or_none, setting
 
 ErrorModel = tuple[np.ndarray, np.ndarray]  # continuous (A, B) of an error model
 
@@ -61,7 +61,7 @@ class PathLQRSettings:
     """Parameters of the path-tracking LQR. Q and R come from Bryson's rule (§4.3): each *_max is the
     allowance of one state or input; math.inf leaves a state unpenalised. SI units."""
 
-    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    path: str = shared_setting("path")
     model: str = setting("kinematic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
                          "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)",
                          choices=DESIGN_MODELS)
@@ -93,19 +93,18 @@ class PathLQRSettings:
     speed_floor: float = setting(0.2, "m/s", "below this speed the gain at the floor is used", min=0.0)
     wheelbase: float | None = setting(None, "m", "design wheelbase (0 = the default plant's)", min=0.0,
                                       none_is_zero=True)
-    steer_angle_max: float | None = setting(None, "rad", "steer command limit (0 = the default plant's)",
-                                            min=0.0, none_is_zero=True)
-    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
-    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
+    steer_angle_max: float | None = shared_setting("steer_angle_max")
+    speed_profile: SpeedProfileSettings = shared_setting("speed_profile")
+    goal_tolerance: float = shared_setting("goal_tolerance")
     gain_design: str = setting("scheduled", "", "scheduled, fixed_forward (forward gains in reverse, §10.3), "
                                "fixed_payload (§11.2) or continuous (CARE gains in the sampled loop, §5.4)",
                                choices=GAIN_DESIGNS)
     fixed_payload_mass: float = setting(0.0, "kg", "the payload every gain is taken at with gain_design "
                                         "fixed_payload", min=0.0)
-    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    stop_speed: float = shared_setting("stop_speed")
     speed_lookahead: float = setting(0.3, "m", "where the acceleration envelope is read ahead (plus "
                                      "|v|*sample_time)", min=0.0)
-    stop_time: float = setting(0.5, "s", "near a stop, |speed_ref| <= distance_to_stop/stop_time", min=0.0)
+    stop_time: float = shared_setting("stop_time")
 
     def validate(self) -> None:
         if self.model not in DESIGN_MODELS:
@@ -120,19 +119,10 @@ class PathLQRSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
                 raise ParameterError(name, value, "a value > 0 (math.inf for no penalty)")
-        for name in ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor",
-                     "goal_tolerance", "stop_speed", "stop_time"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
-        for name in ("steer_time_constant", "speed_lookahead"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ParameterError(name, value, "a finite value >= 0")
-        for name in ("wheelbase", "steer_angle_max"):
-            value = getattr(self, name)
-            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
+        check_finite(self, ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor",
+                            "goal_tolerance", "stop_speed", "stop_time"), positive=True)
+        check_finite(self, ("steer_time_constant", "speed_lookahead"), positive=False)
+        check_positive_or_none(self, ("wheelbase", "steer_angle_max"))
         if self.steer_share_max is not None and not (isinstance(self.steer_share_max, (int, float))
                                                      and 0.0 < self.steer_share_max <= 1.0):
             raise ParameterError("steer_share_max", self.steer_share_max, "None or a fraction in (0, 1]")

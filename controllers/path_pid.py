@@ -17,19 +17,19 @@ import math
 from dataclasses import dataclass
 from functools import partial
 
-from forklift_cosim.plant.params import ParameterError, PlantParams
+from forklift_cosim.plant.params import PlantParams
 
-from .path import SpeedProfileSettings, load_path, wrap_angle
+from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
 from .path_lqr import TrackerOutput
 from .pid import PID
-from .tracker_settings import nested, setting
+from .tracker_settings import check_finite, check_positive_or_none, setting
 
 
 @dataclass
 class PathPIDSettings:
     """Gains of the two PIDs [rad/m, rad/(m s), rad s/m] and [rad/rad, rad/(rad s), s]; SI units."""
 
-    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    path: str = shared_setting("path")
     # lateral_kp, heading_kp: the PathLQR gains at 1.2 m/s, empty (forward), for a fair start
     lateral_kp: float = setting(27.7, "rad/m", "e_y PID: proportional gain", min=0.0)
     lateral_ki: float = setting(0.0, "rad/(m.s)", "e_y PID: integral gain", min=0.0)
@@ -39,26 +39,19 @@ class PathPIDSettings:
     heading_kd: float = setting(0.0, "s", "e_theta PID: derivative gain", min=0.0)
     derivative_filter: float = setting(10.0, "1", "N of each PID's derivative filter", min=0.0)
     use_feedforward: bool = setting(True, "", "curvature feedforward delta_ff = -atan(L*kappa) (§9.3)")
-    steer_angle_max: float | None = setting(None, "rad", "steer command limit (0 = the default plant's)", min=0.0,
-                                            none_is_zero=True)
-    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
-    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
-    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    steer_angle_max: float | None = shared_setting("steer_angle_max")
+    speed_profile: SpeedProfileSettings = shared_setting("speed_profile")
+    goal_tolerance: float = shared_setting("goal_tolerance")
+    stop_speed: float = shared_setting("stop_speed")
     speed_lookahead: float = setting(0.3, "m", "where the acceleration envelope is read ahead (plus |v|*dt)",
                                      min=0.0)
-    stop_time: float = setting(0.5, "s", "near a stop, |speed_ref| <= distance_to_stop/stop_time", min=0.0)
+    stop_time: float = shared_setting("stop_time")
 
     def validate(self) -> None:
-        for name in ("lateral_kp", "lateral_ki", "lateral_kd", "heading_kp", "heading_ki", "heading_kd"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ParameterError(name, value, "a finite gain >= 0")
-        for name in ("goal_tolerance", "stop_speed", "stop_time", "derivative_filter"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
-        if self.steer_angle_max is not None and not (math.isfinite(self.steer_angle_max) and self.steer_angle_max > 0):
-            raise ParameterError("steer_angle_max", self.steer_angle_max, "None (the plant's) or a finite value > 0")
+        check_finite(self, ("lateral_kp", "lateral_ki", "lateral_kd", "heading_kp", "heading_ki", "heading_kd"),
+                     positive=False, what="a finite gain >= 0")
+        check_finite(self, ("goal_tolerance", "stop_speed", "stop_time", "derivative_filter"), positive=True)
+        check_positive_or_none(self, ("steer_angle_max",))
         self.speed_profile.validate()
 
 

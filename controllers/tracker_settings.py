@@ -14,7 +14,10 @@ A nested settings dataclass (the speed profile, the MPPI critic weights) is decl
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Iterator, NamedTuple, Protocol, runtime_checkable
+import math
+from typing import Any, Iterable, Iterator, NamedTuple, Protocol, runtime_checkable
+
+from forklift_cosim.plant.params import ParameterError
 
 SETTING = "tracker_setting"  # key of the metadata of a setting field
 NESTED = "tracker_settings_nested"  # key of a nested settings dataclass field
@@ -64,6 +67,23 @@ def setting_fields(cls, defaults=None, pattern: str = "{}", prefix: tuple[str, .
             meta: Setting = f.metadata[SETTING]
             start = 0.0 if (value is None and meta.none_is_zero) else value
             yield SettingField((*prefix, f.name), pattern.format(meta.fmu_name or f.name), start, meta)
+
+
+def check_finite(settings: Any, names: Iterable[str], *, positive: bool, what: str | None = None) -> None:
+    """Each named field of `settings` a finite number, > 0 (positive) or >= 0; else a ParameterError
+    naming the first that is not (`what` says what it must be, default "a finite value > 0" or ">= 0")."""
+    for name in names:
+        value = getattr(settings, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
+            raise ParameterError(name, value, what or ("a finite value > 0" if positive else "a finite value >= 0"))
+
+
+def check_positive_or_none(settings: Any, names: Iterable[str]) -> None:
+    """Each named field None (the plant's value) or a finite number > 0."""
+    for name in names:
+        value = getattr(settings, name)
+        if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
 
 
 def internal_fields(cls) -> list[str]:
