@@ -152,8 +152,7 @@ FORK_TARGET, FORK_RELEASE = 1.0, 3.0  # m, s: as in c01_antiwindup.toml
 
 
 def analyse_antiwindup(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     rows: list[Row] = []
     curves = []
@@ -185,8 +184,7 @@ STEER_STEP_TIME = 1.0  # s, as in c02_derivative_kick.toml
 
 
 def analyse_derivative_kick(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     rows: list[Row] = []
     curves = []
@@ -214,8 +212,7 @@ def analyse_derivative_kick(runs):
 
 
 def analyse_feedforward(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     rows: list[Row] = []
     curves = []
@@ -270,15 +267,8 @@ def analyse_reverse(runs):
     held = scheduled[1] < 0.1 and fixed_bad
     shown = f"{fixed[1] * 1000:.0f} mm" if isinstance(fixed[1], float) else f"the run {fixed[1]}"
     verdict = f"Max e_y: re-solved reverse gains {scheduled[1] * 1000:.0f} mm, forward gains in reverse {shown}."
-    curves = [(r, r.signals("tracker")) for r in runs if r.status == "ok"]
-
-    def plot(ax):
-        for run, tracker in curves:
-            ax.plot(tracker["t"], tracker["lateral_error"] * 1000.0, label=_label(run, "tracker.gain_design"))
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("e_y [mm]")
-
-    return Finding(held, verdict, ["gain_design", *names], rows, _figure(plot))
+    return Finding(held, verdict, ["gain_design", *names], rows,
+                   _tracking_plot(runs, lambda r: _label(r, "tracker.gain_design")))
 
 
 def _tracking_plot(runs: list[RunResult], label: Callable[[RunResult], str]) -> bytes:
@@ -384,6 +374,14 @@ def _case(run: RunResult) -> str:
     return run.id.split("-", 1)[1] if "-" in run.id else run.id
 
 
+def _cases(runs: list[RunResult], need: Sequence[str]) -> tuple[dict[str, RunResult], Finding | None]:
+    """The runs by their list case, and the inconclusive finding naming the needed cases that are
+    missing (None when every one is there)."""
+    by = {_case(r): r for r in runs}
+    missing = [n for n in need if n not in by]
+    return by, Finding(None, "runs missing: " + ", ".join(missing), [], []) if missing else None
+
+
 def _task(run: RunResult) -> str | None:
     """Why the run failed its task (report.task_failure), None when it did it."""
     from forklift_cosim.orchestration.campaign.report import task_failure
@@ -412,8 +410,7 @@ def _verdict(held: bool | None) -> str:
 
 
 def analyse_two_pids(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     by = {_case(r): r for r in runs}
     rows: list[Row] = []
@@ -460,8 +457,7 @@ def analyse_two_pids(runs):
 
 
 def analyse_lqi(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     steady, curves = {}, []
     rows: list[Row] = []
@@ -516,8 +512,7 @@ def _rear_axle_zero(plant: dict, after: float) -> tuple[float, float, float]:
 def analyse_nonminimum_phase(runs):
     from forklift_cosim.plant.params import PlantParams
 
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     wheelbase = PlantParams().wheelbase
     rows: list[Row] = []
@@ -568,8 +563,7 @@ def analyse_nonminimum_phase(runs):
 
 
 def analyse_payload_schedule(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     rows: list[Row] = []
     error = {}
@@ -613,8 +607,7 @@ def analyse_tip_over(runs):
     from forklift_cosim.plant import linearise
     from forklift_cosim.plant.params import PlantParams
 
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
     params, profile = PlantParams(), SpeedProfileSettings()
     margin = max(profile.accel_max, profile.decel_max)
@@ -796,13 +789,12 @@ def tracker_bandwidth(speed: float, sample_time: float = 0.02) -> float:
 
 
 def analyse_layer_separation(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
-    by = {_case(r): r for r in runs}
     need = ("nominal", "current_3", "current_1", "current_0.3", "steer_0.3", "steer_0.1")
-    if any(n not in by for n in need):
-        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    by, missing = _cases(runs, need)
+    if missing:
+        return missing
     lag = {n: steer_lag(by[n]) for n in need}
     steer_bw = {n: 1.0 / (2.0 * math.pi * lag[n]) for n in need}
     f_tracker = tracker_bandwidth(1.5)
@@ -865,13 +857,12 @@ def _command_difference(a: RunResult, b: RunResult) -> float:
 
 
 def analyse_lqr_is_mpc(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
-    by = {_case(r): r for r in runs}
     need = ("lqr_1.0", "mpc_1.0", "mpcrate_1.0", "lqr_1.5", "mpc_1.5")
-    if any(n not in by for n in need):
-        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    by, missing = _cases(runs, need)
+    if missing:
+        return missing
     pairs = (("unconstrained, 2 cm, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
              ("unconstrained, 3 cm, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
     rows: list[Row] = []
@@ -898,14 +889,13 @@ def analyse_lqr_is_mpc(runs):
 
 
 def analyse_sharp_bend(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
-    by = {_case(r): r for r in runs}
-    rows: list[Row] = []
     need = ("lqr_fast", "mpc_fast", "lqr_feasible", "lqr_slow", "mpc_slow", "mpc_fast_1500", "lqr_feasible_1500")
-    if any(n not in by for n in need):
-        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    by, missing = _cases(runs, need)
+    if missing:
+        return missing
+    rows: list[Row] = []
     for n in need:
         run = by[n]
         tracker = run.signals("tracker")
@@ -941,14 +931,14 @@ def analyse_sharp_bend(runs):
 
 
 def analyse_qp_solve_time(runs):
-    failed = _failed(runs)
-    if failed:
+    if failed := _failed(runs):
         return failed
-    by, samples = {_case(r): r for r in runs}, {}
-    rows: list[Row] = []
     need = ("cap_400", "cap_10", "cap_3", "straight_400")
-    if any(n not in by for n in need):
-        return Finding(None, "runs missing: " + ", ".join(n for n in need if n not in by), [], [])
+    by, missing = _cases(runs, need)
+    if missing:
+        return missing
+    rows: list[Row] = []
+    samples = {}
     for n in need:
         tracker = by[n].signals("tracker")
         solve = tracker["solve_time"][1:] * 1000.0
