@@ -417,7 +417,7 @@ def _osp_annotations(element: ET.Element) -> list[ET.Element]:
 
 def _seconds(text: str | None, where: str) -> float:
     try:
-        seconds = float(text)  # type: ignore[arg-type]
+        seconds = float(text)  # type: ignore[arg-type]  # None (attribute absent) raises TypeError: caught
     except (TypeError, ValueError):
         raise BadInput(f"{where}: '{text}' is not a time in seconds") from None
     if not math.isfinite(seconds):
