@@ -103,15 +103,15 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
 from pathlib import Path as FilePath
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
-from .path import SpeedProfileSettings, load_path, wrap_angle
-from .tracker_settings import nested, setting
+from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
+from .tracker_settings import check_finite, check_positive_or_none, nested, setting
 
 FLOAT = np.float32
 SAVITZKY_GOLAY = np.array([-21.0, 14.0, 39.0, 54.0, 59.0, 54.0, 39.0, 14.0, -21.0]) / 231.0
@@ -119,20 +119,25 @@ SAVITZKY_GOLAY_HISTORY = 4  # controls sent before the sequence that pad the fil
 
 
 # --- settings ----------------------------------------------------------------------------------------------
+def _weight(default: float, critic: str) -> Any:
+    """The setting of one critic's weight (dimensionless, 0 disables it)."""
+    return setting(default, "1", f"weight of the {critic} critic (0 = off)", min=0.0)
+
+
 @dataclass
 class CriticWeights:
     """Weight of each critic (Nav2's defaults but path_align; see the module docstring). 0 disables a critic."""
 
-    path_align: float = setting(20.0, "1", "weight of the path_align critic (0 = off)", min=0.0)
-    path_follow: float = setting(5.0, "1", "weight of the path_follow critic (0 = off)", min=0.0)
-    path_angle: float = setting(2.2, "1", "weight of the path_angle critic (0 = off)", min=0.0)
-    goal: float = setting(5.0, "1", "weight of the goal critic (0 = off)", min=0.0)
-    goal_angle: float = setting(3.0, "1", "weight of the goal_angle critic (0 = off)", min=0.0)
-    obstacle: float = setting(3.81, "1", "weight of the obstacle critic (0 = off)", min=0.0)
-    constraint: float = setting(4.0, "1", "weight of the constraint critic (0 = off)", min=0.0)
-    path_speed: float = setting(4.0, "1", "weight of the path_speed critic (0 = off)", min=0.0)
-    prefer_forward: float = setting(5.0, "1", "weight of the prefer_forward critic (0 = off)", min=0.0)
-    twirling: float = setting(0.0, "1", "weight of the twirling critic (0 = off)", min=0.0)
+    path_align: float = _weight(20.0, "path_align")
+    path_follow: float = _weight(5.0, "path_follow")
+    path_angle: float = _weight(2.2, "path_angle")
+    goal: float = _weight(5.0, "goal")
+    goal_angle: float = _weight(3.0, "goal_angle")
+    obstacle: float = _weight(3.81, "obstacle")
+    constraint: float = _weight(4.0, "constraint")
+    path_speed: float = _weight(4.0, "path_speed")
+    prefer_forward: float = _weight(5.0, "prefer_forward")
+    twirling: float = _weight(0.0, "twirling")
 
     def validate(self) -> None:
         for f in fields(self):
@@ -160,7 +165,7 @@ class PathMPPISettings:
     steer_rate_max: 1.5 rad/s, lock to lock (2.4 rad) in 1.6 s, within the steer motor's 3 rad/s.
     """
 
-    path: str = setting("s_curve", "", "a built-in path name or a .csv/.json waypoint file")
+    path: str = shared_setting("path")
     batch_size: int = setting(1000, "", "K, rollouts per iteration", min=2)
     time_steps: int = setting(56, "", "T, steps per rollout", min=20, max=1000)
     model_dt: float = setting(0.05, "s", "duration of a rollout step", min=0.0)
@@ -199,11 +204,11 @@ class PathMPPISettings:
     body_rear_overhang: float = setting(0.45, "m", "counterweight behind the steer axle", min=0.0)
     footprint_sample_spacing: float = setting(0.1, "m", "outline sample spacing of the exact footprint check",
                                               min=0.0)
-    speed_profile: SpeedProfileSettings = nested(SpeedProfileSettings)
+    speed_profile: SpeedProfileSettings = shared_setting("speed_profile")
     speed_lookahead: float = setting(0.3, "m", "the profile's acceleration envelope is read this far ahead",
                                      min=0.0)
-    goal_tolerance: float = setting(0.05, "m", "distance to the end that counts as arrived", min=0.0)
-    stop_speed: float = setting(0.05, "m/s", "|v| below this counts as stopped", min=0.0)
+    goal_tolerance: float = shared_setting("goal_tolerance")
+    stop_speed: float = shared_setting("stop_speed")
     publish_trajectory: bool = setting(False, "", "publish the optimal trajectory in optimal_trajectory "
                                        "(costs a rollout per step)")
 
@@ -222,28 +227,19 @@ class PathMPPISettings:
             raise ParameterError("trajectory_point_step", self.trajectory_point_step, "an integer in [1, time_steps]")
         if self.seed < 0:
             raise ParameterError("seed", self.seed, "an integer >= 0")
-        for name in ("model_dt", "temperature", "speed_std", "steer_rate_std", "speed_max", "accel_max",
-                     "steer_rate_max", "lateral_accel_max", "costmap_resolution", "inflation_radius",
-                     "cost_scaling", "collision_cost", "body_width", "footprint_sample_spacing",
-                     "goal_tolerance", "stop_speed"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
-        for name in ("gamma", "steer_time_constant", "speed_time_constant", "critical_cost",
-                     "body_rear_overhang", "speed_lookahead"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ParameterError(name, value, "a finite value >= 0")
+        check_finite(self, ("model_dt", "temperature", "speed_std", "steer_rate_std", "speed_max", "accel_max",
+                            "steer_rate_max", "lateral_accel_max", "costmap_resolution", "inflation_radius",
+                            "cost_scaling", "collision_cost", "body_width", "footprint_sample_spacing",
+                            "goal_tolerance", "stop_speed"), positive=True)
+        check_finite(self, ("gamma", "steer_time_constant", "speed_time_constant", "critical_cost",
+                            "body_rear_overhang", "speed_lookahead"), positive=False)
         if not (isinstance(self.speed_min, (int, float)) and math.isfinite(self.speed_min) and self.speed_min < 0.0):
             raise ParameterError("speed_min", self.speed_min, "a finite value < 0 (the reverse speed limit)")
         if self.model_dt > 0.5:
             raise ParameterError("model_dt", self.model_dt, "(0, 0.5] s")
         if not 0.005 <= self.costmap_resolution <= 1.0:
             raise ParameterError("costmap_resolution", self.costmap_resolution, "[0.005, 1] m")
-        for name in ("wheelbase", "steer_angle_max"):
-            value = getattr(self, name)
-            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
+        check_positive_or_none(self, ("wheelbase", "steer_angle_max"))
         if not isinstance(self.obstacles, str):
             raise ParameterError("obstacles", self.obstacles, "a string: JSON polygons, a .json file or ''")
         self.weights.validate()
@@ -432,11 +428,11 @@ class Footprint:
         pitch = length / count
         self.circle_offsets = (-rear + pitch * (np.arange(count) + 0.5)).astype(FLOAT)
         self.circle_radius = float(math.hypot(0.5 * pitch, half_width))
-        outline = []
+        sides = []
         for start, end in zip(self._corners_local(), np.roll(self._corners_local(), -1, axis=0)):
             samples = max(1, math.ceil(np.hypot(*(end - start)) / spacing))
-            outline.append(start + (np.arange(samples)[:, None] / samples) * (end - start))
-        outline = np.concatenate(outline).astype(FLOAT)
+            sides.append(start + (np.arange(samples)[:, None] / samples) * (end - start))
+        outline = np.concatenate(sides).astype(FLOAT)
         owner = np.clip(np.floor((outline[:, 0] + rear) / pitch).astype(int), 0, count - 1)
         self.outline_slices = [(outline[owner == k, 0], outline[owner == k, 1]) for k in range(count)]
 
@@ -1069,7 +1065,7 @@ class PathMPPITracker:
         history = self._history(v)
         state = ((x, y, yaw), v, steer_angle, last_speed, last_steer, dt)
         for _ in range(st.iteration_count):
-            costs, weights = self._iterate(context, state, history)
+            costs, weights = self._iterate(self._sequence, context, state, history)
         # The control cost is tiny next to collision_cost, and may be negative.
         blocked = self.costmap is not None and costs.min() >= 0.5 * st.collision_cost
         if blocked:  # stop where the truck is, steer held; start afresh from rest
@@ -1077,9 +1073,9 @@ class PathMPPITracker:
         speed_ref, steer_rate = (float(u) for u in self._sequence[:, 0])
         steer_ref = last_steer + steer_rate * dt  # within the stops: _constrain saw to it
         if st.publish_trajectory:
-            self.optimal_trajectory = self._optimal_trajectory(state, proj.direction)
+            self.optimal_trajectory = self._optimal_trajectory(self._sequence, state, proj.direction)
         self._send(speed_ref, steer_rate, steer_ref, dt)
-        self._shift(dt)
+        self._sequence = self._shifted(self._sequence, dt)
         return MPPIOutput(steer_ref, speed_ref, proj.e_y, e_theta, progress, False, proj.curvature, proj.index,
                           proj.segment, float(1.0 / np.sum(weights**2)), float(costs.min()), float(costs.mean()),
                           blocked)
@@ -1107,11 +1103,12 @@ class PathMPPITracker:
                              (float(schedule_x[-1]), float(schedule_y[-1])), schedule_x, schedule_y, free,
                              blocked, stride, st, self.costmap, self.footprint)
 
-    def _iterate(self, context, state, history):
-        """One MPPI iteration on self._sequence: noise, bound, roll out, cost, softmax, average, smooth."""
+    def _iterate(self, sequence: np.ndarray, context, state, history):
+        """One MPPI iteration on `sequence` (self._sequence), which it replaces: noise, bound, roll out, cost,
+        softmax, average, smooth."""
         st = self.settings
         pose, v, steer_angle, last_speed, last_steer, dt = state
-        nominal = self._sequence.T[:, :, None].astype(FLOAT)  # (T, 2, 1)
+        nominal = sequence.T[:, :, None].astype(FLOAT)  # (T, 2, 1)
         controls = self._rng.standard_normal((st.time_steps, 2, st.batch_size), dtype=FLOAT)
         controls *= self._std
         controls += nominal
@@ -1157,17 +1154,17 @@ class PathMPPITracker:
         while len(self._sent) > 1 and self._sent[1][0] >= horizon:
             self._sent.pop(0)
 
-    def _shift(self, dt: float) -> None:
-        """Advance the warm start by dt: u(t) <- u(t + dt/model_dt steps), the last value held."""
+    def _shifted(self, sequence: np.ndarray, dt: float) -> np.ndarray:
+        """The warm start advanced by dt: u(t) <- u(t + dt/model_dt steps), the last value held."""
         steps = self.settings.time_steps
         grid = np.arange(steps, dtype=float)
         shifted = np.minimum(grid + dt / self.settings.model_dt, steps - 1)
-        self._sequence = np.stack([np.interp(shifted, grid, row) for row in self._sequence])
+        return np.stack([np.interp(shifted, grid, row) for row in sequence])
 
-    def _optimal_trajectory(self, state, direction) -> np.ndarray:
-        """(T, 2) front-axle positions of the optimal sequence rolled out from the measured state."""
+    def _optimal_trajectory(self, sequence: np.ndarray, state, direction) -> np.ndarray:
+        """(T, 2) front-axle positions of the optimal `sequence` rolled out from the measured state."""
         pose, v, steer_angle, last_speed, last_steer, dt = state
-        controls = self._sequence.T[:, :, None].astype(FLOAT)
+        controls = sequence.T[:, :, None].astype(FLOAT)
         references = self.model.bound(controls, last_speed, last_steer, dt)
         rollout = self.model.rollout(pose, v, steer_angle, controls, references, direction)
         return np.column_stack([rollout.x[:, 0], rollout.y[:, 0]]).astype(float)

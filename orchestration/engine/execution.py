@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
@@ -120,9 +121,11 @@ class Execution:
     def __init__(self, system: SystemSpec, *, fmu_dir: Path | None = None, jacobi: bool | None = None,
                  simulator_factory: Callable[[str, Path], Simulator] = FmiSimulator,
                  warn: Callable[[str], None] | None = None,
-                 scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None):
+                 scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
+                 drawing: SceneDrawing | None = None):
         self.system = system
         self._scene = scene
+        self._drawing = drawing
         self.fmu_dir = Path(fmu_dir) if fmu_dir is not None else fmu_dir_default()
         self.jacobi = system.algorithm == "jacobi" if jacobi is None else jacobi
         self.warnings: list[str] = []
@@ -203,15 +206,15 @@ class Execution:
         event_targets = {(e.instance, e.variable) for e in system.events}
         for name, simulator in self.simulators.items():
             for input_name in simulator.input_names:
-                key = (name, input_name)
-                if key not in connected and input_name not in self.input_starts[name] and key not in event_targets:
+                pair = (name, input_name)
+                if pair not in connected and input_name not in self.input_starts[name] and pair not in event_targets:
                     self.warn(f"{system.source}: input {name}.{input_name} is not connected; it keeps its start "
                               f"value {simulator.variables[input_name].start}")
         self.links = []
         for connection in system.connections:
-            source, target = self.simulators[connection.source], self.simulators[connection.target]
-            self.links.append(Link(index[connection.source], source.output_names.index(connection.source_var),
-                                   index[connection.target], target.input_names.index(connection.target_var)))
+            producer, consumer = self.simulators[connection.source], self.simulators[connection.target]
+            self.links.append(Link(index[connection.source], producer.output_names.index(connection.source_var),
+                                   index[connection.target], consumer.input_names.index(connection.target_var)))
         self.actions = [self._action(event, index) for event in system.events]
         for event in system.events:
             if event.time_ns >= system.stop_time_ns:
@@ -324,7 +327,7 @@ class Execution:
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
             attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
-            scene=self.scene(),
+            scene=self.scene(), drawing=self._drawing,
         )
 
     def _attachment_name(self) -> str:
@@ -335,7 +338,7 @@ class Execution:
 
     def scene(self) -> dict:
         """What the trace's 3D view draws: the plant, and what the application's scene gives."""
-        scene: dict[str, Any] = {"path": None, "pallet": None, "plant": self.plant}
+        scene: dict[str, Any] = {"path": None, "plant": self.plant}
         if self._scene is not None:
             scene.update(self._scene(self.simulators))
         return scene

@@ -8,12 +8,14 @@ Layout of the file (docs/architecture.md, "Traces"):
 - `/signals/<component>`: JSON {"t": s, "<var>": value, ...} per recorded step, inputs then
   outputs; its JSON schema gives every variable's unit (a "unit" keyword and the description);
   non-finite values are written as null (JSON has no NaN) and read back as NaN by trace.py;
-- `/tf` (foxglove.FrameTransform map -> base_link) and `/scene` (foxglove.SceneUpdate: the
-  truck with its forks at their current height, plus the lines given to add_line), both at
+- `/tf` (foxglove.FrameTransform map -> base_link, the plant's pose) and `/scene`
+  (foxglove.SceneUpdate: what the run's drawing draws of the plant, e.g. the forklift's truck
+  with its forks at their current height, plus the lines given to add_line), both at
   `scene_rate_hz` from the plant's steps;
-- `/scene/static` (foxglove.SceneUpdate): the path and the pallet, once, at t = 0. They live on
-  their own topic because Foxglove restores only the latest message of each topic after a
-  seek: on /scene they would vanish; on their own topic that latest message is them;
+- `/scene/static` (foxglove.SceneUpdate): the path and what the drawing adds (the forklift's
+  pallet), once, at t = 0. They live on their own topic because Foxglove restores only the
+  latest message of each topic after a seek: on /scene they would vanish; on their own topic
+  that latest message is them;
 - `/events` (foxglove.Log): scenario events, warnings and errors, and the final status.
 Every message has log_time = publish_time = simulation time [ns].
 
@@ -41,7 +43,7 @@ import mimetypes
 import os
 from pathlib import Path
 from math import gcd
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import orjson
 from mcap.writer import CompressionType, Writer
@@ -60,7 +62,6 @@ EVENTS_TOPIC = "/events"
 
 DEFAULT_RECORD_PERIOD_NS = 10_000_000  # 100 Hz
 POSE_OUTPUTS = ("x", "y", "yaw")
-FORK_HEIGHT_OUTPUT = "fork_height"
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 _STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
@@ -120,13 +121,13 @@ def default_writer_factory() -> Callable:
 
 
 class _PlantView:
-    """Where the plant's pose and fork height sit in its output list."""
+    """Where the plant's pose sits in its output list, and what draws the plant (the run's drawing)."""
 
-    def __init__(self, component: ComponentInfo):
+    def __init__(self, component: ComponentInfo, drawing: foxglove.SceneDrawing, tf_channel: int):
+        self.tf_channel = tf_channel
         outputs = component.output_names
         self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
-        self.fork_index = outputs.index(FORK_HEIGHT_OUTPUT) if FORK_HEIGHT_OUTPUT in outputs else None
-        self.shape = foxglove.TruckShape.from_parameters(component.parameters)
+        self.body = drawing.body(component)
 
     @staticmethod
     def has_pose(component: ComponentInfo) -> bool:
@@ -140,9 +141,9 @@ class McapRecorder(Observer):
         components not named are recorded every max(1, round(record_period_ns / period)) steps,
         i.e. about 100 Hz by default: a 10 kHz loop every 100th step, 50-100 Hz loops every step.
     scene_rate_hz: rate of /tf and /scene, taken from the plant's steps.
-    plant_component: the component whose outputs x, y, yaw [m, m, rad] and fork_height [m]
-        pose the truck; the run's scene["plant"] overrides it when set. Without such a component
-        there is no /tf and no truck.
+    plant_component: the component whose outputs x, y, yaw [m, m, rad] pose base_link (and
+        which the run's drawing draws there); the run's scene["plant"] overrides it when set.
+        Without such a component there is no /tf and no body.
     chunk_size: uncompressed bytes per zstd chunk: what a crash can lose.
     writer_factory: (path, chunk_size) -> the writer; default: the Foxglove SDK's (SdkWriter, the
         faster, benchmarks/recording_sdk.py) when installed, else the `mcap` package's (McapFileWriter).
@@ -172,7 +173,7 @@ class McapRecorder(Observer):
         self.plant_component = plant_component
         self.chunk_size = chunk_size
         self.writer_factory = writer_factory or default_writer_factory()
-        self._writer = None
+        self._writer: Any = None  # the writer_factory's (duck-typed: McapFileWriter, SdkWriter, ...) once started
         self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
         self._handlers: list[Callable] = []
         self._initial_writers: dict[int, Callable] = {}
@@ -192,12 +193,12 @@ class McapRecorder(Observer):
             if name not in names:
                 raise ValueError(f"decimation names unknown component '{name}'; components: {', '.join(names)}")
         requested = run.scene.get("plant")
-        name = requested or self.plant_component
-        if name not in names:
+        plant_name = requested or self.plant_component
+        if plant_name not in names:
             if requested:
                 raise ValueError(f"scene plant '{requested}' is not a component; components: {', '.join(names)}")
             return None
-        index = names.index(name)
+        index = names.index(plant_name)
         return index if _PlantView.has_pose(run.components[index]) else None
 
     def _plan(self, run: RunInfo) -> tuple[int | None, dict[int, tuple[int, int, int]]]:
@@ -225,11 +226,11 @@ class McapRecorder(Observer):
         plant, plan = self._plan(run)
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
+        drawing = run.drawing or foxglove.SceneDrawing()
         static = []
         if run.scene.get("path"):
             static.append(foxglove.path_entity(0, run.scene["path"]))
-        if run.scene.get("pallet"):
-            static.append(foxglove.pallet_entity(0, run.scene["pallet"]))
+        static += drawing.static_entities(run.scene)
 
         self._partial = None if self.path is None else partial_path(Path(self.path))  # None: a live view
         try:
@@ -260,7 +261,7 @@ class McapRecorder(Observer):
         self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
         self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
         self._handlers = [self._ignore] * len(run.components)
-        self._initial_writers: dict[int, Callable] = {}
+        self._initial_writers = {}
         for index, (call_every, signal_stride, scene_stride) in plan.items():
             component = run.components[index]
             write_signals = None
@@ -277,8 +278,8 @@ class McapRecorder(Observer):
             if index == plant:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
                 self._handlers[index] = self._plant_writer(
-                    _PlantView(component), write_signals, signal_stride, scene_stride)
-            else:
+                    _PlantView(component, drawing, self._tf_channel), write_signals, signal_stride, scene_stride)
+            elif write_signals is not None:  # always: a component is planned for its signals or as the plant
                 self._handlers[index] = write_signals
         if static:
             self._write(channel(STATIC_SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA), 0, foxglove.scene_update(static))
@@ -318,12 +319,13 @@ class McapRecorder(Observer):
 
     def _write_scene(self, t_ns: int, plant: _PlantView, outputs: Sequence[float]) -> None:
         x, y, yaw = (float(outputs[i]) for i in plant.pose_indices)
-        fork_height = float(outputs[plant.fork_index]) if plant.fork_index is not None else 0.0
-        if not all(math.isfinite(value) for value in (x, y, yaw, fork_height)):
+        if not all(math.isfinite(value) for value in (x, y, yaw)):
             return  # a diverged plant: the signals show it; Foxglove cannot draw NaN
-        self._write(self._tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
-        entities = [foxglove.truck_entity(t_ns, fork_height, plant.shape)]
-        entities += [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
+        body = plant.body(t_ns, outputs) if plant.body is not None else []
+        if body is None:
+            return  # the drawing cannot draw these outputs (non-finite)
+        self._write(plant.tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
+        entities = body + [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
 
     def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:

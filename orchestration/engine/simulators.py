@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError, SimulationTerminated
 from forklift_cosim.orchestration.engine.system import suggest
@@ -92,8 +92,9 @@ def _shared_callbacks():
     return callbacks
 
 
-_FROM_C = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
-           "String": lambda value: value.decode("utf-8", "replace") if value else ""}
+_FROM_C: dict[str, Callable[[Any], Any]] = {
+    "Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
+    "String": lambda value: value.decode("utf-8", "replace") if value else ""}
 
 
 @dataclass(frozen=True)
@@ -260,6 +261,7 @@ class FmiSimulator(Simulator):
         self.archive = FmuArchive.open(fmu_path)
         self.model_name = self.archive.description.modelName
         self.variables = self.archive.variables
+        self.fixed_step = self.archive.fixed_step
         self._fmu = None
         self._fatal = False
         self._messages: deque[str] = deque(maxlen=20)
@@ -271,10 +273,6 @@ class FmiSimulator(Simulator):
         if experiment is None or not experiment.stepSize:
             return None
         return round(float(experiment.stepSize) * 1e9)
-
-    @property
-    def fixed_step(self) -> bool:
-        return self.archive.fixed_step
 
     def configure(self, input_names, output_names):
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference

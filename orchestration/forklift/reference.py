@@ -30,6 +30,7 @@ class InProcessSimulator(Simulator):
     """An FMU class instantiated directly in this interpreter."""
 
     supported_types = ("Real",)  # its step moves Reals only, as the monolithic reference needs
+    instance: FmuBase  # made by initialize()
 
     def __init__(self, name: str, model_name: str):
         self.name, self.model_name = name, model_name
@@ -79,7 +80,7 @@ class InProcessSimulator(Simulator):
     def get_string(self, name):
         return str(self.instance.value(name))
 
-    def terminate(self):
-        self.instance = None
+    def terminate(self) -> None:
+        self.instance = None  # type: ignore[assignment]  # released: nothing steps a terminated simulator
 
 
