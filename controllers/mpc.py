@@ -56,7 +56,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import MISSING, dataclass, field, fields, replace
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import osqp
@@ -67,7 +67,7 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 from .lqr import bracket, dlqr
 from .path import SpeedProfileSettings, tip_lateral_accel, wrap_angle
 from .path_lqr import PathLQRSettings, PathLQRTracker, SteadyTurn
-from .tracker_settings import setting
+from .tracker_settings import check_finite, setting
 
 _LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
 # PathLQR settings the MPC does not take: it has no e_y share cap and no alternative gain designs
@@ -168,10 +168,7 @@ class PathMPCSettings:
             value = getattr(self, name)
             if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
                 raise ParameterError(name, value, "a value > 0 (None or math.inf for none)")
-        for name in ("slack_weight", "slack_scale"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ParameterError(name, value, "a finite value > 0")
+        check_finite(self, ("slack_weight", "slack_scale"), positive=True)
         for name in ("eps_abs", "eps_rel"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 < value <= 0.1):
@@ -235,7 +232,7 @@ class TerminalCostSchedule:
     interpolated terminal cost is a valid one. Forward and reverse speeds are not blended.
     """
 
-    def __init__(self, schedule, design, Q, R):
+    def __init__(self, schedule, design: Callable[[float, float], tuple[np.ndarray, np.ndarray]], Q, R):
         self.speed_floor = schedule.speed_floor
         self.payloads = schedule.payloads
         self._forward = tuple(v for v in schedule.speeds if v > 0.0)
@@ -281,7 +278,7 @@ class _Family(NamedTuple):
 
     offset: int
     size: int
-    count: int
+    count: int  # type: ignore[assignment]  # shadows tuple.count, which nothing here calls
 
 
 class PathMPCTracker:
@@ -323,7 +320,9 @@ class PathMPCTracker:
         row = 0
 
         def add(r, c, v=1.0):
-            rows.append(r), cols.append(c), vals.append(v)
+            rows.append(r)
+            cols.append(c)
+            vals.append(v)
 
         # Dynamics: x_0 = x_hat; x_k+1 - Ad_k x_k - Bd_k u_k = c_k. Ad, Bd dense (values set each step).
         self._dyn = _Family(row, n, N + 1)
@@ -375,17 +374,25 @@ class PathMPCTracker:
         p_rows, p_cols, p_vals = [], [], []
         for k in range(N):
             for i in range(n):
-                p_rows.append(k * n + i), p_cols.append(k * n + i), p_vals.append(Q[i, i])
+                p_rows.append(k * n + i)
+                p_cols.append(k * n + i)
+                p_vals.append(Q[i, i])
         self._pn_entries = []
         for j in range(n):
             for i in range(j + 1):
                 self._pn_entries.append((i, j, len(p_vals)))
-                p_rows.append(N * n + i), p_cols.append(N * n + j), p_vals.append(1.0 if i == j else 0.0)
+                p_rows.append(N * n + i)
+                p_cols.append(N * n + j)
+                p_vals.append(1.0 if i == j else 0.0)
         for k in range(N):
-            p_rows.append(self._u.offset + k), p_cols.append(self._u.offset + k), p_vals.append(R)
+            p_rows.append(self._u.offset + k)
+            p_cols.append(self._u.offset + k)
+            p_vals.append(R)
         slack_quadratic = st.slack_weight / st.slack_scale
         for k in range(N):
-            p_rows.append(self._s.offset + k), p_cols.append(self._s.offset + k), p_vals.append(slack_quadratic)
+            p_rows.append(self._s.offset + k)
+            p_cols.append(self._s.offset + k)
+            p_vals.append(slack_quadratic)
         if np.abs(Q - np.diag(np.diag(Q))).max() > 0.0:
             raise ParameterError("Q", Q.tolist(), "diagonal (Bryson weights)")
         order = sparse.coo_matrix((np.arange(1, len(p_vals) + 1, dtype=float), (p_rows, p_cols)),
@@ -479,7 +486,7 @@ class PathMPCTracker:
         self._last_y: np.ndarray | None = None
         self.prediction: dict | None = None  # the last solved plan (speeds, steer, bounds), for tests and views
         self._rho = RHO
-        self._rho_pending = RHO
+        self._rho_pending: float | None = RHO  # the rho to set before the next solve, if any
 
     def get_state(self) -> dict:
         """The mutable state as plain values (for FMU state save): with the warm start (last_z, last_y)
@@ -515,30 +522,32 @@ class PathMPCTracker:
         T = st.sample_time
         sign = 1.0 if v_model > 0.0 else -1.0
         L = self.wheelbase
-        speeds, ff, kappas = [], [], []
+        speed_list: list[float] = []
+        ff_list: list[float] = []
+        kappas: list[float] = []
         s, w = proj.s, abs(v_model)
         end = proj.s + proj.distance_to_stop
         for _ in range(N + 1):
-            speeds.append(sign * w)
+            speed_list.append(sign * w)
             kappa = path.curvature_at(s, segment)
             kappas.append(kappa)
-            ff.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
+            ff_list.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
             target = sigma * path.reference_speed(s, segment, st.speed_lookahead)
             target = min(target, max(end - s, 0.0) / st.stop_time)
             s += w * T
             w = max(st.speed_floor, w + max(-profile.decel_max * T, min(profile.accel_max * T, target - w)))
-        speeds, ff = np.array(speeds), np.array(ff)
+        speeds, ff = np.array(speed_list), np.array(ff_list)
         theta = np.zeros(N + 1)
         if self._dynamic and st.use_feedforward:
-            kappa = np.array(kappas)
+            curvatures = np.array(kappas)
             AB = self._basis(int(sign), payload).at(speeds)
             col = self._steer_column
             a12, a13, b1 = AB[:, 1, 2], AB[:, 1, 3], AB[:, 1, col]
             a32, a33, b3 = AB[:, 3, 2], AB[:, 3, 3], AB[:, 3, col]
-            r = kappa * np.abs(speeds)  # the path's yaw rate
+            r = curvatures * np.abs(speeds)  # the path's yaw rate
             r1, r3 = (speeds - a13) * r, -a33 * r
             det = a12 * b3 - b1 * a32
-            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * kappa
+            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * curvatures
             theta = (r1 * b3 - b1 * r3) / det
         gain = 1.0 / np.cos(ff[:N]) ** 2 if not self._dynamic else np.ones(N)
         return speeds, ff, gain, theta
@@ -685,8 +694,9 @@ class PathMPCTracker:
         if self._rho_pending is not None:  # after reset() or set_state(): the rho that goes with the state
             self.solver.update_settings(rho=self._rho_pending)
             self._rho_pending = None
-        if self._last_z is not None:
-            self.solver.warm_start(x=self._last_z[self._z_shift], y=self._last_y[self._y_shift])
+        last_z, last_y = self._last_z, self._last_y  # set together
+        if last_z is not None and last_y is not None:
+            self.solver.warm_start(x=last_z[self._z_shift], y=last_y[self._y_shift])
         else:
             self.solver.warm_start(x=self._lqr_rollout(c, K, l[box], u[box]), y=np.zeros(self.m))
         result = self.solver.solve(raise_error=False)

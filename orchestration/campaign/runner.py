@@ -13,7 +13,8 @@ from typing import Sequence
 
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
-from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec, load_system
+from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
+from forklift_cosim.orchestration.forklift.app import load_system
 
 from forklift_cosim.orchestration.campaign.spec import (Verdict, Campaign, RunPoint, Run,
                                                         campaign_file, load_campaign)
@@ -60,8 +61,10 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
     from forklift_cosim.orchestration.forklift.app import with_tracker
 
     tracker = point.settings.get("tracker")
+    if tracker is None:
+        return with_tracker(base, None)
     try:
-        return with_tracker(base, tracker.value if tracker else None)
+        return with_tracker(base, tracker.value)
     except BadInput as error:
         raise BadInput(f"{tracker.where}: {error}") from None
 

@@ -30,6 +30,7 @@ class InProcessSimulator(Simulator):
     """An FMU class instantiated directly in this interpreter."""
 
     supported_types = ("Real",)  # its step moves Reals only, as the monolithic reference needs
+    instance: FmuBase  # made by initialize()
 
     def __init__(self, name: str, model_name: str):
         self.name, self.model_name = name, model_name
@@ -69,7 +70,9 @@ class InProcessSimulator(Simulator):
             raise SimulationError(self.name, f"doStep failed: {self.instance.failure}", time)
 
     def get_outputs(self):
-        return self.instance.get_real(self._out_vr)
+        # Python floats, as fmi2GetReal's C doubles arrive: a law's numpy scalar (np.float64) would
+        # otherwise flow on into the other FMUs and make their scalar arithmetic several times slower.
+        return list(map(float, self.instance.get_real(self._out_vr)))
 
     def set_parameter(self, name, value):
         self.instance.set_real([self.variables[name].value_reference], [value])
@@ -77,7 +80,7 @@ class InProcessSimulator(Simulator):
     def get_string(self, name):
         return str(self.instance.value(name))
 
-    def terminate(self):
-        self.instance = None
+    def terminate(self) -> None:
+        self.instance = None  # type: ignore[assignment]  # released: nothing steps a terminated simulator
 
 
