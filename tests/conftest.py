@@ -7,12 +7,13 @@ from pathlib import Path
 
 import pytest
 
-# One BLAS thread per process, set before numpy loads (in the xdist workers and every subprocess, which
-# inherit it). The laws' matrices are tiny: OpenBLAS's threads spinning against the other worker on two
-# cores cost up to ten times the CPU (PathMPCTracker's construction, DARE and expm: 1.6 s -> 0.17 s).
-# Campaign workers already run with one thread (campaign/worker.py WORKER_ENVIRONMENT).
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+from forklift_cosim.orchestration.cli.blas import one_blas_thread
+
+# One BLAS thread per process, as the command line runs (cli/blas.py), set before numpy loads: in the xdist
+# workers, which call the laws directly, and in every subprocess, which inherits it. OpenBLAS's threads
+# spinning against the other worker on two cores cost up to ten times the CPU on the laws' tiny matrices
+# (PathMPCTracker's construction, DARE and expm: 1.6 s -> 0.17 s of CPU, measured on the shared machine).
+one_blas_thread()
 
 
 @pytest.fixture(scope="session")
