@@ -61,7 +61,7 @@ name = "p"
 grid = { payload = [0.0, 500.0, 1000.0] }
 """
 
-# Three runs, one of them long enough (5 s simulated) to be surely running when the test kills it.
+# A run long enough (5 s simulated) to be surely running when the test kills it, then a short one.
 CRASH = """
 [campaign]
 name = "crash"
@@ -70,7 +70,7 @@ stop_time = 0.3
 path = "straight"
 [[scenarios]]
 name = "c"
-list = [{ name = "long", stop_time = 5.0 }, { name = "a" }, { name = "b" }]
+list = [{ name = "long", stop_time = 5.0 }, { name = "after" }]
 """
 
 
@@ -139,8 +139,10 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
 
     threading.Thread(target=crash_the_long_run, daemon=True).start()
     assert run(source, out, fmu_dir, "--workers", "1") == 1
-    records = {name: json.loads(data) for name, (_, data) in metrics_files(out).items()}
-    assert {name: r["status"] for name, r in records.items()} == {"c-long": "crashed", "c-a": "ok", "c-b": "ok"}
+    files = metrics_files(out)
+    records = {name: json.loads(data) for name, (_, data) in files.items()}
+    assert {name: r["status"] for name, r in records.items()} == {"c-long": "crashed", "c-after": "ok"}
+    assert files["c-after"][0] > files["c-long"][0]  # one worker: the next run ran after the crash
     error = records["c-long"]["error"]
     assert "killed by SIGSEGV" in error and "Segmentation fault" in error  # faulthandler's
 
