@@ -1,4 +1,9 @@
-"""Scenario events on the full cascade through FMI: payload and slope changes, fork steps and faults."""
+"""Scenario events on the full cascade through FMI: payload and slope changes, fork steps and faults.
+
+The electrical layer (plant and current loops) runs at 2 kHz instead of 10 kHz: what these tests see is
+mechanical and tracker-level, which the current-loop rate does not change (study c11). Measured at 2 against
+10 kHz, at a fifth of the steps: slope current +89.3 A both, friction current ratio 3.85 against 3.84,
+settled |e_y| 7.5 against 7.6 mm, uncapped swing 0.97 against 0.98 m, fork peak 0.8016 m both."""
 
 from __future__ import annotations
 
@@ -32,8 +37,21 @@ class Signals(Observer):
         return data[:, 0].astype(float), data[:, 1 + info.output_names.index(name)].astype(float)
 
 
+ELECTRICAL = ("plant", "steer_current", "drive_current")
+ELECTRICAL_PERIOD_NS = 500_000  # 2 kHz
+
+
+def forklift(stop, assignments):
+    """The built-in forklift system with the electrical layer at 2 kHz."""
+    system = prepare_system("forklift", stop_time=stop, assignments=assignments)
+    components = tuple(replace(c, period_ns=ELECTRICAL_PERIOD_NS) if c.name in ELECTRICAL else c
+                       for c in system.components)
+    assert sum(c.name in ELECTRICAL for c in components) == len(ELECTRICAL)
+    return replace(system, components=components)
+
+
 def run_with(events, stop=6.0, path="straight"):
-    system = prepare_system("forklift", stop_time=stop, assignments=[f"tracker.path={path}"])
+    system = forklift(stop, [f"tracker.path={path}"])
     system = replace(system, events=tuple(EventSpec(int(t * NS_PER_S), action, target.split(".")[0],
                                                     target.split(".")[1], value, int(duration * NS_PER_S), "test")
                                           for t, action, target, value, duration in events))
@@ -67,7 +85,7 @@ def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
         (0.2, "override", "plant.fork_stuck", True, 0.0),
         (0.3, "override", "fork.height_ref", 0.8, 0.0),
         (2.0, "override", "plant.fork_stuck", False, 0.0),
-    ], stop=6.0)
+    ], stop=4.0)  # released at 2 s, the fork is at 0.8 m by 3.5 s and past its overshoot (measured: 0.8016 m)
     execute(system, signals, fmu_dir)
     t, height = signals.series("plant", "fork_height")
     assert np.ptp(height[(t > 0.2) & (t < 2.0)]) < 1e-3  # jammed: the mast does not move
@@ -80,8 +98,8 @@ def test_stuck_fork_winds_the_loop_up_and_it_recovers_after_release(fmu_dir):
 
 def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
     results = []
-    for scale in (1.0, 4.0):
-        system, signals = run_with([(0.5, "ramp", "plant.steer_friction_scale", scale, 1.0)], stop=5.0,
+    for scale in (1.0, 4.0):  # the s_curve's first bend starts at about 2.5 s (measured ratio over 2-4 s: 3.8)
+        system, signals = run_with([(0.5, "ramp", "plant.steer_friction_scale", scale, 1.0)], stop=4.0,
                                    path="s_curve")
         execute(system, signals, fmu_dir)
         t, current = signals.series("plant", "steer_current")
@@ -91,12 +109,13 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
 
 def test_starting_off_the_path_converges_and_the_uncapped_tracker_limit_cycles(fmu_dir):
     settled = {}
+    # Capped, the 0.3 m offset is gone by 4 s (measured: |e_y| < 8 mm after 4 s); uncapped, the error swings
+    # past the start offset with a period of about 4 s (measured: 0.98 m at 4.5 s, -0.67 m at 6 s).
     for share in (0.8, 0.0):  # the default system's cap, and none
-        system = prepare_system("forklift", stop_time=8.0,
-                                assignments=["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
+        system = forklift(6.0, ["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
         signals = Signals("tracker")
         execute(system, signals, fmu_dir)
         t, e_y = signals.series("tracker", "lateral_error")
-        settled[share] = np.abs(e_y[t > 5.0]).max()
+        settled[share] = np.abs(e_y[t > 4.0]).max()
     assert settled[0.8] < 0.02
     assert settled[0.0] > 0.3  # saturated, slew-limited steer + high-gain LQR: a limit cycle
