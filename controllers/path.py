@@ -30,7 +30,6 @@ from pathlib import Path as FilePath
 from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 
 from forklift_cosim.plant import linearise
 from forklift_cosim.plant.params import GRAVITY, ParameterError, PlantParams
@@ -421,6 +420,10 @@ def _short(value) -> str:
 
 def _spline_segment(points: np.ndarray, direction: int, smoothing: float, spacing: float) -> dict:
     """Spline one direction segment (chord-length parameter) and resample it uniformly in arc length."""
+    # Imported here: scipy.interpolate takes ~0.7 s to import, and only waypoint paths need it
+    # (every FMU and campaign worker process imports this module).
+    from scipy.interpolate import splev, splprep
+
     chords = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
     u = chords / chords[-1]
     degree = min(3, len(points) - 1)
