@@ -3,13 +3,16 @@
 pythonfmu 0.7's export library releases its interpreter state twice at exit (an atexit-registered
 shared_ptr destructor, then an ELF destructor on the dangling pointer). That use-after-free
 happens at every exit, but it aborts the process only when glibc's bins happen to hold the freed
-block, so a plain "the process exits 0" check passes most of the time either way. Valgrind
-reports the invalid access at every exit, so these tests run the exit under valgrind: with the
-bug they fail every time. The FMU loader (fmus/loader/fmu_loader.c) is what keeps them green.
+block ("corrupted double-linked list": 3 of 40 many-instance processes, 2 of 13 long PathMPPI
+campaign workers), so a plain "the process exits 0" check passes most of the time either way.
+Valgrind reports the invalid access at every exit, and so does tests/integration/c/delete_poison.c
+(the stale decrement changes a poisoned, never reused block): with the bug these tests fail every
+time. The FMU loader (fmus/loader/fmu_loader.c) is what keeps them green.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -24,6 +27,8 @@ from fmpy import read_model_description
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
 HOST_SOURCE = Path(__file__).resolve().parents[1] / "interop" / "c" / "fmu_host.c"
+DELETE_POISON_SOURCE = Path(__file__).resolve().parent / "c" / "delete_poison.c"
+DELETE_POISON_EXIT = 97  # delete_poison.c's exit code for a write after delete
 # Uninitialised-value reports are CPython's own (no suppression file): only invalid accesses,
 # invalid frees and mismatched frees count.
 VALGRIND = ["valgrind", "-q", "--undef-value-errors=no", "--error-exitcode=99", "--num-callers=20"]
@@ -108,3 +113,79 @@ def valgrind_reports(stderr: str) -> list[str]:
             reports.append("\n".join(current))
             current = []
     return reports + (["\n".join(current)] if current else [])
+
+
+# --- the exit of a campaign worker, without valgrind ---------------------------------------------
+
+@pytest.fixture(scope="module")
+def delete_poison(tmp_path_factory) -> Path:
+    """tests/integration/c/delete_poison.c compiled: LD_PRELOAD it to fail a process (exit 97) that
+    writes into deleted C++ memory, exit handlers and library destructors included."""
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    library = tmp_path_factory.mktemp("delete_poison") / "delete_poison.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-Wall", "-o", str(library), str(DELETE_POISON_SOURCE),
+                    "-lpthread"], check=True)
+    return library
+
+
+# The failing case of the last studies run (c12_mppi moving_0.3: PathMPPI, 2 kHz electrical layer,
+# 1.2 m/s start), cut to 0.2 s: the double release is at exit, whatever the run's length.
+MPPI_WORKER = """
+[campaign]
+name = "exit"
+[[scenarios]]
+name = "c12_mppi"
+stop_time = 0.2
+path = "s_curve"
+tracker = "mppi"
+seed = 1
+rates = { plant = 2000, steer_current = 2000, drive_current = 2000 }
+set = { "tracker.temperature" = 0.3, "tracker.approach_distance" = 0.3, "plant.v0" = 1.2 }
+"""
+
+
+def test_a_campaign_worker_running_pathmppi_writes_no_deleted_memory_at_exit(delete_poison, fmu_dir, tmp_path,
+                                                                              monkeypatch):
+    from forklift_cosim.orchestration import campaign as cp
+    from forklift_cosim.orchestration.campaign.worker import execute_run
+
+    source = tmp_path / "exit.toml"
+    source.write_text(MPPI_WORKER)
+    campaign, runs = cp.prepare(source, fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+    (task,) = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+    monkeypatch.setenv("LD_PRELOAD", str(delete_poison))  # the worker process inherits it
+    record = execute_run(task)
+    assert record["status"] == "ok", record["error"]  # with the bug: crashed, exited with code 97
+
+
+ONE_INSTANCE = """
+    import sys
+    from pathlib import Path
+    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+    simulator = FmiSimulator("pid", Path(sys.argv[1]))
+    simulator.configure([], [])
+    simulator.initialize({}, {}, 0.0)
+    simulator.do_step(0.0, 0.01)
+    simulator.terminate()
+    print("done")
+"""
+
+
+def test_the_exit_check_fails_every_time_without_the_loader(delete_poison, fmu_dir, tmp_path):
+    """The control: the same PID FMU with pythonfmu 0.7's own library as its binary (no loader)."""
+    import pythonfmu
+
+    if not pythonfmu.__version__.startswith("0.7."):
+        pytest.skip(f"the double release at exit is pythonfmu 0.7's; this is {pythonfmu.__version__}")
+    bare = tmp_path / "PID.fmu"
+    with zipfile.ZipFile(fmu_dir / "PID.fmu") as original, zipfile.ZipFile(bare, "w") as copy:
+        for item in original.infolist():
+            name = "binaries/linux64/pythonfmu-export.so" if item.filename == "binaries/linux64/PID.so" else item.filename
+            copy.writestr(item, original.read(name))
+    script = textwrap.dedent(ONE_INSTANCE)
+    for fmu, code in ((fmu_dir / "PID.fmu", 0), (bare, DELETE_POISON_EXIT), (bare, DELETE_POISON_EXIT)):
+        done = subprocess.run([sys.executable, "-c", script, str(fmu)], capture_output=True, text=True, timeout=120,
+                              env={**os.environ, "LD_PRELOAD": str(delete_poison)})
+        assert "done" in done.stdout and done.returncode == code, (fmu, done.returncode, done.stderr[-2000:])
+    assert "a 128-byte block was written at offset 8 after delete" in done.stderr  # pythonfmu's control block
