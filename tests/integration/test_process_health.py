@@ -3,8 +3,9 @@
 pythonfmu 0.7's export library releases its interpreter state twice at exit (an atexit-registered
 shared_ptr destructor, then an ELF destructor on the dangling pointer). That use-after-free
 happens at every exit, but it aborts the process only when glibc's bins happen to hold the freed
-block ("corrupted double-linked list": 3 of 40 many-instance processes, 2 of 13 long PathMPPI
-campaign workers), so a plain "the process exits 0" check passes most of the time either way.
+block ("corrupted double-linked list": 3 of 40 many-instance processes; 2 of 14 long PathMPPI
+campaign workers of a studies run on FMUs built without the loader), so a plain "the process exits 0"
+check passes most of the time either way.
 Valgrind reports the invalid access at every exit, and so does tests/integration/c/delete_poison.c
 (the stale decrement changes a poisoned, never reused block): with the bug these tests fail every
 time. The FMU loader (fmus/loader/fmu_loader.c) is what keeps them green.
