@@ -44,6 +44,7 @@ from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
+from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing
 
 TICK_NS = 100_000  # the default cascade's base tick (10 kHz)
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
@@ -110,7 +111,8 @@ class IdleSimulator(FmiSimulator):
 def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimulator, metrics=True, extra=()):
     clock = LoopClock()
     observers = [clock, *([MetricsObserver()] if metrics else []), *extra]
-    execution = Execution(system, fmu_dir=directory, simulator_factory=factory)
+    # the truck drawn as `forklift-cosim run` draws it (the recording's scene)
+    execution = Execution(system, fmu_dir=directory, simulator_factory=factory, drawing=ForkliftDrawing())
     if record is not None:
         observers.append(McapRecorder(record, plant_component=execution.plant))
     execution.run(observers=observers)
