@@ -9,7 +9,8 @@ own. Figures per N: median and p99 of the whole step [ms], of its QP part (updat
 iterations (median, p99, max) and the steps that fell back. PathLQR's step on the same inputs is
 the baseline. Modes: "inprocess" (the law as a Python object) and "fmi" (the built PathMPC.fmu and
 PathLQR.fmu through fmpy's FMU2Slave, as the master calls them: setReal of the 7 tracker inputs,
-doStep, getReal of the outputs; the issue's aim, median <= 2 ms and p99 <= 5 ms at N = 20).
+doStep, getReal of the Real outputs and, for PathMPC, getInteger of iterations and fallback; the
+issue's aim, median <= 2 ms and p99 <= 5 ms at N = 20).
 
 Each step's wall time comes with its thread CPU time (time.thread_time): a step whose wall time is
 far above its CPU time was preempted by the host's other processes, not slow. "over_5ms" counts the
@@ -32,7 +33,7 @@ import time
 
 import numpy as np
 
-from forklift_cosim.controllers.mpc import PathMPCSettings, PathMPCTracker
+from forklift_cosim.controllers.mpc import FALLBACK_NONE, PathMPCSettings, PathMPCTracker
 from forklift_cosim.controllers.path import SpeedProfileSettings
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 
@@ -75,7 +76,7 @@ def replay_inprocess(tracker, inputs) -> dict:
             "qp": _ms([o.solve_time for o in outs if not o.done]),
             "iterations": {"median": float(np.median(iterations)), "p99": float(np.percentile(iterations, 99)),
                            "max": int(iterations.max())},
-            "fallback_steps": int(sum(o.fallback > 0 for o in outs)),
+            "fallback_steps": int(sum(o.fallback != FALLBACK_NONE for o in outs)),
         })
     return result
 
@@ -105,8 +106,10 @@ def replay_fmi(tracker, inputs) -> dict:
             slave.setBoolean([refs["report_solve_time"]], [True])
         slave.exitInitializationMode()
         inputs_vr = [refs[n] for n in ("x", "y", "yaw", "v", "steer_angle", "payload_mass", "fork_height")]
-        names = ["progress"] + (["solve_time", "iterations", "fallback"] if name == "PathMPC" else [])
+        names = ["progress"] + (["solve_time"] if name == "PathMPC" else [])
         outputs_vr = [refs[n] for n in names]
+        # PathMPC's iterations (Integer) and fallback (Enumeration): one getInteger, as the master makes.
+        integers_vr = [refs["iterations"], refs["fallback"]] if name == "PathMPC" else []
         done_vr = [refs["done"]]  # a Boolean, read outside the timed cycle
         walls, cpus, rows = [], [], []
         t = 0.0
@@ -115,9 +118,10 @@ def replay_fmi(tracker, inputs) -> dict:
             slave.setReal(inputs_vr, [x, y, yaw, v, steer, payload, 0.0])
             slave.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             row = slave.getReal(outputs_vr)
+            counts = slave.getInteger(integers_vr) if integers_vr else []
             walls.append(time.perf_counter() - t0)
             cpus.append(time.thread_time() - c0)
-            rows.append([float(slave.getBoolean(done_vr)[0]), *row[1:]])
+            rows.append([float(slave.getBoolean(done_vr)[0]), *row[1:], *counts])
             t += dt
         slave.terminate()
         slave.freeInstance()
@@ -129,7 +133,7 @@ def replay_fmi(tracker, inputs) -> dict:
             "qp": _ms([r[1] for _, r in live]),
             "iterations": {"median": float(np.median(iterations)), "p99": float(np.percentile(iterations, 99)),
                            "max": int(iterations.max())},
-            "fallback_steps": int(sum(r[3] > 0 for r in rows)),
+            "fallback_steps": int(sum(r[3] != FALLBACK_NONE for r in rows)),
         })
         # Are the slowest steps the ones with the most iterations? Their iterations against the median.
         slowest = sorted(live, key=lambda item: item[0])[-max(1, len(live) // 100):]

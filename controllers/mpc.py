@@ -83,9 +83,28 @@ def _shared(name: str):
     return field(default=f.default, metadata=f.metadata)
 
 
-FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 0, 1, 2
 RHO = 0.1  # OSQP's default initial ADMM step size (adapted during the solves)
+# Where a step's steer came from, with its code 1..3: the value of the FMU's Enumeration `fallback`.
 FALLBACKS = ("none", "shifted", "lqr")
+FALLBACK_DESCRIPTIONS = ("the QP's plan (solved)", "the last solved plan, shifted by the steps since",
+                         "PathLQR's move on the same state (no plan young enough)")
+FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR = 1, 2, 3
+# OSQP's status values (osqp.SolverStatus, OSQP_ prefix dropped) are 1..11 in this order: the values of
+# the FMU's Enumeration `solver_status`. Checked against the installed osqp at import.
+SOLVER_STATUSES = ("solved", "solved_inaccurate", "primal_infeasible", "primal_infeasible_inaccurate",
+                   "dual_infeasible", "dual_infeasible_inaccurate", "max_iter_reached", "time_limit_reached",
+                   "non_cvx", "sigint", "unsolved")
+SOLVER_STATUS_DESCRIPTIONS = (
+    "solved to eps_abs/eps_rel", "solved to 10x the tolerances (used; the hard constraints are clipped after)",
+    "primal infeasible (fallback)", "primal infeasible, inaccurate (fallback)", "dual infeasible (fallback)",
+    "dual infeasible, inaccurate (fallback)", "max_iter reached (fallback)", "time_limit reached (fallback)",
+    "non-convex problem (fallback)", "interrupted by SIGINT (fallback)",
+    "no QP solved at this step: before the first step, or the path is done")
+_OSQP_STATUSES = tuple(s.name.removeprefix("OSQP_").lower() for s in sorted(osqp.SolverStatus, key=int))
+if _OSQP_STATUSES != SOLVER_STATUSES or sorted(int(s) for s in osqp.SolverStatus) != list(range(1, 12)):
+    raise ImportError(f"osqp {osqp.__version__}: its SolverStatus {_OSQP_STATUSES} is not the 1..11 of "
+                      "controllers/mpc.py SOLVER_STATUSES")
+SOLVER_UNSOLVED = int(osqp.SolverStatus.OSQP_UNSOLVED)
 # "Solved inaccurate" meets OSQP's tolerances x10; the hard constraints are clipped after it anyway.
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 
@@ -271,8 +290,8 @@ class MPCOutput(NamedTuple):
     gain_speed: float  # m/s, the model's speed at the first step
     solve_time: float  # s, QP update + solve (wall clock)
     iterations: int  # OSQP iterations
-    solver_status: int  # OSQP status value (1 = solved; see osqp.SolverStatus)
-    fallback: int  # 0 none, 1 shifted previous plan, 2 LQR (FALLBACKS)
+    solver_status: int  # OSQP status value 1..11 (SOLVER_STATUSES; SOLVER_UNSOLVED when no QP was solved)
+    fallback: int  # 1 none, 2 shifted previous plan, 3 LQR (FALLBACKS)
     max_slack: float  # rad, largest lateral-acceleration slack of the plan (0: constraint kept)
 
 
@@ -570,7 +589,8 @@ class PathMPCTracker:
             self._held_steer = max(-self.steer_angle_max, min(self.steer_angle_max, steer_angle))
         if self._done:
             return MPCOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0,
-                             self._integral, proj.index, proj.segment, 0.0, 0.0, 0, 0, FALLBACK_NONE, 0.0)
+                             self._integral, proj.index, proj.segment, 0.0, 0.0, 0, SOLVER_UNSOLVED, FALLBACK_NONE,
+                             0.0)
 
         L = self.wheelbase
         gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor

@@ -4,8 +4,9 @@ shared ones and the MPC's own); the host's Python needs osqp (README, "What a ho
 
 from __future__ import annotations
 
-from forklift_cosim.controllers.mpc import PathMPCSettings, PathMPCTracker
-from forklift_cosim.fmus.base import OUTPUT, real
+from forklift_cosim.controllers.mpc import (FALLBACK_DESCRIPTIONS, FALLBACKS, SOLVER_STATUS_DESCRIPTIONS,
+                                            SOLVER_STATUSES, PathMPCSettings, PathMPCTracker)
+from forklift_cosim.fmus.base import OUTPUT, Var, real
 from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, setting_parameters,
                                          settings_from_parameters)
 
@@ -24,11 +25,13 @@ class PathMPC(TrackerFmu):
         real("integral", OUTPUT, 0.0, "m.s", "LQI integral of e_y"),
         real("gain_speed", OUTPUT, 0.0, "m/s", "the model's speed at the first step"),
         real("solve_time", OUTPUT, 0.0, "s", "wall time of the QP update and solve (0 unless report_solve_time)"),
-        real("iterations", OUTPUT, 0.0, "1", "OSQP iterations"),
-        real("solver_status", OUTPUT, 0.0, "1", "OSQP status value (1 solved, 2 solved inaccurate, 7 max iter, "
-                                                 "8 time limit; osqp.SolverStatus)"),
-        real("fallback", OUTPUT, 0.0, "1", "0 none, 1 shifted previous plan, 2 LQR"),
         real("max_slack", OUTPUT, 0.0, "rad", "largest lateral-acceleration slack of the plan"),
+        Var("iterations", OUTPUT, 0, description="OSQP iterations of this step's solve (0: none)", min=0),
+        # Enumerations, Integer-valued: the values are OSQP's status values and the law's fallback codes.
+        Var("solver_status", OUTPUT, "unsolved", description="OSQP's status of this step's solve "
+            "(osqp.SolverStatus, 1..11)", items=SOLVER_STATUSES, item_descriptions=SOLVER_STATUS_DESCRIPTIONS),
+        Var("fallback", OUTPUT, "none", description="where the steer sent at this step came from",
+            items=FALLBACKS, item_descriptions=FALLBACK_DESCRIPTIONS),
     )
 
     def make_tracker(self, p):
@@ -37,5 +40,7 @@ class PathMPC(TrackerFmu):
     def extra_outputs(self, out):
         # Wall clock only on request: off, two runs (and the C host against fmpy) give the same outputs.
         solve_time = out.solve_time if self.law.settings.report_solve_time else 0.0
-        return [out.curvature, out.steer_ff, out.integral, out.gain_speed, solve_time, float(out.iterations),
-                float(out.solver_status), float(out.fallback), out.max_slack]
+        self.set_value("iterations", out.iterations)
+        self.set_value("solver_status", out.solver_status)
+        self.set_value("fallback", out.fallback)
+        return [out.curvature, out.steer_ff, out.integral, out.gain_speed, solve_time, out.max_slack]

@@ -84,6 +84,7 @@ def main() -> int:
     parser.add_argument("--stop-time", type=float, default=0.2, help="cli-run: simulated seconds")
     parser.add_argument("--fmucheck", type=Path, help="fmucheck: the fmuCheck binary")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per process")
+    parser.add_argument("--progress", action="store_true", help="one line per run on stderr")
     args = parser.parse_args()
     if not sorted(args.fmu_dir.glob("*.fmu")):
         parser.error(f"--fmu-dir {args.fmu_dir}: no .fmu files (run `make fmus`)")
@@ -100,8 +101,10 @@ def main() -> int:
                                                                                      args.timeout)]
         else:
             try:
-                code, produced, stderr = (run_many_instances(args.fmu_dir, args.timeout) if args.case == "many-instances"
-                                          else run_cli(args.fmu_dir, args.stop_time, args.timeout))
+                if args.case == "many-instances":
+                    code, produced, stderr = run_many_instances(args.fmu_dir, args.timeout)
+                else:
+                    code, produced, stderr = run_cli(args.fmu_dir, args.stop_time, args.timeout)
             except subprocess.TimeoutExpired as timeout:
                 code, produced, stderr = -signal.SIGKILL, False, f"timed out after {timeout.timeout} s"
             outcomes = [(f"#{index}", code, produced, stderr)]
@@ -111,9 +114,12 @@ def main() -> int:
                 normal += 1
             else:
                 abnormal += 1
-                if len(failures) < KEEP_FAILURES:
+                if len(failures) < KEEP_FAILURES:  # the first ones in full; the counts say how many
                     failures.append({"run": label, "exit": exit_name(code), "output_complete": produced,
                                      "stderr_tail": stderr[-1500:]})
+        if args.progress:
+            print(f"run {index + 1}/{args.runs}: normal {normal}, abnormal {abnormal}, "
+                  f"{time.monotonic() - started:.0f} s", file=sys.stderr, flush=True)
     report = {
         "case": args.case, "runs": args.runs, "processes": normal + abnormal, "normal": normal,
         "abnormal": abnormal, "exits": dict(exits),

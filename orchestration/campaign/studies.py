@@ -927,6 +927,8 @@ def analyse_sharp_bend(runs):
 
 
 def analyse_qp_solve_time(runs):
+    from forklift_cosim.controllers.mpc import FALLBACK_NONE
+
     failed = _failed(runs)
     if failed:
         return failed
@@ -938,10 +940,10 @@ def analyse_qp_solve_time(runs):
         tracker = by[n].signals("tracker")
         solve = tracker["solve_time"][1:] * 1000.0
         iterations = tracker["iterations"][1:]
-        fallback = tracker["fallback"][1:]
+        fallback = tracker["fallback"][1:]  # PathMPC's Enumeration: 1 none, 2 shifted plan, 3 LQR
         samples[n] = solve
         rows.append([n, float(np.median(solve)), float(np.percentile(solve, 99)), float(solve.max()),
-                     float(np.median(iterations)), float(iterations.max()), int(np.sum(fallback > 0)),
+                     float(np.median(iterations)), float(iterations.max()), int(np.sum(fallback != FALLBACK_NONE)),
                      _m(by[n], "max_lateral_error", 1000.0), _task(by[n]) or "done"])
     row = {r[0]: r for r in rows}
     spread = row["cap_400"][5] > 3.0 * row["cap_400"][4]  # iterations (wall time is noisy here): worst >> median

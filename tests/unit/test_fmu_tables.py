@@ -69,6 +69,8 @@ def test_the_option_parameters_and_flags_of_the_issue_have_their_fmi_types():
         ("ForkliftPlant", "fork_stuck"): Boolean, ("ForkliftPlant", "thermal_model"): Boolean,
         ("ForkliftPlant", "noise_seed"): Integer, ("PathMPPI", "batch_size"): Integer,
         ("PathLQR", "path"): String,
+        ("PathMPC", "fallback"): Enumeration, ("PathMPC", "solver_status"): Enumeration,
+        ("PathMPC", "iterations"): Integer,
     }
     expected.update({(model, "done"): Boolean for model in CLASSES if model.startswith("Path")})
     for (model, name), fmi_type in expected.items():

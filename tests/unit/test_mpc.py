@@ -5,10 +5,12 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import osqp
 import pytest
 
 from forklift_cosim.controllers.current_loop import CurrentLoop
-from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, PathMPCSettings,
+from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACKS,
+                                            SOLVER_STATUSES, SOLVER_UNSOLVED, PathMPCSettings,
                                             PathMPCTracker, expm_batch)
 from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
@@ -133,7 +135,7 @@ def test_constraints_hold_at_every_step_with_the_plant():
                      float(np.max(np.abs(plan["steer"]) - plan["steer_bound"])), out.lateral_error))
 
     final = plant_cascade(mpc, duration=25.0, record=record)
-    assert final.done
+    assert final.done and final.iterations == 0 and SOLVER_STATUSES[final.solver_status - 1] == "unsolved"
     steer, fallback, slack, accel, excess, e_y = (np.array(c) for c in zip(*rows))
     solved = fallback == FALLBACK_NONE
     assert solved.mean() > 0.98  # an iteration-capped step falls back, within the hard constraints too
@@ -176,6 +178,15 @@ def test_tracks_the_s_curve_closer_than_the_lqr():
 
 
 # --- fallback ----------------------------------------------------------------------------------------------
+def test_solver_status_values_are_osqps_and_the_fallback_codes_name_their_items():
+    """The FMU's Enumerations carry these values: OSQP's own status values, the fallback codes 1..3."""
+    for status in osqp.SolverStatus:
+        assert SOLVER_STATUSES[int(status) - 1] == status.name.removeprefix("OSQP_").lower()
+    assert SOLVER_UNSOLVED == int(osqp.SolverStatus.OSQP_UNSOLVED)
+    codes = (FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_LQR)
+    assert [FALLBACKS[code - 1] for code in codes] == ["none", "shifted", "lqr"]
+
+
 def test_fallback_shifted_plan_then_lqr_when_the_iterations_are_capped():
     settings = PathMPCSettings(path="s_curve", shift_steps_max=3, **REPRODUCIBLE)
     mpc = PathMPCTracker(settings)
@@ -190,6 +201,7 @@ def test_fallback_shifted_plan_then_lqr_when_the_iterations_are_capped():
     for age in (1, 2, 3):
         out = mpc.step(*args)
         assert out.solver_status == 7 and out.iterations == 1  # OSQP_MAX_ITER_REACHED
+        assert SOLVER_STATUSES[out.solver_status - 1] == "max_iter_reached" and FALLBACKS[out.fallback - 1] == "shifted"
         assert out.fallback == FALLBACK_SHIFTED
         assert out.steer_ref == pytest.approx(max(last - rate_step, min(last + rate_step, plan[age])), abs=1e-12)
         last = out.steer_ref
@@ -316,10 +328,45 @@ def test_fmu_steps_like_the_law_and_restores_its_state(fmu_dir):
     first = run(0, 8)
     for k, row in enumerate(first):
         out = law.step(x + 0.02 * k, y + 0.01, yaw, 1.0, 0.01 * math.sin(k), 300.0, T, 0.5)
-        assert row == [out.steer_ref, out.lateral_error, float(out.iterations), float(out.fallback), 0.0]
+        assert row == [out.steer_ref, out.lateral_error, out.iterations, out.fallback, 0.0]
+        assert type(row[2]) is int and type(row[3]) is int  # an Integer and an Enumeration
     assert any(row[2] > 0 for row in first)
     fmu = sim._fmu
     state = fmu.getFMUstate()
     again = run(8, 6)
     fmu.setFMUstate(state)
     assert run(8, 6) == again
+
+
+def test_fmu_diagnostics_are_typed_and_the_trace_records_their_items(fmu_dir, tmp_path):
+    """solver_status and fallback are Enumerations with OSQP's and the fallback's item names, iterations an
+    Integer: in the modelDescription, through the cascade, and in the trace's schema. Capped at one iteration,
+    OSQP never solves: each step reports max_iter_reached and PathLQR's move (no plan to shift)."""
+    from fmpy import read_model_description
+
+    from forklift_cosim.orchestration.cli import main
+    from forklift_cosim.orchestration.trace.reader import Trace
+
+    description = read_model_description(str(fmu_dir / "PathMPC.fmu"))
+    variables = {v.name: v for v in description.modelVariables}
+    for name, items in (("solver_status", SOLVER_STATUSES), ("fallback", FALLBACKS)):
+        declared = variables[name].declaredType
+        assert variables[name].type == "Enumeration"
+        assert [(item.name, int(item.value)) for item in declared.items] == [(n, i) for i, n in enumerate(items, 1)]
+        assert all(item.description for item in declared.items)
+    assert variables["iterations"].type == "Integer" and variables["iterations"].min == "0"
+    assert variables["solver_status"].start == str(SOLVER_UNSOLVED) and variables["fallback"].start == "1"
+
+    trace_file = tmp_path / "trace.mcap"
+    assert main(["run", "--tracker", "mpc", "--stop-time", "0.1", "--set", "tracker.max_iter=1",
+                 "--set", "tracker.polishing=false", "--fmu-dir", str(fmu_dir), "--out", str(trace_file),
+                 "--quiet"]) == 0
+    trace = Trace(trace_file)
+    tracker = trace.signals("tracker")
+    assert tracker["solver_status"][0] == SOLVER_UNSOLVED and tracker["fallback"][0] == FALLBACK_NONE  # t = 0
+    assert set(tracker["solver_status"][1:]) == {7} and set(tracker["fallback"][1:]) == {FALLBACK_LQR}
+    assert set(tracker["iterations"][1:]) == {1}
+    properties = trace._signal_properties("tracker")
+    assert properties["solver_status"]["fmi_type"] == properties["fallback"]["fmi_type"] == "Enumeration"
+    assert properties["iterations"]["fmi_type"] == "Integer"
+    assert {properties[n]["type"] for n in ("solver_status", "fallback", "iterations")} == {"integer"}
