@@ -257,7 +257,12 @@ def _metric_figures(rows: Sequence[dict]) -> list[tuple[str, str]]:
             ax.set_xticks(list(xs), [r["id"] for r, _ in points], rotation=60, ha="right", fontsize=6)
         ax.set_title(metric, fontsize=9)
         ax.grid(True, alpha=0.3)
-        figure.tight_layout()
+        # Margins from what the axes carry, not tight_layout(): that draws every figure twice, half
+        # of a campaign report's time. A rotated run id needs ~3.1 pt per character below the axes.
+        longest = 0 if axis is not None else max(len(r["id"]) for r, _ in points)
+        bottom_pt = 36 if axis is not None else 14 + 3.1 * longest
+        figure.subplots_adjust(left=0.16, right=0.97, top=0.9,
+                               bottom=min(0.6, bottom_pt / 72 / figure.get_figheight()))
         figures.append((metric, _png(figure)))
     return figures
 
