@@ -23,6 +23,7 @@ from .sdk_writer import SdkWriter
 LOCALHOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for WebSocket connections
 LATCHED_TOPICS = frozenset({STATIC_SCENE_TOPIC})
+LINGER_S = 1.0  # served this long after the last message (LiveServer.stop)
 INSTALL_HINT = "pip install 'forklift-cosim[live]' (make installs it)"
 
 
@@ -62,7 +63,11 @@ class LiveServer:
     def url(self) -> str:
         return f"ws://{LOCALHOST}:{self.port}"
 
-    def stop(self) -> None:
+    def stop(self, linger_s: float = LINGER_S) -> None:
+        """Stop serving, `linger_s` after the run's last message: the server sends from its own
+        queues, in its own thread, and stopping at once dropped the final messages (the client saw
+        the run end at 1.99 s of 2 s)."""
+        time.sleep(linger_s)
         self.server.stop()
 
 

@@ -110,7 +110,7 @@ def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tm
     finally:
         view.finish("ok")
         recorder.finish("ok")
-        live.stop()
+        live.stop(linger_s=0)  # the messages were read before
     trace = Trace(trace_path)
     schemas = {c["topic"]: c["schema"] for c in trace.info()["channels"]}
     assert {topic: client.channels[topic]["schemaName"] for topic in topics} == schemas
@@ -157,7 +157,7 @@ def test_live_server_binds_localhost_only():
             pytest.skip("no /proc/net/tcp to read the listening sockets from")
         assert addresses == {"0100007F"}  # 127.0.0.1, little-endian hex: not 0.0.0.0, not ::
     finally:
-        live.stop()
+        live.stop(linger_s=0)  # the messages were read before
 
 
 def test_realtime_pacer_holds_the_run_to_the_wall_clock():
@@ -250,4 +250,4 @@ def test_a_taken_port_is_a_clear_error():
             LiveServer(port=first.port)
         assert isinstance(error.value, BadInput)  # the command line exits 2
     finally:
-        first.stop()
+        first.stop(linger_s=0)
