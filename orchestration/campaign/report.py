@@ -233,7 +233,7 @@ def _metric_figures(rows: Sequence[dict]) -> list[tuple[str, str]]:
     for metric in _metric_names(rows):
         points = [(r, r["metrics"].get(metric)) for r in rows]
         points = [(r, float(v)) for r, v in points if _numeric(v) and math.isfinite(v)]
-        if not points:
+        if len(points) < 2:  # one value is in the table already; a plot of one bar says no more
             continue
         figure = Figure(figsize=(5.2, 3.2))
         ax = figure.add_subplot()

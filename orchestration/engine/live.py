@@ -23,7 +23,7 @@ from .sdk_writer import SdkWriter
 LOCALHOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for WebSocket connections
 LATCHED_TOPICS = frozenset({STATIC_SCENE_TOPIC})
-LINGER_S = 1.0  # served this long after the last message (LiveServer.stop)
+LINGER_S = 0.3  # served this long after the last message (LiveServer.stop); its queues drain in ms
 INSTALL_HINT = "pip install 'forklift-cosim[live]' (make installs it)"
 
 
