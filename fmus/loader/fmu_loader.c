@@ -738,59 +738,31 @@ static int wrong_types(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 ACCESS(GetString, 'S', fmi2String)
 ACCESS(SetString, 'S', const fmi2String)
 
-/* Integers and Booleans take the fast path as Reals do (a set of a tunable goes through pythonfmu). */
-EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    if (wrong_types(c, vr, n, 'I', "fmi2GetInteger")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    if (instance->values) return checked(instance, fast_get_integer(instance, vr, n, v), "fmi2GetInteger");
-    return checked(instance, real_GetInteger(instance->real, vr, n, v), "fmi2GetInteger");
-}
-
-EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
-    if (wrong_types(c, vr, n, 'B', "fmi2GetBoolean")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    if (instance->values) return checked(instance, fast_get_boolean(instance, vr, n, v), "fmi2GetBoolean");
-    return checked(instance, real_GetBoolean(instance->real, vr, n, v), "fmi2GetBoolean");
-}
-
-EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-    if (wrong_types(c, vr, n, 'I', "fmi2SetInteger")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    if (instance->values && !any_tunable(instance, vr, n))
-        return checked(instance, fast_set_integer(instance, vr, n, v, 0), "fmi2SetInteger");
-    return checked(instance, real_SetInteger(instance->real, vr, n, v), "fmi2SetInteger");
-}
-
-EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
-    if (wrong_types(c, vr, n, 'B', "fmi2SetBoolean")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    if (instance->values && !any_tunable(instance, vr, n))
-        return checked(instance, fast_set_integer(instance, vr, n, v, 1), "fmi2SetBoolean");
-    return checked(instance, real_SetBoolean(instance->real, vr, n, v), "fmi2SetBoolean");
-}
-
-EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    if (wrong_types(c, vr, n, 'R', "fmi2GetReal")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    if (instance->values) return checked(instance, fast_get_real(instance, vr, n, v), "fmi2GetReal");
-    return checked(instance, real_GetReal(instance->real, vr, n, v), "fmi2GetReal");
-}
-
-EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    if (wrong_types(c, vr, n, 'R', "fmi2SetReal")) return fmi2Error;
-    Instance *instance = c;
-    instance->reported = 0;
-    int tunable = 0;
-    if (instance->values)
-        for (size_t k = 0; k < n && !tunable; k++) tunable = instance->tunable[vr[k]];
-    if (instance->values && !tunable) return checked(instance, fast_set_real(instance, vr, n, v), "fmi2SetReal");
-    return checked(instance, real_SetReal(instance->real, vr, n, v), "fmi2SetReal");
-}
+/* Every type takes the fast path once the slave registered; a set naming a tunable goes through
+ * pythonfmu (the slave must notice the change). */
+#define FAST_GET(name, letter, value_type, fast)                                                       \
+    EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) { \
+        if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
+        Instance *instance = c;                                                                        \
+        instance->reported = 0;                                                                        \
+        if (instance->values) return checked(instance, fast, "fmi2" #name);                            \
+        return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
+    }
+#define FAST_SET(name, letter, value_type, fast)                                                       \
+    EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n,             \
+                                 const value_type v[]) {                                               \
+        if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
+        Instance *instance = c;                                                                        \
+        instance->reported = 0;                                                                        \
+        if (instance->values && !any_tunable(instance, vr, n)) return checked(instance, fast, "fmi2" #name); \
+        return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
+    }
+FAST_GET(GetReal, 'R', fmi2Real, fast_get_real(instance, vr, n, v))
+FAST_GET(GetInteger, 'I', fmi2Integer, fast_get_integer(instance, vr, n, v))
+FAST_GET(GetBoolean, 'B', fmi2Boolean, fast_get_boolean(instance, vr, n, v))
+FAST_SET(SetReal, 'R', fmi2Real, fast_set_real(instance, vr, n, v))
+FAST_SET(SetInteger, 'I', fmi2Integer, fast_set_integer(instance, vr, n, v, 0))
+FAST_SET(SetBoolean, 'B', fmi2Boolean, fast_set_integer(instance, vr, n, v, 1))
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]) {
     ((Instance *)c)->debug_logging = on; /* pythonfmu itself stays on: the relay filters */
