@@ -26,7 +26,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import textwrap
 import time
 from collections import Counter
 from pathlib import Path
@@ -35,24 +34,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fmucheck import check_fmu, exit_name, has_finding  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-MANY_INSTANCES = textwrap.dedent("""
-    import sys
-    from pathlib import Path
-    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
-    for round_ in range(3):
-        for fmu in sorted(Path(sys.argv[1]).glob("*.fmu")):
-            simulator = FmiSimulator(f"{fmu.stem}{round_}", fmu)
-            simulator.configure([], [])
-            simulator.initialize({}, {}, 0.0)
-            simulator.do_step(0.0, 0.01)
-            simulator.terminate()
-    print("done")
-""")
+MANY_INSTANCES = Path(__file__).resolve().parent / "many_instances.py"
 KEEP_FAILURES = 5
 
 
 def run_many_instances(fmu_dir: Path, timeout: float) -> tuple[int, bool, str]:
-    done = subprocess.run([sys.executable, "-c", MANY_INSTANCES, str(fmu_dir)], capture_output=True, text=True,
+    done = subprocess.run([sys.executable, str(MANY_INSTANCES), str(fmu_dir)], capture_output=True, text=True,
                           timeout=timeout)
     return done.returncode, "done" in done.stdout.split(), done.stderr
 

@@ -74,19 +74,7 @@ def test_a_c_host_that_has_the_fmu_start_python_exits_without_an_invalid_access(
     assert len(done.stdout.splitlines()) == 3
 
 
-MANY_INSTANCES = """
-    import sys
-    from pathlib import Path
-    from forklift_cosim.orchestration.engine.simulators import FmiSimulator
-    for round_ in range(3):
-        for fmu in sorted(Path(sys.argv[1]).glob("*.fmu")):
-            simulator = FmiSimulator(f"{fmu.stem}{round_}", fmu)
-            simulator.configure([], [])
-            simulator.initialize({}, {}, 0.0)
-            simulator.do_step(0.0, 0.01)
-            simulator.terminate()
-    print("done")
-"""
+MANY_INSTANCES = Path(__file__).resolve().parents[2] / "tools" / "many_instances.py"
 
 
 @pytest.mark.slow
@@ -94,7 +82,7 @@ def test_a_python_process_with_many_instances_of_every_fmu_exits_without_an_inva
     # About five minutes under valgrind (numpy, scipy and seven FMUs' imports).
     if shutil.which("valgrind") is None:
         pytest.skip("needs valgrind")
-    done = subprocess.run([*VALGRIND, sys.executable, "-c", textwrap.dedent(MANY_INSTANCES), str(fmu_dir)],
+    done = subprocess.run([*VALGRIND, sys.executable, str(MANY_INSTANCES), str(fmu_dir)],
                           env={"PYTHONMALLOC": "malloc", "PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
                           timeout=1800)
     # ld.so's word-wise strncmp over strdup'd rpaths is a known valgrind false positive: count
