@@ -329,6 +329,15 @@ class Path:
         i, w = self._locate(seg, s)
         return seg.direction * min(accel, self._lerp(self._brake, i, w))
 
+    def speed_command(self, projection: Projection, lookahead: float, stop_time: float) -> float:
+        """A tracker's signed speed reference [m/s] at a projection: the profile `lookahead` [m] ahead,
+        its magnitude capped by distance_to_stop / stop_time. The last centimetres are a position loop
+        on the stop point (a cusp or the end), so a lagging speed loop that stops short creeps on, and
+        one that overshoots comes back."""
+        sigma = projection.direction
+        profile = sigma * self.reference_speed(projection.s, projection.segment, lookahead)  # its magnitude
+        return sigma * min(profile, projection.distance_to_stop / stop_time)
+
     def project(self, x: float, y: float, hint: int | None = None) -> Projection:
         """Project the point (x, y) [m] onto the path.
 

@@ -376,10 +376,6 @@ class PathLQRTracker:
             self._integral = max(-bound, min(bound, self._integral + e_y * dt))
         self._held_steer = steer_ref
 
-        lookahead = st.speed_lookahead + abs(v) * st.sample_time
-        profile_speed = sigma * path.reference_speed(proj.s, proj.segment, lookahead)
-        # The last centimetres are a position loop on the stop point (a cusp or the end), so a
-        # lagging speed loop that stops short creeps on, and one that overshoots comes back.
-        speed_ref = sigma * min(profile_speed, proj.distance_to_stop / st.stop_time)
+        speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
         return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
                              steer_ff, self._integral, proj.index, proj.segment, gain_speed)

@@ -112,8 +112,6 @@ class PathPIDTracker:
         limit = self.steer_angle_max
         steer_ref = max(-limit, min(limit, steer))
         self._held_steer = steer_ref
-        lookahead = st.speed_lookahead + abs(v) * dt
-        profile_speed = path.reference_speed(proj.s, proj.segment, lookahead)
-        speed_ref = sigma * min(profile_speed, proj.distance_to_stop / st.stop_time)
+        speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * dt, st.stop_time)
         return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff, 0.0,
                              proj.index, proj.segment, 0.0)

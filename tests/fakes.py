@@ -1,4 +1,5 @@
-"""Shared fakes: a Simulator without an FMU, for the master, the execution and the observers."""
+"""Shared fakes: a Simulator without an FMU, for the master, the execution and the observers; and a
+kinematic truck to close a path tracker's loop without the plant."""
 
 from __future__ import annotations
 
@@ -72,3 +73,27 @@ def factory(models: dict[str, tuple]):
         return FakeSimulator(name, path.stem, inputs, outputs, parameters)
 
     return make
+
+
+def kinematic_loop(tracker, duration: float = 40.0, substeps: int = 4, period: float = 0.02) -> list:
+    """A tracker's outputs on rear-steer kinematics with first-order steer (0.15 s) and speed (0.3 s)
+    lags, from the start of its path until done or `duration` [s]."""
+    from forklift_cosim.plant.params import PlantParams
+
+    wheelbase = PlantParams().wheelbase
+    x, y, yaw = tracker.path.pose_at(0.0)
+    v = delta = 0.0
+    h = period / substeps
+    log = []
+    for _ in range(int(round(duration / period))):
+        out = tracker.step(x, y, yaw, v, delta, 0.0, period)
+        log.append(out)
+        if out.done:
+            break
+        for _ in range(substeps):
+            x += h * v * math.cos(yaw)
+            y += h * v * math.sin(yaw)
+            yaw += h * (-v * math.tan(delta) / wheelbase)
+            delta += h * (out.steer_ref - delta) / 0.15
+            v += h * (out.speed_ref - v) / 0.3
+    return log

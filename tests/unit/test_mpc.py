@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import osqp
 import pytest
+from fakes import kinematic_loop
 
 from forklift_cosim.controllers.current_loop import CurrentLoop
 from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACKS,
@@ -23,26 +24,6 @@ L = PlantParams().wheelbase
 UNCONSTRAINED = dict(steer_rate_max=None, lateral_accel_constraint=False, eps_abs=1e-9, eps_rel=1e-9,
                      max_iter=4000, time_limit=None)
 REPRODUCIBLE = dict(time_limit=None)  # no wall-clock cap: the run cannot depend on the host's load
-
-
-def kinematic_loop(tracker, duration=40.0, substeps=4):
-    """Rear-steer kinematics with first-order steer (0.15 s) and speed (0.3 s) lags, as test_path_lqr.py."""
-    x, y, yaw = tracker.path.pose_at(0.0)
-    v = delta = 0.0
-    h = T / substeps
-    log = []
-    for _ in range(int(round(duration / T))):
-        out = tracker.step(x, y, yaw, v, delta, 0.0, T)
-        log.append(out)
-        if out.done:
-            break
-        for _ in range(substeps):
-            x += h * v * math.cos(yaw)
-            y += h * v * math.sin(yaw)
-            yaw += h * (-v * math.tan(delta) / L)
-            delta += h * (out.steer_ref - delta) / 0.15
-            v += h * (out.speed_ref - v) / 0.3
-    return log
 
 
 # --- the LQR special case (§12.2) ---------------------------------------------------------------------------
