@@ -7,13 +7,15 @@ run down to the wall clock (`--realtime`), otherwise the run is free-running.
 
 The server binds 127.0.0.1 only. It advertises the Time capability and broadcasts the
 simulation time, so Foxglove's clock follows the run. A client that connects late still gets
-the path and pallet: the messages of `LATCHED_TOPICS` are sent again every `relatch_period_s`.
+the path and pallet: the last message of each of `LATCHED_TOPICS` is sent again to every
+client as it subscribes (`_Latch`, the server's subscribe callback).
 """
 
 from __future__ import annotations
 
+import threading
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 from .errors import BadInput
 from .observer import Observer, RunInfo
@@ -39,6 +41,27 @@ def _import_foxglove():
     return foxglove
 
 
+class _Latch:
+    """The server's listener: keeps the last message of each latched channel and logs it again
+    when a client subscribes to that channel (the SDK delivers a log made in the callback to
+    the new subscriber). Called from the server's thread, hence the lock."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._kept: dict[int, tuple[Callable, bytes, int]] = {}  # SDK channel id -> (log, data, log_time)
+
+    def keep(self, sdk_channel_id: int, log: Callable, data: bytes, log_time: int) -> None:
+        with self._lock:
+            self._kept[sdk_channel_id] = (log, data, log_time)
+
+    def on_subscribe(self, client, channel) -> None:
+        with self._lock:
+            kept = self._kept.get(channel.id)
+        if kept is not None:
+            log, data, log_time = kept
+            log(data, log_time)
+
+
 class LiveServer:
     """A Foxglove WebSocket server on 127.0.0.1:`port` (0: any free port) with its own channel context."""
 
@@ -49,9 +72,10 @@ class LiveServer:
         if not (isinstance(port, int) and 0 <= port <= 65535):
             raise LiveUnavailable(f"--live port must be 0..65535, got {port!r}")
         self.context = foxglove.Context()
+        self.latch = _Latch()
         try:
             self.server = foxglove.start_server(name=name, host=LOCALHOST, port=port, context=self.context,
-                                                capabilities=[Capability.Time])
+                                                capabilities=[Capability.Time], server_listener=self.latch)
         except Exception as error:  # the SDK raises its own error type for a port in use
             raise LiveUnavailable(f"--live: cannot serve on {LOCALHOST}:{port} ({error})") from error
 
@@ -72,14 +96,13 @@ class LiveServer:
 
 
 class _ServerWriter(SdkWriter):
-    """SdkWriter without a file, on the server's context; re-sends latched topics and the clock."""
+    """SdkWriter without a file, on the server's context; keeps latched topics and sends the clock."""
 
-    def __init__(self, live: LiveServer, relatch_period_s: float):
+    def __init__(self, live: LiveServer, clock_period_s: float):
         super().__init__(None, context=live.context)
         self._live = live
-        self._latched: dict[int, bytes] = {}
-        self._relatch_period_s = relatch_period_s
-        self._next_relatch = 0.0
+        self._clock_period_s = clock_period_s
+        self._next_clock = 0.0
         self._last_time_ns = 0
         self._latched_ids: set[int] = set()
 
@@ -91,17 +114,15 @@ class _ServerWriter(SdkWriter):
         return channel_id
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        if channel_id in self._latched_ids:  # kept before it is sent: a client subscribing in between gets it twice, not never
+            self._live.latch.keep(self._channels[channel_id].id(), self.loggers[channel_id], bytes(data), log_time)
         self.loggers[channel_id](data, log_time)
-        if channel_id in self._latched_ids:
-            self._latched[channel_id] = bytes(data)
         if log_time > self._last_time_ns:
             self._last_time_ns = log_time
             now = time.monotonic()
-            if now >= self._next_relatch:
-                self._next_relatch = now + self._relatch_period_s
+            if now >= self._next_clock:
+                self._next_clock = now + self._clock_period_s
                 self._live.server.broadcast_time(log_time)
-                for latched_id, latched in self._latched.items():
-                    self.loggers[latched_id](latched, log_time)
 
     def finish(self) -> None:
         self._live.server.broadcast_time(self._last_time_ns)
@@ -111,8 +132,8 @@ class _ServerWriter(SdkWriter):
 class LiveView(McapRecorder):
     """The recorder's channels, published to `live` instead of written to a file."""
 
-    def __init__(self, live: LiveServer, relatch_period_s: float = 1.0, **recorder_options):
-        super().__init__(None, writer_factory=lambda path, chunk_size: _ServerWriter(live, relatch_period_s),
+    def __init__(self, live: LiveServer, clock_period_s: float = 1.0, **recorder_options):
+        super().__init__(None, writer_factory=lambda path, chunk_size: _ServerWriter(live, clock_period_s),
                          **recorder_options)
         self.live = live
 

@@ -107,6 +107,11 @@ def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tm
             view.on_event(50 * PERIOD_NS, "warning", "loop", "saturated")
             recorder.on_event(50 * PERIOD_NS, "warning", "loop", "saturated")
             received = client.messages()
+            with websockets_client.connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=5) as late_socket:
+                late = Client(late_socket)  # connects after the last step: only the latch can give it the scene
+                late.read_advertisements({"/scene/static"})
+                late.subscribe(["/scene/static"])
+                late_received = late.messages(quiet=0.5)
     finally:
         view.finish("ok")
         recorder.finish("ok")
@@ -127,9 +132,11 @@ def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tm
                                           for row in zip(*(trace.signals("loop")[n].tolist()
                                                            for n in ("t", "ref", "meas", "u")))]
     assert by_topic["/tf"][0][1]["child_frame_id"] == "base_link"
-    # the static scene was sent before the client subscribed; the live view sends it again
+    # the static scene was sent before the client subscribed; the live view sends it again as it subscribes
     assert any(e["id"] == "path" for _, data in by_topic["/scene/static"] for e in data["entities"])
     assert [data["message"] for _, data in by_topic["/events"]] == ["saturated"]
+    assert [(topic, log_time) for topic, log_time, _ in late_received] == [("/scene/static", 0)]
+    assert late_received[0][2] == by_topic["/scene/static"][-1][1]
 
 
 def listening_addresses(port: int) -> set[str]:
