@@ -37,7 +37,9 @@ from pathlib import Path
 
 from _common import fmu_dir
 
+from forklift_cosim.orchestration.engine import compiled as compiled_loop
 from forklift_cosim.orchestration.engine.execution import Execution
+from forklift_cosim.orchestration.engine.master import Master
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
@@ -108,7 +110,21 @@ class IdleSimulator(FmiSimulator):
         pass
 
 
-def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimulator, metrics=True, extra=()):
+def timed_run(system, directory, *, record: Path | None = None, factory=FmiSimulator, metrics=True, extra=(),
+              loop: str = "auto"):
+    """The loop's time of one run; `loop` chooses the master's tick loop (engine/compiled.py)."""
+    previous = os.environ.get(compiled_loop.MODE_VARIABLE)
+    os.environ[compiled_loop.MODE_VARIABLE] = loop
+    try:
+        return _timed_run(system, directory, record, factory, metrics, extra)
+    finally:
+        if previous is None:
+            os.environ.pop(compiled_loop.MODE_VARIABLE)
+        else:
+            os.environ[compiled_loop.MODE_VARIABLE] = previous
+
+
+def _timed_run(system, directory, record, factory, metrics, extra):
     clock = LoopClock()
     observers = [clock, *([MetricsObserver()] if metrics else []), *extra]
     # the truck drawn as `forklift-cosim run` draws it (the recording's scene)
@@ -125,6 +141,17 @@ def _pass_us(function, samples) -> float:
     for sample in samples:
         function(*sample)
     return (clock() - start) / len(samples) * 1e6
+
+
+def compiled_cycle_us(fmu: FmiSimulator, period_ns: int, steps: int) -> float:
+    """One FMI cycle (set, doStep, get) made by the compiled master loop, per step [us]: the FMU
+    alone in a master, its inputs held at the last values it was given."""
+    master = Master([fmu], [period_ns], [], names=[fmu.name], input_starts=[list(fmu._in_val)])
+    start = clock()
+    master.run(steps * period_ns)
+    elapsed = clock() - start
+    assert master.loop == "compiled", master.loop
+    return elapsed / steps * 1e6
 
 
 def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
@@ -185,10 +212,16 @@ def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
             passes["full"].append(_pass_us(base_cycle, samples))
             passes["cycle"].append(_pass_us(fmi_cycle, samples))
         law, step, full, cycle = (min(passes[k]) for k in ("law", "step", "full", "cycle"))
+        # the law on the inputs the compiled cycle holds (the last sample's), then that cycle
+        held = [law_samples[-1]] * len(law_samples)
+        held_law = min(_pass_us(lambda t, h, u: instance.step(t, h, u), held) for _ in range(rounds))
+        compiled = min(compiled_cycle_us(fmi, component.period_ns, len(samples)) for _ in range(rounds)) \
+            if fmi._real_inputs and compiled_loop.available() is None else None
         fmi.terminate()
         costs[name] = {"model": component.fmu, "steps_per_tick": TICK_NS / component.period_ns,
                        "law_us": law, "fmu_base_us": step - law, "c_bridge_us": cycle - step, "fmi_cycle_us": cycle,
-                       "in_process_get_set_us": full - step}
+                       "in_process_get_set_us": full - step,
+                       "compiled_cycle_us": compiled, "compiled_overhead_us": None if compiled is None else compiled - held_law}
     return costs
 
 
@@ -220,7 +253,9 @@ def main() -> None:
         timed_run(warm, directory, record=Path(tmp) / "warm.mcap")
         timed_run(warm, directory, factory=InProcessSimulator.factory)
         bare = timed_run(system, directory)
+        bare_python = timed_run(system, directory, loop="python")
         recorded = timed_run(system, directory, record=Path(tmp) / "trace.mcap")
+        recorded_python = timed_run(system, directory, record=Path(tmp) / "trace_python.mcap", loop="python")
         trace_bytes = (Path(tmp) / "trace.mcap").stat().st_size
         reference = timed_run(system, directory, factory=InProcessSimulator.factory)
         fast_recorded = timed_run(fast, directory, record=Path(tmp) / "fast.mcap")
@@ -236,17 +271,26 @@ def main() -> None:
             memory = {"rss_mib_by_sim_time_s": sampler.samples,
                       "growth_mib_after_first_minute": round(sampler.samples[-1][1] - sampler.samples[
                           min(6, len(sampler.samples) - 1)][1], 1)}
-    # Ablation: each part measured on its own; the FMI layer is what the bare run adds to them.
+    # Ablation: each part measured on its own; what the bare run adds to them is the rest.
     law = sum(c["law_us"] * c["steps_per_tick"] for c in costs.values())
-    master = master_alone / ticks * 1e6
-    fmi_layer = bare / ticks * 1e6 - master - law
-    bridge = sum(c["c_bridge_us"] * c["steps_per_tick"] for c in costs.values())
-    split = {"law": law, "fmu_base": fmi_layer - bridge, "c_bridge": bridge, "master": master,
+    fmu_base = sum(c["fmu_base_us"] * c["steps_per_tick"] for c in costs.values())
+    split = {"law": law, "fmu_base": fmu_base, "fmi_calls_and_master": bare / ticks * 1e6 - law - fmu_base,
              "recording": (recorded - bare) / ticks * 1e6}
+    # The same with the Python tick loop: its master measured alone, the C bridge from the replays.
+    master = master_alone / ticks * 1e6
+    fmi_layer = bare_python / ticks * 1e6 - master - law
+    bridge = sum(c["c_bridge_us"] * c["steps_per_tick"] for c in costs.values())
+    python_split = {"law": law, "fmu_base": fmi_layer - bridge, "c_bridge": bridge, "master": master,
+                    "recording": (recorded_python - bare_python) / ticks * 1e6}
     models: dict[str, dict] = {}
     for c in costs.values():
-        models.setdefault(c["model"], {"law_us": round(c["law_us"], 3), "fmi_cycle_us": round(c["fmi_cycle_us"], 3),
-                                       "per_call_overhead_us": round(c["fmi_cycle_us"] - c["law_us"], 3)})
+        compiled = c["compiled_cycle_us"]
+        models.setdefault(c["model"], {
+            "law_us": round(c["law_us"], 3),
+            "compiled_cycle_us": None if compiled is None else round(compiled, 3),
+            "per_call_overhead_us": None if compiled is None else round(c["compiled_overhead_us"], 3),
+            "python_host_cycle_us": round(c["fmi_cycle_us"], 3),
+            "python_host_overhead_us": round(c["fmi_cycle_us"] - c["law_us"], 3)})
     result = {
         "benchmark": "cascade",
         "load_average": os.getloadavg(),
@@ -255,6 +299,9 @@ def main() -> None:
         "fmi_no_recording": {"loop_s": round(bare, 3), "real_time_factor": round(sim / bare, 2)},
         "fmi_recording": {"loop_s": round(recorded, 3), "real_time_factor": round(sim / recorded, 2),
                           "trace_mib": round(trace_bytes / 2**20, 2)},
+        "python_loop": {"fmi_no_recording_real_time_factor": round(sim / bare_python, 2),
+                        "fmi_recording_real_time_factor": round(sim / recorded_python, 2),
+                        "compiled_speedup_recording": round(recorded_python / recorded, 2)},
         "recording_overhead": round(recorded / bare - 1, 3),
         "monolithic_reference": {"loop_s": round(reference, 3), "real_time_factor": round(sim / reference, 2)},
         "ratio_fmi_to_reference": round(bare / reference, 2),
@@ -262,9 +309,12 @@ def main() -> None:
                                 "reference_real_time_factor": round(sim / fast_reference, 2),
                                 "ratio_fmi_recording_to_reference": round(fast_recorded / fast_reference, 2)},
         "clock": args.clock,
+        "master_loop": compiled_loop.available() or "compiled",
         "tick_split_us": {**{k: round(v, 2) for k, v in split.items()}, "sum": round(sum(split.values()), 2),
-                          "measured_recorded_tick": round(recorded / ticks * 1e6, 2),
-                          "fmi_layer": round(fmi_layer, 2)},
+                          "measured_recorded_tick": round(recorded / ticks * 1e6, 2)},
+        "python_loop_tick_split_us": {**{k: round(v, 2) for k, v in python_split.items()},
+                                      "sum": round(sum(python_split.values()), 2),
+                                      "measured_recorded_tick": round(recorded_python / ticks * 1e6, 2)},
         "per_model": models,
         "per_component": {n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in c.items()}
                           for n, c in costs.items()},

@@ -29,6 +29,7 @@ from operator import itemgetter
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.engine.compiled import CompiledLoop
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
 from forklift_cosim.orchestration.engine.errors import (BadInput, ObserverFailed, RunFailed, RunInterrupted,
                                                        SimulationError, SimulationTerminated)
@@ -108,6 +109,7 @@ class Master:
         if sorted(self.order) != list(range(count)):
             raise BadInput(f"order {self.order} must list every component index once")
         self.jacobi = jacobi
+        self.loop = "python"  # which tick loop the last run used: "python" or "compiled" (engine/compiled.py)
         self.delays = list(delays or [False] * count)
         self.links = list(links)
 
@@ -241,9 +243,14 @@ class Master:
             numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
             numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
             plans = self._plans(sources, subscribers, fixed_h, numeric)
+            # The tick loop in C for the components that can hand over their FMI calls (engine/compiled.py);
+            # this loop runs the ticks it leaves: those where another component is due, those while a
+            # ramp is in progress, and every tick without it.
+            compiled = CompiledLoop.for_master(self, subscribers, fixed_h)
+            self.loop = "python" if compiled is None else "compiled"
             next_tick = schedule[0].tick if schedule else ticks + 1
             interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
-            for tick in range(ticks):
+            while tick < ticks:
                 if interrupt[0] is not None:
                     raise KeyboardInterrupt(signal_name(signals.take()))
                 if tick >= next_tick:
@@ -255,6 +262,21 @@ class Master:
                     next_tick = schedule[next_action].tick if next_action < len(schedule) else ticks + 1
                     sources = self.input_source
                     plans = self._plans(sources, subscribers, fixed_h, numeric)
+                    if compiled is not None:
+                        compiled.rebuild(sources)
+                end = tick if compiled is None or active else \
+                    compiled.segment_end(tick, min(next_tick, ticks, tick + compiled.chunk))
+                if compiled is not None and end > tick:
+                    reached, observed, error = compiled.run_segment(tick, end, steps, pending)
+                    for k, tick, count, inputs, outputs in observed:  # the steps it captured, in order
+                        t_ns = tick * base + self.periods[k]
+                        for on_step, every in subscribers[k]:
+                            if count % every == 0:
+                                on_step(k, t_ns, inputs, outputs)
+                    tick = reached
+                    if error is not None:
+                        raise error
+                    continue
                 for _, update in active:
                     update(tick)
                 t_ns = tick * base
@@ -287,7 +309,7 @@ class Master:
                 if jacobi:
                     for destination, source in transfers[(tick + 1) % hyper]:
                         values[destination] = values[source]
-            tick = ticks
+                tick += 1
             status = "ok"
         except SimulationTerminated as end:
             # FMI 2.0: the slave ended the simulation; every step up to this tick is complete.

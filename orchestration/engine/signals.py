@@ -16,6 +16,7 @@ exits 130 for both signals (README, "Exit codes").
 
 from __future__ import annotations
 
+import ctypes
 import signal
 import threading
 from contextlib import contextmanager
@@ -23,12 +24,14 @@ from typing import Iterator
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 PENDING: list[int | None] = [None]  # the signal noted inside a deferred block; the master reads PENDING[0]
+STOP = ctypes.c_int32(0)  # the same, for the compiled master loop (engine/compiled.py): non-zero while one is noted
 _depth = [0]
 
 
 def _handler(signum, frame) -> None:
     if _depth[0] > 0:
         PENDING[0] = signum
+        STOP.value = 1
         return
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
@@ -36,6 +39,7 @@ def _handler(signum, frame) -> None:
 def take() -> int | None:
     """The pending signal, cleared: whoever acts on it takes it."""
     signum, PENDING[0] = PENDING[0], None
+    STOP.value = 0
     return signum
 
 
@@ -60,6 +64,7 @@ def installed(signals=HANDLED) -> Iterator[None]:
         return
     previous = {signum: signal.signal(signum, _handler) for signum in signals}
     PENDING[0] = None
+    STOP.value = 0
     try:
         yield
     finally:

@@ -178,6 +178,11 @@ class Simulator(ABC):
     @abstractmethod
     def get_outputs(self) -> list[float]: ...
 
+    def compiled_parts(self) -> dict | None:
+        """What the compiled master loop (engine/compiled.py) needs to make this simulator's FMI
+        calls itself, or None: the Python loop steps it (the default)."""
+        return None
+
     @abstractmethod
     def set_parameter(self, name: str, value: Any) -> None:
         """Set a tunable parameter during the run (scenario events)."""
@@ -328,9 +333,11 @@ class FmiSimulator(Simulator):
         """The typed hot path's plans: raw C functions, and how the outputs are put back in order."""
         from operator import itemgetter
 
-        # [function, name, vrs, n, buffer, pick, strings, values last sent (Reals: None, always sent)]
-        self._in_plan = [[raw(g[0]), g[0], g[2], g[3], g[4], g[5], g[7] == "String", g[7] != "Real" or None]
-                         for g in self._in_groups]
+        # [function, name, vrs, n, buffer, pick, strings, values last sent (Reals: None, always sent),
+        #  the container type pick() gives (a list for a slice, else a tuple)]
+        every = list(range(len(self.input_names)))
+        self._in_plan = [[raw(g[0]), g[0], g[2], g[3], g[4], g[5], g[7] == "String", g[7] != "Real" or None,
+                          type(g[5](every))] for g in self._in_groups]
         self._out_plan = [(raw(g[1]), g[1], g[2], g[3], g[4], g[6]) for g in self._out_groups]
         # The getters' values concatenated, in group order; the permutation back to output order.
         order = [i for g in self._out_groups for i in g[8]]
@@ -425,7 +432,7 @@ class FmiSimulator(Simulator):
     def _set_typed_inputs(self, values):
         component = self._c_component
         for plan in self._in_plan:
-            function, name, vrs, n, buffer, pick, strings, last = plan
+            function, name, vrs, n, buffer, pick, strings, last, _ = plan
             picked = pick(values)  # a sequence: a slice, or the tuple of two or more indices
             if last is not None:
                 # Booleans, Integers and Strings are mostly held (a fault flag, a mode): sent when they
@@ -444,14 +451,64 @@ class FmiSimulator(Simulator):
         c_time.value, c_step.value = time, step
         status = self._do_step(self._c_component, c_time, c_step, self._c_true)
         if status > 1:
-            if status == 2 and self._terminated():
-                from fmpy.fmi2 import fmi2Real
+            self._step_failed(status, time)
 
-                last = fmi2Real(time)
-                if self._dll.fmi2GetRealStatus(self._component, 2, ctypes.byref(last)) != 0:  # fmi2LastSuccessfulTime
-                    last.value = time
-                raise SimulationTerminated(self.name, "the FMU ended the simulation (fmi2Terminated)", last.value)
-            self._check(status, "fmi2DoStep", time)
+    def _step_failed(self, status: int, time: float) -> None:
+        """Raise what an fmi2DoStep at `time` that returned `status` (> fmi2Warning) means."""
+        if status == 2 and self._terminated():
+            from fmpy.fmi2 import fmi2Real
+
+            last = fmi2Real(time)
+            if self._dll.fmi2GetRealStatus(self._component, 2, ctypes.byref(last)) != 0:  # fmi2LastSuccessfulTime
+                last.value = time
+            raise SimulationTerminated(self.name, "the FMU ended the simulation (fmi2Terminated)", last.value)
+        self._check(status, "fmi2DoStep", time)
+
+    def compiled_parts(self) -> dict | None:
+        """The FMI functions and batched calls of set_inputs/do_step/get_outputs, for the compiled
+        loop to make the same calls: None before initialization or with a String among them."""
+        if self._fmu is None or any(self.variables[n].type == "String" for n in self.input_names + self.output_names):
+            return None
+        from forklift_cosim.orchestration.engine.compiled import _TYPE_CODES
+
+        def address(function) -> int | None:
+            return ctypes.cast(function, ctypes.c_void_p).value
+
+        def specs(groups, real_only: bool, vrs, count: int, inputs: bool) -> list[dict]:
+            if real_only:  # one call for all, even for none (as set_inputs and get_outputs make it)
+                name = "fmi2SetReal" if inputs else "fmi2GetReal"
+                return [{"type": _TYPE_CODES["Real"], "function": address(self._raw(name)), "vrs": vrs,
+                         "positions": list(range(count)), "held": False, "call": name}]
+            return [{"type": _TYPE_CODES[g[7]], "function": address(self._raw(g[0] if inputs else g[1])), "vrs": g[2],
+                     "positions": list(g[8]), "held": inputs and g[7] != "Real", "call": g[0] if inputs else g[1]}
+                    for g in groups]
+
+        inputs = specs(self._in_groups, self._real_inputs, self._in_vr, len(self.input_names), True)
+        outputs = specs(self._out_groups, self._real_outputs, self._out_vr, len(self.output_names), False)
+        return {
+            "component": self._component, "do_step": address(self._do_step), "runs_python": self.archive.runs_python,
+            "inputs": inputs, "outputs": outputs, "calls": [g["call"] for g in inputs + outputs],
+            "output_kinds": [(i, _TYPE_CODES[self.variables[n].type]) for i, n in enumerate(self.output_names)],
+            "step_failed": self._step_failed,
+            "call_failed": lambda status, call: self._check(status, call, self._time),
+            "sync_time": self._sync_time, "sent_inputs": self._sent_inputs, "restore_sent": self._restore_sent,
+        }
+
+    def _sync_time(self, time: float) -> None:
+        self._time = time
+
+    def _sent_inputs(self) -> list:
+        """Per input group of the typed path: the held values set_inputs sent last, True when they
+        must be sent again, None for a group sent at every step (Reals). Empty on the all-Real path."""
+        return [] if self._real_inputs else [plan[7] for plan in self._in_plan]
+
+    def _restore_sent(self, sent: list) -> None:
+        """What _sent_inputs gave, after the compiled loop sent the held inputs in its stead."""
+        if self._real_inputs:
+            return
+        for plan, value in zip(self._in_plan, sent):
+            if plan[7] is not None:
+                plan[7] = value if value is True else plan[8](value)  # the container pick() gives
 
     def _terminated(self) -> bool:
         """fmi2GetBooleanStatus(fmi2Terminated): after fmi2Discard, whether the slave ended the simulation."""

@@ -12,7 +12,7 @@ import zipfile
 from pathlib import Path
 
 HERE = Path(__file__).parent
-MODELS = ("Types", "Counter")
+MODELS = ("Types", "Counter", "Numbers")
 
 
 def fmi_headers() -> Path:

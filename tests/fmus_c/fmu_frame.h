@@ -7,6 +7,7 @@
  *                      one character per value reference: 'i' input, 'p' fixed parameter,
  *                      't' tunable parameter, 'o' output (outputs cannot be set)
  *   MODEL_FIELDS       extra members of the instance (may be empty)
+ *   MODEL_ON_SET(m, t) optional: called after each successful fmi2Set<t> call ('R', 'I', 'B', 'S')
  * and after including it:
  *   static void model_start(Instance *m);                 start values
  *   static void model_outputs(Instance *m);               outputs from the inputs (initialization)
@@ -25,6 +26,10 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+#ifndef MODEL_ON_SET
+#define MODEL_ON_SET(m, type) ((void)(m))
+#endif
 
 #define STRING_CAPACITY 256
 #define AT_LEAST_ONE(n) ((n) > 0 ? (n) : 1)
@@ -187,6 +192,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         if (settable(m, R_KIND, NR, vr[k], "Real") != fmi2OK) return fmi2Error;
         m->r[vr[k]] = value[k];
     }
+    MODEL_ON_SET(m, 'R');
     return fmi2OK;
 }
 
@@ -196,6 +202,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
         if (settable(m, I_KIND, NI, vr[k], "Integer") != fmi2OK) return fmi2Error;
         m->i[vr[k]] = value[k];
     }
+    MODEL_ON_SET(m, 'I');
     return fmi2OK;
 }
 
@@ -205,6 +212,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         if (settable(m, B_KIND, NB, vr[k], "Boolean") != fmi2OK) return fmi2Error;
         m->b[vr[k]] = value[k] ? fmi2True : fmi2False;
     }
+    MODEL_ON_SET(m, 'B');
     return fmi2OK;
 }
 
@@ -220,6 +228,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         }
         strcpy(m->s[vr[k]], text);
     }
+    MODEL_ON_SET(m, 'S');
     return fmi2OK;
 }
 

@@ -1,0 +1,449 @@
+"""The master's tick loop in C: built once per machine from fastloop.c, driven by Master.run.
+
+Why: through FMI, a tick of the default cascade spent more time in the host's Python (the
+master's loop and a ctypes call per FMI function) than in the FMUs' laws. The C loop makes the
+same FMI calls with the same arguments in the same order, so runs stay bit-identical to the
+Python loop (tests/integration/test_compiled_master.py); Python still does everything else
+between segments of ticks: scenario actions, observers (from the steps the loop captured),
+error reports and signals.
+
+It serves systems whose every simulator can hand over its FMI functions
+(Simulator.compiled_parts: FMI 2.0 FMUs with numeric inputs and outputs). Others, ramps in
+progress and `FORKLIFT_COSIM_MASTER=python` use the Python loop. Without a C compiler the Python
+loop runs (`FORKLIFT_COSIM_MASTER=compiled` makes that an error instead).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import math
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError
+
+SOURCE = Path(__file__).with_name("fastloop.c")
+MODE_VARIABLE = "FORKLIFT_COSIM_MASTER"
+MODES = ("auto", "compiled", "python")
+CACHE_VARIABLE = "FORKLIFT_COSIM_CACHE"
+REAL, INTEGER, BOOLEAN = 0, 1, 2
+_TYPE_CODES = {"Real": REAL, "Integer": INTEGER, "Enumeration": INTEGER, "Boolean": BOOLEAN}
+_KINDS: dict[int, Callable[[Any], Any] | None] = {REAL: None, INTEGER: int, BOOLEAN: bool}  # back to Python values
+DO_STEP_CALL, NON_FINITE, CAPTURES_FULL = -1, -2, -3
+SEGMENT_WALL_S = (0.01, 0.05)  # a segment's wall time is kept in this band (signals and progress stay prompt)
+MAX_CHUNK_TICKS = 1 << 16
+
+
+class CompiledUnavailable(BadInput):
+    """FORKLIFT_COSIM_MASTER=compiled, but the loop cannot be built or loaded here."""
+
+
+# --- the C structures (fastloop.c) --------------------------------------------------------------
+_i32, _i64, _f64, _ptr = ctypes.c_int32, ctypes.c_int64, ctypes.c_double, ctypes.c_void_p
+
+
+class _Group(ctypes.Structure):
+    _fields_ = [("type", _i32), ("call", _i32), ("function", _ptr), ("vrs", ctypes.POINTER(ctypes.c_uint)),
+                ("n", _i64), ("positions", ctypes.POINTER(_i32)), ("reals", ctypes.POINTER(_f64)),
+                ("ints", ctypes.POINTER(_i32)), ("last", ctypes.POINTER(_i32)), ("has_last", _i32)]
+
+
+class _Component(ctypes.Structure):
+    _fields_ = [("component", _ptr), ("do_step", _ptr), ("factor", _i64), ("period_ns", _i64), ("fixed_h", _f64),
+                ("n_inputs", _i32), ("n_biases", _i32), ("input_slots", ctypes.POINTER(_i64)),
+                ("bias_inputs", ctypes.POINTER(_i32)), ("bias_values", ctypes.POINTER(_f64)),
+                ("n_in_groups", _i32), ("n_out_groups", _i32), ("in_groups", ctypes.POINTER(_Group)),
+                ("out_groups", ctypes.POINTER(_Group)), ("n_outputs", _i32), ("delayed", _i32),
+                ("first_slot", _i64), ("has_pending", _i32), ("n_every", _i32), ("pending", ctypes.POINTER(_f64)),
+                ("every", ctypes.POINTER(_i64)), ("steps", _i64), ("last_time", _f64),
+                ("inputs", ctypes.POINTER(_f64)), ("outputs", ctypes.POINTER(_f64))]
+
+
+class _Transfer(ctypes.Structure):
+    _fields_ = [("destination", _i64), ("source", _i64), ("period", _i64)]
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("n_components", _i32), ("n_transfers", _i32), ("components", ctypes.POINTER(_Component)),
+                ("transfers", ctypes.POINTER(_Transfer)), ("slots", ctypes.POINTER(_f64)), ("base_ns", _i64),
+                ("captures", ctypes.POINTER(_f64)), ("capture_capacity", _i64), ("n_captures", _i64),
+                ("stop", ctypes.POINTER(_i32)), ("tick", _i64), ("failed", _i32), ("failed_call", _i32),
+                ("status", _i32), ("failed_output", _i32)]
+
+
+# --- building and loading ---------------------------------------------------------------------
+def mode() -> str:
+    value = os.environ.get(MODE_VARIABLE, "auto").strip().lower() or "auto"
+    if value not in MODES:
+        raise BadInput(f"{MODE_VARIABLE}={value!r}: must be one of {', '.join(MODES)}")
+    return value
+
+
+def _cache_dir() -> Path:
+    configured = os.environ.get(CACHE_VARIABLE)
+    if configured:
+        return Path(configured)
+    base = os.environ.get("XDG_CACHE_HOME") or (Path.home() / ".cache")
+    return Path(base) / "forklift-cosim"
+
+
+def _build(target: Path) -> None:
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise OSError("no C compiler (cc, gcc or $CC)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    # Built beside the target and renamed into place: campaign workers may build at once.
+    handle, scratch = tempfile.mkstemp(prefix=target.stem, suffix=".so", dir=target.parent)
+    os.close(handle)
+    try:
+        # ISO C and no contraction: the loop's few floating-point operations round as Python's do.
+        command = [compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch, str(SOURCE)]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise OSError(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
+        os.replace(scratch, target)
+        for stale in target.parent.glob("fastloop-*.so"):  # builds of earlier sources (a running process keeps its mapping)
+            if stale != target:
+                stale.unlink(missing_ok=True)
+    finally:
+        if os.path.exists(scratch):
+            os.unlink(scratch)
+
+
+@functools.cache
+def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
+    """The loop's library (one handle releasing the GIL, one holding it), or why there is none."""
+    source = SOURCE.read_bytes()
+    digest = hashlib.sha256(source + platform.machine().encode()).hexdigest()[:16]
+    target = _cache_dir() / f"fastloop-{digest}.so"
+    try:
+        if not target.exists():
+            try:
+                _build(target)
+            except PermissionError:  # an unwritable cache: build into the temporary directory instead
+                target = Path(tempfile.gettempdir()) / f"forklift-cosim-{os.getuid()}" / target.name
+                if not target.exists():
+                    _build(target)
+        released = ctypes.CDLL(str(target))
+        held = ctypes.PyDLL(str(target))
+    except OSError as error:
+        return str(error)
+    for library in (released, held):
+        library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
+        library.fcs_run.restype = ctypes.c_int
+    return released, held
+
+
+def available() -> str | None:
+    """None when the compiled loop can run here, else why not."""
+    loaded = _libraries()
+    return loaded if isinstance(loaded, str) else None
+
+
+# --- one run's loop --------------------------------------------------------------------------
+def _array(ctype, values: Sequence) -> Any:
+    return (ctype * max(1, len(values)))(*values)
+
+
+class CompiledLoop:
+    """The C plan of one Master.run: built from the simulators' FMI parts, rebuilt when an action
+    re-routes an input; `run_segment` steps a range of ticks and hands back the observed steps."""
+
+    @classmethod
+    def for_master(cls, master, subscribers, fixed_h) -> "CompiledLoop | None":
+        """The loop for this run, or None when the Python loop must run it all."""
+        chosen = mode()
+        if chosen == "python":
+            return None
+        reason = available()
+        if reason is not None:
+            if chosen == "compiled":
+                raise CompiledUnavailable(f"{MODE_VARIABLE}=compiled: the compiled master loop cannot be built: {reason}")
+            return None
+        parts = [getattr(s, "compiled_parts", lambda: None)() for s in master.simulators]
+        if all(p is None for p in parts):
+            return None
+        return cls(master, parts, subscribers, fixed_h)
+
+    def __init__(self, master, parts: list[dict | None], subscribers, fixed_h):
+        loaded = _libraries()
+        assert not isinstance(loaded, str), loaded  # for_master checked available()
+        released, held = loaded
+        # FMUs that run Python take the GIL on every call: the loop holds it (no release per segment)
+        self._run = (held if any(p and p["runs_python"] for p in parts) else released).fcs_run
+        self.master = master
+        self.parts = parts
+        self.chunk = 1024
+        self._keep: list = []  # every ctypes object the plan points into
+        # The components it steps, in stepping order; the others step in Python at their ticks.
+        self.members = [k for k in master.order if parts[k] is not None]
+        self.outsiders = [k for k in master.order if parts[k] is None]
+        self.n_slots = 0
+        self.slots: Any = None  # the slots' C copy (a c_double array)
+        # Python types of the values C writes: its members' outputs (and so the connection slots they feed)
+        kinds: dict[int, Callable | None] = {}
+        for k in self.members:
+            for position, code in self._part(k)["output_kinds"]:
+                kinds[master.output_offset[k] + position] = _KINDS[code]
+        self._kinds = kinds
+        self._ranges = [(master.output_offset[k], master.output_offset[k] + master.n_outputs[k]) for k in self.members]
+        self._output_fixes = [(slot, kind) for slot, kind in sorted(kinds.items()) if kind is not None]
+        # Jacobi: (connection slot, output slot, every how many ticks), as Master builds them. C makes
+        # the transfers from its members; the others' sources are constant during a segment, so
+        # Python makes them once after it.
+        transfers: list[tuple[int, int, int]] = []
+        self._python_transfers: list[tuple[int, int, int]] = []
+        for link in master.links if master.jacobi else ():
+            transfer = (master._original_source[link.target][link.input], master.output_offset[link.source] + link.output,
+                        math.lcm(master.factors[link.source], master.factors[link.target]))
+            (transfers if parts[link.source] is not None else self._python_transfers).append(transfer)
+        self._transfer_pairs = [(d, s) for d, s, _ in transfers]
+        self._transfer_fixes = [(d, kind) for d, s in self._transfer_pairs if (kind := kinds.get(s)) is not None]
+        self._transfers = (_Transfer * max(1, len(transfers)))(*[_Transfer(*t) for t in transfers])
+        self.components = (_Component * max(1, len(self.members)))()
+        self._last: dict[int, list] = {}
+        self._pending: dict[int, Any] = {}
+        self._subscribers = subscribers
+        self.observed = [k for k in self.members if subscribers[k]]
+        for position, k in enumerate(self.members):
+            self._fill(self.components[position], k, fixed_h[k])
+        self.plan = _Plan(n_components=len(self.members), n_transfers=len(transfers), components=self.components,
+                          transfers=self._transfers, base_ns=master.base_tick,
+                          stop=ctypes.cast(ctypes.addressof(signals.STOP), ctypes.POINTER(_i32)))
+        self._captures: Any = None
+        self._capacity_for(self.chunk)
+        self.rebuild(master.input_source)
+
+    def segment_end(self, tick: int, limit: int) -> int:
+        """The end of the segment C can run from `tick`: `limit`, or the next tick an outsider is due."""
+        factors = self.master.factors
+        for k in self.outsiders:
+            limit = min(limit, -(-tick // factors[k]) * factors[k])
+        return limit
+
+    def _part(self, k: int) -> dict:
+        part = self.parts[k]
+        assert part is not None, f"component {k} is not a member of the compiled loop"
+        return part
+
+    def _group(self, spec: dict, call: int) -> tuple[_Group, Any]:
+        """A batched call's C group, and its held-values array (None: sent at every step)."""
+        n = len(spec["positions"])
+        group = _Group(type=spec["type"], call=call, function=spec["function"],
+                       vrs=ctypes.cast(spec["vrs"], ctypes.POINTER(ctypes.c_uint)), n=n,
+                       positions=_array(_i32, spec["positions"]))
+        group.reals = (_f64 * max(1, n))()
+        group.ints = (_i32 * max(1, n))()
+        last = None
+        if spec.get("held"):
+            last = (_i32 * max(1, n))()
+            group.last = last
+        self._keep += [spec["vrs"], group, group.positions, group.reals, group.ints, last]
+        return group, last
+
+    def _fill(self, c: _Component, k: int, fixed_h: float | None) -> None:
+        master, part = self.master, self._part(k)
+        c.component = part["component"]
+        c.do_step = part["do_step"]
+        c.factor = master.factors[k]
+        c.period_ns = master.periods[k]
+        c.fixed_h = fixed_h or 0.0
+        c.n_inputs = master.n_inputs[k]
+        calls = part["calls"]
+        made = [self._group(g, calls.index(g["call"])) for g in part["inputs"]]
+        in_groups = [group for group, _ in made]
+        self._last[k] = [last for _, last in made]  # the held groups' arrays (None: sent at every step)
+        out_groups = [self._group(g, calls.index(g["call"]))[0] for g in part["outputs"]]
+        c.n_in_groups, c.n_out_groups = len(in_groups), len(out_groups)
+        c.in_groups = (_Group * max(1, len(in_groups)))(*in_groups)
+        c.out_groups = (_Group * max(1, len(out_groups)))(*out_groups)
+        c.n_outputs = master.n_outputs[k]
+        c.first_slot = master.output_offset[k]
+        c.delayed = int(bool(master.delays[k]))
+        self._pending[k] = pending = (_f64 * max(1, c.n_outputs))()
+        c.pending = pending
+        everies = sorted({every for _, every in self._subscribers[k]})
+        c.n_every = len(everies)
+        c.every = _array(_i64, everies)
+        c.inputs = (_f64 * max(1, c.n_inputs))()
+        c.outputs = (_f64 * max(1, c.n_outputs))()
+        c.last_time = getattr(master.simulators[k], "_time", 0.0)
+        self._keep += [c.in_groups, c.out_groups, c.pending, c.every, c.inputs, c.outputs]
+
+    def _capacity_for(self, chunk: int) -> None:
+        master = self.master
+        capacity = sum((chunk // master.factors[k] + 1) * (3 + master.n_inputs[k] + master.n_outputs[k])
+                       for k in self.observed)
+        if self._captures is None or len(self._captures) < capacity:
+            self._captures = (_f64 * max(1, capacity))()
+            self.plan.captures = self._captures
+            self.plan.capture_capacity = len(self._captures)
+
+    def rebuild(self, sources: list[list[int]]) -> None:
+        """Input slots and biases, after an action changed them (and at the start)."""
+        master = self.master
+        values = master.values
+        # Slots holding Strings (an outsider's outputs and inputs, which change only in Python): C
+        # never reads them (its members have no String), so it gets a number in their place.
+        self._string_slots = [slot for slot, value in enumerate(values) if isinstance(value, str)]
+        for position, k in enumerate(self.members):
+            c = self.components[position]
+            slots = list(sources[k])
+            c.input_slots = _array(_i64, slots)
+            biases = master.biases[k]
+            c.n_biases = len(biases)
+            c.bias_inputs = _array(_i32, list(biases))
+            c.bias_values = _array(_f64, [float(v) for v in biases.values()])
+            self._keep += [c.input_slots, c.bias_inputs, c.bias_values]
+        self._input_fixes: list[list[tuple[int, Callable]]] = [[] for _ in master.simulators]
+        for k in self.members:
+            fixes = []
+            for i, slot in enumerate(sources[k]):
+                kind = self._kinds.get(slot, _kind_of(values[slot]) if slot < len(values) else None)
+                if i in master.biases[k] and kind is not None:
+                    kind = _kind_of(kind(0) + master.biases[k][i])
+                if kind is not None:
+                    fixes.append((i, kind))
+            self._input_fixes[k] = fixes
+
+    def run_segment(self, tick: int, end: int, steps: list[int], pending: list) -> tuple[int, list, Any]:
+        """Step ticks [tick, end) in C. Returns the first tick not completed, the observed steps
+        [(component, tick, step count, inputs, outputs)], and the error to raise (or None) once
+        the observed steps are delivered."""
+        master, plan = self.master, self.plan
+        values = master.values
+        if len(values) != self.n_slots:
+            self.n_slots = len(values)
+            self.slots = (_f64 * self.n_slots)()
+            plan.slots = self.slots
+        if self._string_slots:
+            numbers = list(values)
+            for slot in self._string_slots:
+                numbers[slot] = 0.0
+            self.slots[:] = numbers
+        else:
+            self.slots[:] = values
+        components = self.components
+        for position, k in enumerate(self.members):
+            c = components[position]
+            c.steps = steps[k]
+            if pending[k] is not None:
+                self._pending[k][:c.n_outputs] = pending[k]
+                c.has_pending = 1
+            else:
+                c.has_pending = 0
+            # held inputs: C goes on from what the Python loop sent last (and hands it back after)
+            for g, sent in enumerate(self._part(k)["sent_inputs"]()):
+                group = c.in_groups[g]
+                if sent is True:
+                    group.has_last = 0
+                elif sent is not None:
+                    self._last[k][g][:group.n] = [int(v) for v in sent]
+                    group.has_last = 1
+        started = time.perf_counter()
+        failed = self._run(ctypes.byref(plan), tick, end)
+        elapsed = time.perf_counter() - started
+        reached = plan.tick
+        # write back what C wrote: outputs and Jacobi connection slots, as the Python values they were
+        slots = self.slots
+        for first, end_slot in self._ranges:
+            values[first:end_slot] = slots[first:end_slot]
+        for slot, kind in self._output_fixes:
+            values[slot] = kind(values[slot])
+        for destination, _ in self._transfer_pairs:
+            values[destination] = slots[destination]
+        for destination, kind in self._transfer_fixes:
+            values[destination] = kind(values[destination])
+        for destination, source, period in self._python_transfers:
+            if reached // period > tick // period:  # (t + 1) % period == 0 for some t in [tick, reached)
+                values[destination] = values[source]
+        for position, k in enumerate(self.members):
+            c = components[position]
+            steps[k] = c.steps
+            if c.delayed and c.has_pending:
+                pending[k] = self._outputs(k, self._pending[k][:c.n_outputs])
+            part = self._part(k)
+            part["sync_time"](c.last_time)
+            part["restore_sent"]([None if last is None else last[:c.in_groups[g].n] if c.in_groups[g].has_last else True
+                                  for g, last in enumerate(self._last[k])])
+        captures = self._captured()
+        error = self._error(failed) if failed else None
+        if not failed and reached == end:  # adapt the segment's length to its wall time
+            if elapsed < SEGMENT_WALL_S[0] and self.chunk < MAX_CHUNK_TICKS:
+                self.chunk *= 2
+                self._capacity_for(self.chunk)
+            elif elapsed > SEGMENT_WALL_S[1] and self.chunk > 1:
+                self.chunk //= 2
+        return reached, captures, error
+
+    def _outputs(self, k: int, raw: list) -> list:
+        for position, code in self._part(k)["output_kinds"]:
+            kind = _KINDS[code]
+            if kind is not None:
+                raw[position] = kind(raw[position])
+        return raw
+
+    def _captured(self) -> list:
+        master = self.master
+        count = self.plan.n_captures
+        if not count:
+            return []
+        buffer = self._captures[:count]
+        observed = []
+        at = 0
+        n_inputs, n_outputs, members = master.n_inputs, master.n_outputs, self.members
+        while at < count:
+            k, tick, step_count = members[int(buffer[at])], int(buffer[at + 1]), int(buffer[at + 2])
+            middle = at + 3 + n_inputs[k]
+            end = middle + n_outputs[k]
+            inputs, outputs = buffer[at + 3:middle], buffer[middle:end]
+            for i, kind in self._input_fixes[k]:
+                inputs[i] = kind(inputs[i])
+            self._outputs(k, outputs)
+            observed.append((k, tick, step_count, inputs, outputs))
+            at = end
+        return observed
+
+    def _error(self, failed: int) -> Exception:
+        plan, master = self.plan, self.master
+        position, call = plan.failed, plan.failed_call
+        k = self.members[position]
+        part = self._part(k)
+        t_ns = plan.tick * master.base_tick
+        if call == NON_FINITE:
+            c = self.components[position]
+            outputs = self._outputs(k, c.outputs[:c.n_outputs])
+            fixed = c.fixed_h
+            time_s = t_ns / 1e9 + (fixed or (t_ns + master.periods[k]) / 1e9 - t_ns / 1e9)
+            try:
+                master._raise_non_finite(k, outputs, time_s)
+            except SimulationError as error:
+                return error
+        if call == CAPTURES_FULL:
+            return RuntimeError(f"compiled master: the capture buffer of {len(self._captures)} values overflowed")
+        try:
+            if call == DO_STEP_CALL:
+                part["step_failed"](plan.status, t_ns / 1e9)
+            else:
+                part["call_failed"](plan.status, part["calls"][call])
+        except Exception as error:  # SimulationError, SimulationTerminated
+            return error
+        return SimulationError(master.names[k], f"{part['calls'][call] if call >= 0 else 'fmi2DoStep'} returned "
+                                                f"status {plan.status}", t_ns / 1e9)
+
+
+def _kind_of(value) -> Callable | None:
+    if isinstance(value, bool):
+        return bool
+    if isinstance(value, int):
+        return int
+    return None
