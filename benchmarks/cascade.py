@@ -237,6 +237,8 @@ def main() -> None:
     parser.add_argument("--replay-steps", type=int, default=4000, help="captured steps replayed per component")
     parser.add_argument("--memory-minutes", type=float, default=0.0,
                         help="also sample memory over this many simulated minutes (recording on)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="interleaved rounds of every run; the fastest of each is reported")
     parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
                         help="wall clock (default), or the process's CPU time on a shared machine")
     args = parser.parse_args()
@@ -252,15 +254,28 @@ def main() -> None:
         warm = replace(system, stop_time_ns=min(system.stop_time_ns, 1_000_000_000))
         timed_run(warm, directory, record=Path(tmp) / "warm.mcap")
         timed_run(warm, directory, factory=InProcessSimulator.factory)
-        bare = timed_run(system, directory)
-        bare_python = timed_run(system, directory, loop="python")
-        recorded = timed_run(system, directory, record=Path(tmp) / "trace.mcap")
-        recorded_python = timed_run(system, directory, record=Path(tmp) / "trace_python.mcap", loop="python")
+        runs = {
+            "bare": lambda: timed_run(system, directory),
+            "bare_python": lambda: timed_run(system, directory, loop="python"),
+            "recorded": lambda: timed_run(system, directory, record=Path(tmp) / "trace.mcap"),
+            "recorded_python": lambda: timed_run(system, directory, record=Path(tmp) / "trace_python.mcap",
+                                                 loop="python"),
+            "reference": lambda: timed_run(system, directory, factory=InProcessSimulator.factory),
+            "fast_recorded": lambda: timed_run(fast, directory, record=Path(tmp) / "fast.mcap"),
+            "fast_reference": lambda: timed_run(fast, directory, factory=InProcessSimulator.factory),
+            "master_alone": lambda: timed_run(system, directory, factory=IdleSimulator),
+        }
+        # Interleaved rounds, the fastest of each: the run least disturbed by the machine's other load.
+        times: dict[str, list[float]] = {name: [] for name in runs}
+        for _ in range(args.rounds):
+            for name, run in runs.items():
+                times[name].append(run())
+        best = {name: min(values) for name, values in times.items()}
+        bare, bare_python, recorded, recorded_python = (best[k] for k in ("bare", "bare_python", "recorded",
+                                                                          "recorded_python"))
+        reference, fast_recorded, fast_reference, master_alone = (best[k] for k in ("reference", "fast_recorded",
+                                                                                    "fast_reference", "master_alone"))
         trace_bytes = (Path(tmp) / "trace.mcap").stat().st_size
-        reference = timed_run(system, directory, factory=InProcessSimulator.factory)
-        fast_recorded = timed_run(fast, directory, record=Path(tmp) / "fast.mcap")
-        fast_reference = timed_run(fast, directory, factory=InProcessSimulator.factory)
-        master_alone = timed_run(system, directory, factory=IdleSimulator)
         costs = component_costs(system, directory, args.replay_steps)
         memory = None
         if args.memory_minutes > 0:
@@ -309,6 +324,7 @@ def main() -> None:
                                 "reference_real_time_factor": round(sim / fast_reference, 2),
                                 "ratio_fmi_recording_to_reference": round(fast_recorded / fast_reference, 2)},
         "clock": args.clock,
+        "rounds": args.rounds,
         "master_loop": compiled_loop.available() or "compiled",
         "tick_split_us": {**{k: round(v, 2) for k, v in split.items()}, "sum": round(sum(split.values()), 2),
                           "measured_recorded_tick": round(recorded / ticks * 1e6, 2)},

@@ -21,6 +21,7 @@ import hashlib
 import math
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -97,8 +98,9 @@ def _cache_dir() -> Path:
 
 
 def _build(target: Path) -> None:
-    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
+    compiler = shlex.split(os.environ.get("CC", "")) or [found for found in (shutil.which("cc") or shutil.which("gcc"),)
+                                                          if found]
+    if not compiler:
         raise OSError("no C compiler (cc, gcc or $CC)")
     target.parent.mkdir(parents=True, exist_ok=True)
     # Built beside the target and renamed into place: campaign workers may build at once.
@@ -106,7 +108,7 @@ def _build(target: Path) -> None:
     os.close(handle)
     try:
         # ISO C and no contraction: the loop's few floating-point operations round as Python's do.
-        command = [compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch, str(SOURCE)]
+        command = [*compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch, str(SOURCE)]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
             raise OSError(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
@@ -377,7 +379,7 @@ class CompiledLoop:
                                   for g, last in enumerate(self._last[k])])
         captures = self._captured()
         error = self._error(failed) if failed else None
-        if not failed and reached == end:  # adapt the segment's length to its wall time
+        if not failed and reached == end == tick + self.chunk:  # the chunk bound it: adapt it to its wall time
             if elapsed < SEGMENT_WALL_S[0] and self.chunk < MAX_CHUNK_TICKS:
                 self.chunk *= 2
                 self._capacity_for(self.chunk)
