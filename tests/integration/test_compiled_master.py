@@ -215,3 +215,36 @@ def test_the_loop_choice_is_checked_and_can_be_forced(monkeypatch):
     monkeypatch.setattr(compiled, "available", lambda: "no C compiler (cc, gcc or $CC)")
     with pytest.raises(compiled.CompiledUnavailable, match="cannot be built: no C compiler"):
         compiled.CompiledLoop.for_master(None, [], [])
+
+
+class SignalAt(Observer):
+    """Notes a SIGINT, as the handler does during a run, at the tracker's n-th step (a Python tick)."""
+
+    def __init__(self, step: int):
+        self.step = step
+        self.count = 0
+
+    def subscriptions(self, run):
+        return {next(k for k, c in enumerate(run.components) if c.name == "tracker"): 1}
+
+    def on_step(self, component, t_ns, inputs, outputs):
+        self.count += 1
+        if self.count == self.step:
+            import signal
+
+            from forklift_cosim.orchestration.engine import signals
+            signals._handler(signal.SIGINT, None)
+
+
+def test_a_signal_stops_both_loops_at_the_same_tick(monkeypatch, fmu_dir):
+    results = {}
+    for loop in ("python", "compiled"):
+        monkeypatch.setenv(compiled.MODE_VARIABLE, loop)
+        execution = Execution(cascade(), fmu_dir=fmu_dir)
+        tap = Tap(1)
+        with pytest.raises(CosimError) as stopped:
+            execution.run(observers=[SignalAt(7), tap])
+        assert execution.master.loop == loop
+        results[loop] = (str(stopped.value), tap.steps, tap.status)
+    assert results["compiled"] == results["python"]
+    assert results["compiled"][0] == "interrupted by SIGINT at t=0.1205 s"  # the tick after the one it came in and results["compiled"][2] == "interrupted"
