@@ -4,25 +4,30 @@ Prints JSON, for runs of --stop-time simulated seconds (default 30):
 - loop time (by --clock) and real-time factor through FMI without and with MCAP recording, of the
   monolithic reference (the same FMU classes stepped in-process, no FMI) and the ratio
   FMI / reference; the same with 20 kHz current loops (plant still 10 kHz);
-- tick_split_us, the split of one recorded 0.1 ms tick, by ablation (each part measured on its own):
+- tick_split_us, the split of one recorded 0.1 ms tick with the compiled tick loop (the default,
+  engine/compiled.py), by ablation (each part measured on its own):
     law        each component's own step() (the law and its FMU module's wrapper) in-process, on
                inputs captured in a cascade run, counted as often per tick as the component steps;
-    master     the master's loop and the observers (metrics) with simulators that do nothing;
-    c_bridge   the FMI cycle through ctypes and the loader minus FmuBase's do_step, in the same replay;
-    fmu_base   the rest of the FMI layer: the bare FMI run minus law, master and c_bridge (FmuBase,
-               and what the laws cost more inside the whole cascade than in a replay loop);
+    fmu_base   FmuBase's do_step around it, in the same replay;
+    fmi_calls_and_master  the rest of the bare run: the loader's C path, the C tick loop, the
+               observers (metrics) and what the laws cost more inside the whole cascade than in a
+               replay loop;
     recording  the recorded run minus the bare one;
-  so the parts add up to the measured recorded tick;
-- per FMU model, from replaying inputs captured in a cascade run: the law's step in-process, the
-  full FMI cycle (fmi2SetReal + fmi2DoStep + fmi2GetReal through ctypes and the loader), and the
-  per-call overhead (cycle minus law); per component also FmuBase's share and the C bridge's.
+  python_loop_tick_split_us, the same with the Python tick loop (FORKLIFT_COSIM_MASTER=python),
+  where the master is measured with simulators that do nothing and the C bridge (ctypes and the
+  loader) from the replay; each split adds up to its measured recorded tick;
+- per FMU model: the law's step in-process (replaying inputs captured in a cascade run); the FMI
+  cycle (set, doStep, get) as the compiled loop makes it (the FMU alone in a master, inputs held)
+  and its per-call overhead (that cycle minus the law on the same held inputs); the same cycle made
+  from Python (FmiSimulator's set_inputs/do_step/get_outputs, replayed) and its overhead.
 The runs are interleaved in one process so the ratios are fair on a shared machine; the FMU
 loading and the tracker's gain design (one-off) are excluded by timing the loop only.
 --clock cpu times with the process's CPU clock instead of the wall clock: on a machine
 shared with other work the CPU time of this single-threaded process is the steadier figure
 (a real-time factor is then "simulated seconds per CPU second").
 With --memory-minutes M it also samples the resident memory over M simulated minutes.
-Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--clock wall|cpu] [--memory-minutes M]
+Every run is repeated in --rounds interleaved rounds (default 3) and the fastest is reported.
+Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--rounds N] [--clock wall|cpu] [--memory-minutes M]
 """
 
 from __future__ import annotations

@@ -169,10 +169,12 @@ class PID:
 
     def set_limits(self, u_min: float, u_max: float) -> None:
         """Change the output limits (e.g. a sagging bus voltage). u_min == u_max pins the output."""
-        _check_limits(u_min, u_max, allow_equal=True)
-        self.u_min, self.u_max = float(u_min), float(u_max)
+        if type(u_min) is not float or type(u_max) is not float or not u_min <= u_max:  # a current loop's
+            _check_limits(u_min, u_max, allow_equal=True)  # per-step call skips the checks it passes
+            u_min, u_max = float(u_min), float(u_max)
+        self.u_min, self.u_max = u_min, u_max
         limit = self._integrator_limit_given
-        self.integrator_limit = float(limit) if limit is not None else max(abs(self.u_min), abs(self.u_max))
+        self.integrator_limit = float(limit) if limit is not None else max(abs(u_min), abs(u_max))
 
     # --- run time ----------------------------------------------------------------------------------
     def reset(self) -> None:
