@@ -9,9 +9,9 @@ Prints JSON, for runs of --stop-time simulated seconds (default 30):
     law        each component's own step() (the law and its FMU module's wrapper) in-process, on
                inputs captured in a cascade run, counted as often per tick as the component steps;
     fmu_base   FmuBase's do_step around it, in the same replay;
-    fmi_calls_and_master  the rest of the bare run: the loader's C path, the C tick loop, the
-               observers (metrics) and what the laws cost more inside the whole cascade than in a
-               replay loop;
+    master     the tick loop and the observers (metrics) with FMI functions that do nothing;
+    c_bridge   the rest of the bare run: the loader's C path into the FMUs' Python, and what the
+               laws cost more inside the whole cascade than in a replay loop;
     recording  the recorded run minus the bare one;
   python_loop_tick_split_us, the same with the Python tick loop (FORKLIFT_COSIM_MASTER=python),
   where the master is measured with simulators that do nothing and the C bridge (ctypes and the
@@ -33,8 +33,11 @@ Run: .venv/bin/python benchmarks/cascade.py [--stop-time S] [--rounds N] [--cloc
 from __future__ import annotations
 
 import argparse
+import ctypes
+import functools
 import json
 import os
+import subprocess
 import tempfile
 import time
 from dataclasses import replace
@@ -96,11 +99,52 @@ class CapturingSimulator(InProcessSimulator):
         super().do_step(time_, step)
 
 
+IDLE_FMI_C = r"""
+#include <stddef.h>
+int idle_set(void *c, const unsigned *vr, size_t n, const void *v) { (void)c; (void)vr; (void)n; (void)v; return 0; }
+int idle_get_real(void *c, const unsigned *vr, size_t n, double *v) {
+    (void)c; (void)vr; for (size_t k = 0; k < n; k++) v[k] = 0.0; return 0;
+}
+int idle_get_int(void *c, const unsigned *vr, size_t n, int *v) {
+    (void)c; (void)vr; for (size_t k = 0; k < n; k++) v[k] = 0; return 0;
+}
+int idle_get_string(void *c, const unsigned *vr, size_t n, const char **v) {
+    (void)c; (void)vr; for (size_t k = 0; k < n; k++) v[k] = ""; return 0;
+}
+int idle_do_step(void *c, double t, double h, int no_prior) { (void)c; (void)t; (void)h; (void)no_prior; return 0; }
+"""
+_IDLE_NAMES = {"fmi2SetReal": "idle_set", "fmi2SetInteger": "idle_set", "fmi2SetBoolean": "idle_set",
+               "fmi2GetReal": "idle_get_real", "fmi2GetInteger": "idle_get_int", "fmi2GetBoolean": "idle_get_int",
+               "fmi2SetString": "idle_set", "fmi2GetString": "idle_get_string", "fmi2DoStep": "idle_do_step"}
+
+
+@functools.cache
+def idle_fmi() -> ctypes.CDLL:
+    """FMI set/get/doStep functions that do nothing, for the compiled loop's master measured alone."""
+    directory = Path(tempfile.mkdtemp(prefix="idle_fmi_"))
+    source, library = directory / "idle_fmi.c", directory / "idle_fmi.so"
+    source.write_text(IDLE_FMI_C)
+    subprocess.run(["cc", "-O2", "-shared", "-fPIC", "-o", str(library), str(source)], check=True)
+    return ctypes.CDLL(str(library))
+
+
 class IdleSimulator(FmiSimulator):
-    """The FMU's interface and nothing else: what the master costs on its own."""
+    """The FMU's interface and nothing else: what the master costs on its own, with either tick
+    loop (the compiled one calls FMI functions that do nothing)."""
 
     def initialize(self, parameters, inputs, start_time):
         self._zeros = [0.0] * len(self.output_names)
+        self._idle = idle_fmi()
+        self._bind_groups(self._idle_function)
+
+    def _idle_function(self, name: str):
+        function = getattr(self._idle, _IDLE_NAMES[name])
+        function.restype = ctypes.c_int
+        return function
+
+    def compiled_parts(self):
+        return self._compiled_parts(lambda name: ctypes.cast(self._idle_function(name), ctypes.c_void_p).value,
+                                    0, False)
 
     def set_inputs(self, values):
         pass
@@ -226,7 +270,7 @@ def component_costs(system, directory, steps: int, rounds: int = 5) -> dict:
         costs[name] = {"model": component.fmu, "steps_per_tick": TICK_NS / component.period_ns,
                        "law_us": law, "fmu_base_us": step - law, "c_bridge_us": cycle - step, "fmi_cycle_us": cycle,
                        "in_process_get_set_us": full - step,
-                       "compiled_cycle_us": compiled, "compiled_overhead_us": None if compiled is None else compiled - held_law}
+                       "compiled_cycle_us": compiled, "held_law_us": held_law}
     return costs
 
 
@@ -269,19 +313,24 @@ def main() -> None:
             "fast_recorded": lambda: timed_run(fast, directory, record=Path(tmp) / "fast.mcap"),
             "fast_reference": lambda: timed_run(fast, directory, factory=InProcessSimulator.factory),
             "master_alone": lambda: timed_run(system, directory, factory=IdleSimulator),
+            "master_alone_python": lambda: timed_run(system, directory, factory=IdleSimulator, loop="python"),
         }
         # Interleaved rounds, the fastest of each: the run least disturbed by the machine's other load.
         times: dict[str, list[float]] = {name: [] for name in runs}
+        rounds_of_costs = []
         for _ in range(args.rounds):
             for name, run in runs.items():
                 times[name].append(run())
+            rounds_of_costs.append(component_costs(system, directory, args.replay_steps))
+        # per component and figure, the fastest round (the same rule as the runs)
+        costs = {name: {key: (min(r[name][key] for r in rounds_of_costs) if isinstance(value, float) else value)
+                        for key, value in cost.items()} for name, cost in rounds_of_costs[0].items()}
         best = {name: min(values) for name, values in times.items()}
         bare, bare_python, recorded, recorded_python = (best[k] for k in ("bare", "bare_python", "recorded",
                                                                           "recorded_python"))
-        reference, fast_recorded, fast_reference, master_alone = (best[k] for k in ("reference", "fast_recorded",
-                                                                                    "fast_reference", "master_alone"))
+        reference, fast_recorded, fast_reference = (best[k] for k in ("reference", "fast_recorded", "fast_reference"))
+        master_alone, master_alone_python = best["master_alone"], best["master_alone_python"]
         trace_bytes = (Path(tmp) / "trace.mcap").stat().st_size
-        costs = component_costs(system, directory, args.replay_steps)
         memory = None
         if args.memory_minutes > 0:
             long = prepare_system("forklift", stop_time=60 * args.memory_minutes,
@@ -294,10 +343,11 @@ def main() -> None:
     # Ablation: each part measured on its own; what the bare run adds to them is the rest.
     law = sum(c["law_us"] * c["steps_per_tick"] for c in costs.values())
     fmu_base = sum(c["fmu_base_us"] * c["steps_per_tick"] for c in costs.values())
-    split = {"law": law, "fmu_base": fmu_base, "fmi_calls_and_master": bare / ticks * 1e6 - law - fmu_base,
-             "recording": (recorded - bare) / ticks * 1e6}
-    # The same with the Python tick loop: its master measured alone, the C bridge from the replays.
     master = master_alone / ticks * 1e6
+    split = {"law": law, "fmu_base": fmu_base, "c_bridge": bare / ticks * 1e6 - law - fmu_base - master,
+             "master": master, "recording": (recorded - bare) / ticks * 1e6}
+    # The same with the Python tick loop: its master measured alone, the C bridge from the replays.
+    master = master_alone_python / ticks * 1e6
     fmi_layer = bare_python / ticks * 1e6 - master - law
     bridge = sum(c["c_bridge_us"] * c["steps_per_tick"] for c in costs.values())
     python_split = {"law": law, "fmu_base": fmi_layer - bridge, "c_bridge": bridge, "master": master,
@@ -308,7 +358,7 @@ def main() -> None:
         models.setdefault(c["model"], {
             "law_us": round(c["law_us"], 3),
             "compiled_cycle_us": None if compiled is None else round(compiled, 3),
-            "per_call_overhead_us": None if compiled is None else round(c["compiled_overhead_us"], 3),
+            "per_call_overhead_us": None if compiled is None else round(compiled - c["held_law_us"], 3),
             "python_host_cycle_us": round(c["fmi_cycle_us"], 3),
             "python_host_overhead_us": round(c["fmi_cycle_us"] - c["law_us"], 3)})
     result = {

@@ -467,26 +467,30 @@ class FmiSimulator(Simulator):
     def compiled_parts(self) -> dict | None:
         """The FMI functions and batched calls of set_inputs/do_step/get_outputs, for the compiled
         loop to make the same calls: None before initialization or with a String among them."""
-        if self._fmu is None or any(self.variables[n].type == "String" for n in self.input_names + self.output_names):
+        if self._fmu is None:
+            return None
+        return self._compiled_parts(lambda name: ctypes.cast(self._raw(name), ctypes.c_void_p).value,
+                                    self._component, self.archive.runs_python)
+
+    def _compiled_parts(self, address: Callable[[str], int | None], component: int, runs_python: bool) -> dict | None:
+        """compiled_parts with the FMI functions `address` gives by name (an idle stand-in in a benchmark)."""
+        if any(self.variables[n].type == "String" for n in self.input_names + self.output_names):
             return None
         from forklift_cosim.orchestration.engine.compiled import _TYPE_CODES
-
-        def address(function) -> int | None:
-            return ctypes.cast(function, ctypes.c_void_p).value
 
         def specs(groups, real_only: bool, vrs, count: int, inputs: bool) -> list[dict]:
             if real_only:  # one call for all, even for none (as set_inputs and get_outputs make it)
                 name = "fmi2SetReal" if inputs else "fmi2GetReal"
-                return [{"type": _TYPE_CODES["Real"], "function": address(self._raw(name)), "vrs": vrs,
+                return [{"type": _TYPE_CODES["Real"], "function": address(name), "vrs": vrs,
                          "positions": list(range(count)), "held": False, "call": name}]
-            return [{"type": _TYPE_CODES[g[7]], "function": address(self._raw(g[0] if inputs else g[1])), "vrs": g[2],
+            return [{"type": _TYPE_CODES[g[7]], "function": address(g[0] if inputs else g[1]), "vrs": g[2],
                      "positions": list(g[8]), "held": inputs and g[7] != "Real", "call": g[0] if inputs else g[1]}
                     for g in groups]
 
         inputs = specs(self._in_groups, self._real_inputs, self._in_vr, len(self.input_names), True)
         outputs = specs(self._out_groups, self._real_outputs, self._out_vr, len(self.output_names), False)
         return {
-            "component": self._component, "do_step": address(self._do_step), "runs_python": self.archive.runs_python,
+            "component": component, "do_step": address("fmi2DoStep"), "runs_python": runs_python,
             "inputs": inputs, "outputs": outputs, "calls": [g["call"] for g in inputs + outputs],
             "output_kinds": [(i, _TYPE_CODES[self.variables[n].type]) for i, n in enumerate(self.output_names)],
             "step_failed": self._step_failed,
