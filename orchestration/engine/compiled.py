@@ -89,19 +89,28 @@ def mode() -> str:
     return value
 
 
-def _cache_dir() -> Path:
+class _NoCompiler(Exception):
+    """No C compiler, or it failed on fastloop.c: no place to build in would help."""
+
+
+def _cache_dirs() -> list[Path]:
+    """Where the library is built, in order of preference: the next one if a directory is unwritable."""
     configured = os.environ.get(CACHE_VARIABLE)
     if configured:
-        return Path(configured)
-    base = os.environ.get("XDG_CACHE_HOME") or (Path.home() / ".cache")
-    return Path(base) / "forklift-cosim"
+        return [Path(configured)]
+    try:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or (Path.home() / ".cache"))
+        first = [base / "forklift-cosim"]
+    except RuntimeError:  # no home directory
+        first = []
+    return first + [Path(tempfile.gettempdir()) / f"forklift-cosim-{os.getuid()}"]
 
 
 def _build(target: Path) -> None:
     compiler = shlex.split(os.environ.get("CC", "")) or [found for found in (shutil.which("cc") or shutil.which("gcc"),)
                                                           if found]
     if not compiler:
-        raise OSError("no C compiler (cc, gcc or $CC)")
+        raise _NoCompiler("no C compiler (cc, gcc or $CC)")
     target.parent.mkdir(parents=True, exist_ok=True)
     # Built beside the target and renamed into place: campaign workers may build at once.
     handle, scratch = tempfile.mkstemp(prefix=target.stem, suffix=".so", dir=target.parent)
@@ -109,9 +118,12 @@ def _build(target: Path) -> None:
     try:
         # ISO C and no contraction: the loop's few floating-point operations round as Python's do.
         command = [*compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch, str(SOURCE)]
-        done = subprocess.run(command, capture_output=True, text=True)
+        try:
+            done = subprocess.run(command, capture_output=True, text=True)
+        except OSError as error:  # $CC names no program
+            raise _NoCompiler(f"{' '.join(command)}: {error}") from None
         if done.returncode != 0:
-            raise OSError(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
+            raise _NoCompiler(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
         os.replace(scratch, target)
         for stale in target.parent.glob("fastloop-*.so"):  # builds of earlier sources (a running process keeps its mapping)
             if stale != target:
@@ -125,24 +137,24 @@ def _build(target: Path) -> None:
 def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
     """The loop's library (one handle releasing the GIL, one holding it), or why there is none."""
     source = SOURCE.read_bytes()
-    digest = hashlib.sha256(source + platform.machine().encode()).hexdigest()[:16]
-    target = _cache_dir() / f"fastloop-{digest}.so"
-    try:
-        if not target.exists():
-            try:
+    name = f"fastloop-{hashlib.sha256(source + platform.machine().encode()).hexdigest()[:16]}.so"
+    problems = []
+    for directory in _cache_dirs():
+        target = directory / name
+        try:
+            if not target.exists():
                 _build(target)
-            except PermissionError:  # an unwritable cache: build into the temporary directory instead
-                target = Path(tempfile.gettempdir()) / f"forklift-cosim-{os.getuid()}" / target.name
-                if not target.exists():
-                    _build(target)
-        released = ctypes.CDLL(str(target))
-        held = ctypes.PyDLL(str(target))
-    except OSError as error:
-        return str(error)
-    for library in (released, held):
-        library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
-        library.fcs_run.restype = ctypes.c_int
-    return released, held
+            released, held = ctypes.CDLL(str(target)), ctypes.PyDLL(str(target))
+        except _NoCompiler as error:
+            return str(error)
+        except OSError as error:  # an unwritable directory, a full disk: the next one
+            problems.append(f"{directory}: {error}")
+            continue
+        for library in (released, held):
+            library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
+            library.fcs_run.restype = ctypes.c_int
+        return released, held
+    return "; ".join(problems)
 
 
 def available() -> str | None:

@@ -248,3 +248,28 @@ def test_a_signal_stops_both_loops_at_the_same_tick(monkeypatch, fmu_dir):
         results[loop] = (str(stopped.value), tap.steps, tap.status)
     assert results["compiled"] == results["python"]
     assert results["compiled"][0] == "interrupted by SIGINT at t=0.1205 s"  # the tick after the one it came in and results["compiled"][2] == "interrupted"
+
+
+def test_an_unwritable_cache_falls_back_to_the_next_directory(monkeypatch, tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")  # a directory cannot be made under a file, whoever runs the test
+    fallback = tmp_path / "fallback"
+    monkeypatch.setattr(compiled, "_cache_dirs", lambda: [blocked / "cache", fallback])
+    compiled._libraries.cache_clear()
+    try:
+        assert compiled.available() is None
+        assert [path.suffix for path in fallback.iterdir()] == [".so"]  # built there, no scratch file left
+    finally:
+        compiled._libraries.cache_clear()  # the next run loads the usual cache's build again
+
+
+def test_without_a_compiler_the_reason_is_given(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setattr(compiled, "_cache_dirs", lambda: [tmp_path / "empty"])
+    compiled._libraries.cache_clear()
+    try:
+        assert "no-such-compiler" in compiled.available()
+        monkeypatch.setenv(compiled.MODE_VARIABLE, "auto")
+        assert compiled.CompiledLoop.for_master(None, [], []) is None  # the Python loop runs
+    finally:
+        compiled._libraries.cache_clear()
