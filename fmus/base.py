@@ -356,9 +356,10 @@ class FmuBase(Fmi2Slave):
         if len(outputs) != len(self._output_names):
             self._fail(f"{self._who()}: step returned {len(outputs)} outputs, expected {len(self._output_names)}")
         total = sum(outputs)  # one cheap pass: NaN or Inf anywhere makes total - total non-zero
-        if total - total != 0.0:
-            name, value = next((n, v) for n, v in zip(self._output_names, outputs) if not math.isfinite(v))
-            self._fail(f"{self._who()}: output '{name}' = {value} at t={time:.9g} s is not finite")
+        if total - total != 0.0:  # (or large finite outputs whose sum overflowed: then none is found)
+            found = next(((n, v) for n, v in zip(self._output_names, outputs) if not math.isfinite(v)), None)
+            if found is not None:
+                self._fail(f"{self._who()}: output '{found[0]}' = {found[1]} at t={time:.9g} s is not finite")
         self._values[self._outputs] = outputs
 
     def _who(self) -> str:

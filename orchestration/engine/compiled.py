@@ -15,19 +15,23 @@ loop runs (`FORKLIFT_COSIM_MASTER=compiled` makes that an error instead).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
 import math
 import os
 import platform
+import signal
 import shlex
+import stat
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError
@@ -40,8 +44,11 @@ REAL, INTEGER, BOOLEAN = 0, 1, 2
 _TYPE_CODES = {"Real": REAL, "Integer": INTEGER, "Enumeration": INTEGER, "Boolean": BOOLEAN}
 _KINDS: dict[int, Callable[[Any], Any] | None] = {REAL: None, INTEGER: int, BOOLEAN: bool}  # back to Python values
 DO_STEP_CALL, NON_FINITE, CAPTURES_FULL = -1, -2, -3
-SEGMENT_WALL_S = (0.01, 0.05)  # a segment's wall time is kept in this band (signals and progress stay prompt)
-MAX_CHUNK_TICKS = 1 << 16
+_HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+SEGMENT_WALL_S = (0.01, 0.05)  # a segment's wall time, its observers' included, is kept in this band:
+MAX_CHUNK_TICKS = 1 << 16       # signals wait for a segment's end, and progress shows per segment
+FIRST_CHUNK_TICKS = 64
+MAX_CAPTURE_VALUES = 1 << 20    # 8 MB of observed steps per segment at most
 
 
 class CompiledUnavailable(BadInput):
@@ -90,11 +97,19 @@ def mode() -> str:
 
 
 class _NoCompiler(Exception):
-    """No C compiler, or it failed on fastloop.c: no place to build in would help."""
+    """No C compiler: no place to build in would help."""
+
+
+STALE_AFTER_S = 7 * 86400  # another source's build, unused this long, is removed (another checkout may use it)
+
+
+def _compiler() -> list[str]:
+    return shlex.split(os.environ.get("CC", "")) or [found for found in (shutil.which("cc") or shutil.which("gcc"),)
+                                                      if found]
 
 
 def _cache_dirs() -> list[Path]:
-    """Where the library is built, in order of preference: the next one if a directory is unwritable."""
+    """Where the library is built, in order of preference: the next one if a directory cannot be used."""
     configured = os.environ.get(CACHE_VARIABLE)
     if configured:
         return [Path(configured)]
@@ -106,14 +121,20 @@ def _cache_dirs() -> list[Path]:
     return first + [Path(tempfile.gettempdir()) / f"forklift-cosim-{os.getuid()}"]
 
 
-def _build(target: Path) -> None:
-    compiler = shlex.split(os.environ.get("CC", "")) or [found for found in (shutil.which("cc") or shutil.which("gcc"),)
-                                                          if found]
-    if not compiler:
-        raise _NoCompiler("no C compiler (cc, gcc or $CC)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    # Built beside the target and renamed into place: campaign workers may build at once.
-    handle, scratch = tempfile.mkstemp(prefix=target.stem, suffix=".so", dir=target.parent)
+def _private(directory: Path) -> Path:
+    """The directory, made if needed, and only if this user alone can write it: a library loaded from
+    a directory another user can write would run their code."""
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    info = os.lstat(directory)
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o022:
+        raise OSError(f"{directory} is not a directory that only this user can write")
+    return directory
+
+
+def _build(target: Path, compiler: list[str]) -> None:
+    # Built under a name the stale-build sweep cannot match, then renamed into place (atomic):
+    # campaign workers may build at once.
+    handle, scratch = tempfile.mkstemp(prefix=".building-", suffix=".tmp", dir=target.parent)
     os.close(handle)
     try:
         # ISO C and no contraction: the loop's few floating-point operations round as Python's do.
@@ -123,38 +144,53 @@ def _build(target: Path) -> None:
         except OSError as error:  # $CC names no program
             raise _NoCompiler(f"{' '.join(command)}: {error}") from None
         if done.returncode != 0:
-            raise _NoCompiler(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
+            raise OSError(f"{' '.join(command)} failed: {done.stderr.strip()[:500]}")
         os.replace(scratch, target)
-        for stale in target.parent.glob("fastloop-*.so"):  # builds of earlier sources (a running process keeps its mapping)
-            if stale != target:
-                stale.unlink(missing_ok=True)
     finally:
         if os.path.exists(scratch):
             os.unlink(scratch)
+    now = time.time()
+    for stale in target.parent.glob("fastloop-*.so"):
+        try:
+            if stale != target and now - stale.stat().st_mtime > STALE_AFTER_S:
+                stale.unlink()
+        except OSError:
+            pass
+
+
+_BUILD_LOCK = threading.Lock()  # one build per process (Dask threads); processes meet at the atomic rename
 
 
 @functools.cache
 def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
     """The loop's library (one handle releasing the GIL, one holding it), or why there is none."""
-    source = SOURCE.read_bytes()
-    name = f"fastloop-{hashlib.sha256(source + platform.machine().encode()).hexdigest()[:16]}.so"
-    problems = []
-    for directory in _cache_dirs():
-        target = directory / name
-        try:
-            if not target.exists():
-                _build(target)
-            released, held = ctypes.CDLL(str(target)), ctypes.PyDLL(str(target))
-        except _NoCompiler as error:
-            return str(error)
-        except OSError as error:  # an unwritable directory, a full disk: the next one
-            problems.append(f"{directory}: {error}")
-            continue
-        for library in (released, held):
-            library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
-            library.fcs_run.restype = ctypes.c_int
-        return released, held
-    return "; ".join(problems)
+    with _BUILD_LOCK:
+        compiler = _compiler()
+        if not compiler:
+            return "no C compiler (cc, gcc or $CC)"
+        # the name covers the compiler command too: a build with other flags is another library
+        key = SOURCE.read_bytes() + platform.machine().encode() + "\0".join(compiler).encode()
+        name = f"fastloop-{hashlib.sha256(key).hexdigest()[:16]}.so"
+        problems = []
+        for directory in _cache_dirs():
+            try:
+                target = _private(directory) / name
+                if not target.exists():
+                    _build(target, compiler)
+                info = os.lstat(target)
+                if info.st_uid != os.getuid() or info.st_mode & 0o022:
+                    raise OSError(f"{target} can be written by another user")
+                released, held = ctypes.CDLL(str(target)), ctypes.PyDLL(str(target))
+            except _NoCompiler as error:
+                return str(error)
+            except OSError as error:  # an unusable directory, a full disk, a failed compile: the next one
+                problems.append(f"{directory}: {error}")
+                continue
+            for library in (released, held):
+                library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
+                library.fcs_run.restype = ctypes.c_int
+            return released, held
+        return "; ".join(problems)
 
 
 def available() -> str | None:
@@ -196,7 +232,7 @@ class CompiledLoop:
         self._run = (held if any(p and p["runs_python"] for p in parts) else released).fcs_run
         self.master = master
         self.parts = parts
-        self.chunk = 1024
+        self.chunk = FIRST_CHUNK_TICKS
         self._keep: list = []  # every ctypes object the plan points into
         # The components it steps, in stepping order; the others step in Python at their ticks.
         self.members = [k for k in master.order if parts[k] is not None]
@@ -294,11 +330,20 @@ class CompiledLoop:
         self._keep += [c.in_groups, c.out_groups, c.pending, c.every, c.inputs, c.outputs]
 
     def _capacity_for(self, chunk: int) -> None:
+        """Size the capture buffer for segments of `chunk` ticks; a chunk whose observed steps would
+        not fit in MAX_CAPTURE_VALUES is halved until they do."""
         master = self.master
-        capacity = sum((chunk // master.factors[k] + 1) * (3 + master.n_inputs[k] + master.n_outputs[k])
+
+        def capacity(ticks: int) -> int:
+            return sum((ticks // master.factors[k] + 1) * (3 + master.n_inputs[k] + master.n_outputs[k])
                        for k in self.observed)
-        if self._captures is None or len(self._captures) < capacity:
-            self._captures = (_f64 * max(1, capacity))()
+
+        while chunk > 1 and capacity(chunk) > MAX_CAPTURE_VALUES:
+            chunk //= 2
+        self.chunk = chunk
+        needed = capacity(chunk)
+        if self._captures is None or len(self._captures) < needed:
+            self._captures = (_f64 * max(1, needed))()
             self.plan.captures = self._captures
             self.plan.capture_capacity = len(self._captures)
 
@@ -363,9 +408,7 @@ class CompiledLoop:
                 elif sent is not None:
                     self._last[k][g][:group.n] = [int(v) for v in sent]
                     group.has_last = 1
-        started = time.perf_counter()
         failed = self._run(ctypes.byref(plan), tick, end)
-        elapsed = time.perf_counter() - started
         reached = plan.tick
         # write back what C wrote: outputs and Jacobi connection slots, as the Python values they were
         slots = self.slots
@@ -391,13 +434,32 @@ class CompiledLoop:
                                   for g, last in enumerate(self._last[k])])
         captures = self._captured()
         error = self._error(failed) if failed else None
-        if not failed and reached == end == tick + self.chunk:  # the chunk bound it: adapt it to its wall time
-            if elapsed < SEGMENT_WALL_S[0] and self.chunk < MAX_CHUNK_TICKS:
-                self.chunk *= 2
-                self._capacity_for(self.chunk)
-            elif elapsed > SEGMENT_WALL_S[1] and self.chunk > 1:
-                self.chunk //= 2
         return reached, captures, error
+
+    def adapt(self, ticks: int, elapsed: float) -> None:
+        """After a segment of `ticks` that took `elapsed` s of wall time with its observers: when the
+        chunk bound it, keep the next one in the SEGMENT_WALL_S band."""
+        if ticks != self.chunk:
+            return
+        if elapsed < SEGMENT_WALL_S[0] and self.chunk < MAX_CHUNK_TICKS:
+            self._capacity_for(self.chunk * 2)
+        elif elapsed > SEGMENT_WALL_S[1] and self.chunk > 1:
+            self.chunk //= 2
+
+    @staticmethod
+    @contextlib.contextmanager
+    def signals_held() -> Iterator[None]:
+        """SIGINT and SIGTERM wait while a segment runs and its steps reach the observers: the handler
+        then acts on them at the segment's end, with every step done so far delivered (Python's default
+        handler would raise in the middle of the bookkeeping; a C FMU cannot run Python's handler)."""
+        if not hasattr(signal, "pthread_sigmask"):
+            yield
+            return
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
     def _outputs(self, k: int, raw: list) -> list:
         for position, code in self._part(k)["output_kinds"]:

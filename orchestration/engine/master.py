@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from time import perf_counter as wallclock
 from functools import reduce
 from operator import itemgetter
 from typing import Callable, Sequence
@@ -110,6 +111,7 @@ class Master:
             raise BadInput(f"order {self.order} must list every component index once")
         self.jacobi = jacobi
         self.loop = "python"  # which tick loop the last run used: "python" or "compiled" (engine/compiled.py)
+        self.compiled_ticks = 0  # of the last run, the ticks the compiled loop stepped
         self.delays = list(delays or [False] * count)
         self.links = list(links)
 
@@ -180,12 +182,15 @@ class Master:
         elif action.kind == "ramp":
             start, end, length = current, value, max(1, action.duration_ticks)
 
-            def ramp(n, s=slot, t0=tick):
+            def ramp(n, s=slot, t0=tick) -> bool:
+                """Set the ramp's value at tick n; True once it has reached its end value."""
                 fraction = min(1.0, (n - t0) / length)
                 self.values[s] = start + (end - start) * fraction
+                return fraction >= 1.0
 
             active.append(((k, i), ramp))
-            ramp(tick)
+            if ramp(tick):
+                active.pop()
 
     def _bare_run_info(self, stop_ns: int) -> RunInfo:
         """What observers are told of a run whose caller gave no RunInfo: names, periods, variables."""
@@ -207,6 +212,9 @@ class Master:
         subscribers: list[list[tuple[Callable, int]]] = [[] for _ in range(count)]
         for observer in observers:
             for k, every in observer.subscriptions(run_info).items():
+                if not isinstance(every, int) or isinstance(every, bool):
+                    raise BadInput(f"{type(observer).__name__}.subscriptions: component {k} every {every!r} "
+                                   f"must be an integer number of steps")
                 if every >= 1:
                     subscribers[k].append((observer.on_step, every))
         for observer in observers:
@@ -248,6 +256,7 @@ class Master:
             # ramp is in progress, and every tick without it.
             compiled = CompiledLoop.for_master(self, subscribers, fixed_h)
             self.loop = "python" if compiled is None else "compiled"
+            self.compiled_ticks = 0
             next_tick = schedule[0].tick if schedule else ticks + 1
             interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
             while tick < ticks:
@@ -267,18 +276,22 @@ class Master:
                 end = tick if compiled is None or active else \
                     compiled.segment_end(tick, min(next_tick, ticks, tick + compiled.chunk))
                 if compiled is not None and end > tick:
-                    reached, observed, error = compiled.run_segment(tick, end, steps, pending)
-                    for k, tick, count, inputs, outputs in observed:  # the steps it captured, in order
-                        t_ns = tick * base + self.periods[k]
-                        for on_step, every in subscribers[k]:
-                            if count % every == 0:
-                                on_step(k, t_ns, inputs, outputs)
-                    tick = reached
+                    started, first = wallclock(), tick
+                    with compiled.signals_held():
+                        reached, observed, error = compiled.run_segment(tick, end, steps, pending)
+                        for k, tick, count, inputs, outputs in observed:  # the steps it captured, in order
+                            t_ns = tick * base + self.periods[k]
+                            for on_step, every in subscribers[k]:
+                                if count % every == 0:
+                                    on_step(k, t_ns, inputs, outputs)
+                        tick = reached
+                    self.compiled_ticks += tick - first
                     if error is not None:
                         raise error
+                    compiled.adapt(end - first, wallclock() - started)
                     continue
-                for _, update in active:
-                    update(tick)
+                if active:  # a ramp that has reached its end value holds it: the slot keeps it
+                    active[:] = [entry for entry in active if not entry[1](tick)]
                 t_ns = tick * base
                 t = t_ns / 1e9
                 for k, gather, bias, set_inputs, do_step, get_outputs, period, h, n_numeric, first, end, delayed, \
@@ -367,10 +380,12 @@ class Master:
             self.values[destination] = self.values[source]
 
     def _raise_non_finite(self, k: int, outputs: list[float], time: float):
+        """Raise for the first non-finite output; none (a sum of large finite outputs overflowed): return."""
         names = getattr(self.simulators[k], "output_names", [str(i) for i in range(len(outputs))])
-        name, value = next((n, v) for n, v in zip(names, outputs)
-                           if not isinstance(v, str) and not math.isfinite(v))
-        raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
+        found = next(((n, v) for n, v in zip(names, outputs) if not isinstance(v, str) and not math.isfinite(v)), None)
+        if found is not None:
+            name, value = found
+            raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
 
 
 def _gatherer(slots: Sequence[int]) -> Callable[[list], list]:

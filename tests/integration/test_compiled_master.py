@@ -273,3 +273,53 @@ def test_without_a_compiler_the_reason_is_given(monkeypatch, tmp_path):
         assert compiled.CompiledLoop.for_master(None, [], []) is None  # the Python loop runs
     finally:
         compiled._libraries.cache_clear()
+
+
+def test_after_a_ramp_has_ended_the_compiled_loop_steps_again(monkeypatch, fmu_dir):
+    monkeypatch.setenv(compiled.MODE_VARIABLE, "compiled")
+    execution = Execution(cascade([(0.1, "ramp", "plant.steer_friction_scale", 2.0, 0.05)]), fmu_dir=fmu_dir)
+    execution.run()
+    ticks = 1000  # 0.5 s at the 2 kHz base tick
+    ramp, tracker = 100, 25  # ticks in Python: the ramp's 0.05 s, and the tracker's own ticks (50 Hz)
+    assert execution.master.compiled_ticks >= ticks - ramp - tracker - 1
+
+
+class SignalFromPlantObserver(Observer):
+    """Sends this process a real SIGINT at the plant's n-th observed step: a step of a component the
+    compiled loop steps, so the signal comes while its segment's steps are delivered."""
+
+    def __init__(self, step: int):
+        self.step, self.count = step, 0
+
+    def subscriptions(self, run):
+        return {next(k for k, c in enumerate(run.components) if c.name == "plant"): 1}
+
+    def on_step(self, component, t_ns, inputs, outputs):
+        import os
+        import signal
+
+        self.count += 1
+        if self.count == self.step:
+            os.kill(os.getpid(), signal.SIGINT)
+
+
+@pytest.mark.parametrize("handled", [True, False], ids=["installed-handler", "python-default-handler"])
+def test_a_signal_during_a_segment_ends_the_run_at_its_end_with_every_step_delivered(monkeypatch, fmu_dir, handled):
+    import contextlib
+
+    from forklift_cosim.orchestration.engine import signals
+
+    seen = {}
+    for loop in ("python", "compiled"):
+        monkeypatch.setenv(compiled.MODE_VARIABLE, loop)
+        execution = Execution(cascade(), fmu_dir=fmu_dir)
+        tap = Tap(1)
+        with signals.installed() if handled else contextlib.nullcontext():
+            with pytest.raises(CosimError, match="interrupted by SIGINT" if handled else "interrupted"):
+                execution.run(observers=[SignalFromPlantObserver(150), tap])
+        seen[loop] = tap
+    python, compiled_tap = seen["python"], seen["compiled"]
+    assert python.status == compiled_tap.status == "interrupted"
+    # the compiled loop had stepped on to its segment's end: it delivers those steps too, all as the Python loop's
+    assert len(compiled_tap.steps) >= len(python.steps) > 150
+    assert compiled_tap.steps[:len(python.steps)] == python.steps

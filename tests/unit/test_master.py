@@ -135,6 +135,25 @@ def test_non_finite_output_stops_the_run_naming_instance_variable_and_time():
     assert observer.events and observer.events[0][1] == "error" and "echo" in observer.events[0][3]
 
 
+def test_large_finite_outputs_whose_sum_overflows_are_not_an_error():
+    class Big(Fake):
+        def get_outputs(self):
+            return [1e308, 1e308]  # finite; their sum, the master's one-pass check, is inf
+
+    master = Master([Big("big", [])], [10], [], names=["big"])
+    assert master.run(50) == 5
+
+
+def test_a_subscription_every_must_be_an_integer():
+    class Fractional(Observer):
+        def subscriptions(self, run):
+            return {0: 2.5}
+
+    master = Master([Fake("a", [])], [10], [])
+    with pytest.raises(BadInput, match=r"Fractional.subscriptions: component 0 every 2.5 must be an integer"):
+        master.run(50, [Fractional()])
+
+
 def test_ctrl_c_finishes_the_observers_as_interrupted():
     from forklift_cosim.orchestration.engine.master import RunInterrupted
 
