@@ -225,46 +225,103 @@ def _sweep_axis(rows: Sequence[dict]) -> tuple[str | None, list[str]]:
     return axis, [k for k in varying if k != axis]
 
 
-def _metric_figures(rows: Sequence[dict]) -> list[tuple[str, str]]:
-    from matplotlib.figure import Figure
+# One panel per metric, all in one figure (small multiples): one draw and one PNG per report
+# instead of one per metric (22 metrics: 1.1 -> 0.5 s of CPU, measured side by side). The panels
+# share the x axis, so only the lowest panel of each column carries its tick labels.
+PANEL_COLUMNS = 4
+PANEL_WIDTH, PANEL_HEIGHT = 2.6, 1.75  # in; the height holds the panel's title and its y tick labels
+GROUPS_IN_LEGEND = 8  # more groups than this: no legend (it would hide the panels)
 
-    axis, others = _sweep_axis(rows)
-    figures = []
+
+def _plotted_metrics(rows: Sequence[dict]) -> list[tuple[str, dict[str, float]]]:
+    """(metric, {run id: finite value}) for each metric at least two runs have: one value is in the
+    table already, and a plot of one point says no more."""
+    plotted = []
     for metric in _metric_names(rows):
-        points = [(r, r["metrics"].get(metric)) for r in rows]
-        points = [(r, float(v)) for r, v in points if _numeric(v) and math.isfinite(v)]
-        if len(points) < 2:  # one value is in the table already; a plot of one bar says no more
-            continue
-        figure = Figure(figsize=(5.2, 3.2))
-        ax = figure.add_subplot()
+        values = {r["id"]: float(v) for r in rows
+                  if _numeric(v := r["metrics"].get(metric)) and math.isfinite(v)}
+        if len(values) >= 2:
+            plotted.append((metric, values))
+    return plotted
+
+
+def _metric_figure(rows: Sequence[dict]) -> tuple[list[str], str] | None:
+    """Each metric across the sweep, one panel per metric (_plotted_metrics): (the metrics in panel
+    order, the figure as a PNG data URI), or None when no metric has two values.
+
+    Against the sweep axis (_sweep_axis) each group of the other varying settings is a line, its
+    runs o (passed) or a red x (failed); without one, a bar per run, green passed, red failed."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    plotted = _plotted_metrics(rows)
+    if not plotted:
+        return None
+    axis, others = _sweep_axis(rows)
+    many_scenarios = len({r["scenario"] for r in rows}) > 1
+
+    def group_of(row) -> str:
+        return ", ".join(f"{k}={row['settings'].get(k)}" for k in ["scenario", *others]
+                         if k != "scenario" or many_scenarios)
+
+    shown = {run_id for _, values in plotted for run_id in values}
+    bars = [r for r in rows if r["id"] in shown]  # the x categories without a sweep axis, in run order
+    groups = list(dict.fromkeys(group_of(r) for r in rows)) if axis is not None else []
+    color = {group: f"C{i % 10}" for i, group in enumerate(groups)}
+    legend = axis is not None and any(groups) and len(groups) <= GROUPS_IN_LEGEND
+
+    columns = min(PANEL_COLUMNS, len(plotted))
+    panel_rows = -(-len(plotted) // columns)
+    # Margins in inches from what the panels carry, not tight_layout() (which draws the figure
+    # twice). A rotated run id needs ~3.1 pt per character below the axes.
+    bottom = (30 if axis is not None else 12 + 3.1 * max(len(r["id"]) for r in bars)) / 72
+    top = 0.36 + (0.16 * -(-len(groups) // 3) if legend else 0.0)
+    left, right = 0.5, 0.1
+    width = PANEL_WIDTH * columns
+    height = PANEL_HEIGHT * panel_rows + bottom + top
+    figure = Figure(figsize=(width, height))
+    figure.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                           top=1 - top / height, wspace=0.42, hspace=0.5)
+    first = figure.add_subplot(panel_rows, columns, 1)
+    panels = [first] + [figure.add_subplot(panel_rows, columns, i + 1, sharex=first) for i in range(1, len(plotted))]
+    by_id = {r["id"]: r for r in rows}
+    handles: dict[str, Any] = {}
+    for i, ((metric, values), ax) in enumerate(zip(plotted, panels)):
         if axis is not None:
-            groups: dict[str, list] = {}
-            for row, value in points:
-                label = ", ".join(f"{k}={row['settings'].get(k)}" for k in ["scenario", *others]
-                                  if k != "scenario" or len({r["scenario"] for r in rows}) > 1)
-                groups.setdefault(label, []).append((row["settings"][axis], value, row["passed"]))
-            for label, group in groups.items():
-                group.sort()
-                line, = ax.plot([g[0] for g in group], [g[1] for g in group], "-", lw=1, label=label or None)
-                for x, y, passed in group:
-                    ax.plot([x], [y], "o" if passed else "x", color=line.get_color() if passed else "red", ms=5)
-            ax.set_xlabel(axis)
-            if any(groups) and len(groups) <= 8:
-                ax.legend(fontsize=6, loc="best")
+            lines: dict[str, list] = {}
+            for run_id, value in values.items():
+                row = by_id[run_id]
+                lines.setdefault(group_of(row), []).append((row["settings"][axis], value, row["passed"]))
+            for group, points in lines.items():
+                points.sort()
+                handles[group], = ax.plot([p[0] for p in points], [p[1] for p in points], "-", lw=1,
+                                          color=color[group], label=group or None)
+                for passed, marker in ((True, "o"), (False, "x")):
+                    chosen = [p for p in points if p[2] == passed]
+                    if chosen:
+                        ax.plot([p[0] for p in chosen], [p[1] for p in chosen], marker, ms=4,
+                                color=color[group] if passed else "red")
         else:
-            xs = range(len(points))
-            ax.bar(xs, [v for _, v in points], color=["tab:green" if r["passed"] else "tab:red" for r, _ in points])
-            ax.set_xticks(list(xs), [r["id"] for r, _ in points], rotation=60, ha="right", fontsize=6)
-        ax.set_title(metric, fontsize=9)
+            xs = [j for j, r in enumerate(bars) if r["id"] in values]
+            ax.bar(xs, [values[bars[j]["id"]] for j in xs],
+                   color=["tab:green" if bars[j]["passed"] else "tab:red" for j in xs])
+        ax.set_title(metric, fontsize=8, pad=3)  # placed above an offset or exponent of the y axis
+        ax.tick_params(labelsize=6)
+        ax.yaxis.set_major_locator(MaxNLocator(4))  # a tick costs ~1 ms to make: the panel's plenty
         ax.grid(True, alpha=0.3)
-        # Margins from what the axes carry, not tight_layout(): that draws every figure twice, half
-        # of a campaign report's time. A rotated run id needs ~3.1 pt per character below the axes.
-        longest = 0 if axis is not None else max(len(r["id"]) for r, _ in points)
-        bottom_pt = 36 if axis is not None else 14 + 3.1 * longest
-        figure.subplots_adjust(left=0.16, right=0.97, top=0.9,
-                               bottom=min(0.6, bottom_pt / 72 / figure.get_figheight()))
-        figures.append((metric, _png(figure)))
-    return figures
+        if i + columns < len(plotted):  # a panel below in this column carries the x tick labels
+            ax.tick_params(labelbottom=False)
+        elif axis is not None:
+            ax.set_xlabel(axis, fontsize=7)
+    if axis is not None:
+        first.xaxis.set_major_locator(MaxNLocator(5))
+    else:
+        first.set_xticks(range(len(bars)), [r["id"] for r in bars], rotation=60, ha="right")
+        first.set_xlim(-0.6, len(bars) - 0.4)
+    if legend:
+        figure.legend([handles[g] for g in groups if g in handles], [g for g in groups if g in handles],
+                      loc="upper center", ncols=3, fontsize=7, frameon=False, borderaxespad=0.1)
+    return [metric for metric, _ in plotted], _png(figure)
 
 
 def _trajectory_figure(trace_path: Path, title: str, passed: bool) -> str | None:
@@ -289,7 +346,7 @@ def _trajectory_figure(trace_path: Path, title: str, passed: bool) -> str | None
     ax.set_title(title, fontsize=7)
     ax.tick_params(labelsize=6)
     ax.grid(True, alpha=0.3)
-    figure.tight_layout()
+    figure.subplots_adjust(left=0.17, right=0.96, bottom=0.1, top=0.92)  # not tight_layout(): one draw, not two
     return _png(figure)
 
 
@@ -345,11 +402,12 @@ def write_html(campaign: Campaign, rows: Sequence[dict], runs_dir: Path, path: P
                      + "".join(f"<td>{_cell(row['metrics'].get(m))}</td>" for m in shown)
                      + f"<td>{html.escape(row['task'] or 'done')}</td><td>{_cell(row['wall_time'])}</td><td class='small'>{html.escape(why)}</td></tr>")
     parts.append("</table>")
-    figures = _metric_figures(rows)
-    if figures:
-        parts.append("<h2>Metrics across the sweep</h2><p class='small'>o passed, red x failed</p><div class='grid'>")
-        parts += [f"<figure><img alt='{html.escape(m)}' src='{src}'></figure>" for m, src in figures]
-        parts.append("</div>")
+    figure = _metric_figure(rows)
+    if figure:
+        metrics, src = figure
+        parts.append("<h2>Metrics across the sweep</h2><p class='small'>o passed, red x failed; one panel per "
+                     f"metric: {html.escape(', '.join(metrics))}</p>"
+                     f"<figure><img alt='{html.escape('metrics: ' + ', '.join(metrics))}' src='{src}'></figure>")
     parts.append("<h2>Trajectories (x-y of the front axle)</h2><div class='grid'>")
     for row in rows:
         image = _trajectory_figure(runs_dir / row["id"] / "trace.mcap", row["id"], row["passed"]) \

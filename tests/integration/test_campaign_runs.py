@@ -8,7 +8,9 @@ their cost) and no test waits on a timer to find a run under way: each watches t
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -113,7 +115,12 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
     assert [r["passed"] for r in summary["runs"]] == [True, False, False, False]
     assert [r["status"] for r in summary["runs"]] == ["ok", "failed", "failed", "ok"]
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 4  # metric plots and the trajectories of the runs with traces
+    # one figure of the metrics, a panel for each metric two runs have, and the trajectories of the two runs with traces
+    assert html.count("data:image/png;base64,") == 3
+    def numeric(record):
+        return {m for m, v in record["metrics"].items() if type(v) in (int, float) and math.isfinite(v)}
+    panels = re.search(r"<img alt='metrics: ([^']*)'", html).group(1).split(", ")
+    assert set(panels) == numeric(records["cases-nominal"]) & numeric(records["missed"]) and len(panels) > 10
     assert "cases-bad_mass: failed (no trace)" in html
     assert (out / "runs" / "cases-nominal" / "trace.mcap").stat().st_size > 0
 

@@ -492,11 +492,11 @@ def test_the_hash_follows_the_sources_the_fmus_were_built_from(forklift):
 
 
 def test_a_metric_is_plotted_only_when_two_runs_have_it():
-    from forklift_cosim.orchestration.campaign.report import _metric_figures
+    from forklift_cosim.orchestration.campaign.report import _metric_figure
 
     def row(name, metrics):
         return {"id": name, "scenario": "s", "settings": {"scenario": "s"}, "passed": True, "metrics": metrics}
 
-    assert _metric_figures([row("a", {"e": 1.0, "f": 2.0})]) == []
-    figures = _metric_figures([row("a", {"e": 1.0, "f": 2.0}), row("b", {"e": 3.0})])
-    assert [name for name, _ in figures] == ["e"] and figures[0][1].startswith("data:image/png;base64,")
+    assert _metric_figure([row("a", {"e": 1.0, "f": 2.0})]) is None
+    names, png = _metric_figure([row("a", {"e": 1.0, "f": 2.0}), row("b", {"e": 3.0})])
+    assert names == ["e"] and png.startswith("data:image/png;base64,")
