@@ -23,12 +23,19 @@ fmus: $(INSTALLED)
 demo: fmus
 	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
 
+# The sources byte-compiled once (compileall skips what is current): the suite starts ~60 Python
+# processes (campaign workers, CLI runs, C hosts), and with bytecode writing off (PYTHONDONTWRITEBYTECODE)
+# each would compile the package again (9 % of the campaign tests' CPU, measured).
+PY_SOURCES := forklift_cosim orchestration controllers plant fmus tests tools
+
 # mypy (configured in pyproject.toml), then pytest on 2 xdist workers (-n auto in addopts).
 test: fmus
 	$(VENV)/bin/mypy
+	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest
 
 test-all: fmus
+	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest -m "slow or not slow"
 
 bench: fmus
