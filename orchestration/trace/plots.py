@@ -166,6 +166,8 @@ def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out, *, track: bool =
     axes = None
     for row, panel in enumerate(panels):
         axes = figure.add_subplot(grid[row, -1], sharex=axes)
+        if row < len(panels) - 1:  # one shared time axis: its tick labels under the lowest panel only
+            axes.tick_params(labelbottom=False)
         for index, series in enumerate(panel.series):
             values = data[series.component]
             axes.plot(values["t"], values[series.variable], color=f"C{index}", lw=1.0 if series.reference else 1.3,
