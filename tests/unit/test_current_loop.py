@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
-from scipy import optimize, signal
+from scipy import optimize
 
 from forklift_cosim.controllers.current_loop import (
     CurrentLoop, auto_bandwidth, loop_gain_for_bandwidth, phase_margin_deg)
@@ -63,6 +63,8 @@ def measured_bandwidth(currents, i_ref, rate_hz):
 
 def designed_overshoot(loop):
     """Step overshoot of the design's closed loop T(z) = g / (z^2 - z + g) (g / (z - 1 + g) without the delay)."""
+    from scipy import signal  # imported here: 0.3 s to import, and only two tests need it, not every xdist worker
+
     g = loop.loop_gain
     den = [1.0, -1.0, g] if loop.pwm_delay else [1.0, g - 1.0]
     _, (y,) = signal.dstep(signal.dlti([g], den, dt=1.0), n=400)

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
-from scipy.signal import cont2discrete
 
 from forklift_cosim.controllers.lqr import GainSchedule, bryson, dare_residual, dlqr
 from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kinematic_error_model,
@@ -47,6 +46,8 @@ def test_discretize_matches_the_article_closed_form_when_a_squared_is_zero():
 
 
 def test_discretize_matches_scipy_zoh_for_a_general_system():
+    from scipy.signal import cont2discrete  # imported here: 0.3 s to import, and only this test needs it
+
     A_dyn, B_dyn = dynamic_error_model(1.2, PlantParams(), 800.0, steer_time_constant=0.15)
     Ad, Bd = discretize(A_dyn, B_dyn, T)
     Ad_ref, Bd_ref, *_ = cont2discrete((A_dyn, B_dyn, np.eye(5), np.zeros((5, 1))), T, method="zoh")
