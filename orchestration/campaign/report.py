@@ -273,10 +273,12 @@ def _metric_figure(rows: Sequence[dict]) -> tuple[list[str], str] | None:
     columns = min(PANEL_COLUMNS, len(plotted))
     panel_rows = -(-len(plotted) // columns)
     # Margins in inches from what the panels carry, not tight_layout() (which draws the figure
-    # twice). A rotated run id needs ~3.1 pt per character below the axes.
-    bottom = (30 if axis is not None else 12 + 3.1 * max(len(r["id"]) for r in bars)) / 72
+    # twice). A run id rotated by 60 degrees needs ~3.1 pt per character below the axes and reaches
+    # ~1.7 pt per character left of its tick.
+    longest = 0 if axis is not None else max(len(r["id"]) for r in bars)
+    bottom = (30 if axis is not None else 12 + 3.1 * longest) / 72
     top = 0.36 + (0.16 * -(-len(groups) // 3) if legend else 0.0)
-    left, right = 0.5, 0.1
+    left, right = max(0.5, 1.7 * longest / 72), 0.1
     width = PANEL_WIDTH * columns
     height = PANEL_HEIGHT * panel_rows + bottom + top
     figure = Figure(figsize=(width, height))
@@ -313,10 +315,11 @@ def _metric_figure(rows: Sequence[dict]) -> tuple[list[str], str] | None:
             ax.tick_params(labelbottom=False)
         elif axis is not None:
             ax.set_xlabel(axis, fontsize=7)
+        else:  # the run ids (each panel styles its own labels; the ticks are shared)
+            ax.set_xticks(range(len(bars)), [r["id"] for r in bars], rotation=60, ha="right")
     if axis is not None:
         first.xaxis.set_major_locator(MaxNLocator(5))
     else:
-        first.set_xticks(range(len(bars)), [r["id"] for r in bars], rotation=60, ha="right")
         first.set_xlim(-0.6, len(bars) - 0.4)
     if legend:
         figure.legend([handles[g] for g in groups if g in handles], [g for g in groups if g in handles],
