@@ -31,8 +31,9 @@ HOST_SOURCE = Path(__file__).resolve().parents[1] / "interop" / "c" / "fmu_host.
 DELETE_POISON_SOURCE = Path(__file__).resolve().parent / "c" / "delete_poison.c"
 DELETE_POISON_EXIT = 97  # delete_poison.c's exit code for a write after delete
 # Uninitialised-value reports are CPython's own (no suppression file): only invalid accesses,
-# invalid frees and mismatched frees count.
-VALGRIND = ["valgrind", "-q", "--undef-value-errors=no", "--error-exitcode=99", "--num-callers=20"]
+# invalid frees and mismatched frees count. No leak search at exit: no test asks about leaks, and
+# it was a fifth of each run (the PID host: 4.6 -> 3.6 s CPU).
+VALGRIND = ["valgrind", "-q", "--undef-value-errors=no", "--leak-check=no", "--error-exitcode=99", "--num-callers=20"]
 
 
 def test_instantiating_does_not_drain_the_entry_modules_references(fmu_dir):
