@@ -18,11 +18,16 @@ def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask
     """Run the tasks over `workers` concurrent worker processes."""
     from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
+    from forklift_cosim.orchestration.campaign.launcher import shared_launcher
+    from forklift_cosim.orchestration.campaign.worker import worker_environment
+
     _stopping.clear()
+    # forks the workers (kept for the next campaign of this process); None: each is `python -c`
+    launcher = shared_launcher(worker_environment(), tasks[0].fmu_dir) if tasks else None
     pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
     futures: dict = {}
     try:
-        futures.update({pool.submit(execute_run, task): task for task in tasks})
+        futures.update({pool.submit(execute_run, task, launcher): task for task in tasks})
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)

@@ -12,8 +12,8 @@ The file format is documented with examples in campaigns/README.md. In short:
     [[scenarios]] name, the same settings, criteria (added), repeats, seed, and sweeps:
                  grid (cartesian product), zip (parallel lists), list (explicit cases)
 
-Every run is one process of its own (`python -c ...worker_main()`), so a crash in native FMU
-code only loses that run. A run's directory runs/<id>/ holds trace.mcap, worker.log and
+Every run is one process of its own (forked by campaign/launcher.py, or `python -c ...worker_main()`),
+so a crash in native FMU code only loses that run. A run's directory runs/<id>/ holds trace.mcap, worker.log and
 metrics.json; metrics.json is written atomically and records the run's hash, which is what
 `--resume` compares. A campaign's runs reach the FMUs only through FMI (forklift/app.run_system).
 """

@@ -83,15 +83,22 @@ def _die_with_parent() -> None:
 
 def worker_main() -> None:
     """Entry of a worker process: one run from the pickled RunTask on stdin, its record to metrics.json."""
+    _become_worker(int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0")))
+    run_task(pickle.load(sys.stdin.buffer))
+
+
+def _become_worker(parent: int) -> None:
     import faulthandler
 
     faulthandler.enable()  # a crash in native code leaves a Python traceback in worker.log
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the campaign's to handle; it stops us by SIGTERM
-    parent = int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0"))
     _die_with_parent()
     if parent and os.getppid() != parent:
         sys.exit(ExitCode.INTERRUPTED)  # the parent died before we could follow it
-    task: RunTask = pickle.load(sys.stdin.buffer)
+
+
+def run_task(task: "RunTask") -> None:
+    """One run in this (worker) process: its record to metrics.json, or exit INTERRUPTED when stopped."""
     from forklift_cosim.orchestration.forklift.app import run_system
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
@@ -132,44 +139,66 @@ def _log_tail(path: Path, lines: int = 15) -> str:
     return "\n".join(kept[fatal[-1]:fatal[-1] + 3 * lines] if fatal else kept[-lines:])
 
 
-def execute_run(task: RunTask) -> dict | None:
-    """Run one task in a fresh worker process; its record, or None when the campaign stopped it.
+def worker_environment() -> dict[str, str]:
+    return {**os.environ, **WORKER_ENVIRONMENT, "FORKLIFT_COSIM_CAMPAIGN_PARENT": str(os.getpid())}
 
-    A worker that crashes, exits badly or overruns its timeout is recorded as "crashed" or "failed"
-    with what its log says; the campaign goes on. Called locally from a thread, or inside a Dask task.
+
+def _start_worker(task: RunTask, log_path: Path, launcher):
+    """The run's worker process: forked by the launcher when there is one, else `python -c`."""
+    if launcher is not None:
+        from forklift_cosim.orchestration.campaign.launcher import LauncherGone
+
+        try:
+            return launcher.start(task, log_path)
+        except LauncherGone:
+            pass
+    with open(log_path, "wb") as log:
+        process = subprocess.Popen([sys.executable, "-c", WORKER_COMMAND], stdin=subprocess.PIPE, stdout=log,
+                                   stderr=subprocess.STDOUT, env=worker_environment(), start_new_session=True)
+    stdin = process.stdin
+    assert stdin is not None  # stdin=PIPE
+    try:
+        stdin.write(pickle.dumps(task))
+        stdin.close()
+    except BrokenPipeError:
+        pass
+    return process
+
+
+def execute_run(task: RunTask, launcher=None) -> dict | None:
+    """Run one task in a worker process of its own; its record, or None when the campaign stopped it.
+
+    launcher: a campaign.launcher.Launcher that forks the worker (run_local's), or None: a fresh
+    `python -c` process. A worker that crashes, exits badly or overruns its timeout is recorded as
+    "crashed" or "failed" with what its log says; the campaign goes on. Called locally from a
+    thread, or inside a Dask task.
     """
+    from forklift_cosim.orchestration.campaign.launcher import LauncherGone
+
     run_dir = Path(task.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.json"
     metrics_path.unlink(missing_ok=True)
     log_path = run_dir / "worker.log"
-    environment = {**os.environ, **WORKER_ENVIRONMENT, "FORKLIFT_COSIM_CAMPAIGN_PARENT": str(os.getpid())}
     started = time.perf_counter()
-    with open(log_path, "wb") as log:
-        process = subprocess.Popen([sys.executable, "-c", WORKER_COMMAND], stdin=subprocess.PIPE, stdout=log,
-                                   stderr=subprocess.STDOUT, env=environment, start_new_session=True)
-        with _live_lock:
-            _live[process.pid] = process
+    process = _start_worker(task, log_path, launcher)
+    with _live_lock:
+        _live[process.pid] = process
+    lost = timed_out = False
+    try:
         try:
-            stdin = process.stdin
-            assert stdin is not None  # stdin=PIPE
-            try:
-                stdin.write(pickle.dumps(task))
-                stdin.close()
-            except BrokenPipeError:
-                pass
-            try:
-                code = process.wait(timeout=task.timeout)
-                timed_out = False
-            except subprocess.TimeoutExpired:
-                process.kill()
-                code = process.wait()
-                timed_out = True
-        finally:
-            with _live_lock:
-                _live.pop(process.pid, None)
+            code = process.wait(timeout=task.timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            code = process.wait()
+            timed_out = True
+    except LauncherGone:
+        code, lost = 1, True
+    finally:
+        with _live_lock:
+            _live.pop(process.pid, None)
     wall = time.perf_counter() - started
-    if log_path.stat().st_size == 0:
+    if log_path.exists() and log_path.stat().st_size == 0:
         log_path.unlink()
     if _stopping.is_set() and code != 0:
         return None
@@ -181,7 +210,8 @@ def execute_run(task: RunTask) -> dict | None:
     elif code == ExitCode.INTERRUPTED:
         return None
     else:
-        how = (f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
+        how = ("lost: the campaign's launcher process ended first" if lost
+               else f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
                else f"exited with code {code}")
         tail = _log_tail(log_path)
         error = f"worker process {how}" + (f" (worker.log ends:\n{tail})" if tail else "")

@@ -154,6 +154,29 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
     assert "killed by SIGSEGV" in error and "Segmentation fault" in error  # faulthandler's
 
 
+def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process_of_its_own(tmp_path, fmu_dir):
+    from forklift_cosim.orchestration.campaign.launcher import start_launcher
+    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+
+    campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+    long, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+    launcher = start_launcher(worker_environment())
+    assert launcher is not None
+
+    def kill_the_launcher():  # once the forked worker runs the FMUs
+        if partial_trace_writer(Path(long.run_dir), time.monotonic() + 60) is not None:
+            launcher.process.kill()
+
+    threading.Thread(target=kill_the_launcher, daemon=True).start()
+    try:
+        lost = execute_run(long, launcher)
+        record = execute_run(after, launcher)
+    finally:
+        launcher.close()
+    assert lost["status"] == "crashed" and "launcher process ended" in lost["error"], lost["error"]
+    assert record["status"] == "ok" and launcher.started == 1  # the second: a `python -c` process
+
+
 def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
     source = write(tmp_path, THREE.replace('name = "three"', 'name = "three"\ntimeout = 0.3').replace(
         "grid = { payload = [0.0, 500.0, 1000.0] }", ""))

@@ -135,18 +135,28 @@ set = { "tracker.temperature" = 0.3, "tracker.approach_distance" = 0.3, "plant.v
 """
 
 
+@pytest.mark.parametrize("forked", [False, True], ids=["python-c", "forked-by-the-launcher"])
 def test_a_campaign_worker_running_pathmppi_writes_no_deleted_memory_at_exit(delete_poison, fmu_dir, tmp_path,
-                                                                              monkeypatch):
+                                                                              monkeypatch, forked):
     from forklift_cosim.orchestration import campaign as cp
-    from forklift_cosim.orchestration.campaign.worker import execute_run
+    from forklift_cosim.orchestration.campaign.launcher import start_launcher
+    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
 
     source = tmp_path / "exit.toml"
     source.write_text(MPPI_WORKER)
     campaign, runs = cp.prepare(source, fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     (task,) = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
-    monkeypatch.setenv("LD_PRELOAD", str(delete_poison))  # the worker process inherits it
-    record = execute_run(task)
+    monkeypatch.setenv("LD_PRELOAD", str(delete_poison))  # the worker process inherits it (or the launcher)
+    launcher = start_launcher(worker_environment()) if forked else None
+    assert launcher is not None or not forked
+    try:
+        record = execute_run(task, launcher)
+    finally:
+        if launcher is not None:
+            launcher.close()
     assert record["status"] == "ok", record["error"]  # with the bug: crashed, exited with code 97
+    if launcher is not None:  # the run's worker was forked, not started as a process of its own
+        assert launcher.started == 1
 
 
 ONE_INSTANCE = """
