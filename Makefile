@@ -23,9 +23,9 @@ fmus: $(INSTALLED)
 demo: fmus
 	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
 
-# The sources byte-compiled once (compileall skips what is current): the suite starts ~60 Python
-# processes (campaign workers, CLI runs, C hosts), and with bytecode writing off (PYTHONDONTWRITEBYTECODE)
-# each would compile the package again (9 % of the campaign tests' CPU, measured).
+# The sources byte-compiled once (compileall skips what is current): the suite starts dozens of Python
+# processes (campaign workers and launchers, CLI runs, C hosts), and with bytecode writing off
+# (PYTHONDONTWRITEBYTECODE) each would compile the package again (~0.1 s of CPU each, measured).
 PY_SOURCES := forklift_cosim orchestration controllers plant fmus tests tools
 
 # mypy (configured in pyproject.toml), then pytest on 2 xdist workers (-n auto in addopts).

@@ -140,6 +140,7 @@ def _log_tail(path: Path, lines: int = 15) -> str:
 
 
 def worker_environment() -> dict[str, str]:
+    """The environment of a worker process (or of the launcher that forks them)."""
     return {**os.environ, **WORKER_ENVIRONMENT, "FORKLIFT_COSIM_CAMPAIGN_PARENT": str(os.getpid())}
 
 
