@@ -8,7 +8,9 @@ their cost) and no test waits on a timer to find a run under way: each watches t
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -113,7 +115,12 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
     assert [r["passed"] for r in summary["runs"]] == [True, False, False, False]
     assert [r["status"] for r in summary["runs"]] == ["ok", "failed", "failed", "ok"]
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 4  # metric plots and the trajectories of the runs with traces
+    # one figure of the metrics, a panel for each metric two runs have, and the trajectories of the two runs with traces
+    assert html.count("data:image/png;base64,") == 3
+    def numeric(record):
+        return {m for m, v in record["metrics"].items() if type(v) in (int, float) and math.isfinite(v)}
+    panels = re.search(r"<img alt='metrics: ([^']*)'", html).group(1).split(", ")
+    assert set(panels) == numeric(records["cases-nominal"]) & numeric(records["missed"]) and len(panels) > 10
     assert "cases-bad_mass: failed (no trace)" in html
     assert (out / "runs" / "cases-nominal" / "trace.mcap").stat().st_size > 0
 
@@ -145,6 +152,29 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
     assert files["c-after"][0] > files["c-long"][0]  # one worker: the next run ran after the crash
     error = records["c-long"]["error"]
     assert "killed by SIGSEGV" in error and "Segmentation fault" in error  # faulthandler's
+
+
+def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process_of_its_own(tmp_path, fmu_dir):
+    from forklift_cosim.orchestration.campaign.launcher import start_launcher
+    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+
+    campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+    long, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+    launcher = start_launcher(worker_environment())
+    assert launcher is not None
+
+    def kill_the_launcher():  # once the forked worker runs the FMUs
+        if partial_trace_writer(Path(long.run_dir), time.monotonic() + 60) is not None:
+            launcher.process.kill()
+
+    threading.Thread(target=kill_the_launcher, daemon=True).start()
+    try:
+        lost = execute_run(long, launcher)
+        record = execute_run(after, launcher)
+    finally:
+        launcher.close()
+    assert lost["status"] == "crashed" and "launcher process ended" in lost["error"], lost["error"]
+    assert record["status"] == "ok" and launcher.started == 1  # the second: a `python -c` process
 
 
 def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
