@@ -8,7 +8,9 @@ run down to the wall clock (`--realtime`), otherwise the run is free-running.
 The server binds 127.0.0.1 only. It advertises the Time capability and broadcasts the
 simulation time, so Foxglove's clock follows the run. A client that connects late still gets
 the path and pallet: the last message of each of `LATCHED_TOPICS` is sent again to every
-client as it subscribes (`_Latch`, the server's subscribe callback).
+client as it subscribes (`_Latch`, the server's subscribe callback), every `clock_period_s`
+and when the run ends. The repeats matter: a client that falls more than `BACKLOG_MESSAGES`
+behind loses the oldest messages first, and the static scene is the oldest.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ LOCALHOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for WebSocket connections
 LATCHED_TOPICS = frozenset({STATIC_SCENE_TOPIC})
 LINGER_S = 0.3  # served this long after the last message (LiveServer.stop); its queues drain in ms
+BACKLOG_MESSAGES = 8192  # per client, before the oldest are dropped (the SDK's default is 1024: ~1 s of a run)
 INSTALL_HINT = "pip install 'forklift-cosim[live]' (make installs it)"
 
 
@@ -54,6 +57,13 @@ class _Latch:
         with self._lock:
             self._kept[sdk_channel_id] = (log, data, log_time)
 
+    def send_again(self, log_time: int) -> None:
+        """Every kept message once more, at `log_time`, to whoever is subscribed."""
+        with self._lock:
+            kept = list(self._kept.values())
+        for log, data, _ in kept:
+            log(data, log_time)
+
     def on_subscribe(self, client, channel) -> None:
         with self._lock:
             kept = self._kept.get(channel.id)
@@ -71,11 +81,15 @@ class LiveServer:
 
         if not (isinstance(port, int) and 0 <= port <= 65535):
             raise LiveUnavailable(f"--live port must be 0..65535, got {port!r}")
+        from foxglove.websocket import ServerListener
+
         self.context = foxglove.Context()
-        self.latch = _Latch()
+        # the SDK's listener protocol gives every other callback a default that does nothing
+        self.latch = type("LatchListener", (_Latch, ServerListener), {})()
         try:
             self.server = foxglove.start_server(name=name, host=LOCALHOST, port=port, context=self.context,
-                                                capabilities=[Capability.Time], server_listener=self.latch)
+                                                capabilities=[Capability.Time], server_listener=self.latch,
+                                                message_backlog_size=BACKLOG_MESSAGES)
         except Exception as error:  # the SDK raises its own error type for a port in use
             raise LiveUnavailable(f"--live: cannot serve on {LOCALHOST}:{port} ({error})") from error
 
@@ -96,7 +110,8 @@ class LiveServer:
 
 
 class _ServerWriter(SdkWriter):
-    """SdkWriter without a file, on the server's context; keeps latched topics and sends the clock."""
+    """SdkWriter without a file, on the server's context; keeps latched topics, sends them again and
+    sends the clock."""
 
     def __init__(self, live: LiveServer, clock_period_s: float):
         super().__init__(None, context=live.context)
@@ -123,9 +138,11 @@ class _ServerWriter(SdkWriter):
             if now >= self._next_clock:
                 self._next_clock = now + self._clock_period_s
                 self._live.server.broadcast_time(log_time)
+                self._live.latch.send_again(log_time)
 
     def finish(self) -> None:
         self._live.server.broadcast_time(self._last_time_ns)
+        self._live.latch.send_again(self._last_time_ns)
         super().finish()
 
 

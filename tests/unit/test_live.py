@@ -258,3 +258,36 @@ def test_a_taken_port_is_a_clear_error():
         assert isinstance(error.value, BadInput)  # the command line exits 2
     finally:
         first.stop(linger_s=0)
+
+
+def test_a_client_that_falls_behind_still_gets_the_static_scene():
+    # More messages than a client's backlog while it reads nothing: the oldest, the static scene
+    # among them, are dropped; the live view sends it again when the run ends.
+    from forklift_cosim.orchestration.engine.live import BACKLOG_MESSAGES
+
+    run = synthetic_run()
+    live = LiveServer(port=0)
+    view = LiveView(live)
+    try:
+        view.subscriptions(run)
+        view.start(run)
+        # a client that reads nothing: its library stops taking frames off the socket once 4 wait
+        with websockets_client.connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=5,
+                                       max_queue=4) as socket:
+            client = Client(socket)
+            client.read_advertisements({"/signals/plant", "/scene/static"})
+            client.subscribe(["/signals/plant", "/scene/static"])
+            deadline = time.monotonic() + 5
+            while sum(channel.has_sinks() for channel in view._writer._channels) < 2:
+                assert time.monotonic() < deadline, "the server did not subscribe the channels"
+                time.sleep(0.01)
+            flood = BACKLOG_MESSAGES + 100_000  # beyond the backlog and the socket's buffers
+            for k in range(1, flood + 1):
+                view.on_step(1, k * PERIOD_NS, [0.1], [0.01 * k, 0.0, 0.0, 0.2])
+            view.finish("ok")
+            received = client.messages(quiet=1.0)
+    finally:
+        live.stop(linger_s=0)
+    topics = [topic for topic, _, _ in received]
+    assert topics.count("/signals/plant") < flood  # some were dropped: it fell behind
+    assert "/scene/static" in topics
