@@ -24,7 +24,7 @@ TOPICS = ("/signals/plant", "/signals/tracker", "/tf", "/scene", "/scene/static"
 
 def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
     trace_path = tmp_path / "trace.mcap"
-    arguments = ["run", "--stop-time", "2", "--live", "0", "--realtime", "--quiet", "--out", str(trace_path),
+    arguments = ["run", "--stop-time", "1", "--live", "0", "--realtime", "--quiet", "--out", str(trace_path),
                  "--fmu-dir", str(fmu_dir)]
     command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.cli import main; "
                f"sys.exit(main({arguments!r}))"]
@@ -59,14 +59,14 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
             process.kill()
     assert process.returncode == 0, err
     simulated, wall = map(float, re.search(r"simulated ([\d.]+) s in ([\d.]+) s", out).groups())
-    assert simulated == 2.0 and wall >= 1.9  # --realtime: paced to the wall clock
+    assert simulated == 1.0 and wall >= 0.95  # --realtime: paced to the wall clock
 
     trace = Trace(trace_path)
     schemas = {c["topic"]: c["schema"] for c in trace.info()["channels"]}
     assert {topic: channels[topic]["schemaName"] for topic in TOPICS} == {topic: schemas[topic] for topic in TOPICS}
     plant = received["/signals/plant"]
     times = [t for t, _ in plant]
-    assert len(plant) > 50 and times == sorted(times) and times[-1] == 2_000_000_000
+    assert len(plant) > 50 and times == sorted(times) and times[-1] == 1_000_000_000
     assert set(plant[-1][1]) == set(trace.variables("plant"))
     recorded = trace.signals("plant")
     index = list(recorded["t"]).index(plant[-1][1]["t"])
