@@ -35,12 +35,15 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
         match = re.match(r"live: (ws://127\.0\.0\.1:\d+) ", first)
         assert match, first + process.stderr.read()
         channels: dict[str, dict] = {}
+        advertised: list[tuple[str, int]] = []
+        texts: list[str] = []
         received: dict[str, list] = {}
         with websockets_client.connect(match.group(1), subprotocols=[SUBPROTOCOL], open_timeout=10) as socket:
             deadline = time.monotonic() + 60  # FMUs load before the channels are advertised
             while not set(TOPICS) <= set(channels):
                 message = socket.recv(timeout=max(0.01, deadline - time.monotonic()))
                 if isinstance(message, str) and json.loads(message)["op"] == "advertise":
+                    advertised.extend((c["topic"], c["id"]) for c in json.loads(message)["channels"])
                     channels.update({c["topic"]: c for c in json.loads(message)["channels"]})
             topic_of = {number: topic for number, topic in enumerate(TOPICS, start=1)}
             socket.send(json.dumps({"op": "subscribe", "subscriptions": [
@@ -48,6 +51,8 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
             try:
                 while True:
                     frame = socket.recv(timeout=30)
+                    if isinstance(frame, str):
+                        texts.append(frame[:200])
                     if isinstance(frame, bytes) and frame[0] == 0x01:
                         subscription, log_time = struct.unpack_from("<IQ", frame, 1)
                         received.setdefault(topic_of[subscription], []).append((log_time, orjson.loads(frame[13:])))
@@ -72,6 +77,8 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
     index = list(recorded["t"]).index(plant[-1][1]["t"])
     assert plant[-1][1]["x"] == recorded["x"][index]  # the same values as the trace
     assert received["/tf"][-1][1]["child_frame_id"] == "base_link"
+    assert "/scene/static" in received, (advertised, {t: len(m) for t, m in received.items()}, texts[:20],
+                                         out[-2000:], err[-2000:])
     assert any(e["id"] == "path" for _, m in received["/scene/static"] for e in m["entities"])
 
 
