@@ -64,6 +64,18 @@ static void say(Instance *m, fmi2Status status, const char *format, ...) {
                             status == fmi2OK ? "logAll" : "logStatusError", "%s", message);
 }
 
+/* The faults a test FMU's Enumeration input `fault` asks of fmi2DoStep (items 2, 3, 4: error,
+ * fatal, discard): the status to return, logged; fmi2OK for any other item. */
+enum { FAULT_NONE = 1, FAULT_ERROR = 2, FAULT_FATAL = 3, FAULT_DISCARD = 4 };
+
+static inline fmi2Status injected_fault(Instance *m, fmi2Integer fault, fmi2Real t) {
+    static const char *const names[] = {"", "", "error", "fatal", "discard"};
+    static const fmi2Status statuses[] = {fmi2OK, fmi2OK, fmi2Error, fmi2Fatal, fmi2Discard};
+    if (fault < FAULT_ERROR || fault > FAULT_DISCARD) return fmi2OK;
+    say(m, statuses[fault], "fault = %s at t = %.17g", names[fault], t);
+    return statuses[fault];
+}
+
 /* A value reference may be set when it exists and its kind allows it in the current phase. */
 static fmi2Status settable(Instance *m, const char *kinds, int count, fmi2ValueReference vr, const char *type) {
     if ((int)vr >= count) {

@@ -35,7 +35,7 @@ static void count_set(void *instance, char type); /* the frame's Instance is def
 enum { R_IN, GAIN, R_OUT, X };
 enum { I_IN, I_OUT, E_IN, E_OUT, FAULT, INTEGER_SETS, BOOLEAN_SETS };
 enum { B_IN, B_OUT };
-enum { NO_FAULT = 1, ERROR_FAULT, FATAL_FAULT, DISCARD_FAULT, NAN_FAULT, TERMINATE_FAULT };
+enum { NAN_FAULT = 5, TERMINATE_FAULT = 6 }; /* beyond the frame's FAULT_ items */
 
 static void count_set(void *instance, char type) {
     Instance *m = instance;
@@ -47,7 +47,7 @@ static void count_set(void *instance, char type) {
 static void model_start(Instance *m) {
     m->r[GAIN] = 2.0;
     m->i[E_IN] = 1;
-    m->i[FAULT] = NO_FAULT;
+    m->i[FAULT] = FAULT_NONE;
 }
 
 static void model_outputs(Instance *m) {
@@ -58,22 +58,12 @@ static void model_outputs(Instance *m) {
 }
 
 static fmi2Status model_step(Instance *m, fmi2Real t, fmi2Real h) {
-    switch (m->i[FAULT]) {
-    case ERROR_FAULT:
-        say(m, fmi2Error, "fault = error at t = %.17g", t);
-        return fmi2Error;
-    case FATAL_FAULT:
-        say(m, fmi2Fatal, "fault = fatal at t = %.17g", t);
-        return fmi2Fatal;
-    case DISCARD_FAULT:
-        say(m, fmi2Discard, "fault = discard at t = %.17g", t);
-        return fmi2Discard;
-    case TERMINATE_FAULT:
+    fmi2Status fault = injected_fault(m, m->i[FAULT], t);
+    if (fault != fmi2OK) return fault;
+    if (m->i[FAULT] == TERMINATE_FAULT) {
         m->terminated = fmi2True;
         say(m, fmi2OK, "fault = terminate at t = %.17g", t);
         return fmi2Discard;
-    default:
-        break;
     }
     m->r[X] += m->r[R_IN] * h;
     model_outputs(m);

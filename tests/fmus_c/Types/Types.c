@@ -31,14 +31,13 @@ enum { I_IN, OFFSET, I_OUT, STEPS, E_IN, MODE, E_OUT, FAULT };
 enum { B_IN, INVERT, B_OUT };
 enum { S_IN, PREFIX, S_OUT };
 enum { PASS = 1, ROTATE = 2 };
-enum { NO_FAULT = 1, ERROR_FAULT = 2, FATAL_FAULT = 3, DISCARD_FAULT = 4 };
 
 static void model_start(Instance *m) {
     m->r[GAIN] = 2.0;
     m->i[OFFSET] = 1;
     m->i[E_IN] = 1;
     m->i[MODE] = PASS;
-    m->i[FAULT] = NO_FAULT;
+    m->i[FAULT] = FAULT_NONE;
     strcpy(m->s[PREFIX], "id:");
 }
 
@@ -69,19 +68,8 @@ static fmi2Status model_outputs_checked(Instance *m) {
 static void model_outputs(Instance *m) { (void)model_outputs_checked(m); }
 
 static fmi2Status model_step(Instance *m, fmi2Real t, fmi2Real h) {
-    switch (m->i[FAULT]) {
-    case ERROR_FAULT:
-        say(m, fmi2Error, "fault = error at t = %.17g", t);
-        return fmi2Error;
-    case FATAL_FAULT:
-        say(m, fmi2Fatal, "fault = fatal at t = %.17g", t);
-        return fmi2Fatal;
-    case DISCARD_FAULT:
-        say(m, fmi2Discard, "fault = discard at t = %.17g", t);
-        return fmi2Discard;
-    default:
-        break;
-    }
+    fmi2Status fault = injected_fault(m, m->i[FAULT], t);
+    if (fault != fmi2OK) return fault;
     m->r[X] += m->r[GAIN] * m->r[R_IN] * h;
     m->i[STEPS] += 1;
     return model_outputs_checked(m);
