@@ -46,13 +46,27 @@ def test_live_run_serves_the_trace_channels_while_it_runs(fmu_dir, tmp_path):
                     advertised.extend((c["topic"], c["id"]) for c in json.loads(message)["channels"])
                     channels.update({c["topic"]: c for c in json.loads(message)["channels"]})
             topic_of = {number: topic for number, topic in enumerate(TOPICS, start=1)}
-            socket.send(json.dumps({"op": "subscribe", "subscriptions": [
-                {"id": number, "channelId": channels[topic]["id"]} for number, topic in topic_of.items()]}))
+            number_of = {channels[topic]["id"]: number for number, topic in topic_of.items()}
+
+            def subscribe(channel_ids):
+                socket.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": number_of[channel_id], "channelId": channel_id} for channel_id in channel_ids]}))
+
+            subscribe(number_of)
+            retries = 0
             try:
                 while True:
                     frame = socket.recv(timeout=30)
                     if isinstance(frame, str):
                         texts.append(frame[:200])
+                        # The SDK's server advertises a new channel a moment before it accepts
+                        # subscriptions to it: a client that subscribes at once may be told
+                        # "Unknown channel ID", and subscribes again, as a real client would.
+                        unknown = re.fullmatch(r"Unknown channel ID: (\d+)", json.loads(frame).get("message", ""))
+                        if unknown and int(unknown.group(1)) in number_of and retries < 50:
+                            retries += 1
+                            time.sleep(0.02)
+                            subscribe([int(unknown.group(1))])
                     if isinstance(frame, bytes) and frame[0] == 0x01:
                         subscription, log_time = struct.unpack_from("<IQ", frame, 1)
                         received.setdefault(topic_of[subscription], []).append((log_time, orjson.loads(frame[13:])))

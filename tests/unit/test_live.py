@@ -64,6 +64,13 @@ class Client:
             self.by_subscription[number] = topic
         self.socket.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
 
+    def subscribe_again(self, topics) -> None:
+        """Subscribe again, with the same subscription ids, to those of `topics` this client subscribed."""
+        number_of = {topic: number for number, topic in self.by_subscription.items()}
+        again = [{"id": number_of[t], "channelId": self.channels[t]["id"]} for t in topics if t in number_of]
+        if again:
+            self.socket.send(json.dumps({"op": "subscribe", "subscriptions": again}))
+
     def messages(self, quiet: float = 1.0) -> list[tuple[str, int, dict]]:
         """(topic, log time [ns], decoded JSON) of every message data frame until `quiet` s pass without one."""
         received = []
@@ -77,12 +84,16 @@ class Client:
                 received.append((self.by_subscription[subscription], log_time, orjson.loads(frame[13:])))
 
 
-def wait_for_subscribers(view: LiveView, timeout: float = 5.0) -> None:
-    """Until the server has subscribed every channel of the live view (it does so asynchronously)."""
+def wait_for_subscribers(view: LiveView, client: "Client", timeout: float = 5.0, count: int | None = None) -> None:
+    """Until the server has subscribed `count` (default: every) channel of the live view. It does
+    so asynchronously, and it advertises a new channel a moment before it accepts subscriptions
+    to it ("Unknown channel ID"): the client subscribes again to those it was refused."""
     deadline = time.monotonic() + timeout
-    while not all(channel.has_sinks() for channel in view._writer._channels):
+    channels = view._writer._channels
+    while sum(channel.has_sinks() for channel in channels) < (len(channels) if count is None else count):
         assert time.monotonic() < deadline, "the server did not subscribe the channels"
-        time.sleep(0.01)
+        time.sleep(0.05)
+        client.subscribe_again([channel.topic() for channel in channels if not channel.has_sinks()])
 
 
 def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tmp_path):
@@ -100,7 +111,7 @@ def test_live_view_serves_the_trace_topics_and_schemas_to_a_subscribed_client(tm
             topics = {"/signals/loop", "/signals/plant", "/tf", "/scene", "/scene/static", "/events"}
             client.read_advertisements(topics)
             client.subscribe(sorted(topics))
-            wait_for_subscribers(view)
+            wait_for_subscribers(view, client)
             for k in range(1, 101):
                 step(view, k)
                 step(recorder, k)
@@ -277,10 +288,7 @@ def test_a_client_that_falls_behind_still_gets_the_static_scene():
             client = Client(socket)
             client.read_advertisements({"/signals/plant", "/scene/static"})
             client.subscribe(["/signals/plant", "/scene/static"])
-            deadline = time.monotonic() + 5
-            while sum(channel.has_sinks() for channel in view._writer._channels) < 2:
-                assert time.monotonic() < deadline, "the server did not subscribe the channels"
-                time.sleep(0.01)
+            wait_for_subscribers(view, client, count=2)
             flood = BACKLOG_MESSAGES + 100_000  # beyond the backlog and the socket's buffers
             for k in range(1, flood + 1):
                 view.on_step(1, k * PERIOD_NS, [0.1], [0.01 * k, 0.0, 0.0, 0.2])
