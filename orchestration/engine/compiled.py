@@ -169,7 +169,11 @@ def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
         if not compiler:
             return "no C compiler (cc, gcc or $CC)"
         # the name covers the compiler command too: a build with other flags is another library
-        key = SOURCE.read_bytes() + platform.machine().encode() + "\0".join(compiler).encode()
+        try:
+            source = SOURCE.read_bytes()
+        except OSError as error:  # an installation without its package data
+            return f"cannot read {SOURCE}: {error.strerror or error}"
+        key = source + platform.machine().encode() + "\0".join(compiler).encode()
         name = f"fastloop-{hashlib.sha256(key).hexdigest()[:16]}.so"
         problems = []
         for directory in _cache_dirs():
