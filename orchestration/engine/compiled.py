@@ -7,10 +7,12 @@ Python loop (tests/integration/test_compiled_master.py); Python still does every
 between segments of ticks: scenario actions, observers (from the steps the loop captured),
 error reports and signals.
 
-It serves systems whose every simulator can hand over its FMI functions
-(Simulator.compiled_parts: FMI 2.0 FMUs with numeric inputs and outputs). Others, ramps in
-progress and `FORKLIFT_COSIM_MASTER=python` use the Python loop. Without a C compiler the Python
-loop runs (`FORKLIFT_COSIM_MASTER=compiled` makes that an error instead).
+It steps the simulators that can hand over their FMI functions (Simulator.compiled_parts: FMI
+2.0 FMUs with numeric inputs and outputs), its members; the Python loop steps the ticks where
+another simulator is due, the ticks of a ramp in progress, and everything when
+`FORKLIFT_COSIM_MASTER=python`. Without a C compiler the Python loop runs
+(`FORKLIFT_COSIM_MASTER=compiled` makes that an error instead). docs/architecture.md, "The
+compiled tick loop".
 """
 
 from __future__ import annotations

@@ -10,7 +10,9 @@ simulation time, so Foxglove's clock follows the run. A client that connects lat
 the path and pallet: the last message of each of `LATCHED_TOPICS` is sent again to every
 client as it subscribes (`_Latch`, the server's subscribe callback), every `clock_period_s`
 and when the run ends. The repeats matter: a client that falls more than `BACKLOG_MESSAGES`
-behind loses the oldest messages first, and the static scene is the oldest.
+behind loses the oldest messages first, and the static scene is the oldest. (The SDK's server
+also refuses, with the status "Unknown channel ID", a subscription that comes the instant a
+channel is advertised: a client should subscribe again, as the tests' clients do.)
 """
 
 from __future__ import annotations
