@@ -32,6 +32,7 @@ LAUNCHER_COMMAND = "from forklift_cosim.orchestration.campaign.launcher import l
 PRELOAD = ("numpy", "scipy.linalg", "scipy.interpolate", "fmpy.fmi2", "forklift_cosim.orchestration.forklift.app",
            "forklift_cosim.orchestration.engine.recorder", "forklift_cosim.controllers.path_lqr")
 READY_TIMEOUT_S = 60.0  # the launcher's imports; a launcher not ready by then is not used
+START_TIMEOUT_S = 30.0  # a fork it does not report by then: the launcher is taken for gone
 _HEADER = struct.Struct("<I")
 
 
@@ -67,12 +68,12 @@ def _receive(fd: int):
 def launcher_main() -> None:
     """Entry of the launcher process: preload, then fork a worker per request until stdin closes and
     every worker has exited."""
-    from forklift_cosim.orchestration.campaign.worker import _die_with_parent
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the campaign's to handle
-    _die_with_parent()  # the campaign's death ends the launcher, and the launcher's its workers
-    parent = int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0"))
-    if parent and os.getppid() != parent:
+    # The campaign's death ends the launcher and its workers: seen below as the end of the requests
+    # or a new parent. (Not PR_SET_PDEATHSIG: it fires when the *thread* that started the launcher
+    # ends, and a campaign may run in a thread while another campaign of its process shares it.)
+    parent = int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0")) or os.getppid()
+    if os.getppid() != parent:
         sys.exit(ExitCode.INTERRUPTED)
     requests, replies = os.dup(0), os.dup(1)  # the protocol's; fds 0 and 1 become /dev/null
     null = os.open(os.devnull, os.O_RDWR)
@@ -92,6 +93,13 @@ def launcher_main() -> None:
     accepting = True
     while accepting or children:
         readable, _, _ = select.select([requests, wake_read] if accepting else [wake_read], [], [], 1.0)
+        if os.getppid() != parent:  # the campaign died: so do its runs
+            for child in children:
+                try:
+                    os.kill(child, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+            sys.exit(ExitCode.INTERRUPTED)
         if wake_read in readable:
             while True:
                 try:
@@ -107,7 +115,11 @@ def launcher_main() -> None:
                 request_id, task, log_path = message
                 sys.stdout.flush()
                 sys.stderr.flush()
-                pid = os.fork()
+                try:
+                    pid = os.fork()
+                except OSError:  # no process to be had (a pids limit, memory): that run starts its own
+                    _send(replies, ("failed", request_id))
+                    continue
                 if pid == 0:  # the worker: never returns here
                     for fd in (requests, replies, wake_read, wake_write):
                         os.close(fd)
@@ -187,7 +199,7 @@ class Launcher:
         self._changed = threading.Condition(self._lock)
         self._next_request = 0
         self.started = 0  # workers forked
-        self._started: dict[int, int] = {}  # request id -> pid
+        self._started: dict[int, int | None] = {}  # request id -> pid (None: it could not fork one)
         self._exits: dict[int, int] = {}  # pid -> exit code
         self._ready = False
         self._gone = False
@@ -201,14 +213,19 @@ class Launcher:
                         self._ready = True
                     elif message[0] == "started":
                         self._started[message[1]] = message[2]
+                        # a pid the system gives again: its earlier worker's exit came before this
+                        self._exits.pop(message[2], None)
+                    elif message[0] == "failed":
+                        self._started[message[1]] = None
                     elif message[0] == "exited":
                         self._exits[message[1]] = message[2]
                     self._changed.notify_all()
-        except (OSError, pickle.UnpicklingError, EOFError):
+        except Exception:  # a broken stream: the launcher is as good as gone
             pass
-        with self._changed:
-            self._gone = True
-            self._changed.notify_all()
+        finally:
+            with self._changed:
+                self._gone = True
+                self._changed.notify_all()
 
     def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> bool:
         with self._changed:
@@ -226,11 +243,14 @@ class Launcher:
                 _send(self._requests, (request, task, str(log_path)))
             except OSError:
                 raise LauncherGone from None
-            self._changed.wait_for(lambda: request in self._started or self._gone)
-            if request not in self._started:
+            if not self._changed.wait_for(lambda: request in self._started or self._gone, START_TIMEOUT_S):
+                self._gone = True  # it stopped answering: no run waits on it again
+                raise LauncherGone
+            pid = self._started.pop(request, None)
+            if pid is None:  # gone, or it could not fork this one
                 raise LauncherGone
             self.started += 1
-            return ForkedWorker(self, self._started.pop(request))
+            return ForkedWorker(self, pid)
 
     def _exit_code(self, pid: int) -> int | None:
         with self._lock:
@@ -266,7 +286,10 @@ def start_launcher(environment: dict[str, str]) -> Launcher | None:
     a process of its own."""
     if not hasattr(os, "fork") or not sys.platform.startswith("linux"):
         return None
-    launcher = Launcher(environment)
+    try:
+        launcher = Launcher(environment)
+    except OSError:  # no process to be had: each run tries its own
+        return None
     if launcher.wait_ready():
         return launcher
     launcher.close()
@@ -283,7 +306,9 @@ def shared_launcher(environment: dict[str, str], fmu_dir: str | Path) -> Launche
     (fmu_dir/SOURCE_DIGEST) changed, or when the last one ended. None: runs start `python -c`."""
     global _shared
     digest = Path(fmu_dir) / "SOURCE_DIGEST"
-    key = (tuple(sorted(environment.items())), tuple(sys.path), digest.read_text() if digest.exists() else "")
+    # forked workers inherit the launcher's working directory: a new one where that changed
+    key = (tuple(sorted(environment.items())), tuple(sys.path), os.getcwd(),
+           digest.read_text() if digest.exists() else "")
     with _shared_lock:
         if _shared is not None and _shared[0] == key and (_shared[1] is None or not _shared[1]._gone):
             return _shared[1]

@@ -182,17 +182,21 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
     metrics_path.unlink(missing_ok=True)
     log_path = run_dir / "worker.log"
     started = time.perf_counter()
+    if _stopping.is_set():  # the campaign is stopping: no new run
+        return None
     process = _start_worker(task, log_path, launcher)
     with _live_lock:
         _live[process.pid] = process
+    if _stopping.is_set():  # it began to stop while this worker started: stop_workers did not see it
+        process.terminate()
     lost = timed_out = False
     try:
         try:
             code = process.wait(timeout=task.timeout)
         except subprocess.TimeoutExpired:
+            timed_out = True
             process.kill()
             code = process.wait()
-            timed_out = True
     except LauncherGone:
         code, lost = 1, True
     finally:

@@ -177,6 +177,41 @@ def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process
     assert record["status"] == "ok" and launcher.started == 1  # the second: a `python -c` process
 
 
+def test_a_launcher_started_from_a_thread_outlives_the_thread(tmp_path, fmu_dir):
+    # PR_SET_PDEATHSIG would end it with the thread that started it; another thread's campaign may share it.
+    from forklift_cosim.orchestration.campaign.launcher import start_launcher
+    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+
+    started = []
+    thread = threading.Thread(target=lambda: started.append(start_launcher(worker_environment())))
+    thread.start()
+    thread.join()
+    launcher = started[0]
+    assert launcher is not None
+    try:
+        time.sleep(0.3)  # a death signal would have come by now
+        assert launcher.process.poll() is None
+        campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+        _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+        record = execute_run(after, launcher)
+    finally:
+        launcher.close()
+    assert record["status"] == "ok" and launcher.started == 1
+
+
+def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
+    from forklift_cosim.orchestration.campaign import worker
+
+    campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
+    _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+    worker._stopping.set()
+    try:
+        assert worker.execute_run(after) is None
+    finally:
+        worker._stopping.clear()
+    assert not (Path(after.run_dir) / "worker.log").exists()  # no worker was started
+
+
 def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
     source = write(tmp_path, THREE.replace('name = "three"', 'name = "three"\ntimeout = 0.3').replace(
         "grid = { payload = [0.0, 500.0, 1000.0] }", ""))
