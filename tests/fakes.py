@@ -75,25 +75,39 @@ def factory(models: dict[str, tuple]):
     return make
 
 
-def kinematic_loop(tracker, duration: float = 40.0, substeps: int = 4, period: float = 0.02) -> list:
-    """A tracker's outputs on rear-steer kinematics with first-order steer (0.15 s) and speed (0.3 s)
-    lags, from the start of its path until done or `duration` [s]."""
+STEER_LAG = 0.15  # s, the simulated steer loop (the trackers' default model)
+SPEED_LAG = 0.3  # s, the simulated speed loop
+
+
+def kinematic_run(tracker, period: float = 0.02, duration: float = 40.0, substeps: int = 4,
+                  pose: tuple[float, float, float] | None = None) -> tuple[list, list]:
+    """A tracker on rear-steer kinematics x' = v cos(yaw), y' = v sin(yaw), yaw' = -v tan(delta)/L
+    with first-order steer and speed lags, stepped every `period` from `pose` (default: the start
+    of its path) until done or `duration` [s]. Returns (log, poses): one (t, x, y, yaw, v, delta,
+    output) per control step, and every simulated (x, y, yaw)."""
     from forklift_cosim.plant.params import PlantParams
 
     wheelbase = PlantParams().wheelbase
-    x, y, yaw = tracker.path.pose_at(0.0)
+    x, y, yaw = pose or tracker.path.pose_at(0.0)
     v = delta = 0.0
     h = period / substeps
-    log = []
-    for _ in range(int(round(duration / period))):
+    log, poses = [], [(x, y, yaw)]
+    for k in range(int(round(duration / period))):
         out = tracker.step(x, y, yaw, v, delta, 0.0, period)
-        log.append(out)
+        log.append((k * period, x, y, yaw, v, delta, out))
         if out.done:
             break
         for _ in range(substeps):
             x += h * v * math.cos(yaw)
             y += h * v * math.sin(yaw)
             yaw += h * (-v * math.tan(delta) / wheelbase)
-            delta += h * (out.steer_ref - delta) / 0.15
-            v += h * (out.speed_ref - v) / 0.3
-    return log
+            delta += h * (out.steer_ref - delta) / STEER_LAG
+            v += h * (out.speed_ref - v) / SPEED_LAG
+            poses.append((x, y, yaw))
+    return log, poses
+
+
+def kinematic_loop(tracker, duration: float = 40.0, substeps: int = 4, period: float = 0.02) -> list:
+    """kinematic_run's tracker outputs alone."""
+    log, _ = kinematic_run(tracker, period=period, duration=duration, substeps=substeps)
+    return [entry[-1] for entry in log]

@@ -12,33 +12,13 @@ from forklift_cosim.controllers.mppi import (SAVITZKY_GOLAY, Costmap, Critic, Cr
                                              parse_obstacles, savitzky_golay, softmax_weights)
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
+from fakes import SPEED_LAG, STEER_LAG, kinematic_run
+
 L = PlantParams().wheelbase
-STEER_LAG = 0.15  # s, the simulated steer loop (the law's default model)
-SPEED_LAG = 0.3  # s, the simulated speed loop
 BOX = [[9.0, -0.5], [10.0, -0.5], [10.0, 0.5], [9.0, 0.5]]  # a 1 m box across the straight path
 
 
-def simulate(tracker, period=0.02, duration=40.0, substeps=4, pose=None):
-    """Rear-steer kinematics x' = v cos(yaw), y' = v sin(yaw), yaw' = -v tan(delta)/L with first-order
-    steer and speed lags, the tracker stepped every `period`. Returns (log, poses): one
-    (t, x, y, yaw, v, delta, output) per control step until done, and every simulated (x, y, yaw)."""
-    x, y, yaw = pose or tracker.path.pose_at(0.0)
-    v = delta = 0.0
-    h = period / substeps
-    log, poses = [], [(x, y, yaw)]
-    for k in range(int(round(duration / period))):
-        out = tracker.step(x, y, yaw, v, delta, 0.0, period)
-        log.append((k * period, x, y, yaw, v, delta, out))
-        if out.done:
-            break
-        for _ in range(substeps):
-            x += h * v * math.cos(yaw)
-            y += h * v * math.sin(yaw)
-            yaw += h * (-v * math.tan(delta) / L)
-            delta += h * (out.steer_ref - delta) / STEER_LAG
-            v += h * (out.speed_ref - v) / SPEED_LAG
-            poses.append((x, y, yaw))
-    return log, poses
+simulate = kinematic_run  # (log, poses) of a tracker on the rear-steer truck (tests/fakes.py)
 
 
 def column(log, name):
