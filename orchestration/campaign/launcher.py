@@ -203,6 +203,7 @@ class Launcher:
         self._exits: dict[int, int] = {}  # pid -> exit code
         self._ready = False
         self._gone = False
+        self.broken = ""  # why the reply reader stopped, when it was not the launcher's end
         threading.Thread(target=self._read_replies, name="campaign-launcher", daemon=True).start()
 
     def _read_replies(self) -> None:
@@ -220,8 +221,10 @@ class Launcher:
                     elif message[0] == "exited":
                         self._exits[message[1]] = message[2]
                     self._changed.notify_all()
-        except Exception:  # a broken stream: the launcher is as good as gone
+        except (OSError, EOFError, pickle.UnpicklingError):  # the launcher ended mid-message
             pass
+        except Exception as error:  # a reply this reader did not expect: said by every run it costs
+            self.broken = f"its replies could not be read: {type(error).__name__}: {error}"
         finally:
             with self._changed:
                 self._gone = True
@@ -236,7 +239,7 @@ class Launcher:
         """Fork a worker for task; LauncherGone when the launcher cannot."""
         with self._changed:
             if self._gone:
-                raise LauncherGone
+                raise LauncherGone(self.broken)
             request = self._next_request
             self._next_request += 1
             try:
@@ -264,7 +267,7 @@ class Launcher:
             if pid in self._exits:
                 return self._exits[pid]
             if self._gone:
-                raise LauncherGone
+                raise LauncherGone(self.broken)
             return None
 
     def close(self) -> None:

@@ -189,7 +189,7 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
         _live[process.pid] = process
     if _stopping.is_set():  # it began to stop while this worker started: stop_workers did not see it
         process.terminate()
-    lost = timed_out = False
+    lost, timed_out = "", False
     try:
         try:
             code = process.wait(timeout=task.timeout)
@@ -197,8 +197,8 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
             timed_out = True
             process.kill()
             code = process.wait()
-    except LauncherGone:
-        code, lost = 1, True
+    except LauncherGone as gone:
+        code, lost = 1, f"lost: the campaign's launcher process ended first{f' ({gone})' if str(gone) else ''}"
     finally:
         with _live_lock:
             _live.pop(process.pid, None)
@@ -215,7 +215,7 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
     elif code == ExitCode.INTERRUPTED:
         return None
     else:
-        how = ("lost: the campaign's launcher process ended first" if lost
+        how = (lost if lost
                else f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
                else f"exited with code {code}")
         tail = _log_tail(log_path)

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 from forklift_cosim.orchestration.engine import signals
-from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError
+from forklift_cosim.orchestration.engine.errors import BadInput, CosimError, SimulationError
 
 SOURCE = Path(__file__).with_name("fastloop.c")
 MODE_VARIABLE = "FORKLIFT_COSIM_MASTER"
@@ -439,7 +439,7 @@ class CompiledLoop:
             part["restore_sent"]([None if last is None else last[:c.in_groups[g].n] if c.in_groups[g].has_last else True
                                   for g, last in enumerate(self._last[k])])
         captures = self._captured()
-        error = self._error(failed) if failed else None
+        error = self._error() if failed else None
         return reached, captures, error
 
     def adapt(self, ticks: int, elapsed: float) -> None:
@@ -495,7 +495,8 @@ class CompiledLoop:
             at = end
         return observed
 
-    def _error(self, failed: int) -> Exception:
+    def _error(self) -> Exception:
+        """The error the Python loop would raise for the failure fcs_run reported."""
         plan, master = self.plan, self.master
         position, call = plan.failed, plan.failed_call
         k = self.members[position]
@@ -510,17 +511,19 @@ class CompiledLoop:
                 master._raise_non_finite(k, outputs, time_s)
             except SimulationError as error:
                 return error
+            return RuntimeError(f"compiled master: {master.names[k]} output {plan.failed_output} taken for "
+                                f"non-finite, but it is {outputs[plan.failed_output]!r}")
         if call == CAPTURES_FULL:
             return RuntimeError(f"compiled master: the capture buffer of {len(self._captures)} values overflowed")
+        name = "fmi2DoStep" if call == DO_STEP_CALL else part["calls"][call]
         try:
             if call == DO_STEP_CALL:
                 part["step_failed"](plan.status, t_ns / 1e9)
             else:
-                part["call_failed"](plan.status, part["calls"][call])
-        except Exception as error:  # SimulationError, SimulationTerminated
+                part["call_failed"](plan.status, name)
+        except CosimError as error:  # SimulationError, SimulationTerminated: as the Python loop raises them
             return error
-        return SimulationError(master.names[k], f"{part['calls'][call] if call >= 0 else 'fmi2DoStep'} returned "
-                                                f"status {plan.status}", t_ns / 1e9)
+        return SimulationError(master.names[k], f"{name} returned status {plan.status}", t_ns / 1e9)
 
 
 def _kind_of(value) -> Callable | None:
