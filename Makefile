@@ -1,23 +1,45 @@
-# make demo : set up (venv, install, build FMUs) and run the default cascade
-# make test : set up, type-check and run the test suite (slow tests excluded; `make test-all` runs them)
+# make demo : set up (venv from uv.lock, build FMUs) and run the default cascade
+# make test : set up, check the lock, type-check and run the test suite (slow tests excluded; `make test-all` runs them)
+# make lock : re-resolve uv.lock after a change to pyproject.toml (UPGRADE=1: newest versions allowed)
+#
+# PYTHON picks the interpreter (3.11, 3.12 or 3.13): `make test PYTHON=/path/to/python3.12`. The venv is
+# made again when it holds another interpreter. Nothing but this Python, a C compiler and make is needed:
+# the first step installs the pinned uv (tools/uv-requirements.txt, hashed) into .tools/, and uv installs
+# everything else at the versions of uv.lock.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-INSTALLED := $(VENV)/.installed
+TOOLS := .tools
+UV := $(TOOLS)/bin/uv
 FMU_DIR := build/fmus
+# uv: the project's venv is .venv, interpreters are the machine's own (never downloaded).
+export UV_PROJECT_ENVIRONMENT := $(VENV)
+export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test test-all fmus bench clean
+.PHONY: demo test test-all fmus bench lock lock-check sync clean
 
-$(PY):
-	$(PYTHON) -m venv $(VENV)
+$(UV): tools/uv-requirements.txt
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install --quiet --disable-pip-version-check --require-hashes --no-deps \
+		-r tools/uv-requirements.txt
+	touch $(UV)
 
-$(INSTALLED): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,trace,dask,interop,live]"
-	touch $(INSTALLED)
+# One clear line when pyproject.toml changed without `make lock` (uv says it in five).
+lock-check: $(UV)
+	@out=$$($(UV) lock --check 2>&1) || { \
+		cause=$$(printf '%s\n' "$$out" | sed -n 's/^ *cause: //p' | head -n 1); \
+		echo "error: uv.lock does not match pyproject.toml ($${cause:-see 'uv lock --check'}): run 'make lock' and commit uv.lock" >&2; \
+		exit 1; }
+
+# Every extra (the test, type-check, trace, dask, interop and live tools), at the locked versions only.
+sync: lock-check
+	$(UV) sync --locked --all-extras --quiet --python $(PYTHON)
+
+lock: $(UV)
+	$(UV) lock $(if $(UPGRADE),--upgrade)
 
 # Rebuilds only when the staged sources' digest changed (forklift-cosim build --if-stale).
-fmus: $(INSTALLED)
+fmus: sync
 	$(VENV)/bin/forklift-cosim build --out $(FMU_DIR) --if-stale
 
 demo: fmus
@@ -28,9 +50,10 @@ demo: fmus
 # (PYTHONDONTWRITEBYTECODE) each would compile the package again (~0.1 s of CPU each, measured).
 PY_SOURCES := forklift_cosim orchestration controllers plant fmus tests tools
 
-# mypy (configured in pyproject.toml), then pytest on 2 xdist workers (-n auto in addopts).
+# mypy on the package under its import names (tools/typecheck.py), then pytest on 2 xdist workers
+# (-n auto in addopts).
 test: fmus
-	$(VENV)/bin/mypy
+	$(PY) tools/typecheck.py
 	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest
 

@@ -260,7 +260,8 @@ class McapRecorder(Observer):
 
         self._events_channel = channel(EVENTS_TOPIC, foxglove.LOG_SCHEMA)
         self._scene_channel = channel(SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA)
-        self._handlers = [self._ignore] * len(run.components)
+        handlers: list[Callable] = [self._ignore] * len(run.components)  # (mypy 2.5 took the list for list[Never])
+        self._handlers = handlers
         self._initial_writers = {}
         for index, (call_every, signal_stride, scene_stride) in plan.items():
             component = run.components[index]

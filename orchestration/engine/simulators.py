@@ -336,7 +336,7 @@ class FmiSimulator(Simulator):
         # [function, name, vrs, n, buffer, pick, strings, values last sent (Reals: None, always sent),
         #  the container type pick() gives (a list for a slice, else a tuple)]
         every = list(range(len(self.input_names)))
-        self._in_plan = [[raw(g[0]), g[0], g[2], g[3], g[4], g[5], g[7] == "String", g[7] != "Real" or None,
+        self._in_plan: list[list[Any]] = [[raw(g[0]), g[0], g[2], g[3], g[4], g[5], g[7] == "String", g[7] != "Real" or None,
                           type(g[5](every))] for g in self._in_groups]
         self._out_plan = [(raw(g[1]), g[1], g[2], g[3], g[4], g[6]) for g in self._out_groups]
         # The getters' values concatenated, in group order; the permutation back to output order.

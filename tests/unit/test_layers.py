@@ -11,6 +11,7 @@ fmus).
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import pytest
@@ -94,14 +95,19 @@ def test_the_check_sees_every_kind_of_import(tmp_path, monkeypatch, source, caug
     assert any(forbidden(name) for _, name in imported_modules(path)) is caught
 
 
-def test_the_type_checkers_tree_maps_every_package_like_the_wheel():
-    """typecheck/forklift_cosim/ (mypy_path) must link each package where pyproject's package-dir puts it."""
+def test_the_type_checkers_tree_maps_every_package_like_the_wheel(tmp_path):
+    """tools/typecheck.py stages each package where pyproject's package-dir puts it, and nothing else."""
     import tomllib
 
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import typecheck
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
     package_dir = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
-    tree = ROOT / "typecheck"
+    typecheck.stage(tmp_path)
     for package, folder in package_dir.items():
-        linked = tree.joinpath(*package.split("."), "__init__.py")
-        assert linked.resolve() == (ROOT / folder / "__init__.py").resolve(), package
-    for child in (tree / PACKAGE).iterdir():
-        assert child.name == "__init__.py" or f"{PACKAGE}.{child.name}" in package_dir, f"stale link {child}"
+        staged = tmp_path.joinpath(*package.split("."), "__init__.py")
+        assert staged.resolve() == (ROOT / folder / "__init__.py").resolve(), package
+    for child in (tmp_path / PACKAGE).iterdir():
+        assert child.name == "__init__.py" or f"{PACKAGE}.{child.name}" in package_dir, f"stray entry {child}"

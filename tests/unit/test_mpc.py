@@ -58,7 +58,11 @@ def test_expm_batch_matches_scipy():
     from scipy.linalg import expm
     M = np.random.default_rng(1).normal(size=(6, 7, 7)) * np.array([0.01, 0.1, 1.0, 3.0, 10.0, 0.0])[:, None, None]
     for i, result in enumerate(expm_batch(M)):
-        np.testing.assert_allclose(result, expm(M[i]), rtol=1e-12, atol=1e-14)
+        # Norm-wise, as the error of any expm is bounded: an entry far below the matrix's largest (here
+        # 5e3 beside 1e7, from cancellation) carries the rounding of the large ones, and its digits
+        # depend on the BLAS kernel (a 1e-12 element-wise bound failed on one machine at 1.05e-12).
+        reference = expm(M[i])
+        np.testing.assert_allclose(result, reference, rtol=0, atol=1e-13 * np.abs(reference).max() + 1e-14)
 
 
 # --- constraints in closed loop with the plant ---------------------------------------------------------------

@@ -1,1 +1,0 @@
-../../forklift_cosim/__init__.py
