@@ -343,16 +343,9 @@ def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."
     )
 
 
-def load_system(path: str | Path, step: float | None = None,
-                builtins: Mapping[str, Callable[[], str]] | None = None) -> SystemSpec:
-    """Load a system: a TOML file, an SSP archive (`step`: period of components it gives none for),
-    or the name of one of an application's `builtins` (name -> its TOML text)."""
-    if str(path).endswith(".ssp"):
-        from forklift_cosim.orchestration.interop.ssp import load_ssp  # ssp.py builds on this module
-
-        return load_ssp(path, step)
-    if step is not None:
-        raise BadInput(f"--step applies to .ssp systems only, not to {path}")
+def load_toml_system(path: str | Path, builtins: Mapping[str, Callable[[], str]] | None = None) -> SystemSpec:
+    """Load a system from a TOML file, or the name of one of an application's `builtins` (name -> its
+    TOML text). Other formats are an application's to load (SSP: interop/ssp.py's load_ssp)."""
     builtins = builtins or {}
     if str(path) in builtins:
         text = builtins[str(path)]()
@@ -360,7 +353,7 @@ def load_system(path: str | Path, step: float | None = None,
     path = Path(path)
     if not path.exists():
         also = f", or one of {', '.join(builtins)}" if builtins else ""
-        raise BadInput(f"{path}: no such file (systems are TOML files, .ssp archives{also})")
+        raise BadInput(f"{path}: no such file (a system is a TOML file{also})")
     try:
         text = path.read_text()
         data = tomllib.loads(text)

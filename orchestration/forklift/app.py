@@ -13,9 +13,10 @@ from typing import Callable, Sequence
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import RunResult, apply_assignments, fmu_dir_default
 from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
-from forklift_cosim.orchestration.engine.system import SystemSpec, load_system as load_engine_system, seconds_to_ns
+from forklift_cosim.orchestration.engine.system import SystemSpec, load_toml_system, seconds_to_ns
 from forklift_cosim.orchestration.forklift.roles import (MODELS, TRACKER, has_application_components, resolve_roles,
                                                          tracker_model, tracker_names_text)
+from forklift_cosim.orchestration.interop.ssp import load_ssp
 
 __all__ = ["BUILTIN_SYSTEMS", "ensure_builtin_fmus", "load_system", "prepare_system", "run_metadata", "run_system",
            "with_tracker"]
@@ -28,8 +29,13 @@ def _builtin_text(name: str) -> Callable[[], str]:
 
 
 def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
-    """The engine's load_system (a TOML file or an SSP archive), or one of the built-in systems by name."""
-    return load_engine_system(path, step, builtins={name: _builtin_text(name) for name in BUILTIN_SYSTEMS})
+    """A system from a TOML file, an SSP archive (`step`: the period of components it gives none for),
+    or one of the built-in systems by name."""
+    if str(path).endswith(".ssp"):
+        return load_ssp(path, step)
+    if step is not None:
+        raise BadInput(f"--step applies to .ssp systems only, not to {path}")
+    return load_toml_system(path, builtins={name: _builtin_text(name) for name in BUILTIN_SYSTEMS})
 
 
 def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:

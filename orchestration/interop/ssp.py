@@ -14,7 +14,7 @@ element names with their prefixes written out, so the prefixes ssd, ssc, ssv and
 Times are written so that libcosim's conversion (seconds * 1e9, truncated) gives back our exact
 nanoseconds (`seconds_text`).
 
-Import (`load_ssp`, used by `load_system` for .ssp paths) reads an SSP 1.0 archive, with or without
+Import (`load_ssp`, used by the application's `load_system`, forklift/app.py, for .ssp paths) reads an SSP 1.0 archive, with or without
 OSP annotations, into a SystemSpec whose components point at the FMUs extracted from the archive.
 A component's period is its osp:StepSizeHint, else the `step` given (`run --step`), else the
 osp:FixedStepAlgorithm baseStepSize (libcosim's period for a component without a hint), else the

@@ -14,7 +14,7 @@ from forklift_cosim.orchestration.engine import compiled
 from forklift_cosim.orchestration.engine.errors import BadInput, CosimError
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
-from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec, load_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec, load_toml_system
 from forklift_cosim.orchestration.forklift.app import prepare_system
 
 pytestmark = pytest.mark.skipif(compiled.available() is not None, reason=f"no compiled loop: {compiled.available()}")
@@ -168,7 +168,7 @@ def numbers_system(tmp_path, c_fmus, events: str, algorithm: str = "gauss-seidel
     path = tmp_path / "numbers.toml"
     text = NUMBERS.format(events=textwrap.dedent(events))
     path.write_text(text.replace("NUMBERS", str(c_fmus["Numbers"])).replace("TYPES", str(c_fmus["Types"])))
-    return replace(load_system(path), algorithm=algorithm)
+    return replace(load_toml_system(path), algorithm=algorithm)
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])

@@ -11,7 +11,7 @@ import pytest
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.run import run_system
-from forklift_cosim.orchestration.engine.system import load_system
+from forklift_cosim.orchestration.engine.system import load_toml_system
 from forklift_cosim.orchestration.trace.reader import Trace
 
 
@@ -154,7 +154,7 @@ def test_fixed_step_fmu_gets_the_same_double_every_step_at_a_rate_that_varies_fo
 fmu = "TYPES"
 period = 0.1
 """)
-    result = run_system(load_system(path), trace_path=tmp_path / "t.mcap")
+    result = run_system(load_toml_system(path), trace_path=tmp_path / "t.mcap")
     assert result.status == "ok", result.error
 
 
@@ -210,7 +210,7 @@ def test_set_and_events_enforce_the_same_limits(tmp_path, c_fmus, capsys):
     event = body + '[[events]]\ntime = 0.1\naction = "override"\ntarget = "a.gain"\nvalue = 50.0\n'
     path = system_file(tmp_path, c_fmus, event, name="ev")
     with pytest.raises(BadInput, match=r"events\[0\].value .*above the variable's max 10"):
-        run_system(load_system(path), trace_path=None)
+        run_system(load_toml_system(path), trace_path=None)
 
 
 def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder(tmp_path, c_fmus):
@@ -235,7 +235,7 @@ def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
     from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp
 
     path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
-    system = load_system(path)
+    system = load_toml_system(path)
     ssp = export_ssp(system, tmp_path / "types.ssp")
     read_ssd(str(ssp), validate=True)        # valid SSP 1.0, Enumerations and their items included
     imported = load_ssp(ssp)

@@ -30,7 +30,7 @@ from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.cli.export import add_export_parser
 from forklift_cosim.orchestration.interop.ssp import NS, export_ssp, load_ssp, seconds_text
-from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_toml_system
 
 SPEED_LOOP_SSD = (DATA / "speed_loop" / "SystemStructure.ssd").read_text()
 
@@ -201,7 +201,7 @@ def test_foreign_ssp_runs_with_its_parameter_values_at_the_fmus_design_rates(spe
         parameters = {resistance = 0.2, inductance = 1e-3, motor_constant = 0.1}
         inputs = {v_bus = 24.0, i_meas = 0.5}
     """))
-    assert run_steps(load_system(toml), fmu_dir) == rows
+    assert run_steps(load_toml_system(toml), fmu_dir) == rows
 
 
 def test_step_option_sets_the_period_of_components_without_a_hint(speed_loop_ssp):
@@ -345,7 +345,7 @@ def test_export_command_writes_ssp_and_osp(tmp_path, fmu_dir, capsys):
 
 
 def test_run_command_accepts_an_ssp(speed_loop_ssp, fmu_dir, tmp_path):
-    # needs cli.py/system.py wiring: load_system(path, step) -> load_ssp for .ssp, and `run --step`
+    # the application's loader (forklift/app.py's load_system) takes .ssp to load_ssp, with `run --step`
     assert main(["run", str(speed_loop_ssp), "--no-trace", "--quiet", "--fmu-dir", str(fmu_dir)]) == 0
     assert main(["run", str(speed_loop_ssp), "--step", "0.001", "--quiet", "--fmu-dir", str(fmu_dir),
                  "--out", str(tmp_path / "t.mcap")]) == 0
