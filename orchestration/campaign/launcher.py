@@ -25,7 +25,7 @@ import sys
 import threading
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
 LAUNCHER_COMMAND = "from forklift_cosim.orchestration.campaign.launcher import launcher_main; launcher_main()"
 # What every run imports, so that a forked worker has it already (measured: 0.41 s of CPU).

@@ -11,7 +11,7 @@ import threading
 from pathlib import Path
 from typing import Sequence
 
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
 from forklift_cosim.orchestration.forklift.app import load_system

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
-from forklift_cosim.orchestration.cli.exit_codes import EPILOG_EXIT_CODES
+from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES
 
 
 def cmd_campaign(args) -> int:

@@ -1,6 +1,6 @@
 """The forklift-cosim command line: the one entry point, with one module per command.
 
-Exit codes (cli/exit_codes.py): 0 success; 1 a run failed or a criterion was not met; 2 bad
+Exit codes (engine/exit_codes.py): 0 success; 1 a run failed or a criterion was not met; 2 bad
 input (a file, an argument, an FMU); 130 interrupted (Ctrl-C). Errors are mapped to them
 here, once. Heavy modules are imported inside the handlers so that `--help` is instant.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from forklift_cosim.orchestration.cli.exit_codes import EPILOG_EXIT_CODES, ExitCode, for_error
+from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES, ExitCode
 
 EPILOG = f"""\
 {EPILOG_EXIT_CODES}
@@ -71,6 +71,18 @@ def main(argv: list[str] | None = None) -> int:
             return _report_unexpected(error)
         print("interrupted" if code == ExitCode.INTERRUPTED else f"error: {error}", file=sys.stderr)
         return code
+
+
+def for_error(error: BaseException) -> ExitCode | None:
+    """The exit code of an error the command line reports in one line, or None (a bug: let it raise)."""
+    from forklift_cosim.orchestration.engine.errors import BadInput, RunInterrupted, TraceError
+    from forklift_cosim.plant.params import ParameterError
+
+    if isinstance(error, (BadInput, TraceError, ParameterError)):
+        return ExitCode.BAD_INPUT
+    if isinstance(error, (KeyboardInterrupt, RunInterrupted)):
+        return ExitCode.INTERRUPTED
+    return None
 
 
 def _report_unexpected(error: BaseException) -> int:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import BadInput
 
 

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode, for_status
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode, for_status
 
 FMU_DIR_HELP = "where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; built if stale)"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
 from forklift_cosim.orchestration.trace.reader import Trace, diff, export, info_text, plot_path

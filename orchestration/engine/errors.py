@@ -1,7 +1,8 @@
 """The one error hierarchy of the engine and its application.
 
 Each class says what went wrong, not how to exit: the command line maps them to exit codes
-once (orchestration/cli/exit_codes.py). Messages name the file or flag and the key.
+once (cli/commands.py's for_error; the codes are engine/exit_codes.py's). Messages name the file
+or flag and the key.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ import pytest
 
 from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.cli.exit_codes import ExitCode
+from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
 JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"

@@ -1,4 +1,5 @@
-"""The command line's exit codes, declared once, and the one mapping from errors to them."""
+"""The exit codes, declared once: the command line's (which maps errors to them, cli/commands.py) and
+the campaign's worker processes'."""
 
 from __future__ import annotations
 
@@ -20,18 +21,6 @@ STATUS_CODES = {"ok": ExitCode.OK, "terminated": ExitCode.OK, "failed": ExitCode
 def for_status(status: str) -> ExitCode:
     """A run's status (RunResult.status) as an exit code."""
     return STATUS_CODES[status]
-
-
-def for_error(error: BaseException) -> ExitCode | None:
-    """The exit code of an error the command line reports in one line, or None (a bug: let it raise)."""
-    from forklift_cosim.orchestration.engine.errors import BadInput, RunInterrupted, TraceError
-    from forklift_cosim.plant.params import ParameterError
-
-    if isinstance(error, (BadInput, TraceError, ParameterError)):
-        return ExitCode.BAD_INPUT
-    if isinstance(error, (KeyboardInterrupt, RunInterrupted)):
-        return ExitCode.INTERRUPTED
-    return None
 
 
 EPILOG_EXIT_CODES = "exit codes: 0 success, 1 a run failed or a criterion was not met, 2 bad input, 130 interrupted"
