@@ -19,8 +19,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from forklift_cosim.orchestration.campaign.expand import package_version
-from forklift_cosim.orchestration.campaign.runner import judge
-from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Campaign, Run
+from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Campaign, Run, judge
 
 NOT_RUN = "not run"
 # Criteria-free columns of the pass/fail table, beside the metrics the criteria name.

@@ -16,21 +16,13 @@ from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
 from forklift_cosim.orchestration.forklift.app import load_system
 
-from forklift_cosim.orchestration.campaign.spec import (Verdict, Campaign, RunPoint, Run,
-                                                        campaign_file, load_campaign)
+from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, judge,
+                                                        load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
 from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
 from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress
 
 # --- the command ----------------------------------------------------------------------------------
-
-def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
-    """(passed, verdicts of the criteria): a run passes when it finished ok and met every criterion."""
-    if record is None:
-        return False, []
-    verdicts = [criterion.judge(record.get("metrics", {})) for criterion in run.point.criteria]
-    return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
-
 
 def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)

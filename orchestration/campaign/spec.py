@@ -1,8 +1,9 @@
-"""The campaign file: its format, validation, criteria and the data of runs (Campaign, RunPoint, Run).
+"""The campaign file: its format, validation, criteria (and judging a run by them) and the data of
+runs (Campaign, RunPoint, Run).
 
 The rest of the runner: expand.py (sweeps, filters, resolution, hashing), worker.py (one run in a
-process of its own), executors.py (local processes, Dask, progress), runner.py (prepare, run,
-judge), report.py and studies.py (the reports, made from the results alone).
+process of its own), executors.py (local processes, Dask, progress), runner.py (prepare, run),
+report.py and studies.py (the reports, made from the results alone).
 
 The file format is documented with examples in campaigns/README.md. In short:
 
@@ -342,6 +343,14 @@ class Run:
     @property
     def id(self) -> str:
         return self.point.id
+
+
+def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
+    """(passed, verdicts of the criteria): a run passes when it finished ok and met every criterion."""
+    if record is None:
+        return False, []
+    verdicts = [criterion.judge(record.get("metrics", {})) for criterion in run.point.criteria]
+    return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
 
 
 def _int(where: str, value, minimum: int) -> int:
