@@ -25,6 +25,7 @@ import sys
 import threading
 from pathlib import Path
 
+from forklift_cosim.orchestration.campaign.worker import LauncherGone, become_worker, run_task
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
 LAUNCHER_COMMAND = "from forklift_cosim.orchestration.campaign.launcher import launcher_main; launcher_main()"
@@ -138,8 +139,6 @@ def _forked_worker(task, log_path: str, parent: int) -> None:
     """The forked worker: its own session and log (stdout and stderr), then the run. It ends by
     SystemExit, which unwinds out of launcher_main, so the interpreter shuts down as after
     worker_main: the same exit path for the FMUs."""
-    from forklift_cosim.orchestration.campaign.worker import _become_worker, run_task
-
     signal.set_wakeup_fd(-1)
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     os.setsid()
@@ -147,16 +146,12 @@ def _forked_worker(task, log_path: str, parent: int) -> None:
     os.dup2(log, 1)
     os.dup2(log, 2)
     os.close(log)
-    _become_worker(parent)
+    become_worker(parent)
     run_task(task)
     sys.exit(0)
 
 
 # --- the campaign's side ------------------------------------------------------------------------------
-
-class LauncherGone(Exception):
-    """The launcher process ended or did not answer: the run starts a process of its own instead."""
-
 
 class ForkedWorker:
     """A worker forked by the launcher, with the part of subprocess.Popen's interface execute_run uses."""

@@ -83,11 +83,11 @@ def _die_with_parent() -> None:
 
 def worker_main() -> None:
     """Entry of a worker process: one run from the pickled RunTask on stdin, its record to metrics.json."""
-    _become_worker(int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0")))
+    become_worker(int(os.environ.get("FORKLIFT_COSIM_CAMPAIGN_PARENT", "0")))
     run_task(pickle.load(sys.stdin.buffer))
 
 
-def _become_worker(parent: int) -> None:
+def become_worker(parent: int) -> None:
     import faulthandler
 
     faulthandler.enable()  # a crash in native code leaves a Python traceback in worker.log
@@ -144,11 +144,13 @@ def worker_environment() -> dict[str, str]:
     return {**os.environ, **WORKER_ENVIRONMENT, "FORKLIFT_COSIM_CAMPAIGN_PARENT": str(os.getpid())}
 
 
+class LauncherGone(Exception):
+    """The launcher (campaign/launcher.py) ended or did not answer: the run starts a process of its own instead."""
+
+
 def _start_worker(task: RunTask, log_path: Path, launcher):
     """The run's worker process: forked by the launcher when there is one, else `python -c`."""
     if launcher is not None:
-        from forklift_cosim.orchestration.campaign.launcher import LauncherGone
-
         try:
             return launcher.start(task, log_path)
         except LauncherGone:
@@ -174,8 +176,6 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
     "crashed" or "failed" with what its log says; the campaign goes on. Called locally from a
     thread, or inside a Dask task.
     """
-    from forklift_cosim.orchestration.campaign.launcher import LauncherGone
-
     run_dir = Path(task.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.json"
