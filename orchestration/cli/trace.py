@@ -8,7 +8,8 @@ from pathlib import Path
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
-from forklift_cosim.orchestration.trace.reader import Trace, diff, export, info_text, plot_path
+from forklift_cosim.orchestration.trace.plots import plot as plot_signals, plot_path
+from forklift_cosim.orchestration.trace.reader import Trace, diff, export, info_text
 
 _TRACE_EXAMPLES = """\
 examples:
@@ -63,8 +64,6 @@ def _run_info(args) -> int:
 @_command
 def _run_plot(args) -> int:
     from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
-    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
-
     plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
                        out=args.out, named=PLOT_PRESETS)

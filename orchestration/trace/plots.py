@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 from forklift_cosim.orchestration.engine.recorder import SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
-from forklift_cosim.orchestration.trace.reader import Trace, TraceError, plot_path
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
 Preset = Callable[[Trace], "list[PlotPanel]"]  # the panels it draws from a trace (those it has)
@@ -121,6 +121,19 @@ def _pallet_outline(trace: Trace):
                 return [(x + c * dx * half_depth - s * dy * half_width, y + s * dx * half_depth + c * dy * half_width)
                         for dx, dy in corners]
     return None
+
+
+def plot_path(trace_path: Path, out=None) -> Path:
+    """Where plot() writes: `out` (with .png added when it has no suffix) or the trace's name as .png."""
+    if not out:
+        return Path(trace_path).with_suffix(".png")
+    out = Path(out)
+    if not out.suffix:
+        return out.with_name(out.name + ".png")
+    if out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise TraceError(f"--out {out}: the image format comes from the suffix, one of {', '.join(IMAGE_SUFFIXES)}, "
+                         f"not '{out.suffix}'")
+    return out
 
 
 def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out, *, track: bool = False) -> Path:

@@ -1,11 +1,12 @@
-"""Reading and inspecting MCAP traces: the Trace API and the `trace info|plot|export|diff` commands.
+"""Reading and inspecting MCAP traces: the Trace API and the `trace info|export|diff` commands
+(`trace plot` is trace/plots.py's).
 
 A trace is what recorder.McapRecorder writes (see its docstring for the layout). Trace reads
 it as a stream, chunk by chunk, so memory stays bounded however long the run was. A file
 whose writer died before finishing (no summary, no footer) is read leniently: everything up
 to the last complete chunk, and `info()["complete"]` is False.
 
-numpy, matplotlib, pandas and pyarrow are imported inside the functions that need them, so
+numpy, pandas and pyarrow are imported inside the functions that need them, so
 building the command line (and `--help`) stays instant.
 """
 
@@ -358,32 +359,6 @@ def info_text(path) -> str:
     lines.append(f"events: {len(events)} ({len(notable)} warnings or errors)")
     lines += [f"  {e['t']:10.4f} s  {e['level']:<7}  {e['source']}: {e['message']}" for e in notable[:20]]
     return "\n".join(lines)
-
-
-# --- plot -----------------------------------------------------------------------------------
-PLOT_FORMATS = (".png", ".pdf", ".svg")
-
-
-def plot_path(trace_path: Path, out=None) -> Path:
-    """Where plot() writes: `out` (with .png added when it has no suffix) or the trace's name as .png."""
-    if not out:
-        return Path(trace_path).with_suffix(".png")
-    out = Path(out)
-    if not out.suffix:
-        return out.with_name(out.name + ".png")
-    if out.suffix.lower() not in PLOT_FORMATS:
-        raise TraceError(f"--out {out}: the image format comes from the suffix, one of {', '.join(PLOT_FORMATS)}, not '{out.suffix}'")
-    return out
-
-
-def plot(path, signals: list[str] | None = None, out_png=None) -> Path:
-    """Plot `signals` ("component.variable") against time into a PNG or SVG; returns its path.
-
-    The presets and glob patterns of `trace plot` are in trace/plots.py; this is its plain form.
-    """
-    from forklift_cosim.orchestration.trace.plots import plot as plot_signals
-
-    return plot_signals(path, signals=signals or (), out=out_png)
 
 
 # --- export ---------------------------------------------------------------------------------

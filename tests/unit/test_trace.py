@@ -14,7 +14,8 @@ import pytest
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
 from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.trace.reader import Trace, TraceError, diff, export, info_text, plot
+from forklift_cosim.orchestration.trace.plots import plot
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError, diff, export, info_text
 
 PERIOD_NS = 10_000_000  # 100 Hz, recorded every step
 
@@ -168,13 +169,13 @@ def test_export_parquet_keeps_units(trace_path, tmp_path):
 def test_plot_writes_a_png_of_the_default_and_named_signals(trace_path, tmp_path):
     default = plot(trace_path)
     assert default == trace_path.with_suffix(".png")
-    named = plot(trace_path, ["tracker.u", "plant.y"], tmp_path / "named.png")
+    named = plot(trace_path, signals=["tracker.u", "plant.y"], out=tmp_path / "named.png")
     for png in (default, named):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     with pytest.raises(TraceError, match="no variable 'w'"):
-        plot(trace_path, ["plant.w"], tmp_path / "bad.png")
+        plot(trace_path, signals=["plant.w"], out=tmp_path / "bad.png")
     with pytest.raises(TraceError, match="component.variable"):
-        plot(trace_path, ["v"], tmp_path / "bad.png")
+        plot(trace_path, signals=["v"], out=tmp_path / "bad.png")
 
 
 # --- diff ------------------------------------------------------------------------------------
