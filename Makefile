@@ -15,6 +15,9 @@ FMU_DIR := build/fmus
 # uv: the project's venv is .venv, interpreters are the machine's own (never downloaded).
 export UV_PROJECT_ENVIRONMENT := $(VENV)
 export UV_PYTHON_DOWNLOADS := never
+# uv trusts the machine's certificate store, as pip, git and curl do (a site's or a proxy's CA included);
+# its own bundled roots fail behind such a proxy (measured: 'invalid peer certificate: UnknownIssuer').
+export UV_SYSTEM_CERTS := 1
 
 .PHONY: demo test test-all fmus bench lock lock-check sync clean
 
