@@ -498,10 +498,11 @@ def _describe_release(root: Element) -> None:
 
     root.set("version", __version__)
     try:
-        licenses = metadata.metadata("forklift-cosim").get_all("License") or []
+        described = metadata.metadata("forklift-cosim")
+        # An SPDX expression (pyproject's `license = "MIT"`, metadata 2.4), else the older free text.
+        license_ = described.get("License-Expression") or described.get("License")
     except metadata.PackageNotFoundError:
-        licenses = []
-    license_ = licenses[0] if licenses else None
+        license_ = None
     if license_:
         root.set("license", license_)
 
