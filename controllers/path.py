@@ -214,7 +214,7 @@ class Path:
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2 or not np.all(np.isfinite(points)):
             raise ParameterError("waypoints", _short(xy), "an (n, 2) array of finite x, y [m], n >= 2")
         legs = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        if legs.min() < 1e-6:
+        if np.min(legs) < 1e-6:
             raise ParameterError("waypoints", _short(xy), "consecutive waypoints at distinct positions")
         n = len(points)
         if directions is None:
