@@ -500,7 +500,7 @@ def _describe_release(root: Element) -> None:
     try:
         described = metadata.metadata("forklift-cosim")
         # An SPDX expression (pyproject's `license = "MIT"`, metadata 2.4), else the older free text.
-        license_ = described.get("License-Expression") or described.get("License")
+        license_ = (described.get_all("License-Expression") or described.get_all("License") or [None])[0]
     except metadata.PackageNotFoundError:
         license_ = None
     if license_:
