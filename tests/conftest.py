@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,12 @@ from forklift_cosim.orchestration.cli.blas import one_blas_thread
 # spinning against the other worker on two cores cost up to ten times the CPU on the laws' tiny matrices
 # (PathMPCTracker's construction, DARE and expm: 1.6 s -> 0.17 s of CPU, measured on the shared machine).
 one_blas_thread()
+
+# Ctrl-C as a terminal delivers it: a shell starts a background job (`make test &`, some CI runners) with
+# SIGINT ignored, and Python then installs no KeyboardInterrupt handler, so the signal tests would test
+# the inherited disposition instead of ours (measured: two failures in a fresh clone run as `make test &`).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
