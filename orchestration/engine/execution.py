@@ -17,9 +17,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
-from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
-from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo, SceneDrawing
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
 from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import coerce, start_value

@@ -10,15 +10,13 @@ field the published schemas require. Lengths in m, angles in rad, times in integ
 
 The scene: the engine draws the reference path and extra lines in the fixed frame `map` and
 poses the plant's frame `base_link` (x forward, y left, z up, at the plant's pose point);
-what else is drawn (the truck, the pallet) is the application's, through SceneDrawing.
+what else is drawn (the truck, the pallet) is the application's, through observer.SceneDrawing.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable, Iterable, Sequence
-
-from .observer import ComponentInfo
+from typing import Iterable, Sequence
 
 MAP_FRAME = "map"
 TRUCK_FRAME = "base_link"
@@ -214,38 +212,11 @@ def scene_update(entities: Sequence[dict]) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# The scene: what the engine draws, and the application's hook
+# The scene: what the engine draws (the application's hook is observer.SceneDrawing)
 # ---------------------------------------------------------------------------------------------
 
 PATH_COLOR: Color = (0.1, 0.8, 0.9, 1.0)
 LINE_COLOR: Color = (0.9, 0.2, 0.8, 1.0)
-
-# (t_ns, the plant's outputs) -> entities in TRUCK_FRAME for one /scene message, or None when the
-# outputs cannot be drawn (then that scene step writes neither /tf nor /scene).
-BodyDrawer = Callable[[int, Sequence[float]], "list[dict] | None"]
-
-
-class SceneDrawing:
-    """How an application draws its run in the 3D view: the hook the recorder calls.
-
-    The engine draws what every system has: the plant's frame TRUCK_FRAME on /tf (posed by the
-    plant's x, y, yaw outputs), the reference path (RunInfo.scene["path"]) on /scene/static and
-    the lines given to the recorder's add_line on /scene. An application adds its own entities
-    by passing a subclass as RunInfo.drawing (the forklift's: orchestration/forklift/scene.py).
-    This base adds nothing.
-    """
-
-    def static_entities(self, scene: dict) -> list[dict]:
-        """Entities in MAP_FRAME for /scene/static (written once, at t = 0), from the run's scene.
-
-        Called before the trace file is created; raise to reject the run.
-        """
-        return []
-
-    def body(self, plant: ComponentInfo) -> BodyDrawer | None:
-        """What draws the plant in its own frame at each /scene step; None: nothing."""
-        return None
-
 
 def path_entity(t_ns: int, points: Sequence[Sequence[float]]) -> dict:
     """The reference path as a line strip on the floor of the map frame."""

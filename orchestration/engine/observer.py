@@ -9,10 +9,7 @@ recorder, metrics, progress) need nothing else.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
-
-if TYPE_CHECKING:
-    from .foxglove import SceneDrawing
+from typing import Callable, Sequence
 
 EVENT_LEVELS = ("info", "warning", "error")
 FINISH_STATUSES = ("ok", "terminated", "failed", "interrupted")  # terminated: an FMU ended the run (fmi2Terminated)
@@ -37,6 +34,33 @@ class ComponentInfo:
     role: str | None = None  # the component's role (ComponentSpec.role), e.g. "plant"
 
 
+# (t_ns, the plant's outputs) -> entities in foxglove.TRUCK_FRAME for one /scene message, or None when the
+# outputs cannot be drawn (then that scene step writes neither /tf nor /scene).
+BodyDrawer = Callable[[int, Sequence[float]], "list[dict] | None"]
+
+
+class SceneDrawing:
+    """How an application draws its run in the 3D view: the hook the recorder calls.
+
+    The engine draws what every system has: the plant's frame foxglove.TRUCK_FRAME on /tf (posed by the
+    plant's x, y, yaw outputs), the reference path (RunInfo.scene["path"]) on /scene/static and
+    the lines given to the recorder's add_line on /scene. An application adds its own entities
+    by passing a subclass as RunInfo.drawing (the forklift's: orchestration/forklift/scene.py).
+    This base adds nothing.
+    """
+
+    def static_entities(self, scene: dict) -> list[dict]:
+        """Entities in foxglove.MAP_FRAME for /scene/static (written once, at t = 0), from the run's scene.
+
+        Called before the trace file is created; raise to reject the run.
+        """
+        return []
+
+    def body(self, plant: ComponentInfo) -> BodyDrawer | None:
+        """What draws the plant in its own frame at each /scene step; None: nothing."""
+        return None
+
+
 @dataclass(frozen=True)
 class RunInfo:
     """A run about to start.
@@ -45,7 +69,7 @@ class RunInfo:
     - "path": [[x, y], ...] in the map frame, or None;
     - "plant": the component whose outputs x, y, yaw pose its frame (base_link), or None;
     - what the application's `drawing` reads (the forklift's "pallet": orchestration/forklift/scene.py).
-    `drawing` is the application's hook that draws its own entities (foxglove.SceneDrawing);
+    `drawing` is the application's hook that draws its own entities (SceneDrawing);
     None draws only the path, the plant's frame and added lines.
     """
 

@@ -52,7 +52,7 @@ from . import foxglove
 from .errors import BadInput
 from .files import partial_path
 from .values import JSON_TYPES
-from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo
+from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo, SceneDrawing
 
 SIGNALS_TOPIC_PREFIX = "/signals/"
 TF_TOPIC = "/tf"
@@ -123,7 +123,7 @@ def default_writer_factory() -> Callable:
 class _PlantView:
     """Where the plant's pose sits in its output list, and what draws the plant (the run's drawing)."""
 
-    def __init__(self, component: ComponentInfo, drawing: foxglove.SceneDrawing, tf_channel: int):
+    def __init__(self, component: ComponentInfo, drawing: SceneDrawing, tf_channel: int):
         self.tf_channel = tf_channel
         outputs = component.output_names
         self.pose_indices = tuple(outputs.index(name) for name in POSE_OUTPUTS)
@@ -226,7 +226,7 @@ class McapRecorder(Observer):
         plant, plan = self._plan(run)
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
-        drawing = run.drawing or foxglove.SceneDrawing()
+        drawing = run.drawing or SceneDrawing()
         static = []
         if run.scene.get("path"):
             static.append(foxglove.path_entity(0, run.scene["path"]))

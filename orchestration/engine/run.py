@@ -18,8 +18,7 @@ from typing import Any, Callable, Sequence
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
 from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
 from forklift_cosim.orchestration.engine.files import OutputLock, output_file
-from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
-from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.observer import Observer, SceneDrawing
 from forklift_cosim.orchestration.engine.simulators import Simulator
 from forklift_cosim.orchestration.engine.system import SystemSpec
 

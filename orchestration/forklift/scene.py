@@ -2,7 +2,7 @@
 
 `forklift_scene` (passed to the engine as Execution(scene=...)) reads what to draw from the
 tracker's `path_geometry` output (JSON): the path, which the engine draws, and the pallet.
-`ForkliftDrawing` (RunInfo.drawing, the engine's foxglove.SceneDrawing hook) draws the truck in
+`ForkliftDrawing` (RunInfo.drawing, the engine's observer.SceneDrawing hook) draws the truck in
 its own frame `base_link` (x forward, towards the forks; y left; z up; origin at the front-axle
 centre, the plant's pose point) with its forks at the plant's fork_height, and the pallet in
 the fixed frame `map`.
@@ -19,9 +19,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from forklift_cosim.orchestration.engine.foxglove import (MAP_FRAME, TRUCK_FRAME, BodyDrawer, Color, SceneDrawing,
-                                                          cube, entity, pose)
-from forklift_cosim.orchestration.engine.observer import ComponentInfo
+from forklift_cosim.orchestration.engine.foxglove import MAP_FRAME, TRUCK_FRAME, Color, cube, entity, pose
+from forklift_cosim.orchestration.engine.observer import BodyDrawer, ComponentInfo, SceneDrawing
 from forklift_cosim.orchestration.engine.simulators import Simulator
 from forklift_cosim.orchestration.forklift.roles import SCENE_OUTPUT
 from forklift_cosim.plant.params import ParameterError, PlantParams
