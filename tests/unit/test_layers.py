@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import re
+import sys
 import tomllib
 from pathlib import Path
 
@@ -283,14 +284,16 @@ def test_the_loop_graph_counts_imports_inside_functions(tmp_path):
         del MODULES[a], MODULES[b]
 
 
-def test_the_type_checkers_tree_maps_every_package_like_the_wheel():
-    """typecheck/forklift_cosim/ (mypy_path) must link each package where pyproject's package-dir puts it."""
-    import tomllib
-
-    package_dir = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
-    tree = ROOT / "typecheck"
-    for package, folder in package_dir.items():
-        linked = tree.joinpath(*package.split("."), "__init__.py")
-        assert linked.resolve() == (ROOT / folder / "__init__.py").resolve(), package
-    for child in (tree / PACKAGE).iterdir():
-        assert child.name == "__init__.py" or f"{PACKAGE}.{child.name}" in package_dir, f"stale link {child}"
+def test_the_type_checkers_tree_maps_every_package_like_the_wheel(tmp_path):
+    """tools/typecheck.py stages each package where pyproject's package-dir puts it, and nothing else."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import typecheck
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    typecheck.stage(tmp_path)
+    for package, folder in folders().items():
+        staged = tmp_path.joinpath(*package.split("."), "__init__.py")
+        assert staged.resolve() == (folder / "__init__.py").resolve(), package
+    for child in (tmp_path / PACKAGE).iterdir():
+        assert child.name == "__init__.py" or f"{PACKAGE}.{child.name}" in folders(), f"stray entry {child}"
