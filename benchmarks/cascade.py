@@ -179,7 +179,7 @@ def _timed_run(system, directory, record, factory, metrics, extra):
     # the truck drawn as `forklift-cosim run` draws it (the recording's scene)
     execution = Execution(system, fmu_dir=directory, simulator_factory=factory, drawing=ForkliftDrawing())
     if record is not None:
-        observers.append(McapRecorder(record, plant_component=execution.plant))
+        observers.append(McapRecorder(record))
     execution.run(observers=observers)
     return clock.elapsed
 

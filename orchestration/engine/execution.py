@@ -220,7 +220,8 @@ class Execution:
                 self.warn(f"{event.key}.time: {event.time_ns / 1e9:g} s is not before the stop time "
                           f"{system.stop_time_ns / 1e9:g} s; the event never fires")
         self.order = self._order(index)
-        self.plant = next((c.name for c in system.components if c.role == "plant"), None)
+        pose = system.roles.pose
+        self.pose_component = next((c.name for c in system.components if pose is not None and c.role == pose), None)
 
     def _action(self, event, index) -> Action:
         simulator = self.simulators[event.instance]
@@ -247,24 +248,25 @@ class Execution:
                       description=text)
 
     def _order(self, index) -> list[int]:
-        """Cascade order: outer loops first by the connections, the plant(s) last; or the file's order."""
+        """Cascade order: outer loops first by the connections, the roles that step last (the plant) last;
+        or the file's order."""
         if self.system.order:
             return [index[name] for name in self.system.order]
-        plants = {c.name for c in self.system.components if c.role == "plant"}
-        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in plants}
+        last = {c.name for c in self.system.components if c.role in self.system.roles.steps_last}
+        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in last}
         for connection in self.system.connections:
-            if connection.source not in plants and connection.target not in plants:
+            if connection.source not in last and connection.target not in last:
                 graph[connection.target].add(connection.source)
         try:
             controllers = list(TopologicalSorter(graph).static_order())
         except CycleError as error:
             self.warn(f"{self.system.source}: the controllers' connections form a loop {error.args[1]}; "
                       f"they step in file order (set 'order' to choose)")
-            controllers = [name for name in self.simulators if name not in plants]
+            controllers = [name for name in self.simulators if name not in last]
         # stable: keep file order among independent components
         file_order = list(self.simulators)
         controllers.sort(key=lambda name: (_depth(name, graph), file_order.index(name)))
-        return [index[name] for name in controllers] + [index[name] for name in file_order if name in plants]
+        return [index[name] for name in controllers] + [index[name] for name in file_order if name in last]
 
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
@@ -326,7 +328,7 @@ class Execution:
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
             attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
-            scene=self.scene(), drawing=self._drawing,
+            scene=self.scene(), drawing=self._drawing, pose_component=self.pose_component,
         )
 
     def _attachment_name(self) -> str:
@@ -336,8 +338,8 @@ class Execution:
         return Path(source).name if source.endswith(".toml") else "system.toml"
 
     def scene(self) -> dict:
-        """What the trace's 3D view draws: the plant, and what the application's scene gives."""
-        scene: dict[str, Any] = {"path": None, "plant": self.plant}
+        """What the trace's 3D view draws besides the body frame: what the application's scene gives."""
+        scene: dict[str, Any] = {"path": None}
         if self._scene is not None:
             scene.update(self._scene(self.simulators))
         return scene

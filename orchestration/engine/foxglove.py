@@ -9,7 +9,7 @@ The builders return plain dicts (serialised with orjson by the recorder) that fi
 field the published schemas require. Lengths in m, angles in rad, times in integer ns.
 
 The scene: the engine draws the reference path and extra lines in the fixed frame `map` and
-poses the plant's frame `base_link` (x forward, y left, z up, at the plant's pose point);
+poses the body frame `base_link` (x forward, y left, z up, at the pose component's pose point);
 what else is drawn (the truck, the pallet) is the application's, through observer.SceneDrawing.
 """
 

@@ -31,10 +31,10 @@ class ComponentInfo:
     units: dict[str, str] = field(default_factory=dict)  # variable name -> unit, '' when none
     types: dict[str, str] = field(default_factory=dict)  # variable name -> FMI type (Real when not given)
     parameters: dict[str, object] = field(default_factory=dict)  # parameter values in force
-    role: str | None = None  # the component's role (ComponentSpec.role), e.g. "plant"
+    role: str | None = None  # the component's role (ComponentSpec.role): the application's name, e.g. the forklift's "plant"
 
 
-# (t_ns, the plant's outputs) -> entities in foxglove.TRUCK_FRAME for one /scene message, or None when the
+# (t_ns, the pose component's outputs) -> entities in foxglove.TRUCK_FRAME for one /scene message, or None when the
 # outputs cannot be drawn (then that scene step writes neither /tf nor /scene).
 BodyDrawer = Callable[[int, Sequence[float]], "list[dict] | None"]
 
@@ -42,8 +42,8 @@ BodyDrawer = Callable[[int, Sequence[float]], "list[dict] | None"]
 class SceneDrawing:
     """How an application draws its run in the 3D view: the hook the recorder calls.
 
-    The engine draws what every system has: the plant's frame foxglove.TRUCK_FRAME on /tf (posed by the
-    plant's x, y, yaw outputs), the reference path (RunInfo.scene["path"]) on /scene/static and
+    The engine draws what every system has: the body frame foxglove.TRUCK_FRAME on /tf (posed by the
+    x, y, yaw outputs of RunInfo.pose_component), the reference path (RunInfo.scene["path"]) on /scene/static and
     the lines given to the recorder's add_line on /scene. An application adds its own entities
     by passing a subclass as RunInfo.drawing (the forklift's: orchestration/forklift/scene.py).
     This base adds nothing.
@@ -56,8 +56,8 @@ class SceneDrawing:
         """
         return []
 
-    def body(self, plant: ComponentInfo) -> BodyDrawer | None:
-        """What draws the plant in its own frame at each /scene step; None: nothing."""
+    def body(self, component: ComponentInfo) -> BodyDrawer | None:
+        """What draws the pose component in its own frame at each /scene step; None: nothing."""
         return None
 
 
@@ -67,10 +67,11 @@ class RunInfo:
 
     `scene` describes what a 3D view draws (all lengths in m, angles in rad):
     - "path": [[x, y], ...] in the map frame, or None;
-    - "plant": the component whose outputs x, y, yaw pose its frame (base_link), or None;
     - what the application's `drawing` reads (the forklift's "pallet": orchestration/forklift/scene.py).
     `drawing` is the application's hook that draws its own entities (SceneDrawing);
-    None draws only the path, the plant's frame and added lines.
+    None draws only the path, the body frame and added lines.
+    `pose_component` names the component whose outputs x, y, yaw pose the body frame (base_link), the
+    one of the role ComponentRoles.pose; None: no body frame.
     """
 
     system_name: str
@@ -81,6 +82,7 @@ class RunInfo:
     attachments: dict[str, bytes] = field(default_factory=dict)  # e.g. {"system.toml": b"..."}
     scene: dict = field(default_factory=dict)
     drawing: SceneDrawing | None = None
+    pose_component: str | None = None
 
 
 class Observer:

@@ -8,10 +8,10 @@ Layout of the file (docs/architecture.md, "Traces"):
 - `/signals/<component>`: JSON {"t": s, "<var>": value, ...} per recorded step, inputs then
   outputs; its JSON schema gives every variable's unit (a "unit" keyword and the description);
   non-finite values are written as null (JSON has no NaN) and read back as NaN by trace.py;
-- `/tf` (foxglove.FrameTransform map -> base_link, the plant's pose) and `/scene`
-  (foxglove.SceneUpdate: what the run's drawing draws of the plant, e.g. the forklift's truck
-  with its forks at their current height, plus the lines given to add_line), both at
-  `scene_rate_hz` from the plant's steps;
+- `/tf` (foxglove.FrameTransform map -> base_link, the pose of the run's pose component, e.g. the
+  forklift's plant) and `/scene` (foxglove.SceneUpdate: what the run's drawing draws of that
+  component, e.g. the forklift's truck with its forks at their current height, plus the lines
+  given to add_line), both at `scene_rate_hz` from that component's steps;
 - `/scene/static` (foxglove.SceneUpdate): the path and what the drawing adds (the forklift's
   pallet), once, at t = 0. They live on their own topic because Foxglove restores only the
   latest message of each topic after a seek: on /scene they would vanish; on their own topic
@@ -120,8 +120,8 @@ def default_writer_factory() -> Callable:
     return SdkWriter if sdk_available() else McapFileWriter
 
 
-class _PlantView:
-    """Where the plant's pose sits in its output list, and what draws the plant (the run's drawing)."""
+class _BodyView:
+    """Where the pose component's pose sits in its output list, and what draws it (the run's drawing)."""
 
     def __init__(self, component: ComponentInfo, drawing: SceneDrawing, tf_channel: int):
         self.tf_channel = tf_channel
@@ -140,10 +140,9 @@ class McapRecorder(Observer):
     decimation: component name -> record every n-th step of it (0: do not record its signals);
         components not named are recorded every max(1, round(record_period_ns / period)) steps,
         i.e. about 100 Hz by default: a 10 kHz loop every 100th step, 50-100 Hz loops every step.
-    scene_rate_hz: rate of /tf and /scene, taken from the plant's steps.
-    plant_component: the component whose outputs x, y, yaw [m, m, rad] pose base_link (and
-        which the run's drawing draws there); the run's scene["plant"] overrides it when set.
-        Without such a component there is no /tf and no body.
+    scene_rate_hz: rate of /tf and /scene, taken from the steps of the run's pose component
+        (RunInfo.pose_component: its outputs x, y, yaw [m, m, rad] pose base_link, and the run's
+        drawing draws it there). Without one, or one without those outputs, there is no /tf and no body.
     chunk_size: uncompressed bytes per zstd chunk: what a crash can lose.
     writer_factory: (path, chunk_size) -> the writer; default: the Foxglove SDK's (SdkWriter, the
         faster, benchmarks/recording_sdk.py) when installed, else the `mcap` package's (McapFileWriter).
@@ -155,7 +154,6 @@ class McapRecorder(Observer):
         decimation: dict[str, int] | None = None,
         record_period_ns: int = DEFAULT_RECORD_PERIOD_NS,
         scene_rate_hz: float = 25.0,
-        plant_component: str | None = "plant",
         chunk_size: int = 1 << 20,
         writer_factory: Callable | None = None,
     ):
@@ -170,11 +168,10 @@ class McapRecorder(Observer):
         self.decimation = dict(decimation or {})
         self.record_period_ns = record_period_ns
         self.scene_period_ns = round(1e9 / scene_rate_hz)
-        self.plant_component = plant_component
         self.chunk_size = chunk_size
         self.writer_factory = writer_factory or default_writer_factory()
         self._writer: Any = None  # the writer_factory's (duck-typed: McapFileWriter, SdkWriter, ...) once started
-        self._tf_channel: int | None = None  # set when a plant paces /tf and /scene
+        self._tf_channel: int | None = None  # set when a pose component paces /tf and /scene
         self._handlers: list[Callable] = []
         self._initial_writers: dict[int, Callable] = {}
         self._lines: dict[str, list] = {}
@@ -187,35 +184,33 @@ class McapRecorder(Observer):
             return self.decimation[component.name]
         return max(1, round(self.record_period_ns / component.period_ns))
 
-    def _plant_index(self, run: RunInfo) -> int | None:
+    def _pose_index(self, run: RunInfo) -> int | None:
         names = [component.name for component in run.components]
         for name in self.decimation:
             if name not in names:
                 raise ValueError(f"decimation names unknown component '{name}'; components: {', '.join(names)}")
-        requested = run.scene.get("plant")
-        plant_name = requested or self.plant_component
-        if plant_name not in names:
-            if requested:
-                raise ValueError(f"scene plant '{requested}' is not a component; components: {', '.join(names)}")
+        if run.pose_component is None:
             return None
-        index = names.index(plant_name)
-        return index if _PlantView.has_pose(run.components[index]) else None
+        if run.pose_component not in names:
+            raise ValueError(f"pose component '{run.pose_component}' is not a component; components: {', '.join(names)}")
+        index = names.index(run.pose_component)
+        return index if _BodyView.has_pose(run.components[index]) else None
 
     def _plan(self, run: RunInfo) -> tuple[int | None, dict[int, tuple[int, int, int]]]:
-        """(plant index or None, {component index: (call every n-th step, signals every k-th call, scene every m-th call)}).
+        """(pose component's index or None, {component index: (call every n-th step, signals every k-th call, scene every m-th call)}).
 
-        k or m is 0 when that output is not produced. The plant is called at the gcd of its
+        k or m is 0 when that output is not produced. The pose component is called at the gcd of its
         signal and scene decimations so one subscription serves both.
         """
-        plant = self._plant_index(run)
+        body = self._pose_index(run)
         plan = {}
         for index, component in enumerate(run.components):
             signal_every = self._signal_every(component)
-            scene_every = max(1, round(self.scene_period_ns / component.period_ns)) if index == plant else 0
+            scene_every = max(1, round(self.scene_period_ns / component.period_ns)) if index == body else 0
             call_every = gcd(signal_every, scene_every)
             if call_every:
                 plan[index] = (call_every, signal_every // call_every, scene_every // call_every)
-        return plant, plan
+        return body, plan
 
     def subscriptions(self, run: RunInfo) -> dict[int, int]:
         return {index: call_every for index, (call_every, _, _) in self._plan(run)[1].items()}
@@ -223,7 +218,7 @@ class McapRecorder(Observer):
     # --- writing ---------------------------------------------------------------------------------
     def start(self, run: RunInfo) -> None:
         # Everything that can reject the run is checked before the file is created.
-        plant, plan = self._plan(run)
+        body, plan = self._plan(run)
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
         drawing = run.drawing or SceneDrawing()
@@ -276,11 +271,11 @@ class McapRecorder(Observer):
                 })
                 write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
                 self._initial_writers[index] = write_signals
-            if index == plant:
+            if index == body:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
-                self._handlers[index] = self._plant_writer(
-                    _PlantView(component, drawing, self._tf_channel), write_signals, signal_stride, scene_stride)
-            elif write_signals is not None:  # always: a component is planned for its signals or as the plant
+                self._handlers[index] = self._body_writer(
+                    _BodyView(component, drawing, self._tf_channel), write_signals, signal_stride, scene_stride)
+            elif write_signals is not None:  # always: a component is planned for its signals or as the body
                 self._handlers[index] = write_signals
         if static:
             self._write(channel(STATIC_SCENE_TOPIC, foxglove.SCENE_UPDATE_SCHEMA), 0, foxglove.scene_update(static))
@@ -305,27 +300,27 @@ class McapRecorder(Observer):
 
         return write_signals
 
-    def _plant_writer(self, plant: _PlantView, write_signals, signal_stride: int, scene_stride: int) -> Callable:
+    def _body_writer(self, body: _BodyView, write_signals, signal_stride: int, scene_stride: int) -> Callable:
         calls = 0
 
-        def write_plant(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
+        def write_body(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
             nonlocal calls
             calls += 1
             if write_signals is not None and calls % signal_stride == 0:
                 write_signals(t_ns, inputs, outputs)
             if calls % scene_stride == 0:
-                self._write_scene(t_ns, plant, outputs)
+                self._write_scene(t_ns, body, outputs)
 
-        return write_plant
+        return write_body
 
-    def _write_scene(self, t_ns: int, plant: _PlantView, outputs: Sequence[float]) -> None:
-        x, y, yaw = (float(outputs[i]) for i in plant.pose_indices)
+    def _write_scene(self, t_ns: int, view: _BodyView, outputs: Sequence[float]) -> None:
+        x, y, yaw = (float(outputs[i]) for i in view.pose_indices)
         if not all(math.isfinite(value) for value in (x, y, yaw)):
-            return  # a diverged plant: the signals show it; Foxglove cannot draw NaN
-        body = plant.body(t_ns, outputs) if plant.body is not None else []
+            return  # a diverged model: the signals show it; Foxglove cannot draw NaN
+        body = view.body(t_ns, outputs) if view.body is not None else []
         if body is None:
             return  # the drawing cannot draw these outputs (non-finite)
-        self._write(plant.tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
+        self._write(view.tf_channel, t_ns, foxglove.frame_transform(t_ns, foxglove.MAP_FRAME, foxglove.TRUCK_FRAME, x, y, yaw))
         entities = body + [foxglove.line_entity(t_ns, name, points) for name, points in self._lines.items()]
         self._write(self._scene_channel, t_ns, foxglove.scene_update(entities))
 
@@ -344,7 +339,7 @@ class McapRecorder(Observer):
         """Draw a line (e.g. a tracker's predicted trajectory) through `points` ([x, y] or [x, y, z], m, map frame).
 
         It replaces the previous line of that name and appears in every /scene message from the
-        next one on. Without a plant to pace /scene it is written at once, at `t_ns`.
+        next one on. Without a pose component to pace /scene it is written at once, at `t_ns`.
         """
         self._lines[name] = [[float(value) for value in point] for point in points]
         if self._writer is not None and self._tf_channel is None:

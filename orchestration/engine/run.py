@@ -60,7 +60,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
                drawing: SceneDrawing | None = None, live=None) -> RunResult:
     """Run `system` with `observers` (plus a recorder when trace_path is set, and a progress bar).
 
-    `scene(simulators)` gives what a 3D view draws besides the plant (RunInfo.scene), `drawing`
+    `scene(simulators)` gives what a 3D view draws besides the body frame (RunInfo.scene), `drawing`
     the application's entities (RunInfo.drawing).
     `live`: an engine.live.LiveServer that gets the trace's channels while the run goes.
     """
@@ -72,8 +72,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     recorder_options: dict[str, Any] = dict(
         decimation={c.name: c.record_every for c in system.components if c.record_every is not None},
         record_period_ns=round(float(recording.get("record_period", 0.01)) * 1e9),
-        scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
-        plant_component=execution.plant)
+        scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)))
     if trace_path is not None:
         from forklift_cosim.orchestration.engine.recorder import McapRecorder
 

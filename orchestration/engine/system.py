@@ -47,8 +47,24 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     inputs: dict[str, Any] = field(default_factory=dict)  # start values of inputs
     delay: bool = False  # one-sample computational delay
-    role: str | None = None  # "plant" steps last in a tick (Gauss-Seidel); an application may add its own
+    role: str | None = None  # the application's name for what the component is; ComponentRoles gives it meaning
     record_every: int | None = None  # record every n-th step (None: recorder default)
+
+
+@dataclass(frozen=True)
+class ComponentRoles:
+    """What an application's roles mean to the engine, which names none itself: the application
+    declares it and gives it to the systems it prepares as SystemSpec.roles (the forklift's:
+    forklift/roles.py ENGINE_ROLES, given by resolve_roles). A system without it has no roles that
+    mean anything here: its cascade order comes from the connections alone, and it has no body frame.
+    """
+
+    # Components of these roles step after all others in a Gauss-Seidel tick: the physical models,
+    # whose outputs at t every controller samples before they step [t, t+h] on the new commands.
+    steps_last: frozenset[str] = frozenset()
+    # The role of the component whose outputs x, y, yaw [m, m, rad] pose the body frame in the trace's
+    # 3D view (RunInfo.pose_component); None: no body frame.
+    pose: str | None = None
 
 
 @dataclass(frozen=True)
@@ -93,6 +109,7 @@ class SystemSpec:
     text: str = ""  # the file's text, attached to traces
     overridden: frozenset = frozenset()  # (instance, variable) set on the command line, for messages
     set_texts: tuple = ()  # ((instance, variable), text as given to --set): a String variable takes the text
+    roles: ComponentRoles = ComponentRoles()  # what the application's roles mean here (not in the file)
 
     def component(self, name: str) -> ComponentSpec:
         for component in self.components:
@@ -207,8 +224,8 @@ def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
                                      or record_every < 0):
         raise BadInput(f"{where}.record_every: expected a whole number >= 0 (0 = not recorded), got {record_every!r}")
     role = table.get("role")
-    if role is not None and role != "plant":
-        raise BadInput(f"{where}.role: the only role is 'plant', got {role!r}")
+    if role is not None:
+        check_name(role, f"{where}.role", "a role")  # which roles exist is the application's (ComponentRoles)
     return ComponentSpec(
         name=name, fmu=fmu, period_ns=period, parameters=parameters, inputs=inputs,
         delay=_expect(table.get("delay", False), bool, f"{where}.delay", "true or false"),

@@ -51,9 +51,7 @@ class MetricsObserver(Observer):
         self.run = run
         # The roles were resolved once by the application (forklift.roles.resolve_roles).
         self.tracker = next((i for i, c in enumerate(run.components) if c.role == TRACKER), None)
-        plant_name = run.scene.get("plant") if run.scene else None
-        self.plant = next((i for i, c in enumerate(run.components)
-                           if c.name == plant_name or (plant_name is None and c.role == PLANT)), None)
+        self.plant = next((i for i, c in enumerate(run.components) if c.role == PLANT), None)
         self.every = {}
         self.saturation: dict[int, int] = {}
         self.current_loops: dict[int, tuple[int, int, int | None]] = {}  # i_ref, i_meas input, voltage output

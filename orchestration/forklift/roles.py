@@ -1,23 +1,26 @@
 """The forklift application's models and the role each plays, declared once.
 
-The engine knows one role, "plant" (steps last in a tick). The application adds "tracker"
-(the path tracker: its errors are the metrics, its `path_geometry` output is the scene, and
-`--tracker` swaps it). `resolve_roles` gives every component of a system its role once,
-from its model name, and the role then travels with the component (ComponentSpec.role,
-ComponentInfo.role); nothing downstream compares model names again. Every command-line
-choice list of models comes from MODELS.
+The roles: "plant" (the truck's physics: it steps last in a tick and its x, y, yaw pose the
+truck's frame in the trace, which is what ENGINE_ROLES tells the engine, which names no role
+itself), "tracker" (the path tracker: its errors are the metrics, its `path_geometry` output is
+the scene, and `--tracker` swaps it) and "controller". `resolve_roles` gives every component of a
+system its role once, from its model name, and the role then travels with the component
+(ComponentSpec.role, ComponentInfo.role); nothing downstream compares model names again. Every
+command-line choice list of models comes from MODELS.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import locate_fmu
-from forklift_cosim.orchestration.engine.system import ComponentSpec, SystemSpec, suggest
+from forklift_cosim.orchestration.engine.system import ComponentRoles, ComponentSpec, SystemSpec, suggest
 
 PLANT, TRACKER, CONTROLLER = "plant", "tracker", "controller"
+ROLES = (PLANT, TRACKER, CONTROLLER)
+ENGINE_ROLES = ComponentRoles(steps_last=frozenset({PLANT}), pose=PLANT)
 
 
 @dataclass(frozen=True)
@@ -77,9 +80,14 @@ def model_name(component: ComponentSpec, system: SystemSpec) -> str | None:
 
 
 def resolve_roles(system: SystemSpec) -> SystemSpec:
-    """Give each component without a role the role of its model (the plant and trackers)."""
+    """Give each component without a role the role of its model (the plant and trackers), and the
+    system what the roles mean to the engine (ENGINE_ROLES). A role a file gives must be one of ROLES."""
+    system = replace(system, roles=ENGINE_ROLES)
     for component in system.components:
         if component.role is not None:
+            if component.role not in ROLES:
+                raise BadInput(f"{system.source}: components.{component.name}.role: {component.role!r} is not a "
+                               f"role; roles: {', '.join(ROLES)}{suggest(component.role, ROLES)}")
             continue
         role = role_of(model_name(component, system) or "")
         if component.role is None and role in (PLANT, TRACKER):

@@ -31,7 +31,7 @@ def synthetic_run() -> RunInfo:
                       {"x": "m", "y": "m", "yaw": "rad", "fork_height": "m"}),
     )
     return RunInfo("toy", components, PERIOD_NS, 100 * PERIOD_NS,
-                   scene={"path": [[0.0, 0.0], [5.0, 0.0]], "plant": "plant"})
+                   scene={"path": [[0.0, 0.0], [5.0, 0.0]]}, pose_component="plant")
 
 
 def step(observer, k: int) -> None:

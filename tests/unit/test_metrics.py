@@ -16,7 +16,7 @@ PID = ComponentInfo("steer_pid", "PID", 10_000_000, ("ref",), ("u", "saturated")
 
 def run(lateral, steer=None, saturated=()):
     observer = MetricsObserver(settle_band=0.05)
-    info = RunInfo("test", (TRACKER, PID), 10_000_000, 10**9, scene={"plant": None})
+    info = RunInfo("test", (TRACKER, PID), 10_000_000, 10**9)
     subscriptions = observer.subscriptions(info)
     assert subscriptions == {0: 1, 1: 1}
     observer.start(info)
@@ -52,7 +52,7 @@ def test_current_loop_error_is_sampled_on_an_odd_step_so_a_nyquist_limit_cycle_s
     loop = ComponentInfo("steer_current", "CurrentLoop", 100_000, ("i_ref", "i_meas", "omega", "v_bus"),
                          ("voltage", "saturated"))
     observer = MetricsObserver()
-    info = RunInfo("test", (TRACKER, loop), 100_000, 10**8, scene={"plant": None})
+    info = RunInfo("test", (TRACKER, loop), 100_000, 10**8)
     every = observer.subscriptions(info)[1]
     assert every % 2 == 1 and every * 100_000 <= 1.2e6  # about 1 ms, odd
     observer.start(info)

@@ -50,7 +50,7 @@ def make_run(path=PATH, pallet=PALLET, controller_outputs=("u",)) -> RunInfo:
     return RunInfo(
         system_name="forklift", components=(plant, controller), base_tick_ns=PLANT_PERIOD_NS,
         stop_time_ns=2_000_000_000, metadata={"scenario": "straight", "seed": "7", "git_commit": "abc123"},
-        attachments={"system.toml": SYSTEM_TOML}, scene={"path": path, "pallet": pallet, "plant": "plant"},
+        attachments={"system.toml": SYSTEM_TOML}, scene={"path": path, "pallet": pallet}, pose_component="plant",
         drawing=ForkliftDrawing(),
     )
 
