@@ -23,7 +23,7 @@ from forklift_cosim.orchestration.engine.simulators import FmiSimulator, Simulat
 from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import coerce, start_value
 
-__all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
+__all__ = ["Execution", "RunOutcome", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 
@@ -100,7 +100,7 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
 
 
 @dataclass
-class RunResult:
+class RunOutcome:
     status: str  # ok, terminated (an FMU ended the simulation), failed, interrupted
     ticks: int
     wall_time: float
@@ -270,14 +270,14 @@ class Execution:
 
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
-            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
+            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunOutcome:
         stop_ns = stop_ns or self.system.stop_time_ns
         started = wallclock.perf_counter()
         with signals.deferred():  # no KeyboardInterrupt inside an FMU's code: the master acts between ticks
             ticks, master = self._run(stop_ns, observers, delays, metadata)
         wall = wallclock.perf_counter() - started
         status = "terminated" if master.terminated is not None else "ok"
-        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        return RunOutcome(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
     def _run(self, stop_ns, observers, delays, metadata):
         system = self.system

@@ -19,7 +19,7 @@ STATUS_CODES = {"ok": ExitCode.OK, "terminated": ExitCode.OK, "failed": ExitCode
 
 
 def for_status(status: str) -> ExitCode:
-    """A run's status (RunResult.status) as an exit code."""
+    """A run's status (RunOutcome.status) as an exit code."""
     return STATUS_CODES[status]
 
 

@@ -1,5 +1,5 @@
 """One run of any FMI 2.0 system: the execution composed with the trace recorder, the given
-observers and progress, and the outcome as a RunResult. Knows no application.
+observers and progress, and the outcome as a RunOutcome. Knows no application.
 
 `run_system` never raises for a failing simulation: a failed or interrupted run, or one whose
 trace could not be finished, is a result (its trace is complete up to the failure). Bad input
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
-from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
+from forklift_cosim.orchestration.engine.execution import Execution, RunOutcome, fmu_dir_default
 from forklift_cosim.orchestration.engine.files import OutputLock, output_file
 from forklift_cosim.orchestration.engine.observer import Observer, SceneDrawing
 from forklift_cosim.orchestration.engine.simulators import Simulator
@@ -57,7 +57,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, observers: Sequence[Observer] = (),
                scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
-               drawing: SceneDrawing | None = None, live=None) -> RunResult:
+               drawing: SceneDrawing | None = None, live=None) -> RunOutcome:
     """Run `system` with `observers` (plus a recorder when trace_path is set, and a progress bar).
 
     `scene(simulators)` gives what a 3D view draws besides the body frame (RunInfo.scene), `drawing`
@@ -91,12 +91,12 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     try:
         return execution.run(observers=observers, metadata=run_metadata(system, metadata))
     except RunFailed as failure:
-        return RunResult("failed", 0, 0.0, failure.error.time or 0.0, str(failure.error),
+        return RunOutcome("failed", 0, 0.0, failure.error.time or 0.0, str(failure.error),
                          warnings=execution.warnings)
     except RunInterrupted as interrupt:
-        return RunResult("interrupted", 0, 0.0, 0.0, str(interrupt), warnings=execution.warnings)
+        return RunOutcome("interrupted", 0, 0.0, 0.0, str(interrupt), warnings=execution.warnings)
     except ObserverFailed as failure:  # e.g. the trace could not be finished: the run fails
-        return RunResult("failed", 0, 0.0, 0.0, f"could not finish the run's observers: {failure}",
+        return RunOutcome("failed", 0, 0.0, 0.0, f"could not finish the run's observers: {failure}",
                          warnings=execution.warnings)
     finally:
         if lock is not None:

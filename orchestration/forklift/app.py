@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput
-from forklift_cosim.orchestration.engine.execution import RunResult, apply_assignments, fmu_dir_default
+from forklift_cosim.orchestration.engine.execution import RunOutcome, apply_assignments, fmu_dir_default
 from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
 from forklift_cosim.orchestration.engine.system import SystemSpec, load_toml_system, seconds_to_ns
 from forklift_cosim.orchestration.forklift.roles import (MODELS, TRACKER, has_application_components, resolve_roles,
@@ -87,7 +87,7 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
 def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, build: bool = True,
-               extra_observers: Sequence = (), live=None) -> RunResult:
+               extra_observers: Sequence = (), live=None) -> RunOutcome:
     """The engine's run_system, with the forklift's metrics and scene for systems that have its components.
 
     live: an engine.live.LiveServer to publish the run to while it runs (`run --live`).

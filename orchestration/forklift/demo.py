@@ -10,7 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from forklift_cosim.orchestration.engine.execution import RunResult
+from forklift_cosim.orchestration.engine.execution import RunOutcome
 
 from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
@@ -72,7 +72,7 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
 
 
 def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None, warn=print,
-             summary: Callable[[RunResult, Path], None] = lambda result, trace: None) -> RunResult:
+             summary: Callable[[RunOutcome, Path], None] = lambda result, trace: None) -> RunOutcome:
     """Run the demo into out_dir; `summary(result, trace)` reports the run before the plot is made."""
     out_dir.mkdir(parents=True, exist_ok=True)
     system = demo_system(tracker)
