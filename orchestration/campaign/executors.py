@@ -9,7 +9,7 @@ from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.system import BadInput
 
-from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, _record, RunTask, _stopping,
+from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, run_record, RunTask, campaign_stopping,
                                                           execute_run, stop_workers)
 
 # --- executors ------------------------------------------------------------------------------------
@@ -21,7 +21,7 @@ def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask
     from forklift_cosim.orchestration.campaign.launcher import shared_launcher
     from forklift_cosim.orchestration.campaign.worker import worker_environment
 
-    _stopping.clear()
+    campaign_stopping.clear()
     # forks the workers (kept for the next campaign of this process); None: each is `python -c`
     launcher = shared_launcher(worker_environment(), tasks[0].fmu_dir) if tasks else None
     pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
@@ -77,7 +77,7 @@ def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
                     try:
                         record = future.result()
                     except Exception as error:  # the Dask worker itself died or the task could not run
-                        record = _record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
+                        record = run_record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
                                          wall_time=0.0, sim_time=0.0, metrics={"status": "crashed"}, warnings=[])
                         Path(task.run_dir).mkdir(parents=True, exist_ok=True)
                         write_json_atomic(Path(task.run_dir) / "metrics.json", record)

@@ -19,7 +19,7 @@ from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, Comp
                                                         period_from_rate, seconds_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import load_system
 
-from forklift_cosim.orchestration.campaign.spec import (RATES_PREFIX, MAX_ID_LENGTH, MAX_RUNS, Value, _is_number,
+from forklift_cosim.orchestration.campaign.spec import (RATES_PREFIX, MAX_ID_LENGTH, MAX_RUNS, Value, is_number,
                                                         NAMED_TARGETS, merge, Campaign, RunPoint, Run)
 
 # --- expansion ------------------------------------------------------------------------------------
@@ -114,7 +114,7 @@ def select(points: Sequence[RunPoint], filters: Sequence[str]) -> list[RunPoint]
 def _matches(value, wanted) -> bool:
     if isinstance(wanted, bool) or isinstance(value, bool):
         return value is wanted
-    if isinstance(wanted, float) and _is_number(value):
+    if isinstance(wanted, float) and is_number(value):
         return float(value) == wanted
     return str(value) == str(wanted)
 

@@ -59,12 +59,12 @@ class Value:
     where: str
 
 
-def _is_number(value) -> bool:
+def is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _number(where: str, value, *, positive=False, non_negative=False):
-    if not _is_number(value) or not math.isfinite(value):
+    if not is_number(value) or not math.isfinite(value):
         raise BadInput(f"{where}: expected a number, got {value!r}")
     if positive and not value > 0:
         raise BadInput(f"{where}: must be > 0, got {value!r}")
@@ -87,7 +87,7 @@ def _tracker(where: str, value):
 
 
 def _scalar(where: str, value):
-    if isinstance(value, bool) or isinstance(value, str) or (_is_number(value) and not
+    if isinstance(value, bool) or isinstance(value, str) or (is_number(value) and not
                                                               (isinstance(value, float) and math.isnan(value))):
         return value
     raise BadInput(f"{where}: expected a number, boolean or string, got {value!r}")
@@ -237,7 +237,7 @@ class Criterion:
             raise BadInput(f"{where}: '{text}' is not 'metric OP value' with OP one of {' '.join(OPERATORS)}{hint}")
         metric, op, raw = match.groups()
         literal = cls._literal(raw, f"{where} '{text}'")
-        if not _is_number(literal) and op not in ("==", "!="):
+        if not is_number(literal) and op not in ("==", "!="):
             raise BadInput(f"{where} '{text}': '{op}' compares numbers; {literal!r} is not a number (use == or !=)")
         if warn is not None and metric not in KNOWN_METRICS and not metric.startswith(PER_COMPONENT_METRIC_PREFIX):
             warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, KNOWN_METRICS)}; "
@@ -260,8 +260,8 @@ class Criterion:
             why = " (the run did not finish)" if status != "ok" else ""
             return Verdict(False, f"{self.text}: metric '{self.metric}' is missing (status {status}){why}")
         value = metrics[self.metric]
-        if _is_number(self.literal):
-            if not _is_number(value):
+        if is_number(self.literal):
+            if not is_number(value):
                 return Verdict(False, f"{self.text}: {self.metric} = {value!r} is not a number")
             value = float(value)
         elif type(value) is not type(self.literal):

@@ -35,7 +35,7 @@ def read_record(path: Path) -> dict | None:
     return record if isinstance(record, dict) else None
 
 
-def _record(task: "RunTask", status: str, error: str | None, **fields) -> dict:
+def run_record(task: "RunTask", status: str, error: str | None, **fields) -> dict:
     return {"id": task.run_id, "hash": task.hash, "campaign": task.campaign, "scenario": task.scenario,
             "seed": task.seed, "settings": task.labels, "status": status, "error": error,
             "version": package_version(), **fields}
@@ -64,9 +64,9 @@ WORKER_COMMAND = "from forklift_cosim.orchestration.campaign.worker import worke
 # results bit-identical whichever executor (local or Dask worker, with its own environment) ran them.
 WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-_live: dict[int, subprocess.Popen] = {}  # worker processes this process started, by pid
+live_workers: dict[int, subprocess.Popen] = {}  # worker processes this process started, by pid
 _live_lock = threading.Lock()
-_stopping = threading.Event()
+campaign_stopping = threading.Event()
 
 
 def _die_with_parent() -> None:
@@ -115,10 +115,10 @@ def run_task(task: "RunTask") -> None:
                                 warn=lambda message: print(f"warning: {message}", file=sys.stderr))
         metrics = dict(result.metrics)
         metrics.setdefault("status", result.status)
-        record = _record(task, result.status, result.error, wall_time=time.perf_counter() - started,
+        record = run_record(task, result.status, result.error, wall_time=time.perf_counter() - started,
                          sim_time=result.sim_time, metrics=metrics, warnings=result.warnings)
     except BadInput as error:  # a value the FMU rejects at initialization fails this run only
-        record = _record(task, "failed", str(error), wall_time=time.perf_counter() - started, sim_time=0.0,
+        record = run_record(task, "failed", str(error), wall_time=time.perf_counter() - started, sim_time=0.0,
                          metrics={"status": "failed"}, warnings=[])
     finally:
         FmuArchive.clear_cache()
@@ -182,12 +182,12 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
     metrics_path.unlink(missing_ok=True)
     log_path = run_dir / "worker.log"
     started = time.perf_counter()
-    if _stopping.is_set():  # the campaign is stopping: no new run
+    if campaign_stopping.is_set():  # the campaign is stopping: no new run
         return None
     process = _start_worker(task, log_path, launcher)
     with _live_lock:
-        _live[process.pid] = process
-    if _stopping.is_set():  # it began to stop while this worker started: stop_workers did not see it
+        live_workers[process.pid] = process
+    if campaign_stopping.is_set():  # it began to stop while this worker started: stop_workers did not see it
         process.terminate()
     lost, timed_out = "", False
     try:
@@ -201,14 +201,14 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
         code, lost = 1, f"lost: the campaign's launcher process ended first{f' ({gone})' if str(gone) else ''}"
     finally:
         with _live_lock:
-            _live.pop(process.pid, None)
+            live_workers.pop(process.pid, None)
     wall = time.perf_counter() - started
     if log_path.exists() and log_path.stat().st_size == 0:
         log_path.unlink()
-    if _stopping.is_set() and code != 0:
+    if campaign_stopping.is_set() and code != 0:
         return None
     if timed_out:
-        record = _record(task, "failed", f"timed out after {task.timeout:g} s of wall time (killed)",
+        record = run_record(task, "failed", f"timed out after {task.timeout:g} s of wall time (killed)",
                          wall_time=wall, sim_time=0.0, metrics={"status": "failed"}, warnings=[])
     elif code == 0 and (written := read_record(metrics_path)) is not None:
         return written
@@ -220,7 +220,7 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
                else f"exited with code {code}")
         tail = _log_tail(log_path)
         error = f"worker process {how}" + (f" (worker.log ends:\n{tail})" if tail else "")
-        record = _record(task, "crashed", error, wall_time=wall, sim_time=0.0, metrics={"status": "crashed"},
+        record = run_record(task, "crashed", error, wall_time=wall, sim_time=0.0, metrics={"status": "crashed"},
                          warnings=[])
     write_json_atomic(metrics_path, record)
     return record
@@ -228,9 +228,9 @@ def execute_run(task: RunTask, launcher=None) -> dict | None:
 
 def stop_workers() -> None:
     """Terminate the worker processes this process started (by their pids)."""
-    _stopping.set()
+    campaign_stopping.set()
     with _live_lock:
-        processes = list(_live.values())
+        processes = list(live_workers.values())
     for process in processes:
         try:
             process.terminate()

@@ -476,14 +476,14 @@ class FmiSimulator(Simulator):
         """compiled_parts with the FMI functions `address` gives by name (an idle stand-in in a benchmark)."""
         if any(self.variables[n].type == "String" for n in self.input_names + self.output_names):
             return None
-        from forklift_cosim.orchestration.engine.compiled import _TYPE_CODES
+        from forklift_cosim.orchestration.engine.compiled import TYPE_CODES
 
         def specs(groups, real_only: bool, vrs, count: int, inputs: bool) -> list[dict]:
             if real_only:  # one call for all, even for none (as set_inputs and get_outputs make it)
                 name = "fmi2SetReal" if inputs else "fmi2GetReal"
-                return [{"type": _TYPE_CODES["Real"], "function": address(name), "vrs": vrs,
+                return [{"type": TYPE_CODES["Real"], "function": address(name), "vrs": vrs,
                          "positions": list(range(count)), "held": False, "call": name}]
-            return [{"type": _TYPE_CODES[g[7]], "function": address(g[0] if inputs else g[1]), "vrs": g[2],
+            return [{"type": TYPE_CODES[g[7]], "function": address(g[0] if inputs else g[1]), "vrs": g[2],
                      "positions": list(g[8]), "held": inputs and g[7] != "Real", "call": g[0] if inputs else g[1]}
                     for g in groups]
 
@@ -492,7 +492,7 @@ class FmiSimulator(Simulator):
         return {
             "component": component, "do_step": address("fmi2DoStep"), "runs_python": runs_python,
             "inputs": inputs, "outputs": outputs, "calls": [g["call"] for g in inputs + outputs],
-            "output_kinds": [(i, _TYPE_CODES[self.variables[n].type]) for i, n in enumerate(self.output_names)],
+            "output_kinds": [(i, TYPE_CODES[self.variables[n].type]) for i, n in enumerate(self.output_names)],
             "step_failed": self._step_failed,
             "call_failed": lambda status, call: self._check(status, call, self._time),
             "sync_time": self._sync_time, "sent_inputs": self._sent_inputs, "restore_sent": self._restore_sent,

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration import campaign as cp
+from forklift_cosim.orchestration.campaign.worker import live_workers
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
@@ -141,7 +142,7 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
     def crash_the_long_run():  # a segfault in native FMU code, as the campaign sees it
         # once the worker writes its trace it is running the FMUs, with faulthandler enabled
         pid = partial_trace_writer(out / "runs" / "c-long", time.monotonic() + 60)
-        if pid is not None and pid in cp._live:
+        if pid is not None and pid in live_workers:
             os.kill(pid, signal.SIGSEGV)
 
     threading.Thread(target=crash_the_long_run, daemon=True).start()
@@ -204,11 +205,11 @@ def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
 
     campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
-    worker._stopping.set()
+    worker.campaign_stopping.set()
     try:
         assert worker.execute_run(after) is None
     finally:
-        worker._stopping.clear()
+        worker.campaign_stopping.clear()
     assert not (Path(after.run_dir) / "worker.log").exists()  # no worker was started
 
 

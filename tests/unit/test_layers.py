@@ -12,7 +12,8 @@ import nothing of the package. benchmarks/, tools/ and tests/ sit outside the ch
 import any layer, and no layer imports them.
 
 Within the package the imports form no loop, counting the ones inside functions: a loop would be
-two modules that belong together, or code that sits in the wrong one.
+two modules that belong together, or code that sits in the wrong one. And no module takes another's
+private name (`from m import _helper`, `m._helper`): what a second module needs is public.
 """
 
 from __future__ import annotations
@@ -137,6 +138,25 @@ def upward_imports(module: str, source: str, is_package: bool = False) -> list[s
     return [f"{line}: {name} ({layer})" for (line, name), layer in bad.items()]
 
 
+def private_names_taken(source: str) -> list[str]:
+    """'line: module._name' for each private name of a package module that `source` imports or reads."""
+    tree = ast.parse(source)
+    taken, modules = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith(PACKAGE)):
+            for alias in node.names:
+                if alias.name.startswith("_") and not alias.name.startswith("__"):
+                    taken.append(f"{node.lineno}: {node.module or '.'}.{alias.name}")
+                modules.add(alias.asname or alias.name)  # a module, maybe: its attributes are checked below
+        elif isinstance(node, ast.Import):
+            modules |= {alias.asname for alias in node.names if alias.asname and alias.name.startswith(PACKAGE)}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules \
+                and node.attr.startswith("_") and not node.attr.startswith("__"):
+            taken.append(f"{node.lineno}: {node.value.id}.{node.attr}")
+    return taken
+
+
 def import_graph() -> dict[str, set[str]]:
     """Module -> the package's modules it imports."""
     graph = {}
@@ -206,6 +226,12 @@ def test_imports_point_down_the_chain(module):
     assert not bad, f"{shown} ({layer_of(module)}) imports upwards:\n" + "\n".join(bad)
 
 
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_no_module_takes_another_modules_private_names(module):
+    taken = private_names_taken(MODULES[module].read_text())
+    assert not taken, f"{module} uses private names of other modules:\n" + "\n".join(taken)
+
+
 def test_the_imports_form_no_loop():
     loops = cycles(import_graph())
     assert not loops, "modules that import each other (counting imports inside functions):\n" + "\n".join(
@@ -250,6 +276,20 @@ PLANT = f"{PACKAGE}.plant.probe"
 ])
 def test_the_check_sees_every_kind_of_import(module, source, caught):
     assert bool(upward_imports(module, source)) is caught
+
+
+@pytest.mark.parametrize("source, caught", [
+    ("from forklift_cosim.orchestration.campaign.worker import RunTask, _live", True),
+    ("def f():\n    from .compiled import _TYPE_CODES", True),
+    ("from . import worker\nworker._stopping.clear()", True),
+    ("import forklift_cosim.orchestration.engine.compiled as compiled\ncompiled._TYPE_CODES", True),
+    ("from .compiled import TYPE_CODES\nfrom . import worker\nworker.campaign_stopping.clear()", False),
+    ("from __future__ import annotations", False),
+    ("import numpy as np\nnp._NoValue", False),  # not the package's
+    ("def f(self):\n    return self._cache", False),
+])
+def test_the_private_name_check_sees_both_ways_of_taking_one(source, caught):
+    assert bool(private_names_taken(source)) is caught
 
 
 def test_an_upward_import_inside_a_function_fails_the_layer_test(tmp_path):
