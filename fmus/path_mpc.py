@@ -1,6 +1,6 @@
 """PathMPC: the path tracker as a constrained linear MPC solved by OSQP each period (article §12;
 law in forklift_cosim.controllers.mpc). Its parameters are PathMPCSettings' setting() fields (PathLQR's
-shared ones and the MPC's own); the host's Python needs osqp (README, "What a host needs")."""
+shared ones and the MPC's own); the host's Python needs osqp (docs/other-tools.md, "What a host needs")."""
 
 from __future__ import annotations
 

@@ -77,7 +77,7 @@ class PlantParams:
     Reference truck: a 48 V three-wheel electric counterbalance truck of the 1.5-2 t capacity
     class (front drive axle, one rear steer wheel, 1.5 t rated at a 500 mm load centre). Each
     field's comment gives its value's source: "article" (kept as the article gives it), "class"
-    (typical of this truck class's datasheets and components), or the derivation. README.md,
+    (typical of this truck class's datasheets and components), or the derivation. docs/conventions.md,
     "Plant parameters", has the table.
     """
 

@@ -1,6 +1,6 @@
 """Every FMU through the FMI Compliance Checker (fmuCheck), in an empty environment (`env -i`).
 
-fmuCheck is not shipped here: build it from its public sources (README, "FMI Compliance Checker")
+fmuCheck is not shipped here: build it from its public sources (docs/fmi-conformance.md, "FMI Compliance Checker")
 and give its path. For each FMU it runs `fmuCheck -l 4 -s STOP -e LOG -o CSV FMU` with no
 environment variables at all, as a tool that knows nothing of Python would, and records: the
 checker's warnings and errors and the FMU's own (fmuCheck's summary), the warning/error lines,

@@ -1,6 +1,6 @@
 """System descriptions: which FMUs, at what rates, wired how. Pure data, checked on load.
 
-A system is a TOML file (format in README.md, "System files"). Loading checks the file's
+A system is a TOML file (format in docs/system-files.md). Loading checks the file's
 own consistency; `Execution` (engine/execution.py) then checks it against the
 FMUs' model descriptions. Every problem raises BadInput naming the file and the key.
 """

@@ -2,7 +2,7 @@
 
 It reads the tracker's errors, the plant's state and every component's `saturated`
 output, and the pallet from the run's scene. All names are plain strings so campaign
-criteria can refer to them (README.md, "Metrics").
+criteria can refer to them (docs/campaigns.md, "Metrics").
 """
 
 from __future__ import annotations

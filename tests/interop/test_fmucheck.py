@@ -1,7 +1,7 @@
 """The FMI Compliance Checker (fmuCheck) on every FMU, in an empty environment (tools/fmucheck.py), and the
 tools' own judgement of a run (tools/fmucheck.py, tools/exit_proofs.py) on fake checkers that misbehave.
 
-fmuCheck is not shipped here: build it from its public sources (README, "FMI Compliance Checker") and set
+fmuCheck is not shipped here: build it from its public sources (docs/fmi-conformance.md, "FMI Compliance Checker") and set
 FORKLIFT_COSIM_FMUCHECK to the binary to run the slow test; without it that test skips, saying so.
 """
 
@@ -35,8 +35,8 @@ def tool(*args: str, timeout: float = 1800) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_every_fmu_passes_the_fmi_compliance_checker_with_no_environment(request):
     if not FMUCHECK:
-        pytest.skip("FORKLIFT_COSIM_FMUCHECK is not set: build fmuCheck from its public sources (README, "
-                    "'FMI Compliance Checker') and set it to the binary's path to run this test")
+        pytest.skip("FORKLIFT_COSIM_FMUCHECK is not set: build fmuCheck from its public sources "
+                    "(docs/fmi-conformance.md) and set it to the binary's path to run this test")
     assert os.access(FMUCHECK, os.X_OK), f"FORKLIFT_COSIM_FMUCHECK={FMUCHECK} is not an executable file"
     fmu_dir = request.getfixturevalue("fmu_dir")  # built only when the test runs
     done = tool(str(TOOLS / "fmucheck.py"), FMUCHECK, "--fmu-dir", str(fmu_dir))

@@ -10,7 +10,7 @@
  * output printed after each step. Each printed line is "time value value ...", %.17g so
  * that a Python reader gets the doubles back exactly. Exit code 0 on success, 1 on an FMI
  * error, 2 on bad arguments or a missing binary. Compile with: gcc -o fmu_host fmu_host.c -ldl
- * It needs no environment: a forklift-cosim FMU starts its own Python (README, "C hosts").
+ * It needs no environment: a forklift-cosim FMU starts its own Python (docs/c-hosts.md).
  */
 #include <dlfcn.h>
 #include <limits.h>
