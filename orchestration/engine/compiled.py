@@ -206,7 +206,7 @@ def available() -> str | None:
 
 
 # --- one run's loop --------------------------------------------------------------------------
-def _array(ctype, values: Sequence) -> Any:
+def _array(ctype: Any, values: Sequence) -> Any:
     return (ctype * max(1, len(values)))(*values)
 
 
@@ -215,8 +215,10 @@ class CompiledLoop:
     re-routes an input; `run_segment` steps a range of ticks and hands back the observed steps."""
 
     @classmethod
-    def for_master(cls, master, subscribers, fixed_h) -> "CompiledLoop | None":
-        """The loop for this run, or None when the Python loop must run it all."""
+    def for_master(cls, master: Any, subscribers: Sequence, fixed_h: Sequence[float | None]) -> "CompiledLoop | None":
+        """The loop for this run, or None when the Python loop must run it all.
+
+        `master` is the engine.master.Master that runs it (typed Any: master.py imports this module)."""
         chosen = mode()
         if chosen == "python":
             return None
@@ -230,7 +232,7 @@ class CompiledLoop:
             return None
         return cls(master, parts, subscribers, fixed_h)
 
-    def __init__(self, master, parts: list[dict | None], subscribers, fixed_h):
+    def __init__(self, master: Any, parts: list[dict | None], subscribers: Sequence, fixed_h: Sequence[float | None]):
         loaded = _libraries()
         assert not isinstance(loaded, str), loaded  # for_master checked available()
         released, held = loaded
@@ -526,7 +528,7 @@ class CompiledLoop:
         return SimulationError(master.names[k], f"{name} returned status {plan.status}", t_ns / 1e9)
 
 
-def _kind_of(value) -> Callable | None:
+def _kind_of(value: Any) -> Callable | None:
     if isinstance(value, bool):
         return bool
     if isinstance(value, int):

@@ -19,8 +19,8 @@ from typing import Any, Callable, Sequence
 from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo, SceneDrawing
-from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, EventSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import coerce, start_value
 
 __all__ = ["Execution", "RunOutcome", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
@@ -143,7 +143,7 @@ class Execution:
         self._warn(message)
 
     # --- checks ---------------------------------------------------------------------------------
-    def _resolve(self):
+    def _resolve(self) -> None:
         system = self.system
         names = list(self.simulators)
         index = {name: i for i, name in enumerate(names)}
@@ -223,7 +223,7 @@ class Execution:
         pose = system.roles.pose
         self.pose_component = next((c.name for c in system.components if pose is not None and c.role == pose), None)
 
-    def _action(self, event, index) -> Action:
+    def _action(self, event: EventSpec, index: dict[str, int]) -> Action:
         simulator = self.simulators[event.instance]
         info = simulator.variable(event.variable, f"{event.key}.target: ")
         k = index[event.instance]
@@ -247,7 +247,7 @@ class Execution:
         return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=value,
                       description=text)
 
-    def _order(self, index) -> list[int]:
+    def _order(self, index: dict[str, int]) -> list[int]:
         """Cascade order: outer loops first by the connections, the roles that step last (the plant) last;
         or the file's order."""
         if self.system.order:
@@ -279,7 +279,8 @@ class Execution:
         status = "terminated" if master.terminated is not None else "ok"
         return RunOutcome(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
-    def _run(self, stop_ns, observers, delays, metadata):
+    def _run(self, stop_ns: int, observers: Sequence[Observer], delays: dict[str, bool] | None,
+             metadata: dict[str, str] | None) -> tuple[int, Master]:
         system = self.system
         names = list(self.simulators)
         try:
@@ -353,13 +354,13 @@ def _a(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _items_text(source, target) -> str:
+def _items_text(source: VariableInfo, target: VariableInfo) -> str:
     if source.type == target.type == "Enumeration":
         return f" ({', '.join(n for n, _ in source.items)} against {', '.join(n for n, _ in target.items)})"
     return ""
 
 
-def _start(simulator: Simulator, name: str):
+def _start(simulator: Simulator, name: str) -> Any:
     return start_value(simulator.variables[name])
 
 

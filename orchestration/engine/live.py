@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from .errors import BadInput
 from .observer import Observer, RunInfo
@@ -38,7 +38,7 @@ class LiveUnavailable(BadInput):
     """The live view cannot start: the SDK is missing or the port is taken; the message says which."""
 
 
-def _import_foxglove():
+def _import_foxglove() -> Any:
     try:
         import foxglove
     except ImportError as error:
@@ -66,7 +66,7 @@ class _Latch:
         for log, data, _ in kept:
             log(data, log_time)
 
-    def on_subscribe(self, client, channel) -> None:
+    def on_subscribe(self, client: Any, channel: Any) -> None:
         with self._lock:
             kept = self._kept.get(channel.id)
         if kept is not None:
@@ -151,7 +151,7 @@ class _ServerWriter(SdkWriter):
 class LiveView(McapRecorder):
     """The recorder's channels, published to `live` instead of written to a file."""
 
-    def __init__(self, live: LiveServer, clock_period_s: float = 1.0, **recorder_options):
+    def __init__(self, live: LiveServer, clock_period_s: float = 1.0, **recorder_options: Any):
         super().__init__(None, writer_factory=lambda path, chunk_size: _ServerWriter(live, clock_period_s),
                          **recorder_options)
         self.live = live

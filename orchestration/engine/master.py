@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from time import perf_counter as wallclock
 from functools import reduce
 from operator import itemgetter
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.compiled import CompiledLoop
@@ -152,7 +152,7 @@ class Master:
         return len(self.values) - 1
 
     # --- scenario actions ---------------------------------------------------------------------
-    def _apply(self, action: Action, tick: int, active: list):
+    def _apply(self, action: Action, tick: int, active: list) -> None:
         k, i, value = action.component, action.input, action.value
         if action.parameter is not None:
             self.simulators[k].set_parameter(action.parameter, value)
@@ -182,7 +182,7 @@ class Master:
         elif action.kind == "ramp":
             start, end, length = current, value, max(1, action.duration_ticks)
 
-            def ramp(n, s=slot, t0=tick) -> bool:
+            def ramp(n: int, s: Any = slot, t0: int = tick) -> bool:
                 """Set the ramp's value at tick n; True once it has reached its end value."""
                 fraction = min(1.0, (n - t0) / length)
                 self.values[s] = start + (end - start) * fraction
@@ -220,7 +220,7 @@ class Master:
         for observer in observers:
             observer.start(run_info)
 
-        def log_event(tick: int, level: str, source: str, message: str):
+        def log_event(tick: int, level: str, source: str, message: str) -> None:
             for observer in observers:
                 observer.on_event(tick * self.base_tick, level, source, message)
 
@@ -354,7 +354,8 @@ class Master:
             raise ObserverFailed(self.finish_failures)
         return tick
 
-    def _plans(self, sources, subscribers, fixed_h, numeric) -> list[list[tuple]]:
+    def _plans(self, sources: Sequence, subscribers: Sequence, fixed_h: Sequence[float | None],
+               numeric: Sequence[int | None]) -> list[list[tuple]]:
         """Per phase of the hyperperiod, what each due component's step needs, in order: its index,
         a gatherer of its inputs from the slots, its bias dict (kept, the actions edit it), its bound
         set/step/get, period, fixed h, numeric output count, output slice, delay and subscribers.
@@ -367,7 +368,7 @@ class Master:
                           first + self.n_outputs[k], self.delays[k], subscribers[k]))
         return [[steps[k] for k in due] for due in self.due]
 
-    def _publish_initial_outputs(self):
+    def _publish_initial_outputs(self) -> None:
         for k, simulator in enumerate(self.simulators):
             if self.n_outputs[k]:
                 outputs = simulator.get_outputs()
@@ -379,7 +380,7 @@ class Master:
         for destination, source in self._initial_copies:
             self.values[destination] = self.values[source]
 
-    def _raise_non_finite(self, k: int, outputs: list[float], time: float):
+    def _raise_non_finite(self, k: int, outputs: list[float], time: float) -> None:
         """Raise for the first non-finite output; none (a sum of large finite outputs overflowed): return."""
         names = getattr(self.simulators[k], "output_names", [str(i) for i in range(len(outputs))])
         found = next(((n, v) for n, v in zip(names, outputs) if not isinstance(v, str) and not math.isfinite(v)), None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Sequence, TextIO
 
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 
@@ -11,7 +12,7 @@ from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 class ProgressBar(Observer):
     """Shows simulated time, the real-time factor and the ETA; silent for short runs."""
 
-    def __init__(self, stream=None, delay: float = 2.0, width: int = 30):
+    def __init__(self, stream: TextIO | None = None, delay: float = 2.0, width: int = 30):
         self.stream = stream or sys.stderr
         self.delay = delay  # s of wall time before the bar first shows
         self.width = width
@@ -28,7 +29,7 @@ class ProgressBar(Observer):
         self._started = time.perf_counter()
         self._last = 0.0
 
-    def on_step(self, component, t_ns, inputs, outputs) -> None:
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         now = time.perf_counter()
         elapsed = now - self._started
         if elapsed < self.delay or now - self._last < 0.25:

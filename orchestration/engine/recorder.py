@@ -102,7 +102,7 @@ def _media_type(name: str) -> str:
 class McapFileWriter(Writer):
     """The `mcap` package's Writer on a file it owns: zstd chunks written out as each fills."""
 
-    def __init__(self, path, chunk_size: int = 1 << 20):
+    def __init__(self, path: str | Path, chunk_size: int = 1 << 20):
         self._file = open(path, "wb")
         super().__init__(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
 
@@ -150,7 +150,7 @@ class McapRecorder(Observer):
 
     def __init__(
         self,
-        path,
+        path: str | Path | None,
         decimation: dict[str, int] | None = None,
         record_period_ns: int = DEFAULT_RECORD_PERIOD_NS,
         scene_rate_hz: float = 25.0,
@@ -283,7 +283,7 @@ class McapRecorder(Observer):
         writer.flush()
 
     @staticmethod
-    def _ignore(t_ns, inputs, outputs) -> None:
+    def _ignore(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         """Handler of components this recorder did not subscribe to."""
 
     def _write(self, channel_id: int, t_ns: int, message: dict) -> None:
@@ -300,7 +300,8 @@ class McapRecorder(Observer):
 
         return write_signals
 
-    def _body_writer(self, body: _BodyView, write_signals, signal_stride: int, scene_stride: int) -> Callable:
+    def _body_writer(self, body: _BodyView, write_signals: Callable | None, signal_stride: int,
+                     scene_stride: int) -> Callable:
         calls = 0
 
         def write_body(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
@@ -364,7 +365,7 @@ class McapRecorder(Observer):
             self._writer.finish()
         finally:
             self._writer.close()
-            if self._partial is not None:
+            if self._partial is not None and self.path is not None:  # None: a live view
                 os.replace(self._partial, self.path)
         if status not in FINISH_STATUSES:
             raise ValueError(f"finish status must be one of {', '.join(FINISH_STATUSES)}, got {status!r}")

@@ -57,7 +57,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, observers: Sequence[Observer] = (),
                scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
-               drawing: SceneDrawing | None = None, live=None) -> RunOutcome:
+               drawing: SceneDrawing | None = None, live: Any = None) -> RunOutcome:
     """Run `system` with `observers` (plus a recorder when trace_path is set, and a progress bar).
 
     `scene(simulators)` gives what a 3D view draws besides the body frame (RunInfo.scene), `drawing`

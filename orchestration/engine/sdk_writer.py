@@ -12,6 +12,7 @@ indexes and statistics in the summary. log_time = publish_time as given.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 
 def sdk_available() -> bool:
@@ -30,7 +31,7 @@ class SdkWriter:
     (the live server, live.py), and metadata and attachments are dropped.
     """
 
-    def __init__(self, path: str | Path | None, chunk_size: int = 1 << 20, context=None):
+    def __init__(self, path: str | Path | None, chunk_size: int = 1 << 20, context: Any = None):
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 

@@ -20,7 +20,8 @@ import ctypes
 import signal
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from types import FrameType
+from typing import Iterator, Sequence
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 PENDING: list[int | None] = [None]  # the signal noted inside a deferred block; the master reads PENDING[0]
@@ -28,7 +29,7 @@ STOP = ctypes.c_int32(0)  # the same, for the compiled master loop (engine/compi
 _depth = [0]
 
 
-def _handler(signum, frame) -> None:
+def _handler(signum: int, frame: FrameType | None) -> None:
     if _depth[0] > 0:
         PENDING[0] = signum
         STOP.value = 1
@@ -57,7 +58,7 @@ def deferred() -> Iterator[None]:
 
 
 @contextmanager
-def installed(signals=HANDLED) -> Iterator[None]:
+def installed(signals: Sequence[signal.Signals] = HANDLED) -> Iterator[None]:
     """Handle `signals` as above for the duration of the block (main thread only; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield

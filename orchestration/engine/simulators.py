@@ -16,13 +16,12 @@ import tempfile
 import zipfile
 from abc import ABC, abstractmethod
 from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput, SimulationError, SimulationTerminated
 from forklift_cosim.orchestration.engine.system import suggest
-from forklift_cosim.orchestration.engine.values import FMI_TYPES, coerce
+from forklift_cosim.orchestration.engine.values import FMI_TYPES, VariableInfo, coerce
 
 FMI_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -45,7 +44,7 @@ def _calls() -> dict[str, tuple[str, str, Any]]:
 _MESSAGES: dict[str, deque] = {}
 
 
-def _log_message(env, instance, status, category, message) -> None:
+def _log_message(env: Any, instance: bytes | None, status: int, category: bytes | None, message: bytes | None) -> None:
     name = instance.decode("utf-8", "replace") if instance else ""
     text = message.decode("utf-8", "replace") if message else ""
     line = f"[{FMI_STATUS[status] if 0 <= status < 6 else status}] {text}"
@@ -57,7 +56,7 @@ def _log_message(env, instance, status, category, message) -> None:
 
 
 @functools.cache
-def _logger_thunk():
+def _logger_thunk() -> Any:
     """The ctypes thunk of _log_message, alive as long as the process."""
     from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
@@ -79,7 +78,7 @@ def arm_fmu_logger() -> None:
 
 
 @functools.cache
-def _shared_callbacks():
+def _shared_callbacks() -> Any:
     """The one fmi2CallbackFunctions of the process (kept alive by the cache)."""
     from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, calloc, free
     from fmpy.logging import addLoggerProxy
@@ -97,28 +96,12 @@ _FROM_C: dict[str, Callable[[Any], Any]] = {
     "String": lambda value: value.decode("utf-8", "replace") if value else ""}
 
 
-@dataclass(frozen=True)
-class VariableInfo:
-    name: str
-    causality: str  # parameter, calculatedParameter, input, output, local, independent
-    type: str  # Real, Integer, Boolean, String, Enumeration
-    value_reference: int
-    start: Any = None
-    unit: str = ""  # its own, else its declaredType's
-    description: str = ""
-    variability: str = ""
-    min: float | int | None = None  # its own, else its declaredType's
-    max: float | int | None = None
-    items: tuple[tuple[str, int], ...] = ()  # Enumeration: (name, value) of each item
-    declared_type: str = ""  # the name of its declaredType (TypeDefinitions SimpleType), if any
-
-
-def variable_info(v) -> VariableInfo:
+def variable_info(v: Any) -> VariableInfo:
     """An fmpy ModelVariable as a VariableInfo, with what its declaredType gives resolved."""
     declared = v.declaredType
     number = float if v.type == "Real" else int
 
-    def bound(name):
+    def bound(name: str) -> float | int | None:
         text = getattr(v, name, None)
         if text is None and declared is not None:
             text = getattr(declared, name, None)
@@ -279,7 +262,7 @@ class FmiSimulator(Simulator):
             return None
         return round(float(experiment.stepSize) * 1e9)
 
-    def configure(self, input_names, output_names):
+    def configure(self, input_names: Sequence[str], output_names: Sequence[str]) -> None:
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
         for name in list(input_names) + list(output_names):
@@ -303,7 +286,7 @@ class FmiSimulator(Simulator):
         if self._fmu is not None:  # configured again after initialization
             self._bind_groups(self._raw)
 
-    def _groups(self, names) -> list[list]:
+    def _groups(self, names: Sequence[str]) -> list[list]:
         """Per FMI call present (Enumerations share the Integer calls), for batched calls:
         [setter name, getter name, value references, count, C buffer, picker of the group's
         values from a list in `names` order, conversion of what the getter gives (None: none needed),
@@ -329,7 +312,7 @@ class FmiSimulator(Simulator):
                            convert, fmi_type, positions])
         return groups
 
-    def _bind_groups(self, raw) -> None:
+    def _bind_groups(self, raw: Callable[[str], Any]) -> None:
         """The typed hot path's plans: raw C functions, and how the outputs are put back in order."""
         from operator import itemgetter
 
@@ -347,7 +330,7 @@ class FmiSimulator(Simulator):
             position = {output: k for k, output in enumerate(order)}
             self._out_order = itemgetter(*[position[i] for i in range(len(order))])
 
-    def _check(self, status: int, call: str, time: float | None = None):
+    def _check(self, status: int, call: str, time: float | None = None) -> None:
         if status == 4:
             # FMI 2.0 §2.1.3: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
             # (pythonfmu has already released the instance's Python objects; freeing it again
@@ -361,7 +344,7 @@ class FmiSimulator(Simulator):
             raise SimulationError(self.name, f"{call} returned {FMI_STATUS[status]}: {logged}",
                                   time if time is not None else None)
 
-    def initialize(self, parameters, inputs, start_time):
+    def initialize(self, parameters: dict[str, Any], inputs: dict[str, float], start_time: float) -> None:
         from fmpy.fmi2 import FMU2Slave
 
         self._callbacks = _shared_callbacks()
@@ -383,7 +366,7 @@ class FmiSimulator(Simulator):
         # the GIL held for FMUs that run Python anyway (FmuArchive.runs_python).
         library = (ctypes.PyDLL if self.archive.runs_python else ctypes.CDLL)(dll._name, handle=dll._handle)
 
-        def raw(name: str):
+        def raw(name: str) -> Any:
             function = getattr(library, name)
             function.restype = ctypes.c_int
             return function
@@ -402,7 +385,7 @@ class FmiSimulator(Simulator):
             self._set_typed(name, value, "input")
         self._check(dll.fmi2ExitInitializationMode(component), "fmi2ExitInitializationMode")
 
-    def _set_typed(self, name: str, value, what: str):
+    def _set_typed(self, name: str, value: Any, what: str) -> None:
         from fmpy.fmi2 import fmi2ValueReference
 
         for plan in getattr(self, "_in_plan", ()):
@@ -420,7 +403,7 @@ class FmiSimulator(Simulator):
     # The hot path: raw ctypes calls on preallocated arrays; fmpy's checked wrappers cost more.
     # Simulators with only Real inputs and outputs take one fmi2SetReal and one fmi2GetReal;
     # the others one batched call per type.
-    def set_inputs(self, values):
+    def set_inputs(self, values: list) -> None:
         if not self._real_inputs:
             return self._set_typed_inputs(values)
         buffer = self._in_val
@@ -429,7 +412,7 @@ class FmiSimulator(Simulator):
         if status > 1:
             self._check(status, "fmi2SetReal", self._time)
 
-    def _set_typed_inputs(self, values):
+    def _set_typed_inputs(self, values: list) -> None:
         component = self._c_component
         for plan in self._in_plan:
             function, name, vrs, n, buffer, pick, strings, last, _ = plan
@@ -445,7 +428,7 @@ class FmiSimulator(Simulator):
             if status > 1:
                 self._check(status, name, self._time)
 
-    def do_step(self, time, step):
+    def do_step(self, time: float, step: float) -> None:
         self._time = time
         c_time, c_step = self._c_time, self._c_step
         c_time.value, c_step.value = time, step
@@ -478,7 +461,7 @@ class FmiSimulator(Simulator):
             return None
         from forklift_cosim.orchestration.engine.compiled import TYPE_CODES
 
-        def specs(groups, real_only: bool, vrs, count: int, inputs: bool) -> list[dict]:
+        def specs(groups: list, real_only: bool, vrs: Any, count: int, inputs: bool) -> list[dict]:
             if real_only:  # one call for all, even for none (as set_inputs and get_outputs make it)
                 name = "fmi2SetReal" if inputs else "fmi2GetReal"
                 return [{"type": TYPE_CODES["Real"], "function": address(name), "vrs": vrs,
@@ -522,7 +505,7 @@ class FmiSimulator(Simulator):
         status = self._dll.fmi2GetBooleanStatus(self._component, 3, ctypes.byref(value))  # 3: fmi2Terminated
         return status == 0 and bool(value.value)
 
-    def get_outputs(self):
+    def get_outputs(self) -> list:
         if not self._real_outputs:
             return self._get_typed_outputs()
         status = self._get_real(self._c_component, self._out_vr, self._n_out, self._out_val)
@@ -530,7 +513,7 @@ class FmiSimulator(Simulator):
             self._check(status, "fmi2GetReal", self._time)
         return self._out_val[:]
 
-    def _get_typed_outputs(self):
+    def _get_typed_outputs(self) -> list:
         component = self._c_component
         outputs: list = []
         for function, name, vrs, n, buffer, convert in self._out_plan:
@@ -543,10 +526,10 @@ class FmiSimulator(Simulator):
             return outputs
         return list(order(outputs)) if len(outputs) > 1 else outputs
 
-    def set_parameter(self, name, value):
+    def set_parameter(self, name: str, value: Any) -> None:
         self._set_typed(name, value, "parameter")
 
-    def get_string(self, name):
+    def get_string(self, name: str) -> str:
         from fmpy.fmi2 import fmi2String, fmi2ValueReference
 
         info = self.variable(name)
@@ -555,14 +538,14 @@ class FmiSimulator(Simulator):
         self._check(self._dll.fmi2GetString(self._component, vr, 1, value), f"fmi2GetString({name})")
         return value[0].decode("utf-8") if value[0] else ""
 
-    def terminate(self):
+    def terminate(self) -> None:
         try:
             self._terminate()
         finally:
             if _MESSAGES.get(self.name) is self._messages:
                 _MESSAGES.pop(self.name)
 
-    def _terminate(self):
+    def _terminate(self) -> None:
         fmu, self._fmu = self._fmu, None
         if fmu is None or self._fatal:
             return

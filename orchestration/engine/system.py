@@ -13,7 +13,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 
@@ -33,7 +33,7 @@ EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
 
 
 
-def suggest(name: str, candidates) -> str:
+def suggest(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean ...?)' for the closest candidates, or ''."""
     close = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
     return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
@@ -121,7 +121,7 @@ class SystemSpec:
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.components)
 
-    def with_component(self, name: str, **changes) -> "SystemSpec":
+    def with_component(self, name: str, **changes: Any) -> "SystemSpec":
         components = tuple(replace(c, **changes) if c.name == name else c for c in self.components)
         return replace(self, components=components)
 
@@ -175,13 +175,13 @@ def period_from_rate(rate_hz: float, where: str) -> int:
     return period
 
 
-def _expect(value, types, where: str, what: str):
+def _expect(value: Any, types: type | tuple[type, ...], where: str, what: str) -> Any:
     if not isinstance(value, types) or (isinstance(value, bool) and bool not in _as_tuple(types)):
         raise BadInput(f"{where}: expected {what}, got {value!r}")
     return value
 
 
-def _as_tuple(types):
+def _as_tuple(types: type | tuple[type, ...]) -> tuple[type, ...]:
     return types if isinstance(types, tuple) else (types,)
 
 

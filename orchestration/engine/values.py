@@ -10,6 +10,7 @@ Enumeration items by name or by value.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from forklift_cosim.orchestration.engine.errors import BadInput
@@ -19,6 +20,24 @@ INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 # The JSON schema type of each FMI type, in trace schemas.
 JSON_TYPES = {"Real": "number", "Integer": "integer", "Enumeration": "integer", "Boolean": "boolean",
               "String": "string"}
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """One FMU variable as its model description declares it (engine/simulators.py's variable_info reads it)."""
+
+    name: str
+    causality: str  # parameter, calculatedParameter, input, output, local, independent
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    value_reference: int
+    start: Any = None
+    unit: str = ""  # its own, else its declaredType's
+    description: str = ""
+    variability: str = ""
+    min: float | int | None = None  # its own, else its declaredType's
+    max: float | int | None = None
+    items: tuple[tuple[str, int], ...] = ()  # Enumeration: (name, value) of each item
+    declared_type: str = ""  # the name of its declaredType (TypeDefinitions SimpleType), if any
 
 
 def is_number(value: Any) -> bool:
@@ -43,7 +62,7 @@ def _wrong(where: str, fmi_type: str, need: str, value: Any) -> BadInput:
     return BadInput(f"{where}: expects a value of type {fmi_type} ({need}), got {value!r} ({type(value).__name__})")
 
 
-def coerce(value: Any, info, where: str) -> Any:
+def coerce(value: Any, info: VariableInfo | str, where: str) -> Any:
     """A user's value as the Python value of an FMU variable of `info` (a VariableInfo, or a type name).
 
     Real: a finite number. Integer: a whole number in 32 bits. Enumeration: an item's name or
@@ -98,7 +117,7 @@ def coerce(value: Any, info, where: str) -> Any:
     return result
 
 
-def start_value(info) -> Any:
+def start_value(info: VariableInfo) -> Any:
     """A variable's start value from its model description as a Python value (a neutral one if none)."""
     start = info.start
     if info.type == "Real":

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import RunOutcome, apply_assignments, fmu_dir_default
@@ -87,7 +87,7 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
 def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: Path | None = None,
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, build: bool = True,
-               extra_observers: Sequence = (), live=None) -> RunOutcome:
+               extra_observers: Sequence = (), live: Any = None) -> RunOutcome:
     """The engine's run_system, with the forklift's metrics and scene for systems that have its components.
 
     live: an engine.live.LiveServer to publish the run to while it runs (`run --live`).

@@ -13,13 +13,13 @@ from typing import Callable
 from forklift_cosim.orchestration.engine.execution import RunOutcome
 
 from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
-from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec, SystemSpec
 
 POCKET_HEIGHT = 0.05  # m: fork underside for an EPAL pocket (22 mm boards, 100 mm opening, 45 mm forks)
 LIFT_HEIGHT = 0.30  # m: lift the pallet clear of the floor
 
 
-def demo_system(tracker: str | None = None):
+def demo_system(tracker: str | None = None) -> SystemSpec:
     system = prepare_system("forklift", tracker=tracker)
     events = (
         EventSpec(int(0.5 * NS_PER_S), "override", "fork", "height_ref", POCKET_HEIGHT, key="demo: align forks"),
@@ -71,7 +71,8 @@ def plot_summary(trace_path: Path, out_png: Path, title: str) -> None:
     plt.close(figure)
 
 
-def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None, warn=print,
+def run_demo(out_dir: Path, *, tracker: str | None = None, fmu_dir: Path | None = None,
+             warn: Callable[[str], None] = print,
              summary: Callable[[RunOutcome, Path], None] = lambda result, trace: None) -> RunOutcome:
     """Run the demo into out_dir; `summary(result, trace)` reports the run before the plot is made."""
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -24,6 +24,7 @@ from forklift_cosim.orchestration.engine.foxglove import MAP_FRAME, TRUCK_FRAME
 from forklift_cosim.orchestration.engine.recorder import (EVENTS_TOPIC, SCENE_TOPIC, STATIC_SCENE_TOPIC,
                                                           TF_TOPIC)
 from forklift_cosim.orchestration.trace.plots import PlotPanel, Series
+from forklift_cosim.orchestration.trace.reader import Trace
 
 CURRENT_LOOP_MODEL = "CurrentLoop"
 DEFAULT_CURRENT_LOOPS = ("steer_current", "drive_current")  # the default cascade's current loops
@@ -135,7 +136,7 @@ def _log_config() -> dict:
     return {"foxglovePanelTitle": "events", "topicToRender": EVENTS_TOPIC, "searchTerms": [], "minLogLevel": 1}
 
 
-def _stack(ids: list[str], direction: str = "column"):
+def _stack(ids: list[str], direction: str = "column") -> str | dict:
     """Equal shares: a, b, c -> {a, {b, c}} with a taking 1/3."""
     if len(ids) == 1:
         return ids[0]
@@ -170,7 +171,7 @@ def foxglove_layout(parameters: Mapping[str, object] | None = None,
     }
 
 
-def layout_leaves(node) -> list[str]:
+def layout_leaves(node: str | dict) -> list[str]:
     """The panel ids of a layout tree, left to right."""
     if isinstance(node, str):
         return [node]
@@ -195,26 +196,26 @@ def layout_references(layout: dict) -> dict[str, set[str]]:
     return references
 
 
-def trace_models(trace) -> dict[str, str] | None:
+def trace_models(trace: Trace) -> dict[str, str] | None:
     """{component: model name} of a trace's /signals channels, or None when they do not say."""
     models = {c["metadata"]["component"]: c["metadata"].get("model_name", "")
               for c in trace.info()["channels"] if "component" in c["metadata"]}
     return models or None
 
 
-def trace_layout(trace) -> dict:
+def trace_layout(trace: Trace) -> dict:
     """The layout for one trace: its limits and its current loops."""
     return foxglove_layout(trace.metadata().get("parameters"), trace_models(trace))
 
 
-def write_layout(path, layout: dict | None = None) -> Path:
+def write_layout(path: str | Path, layout: dict | None = None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(layout if layout is not None else foxglove_layout(), indent=2, ensure_ascii=False) + "\n")
     return path
 
 
-def cascade_preset(trace) -> list[PlotPanel]:
+def cascade_preset(trace: Trace) -> list[PlotPanel]:
     """`trace plot --preset cascade`: the layout's plots with the series the trace has."""
     available = {f"{c}.{v}" for c in trace.components() for v in trace.variables(c)[1:]}
     panels = []

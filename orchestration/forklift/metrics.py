@@ -26,7 +26,7 @@ class _Stats:
 
     __slots__ = ("count", "sum_squares", "max_abs")
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.count, self.sum_squares, self.max_abs = 0, 0.0, 0.0
 
     def add(self, value: float) -> None:
@@ -91,7 +91,7 @@ class MetricsObserver(Observer):
         self._current_error = {i: _Stats() for i in self.current_loops}
         self._electrical_energy = {i: 0.0 for i in self.current_loops}
 
-    def on_step(self, component: int, t_ns: int, inputs, outputs) -> None:
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         names = self._index[component]
         if component in self.saturation and outputs[self.saturation[component]] > 0.5:
             self._saturated_samples[component] += 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
+from typing import Any, Sequence
 
 from forklift_cosim.fmus.base import FmuBase
 from forklift_cosim.fmus.builder import FMU_SPECS
@@ -48,12 +49,12 @@ class InProcessSimulator(Simulator):
         """Execution's simulator_factory: the FMU file name's stem is the model name."""
         return cls(name, Path(fmu_path).stem)
 
-    def configure(self, input_names, output_names):
+    def configure(self, input_names: Sequence[str], output_names: Sequence[str]) -> None:
         self.input_names, self.output_names = tuple(input_names), tuple(output_names)
         self._in_vr = [self.variables[n].value_reference for n in input_names]
         self._out_vr = [self.variables[n].value_reference for n in output_names]
 
-    def initialize(self, parameters, inputs, start_time):
+    def initialize(self, parameters: dict[str, Any], inputs: dict[str, float], start_time: float) -> None:
         self.instance = instance = self._class(instance_name=self.name)
         for name, value in {**parameters, **inputs}.items():
             instance.set_value(name, value)
@@ -62,22 +63,22 @@ class InProcessSimulator(Simulator):
         except Exception as error:
             raise SimulationError(self.name, f"initialization failed: {error}") from None
 
-    def set_inputs(self, values):
+    def set_inputs(self, values: list) -> None:
         self.instance.set_real(self._in_vr, values)
 
-    def do_step(self, time, step):
+    def do_step(self, time: float, step: float) -> None:
         if not self.instance.do_step(time, step):
             raise SimulationError(self.name, f"doStep failed: {self.instance.failure}", time)
 
-    def get_outputs(self):
+    def get_outputs(self) -> list[float]:
         # Python floats, as fmi2GetReal's C doubles arrive: a law's numpy scalar (np.float64) would
         # otherwise flow on into the other FMUs and make their scalar arithmetic several times slower.
         return list(map(float, self.instance.get_real(self._out_vr)))
 
-    def set_parameter(self, name, value):
+    def set_parameter(self, name: str, value: Any) -> None:
         self.instance.set_real([self.variables[name].value_reference], [value])
 
-    def get_string(self, name):
+    def get_string(self, name: str) -> str:
         return str(self.instance.value(name))
 
     def terminate(self) -> None:

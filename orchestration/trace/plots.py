@@ -104,11 +104,11 @@ def signal_panels(trace: Trace, signals: Sequence[str]) -> list[PlotPanel]:
     return panels
 
 
-def _pallet_outline(trace: Trace):
+def _pallet_outline(trace: Trace) -> list[tuple[float, float]] | None:
     """Corners of the pallet's footprint from /scene/static, or None."""
     import orjson
 
-    for _, message in trace._messages([STATIC_SCENE_TOPIC]):
+    for _, message in trace.messages([STATIC_SCENE_TOPIC]):
         for entity in orjson.loads(message.data).get("entities", []):
             if entity.get("id") == "pallet" and entity.get("cubes"):
                 cube = entity["cubes"][0]  # the bottom deck spans the footprint
@@ -123,7 +123,7 @@ def _pallet_outline(trace: Trace):
     return None
 
 
-def plot_path(trace_path: Path, out=None) -> Path:
+def plot_path(trace_path: Path, out: str | Path | None = None) -> Path:
     """Where plot() writes: `out` (with .png added when it has no suffix) or the trace's name as .png."""
     if not out:
         return Path(trace_path).with_suffix(".png")
@@ -136,7 +136,7 @@ def plot_path(trace_path: Path, out=None) -> Path:
     return out
 
 
-def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out, *, track: bool = False) -> Path:
+def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out: str | Path, *, track: bool = False) -> Path:
     """Draw `panels` (one time axis each, shared t) into `out`; `track` adds the x-y view on the left."""
     import matplotlib
 
@@ -212,7 +212,8 @@ def plot_panels(trace: Trace, panels: Sequence[PlotPanel], out, *, track: bool =
     return out
 
 
-def plot(path, preset: str | None = None, signals: Sequence[str] = (), patterns: Sequence[str] = (), out=None,
+def plot(path: str | Path, preset: str | None = None, signals: Sequence[str] = (), patterns: Sequence[str] = (),
+         out: str | Path | None = None,
          named: Mapping[str, Preset] | None = None) -> Path:
     """`trace plot`: a preset, explicit signals and/or glob patterns.
 

@@ -18,7 +18,7 @@ import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
 import orjson
 from mcap.exceptions import McapError
@@ -30,6 +30,9 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
 from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_CHUNK_ROWS = 10_000
@@ -61,7 +64,7 @@ class _Index:
 class Trace:
     """One MCAP trace, opened lazily; every read opens the file anew, so reads may interleave."""
 
-    def __init__(self, path):
+    def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_file():
             raise TraceError(f"{self.path}: no such trace file")
@@ -142,7 +145,7 @@ class Trace:
             index.start_ns, index.end_ns = min(times), max(times)
         return index
 
-    def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
         """Messages of `topics` in file order, which is time order per channel in recorder-written traces."""
         topics = set(topics)
         index = self._index
@@ -212,7 +215,7 @@ class Trace:
         """(component, row of values in variables() order, None where missing) for every message."""
         keys = {SIGNALS_TOPIC_PREFIX + c: (c, tuple(self.variables(c))) for c in components}
         loads = orjson.loads
-        for channel, message in self._messages(keys):
+        for channel, message in self.messages(keys):
             component, names = keys[channel.topic]
             values = loads(message.data)
             # The recorder writes the keys in schema order; other writers may not.
@@ -242,7 +245,7 @@ class Trace:
             rows[component].append(row)
         return {c: _time_ordered(_columns(self.variables(c), rows[c])) for c in components}
 
-    def dataframe(self, component: str):
+    def dataframe(self, component: str) -> Any:
         """The component's signals as a pandas DataFrame with a "t" column [s]."""
         import pandas
 
@@ -251,7 +254,7 @@ class Trace:
     def events(self) -> list[dict]:
         """/events messages: {"t" [s], "t_ns", "level" ("info", "warning", ...), "source", "message"}."""
         events = []
-        for _, message in self._messages([EVENTS_TOPIC]):
+        for _, message in self.messages([EVENTS_TOPIC]):
             log = orjson.loads(message.data)
             level = log.get("level", 0)
             events.append({
@@ -265,7 +268,7 @@ class Trace:
 
     def scene_path(self) -> list[list[float]] | None:
         """The reference path [[x, y], ...] drawn in /scene/static, or None."""
-        for _, message in self._messages([STATIC_SCENE_TOPIC]):
+        for _, message in self.messages([STATIC_SCENE_TOPIC]):
             for entity in orjson.loads(message.data).get("entities", []):
                 if entity.get("id") == "path" and entity.get("lines"):
                     return [[p["x"], p["y"]] for p in entity["lines"][0]["points"]]
@@ -331,7 +334,7 @@ def _time_ordered(columns: dict) -> dict:
 
 
 # --- info -----------------------------------------------------------------------------------
-def info_text(path) -> str:
+def info_text(path: str | Path) -> str:
     """A human-readable summary of a trace."""
     trace = Trace(path)
     info = trace.info()
@@ -362,7 +365,7 @@ def info_text(path) -> str:
 
 
 # --- export ---------------------------------------------------------------------------------
-def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS) -> list[Path]:
+def export(path: str | Path, out_dir: str | Path, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS) -> list[Path]:
     """Write one `<component>.csv` (or `.parquet`) per component into `out_dir`; returns the files.
 
     Columns: t [s], then the inputs and outputs. Parquet fields carry their unit as field
@@ -480,7 +483,8 @@ def _tolerance(tol: float | dict[str, float], signal: str) -> float:
     return float(tol)
 
 
-def _compare(t_a, values_a, t_b, values_b):
+def _compare(t_a: np.ndarray, values_a: np.ndarray, t_b: np.ndarray, values_b: np.ndarray
+             ) -> tuple[float, float] | None:
     """(max |A - B|, time of it) with B aligned on A's times; None when the time ranges do not overlap."""
     import numpy as np
 
@@ -498,7 +502,8 @@ def _compare(t_a, values_a, t_b, values_b):
     return float(difference[worst]), float(t[worst])
 
 
-def diff(path_a, path_b, tol: float | dict = 0.0, signals: list[str] | None = None) -> DiffResult:
+def diff(path_a: str | Path, path_b: str | Path, tol: float | dict = 0.0, signals: list[str] | None = None
+         ) -> DiffResult:
     """Compare the signals of two traces.
 
     tol: absolute tolerance, one for all, or {"component.variable" | "component" | "*": tol}.

@@ -32,7 +32,7 @@ def first_messages(trace: Trace) -> dict[str, dict]:
     """The first message of every channel, decoded."""
     seen: dict[str, dict] = {}
     topics = [c["topic"] for c in trace.info()["channels"]]
-    for channel, message in trace._messages(topics):
+    for channel, message in trace.messages(topics):
         seen.setdefault(channel.topic, orjson.loads(message.data))
     return seen
 
