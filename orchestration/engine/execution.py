@@ -17,14 +17,13 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
-from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
-from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
-from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo, SceneDrawing
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, EventSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import coerce, start_value
 
-__all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
+__all__ = ["Execution", "RunOutcome", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 
@@ -101,7 +100,7 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
 
 
 @dataclass
-class RunResult:
+class RunOutcome:
     status: str  # ok, terminated (an FMU ended the simulation), failed, interrupted
     ticks: int
     wall_time: float
@@ -144,7 +143,7 @@ class Execution:
         self._warn(message)
 
     # --- checks ---------------------------------------------------------------------------------
-    def _resolve(self):
+    def _resolve(self) -> None:
         system = self.system
         names = list(self.simulators)
         index = {name: i for i, name in enumerate(names)}
@@ -221,9 +220,10 @@ class Execution:
                 self.warn(f"{event.key}.time: {event.time_ns / 1e9:g} s is not before the stop time "
                           f"{system.stop_time_ns / 1e9:g} s; the event never fires")
         self.order = self._order(index)
-        self.plant = next((c.name for c in system.components if c.role == "plant"), None)
+        pose = system.roles.pose
+        self.pose_component = next((c.name for c in system.components if pose is not None and c.role == pose), None)
 
-    def _action(self, event, index) -> Action:
+    def _action(self, event: EventSpec, index: dict[str, int]) -> Action:
         simulator = self.simulators[event.instance]
         info = simulator.variable(event.variable, f"{event.key}.target: ")
         k = index[event.instance]
@@ -247,38 +247,40 @@ class Execution:
         return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=value,
                       description=text)
 
-    def _order(self, index) -> list[int]:
-        """Cascade order: outer loops first by the connections, the plant(s) last; or the file's order."""
+    def _order(self, index: dict[str, int]) -> list[int]:
+        """Cascade order: outer loops first by the connections, the roles that step last (the plant) last;
+        or the file's order."""
         if self.system.order:
             return [index[name] for name in self.system.order]
-        plants = {c.name for c in self.system.components if c.role == "plant"}
-        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in plants}
+        last = {c.name for c in self.system.components if c.role in self.system.roles.steps_last}
+        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in last}
         for connection in self.system.connections:
-            if connection.source not in plants and connection.target not in plants:
+            if connection.source not in last and connection.target not in last:
                 graph[connection.target].add(connection.source)
         try:
             controllers = list(TopologicalSorter(graph).static_order())
         except CycleError as error:
             self.warn(f"{self.system.source}: the controllers' connections form a loop {error.args[1]}; "
                       f"they step in file order (set 'order' to choose)")
-            controllers = [name for name in self.simulators if name not in plants]
+            controllers = [name for name in self.simulators if name not in last]
         # stable: keep file order among independent components
         file_order = list(self.simulators)
         controllers.sort(key=lambda name: (_depth(name, graph), file_order.index(name)))
-        return [index[name] for name in controllers] + [index[name] for name in file_order if name in plants]
+        return [index[name] for name in controllers] + [index[name] for name in file_order if name in last]
 
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
-            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
+            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunOutcome:
         stop_ns = stop_ns or self.system.stop_time_ns
         started = wallclock.perf_counter()
         with signals.deferred():  # no KeyboardInterrupt inside an FMU's code: the master acts between ticks
             ticks, master = self._run(stop_ns, observers, delays, metadata)
         wall = wallclock.perf_counter() - started
         status = "terminated" if master.terminated is not None else "ok"
-        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        return RunOutcome(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
-    def _run(self, stop_ns, observers, delays, metadata):
+    def _run(self, stop_ns: int, observers: Sequence[Observer], delays: dict[str, bool] | None,
+             metadata: dict[str, str] | None) -> tuple[int, Master]:
         system = self.system
         names = list(self.simulators)
         try:
@@ -327,7 +329,7 @@ class Execution:
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
             attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
-            scene=self.scene(), drawing=self._drawing,
+            scene=self.scene(), drawing=self._drawing, pose_component=self.pose_component,
         )
 
     def _attachment_name(self) -> str:
@@ -337,8 +339,8 @@ class Execution:
         return Path(source).name if source.endswith(".toml") else "system.toml"
 
     def scene(self) -> dict:
-        """What the trace's 3D view draws: the plant, and what the application's scene gives."""
-        scene: dict[str, Any] = {"path": None, "plant": self.plant}
+        """What the trace's 3D view draws besides the body frame: what the application's scene gives."""
+        scene: dict[str, Any] = {"path": None}
         if self._scene is not None:
             scene.update(self._scene(self.simulators))
         return scene
@@ -352,13 +354,13 @@ def _a(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _items_text(source, target) -> str:
+def _items_text(source: VariableInfo, target: VariableInfo) -> str:
     if source.type == target.type == "Enumeration":
         return f" ({', '.join(n for n, _ in source.items)} against {', '.join(n for n, _ in target.items)})"
     return ""
 
 
-def _start(simulator: Simulator, name: str):
+def _start(simulator: Simulator, name: str) -> Any:
     return start_value(simulator.variables[name])
 
 

@@ -1,6 +1,6 @@
 """System descriptions: which FMUs, at what rates, wired how. Pure data, checked on load.
 
-A system is a TOML file (format in README.md, "System files"). Loading checks the file's
+A system is a TOML file (format in docs/system-files.md). Loading checks the file's
 own consistency; `Execution` (engine/execution.py) then checks it against the
 FMUs' model descriptions. Every problem raises BadInput naming the file and the key.
 """
@@ -13,7 +13,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 from forklift_cosim.orchestration.engine.errors import BadInput
 
@@ -33,7 +33,7 @@ EVENT_ACTIONS = ("override", "bias", "reset", "ramp")
 
 
 
-def suggest(name: str, candidates) -> str:
+def suggest(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean ...?)' for the closest candidates, or ''."""
     close = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
     return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
@@ -47,8 +47,24 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     inputs: dict[str, Any] = field(default_factory=dict)  # start values of inputs
     delay: bool = False  # one-sample computational delay
-    role: str | None = None  # "plant" steps last in a tick (Gauss-Seidel); an application may add its own
+    role: str | None = None  # the application's name for what the component is; ComponentRoles gives it meaning
     record_every: int | None = None  # record every n-th step (None: recorder default)
+
+
+@dataclass(frozen=True)
+class ComponentRoles:
+    """What an application's roles mean to the engine, which names none itself: the application
+    declares it and gives it to the systems it prepares as SystemSpec.roles (the forklift's:
+    forklift/roles.py ENGINE_ROLES, given by resolve_roles). A system without it has no roles that
+    mean anything here: its cascade order comes from the connections alone, and it has no body frame.
+    """
+
+    # Components of these roles step after all others in a Gauss-Seidel tick: the physical models,
+    # whose outputs at t every controller samples before they step [t, t+h] on the new commands.
+    steps_last: frozenset[str] = frozenset()
+    # The role of the component whose outputs x, y, yaw [m, m, rad] pose the body frame in the trace's
+    # 3D view (RunInfo.pose_component); None: no body frame.
+    pose: str | None = None
 
 
 @dataclass(frozen=True)
@@ -93,6 +109,7 @@ class SystemSpec:
     text: str = ""  # the file's text, attached to traces
     overridden: frozenset = frozenset()  # (instance, variable) set on the command line, for messages
     set_texts: tuple = ()  # ((instance, variable), text as given to --set): a String variable takes the text
+    roles: ComponentRoles = ComponentRoles()  # what the application's roles mean here (not in the file)
 
     def component(self, name: str) -> ComponentSpec:
         for component in self.components:
@@ -104,7 +121,7 @@ class SystemSpec:
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.components)
 
-    def with_component(self, name: str, **changes) -> "SystemSpec":
+    def with_component(self, name: str, **changes: Any) -> "SystemSpec":
         components = tuple(replace(c, **changes) if c.name == name else c for c in self.components)
         return replace(self, components=components)
 
@@ -158,13 +175,13 @@ def period_from_rate(rate_hz: float, where: str) -> int:
     return period
 
 
-def _expect(value, types, where: str, what: str):
+def _expect(value: Any, types: type | tuple[type, ...], where: str, what: str) -> Any:
     if not isinstance(value, types) or (isinstance(value, bool) and bool not in _as_tuple(types)):
         raise BadInput(f"{where}: expected {what}, got {value!r}")
     return value
 
 
-def _as_tuple(types):
+def _as_tuple(types: type | tuple[type, ...]) -> tuple[type, ...]:
     return types if isinstance(types, tuple) else (types,)
 
 
@@ -207,8 +224,8 @@ def _parse_component(name: str, table: Any, where: str) -> ComponentSpec:
                                      or record_every < 0):
         raise BadInput(f"{where}.record_every: expected a whole number >= 0 (0 = not recorded), got {record_every!r}")
     role = table.get("role")
-    if role is not None and role != "plant":
-        raise BadInput(f"{where}.role: the only role is 'plant', got {role!r}")
+    if role is not None:
+        check_name(role, f"{where}.role", "a role")  # which roles exist is the application's (ComponentRoles)
     return ComponentSpec(
         name=name, fmu=fmu, period_ns=period, parameters=parameters, inputs=inputs,
         delay=_expect(table.get("delay", False), bool, f"{where}.delay", "true or false"),

@@ -2,7 +2,7 @@
 
 It reads the tracker's errors, the plant's state and every component's `saturated`
 output, and the pallet from the run's scene. All names are plain strings so campaign
-criteria can refer to them (README.md, "Metrics").
+criteria can refer to them (docs/campaigns.md, "Metrics").
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ class _Stats:
 
     __slots__ = ("count", "sum_squares", "max_abs")
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.count, self.sum_squares, self.max_abs = 0, 0.0, 0.0
 
     def add(self, value: float) -> None:
@@ -51,9 +51,7 @@ class MetricsObserver(Observer):
         self.run = run
         # The roles were resolved once by the application (forklift.roles.resolve_roles).
         self.tracker = next((i for i, c in enumerate(run.components) if c.role == TRACKER), None)
-        plant_name = run.scene.get("plant") if run.scene else None
-        self.plant = next((i for i, c in enumerate(run.components)
-                           if c.name == plant_name or (plant_name is None and c.role == PLANT)), None)
+        self.plant = next((i for i, c in enumerate(run.components) if c.role == PLANT), None)
         self.every = {}
         self.saturation: dict[int, int] = {}
         self.current_loops: dict[int, tuple[int, int, int | None]] = {}  # i_ref, i_meas input, voltage output
@@ -93,7 +91,7 @@ class MetricsObserver(Observer):
         self._current_error = {i: _Stats() for i in self.current_loops}
         self._electrical_energy = {i: 0.0 for i in self.current_loops}
 
-    def on_step(self, component: int, t_ns: int, inputs, outputs) -> None:
+    def on_step(self, component: int, t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
         names = self._index[component]
         if component in self.saturation and outputs[self.saturation[component]] > 0.5:
             self._saturated_samples[component] += 1
