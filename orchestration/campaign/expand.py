@@ -4,6 +4,7 @@ the system and its FMUs, and the run hash --resume compares."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -125,11 +126,17 @@ VariableLookup = Callable[[ComponentSpec, SystemSpec], dict]  # -> {name: Variab
 
 
 def fmu_variables(fmu_dir: Path) -> VariableLookup:
-    """Variables of a component's FMU, from its modelDescription (read once per FMU)."""
+    """Variables of a component's FMU, from its modelDescription (read once per FMU, and looked up
+    once per FMU name and folder: a campaign asks for them some ten times a run)."""
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
+    found: dict[tuple[str, Path], dict] = {}
+
     def lookup(component: ComponentSpec, system: SystemSpec) -> dict:
-        return FmuArchive.open(locate_fmu(component, system, fmu_dir)).variables
+        key = (component.fmu, system.base_dir)
+        if key not in found:
+            found[key] = FmuArchive.open(locate_fmu(component, system, fmu_dir)).variables
+        return found[key]
 
     return lookup
 
@@ -230,6 +237,7 @@ def resolve(point: RunPoint, base: SystemSpec, variables: VariableLookup) -> Sys
 
 # --- hashing --------------------------------------------------------------------------------------
 
+@functools.cache
 def package_version() -> str:
     try:
         return package_metadata.version("forklift-cosim")
@@ -237,15 +245,18 @@ def package_version() -> str:
         return "unknown"
 
 
-def describe(system: SystemSpec, seed: int, sources: str = "") -> dict:
+def _fmu_identity(fmu: str, base_dir: Path) -> str:
+    """A built-in model's name, or an FMU file's absolute path (resolved once per name and folder)."""
+    is_path = fmu.endswith(".fmu") or "/" in fmu
+    return str((base_dir / fmu).resolve()) if is_path else fmu
+
+
+def describe(system: SystemSpec, seed: int, sources: str = "",
+             fmu_identity: Callable[[str, Path], str] = _fmu_identity) -> dict:
     """Everything that decides a run's outcome, as plain JSON data.
 
     `sources` is the digest of the code the FMUs were built from (their directory's
     SOURCE_DIGEST), so an edited law re-runs on --resume even without a version bump."""
-    def fmu(component: ComponentSpec) -> str:
-        is_path = component.fmu.endswith(".fmu") or "/" in component.fmu
-        return str((system.base_dir / component.fmu).resolve()) if is_path else component.fmu
-
     return {
         "version": package_version(),
         "sources": sources,
@@ -254,7 +265,7 @@ def describe(system: SystemSpec, seed: int, sources: str = "") -> dict:
         "algorithm": system.algorithm,
         "order": list(system.order) if system.order else None,
         "recording": system.recording,
-        "components": [{"name": c.name, "fmu": fmu(c), "period_ns": c.period_ns, "parameters": c.parameters,
+        "components": [{"name": c.name, "fmu": fmu_identity(c.fmu, system.base_dir), "period_ns": c.period_ns, "parameters": c.parameters,
                         "inputs": c.inputs, "delay": c.delay, "role": c.role, "record_every": c.record_every}
                        for c in system.components],
         "connections": [str(c) for c in system.connections],
@@ -274,10 +285,11 @@ def run_hash(description: dict) -> str:
 def resolve_all(campaign: Campaign, points: Sequence[RunPoint], variables: VariableLookup,
                 base: SystemSpec | None = None, sources: str = "") -> list[Run]:
     base = resolve_roles(base or load_system(campaign.system))
+    fmu_identity = functools.cache(_fmu_identity)  # a path is resolved once per campaign, not once per run
     runs = []
     for point in points:
         system = resolve(point, base, variables)
-        runs.append(Run(point, system, run_hash(describe(system, point.seed, sources))))
+        runs.append(Run(point, system, run_hash(describe(system, point.seed, sources, fmu_identity))))
     return runs
 
 
