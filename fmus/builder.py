@@ -27,7 +27,6 @@ import forklift_cosim
 PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
 # The staged subpackages; the orchestrator is not needed inside an FMU.
 STAGED_SUBPACKAGES = ("plant", "controllers", "fmus")
-DEFAULT_OUT = Path("build") / "fmus"
 
 
 @dataclass(frozen=True)
@@ -301,7 +300,7 @@ def _check_archive(fmu: Path, spec: FmuSpec) -> None:
             raise RuntimeError(f"{fmu}: missing {required}")
 
 
-def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, quiet: bool = False) -> list[Path]:
+def build_all(out_dir: Path, names: list[str] | None = None, *, quiet: bool = False) -> list[Path]:
     """Build the named FMUs (default: all) and write a digest stamp next to them."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -324,7 +323,7 @@ def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, qu
     return built
 
 
-def is_up_to_date(out_dir: Path = DEFAULT_OUT) -> bool:
+def is_up_to_date(out_dir: Path) -> bool:
     stamp = Path(out_dir) / "SOURCE_DIGEST"
     return (stamp.exists() and stamp.read_text().strip() == source_digest()
             and all((Path(out_dir) / f"{s.model_name}.fmu").exists() for s in available_specs()))

@@ -123,3 +123,32 @@ class CampaignProgress:
         if self.stream.isatty() and self.done:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class ExpansionProgress:
+    """'resolved 40000/100000 runs' on stderr while a large campaign is prepared: a live line on a
+    terminal, else a line every few seconds; nothing for a campaign prepared within a second."""
+
+    def __init__(self, stream=None, clock=time.monotonic, quiet_for: float = 1.0):
+        self.stream = stream or sys.stderr
+        self.clock = clock
+        self.started = clock()
+        self.quiet_for = quiet_for
+        self.last = None  # when a line was last written
+
+    def __call__(self, phase: str, done: int, total: int) -> None:
+        now = self.clock()
+        live = self.stream.isatty()
+        interval = 0.2 if live else 5.0
+        if done < total and (now - self.started < self.quiet_for
+                             or self.last is not None and now - self.last < interval):
+            return
+        if done == total and self.last is None:  # quick: say nothing
+            return
+        self.last = now
+        line = f"preparing the campaign: {phase} {done}/{total} runs ({now - self.started:.1f} s)"
+        if live:
+            self.stream.write(f"\r\x1b[K{line}" + ("\n" if done == total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import atexit
 import json
-import os
 import signal
 import sys
 import threading
@@ -20,7 +19,8 @@ from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run,
                                                         load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
 from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
-from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress
+from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress, ExpansionProgress
+from forklift_cosim.orchestration.campaign.capacity import machine_capacity, worker_count
 
 # --- the command ----------------------------------------------------------------------------------
 
@@ -29,24 +29,37 @@ def _warn(message: str) -> None:
 
 
 def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
-            build: bool = True) -> tuple[Campaign, list[Run]]:
-    """Load, expand, select and resolve a campaign's runs, checked against the FMUs."""
+            build: bool = True, progress=None) -> tuple[Campaign, list[Run]]:
+    """Load, expand, select and resolve a campaign's runs, checked against the FMUs.
+
+    progress(phase, done, total): told while the runs are resolved and checked (ExpansionProgress)."""
     from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus
 
+    campaign, points, systems = _points(path, filters, warn)
+    if build:
+        for system in systems:
+            ensure_builtin_fmus(system, fmu_dir, log=lambda text: print(text, file=sys.stderr))
+    return campaign, _resolved(campaign, points, systems[0], fmu_dir, warn, progress)
+
+
+def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, fmu_dir: Path, warn,
+              progress) -> list[Run]:
+    digest = Path(fmu_dir) / "SOURCE_DIGEST"
+    sources = digest.read_text().strip() if digest.exists() else ""
+    runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources, progress)
+    check_runs(runs, fmu_dir, warn, progress)
+    return runs
+
+
+def _points(path: str | Path, filters: Sequence[str], warn) -> tuple[Campaign, list[RunPoint], list[SystemSpec]]:
+    """The campaign, its selected points, and its system (first) with each tracker they choose."""
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
     if not points:
         raise BadInput(f"{path}: --filter {' '.join(filters)} selects no run")
     base = resolve_roles(load_system(campaign.system))
-    if build:
-        trackers = {p.settings["tracker"].value if "tracker" in p.settings else None: p for p in points}
-        for point in trackers.values():
-            ensure_builtin_fmus(with_tracker_of(base, point), fmu_dir, log=lambda text: print(text, file=sys.stderr))
-    digest = Path(fmu_dir) / "SOURCE_DIGEST"
-    sources = digest.read_text().strip() if digest.exists() else ""
-    runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources)
-    check_runs(runs, fmu_dir, warn)
-    return campaign, runs
+    trackers = {p.settings["tracker"].value if "tracker" in p.settings else None: p for p in points}
+    return campaign, points, [base] + [with_tracker_of(base, point) for point in trackers.values()]
 
 
 def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
@@ -59,10 +72,6 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
         return with_tracker(base, tracker.value)
     except BadInput as error:
         raise BadInput(f"{tracker.where}: {error}") from None
-
-
-def cpu_count() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def default_out(campaign: Campaign) -> Path:
@@ -81,7 +90,8 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     fmu_dir = Path(fmu_dir if fmu_dir is not None else fmu_dir_default()).resolve()
     path = campaign_file(path)
     try:
-        campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn)
+        campaign, runs = prepare(path, fmu_dir=fmu_dir, filters=filters, warn=warn,
+                                 progress=ExpansionProgress(progress_stream))
     finally:
         FmuArchive.clear_cache()
     from forklift_cosim.orchestration.engine.files import OutputLock, output_dir
@@ -108,7 +118,12 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
                     and not timed_out and trace_kept:
                 records[run.id] = record
     todo = [run for run in runs if run.id not in records]
-    workers = workers or cpu_count()
+    if dask is None or dask == "local":  # a remote cluster has its own machines
+        workers, note = worker_count(workers, len(todo), machine_capacity())
+        if note:
+            print(note, file=sys.stderr)
+    else:
+        workers = workers or 1  # unused: the cluster's own workers run the tasks
     print(f"campaign {campaign.name}: {len(runs)} runs, {len(records)} already done, {len(todo)} to run "
           f"on {'Dask ' + dask if dask else f'{workers} local worker(s)'}; output in {out_dir}", file=sys.stderr)
     by_id = {run.id: run for run in runs}
@@ -178,15 +193,27 @@ def _restore_sigterm(previous) -> None:
 
 
 def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn=_warn) -> int:
+    """Print the runs; builds nothing: with FMUs that are missing or stale, the runs are listed
+    from the campaign alone, without their hashes (which need the FMUs' variables and sources)."""
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
+    from forklift_cosim.orchestration.forklift.app import builtin_fmus_ready
 
-    try:
-        _, runs = prepare(path, fmu_dir=Path(fmu_dir or fmu_dir_default()).resolve(), filters=filters, warn=warn)
-    finally:
-        FmuArchive.clear_cache()
-    for run in runs:
-        shown = {k: v for k, v in run.point.labels.items() if k not in ("scenario", "repeat")}
-        print(f"{run.id}  {run.hash[:12]}  {json.dumps(shown, default=str)}")
-    print(f"{len(runs)} runs", file=sys.stderr)
+    fmu_dir = Path(fmu_dir or fmu_dir_default()).resolve()
+    campaign, points, systems = _points(path, filters, warn)
+    if all(builtin_fmus_ready(system, fmu_dir) for system in systems):
+        try:
+            runs = _resolved(campaign, points, systems[0], fmu_dir, warn, ExpansionProgress())
+        finally:
+            FmuArchive.clear_cache()
+        listed = [(run.point, run.hash[:12]) for run in runs]
+    else:
+        print(f"note: the FMUs in {fmu_dir} are missing or not built from the current sources, and --list "
+              f"builds nothing: the runs are listed unchecked and without hashes (forklift-cosim build --out "
+              f"{fmu_dir} builds them)", file=sys.stderr)
+        listed = [(point, "-" * 12) for point in points]
+    for point, digest in listed:
+        shown = {k: v for k, v in point.labels.items() if k not in ("scenario", "repeat")}
+        print(f"{point.id}  {digest}  {json.dumps(shown, default=str)}")
+    print(f"{len(listed)} runs", file=sys.stderr)
     return ExitCode.OK

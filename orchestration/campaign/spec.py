@@ -30,7 +30,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, EventSpec, SystemSpec,
-                                                       parse_event, suggest)
+                                                       parse_event, stop_time_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
@@ -73,6 +73,11 @@ def _number(where: str, value, *, positive=False, non_negative=False):
     return value
 
 
+def _stop_time(where: str, value):
+    stop_time_to_ns(_number(where, value), where)  # > 0, a whole number of ns: as a system file's
+    return value
+
+
 def _string(where: str, value):
     if not isinstance(value, str) or not value:
         raise BadInput(f"{where}: expected a non-empty string, got {value!r}")
@@ -95,7 +100,7 @@ def _scalar(where: str, value):
 
 # Named settings: key -> (checker, what it sets). Each goes to one variable of the system.
 SCALAR_SETTINGS: dict[str, tuple[Callable, str]] = {
-    "stop_time": (lambda w, v: _number(w, v, positive=True), "simulated time [s]"),
+    "stop_time": (lambda w, v: _stop_time(w, v), "simulated time [s]"),
     "tracker": (_tracker, "path tracker: lqr or mppi"),
     "path": (_string, "tracker.path: a built-in path name or a waypoint file"),
     "payload": (lambda w, v: _number(w, v, non_negative=True), "plant.payload_mass input [kg]"),

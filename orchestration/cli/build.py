@@ -15,7 +15,9 @@ def add_build_parser(subparsers) -> argparse.ArgumentParser:
         description="Build the FMUs with pythonfmu (units, min/max and state capabilities in modelDescription.xml).",
         epilog="examples:\n  forklift-cosim build --out build/fmus --if-stale\n"
                "  forklift-cosim build --only PID PathLQR")
-    build.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    build.add_argument("--out", type=Path, help="output directory (default: $FORKLIFT_COSIM_FMU_DIR or this "
+                                                "installation's folder in ~/.cache/forklift-cosim, where run, "
+                                                "campaign and the others look)")
     build.add_argument("--only", nargs="+", metavar="MODEL", help="build only these models, e.g. PID PathLQR")
     build.add_argument("--if-stale", action="store_true",
                        help="do nothing when the FMUs exist and were built from the current sources")
@@ -25,12 +27,16 @@ def add_build_parser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_build(args) -> int:
     from forklift_cosim.fmus.builder import build_all, is_up_to_date
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.files import output_dir
 
-    if args.if_stale and not args.only and is_up_to_date(Path(args.out)):
-        print(f"FMUs in {args.out} are up to date")
+    out = args.out if args.out is not None else fmu_dir_default()
+    if args.if_stale and not args.only and is_up_to_date(out):
+        print(f"FMUs in {out} are up to date")
         return ExitCode.OK
+    output_dir(out, "--out")  # BadInput (exit 2) for a folder it cannot create or write into
     try:
-        build_all(Path(args.out), args.only or None)
+        build_all(out, args.only or None)
     except ValueError as error:  # an unknown model name in --only
         print(f"error: {error}", file=sys.stderr)
         return ExitCode.BAD_INPUT

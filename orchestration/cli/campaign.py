@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES
 
@@ -56,9 +57,7 @@ def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--resume", action="store_true",
                         help="run only the runs without a completed metrics.json of the same hash")
     parser.add_argument("--list", action="store_true", help="print the runs (id, hash, settings) and exit")
-    parser.add_argument("--fmu-dir", type=Path,
-                        help="where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; "
-                             "built if stale)")
+    parser.add_argument("--fmu-dir", type=Path, help=FMU_DIR_HELP)
     parser.set_defaults(handler=cmd_campaign)
     return parser
 

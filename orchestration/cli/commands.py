@@ -26,6 +26,14 @@ examples:
 """
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """A usage error is one line naming the flag (its subcommands' parsers are of this class too),
+    exit 2 like every bad input; the usage is in --help."""
+
+    def error(self, message: str):
+        self.exit(ExitCode.BAD_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.cli.build import add_build_parser
     from forklift_cosim.orchestration.cli.campaign import add_campaign_parser
@@ -34,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.cli.studies import add_studies_parser
     from forklift_cosim.orchestration.cli.trace import add_trace_parser
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="forklift-cosim",
         description="FMI co-simulation of a forklift's motion-control cascade: build the FMUs, run systems "
                     "and campaigns, inspect traces.",

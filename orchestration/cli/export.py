@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import BadInput
 
@@ -32,9 +33,7 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
 
     export.add_argument("--tracker", choices=TRACKER_KEYS, help=f"swap the path tracker ({tracker_names_text()})")
-    export.add_argument("--fmu-dir", type=Path,
-                        help="where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; "
-                             "built if stale)")
+    export.add_argument("--fmu-dir", type=Path, help=FMU_DIR_HELP)
     export.set_defaults(handler=_run_export)
     return export
 

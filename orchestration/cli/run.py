@@ -9,7 +9,8 @@ from pathlib import Path
 
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode, for_status
 
-FMU_DIR_HELP = "where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR or build/fmus; built if stale)"
+FMU_DIR_HELP = ("where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR, else this installation's "
+                "folder in ~/.cache/forklift-cosim, the same from any folder; built if stale)")
 
 
 def _port(text: str) -> int:

@@ -26,11 +26,39 @@ from forklift_cosim.orchestration.engine.values import coerce, start_value
 
 __all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
-DEFAULT_FMU_DIR = Path("build") / "fmus"
+FMU_DIR_VARIABLE = "FORKLIFT_COSIM_FMU_DIR"
 
 
 def fmu_dir_default() -> Path:
-    return Path(os.environ.get("FORKLIFT_COSIM_FMU_DIR", DEFAULT_FMU_DIR))
+    """Where built-in model names find their FMUs: $FORKLIFT_COSIM_FMU_DIR, else a folder of the
+    user's cache for this installation, the same from any working directory (docs/campaigns.md)."""
+    configured = os.environ.get(FMU_DIR_VARIABLE)
+    return Path(configured) if configured else installation_cache() / "fmus"
+
+
+def installation_cache() -> Path:
+    """$XDG_CACHE_HOME (or ~/.cache)/forklift-cosim/<version>-<digest of the package's folder>: one
+    per installed copy (a wheel in a venv, a checkout), so that two never overwrite each other's
+    FMUs, and an upgrade starts afresh. Without a home folder: the temporary folder, per user."""
+    import hashlib
+    from importlib import metadata
+
+    import forklift_cosim
+
+    try:
+        version = metadata.version("forklift-cosim")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    package = str(Path(forklift_cosim.__file__).resolve().parent)
+    key = f"{version}-{hashlib.sha256(package.encode()).hexdigest()[:12]}"
+    cache = os.environ.get("XDG_CACHE_HOME")
+    try:
+        base = Path(cache) if cache and Path(cache).is_absolute() else Path.home() / ".cache"
+    except RuntimeError:  # no home folder to find
+        import tempfile
+
+        base = Path(tempfile.gettempdir()) / f"cache-{os.getuid()}"
+    return base / "forklift-cosim" / key
 
 
 def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> Path:
@@ -82,6 +110,9 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
     """Apply --set overrides to parameters (or input start values) of a system."""
     for text in assignments:
         instance, variable, value = parse_assignment(text)
+        if instance not in system.names:
+            raise BadInput(f"--set {text}: {system.source} has no component '{instance}'"
+                           f"{suggest(instance, system.names)}")
         component = system.component(instance)
         if simulators is not None:
             info = simulators[instance].variable(variable, "--set: ")
@@ -135,8 +166,9 @@ class Execution:
             path = locate_fmu(component, system, self.fmu_dir)
             try:
                 self.simulators[component.name] = simulator_factory(component.name, path)
-            except BadInput as error:
-                raise missing_fmu(component, system, self.fmu_dir, path) or error from None
+            except BadInput as error:  # named by the file and key that chose the FMU
+                raise missing_fmu(component, system, self.fmu_dir, path) or BadInput(
+                    f"{system.source}: components.{component.name}.fmu: {error}") from None
         self._resolve()
 
     def warn(self, message: str) -> None:
@@ -166,16 +198,18 @@ class Execution:
                                f"{_items_text(source, target)}; a connection joins equal types")
         self.parameters: dict[str, dict[str, Any]] = {}
         self.input_starts: dict[str, dict[str, float]] = {}
+        set_texts = dict(system.set_texts)
         for component in system.components:
             simulator = self.simulators[component.name]
             where = f"{system.source}: components.{component.name}"
             params, starts = {}, {}
             for key, value in component.parameters.items():
-                key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
+                given = set_texts.get((component.name, key), value)  # as typed: 1e400, not the inf it reads as
+                key_where = (f"--set {component.name}.{key}={given}" if (component.name, key) in system.overridden
                              else f"{where}.parameters.{key}")
                 info = simulator.variable(key, f"{key_where}: ")
                 if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
-                    value = dict(system.set_texts).get((component.name, key), value)  # --set s=123: the text
+                    value = given  # --set s=123: the text
                 if info.causality == "input" and (component.name, key) in system.overridden:
                     starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
                     continue

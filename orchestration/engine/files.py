@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import errno
 import os
+import tempfile
 from pathlib import Path
 
 from forklift_cosim.orchestration.engine.errors import BadInput
@@ -47,6 +48,10 @@ def output_dir(path: str | Path, flag: str) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise BadInput(f"{flag} {path}: cannot create it: {error.strerror or error}") from None
+    try:  # a folder that exists may still refuse files (read-only, /proc, another user's)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError as error:
+        raise BadInput(f"{flag} {path}: cannot write into it: {error.strerror or error}") from None
     return path
 
 

@@ -144,6 +144,17 @@ def seconds_to_ns(value: float, where: str) -> int:
     return ns
 
 
+def stop_time_to_ns(value: float, where: str) -> int:
+    """A run's stop time in whole nanoseconds: a time in seconds > 0, with one message for 0 and
+    below wherever it is given (a system file, --stop-time, a campaign)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value <= 0:
+        raise BadInput(f"{where}: must be > 0 s, got {value:g}")
+    stop = seconds_to_ns(value, where)
+    if stop == 0:  # below half a nanosecond
+        raise BadInput(f"{where}: must be > 0 s, got {value!r}")
+    return stop
+
+
 def period_from_rate(rate_hz: float, where: str) -> int:
     if not isinstance(rate_hz, (int, float)) or isinstance(rate_hz, bool) or not rate_hz > 0 \
             or not math.isfinite(rate_hz):
@@ -331,9 +342,7 @@ def parse_system(data: dict, source: str = "<string>", base_dir: Path = Path("."
             raise BadInput(f"{source}: order must list every component once; missing {missing}")
         order = tuple(order)
     recording = _parse_recording(data.get("recording", {}), f"{source}: recording")
-    stop = seconds_to_ns(data.get("stop_time", 60.0), f"{source}: stop_time")
-    if stop == 0:
-        raise BadInput(f"{source}: stop_time must be > 0")
+    stop = stop_time_to_ns(data.get("stop_time", 60.0), f"{source}: stop_time")
     name = check_system_name(_expect(data.get("name", Path(source).stem), str, f"{source}: name", "a string"),
                              f"{source}: name")
     return SystemSpec(

@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import RunResult, apply_assignments, fmu_dir_default
 from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
-from forklift_cosim.orchestration.engine.system import SystemSpec, load_toml_system, seconds_to_ns
+from forklift_cosim.orchestration.engine.system import SystemSpec, load_toml_system, stop_time_to_ns
 from forklift_cosim.orchestration.forklift.roles import (MODELS, TRACKER, has_application_components, resolve_roles,
                                                          tracker_model, tracker_names_text)
 from forklift_cosim.orchestration.interop.ssp import load_ssp
@@ -38,11 +38,27 @@ def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
     return load_toml_system(path, builtins={name: _builtin_text(name) for name in BUILTIN_SYSTEMS})
 
 
+def _our_models(system: SystemSpec) -> set[str]:
+    return {c.fmu for c in system.components} & {model.name for model in MODELS}
+
+
+def builtin_fmus_ready(system: SystemSpec, fmu_dir: Path) -> bool:
+    """Whether fmu_dir holds every FMU of ours that `system` needs, built from the current sources
+    (or the system needs none): what ensure_builtin_fmus would leave as it is."""
+    from forklift_cosim.fmus import builder
+
+    ours = _our_models(system)
+    if not ours & {spec.model_name for spec in builder.available_specs()}:
+        return all((Path(fmu_dir) / f"{m}.fmu").exists() for m in ours)
+    return builder.is_up_to_date(fmu_dir)
+
+
 def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], None] = print) -> None:
     """Build our FMUs into fmu_dir when a system needs them and they are missing or stale."""
     from forklift_cosim.fmus import builder  # a build tool; the run itself only talks FMI
+    from forklift_cosim.orchestration.engine.files import output_dir
 
-    ours = {c.fmu for c in system.components} & {model.name for model in MODELS}
+    ours = _our_models(system)
     buildable = {spec.model_name for spec in builder.available_specs()}
     missing = sorted(m for m in ours - buildable if not (Path(fmu_dir) / f"{m}.fmu").exists())
     if missing:
@@ -52,6 +68,7 @@ def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], 
         return
     if builder.is_up_to_date(fmu_dir):
         return
+    output_dir(fmu_dir, "the FMU folder (--fmu-dir, $FORKLIFT_COSIM_FMU_DIR)")
     log(f"building FMUs into {fmu_dir} (sources changed or FMUs missing) ...")
     builder.build_all(fmu_dir, quiet=True)
 
@@ -77,10 +94,7 @@ def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Seque
     system = source if isinstance(source, SystemSpec) else load_system(source or "forklift", step)
     system = with_tracker(system, tracker)
     if stop_time is not None:
-        stop = seconds_to_ns(stop_time, "--stop-time")
-        if stop == 0:
-            raise BadInput("--stop-time must be > 0")
-        system = replace(system, stop_time_ns=stop)
+        system = replace(system, stop_time_ns=stop_time_to_ns(stop_time, "--stop-time"))
     return apply_assignments(system, assignments)
 
 

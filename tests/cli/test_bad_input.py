@@ -103,6 +103,23 @@ CASES = [
     ("export_osp_a_file", GOOD, "export SYS --osp {tmp}/afile", ["--osp", "is a file"]),
     ("trace_plot_txt", None, "trace plot {tmp}/good.mcap --out {tmp}/x.txt", ["--out", "x.txt", ".png"]),
     ("trace_export_no_signals", None, "trace export {tmp}/empty.mcap --csv {tmp}/csv", ["no signals recorded"]),
+    # issue 27's small messages
+    ("fmu_outside_the_folder", replaced('fmu = "TYPES"\nperiod = 0.1\n[components.b]',
+                                        f'fmu = "{"../" * 40}etc/passwd"\nperiod = 0.1\n[components.b]'), "run SYS",
+     ["system.toml: components.a.fmu: /etc/passwd", "not an FMU"]),
+    ("campaign_fmu_outside_the_folder", replaced('fmu = "TYPES"\nperiod = 0.1\n[components.b]',
+                                                 f'fmu = "{"../" * 40}etc/passwd"\nperiod = 0.1\n[components.b]'),
+     "campaign CAMPAIGN --list", ["system.toml: components.a.fmu: /etc/passwd", "not an FMU"]),
+    ("set_unknown_component", GOOD, "run SYS --set noinst.x=1", ["--set noinst.x=1", "no component 'noinst'"]),
+    ("set_overflowing_number", GOOD, "run SYS --set a.r_in=1e400", ["--set a.r_in=1e400:", "finite"]),
+    ("stop_time_zero", replaced("stop_time = 0.3", "stop_time = 0"), "run SYS", ["stop_time: must be > 0 s, got 0"]),
+    ("stop_time_negative", replaced("stop_time = 0.3", "stop_time = -1"), "run SYS",
+     ["stop_time: must be > 0 s, got -1"]),
+    ("stop_time_flag_zero", GOOD, "run SYS --stop-time 0", ["--stop-time: must be > 0 s, got 0"]),
+    ("stop_time_flag_negative", GOOD, "run SYS --stop-time -1", ["--stop-time: must be > 0 s, got -1"]),
+    ("campaign_stop_time_zero", GOOD, "campaign STOP0 --list", ["defaults.stop_time: must be > 0 s, got 0"]),
+    ("build_out_unwritable", None, "build --out /proc/forklift --only PID", ["--out /proc/forklift", "cannot create"]),
+    ("build_out_read_only", None, "build --out /proc/self --only PID", ["--out /proc/self", "cannot write"]),
     ("trace_unknown_signal_tol", None, "trace diff {tmp}/good.mcap {tmp}/good.mcap --signal-tol a.nope=1",
      ["--signal-tol a.nope", "no signal"]),
 ]
@@ -155,13 +172,15 @@ def test_bad_input_ends_in_exit_2_with_a_message_naming_the_key(case, tmp_path, 
     cases = "".join(f'[[scenarios.list]]\nname = "{n}"\n' for n in "xyz")
     (tmp_path / "huge.toml").write_text(CAMPAIGN.replace("SYS", str(system)) + "repeats = 50000\n" + cases)
     (tmp_path / "seeds.toml").write_text(CAMPAIGN.replace("SYS", str(system)) + "repeats = 2\nseed = 2147483647\n")
+    (tmp_path / "stop0.toml").write_text(CAMPAIGN.replace("SYS", str(system)) + "[defaults]\nstop_time = 0\n")
     parent = str(os.getppid())  # a live process that is not us holds these locks
     (tmp_path / "locked.mcap.lock").write_text(parent)
     (tmp_path / "busy").mkdir()
     (tmp_path / "busy" / ".lock").write_text(parent)
     argv = (arguments.replace("SYS", str(system)).replace("FMUS", str(fmu_dir))
             .replace("CAMPAIGN", str(campaign)).replace("HUGE", str(tmp_path / "huge.toml"))
-            .replace("SEEDS", str(tmp_path / "seeds.toml")).replace("{tmp}", str(tmp_path)).split())
+            .replace("SEEDS", str(tmp_path / "seeds.toml")).replace("STOP0", str(tmp_path / "stop0.toml"))
+            .replace("{tmp}", str(tmp_path)).split())
     if argv[0] == "run" and "--out" not in argv and "--no-trace" not in argv:
         argv += ["--out", str(tmp_path / "default.mcap")]
     if argv[0] == "run":
@@ -171,7 +190,8 @@ def test_bad_input_ends_in_exit_2_with_a_message_naming_the_key(case, tmp_path, 
     assert code == 2, (out, err)
     assert "Traceback" not in out + err and "fcs_" not in err   # no temp path in a message
     message = [line for line in err.splitlines() if "error" in line]
-    assert message, err
+    assert len(message) == 1, err
+    assert "=inf" not in err  # a value is named as it was typed
     for word in words:
         assert word in err, (word, err)
 
@@ -186,3 +206,18 @@ def test_a_payload_event_beyond_the_plants_range_is_bad_input(tmp_path, fmu_dir,
     code = main(["run", str(system), "--fmu-dir", str(fmu_dir), "--quiet", "--out", str(tmp_path / "t.mcap")])
     assert code == 2
     assert "events[0].value (plant.payload_mass)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("arguments, words", [
+    ("run --stop-time abc", ["--stop-time", "invalid float value: 'abc'", "forklift-cosim run --help"]),
+    ("campaign", ["campaign", "required: FILE"]),
+    ("campaign smoke --workers 0", ["--workers", ">= 1"]),
+])
+def test_a_usage_error_is_one_line_and_exit_2(arguments, words, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(arguments.split())
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2
+    assert len(err.strip().splitlines()) == 1, err  # not the 7 lines of usage of issue 27
+    for word in words:
+        assert word in err, (word, err)
