@@ -222,14 +222,10 @@ class Resolver:
         return choice.by_role[role]
 
     def _coerce(self, value, info, where: str):
-        try:
-            key = (info, type(value), value)
-            return self._coerced[key]
-        except KeyError:
-            self._coerced[key] = coerced = coerce(value, info, where)  # items, min, max too
-            return coerced
-        except TypeError:  # an unhashable value: not kept
-            return coerce(value, info, where)
+        key = (info, type(value), repr(value))  # repr: -0.0 is not 0.0 (its JSON, so its hash, differs)
+        if key not in self._coerced:
+            self._coerced[key] = coerce(value, info, where)  # items, min, max too
+        return self._coerced[key]
 
     def _assignments(self, point: RunPoint, choice: _TrackerChoice) -> tuple[dict, dict[str, int]]:
         """(instance, variable) -> Value, in the order the settings win, and the periods rates set."""

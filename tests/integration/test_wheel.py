@@ -89,3 +89,4 @@ def test_the_wheel_installs_with_its_dependencies_and_builds_and_runs_outside_th
                             capture_output=True, text=True, timeout=300)
     assert listed.returncode == 0, listed.stderr
     assert "runs" in listed.stderr and listed.stdout.strip()
+    assert not (elsewhere / "build").exists()  # --list builds nothing, and nothing into the working folder

@@ -70,6 +70,13 @@ def test_the_hashes_are_those_of_the_per_run_resolution_and_of_the_declared_desc
     assert [run.hash for run in runs] == [run_hash(describe(run.system, run.point.seed, "digest")) for run in runs]
 
 
+def test_a_value_coerced_once_is_not_taken_for_an_equal_one_of_another_sign(forklift):
+    campaign = parse("[[scenarios]]\nname = 'n'\nx0 = -0.0\n[[scenarios]]\nname = 'p'\nx0 = 0.0")
+    runs = cp.resolve_all(campaign, cp.expand(campaign), fake_variables, forklift)
+    assert [run.hash for run in runs] == [run_hash(describe(run.system, run.point.seed)) for run in runs]
+    assert runs[0].hash != runs[1].hash
+
+
 def test_the_fmus_variables_are_looked_up_once_per_tracker_not_per_run(forklift):
     calls = []
 
