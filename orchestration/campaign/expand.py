@@ -180,7 +180,7 @@ class _TrackerChoice:
 class Resolver:
     """Resolves the points of one campaign against its system, fast enough for 100,000 runs: what
     depends only on a run's tracker is worked out once per tracker, a value once per variable, and
-    a run replaces only the components it changes (a SystemSpec copy per setting cost 0.5 ms a run)."""
+    a run copies only the components it changes, once (benchmarks/campaign_expand.py)."""
 
     def __init__(self, base: SystemSpec, variables: VariableLookup, sources: str = ""):
         self.base = resolve_roles(base)
@@ -278,7 +278,8 @@ class Resolver:
                                f"'{variable}'{suggest(variable, known)}")
             value = self._coerce(setting.value, info, f"{setting.where} ({instance}.{variable})")
             if info.causality not in ("input", "parameter"):
-                raise BadInput(f"{setting.where}: {instance}.{variable} is an {info.causality}, not a parameter or input")
+                raise BadInput(f"{setting.where}: {instance}.{variable} is an {info.causality}, "
+                               f"not a parameter or input")
             kind = "inputs" if info.causality == "input" else "parameters"
             changes.setdefault(instance, {"inputs": {}, "parameters": {}})[kind][variable] = value
         for event in point.events:
@@ -403,7 +404,7 @@ def resolve_all(campaign: Campaign, points: Sequence[RunPoint], variables: Varia
     runs = []
     for done, point in enumerate(points, 1):
         runs.append(resolver.run(point))
-        if progress is not None and done % PROGRESS_EVERY == 0:
+        if progress is not None and done % PROGRESS_EVERY == 0 and done < len(points):
             progress("resolved", done, len(points))
     if progress is not None:
         progress("resolved", len(points), len(points))
@@ -443,7 +444,7 @@ def check_runs(runs: Sequence[Run], fmu_dir: Path, warn: Callable[[str], None],
                 if message not in warned:
                     warned.add(message)
                     warn(message)
-        if progress is not None and done % PROGRESS_EVERY == 0:
+        if progress is not None and done % PROGRESS_EVERY == 0 and done < len(runs):
             progress("checked", done, len(runs))
     if progress is not None:
         progress("checked", len(runs), len(runs))

@@ -134,12 +134,14 @@ def test_expansion_progress_is_silent_when_quick_and_counts_when_slow():
     assert lines[-1].startswith("preparing the campaign: resolved 100000/100000 runs")
 
 
-def test_prepare_reports_both_phases_to_its_progress(fmu_dir, tmp_path):
-    (tmp_path / "c.toml").write_text("[defaults]\nstop_time = 0.5\n[[scenarios]]\nname = 's'\n"
-                                     "grid = {payload = [0, 500, 1000]}\n")
+def test_prepare_reports_both_phases_to_its_progress_once_a_thousand_runs_and_at_the_end(fmu_dir, tmp_path):
+    payloads = ", ".join(str(p) for p in range(2000))
+    (tmp_path / "c.toml").write_text(f"[defaults]\nstop_time = 0.5\n[[scenarios]]\nname = 's'\n"
+                                     f"grid = {{payload = [{payloads}]}}\n")
     seen = []
     cp.prepare(tmp_path / "c.toml", fmu_dir=fmu_dir, build=False, progress=lambda *told: seen.append(told))
-    assert seen == [("resolved", 3, 3), ("checked", 3, 3)]
+    assert seen == [("resolved", 1000, 2000), ("resolved", 2000, 2000), ("checked", 1000, 2000),
+                    ("checked", 2000, 2000)]
 
 
 # --- workers -----------------------------------------------------------------------------------
