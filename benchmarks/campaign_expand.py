@@ -11,7 +11,8 @@ before (issue 27: 2.5 ms a run) against now:
   must be equal (hashes_equal);
 - check: one Execution per run, against one per distinct structure.
 
-Prints one JSON object. Run: .venv/bin/python benchmarks/campaign_expand.py [--runs 10000 100000]
+Prints one JSON object. Run (after `make fmus`; `make bench` runs it too):
+  FORKLIFT_COSIM_FMU_DIR=build/fmus .venv/bin/python benchmarks/campaign_expand.py [--runs 10000 100000]
 """
 
 from __future__ import annotations
