@@ -8,6 +8,7 @@ from pathlib import Path
 
 from forklift_cosim.orchestration.cli.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import BadInput
+from forklift_cosim.orchestration.interop.ssp import ENUMERATION_MODES, ENUMERATIONS_AS_NAMES
 
 
 def add_export_parser(subparsers) -> argparse.ArgumentParser:
@@ -20,12 +21,19 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
                     "is Jacobi stepping: `forklift-cosim run --jacobi` is the run to compare with.",
         epilog="examples:\n  forklift-cosim export --ssp forklift.ssp\n"
                "  forklift-cosim export my_system.toml --osp osp/ --set plant.payload_mass=800\n"
+               "  forklift-cosim export --ssp forklift.ssp --enumerations integers   (for libcosim and Ecos;\n"
+               "    in Ecos: EcosSimulation(...).init(parameter_set=\"initialValues\"))\n"
                "  cosim run osp/OspSystemStructure.xml   (libcosim's command line)")
     export.add_argument("system", nargs="?", help="system file (.toml or .ssp), default: the built-in 'forklift'")
     target = export.add_mutually_exclusive_group(required=True)
     target.add_argument("--ssp", metavar="FILE.ssp", type=Path, help="write an SSP 1.0 archive")
     target.add_argument("--osp", metavar="DIR", type=Path,
                         help="write DIR/OspSystemStructure.xml and copies of the FMUs")
+    export.add_argument("--enumerations", choices=ENUMERATION_MODES, default=ENUMERATIONS_AS_NAMES,
+                        help="SSP: how FMI Enumerations are written: 'names' (SSP 1.0's ssv:Enumeration, the FMUs "
+                             "as built; the default) or 'integers' (FMU copies that declare them as Integers), "
+                             "which libcosim and Ecos need: both ignore Enumeration variables. --osp always "
+                             "writes integers")
     export.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                         help="set a parameter or an input's start value; repeatable")
     export.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
@@ -57,7 +65,7 @@ def _run_export(args) -> int:
         output_file(args.ssp, "--ssp")
         if args.ssp.suffix.lower() != ".ssp":
             raise BadInput(f"--ssp {args.ssp}: the file name must end in .ssp")
-        written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn)
+        written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn, enumerations=args.enumerations)
     else:
         from forklift_cosim.orchestration.interop.osp import export_osp
 

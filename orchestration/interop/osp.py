@@ -3,18 +3,20 @@
 The file follows the OspSystemStructure.xsd that libcosim 0.11 validates against (version 0.1):
 a BaseStepSize (the gcd of the periods), one Simulator per instance with its stepSize (its
 period) and InitialValues (parameter values and input start values), and one
-VariableConnection per connection, output first. libcosim's fixed-step algorithm gives each
+VariableConnection per connection, output first. OSP has no Enumeration type and libcosim ignores
+FMI Enumerations, so the FMUs are written as copies that declare them as Integers
+(ssp.integer_enumerations) and their InitialValues are Integers. libcosim's fixed-step algorithm gives each
 simulator the decimation factor stepSize / BaseStepSize, so the system runs multi-rate.
 """
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 from typing import Callable
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.interop.ssp import plan_export, seconds_text, value_text, xml_bytes
+from forklift_cosim.orchestration.interop.ssp import (ENUMERATIONS_AS_INTEGERS, plan_export, seconds_text, value_text,
+                                                      write_fmu, xml_bytes)
 from forklift_cosim.orchestration.engine.system import SystemSpec
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
@@ -31,7 +33,8 @@ def export_osp(system: SystemSpec, out_dir: str | Path, *, fmu_dir: Path | None 
                warn: Callable[[str], None] = lambda message: None) -> Path:
     """Write out_dir/OspSystemStructure.xml with copies of the FMUs; return the XML file's path."""
     out_dir = Path(out_dir)
-    plan = plan_export(system, fmu_dir, warn)
+    # OSP has no Enumeration type and libcosim ignores FMI Enumerations: the FMU copies declare them as Integers
+    plan = plan_export(system, fmu_dir, warn, enumerations=ENUMERATIONS_AS_INTEGERS)
     # ElementTree cannot write a default namespace with unqualified attributes; declared by hand
     root = ET.Element("OspSystemStructure", {"xmlns": OSP_NS, "version": "0.1"})
     _sub(root, "StartTime", "0.0")
@@ -45,7 +48,6 @@ def export_osp(system: SystemSpec, out_dir: str | Path, *, fmu_dir: Path | None 
         if component.values:
             initial_values = _sub(simulator, "InitialValues")
             for variable, fmi_type, value, _ in component.values:
-                fmi_type = "Integer" if fmi_type == "Enumeration" else fmi_type  # OSP: an Enumeration's value
                 initial_value = _sub(initial_values, "InitialValue", variable=variable)
                 _sub(initial_value, fmi_type, value=value_text(fmi_type, value))
     if system.connections:
@@ -57,8 +59,8 @@ def export_osp(system: SystemSpec, out_dir: str | Path, *, fmu_dir: Path | None 
             _sub(variable_connection, "Variable", simulator=connection.target, name=connection.target_var,
                  causality="input")
     out_dir.mkdir(parents=True, exist_ok=True)
-    for file_name, path in plan.fmu_sources.items():
-        shutil.copyfile(path, out_dir / file_name)
+    for file_name in plan.fmu_sources:
+        (out_dir / file_name).write_bytes(write_fmu(plan, file_name))
     target = out_dir / OSP_FILE
     target.write_bytes(xml_bytes(root))
     return target

@@ -6,6 +6,12 @@ Export (`export_ssp`, command `forklift-cosim export SYSTEM --ssp FILE.ssp`) wri
 - resources/<Model>.fmu, each FMU once, however many instances use it;
 - resources/<instance>.ssv: the instance's parameter values and the start values of its inputs,
   bound with ssd:ParameterBinding (libcosim's ssp_loader applies bindings to parameters and inputs);
+  every one is a part of the one parameter set PARAMETER_SET_NAME, which is how Ecos reads bindings:
+  it applies none unless told, then all parts of the set named in init(parameter_set=...);
+- FMI Enumerations (`enumerations`): as the FMUs declare them, SSP 1.0's ssc:Enumeration connectors
+  and ssv:Enumeration item names, for tools that read them (ours, fmpy, OMSimulator); or, for
+  libcosim and Ecos, which ignore Enumeration variables (and Ecos refuses an ssv:Enumeration),
+  as Integers, in FMU copies whose modelDescription declares them so (`integer_enumerations`);
 - the OSP annotations libcosim reads: osp:StepSizeHint (the instance's period) on each component,
   and osp:FixedStepAlgorithm baseStepSize (the gcd of the periods) on the DefaultExperiment.
 
@@ -28,7 +34,7 @@ import re
 import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import reduce
 from pathlib import Path, PurePosixPath
 from typing import Any, Callable, Sequence
@@ -58,6 +64,15 @@ SSD_NAME = "SystemStructure.ssd"
 CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
 VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+# Every component's .ssv is one part of this parameter set: Ecos applies the bindings only as a named
+# set, through init(parameter_set=PARAMETER_SET_NAME), and collects it from all components by name.
+PARAMETER_SET_NAME = "initialValues"
+# How an export writes FMI Enumerations (`export --enumerations`): as the FMUs declare them (SSP 1.0
+# ssc:Enumeration connectors, ssv:Enumeration item names), or as Integers in FMU copies that declare
+# them so, for the tools that ignore Enumerations (libcosim, Ecos).
+ENUMERATIONS_AS_NAMES = "names"
+ENUMERATIONS_AS_INTEGERS = "integers"
+ENUMERATION_MODES = (ENUMERATIONS_AS_NAMES, ENUMERATIONS_AS_INTEGERS)
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -148,11 +163,20 @@ class ExportPlan:
     fmu_sources: dict[str, Path]  # file name in the export -> FMU file
     unit_definitions: dict[str, Any]  # unit name -> fmpy Unit, from all the FMUs
     base_step_ns: int
+    retyped: frozenset[str] = frozenset()  # file names of the FMUs written as `integer_enumerations` copies
 
 
 def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
-                warn: Callable[[str], None] = lambda message: None) -> ExportPlan:
-    """Check the system against its FMUs exactly as `run` does, and collect what the files need."""
+                warn: Callable[[str], None] = lambda message: None, *,
+                enumerations: str = ENUMERATIONS_AS_NAMES) -> ExportPlan:
+    """Check the system against its FMUs exactly as `run` does, and collect what the files need.
+
+    enumerations: ENUMERATIONS_AS_NAMES keeps each FMI Enumeration as the FMU declares it;
+    ENUMERATIONS_AS_INTEGERS plans FMU copies that declare them as Integers (`integer_enumerations`).
+    """
+    if enumerations not in ENUMERATION_MODES:
+        raise ValueError(f"enumerations must be one of {', '.join(ENUMERATION_MODES)}, got {enumerations!r}")
+    as_integers = enumerations == ENUMERATIONS_AS_INTEGERS
     from forklift_cosim.orchestration.engine.execution import Execution
     from forklift_cosim.orchestration.engine.simulators import FmiSimulator
 
@@ -167,6 +191,7 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
     fmu_files: dict[Path, str] = {}
     components: list[ExportedComponent] = []
     units: dict[str, Any] = {}  # unit name -> fmpy's unit definition
+    retyped: set[str] = set()
     for component in system.components:
         simulator = execution.simulators[component.name]
         if not isinstance(simulator, FmiSimulator):
@@ -179,21 +204,79 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
         values = []
         for name, value in execution.parameters[component.name].items():
             info = simulator.variables[name]
-            if info.type == "Enumeration":
-                # libcosim ignores FMI Enumerations (libcosim issue #246) and refuses a value for one: the
-                # FMU's own start needs none; any other value is written, with a warning.
+            if info.type == "Enumeration" and not as_integers:
+                # libcosim and Ecos ignore FMI Enumerations and refuse a value for one: the FMU's own
+                # start needs none; any other value is written, with a warning.
                 if value == start_value(info):
                     continue
                 warn(f"{system.source}: {component.name}.{name} = {dict((v, n) for n, v in info.items)[value]!r} "
-                     "is an FMI Enumeration, which libcosim ignores: a system file that sets one to other than "
-                     "its default runs in other SSP/OSP tools, not in libcosim")
+                     "is an FMI Enumeration, which libcosim and Ecos ignore: this export runs in other SSP tools; "
+                     f"for libcosim and Ecos export with --enumerations {ENUMERATIONS_AS_INTEGERS}")
             values.append((name, info.type, value, info.items))
         values += [(name, simulator.variables[name].type, value, simulator.variables[name].items)
                    for name, value in execution.input_starts[component.name].items()]
+        variables = dict(simulator.variables)
+        if as_integers and any(v.type == "Enumeration" for v in variables.values()):
+            retyped.add(fmu_files[archive.path])
+            variables = {name: _as_integer(info) for name, info in variables.items()}
+            values = [(name, "Integer" if fmi_type == "Enumeration" else fmi_type, value, items)
+                      for name, fmi_type, value, items in values]
         components.append(ExportedComponent(component.name, component.period_ns, fmu_files[archive.path],
-                                            dict(simulator.variables), tuple(values)))
+                                            variables, tuple(values)))
     return ExportPlan(system, tuple(components), {name: path for path, name in fmu_files.items()}, units,
-                      reduce(math.gcd, (c.period_ns for c in components)))
+                      reduce(math.gcd, (c.period_ns for c in components)), frozenset(retyped))
+
+
+def _as_integer(info):
+    """An Enumeration's VariableInfo as the Integer an `integer_enumerations` FMU copy declares."""
+    if info.type != "Enumeration":
+        return info
+    return replace(info, type="Integer", declared_type="")
+
+
+def integer_enumerations(fmu: Path) -> bytes:
+    """A copy of an FMU whose modelDescription declares each Enumeration variable as an Integer.
+
+    For tools that ignore FMI Enumerations (libcosim, Ecos): FMI 2.0 sets and gets both through
+    fmi2SetInteger/fmi2GetInteger with the same value reference, so the binary is untouched; the
+    Integer keeps the start, gets the items' range as min and max, and its description lists the
+    items ("1 = kinematic, 2 = dynamic"). Variable order (ModelStructure's indices) is kept.
+    """
+    import io
+
+    with zipfile.ZipFile(fmu) as source:
+        description = ET.fromstring(source.read("modelDescription.xml"))
+        items_of = {simple.get("name"): [(item.get("name"), int(item.get("value")))
+                                         for item in simple.iterfind("Enumeration/Item")]
+                    for simple in description.iterfind("TypeDefinitions/SimpleType")}
+        for variable in description.iterfind("ModelVariables/ScalarVariable"):
+            typed = variable.find("Enumeration")
+            if typed is None:
+                continue
+            items = items_of.get(typed.get("declaredType"), [])
+            attributes = {key: typed.get(key) for key in ("start", "min", "max") if typed.get(key) is not None}
+            if items:
+                attributes.setdefault("min", str(min(value for _, value in items)))
+                attributes.setdefault("max", str(max(value for _, value in items)))
+                listed = ", ".join(f"{value} = {name}" for name, value in items)
+                variable.set("description", f"{variable.get('description') or variable.get('name')} ({listed})")
+            replacement = ET.Element("Integer", attributes)
+            replacement.tail = typed.tail
+            variable[list(variable).index(typed)] = replacement
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as copy:
+            for entry in source.infolist():
+                data = source.read(entry)
+                if entry.filename == "modelDescription.xml":
+                    data = ET.tostring(description, encoding="UTF-8", xml_declaration=True)
+                copy.writestr(entry, data, compress_type=zipfile.ZIP_DEFLATED)
+    return buffer.getvalue()
+
+
+def write_fmu(plan: ExportPlan, file_name: str) -> bytes:
+    """The bytes of an FMU of the export: its file as built, or its Integer-enumerations copy."""
+    path = plan.fmu_sources[file_name]
+    return integer_enumerations(path) if file_name in plan.retyped else path.read_bytes()
 
 
 def enumeration_name(component: ExportedComponent, variable) -> str:
@@ -320,10 +403,14 @@ def system_structure(plan: ExportPlan) -> ET.Element:
 
 
 def export_ssp(system: SystemSpec, out: str | Path, *, fmu_dir: Path | None = None,
-               warn: Callable[[str], None] = lambda message: None) -> Path:
-    """Write `system` as an SSP 1.0 archive at `out`; return its path."""
+               warn: Callable[[str], None] = lambda message: None,
+               enumerations: str = ENUMERATIONS_AS_NAMES) -> Path:
+    """Write `system` as an SSP 1.0 archive at `out`; return its path.
+
+    enumerations: ENUMERATIONS_AS_INTEGERS for libcosim and Ecos (see `integer_enumerations`).
+    """
     out = Path(out)
-    plan = plan_export(system, fmu_dir, warn)
+    plan = plan_export(system, fmu_dir, warn, enumerations=enumerations)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -331,9 +418,10 @@ def export_ssp(system: SystemSpec, out: str | Path, *, fmu_dir: Path | None = No
         for component in plan.components:
             if component.values:
                 archive.writestr(f"resources/{component.name}.ssv",
-                                 xml_bytes(_parameter_set(component.name, component.values)))
-        for file_name, path in plan.fmu_sources.items():
-            archive.write(path, f"resources/{file_name}", compress_type=zipfile.ZIP_STORED)  # already a zip
+                                 xml_bytes(_parameter_set(PARAMETER_SET_NAME, component.values)))
+        for file_name in plan.fmu_sources:
+            archive.writestr(f"resources/{file_name}", write_fmu(plan, file_name),
+                             compress_type=zipfile.ZIP_STORED)  # already a zip
     partial.replace(out)
     return out
 

@@ -79,11 +79,12 @@ def worst(a, b) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def system():
-    # The kinematic plant: libcosim ignores FMI Enumerations (libcosim issue #246), so it cannot be given
-    # model = "dynamic"; the export leaves out Enumerations at their default (the kinematic model).
+    # The dynamic plant (the system's model = "dynamic", not the FMU's start): libcosim ignores FMI
+    # Enumerations, so the export's FMU copies declare them as Integers, which libcosim sets.
     system = prepare_system("forklift", stop_time=STOP_S,
                             assignments=["tracker.path=s_curve", "plant.y0=0.3", "plant.yaw0=0.1",
-                                         "tracker.steer_share_max=0", "plant.model=kinematic"])  # uncapped
+                                         "tracker.steer_share_max=0"])  # uncapped
+    assert system.component("plant").parameters["model"] == "dynamic"
     # an input start value that changes the run: libcosim must apply it (osp InitialValue, ssv binding)
     return system.with_component("plant", inputs={**system.component("plant").inputs, "payload_mass": 800.0})
 
@@ -95,6 +96,9 @@ def ours_jacobi(system, fmu_dir):
     # the steer swings to (dynamic plant, 330 N m scrub: within 0.5 % of) its 1.2 rad stop: a hard case
     assert max(abs(r[4]) for r in rows) > 0.99 * 1.2
     assert rows[-1][0] > 0.3  # and the truck drives
+    # model = "dynamic" matters, so libcosim's equal run had it (an Integer in the export's FMU copy)
+    kinematic = system.with_component("plant", parameters={**system.component("plant").parameters, "model": "kinematic"})
+    assert max(abs(a[1] - b[1]) for a, b in zip(ours(kinematic, fmu_dir=fmu_dir), rows)) > 1e-3
     return rows
 
 
@@ -104,7 +108,7 @@ def test_osp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir
 
 
 def test_ssp_export_runs_in_libcosim_bit_for_bit_like_our_jacobi(system, fmu_dir, tmp_path, ours_jacobi):
-    ssp = export_ssp(system, tmp_path / "forklift.ssp", fmu_dir=fmu_dir)
+    ssp = export_ssp(system, tmp_path / "forklift.ssp", fmu_dir=fmu_dir, enumerations="integers")
     # no step size given: libcosim takes the osp:FixedStepAlgorithm and osp:StepSizeHint annotations
     assert in_libcosim(CosimExecution.from_ssp_file(str(ssp))) == ours_jacobi
 

@@ -1,0 +1,105 @@
+"""The SSP export runs in Ecos (ecospy 0.7.2) like our Jacobi run of the same system at the same step sizes.
+
+Ecos (the C++ engine from PythonFMU's author) reads SSP its own way: it ignores FMI Enumerations
+and refuses an ssv:Enumeration, so the export for it is `--enumerations integers`; and it applies
+parameter bindings only as one named set, at init(parameter_set=...), which every component's .ssv
+of our export is a part of (ssp.PARAMETER_SET_NAME). The scenario is test_libcosim's (dynamic plant,
+800 kg payload, the steer loop saturating at 1.2 rad), sampled at the tracker's 20 ms.
+
+- One step size for all (every component at the 0.1 ms base step): Ecos steps Jacobi like ours, but
+  its clock is a double that adds the step (t = 0.0199999... after 200 steps) where ours passes
+  integer nanoseconds as doubles; measured, the runs agree to 9e-9 (m, rad, m/s) over 1.5 s.
+- Multi-rate (the system's own periods) is another algorithm in Ecos: a component that steps every
+  N base steps (the tracker, 200) publishes the outputs of its step [t, t+H] after the first base
+  step, at t + 0.1 ms, where ours and libcosim publish them at t + H. The tracker's speed reference
+  reaches the speed loop 15 ms earlier, and the trajectories differ by millimetres (measured: x 5 mm,
+  steer angle 0.06 rad over 1.5 s). Not a reading of the SSP: the same file, other stepping.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+if importlib.util.find_spec("ecospy") is None:  # found, not imported: it is loaded in ecos_runner's process only
+    pytest.skip("ecospy is not installed (the interop extra)", allow_module_level=True)
+
+from forklift_cosim.orchestration.forklift.app import prepare_system  # noqa: E402
+from forklift_cosim.orchestration.interop.ssp import PARAMETER_SET_NAME, export_ssp  # noqa: E402
+from test_libcosim import BASE_NS, SAMPLE_NS, SAMPLED, STOP_S, ours  # noqa: E402
+
+RUNNER = Path(__file__).with_name("ecos_runner.py")
+SAMPLES = round(STOP_S * 1e9) // SAMPLE_NS
+SINGLE_RATE_WORST = 1e-7  # |Ecos - ours| of x, y [m], yaw [rad], v [m/s], steer angle [rad]; measured 9e-9
+
+
+def in_ecos(ssp: Path, parameter_set: str = PARAMETER_SET_NAME) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(RUNNER), str(ssp), repr(BASE_NS / 1e9), str(SAMPLE_NS // BASE_NS), str(SAMPLES),
+         parameter_set, *(f"plant::{name}" for name in SAMPLED)],
+        capture_output=True, text=True, timeout=300)
+
+
+def worst(a, b) -> dict[str, float]:
+    assert len(a) == len(b) == SAMPLES
+    return {name: max(abs(ra[i] - rb[i]) for ra, rb in zip(a, b)) for i, name in enumerate(SAMPLED)}
+
+
+def ecos_rows(ssp: Path, parameter_set: str = PARAMETER_SET_NAME) -> list[list[float]]:
+    ran = in_ecos(ssp, parameter_set)
+    assert ran.returncode == 0, ran.stderr
+    return json.loads(ran.stdout)["rows"]
+
+
+@pytest.fixture(scope="module")
+def system():
+    system = prepare_system("forklift", stop_time=STOP_S,
+                            assignments=["tracker.path=s_curve", "plant.y0=0.3", "plant.yaw0=0.1",
+                                         "tracker.steer_share_max=0"])
+    assert system.component("plant").parameters["model"] == "dynamic"  # an Enumeration off its FMU's start
+    return system.with_component("plant", inputs={**system.component("plant").inputs, "payload_mass": 800.0})
+
+
+@pytest.fixture(scope="module")
+def ecos_ssp(system, fmu_dir, tmp_path_factory) -> Path:
+    return export_ssp(system, tmp_path_factory.mktemp("ecos") / "forklift.ssp", fmu_dir=fmu_dir,
+                      enumerations="integers")
+
+
+def test_single_rate_ssp_export_runs_in_ecos_like_our_jacobi(system, fmu_dir, tmp_path):
+    for component in system.components:
+        system = system.with_component(component.name, period_ns=BASE_NS)
+    ssp = export_ssp(system, tmp_path / "single_rate.ssp", fmu_dir=fmu_dir, enumerations="integers")
+    here = ours(system, fmu_dir=fmu_dir)
+    assert max(worst(ecos_rows(ssp), here).values()) < SINGLE_RATE_WORST
+    assert here[-1][0] > 0.3 and max(abs(r[4]) for r in here) > 0.99 * 1.2  # it drives; the steer saturates
+
+
+def test_multi_rate_ssp_export_runs_in_ecos_with_every_binding(system, fmu_dir, ecos_ssp):
+    theirs = ecos_rows(ecos_ssp)
+    differences = worst(theirs, ours(system, fmu_dir=fmu_dir))
+    # Ecos publishes a slow component's step early (module docstring): millimetres, not the 0.48 m of a
+    # run without the bindings (next test) nor the other way the FMUs' defaults drive
+    assert differences["x"] < 0.01 and differences["y"] < 0.01, differences
+    plain = prepare_system("forklift", stop_time=STOP_S, assignments=["tracker.path=s_curve", "plant.y0=0.3",
+                                                                      "plant.yaw0=0.1", "tracker.steer_share_max=0",
+                                                                      "plant.model=kinematic"])
+    assert worst(ours(plain, fmu_dir=fmu_dir), theirs)["y"] > 0.02
+
+
+def test_ecos_without_the_parameter_set_runs_another_system(ecos_ssp, fmu_dir, system):
+    # what the issue measured: Ecos applies no binding unless init names the set; then kp = 1 and the truck creeps
+    theirs = ecos_rows(ecos_ssp, parameter_set="")
+    assert abs(theirs[-1][0] - ours(system, fmu_dir=fmu_dir)[-1][0]) > 0.1
+
+
+def test_ecos_refuses_the_standard_enumeration_export_with_its_message(system, fmu_dir, tmp_path):
+    # SSP 1.0's ssv:Enumeration (the default export, model = "dynamic"): Ecos says so, without a crash
+    ssp = export_ssp(system, tmp_path / "names.ssp", fmu_dir=fmu_dir)
+    ran = in_ecos(ssp)
+    assert ran.returncode == 1 and "ecos: Unknown XML node in ssv:Parameter" in ran.stderr, (ran.returncode, ran.stderr)
