@@ -8,7 +8,7 @@ from pathlib import Path
 
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import BadInput
-from forklift_cosim.orchestration.interop.ssp import ENUMERATION_MODES, ENUMERATIONS_AS_NAMES
+from forklift_cosim.orchestration.interop.ssp_export import ENUMERATION_MODES, ENUMERATIONS_AS_INTEGERS, ENUMERATIONS_AS_NAMES
 
 
 def add_export_parser(subparsers) -> argparse.ArgumentParser:
@@ -29,11 +29,11 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
     target.add_argument("--ssp", metavar="FILE.ssp", type=Path, help="write an SSP 1.0 archive")
     target.add_argument("--osp", metavar="DIR", type=Path,
                         help="write DIR/OspSystemStructure.xml and copies of the FMUs")
-    export.add_argument("--enumerations", choices=ENUMERATION_MODES, default=ENUMERATIONS_AS_NAMES,
+    export.add_argument("--enumerations", choices=ENUMERATION_MODES,
                         help="SSP: how FMI Enumerations are written: 'names' (SSP 1.0's ssv:Enumeration, the FMUs "
                              "as built; the default) or 'integers' (FMU copies that declare them as Integers), "
-                             "which libcosim and Ecos need: both ignore Enumeration variables. --osp always "
-                             "writes integers")
+                             "which libcosim and Ecos need: both ignore Enumeration variables (docs/interop.md). "
+                             "--osp always writes integers")
     export.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                         help="set a parameter or an input's start value; repeatable")
     export.add_argument("--stop-time", type=float, metavar="S", help="simulated seconds (default: the system's)")
@@ -50,7 +50,7 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
 def _run_export(args) -> int:
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
     from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus, prepare_system
-    from forklift_cosim.orchestration.interop.ssp import export_ssp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
 
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)
@@ -65,10 +65,14 @@ def _run_export(args) -> int:
         output_file(args.ssp, "--ssp")
         if args.ssp.suffix.lower() != ".ssp":
             raise BadInput(f"--ssp {args.ssp}: the file name must end in .ssp")
-        written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn, enumerations=args.enumerations)
+        written = export_ssp(system, args.ssp, fmu_dir=fmu_dir, warn=warn,
+                             enumerations=args.enumerations or ENUMERATIONS_AS_NAMES)
     else:
         from forklift_cosim.orchestration.interop.osp import export_osp
 
+        if args.enumerations not in (None, ENUMERATIONS_AS_INTEGERS):
+            raise BadInput(f"--enumerations {args.enumerations}: OSP has no Enumeration type; --osp writes them "
+                           f"as Integers (--enumerations {ENUMERATIONS_AS_INTEGERS}, the default for --osp)")
         output_dir(args.osp, "--osp")
         written = export_osp(system, args.osp, fmu_dir=fmu_dir, warn=warn)
     print(f"wrote {written}")

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Callable
 from xml.etree import ElementTree as ET
 
-from forklift_cosim.orchestration.interop.ssp import (ENUMERATIONS_AS_INTEGERS, plan_export, seconds_text, value_text,
-                                                      write_fmu, xml_bytes)
+from forklift_cosim.orchestration.interop.ssp import seconds_text, value_text
+from forklift_cosim.orchestration.interop.ssp_export import ENUMERATIONS_AS_INTEGERS, plan_export, write_fmu, xml_bytes
 from forklift_cosim.orchestration.engine.system import SystemSpec
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"

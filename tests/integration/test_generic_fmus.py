@@ -232,7 +232,8 @@ def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder
 def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
     from fmpy.ssp.ssd import read_ssd
 
-    from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp
+    from forklift_cosim.orchestration.interop.ssp import load_ssp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
 
     path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
     system = load_toml_system(path)

@@ -15,10 +15,12 @@ import json
 import os
 import sys
 
+TBB_LIBRARY = "libtbb.so.12"  # what ecospy's libecosc.so is linked against
+
 
 def main(argv: list[str]) -> int:
     ssp, base_step, per_sample, samples, parameter_set, *identifiers = argv
-    ctypes.CDLL(os.path.join(sys.prefix, "lib", "libtbb.so.12"), mode=ctypes.RTLD_GLOBAL)
+    ctypes.CDLL(os.path.join(sys.prefix, "lib", TBB_LIBRARY), mode=ctypes.RTLD_GLOBAL)
     from ecospy import EcosLib, EcosSimulation
 
     EcosLib.set_log_level("warn")

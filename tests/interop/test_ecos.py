@@ -26,11 +26,16 @@ from pathlib import Path
 
 import pytest
 
+from ecos_runner import TBB_LIBRARY
+
 if importlib.util.find_spec("ecospy") is None:  # found, not imported: it is loaded in ecos_runner's process only
     pytest.skip("ecospy is not installed (the interop extra)", allow_module_level=True)
+if not (Path(sys.prefix) / "lib" / TBB_LIBRARY).is_file():
+    pytest.skip(f"ecospy needs {TBB_LIBRARY} from the tbb wheel (the interop extra), not in {sys.prefix}/lib",
+                allow_module_level=True)
 
 from forklift_cosim.orchestration.forklift.app import prepare_system  # noqa: E402
-from forklift_cosim.orchestration.interop.ssp import PARAMETER_SET_NAME, export_ssp  # noqa: E402
+from forklift_cosim.orchestration.interop.ssp_export import PARAMETER_SET_NAME, export_ssp  # noqa: E402
 from test_libcosim import BASE_NS, SAMPLE_NS, SAMPLED, STOP_S, ours  # noqa: E402
 
 RUNNER = Path(__file__).with_name("ecos_runner.py")
@@ -80,9 +85,15 @@ def test_single_rate_ssp_export_runs_in_ecos_like_our_jacobi(system, fmu_dir, tm
     assert here[-1][0] > 0.3 and max(abs(r[4]) for r in here) > 0.99 * 1.2  # it drives; the steer saturates
 
 
-def test_multi_rate_ssp_export_runs_in_ecos_with_every_binding(system, fmu_dir, ecos_ssp):
+@pytest.fixture(scope="module")
+def ours_multi_rate(system, fmu_dir):
+    return ours(system, fmu_dir=fmu_dir)
+
+
+@pytest.mark.slow  # ~25 s: Ecos and ours at the system's periods; the single-rate test is the default suite's
+def test_multi_rate_ssp_export_runs_in_ecos_with_every_binding(fmu_dir, ecos_ssp, ours_multi_rate):
     theirs = ecos_rows(ecos_ssp)
-    differences = worst(theirs, ours(system, fmu_dir=fmu_dir))
+    differences = worst(theirs, ours_multi_rate)
     # Ecos publishes a slow component's step early (module docstring): millimetres, not the 0.48 m of a
     # run without the bindings (next test) nor the other way the FMUs' defaults drive
     assert differences["x"] < 0.01 and differences["y"] < 0.01, differences
@@ -92,10 +103,11 @@ def test_multi_rate_ssp_export_runs_in_ecos_with_every_binding(system, fmu_dir, 
     assert worst(ours(plain, fmu_dir=fmu_dir), theirs)["y"] > 0.02
 
 
-def test_ecos_without_the_parameter_set_runs_another_system(ecos_ssp, fmu_dir, system):
+@pytest.mark.slow  # ~25 s, like the test above
+def test_ecos_without_the_parameter_set_runs_another_system(ecos_ssp, ours_multi_rate):
     # what the issue measured: Ecos applies no binding unless init names the set; then kp = 1 and the truck creeps
     theirs = ecos_rows(ecos_ssp, parameter_set="")
-    assert abs(theirs[-1][0] - ours(system, fmu_dir=fmu_dir)[-1][0]) > 0.1
+    assert abs(theirs[-1][0] - ours_multi_rate[-1][0]) > 0.1
 
 
 def test_ecos_refuses_the_standard_enumeration_export_with_its_message(system, fmu_dir, tmp_path):

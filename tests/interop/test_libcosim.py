@@ -30,7 +30,8 @@ from forklift_cosim.orchestration.engine.execution import Execution  # noqa: E40
 from forklift_cosim.orchestration.engine.observer import Observer  # noqa: E402
 from forklift_cosim.orchestration.interop.osp import export_osp  # noqa: E402
 from forklift_cosim.orchestration.forklift.app import prepare_system  # noqa: E402
-from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp  # noqa: E402
+from forklift_cosim.orchestration.interop.ssp import load_ssp  # noqa: E402
+from forklift_cosim.orchestration.interop.ssp_export import export_ssp  # noqa: E402
 
 SAMPLED = ("x", "y", "yaw", "v", "steer_angle")
 STOP_S = 1.5
