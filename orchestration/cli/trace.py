@@ -9,7 +9,8 @@ from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
 from forklift_cosim.orchestration.trace.plots import plot as plot_signals, plot_path
-from forklift_cosim.orchestration.trace.reader import Trace, diff, export, info_text
+from forklift_cosim.orchestration.trace.compare import diff
+from forklift_cosim.orchestration.trace.reader import Trace, export, info_text
 
 _TRACE_EXAMPLES = """\
 examples:

@@ -208,6 +208,12 @@ class Trace:
         """Variable name -> unit ('' when none), from the channel's schema."""
         return {name: spec.get("unit", "") for name, spec in self._signal_properties(component).items()}
 
+    def types(self, component: str) -> dict[str, str]:
+        """Variable name -> FMI type (Real, Integer, Boolean, String, Enumeration), from the channel's schema
+        (its "fmi_type"; for a trace written without one, from the JSON type)."""
+        return {name: spec.get("fmi_type") or _FMI_TYPE_OF_JSON.get(spec.get("type", ""), "Real")
+                for name, spec in self._signal_properties(component).items()}
+
     def _rows(self, components: Iterable[str]) -> Iterator[tuple[str, list]]:
         """(component, row of values in variables() order, None where missing) for every message."""
         keys = {SIGNALS_TOPIC_PREFIX + c: (c, tuple(self.variables(c))) for c in components}
@@ -219,19 +225,20 @@ class Trace:
             yield component, list(values.values()) if tuple(values) == names else [values.get(n) for n in names]
 
     def iter_signals(self, component: str, chunk_size: int = DEFAULT_CHUNK_ROWS) -> Iterator[dict]:
-        """Yield {variable: float64 array} blocks of at most `chunk_size` steps each, in file order."""
-        names = self.variables(component)
+        """Yield {variable: array} blocks of at most `chunk_size` steps each, in file order (see signals())."""
+        names, types = self.variables(component), self.types(component)
         rows = []
         for _, row in self._rows([component]):
             rows.append(row)
             if len(rows) == chunk_size:
-                yield _columns(names, rows)
+                yield _columns(names, rows, types)
                 rows = []
         if rows:
-            yield _columns(names, rows)
+            yield _columns(names, rows, types)
 
     def signals(self, component: str) -> dict:
-        """{variable: float64 array} of the whole run, "t" in s; null (non-finite) values are NaN."""
+        """{variable: array} of the whole run, "t" in s: float64 (null, a non-finite Real, is NaN; Integers,
+        Enumerations and Booleans as their numbers), and an object array of str for a String."""
         return self.all_signals([component])[component]
 
     def all_signals(self, components: Iterable[str] | None = None) -> dict[str, dict]:
@@ -240,7 +247,7 @@ class Trace:
         rows: dict[str, list] = {c: [] for c in components}
         for component, row in self._rows(components):
             rows[component].append(row)
-        return {c: _time_ordered(_columns(self.variables(c), rows[c])) for c in components}
+        return {c: _time_ordered(_columns(self.variables(c), rows[c], self.types(c))) for c in components}
 
     def dataframe(self, component: str):
         """The component's signals as a pandas DataFrame with a "t" column [s]."""
@@ -302,21 +309,35 @@ class Trace:
         }
 
 
-def _columns(names: list[str], rows: list[list]) -> dict:
+_FMI_TYPE_OF_JSON = {"number": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}
+
+
+def _columns(names: list[str], rows: list[list], types: dict[str, str] | None = None) -> dict:
+    """Rows as columns: float64 (None -> NaN), a String an object array of str (never parsed as numbers).
+
+    `types` (variable -> FMI type) says which are Strings; without it, a column that numpy cannot
+    read as floats stays an object array.
+    """
     import numpy as np
 
-    try:
-        table = np.array(rows, dtype=float).reshape(len(rows), len(names))  # None -> NaN
-    except (TypeError, ValueError):  # a String column: it stays an object array, the others are floats
-        columns = {}
-        for column, name in enumerate(names):
-            values = [row[column] for row in rows]
-            try:
-                columns[name] = np.array(values, dtype=float)
-            except (TypeError, ValueError):
-                columns[name] = np.array(values, dtype=object)
-        return columns
-    return {name: table[:, column].copy() for column, name in enumerate(names)}
+    text = {name for name, fmi_type in (types or {}).items() if fmi_type == "String"}
+    if not text:
+        try:
+            table = np.array(rows, dtype=float).reshape(len(rows), len(names))
+            return {name: table[:, column].copy() for column, name in enumerate(names)}
+        except (TypeError, ValueError):  # a text value in a column typed otherwise (another writer)
+            pass
+    columns = {}
+    for column, name in enumerate(names):
+        values = [row[column] for row in rows]
+        if name in text:
+            columns[name] = np.array(["" if value is None else str(value) for value in values], dtype=object)
+            continue
+        try:
+            columns[name] = np.array(values, dtype=float)
+        except (TypeError, ValueError):
+            columns[name] = np.array(values, dtype=object)
+    return columns
 
 
 def _time_ordered(columns: dict) -> dict:
@@ -381,7 +402,8 @@ def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", component):
             raise TraceError(f"{trace.path}: component name {component!r} is not identifier-like; not exported")
     out_dir.mkdir(parents=True, exist_ok=True)
-    writers = {c: (_CsvSink if fmt == "csv" else _ParquetSink)(out_dir / f"{c}.{fmt}", trace.variables(c), trace.units(c))
+    writers = {c: (_CsvSink if fmt == "csv" else _ParquetSink)(out_dir / f"{c}.{fmt}", trace.variables(c), trace.units(c),
+                                                               trace.types(c))
                for c in components}
     buffers: dict[str, list] = {c: [] for c in writers}
     try:
@@ -401,7 +423,7 @@ def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS
 
 
 class _CsvSink:
-    def __init__(self, path: Path, names: list[str], units: dict[str, str]):
+    def __init__(self, path: Path, names: list[str], units: dict[str, str], types: dict[str, str]):
         self.path = path
         self._file = open(path, "w", newline="")
         self._csv = csv.writer(self._file)
@@ -415,7 +437,10 @@ class _CsvSink:
 
 
 class _ParquetSink:
-    def __init__(self, path: Path, names: list[str], units: dict[str, str]):
+    """Each column in its FMI type's Arrow type (Real float64, Integer and Enumeration int64, Boolean bool,
+    String string), with its unit as field metadata."""
+
+    def __init__(self, path: Path, names: list[str], units: dict[str, str], types: dict[str, str]):
         try:
             import pyarrow
             import pyarrow.parquet
@@ -423,129 +448,19 @@ class _ParquetSink:
             raise TraceError("parquet export needs pyarrow: pip install pyarrow") from error
         self.path = path
         self._pyarrow = pyarrow
-        self._schema = pyarrow.schema([pyarrow.field(n, pyarrow.float64(), metadata={"unit": units.get(n, "")})
-                                       for n in names])
+        arrow_types = {"Integer": pyarrow.int64(), "Enumeration": pyarrow.int64(), "Boolean": pyarrow.bool_(),
+                       "String": pyarrow.string()}
+        self._schema = pyarrow.schema([pyarrow.field(n, arrow_types.get(types.get(n, "Real"), pyarrow.float64()),
+                                                     metadata={"unit": units.get(n, "")}) for n in names])
         self._writer = pyarrow.parquet.ParquetWriter(path, self._schema)
 
     def write(self, rows: list[list]) -> None:
-        columns = _columns(self._schema.names, rows)
-        self._writer.write_table(self._pyarrow.table(columns, schema=self._schema))
+        pyarrow = self._pyarrow
+        columns = [pyarrow.array([row[column] for row in rows], type=field.type) if field.type != pyarrow.float64()
+                   else pyarrow.array([float("nan") if row[column] is None else row[column] for row in rows],
+                                      type=field.type)
+                   for column, field in enumerate(self._schema)]
+        self._writer.write_table(pyarrow.Table.from_arrays(columns, schema=self._schema))
 
     def close(self) -> None:
         self._writer.close()
-
-
-# --- diff -----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SignalDiff:
-    """The largest absolute difference of one signal between traces A and B."""
-
-    signal: str  # "component.variable"
-    max_abs: float  # inf where one trace is NaN and the other is not
-    t_at_max: float  # [s], on A's time axis
-    tol: float
-
-    @property
-    def exceeded(self) -> bool:
-        return not self.max_abs <= self.tol
-
-
-@dataclass
-class DiffResult:
-    """Per-signal differences, and what could not be compared (a signal or a time range on one side only)."""
-
-    signals: list[SignalDiff]
-    problems: list[str]
-
-    @property
-    def exceeded(self) -> list[SignalDiff]:
-        return [d for d in self.signals if d.exceeded]
-
-    @property
-    def ok(self) -> bool:
-        return not self.exceeded and not self.problems
-
-    def text(self) -> str:
-        lines = [f"{len(self.signals)} signals compared, {len(self.exceeded)} beyond tolerance"]
-        lines += [f"  DIFFERS {d.signal}: max |A-B| = {d.max_abs:.6g} at t = {d.t_at_max:.6g} s (tol {d.tol:g})"
-                  for d in sorted(self.exceeded, key=lambda d: d.signal)]
-        lines += [f"  PROBLEM {problem}" for problem in self.problems]
-        return "\n".join(lines)
-
-
-def _tolerance(tol: float | dict[str, float], signal: str) -> float:
-    if isinstance(tol, dict):
-        component = signal.partition(".")[0]
-        return float(tol.get(signal, tol.get(component, tol.get("*", 0.0))))
-    return float(tol)
-
-
-def _compare(t_a, values_a, t_b, values_b):
-    """(max |A - B|, time of it) with B aligned on A's times; None when the time ranges do not overlap."""
-    import numpy as np
-
-    if len(t_a) == len(t_b) and np.array_equal(t_a, t_b):
-        a, b, t = values_a, values_b, t_a
-    else:
-        inside = (t_a >= max(t_a[0], t_b[0])) & (t_a <= min(t_a[-1], t_b[-1]))
-        if not inside.any():
-            return None
-        t, a = t_a[inside], values_a[inside]
-        b = np.interp(t, t_b, values_b)
-    both_nan = np.isnan(a) & np.isnan(b)
-    difference = np.where(both_nan, 0.0, np.nan_to_num(np.abs(a - b), nan=np.inf))
-    worst = int(np.argmax(difference))
-    return float(difference[worst]), float(t[worst])
-
-
-def diff(path_a, path_b, tol: float | dict = 0.0, signals: list[str] | None = None) -> DiffResult:
-    """Compare the signals of two traces.
-
-    tol: absolute tolerance, one for all, or {"component.variable" | "component" | "*": tol}.
-    signals: "component.variable" or "component" names to compare (default: all).
-    Times are aligned exactly when both traces share them, otherwise B is interpolated
-    linearly onto A's times within the overlap; differing time ranges are a problem too.
-    """
-    import numpy as np
-
-    trace_a, trace_b = Trace(path_a), Trace(path_b)
-    components_a, components_b = trace_a.components(), trace_b.components()
-    requested: dict[str, set[str] | None] = {}
-    for name in signals or []:
-        component, _, variable = name.partition(".")
-        if component not in components_a and component not in components_b:
-            raise TraceError(f"signal '{name}': no component '{component}' in {trace_a.path} or {trace_b.path}")
-        if variable:
-            wanted = requested.setdefault(component, set())
-            if wanted is not None:  # None: the whole component, asked for already
-                wanted.add(variable)
-        else:
-            requested[component] = None
-    components = list(requested) if requested else sorted(set(components_a) | set(components_b))
-    problems = [f"component '{c}' only in {(trace_a if c in components_a else trace_b).path}"
-                for c in components if (c in components_a) != (c in components_b)]
-    shared = [c for c in components if c in components_a and c in components_b]
-    data_a, data_b = trace_a.all_signals(shared), trace_b.all_signals(shared)
-    results = []
-    for component in shared:
-        a, b = data_a[component], data_b[component]
-        names = requested.get(component) or (set(a) | set(b)) - {"t"}
-        t_a, t_b = a["t"], b["t"]
-        if len(t_a) == 0 or len(t_b) == 0:
-            problems.append(f"component '{component}' has no samples in {trace_a.path if len(t_a) == 0 else trace_b.path}")
-            continue
-        step = float(np.max(np.diff(t_a))) if len(t_a) > 1 else 0.0
-        if abs(t_a[0] - t_b[0]) > step or abs(t_a[-1] - t_b[-1]) > step:
-            problems.append(f"component '{component}': A spans {t_a[0]:.6g} .. {t_a[-1]:.6g} s, "
-                            f"B spans {t_b[0]:.6g} .. {t_b[-1]:.6g} s")
-        for variable in sorted(names):
-            signal = f"{component}.{variable}"
-            if variable not in a or variable not in b:
-                problems.append(f"signal '{signal}' only in {(trace_a if variable in a else trace_b).path}")
-                continue
-            compared = _compare(t_a, a[variable], t_b, b[variable])
-            if compared is None:
-                problems.append(f"signal '{signal}': the time ranges of A and B do not overlap")
-                continue
-            results.append(SignalDiff(signal, compared[0], compared[1], _tolerance(tol, signal)))
-    return DiffResult(results, problems)

@@ -251,6 +251,42 @@ def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
             assert list(values) == list(runs["ssp"][component][variable]), (component, variable)
 
 
+def test_every_type_survives_an_integer_enumerations_export(tmp_path, c_fmus):
+    # `export --enumerations integers` (libcosim, Ecos) on a foreign FMU with every type: the Enumeration
+    # becomes an Integer in the copy, and the run is the TOML system's, every signal, as `trace diff` says
+    from forklift_cosim.orchestration.interop.ssp import load_ssp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
+    from forklift_cosim.orchestration.trace.compare import diff
+
+    system = load_toml_system(system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="")))
+    imported = load_ssp(export_ssp(system, tmp_path / "types.ssp", enumerations="integers"))
+    assert imported.component("a").parameters["mode"] == 2 and imported.component("a").inputs["e_in"] == 3
+    for name, spec in (("toml", system), ("ssp", imported)):
+        assert run_system(spec, trace_path=tmp_path / f"{name}.mcap").status == "ok"
+    assert Trace(tmp_path / "ssp.mcap").types("a")["e_out"] == "Integer"  # the copy's declaration
+    result = diff(tmp_path / "toml.mcap", tmp_path / "ssp.mcap")
+    assert result.ok and {d.fmi_type for d in result.signals} == {"Real", "Integer", "Enumeration", "Boolean",
+                                                                  "String"}, result.text()
+
+
+def test_trace_diff_compares_every_type_of_a_foreign_fmu(tmp_path, c_fmus, capsys):
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
+    assert run(path, tmp_path) == 0
+    same = tmp_path / "same.mcap"
+    same.write_bytes((tmp_path / "trace.mcap").read_bytes())
+    assert main(["trace", "diff", str(tmp_path / "trace.mcap"), str(same)]) == 0
+    assert "(Boolean, Enumeration, Integer, Real, String)" in capsys.readouterr().out
+    # another prefix for b: only b's String output differs, and a tolerance does not excuse a String
+    changed = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="").replace('prefix = "B:"', 'prefix = "C:"'),
+                          name="changed")
+    assert main(["run", str(changed), "--out", str(tmp_path / "changed.mcap"), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["trace", "diff", str(tmp_path / "trace.mcap"), str(tmp_path / "changed.mcap"), "--tol", "1e9"]) == 1
+    out = capsys.readouterr().out
+    assert "1 beyond tolerance" in out and "DIFFERS b.s_out (String): 6 of 6 samples differ, first at t = 0 s: " \
+        "A 'B:', B 'C:'" in out, out  # at t = 0 b's input is not connected yet
+
+
 def test_an_event_after_the_stop_time_warns(tmp_path, c_fmus, capsys):
     body = 'stop_time = 0.2\n[components.a]\nfmu = "TYPES"\nperiod = 0.1\n' \
            '[[events]]\ntime = 0.5\naction = "override"\ntarget = "a.i_in"\nvalue = 3\n'

@@ -15,7 +15,8 @@ from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.trace.plots import plot
-from forklift_cosim.orchestration.trace.reader import Trace, TraceError, diff, export, info_text
+from forklift_cosim.orchestration.trace.compare import diff
+from forklift_cosim.orchestration.trace.reader import Trace, TraceError, export, info_text
 
 PERIOD_NS = 10_000_000  # 100 Hz, recorded every step
 
