@@ -20,6 +20,7 @@ examples:
   forklift-cosim trace layout --out runs/demo/layout.json
   forklift-cosim trace export runs/demo/trace.mcap --csv runs/demo/csv
   forklift-cosim trace diff old.mcap new.mcap --tol 1e-9 --signal-tol plant.x=1e-3
+  forklift-cosim trace recover runs/demo/trace.mcap.4242.partial
 """
 
 
@@ -102,6 +103,18 @@ def _run_diff(args) -> int:
     return ExitCode.OK if result.ok else ExitCode.FAILED
 
 
+@_command
+def _run_recover(args) -> int:
+    from forklift_cosim.orchestration.trace.recover import recover
+
+    recovered = recover(args.file, args.out, keep=args.keep)
+    print(f"wrote {recovered.path}: {recovered.messages} messages up to t = {recovered.end_s:.6g} s, "
+          f"status killed")
+    for path in recovered.removed:
+        print(f"removed {path}")
+    return ExitCode.OK
+
+
 def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     """Register `trace info|plot|export|diff` on an argparse subparsers object.
 
@@ -109,7 +122,7 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
     """
     trace = subparsers.add_parser(
-        "trace", help="inspect MCAP traces (info, plot, export, diff, layout)",
+        "trace", help="inspect MCAP traces (info, plot, export, diff, layout, recover)",
         description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
         epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
@@ -188,5 +201,20 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     diff_parser.add_argument("--signal", action="append", metavar="NAME",
                              help="compare only this signal or component; repeatable (default: all)")
     diff_parser.set_defaults(handler=_run_diff)
+
+    recover_parser = commands.add_parser(
+        "recover", help="write a killed run's unfinished trace as a complete one",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="A run killed outright (SIGKILL, out of memory) leaves its trace as TRACE.PID.partial, "
+                    "without summary, its last chunk cut off. This writes what it holds, up to its last "
+                    "complete message, as a complete trace with status 'killed' and a warning on /events, "
+                    "then removes the .partial and the dead run's lock (docs/traces.md).",
+        epilog="examples:\n  forklift-cosim trace recover runs/demo/trace.mcap.4242.partial   (writes runs/demo/trace.mcap)\n"
+               "  forklift-cosim trace recover trace.mcap.4242.partial --out killed.mcap --keep")
+    recover_parser.add_argument("file", help="the unfinished trace (.partial)")
+    recover_parser.add_argument("--out", metavar="FILE", type=Path,
+                                help="the trace to write (default: FILE without .PID.partial; never overwritten)")
+    recover_parser.add_argument("--keep", action="store_true", help="keep the .partial file")
+    recover_parser.set_defaults(handler=_run_recover)
     return trace
 

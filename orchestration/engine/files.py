@@ -4,6 +4,7 @@
   that exists or can be made; otherwise BadInput naming the flag.
 - `atomic_write(path, data)`: writes `<path>.<pid>.partial`, then renames it over `path`, so a
   reader never sees half a file and a failed write leaves the previous file intact.
+- `leftover_partials(path)`: the partial files of `path` that a killed process left.
 - `OutputLock(path)`: `<path>.lock` holds the writer's pid (created exclusively). A second
   writer gets BadInput "in use by process N"; a lock whose process is gone is taken over.
 """
@@ -11,7 +12,9 @@
 from __future__ import annotations
 
 import errno
+import glob
 import os
+import re
 from pathlib import Path
 
 from forklift_cosim.orchestration.engine.errors import BadInput
@@ -55,6 +58,21 @@ def partial_path(path: Path) -> Path:
     return path.with_name(f"{path.name}.{os.getpid()}.partial")
 
 
+PARTIAL_NAME = re.compile(r"(?P<target>.+)\.(?P<pid>\d+)\.partial")  # partial_path's names
+
+
+def leftover_partials(path: str | Path) -> list[Path]:
+    """The partial files of `path` (`<path>.<pid>.partial`) whose writing process is gone: killed
+    before it could rename or remove them."""
+    path = Path(path)
+    found = []
+    for candidate in sorted(path.parent.glob(f"{glob.escape(path.name)}.*.partial")):
+        match = PARTIAL_NAME.fullmatch(candidate.name)
+        if match and match["target"] == path.name and not process_alive(int(match["pid"])):
+            found.append(candidate)
+    return found
+
+
 def atomic_write(path: str | Path, data: bytes | str, flag: str = "") -> None:
     """Write `data` to `path` through a partial file and a rename; an OSError becomes BadInput."""
     path = Path(path)
@@ -69,7 +87,8 @@ def atomic_write(path: str | Path, data: bytes | str, flag: str = "") -> None:
         raise BadInput(f"{where}: cannot write: {error.strerror or error}") from None
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` exists (on this machine)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -99,7 +118,7 @@ class OutputLock:
                     owner = int(self.lock.read_text().strip() or "0")
                 except (OSError, ValueError):
                     owner = 0
-                if owner and owner != os.getpid() and _alive(owner):
+                if owner and owner != os.getpid() and process_alive(owner):
                     raise BadInput(f"{where}: in use by process {owner} (lock {self.lock})") from None
                 self.lock.unlink(missing_ok=True)  # stale: its process is gone
                 continue

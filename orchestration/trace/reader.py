@@ -13,6 +13,7 @@ building the command line (and `--help`) stays instant.
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 import struct
@@ -21,10 +22,11 @@ from pathlib import Path
 from typing import Iterable, Iterator
 
 import orjson
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.data_stream import ReadDataStream
-from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from forklift_cosim.orchestration.engine.errors import TraceError
@@ -32,6 +34,7 @@ from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
 from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+RECORD_HEAD = struct.Struct("<BQ")  # every MCAP record: opcode, length of what follows
 DEFAULT_CHUNK_ROWS = 10_000
 
 
@@ -41,6 +44,77 @@ def _read_errors() -> tuple[type[BaseException], ...]:
     import zstandard
 
     return (McapError, struct.error, ValueError, EOFError, zstandard.ZstdError)
+
+
+def _parsed(data: bytes) -> list:
+    """The records of `data`, whole records back to back (a chunk's broken up into its records)."""
+    records = []
+    reader = StreamReader(io.BytesIO(data), skip_magic=True).records
+    try:
+        while True:
+            records.append(next(reader))
+    except (StopIteration, EndOfFile):
+        return records
+
+
+def salvaged_records(stream) -> Iterator:
+    """The records of an MCAP file whose writer did not finish, up to its last complete one.
+
+    Whole records are read as they are. The last one is cut off where the writer stopped: a chunk
+    still being written (the Foxglove SDK streams a chunk's compressed data to the file as it goes,
+    its length fields left at all ones until the chunk is full) gives the records that its zstd
+    data on disk decompresses to, up to the last complete one; any other cut record is lost.
+    """
+    if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+        raise TraceError(f"{getattr(stream, 'name', 'trace')}: not an MCAP file (bad magic)")
+    size = os.fstat(stream.fileno()).st_size
+    while True:
+        start = stream.tell()
+        head = stream.read(RECORD_HEAD.size)
+        if len(head) < RECORD_HEAD.size:
+            return
+        opcode, length = RECORD_HEAD.unpack(head)
+        if start + RECORD_HEAD.size + length > size:  # the record the writer was in
+            if opcode == Opcode.CHUNK:
+                yield from _unfinished_chunk(stream.read())
+            return
+        try:
+            records = _parsed(head + stream.read(length))
+        except _read_errors():
+            return  # a damaged record: what follows it cannot be trusted
+        yield from records
+        if any(isinstance(record, Footer) for record in records):
+            return
+
+
+def _unfinished_chunk(body: bytes) -> list:
+    """The complete records of a chunk cut off in the middle (its header, then its compressed records)."""
+    import zstandard
+
+    fixed = struct.Struct("<QQQIi")  # message start and end time, uncompressed size and crc, compression length
+    if len(body) < fixed.size:
+        return []
+    compression_length = fixed.unpack_from(body)[4]
+    offset = fixed.size + compression_length + 8  # past the compression name and the records' length
+    compression, data = body[fixed.size:fixed.size + compression_length], body[offset:]
+    if compression == b"zstd":
+        try:
+            data = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        except zstandard.ZstdError:
+            return []
+    elif compression:
+        return []  # lz4: not what our writers write
+    whole, position = 0, 0
+    while position + RECORD_HEAD.size <= len(data):
+        length = RECORD_HEAD.unpack_from(data, position)[1]
+        if position + RECORD_HEAD.size + length > len(data):
+            break
+        position += RECORD_HEAD.size + length
+        whole = position
+    try:
+        return _parsed(data[:whole])
+    except _read_errors():
+        return []
 
 
 @dataclass
@@ -108,25 +182,16 @@ class Trace:
             index.metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
         return index
 
-    def _records(self, lenient: bool) -> Iterator:
-        """Every record in file order. Lenient: stop quietly where an unfinished file is cut off."""
+    def _records(self) -> Iterator:
+        """Every record of an unfinished file in file order, up to its last complete message
+        (`salvaged_records`)."""
         with open(self.path, "rb") as stream:
-            records = StreamReader(stream).records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    return
-                except _read_errors() as error:
-                    if lenient:
-                        return
-                    raise TraceError(f"{self.path}: corrupt MCAP data ({error})") from error
-                yield record
+            yield from salvaged_records(stream)
 
     def _scan(self) -> _Index:
         index = _Index(complete=False)
         times = []
-        for record in self._records(lenient=True):
+        for record in self._records():
             if isinstance(record, Schema):
                 index.schemas[record.id] = record
             elif isinstance(record, Channel):
@@ -147,7 +212,7 @@ class Trace:
         topics = set(topics)
         index = self._index
         if not index.complete:
-            for record in self._records(lenient=True):
+            for record in self._records():
                 if isinstance(record, Message):
                     channel = index.channels.get(record.channel_id)
                     if channel is not None and channel.topic in topics:
@@ -177,7 +242,7 @@ class Trace:
     def attachments(self) -> dict[str, bytes]:
         """Attachment name -> content, e.g. {"system.toml": b"..."}."""
         if not self._index.complete:
-            return {record.name: record.data for record in self._records(lenient=True) if isinstance(record, Attachment)}
+            return {record.name: record.data for record in self._records() if isinstance(record, Attachment)}
         with open(self.path, "rb") as stream:
             return {record.name: record.data for record in SeekingReader(stream).iter_attachments()}
 
@@ -357,9 +422,14 @@ def info_text(path) -> str:
     trace = Trace(path)
     info = trace.info()
     run = info["metadata"].get("run", {})
+    if info["complete"]:
+        head = f"{info['path']}: complete, status {info['status']}"
+    else:
+        head = (f"{info['path']}: INCOMPLETE: its writer did not finish (killed?); read up to its last complete "
+                f"message, t = {info['end_s']:.6g} s. `forklift-cosim trace recover {info['path']}` writes it "
+                "as a complete trace")
     lines = [
-        f"{info['path']}: {'complete' if info['complete'] else 'INCOMPLETE (writer did not finish; read up to the last complete chunk)'}, "
-        f"status {info['status']}",
+        head,
         f"system {run.get('system', '?')}, {info['start_s']:.3f} .. {info['end_s']:.3f} s "
         f"({info['duration_s']:.3f} s), {info['messages']} messages",
     ]

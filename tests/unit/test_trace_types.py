@@ -26,13 +26,14 @@ def switch_values(t_ns: int) -> list:
     return [0.01 * k, int(k // 10), 1 + int(k // 50) % 2, k % 20 < 10, f"phase {int(k // 50)}"]
 
 
-def write_typed(path, steps=200, period_ns=PERIOD_NS, change=None, finish="ok", alive: list | None = None):
+def write_typed(path, steps=200, period_ns=PERIOD_NS, change=None, finish="ok", alive: list | None = None,
+                chunk_size=1 << 12, writer_factory=None):
     """A typed trace; finish=None leaves it unfinished, with the recorder kept in `alive` (its writer
     would finish the file when collected)."""
     info = ComponentInfo("switch", "Switch", period_ns, ("cmd",), tuple(TYPES), {"level": "m"},
                          {"cmd": "Real", **TYPES})
     run = RunInfo("typed", (info,), period_ns, steps * period_ns)
-    recorder = McapRecorder(path, record_period_ns=period_ns, chunk_size=1 << 12)
+    recorder = McapRecorder(path, record_period_ns=period_ns, chunk_size=chunk_size, writer_factory=writer_factory)
     recorder.subscriptions(run)
     recorder.start(run)
     for step in range(1, steps + 1):
