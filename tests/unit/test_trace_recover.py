@@ -95,8 +95,9 @@ def test_recover_writes_a_complete_trace_that_says_it_was_killed(unfinished, tmp
     partial = unfinished(writer)
     assert leftover_partials(tmp_path / "t.mcap") == [partial]
     assert main(["trace", "info", str(partial)]) == 0
-    assert f"INCOMPLETE: its writer did not finish (killed?); read up to its last complete message, t = " \
-           in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "INCOMPLETE: its writer did not finish (killed?); read up to its last complete message, t = " in out
+    assert f"`forklift-cosim trace recover {partial}` writes it as a complete trace" in out
     before = Trace(partial).signals("switch")
     recovered = recover(partial, keep=True)
     assert recovered.path == tmp_path / "t.mcap" and recovered.removed == ()
