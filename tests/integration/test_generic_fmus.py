@@ -287,6 +287,50 @@ def test_trace_diff_compares_every_type_of_a_foreign_fmu(tmp_path, c_fmus, capsy
         "A 'B:', B 'C:'" in out, out  # at t = 0 b's input is not connected yet
 
 
+TYPED_OUTPUTS = {"r_out": "Real", "i_out": "Integer", "e_out": "Integer", "b_out": "Boolean", "s_out": "String"}
+
+
+@pytest.mark.parametrize("form", ["osp", "ssp"])
+def test_every_type_of_a_foreign_fmu_runs_in_libcosim_like_our_jacobi(form, c_fmus, tmp_path):
+    # The Types FMU (tests/fmus_c): Real, Integer, Boolean, String and an Enumeration (an Integer in the
+    # export's copy) set by the export, connected a -> b; every output at every 0.1 s step, both tools
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message
+
+    from forklift_cosim.orchestration.interop.osp import export_osp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
+
+    log_output_level(CosimLogLevel.ERROR)
+    system = load_toml_system(system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="")))
+    if form == "osp":
+        execution = CosimExecution.from_osp_config_file(str(export_osp(system, tmp_path / "osp")))
+    else:
+        execution = CosimExecution.from_ssp_file(str(export_ssp(system, tmp_path / "t.ssp", enumerations="integers")))
+    observer = CosimObserver.create_last_value()
+    assert execution.add_observer(observer)
+    getters = {"Real": observer.last_real_values, "Integer": observer.last_integer_values,
+               "Boolean": observer.last_boolean_values, "String": observer.last_string_values}
+    index = {name: execution.slave_index_from_instance_name(name) for name in ("a", "b")}
+    references = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for name, i in index.items()}
+    theirs = []
+    for _ in range(5):
+        assert execution.step(1), get_last_error_message()
+        theirs.append({f"{name}.{variable}": getters[kind](i, [references[name][variable]])[0]
+                       for name, i in index.items() for variable, kind in TYPED_OUTPUTS.items()})
+    assert run_system(system, trace_path=tmp_path / "ours.mcap", jacobi=True).status == "ok"
+    trace = Trace(tmp_path / "ours.mcap")
+    signals = {name: trace.signals(name) for name in ("a", "b")}
+    ours = [{f"{name}.{variable}": signals[name][variable][step] for name in ("a", "b") for variable in TYPED_OUTPUTS}
+            for step in range(1, 6)]  # after the t = 0 row
+    for row in theirs:
+        for key, value in row.items():
+            row[key] = value.decode() if isinstance(value, bytes) else float(value)
+    assert theirs == ours and ours[-1]["b.s_out"] == "B:A:hello" and ours[-1]["a.i_out"] == 6
+
+
 def test_an_event_after_the_stop_time_warns(tmp_path, c_fmus, capsys):
     body = 'stop_time = 0.2\n[components.a]\nfmu = "TYPES"\nperiod = 0.1\n' \
            '[[events]]\ntime = 0.5\naction = "override"\ntarget = "a.i_in"\nvalue = 3\n'

@@ -14,9 +14,7 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import pytest
 
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.trace.compare import diff

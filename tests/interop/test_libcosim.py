@@ -144,3 +144,4 @@ def test_a_foreign_ssp_without_osp_annotations_runs_alike_in_libcosim_and_here(s
     here = Both()
     Execution(system, fmu_dir=fmu_dir, jacobi=True).run(observers=[here])
     assert here.rows == theirs and len(set(theirs)) > 50  # the parameter bindings reached both tools
+
