@@ -15,7 +15,6 @@ import subprocess
 import sys
 import time
 
-
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace
