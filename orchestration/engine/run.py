@@ -17,7 +17,7 @@ from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
 from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
-from forklift_cosim.orchestration.engine.files import PARTIAL_NAME, OutputLock, leftover_partials, output_file
+from forklift_cosim.orchestration.engine.files import OutputLock, leftover_partials, output_file
 from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.engine.simulators import Simulator
@@ -91,9 +91,10 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     if trace_path is not None:
         lock = OutputLock(trace_path, "--out").acquire()  # two runs never write one trace
         for leftover in leftover_partials(trace_path):  # a killed run's: kept, and said
-            execution.warn(f"{leftover}: the unfinished trace of a run that was killed (process "
-                           f"{PARTIAL_NAME.fullmatch(leftover.name)['pid']} is gone); `forklift-cosim trace recover {leftover}` "
-                           "writes it as a complete trace up to its last complete message")
+            pid = leftover.name.rsplit(".", 2)[1]  # <trace>.<pid>.partial (files.PARTIAL_NAME)
+            execution.warn(f"{leftover}: the unfinished trace of a run that was killed (process {pid} is gone); "
+                           f"`forklift-cosim trace recover {leftover}` writes it as a complete trace up to its last "
+                           "complete message")
     try:
         return execution.run(observers=observers, metadata=run_metadata(system, metadata))
     except RunFailed as failure:

@@ -67,10 +67,11 @@ def recover(path: str | Path, out: str | Path | None = None, *, keep: bool = Fal
         path.unlink()
         removed.append(path)
         match = PARTIAL_NAME.fullmatch(path.name)
-        lock = path.with_name(f"{match['target']}.lock") if match else None
-        if lock is not None and lock.is_file() and lock.read_text().strip() == match["pid"]:
-            lock.unlink()  # the killed writer's; a live writer's lock holds another pid
-            removed.append(lock)
+        if match is not None:
+            lock = path.with_name(f"{match['target']}.lock")
+            if lock.is_file() and lock.read_text().strip() == match["pid"]:
+                lock.unlink()  # the killed writer's; a live writer's lock holds another pid
+                removed.append(lock)
     return Recovered(target, messages, end_ns / 1e9, tuple(removed))
 
 
