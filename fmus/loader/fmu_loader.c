@@ -40,6 +40,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <wchar.h>
 
 #define EXPORT __attribute__((visibility("default")))
@@ -108,10 +109,24 @@ typedef struct {
 #define DECLARE_POINTER(ret, name, args) static ret(*real_##name) args;
 FMI_FUNCTIONS(DECLARE_POINTER)
 
-/* ---- what the build recorded ------------------------------------------------------------ */
+/* ---- what the build recorded, and where this machine's Python is ---------------------------
+ * A C host has no Python: the loader finds one, in this order (docs/fmus.md, "C hosts"):
+ *   libpython  FORKLIFT_COSIM_LIBPYTHON; else the recorded file, if it exists; else
+ *              libpython3.X.so.1.0 (X: the build's minor version) through the dynamic linker
+ *              (LD_LIBRARY_PATH, /etc/ld.so.cache);
+ *   home       FORKLIFT_COSIM_PYTHONHOME; else the recorded home; else the prefix of the loaded
+ *              libpython (the first ancestor of its real path holding lib/python3.X/encodings);
+ *   site dirs  FORKLIFT_COSIM_PYTHONPATH (':'-separated; set but empty: none, only the home's own);
+ *              else the recorded ones.
+ * A variable that is set is used or refused, never passed over. Before Py_Initialize the loader
+ * checks that the libpython loads and is one, that its version is the build's (or, with
+ * FORKLIFT_COSIM_PYTHONPATH set, at least 3.11), that the home holds that version's standard
+ * library (encodings: Py_Initialize exits the process without it) and that every site directory
+ * exists. A failure is one message, and fmi2Instantiate returns NULL. */
 #define VALUE_MAX 8192
 static struct {
     char guid[128];
+    char python[16]; /* the build's Python, "3.11" */
     char libpython[PATH_MAX];
     char home[PATH_MAX];
     char path[VALUE_MAX];  /* ':'-separated site directories */
@@ -121,7 +136,14 @@ static struct {
 
 static pthread_mutex_t setup_lock = PTHREAD_MUTEX_INITIALIZER;
 static int ready;             /* the runtime is loaded and every real_* resolved */
-static char setup_error[VALUE_MAX + 256];
+static int embedded;          /* the loader started the interpreter (a C host) */
+static char loaded_libpython[PATH_MAX]; /* the libpython the loader loaded, for messages */
+static char setup_error[VALUE_MAX + 1024];
+
+#define ENV_LIBPYTHON "FORKLIFT_COSIM_LIBPYTHON"
+#define ENV_HOME "FORKLIFT_COSIM_PYTHONHOME"
+#define ENV_PATH "FORKLIFT_COSIM_PYTHONPATH"
+#define MINIMUM_MINOR 11 /* Python 3.11: what the FMU's code needs (pyproject.toml, requires-python) */
 
 static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
                    const char *format, ...) __attribute__((format(printf, 5, 6)));
@@ -133,6 +155,7 @@ typedef struct {
     fmi2CallbackFunctions relayed; /* what pythonfmu gets: our relay as logger, this as environment */
     int debug_logging;             /* the host's loggingOn / fmi2SetDebugLogging */
     int reported;                  /* a warning or error was logged during the current call */
+    const char *broken;            /* the call after which pythonfmu released the slave (fmi2Fatal) */
     char name[256];
     /* the fast path (forklift_cosim_register), all NULL until the slave registered */
     void *values;       /* PyObject list: the slave's values, index = value reference */
@@ -162,13 +185,32 @@ static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status stat
 
 static const char *status_names[] = {"fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"};
 
-/* Every non-OK status says why: if the call logged nothing itself, say which call it was. */
+/* Every non-OK status says why: if the call logged nothing itself, say which call it was.
+ *
+ * An fmi2Fatal from pythonfmu means a Python exception reached it (handle_py_exception). It then
+ * has already released the slave's class, instance and log queue (cleanPyObject) but keeps the
+ * pointers, and its fmi2FreeInstance (~PySlaveInstance) releases them a second time; so would its
+ * fmi2Reset and any other call. The second release decrements freed memory; once glibc reuses it
+ * that is a heap corruption, found later as "corrupted double-linked list" (the PathMPPI aborts of
+ * long studies: a run whose parameters fail initialization raises FmuFailure from
+ * exit_initialization_mode). So the instance is marked broken: every later call is refused with
+ * fmi2Error, and fmi2FreeInstance frees only our side, leaving pythonfmu's small C++ wrapper. */
 static fmi2Status checked(Instance *instance, fmi2Status status, const char *call) {
+    if (status == fmi2Fatal && !instance->broken) instance->broken = call;
     if (status != fmi2OK && !instance->reported && instance->logger) {
         log_to(instance->logger, instance->environment, instance->name, status, "%s returned %s", call,
                status <= fmi2Pending ? status_names[status] : "an unknown status");
     }
     return status;
+}
+
+/* A call on an instance that failed fatally: refused, with a reason. */
+static int refused(Instance *instance, const char *call) {
+    if (!instance->broken) return 0;
+    log_to(instance->logger, instance->environment, instance->name, fmi2Error,
+           "%s: this instance is unusable since %s failed (fmi2Fatal); only fmi2FreeInstance is allowed", call,
+           instance->broken);
+    return 1;
 }
 
 static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
@@ -185,23 +227,33 @@ static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, cons
     }
 }
 
-static void read_config(const char *resources) {
+static void fail(const char *format, ...) __attribute__((format(printf, 1, 2)));
+static void fail(const char *format, ...) {
+    if (setup_error[0]) return; /* the first failure is the one to report */
+    va_list args;
+    va_start(args, format);
+    vsnprintf(setup_error, sizeof setup_error, format, args);
+    va_end(args);
+}
+
+static int read_config(const char *resources) {
     char file[PATH_MAX + 64];
     snprintf(file, sizeof file, "%s/forklift_cosim_runtime.txt", resources);
     FILE *stream = fopen(file, "r");
     if (!stream) {
-        snprintf(setup_error, sizeof setup_error, "cannot read %s: the FMU was not built by forklift-cosim's builder",
-                 file);
-        return;
+        fail("cannot read %s: the FMU was not built by forklift-cosim's builder, or its resources/ are incomplete",
+             file);
+        return -1;
     }
     static char line[VALUE_MAX + 64];
     while (fgets(line, sizeof line, stream)) {
         line[strcspn(line, "\r\n")] = '\0';
         char *value = strchr(line, '=');
-        if (!value) continue;
+        if (!value || line[0] == '#') continue;
         *value++ = '\0';
         struct { const char *key; char *dest; size_t size; } keys[] = {
-            {"guid", config.guid, sizeof config.guid},          {"libpython", config.libpython, sizeof config.libpython},
+            {"guid", config.guid, sizeof config.guid},          {"python", config.python, sizeof config.python},
+            {"libpython", config.libpython, sizeof config.libpython},
             {"home", config.home, sizeof config.home},          {"path", config.path, sizeof config.path},
             {"types", config.types, sizeof config.types},
         };
@@ -211,30 +263,206 @@ static void read_config(const char *resources) {
     }
     fclose(stream);
     config.n_types = strlen(config.types);
-    /* Another machine: its own libpython, home and site-packages. */
-    const char *override;
-    if ((override = getenv("FORKLIFT_COSIM_LIBPYTHON")) && *override)
-        snprintf(config.libpython, sizeof config.libpython, "%s", override);
-    if ((override = getenv("FORKLIFT_COSIM_PYTHONHOME")) && *override)
-        snprintf(config.home, sizeof config.home, "%s", override);
-    if ((override = getenv("FORKLIFT_COSIM_PYTHONPATH")) && *override)
-        snprintf(config.path, sizeof config.path, "%s", override);
+    return 0;
+}
+
+static int is_file(const char *path) {
+    struct stat info;
+    return path[0] && stat(path, &info) == 0 && S_ISREG(info.st_mode);
+}
+
+static int is_directory(const char *path) {
+    struct stat info;
+    return path[0] && stat(path, &info) == 0 && S_ISDIR(info.st_mode);
+}
+
+/* Does home hold the standard library of Python 3.minor (lib/python3.minor/encodings)? */
+static int holds_standard_library(const char *home, int minor) {
+    char encodings[PATH_MAX + 64];
+    snprintf(encodings, sizeof encodings, "%s/lib/python3.%d/encodings/__init__.py", home, minor);
+    return is_file(encodings);
+}
+
+/* The lib/python3.* folders a home holds, for a message: " (it holds lib/python3.11)" or "". */
+static void standard_libraries_in(const char *home, char *out, size_t size) {
+    out[0] = '\0';
+    size_t used = 0;
+    for (int minor = 0; minor < 40; minor++) {
+        if (!holds_standard_library(home, minor)) continue;
+        int n = snprintf(out + used, size - used, "%slib/python3.%d", used ? ", " : " (it holds ", minor);
+        if (n < 0 || (size_t)n >= size - used) break;
+        used += (size_t)n;
+    }
+    if (used && used + 2 < size) strcat(out, ")");
 }
 
 /* Python C-API functions, looked up once libpython is in the process. */
 typedef int (*IntVoid)(void);
+typedef const char *(*StringVoid)(void);
 typedef wchar_t *(*DecodeLocale)(const char *, size_t *);
 typedef void (*SetWide)(const wchar_t *);
 typedef void (*InitializeEx)(int);
 typedef int (*RunString)(const char *);
 typedef void *(*SaveThread)(void);
+typedef void *(*SysGet)(const char *);
+typedef int (*SysSet)(const char *, void *);
+typedef const char *(*Utf8)(void *);
+typedef void (*VoidVoid)(void);
 
 static void *python_symbol(const char *name) {
     void *symbol = dlsym(RTLD_DEFAULT, name);
-    if (!symbol && !setup_error[0])
-        snprintf(setup_error, sizeof setup_error, "the Python C-API function %s is missing from %s", name,
-                 config.libpython);
+    if (!symbol)
+        fail("the Python C-API function %s is missing from the process's libpython %s", name,
+             loaded_libpython[0] ? loaded_libpython : "(the host's)");
     return symbol;
+}
+
+/* Run a script that leaves a str in sys._forklift_cosim_message ("": no problem) and never raises;
+ * the GIL is held. The message is copied into out (empty: none). */
+static void run_checked(const char *script, char *out, size_t size) {
+    RunString run = (RunString)dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
+    SysGet get = (SysGet)dlsym(RTLD_DEFAULT, "PySys_GetObject");
+    SysSet set = (SysSet)dlsym(RTLD_DEFAULT, "PySys_SetObject");
+    Utf8 utf8 = (Utf8)dlsym(RTLD_DEFAULT, "PyUnicode_AsUTF8");
+    VoidVoid clear = (VoidVoid)dlsym(RTLD_DEFAULT, "PyErr_Clear");
+    out[0] = '\0';
+    if (!run || !get || !set || !utf8 || !clear) {
+        snprintf(out, size, "the process's Python lacks PyRun_SimpleString, PySys_GetObject, PySys_SetObject, "
+                            "PyUnicode_AsUTF8 or PyErr_Clear");
+        return;
+    }
+    if (run(script) != 0) {
+        snprintf(out, size, "the loader's Python check raised (its traceback is on stderr)");
+        return;
+    }
+    void *message = get("_forklift_cosim_message"); /* borrowed */
+    const char *text = message ? utf8(message) : NULL;
+    if (!message || !text) {
+        clear();
+        snprintf(out, size, "the loader's Python check left no message");
+    } else if (text[0]) {
+        snprintf(out, size, "%s", text);
+    }
+    if (message) set("_forklift_cosim_message", NULL);
+    clear();
+}
+
+/* Load a libpython RTLD_GLOBAL (so Python's own extension modules find its symbols even when the
+ * host loaded this file RTLD_LOCAL); 0 on success. */
+static int load_libpython(void) {
+    const char *named = getenv(ENV_LIBPYTHON);
+    if (named && !*named) named = NULL;
+    char soname[64] = "";
+    if (config.python[0]) snprintf(soname, sizeof soname, "libpython%s.so.1.0", config.python);
+    const char *candidates[2] = {NULL, NULL};
+    char looked[PATH_MAX + 256] = "";
+    if (named) {
+        candidates[0] = named;
+    } else {
+        int recorded = is_file(config.libpython);
+        candidates[0] = recorded ? config.libpython : NULL;
+        candidates[1] = soname[0] ? soname : NULL;
+        if (!recorded) candidates[0] = candidates[1], candidates[1] = NULL;
+        if (config.libpython[0])
+            snprintf(looked, sizeof looked, "%s (recorded at build; %s), then ", config.libpython,
+                     recorded ? "it does not load" : "it does not exist");
+        size_t used = strlen(looked);
+        snprintf(looked + used, sizeof looked - used, "%s through the dynamic linker (LD_LIBRARY_PATH, ld.so.cache)",
+                 soname[0] ? soname : "(no version recorded)");
+    }
+    for (int k = 0; k < 2 && candidates[k]; k++) {
+        void *library = dlopen(candidates[k], RTLD_NOW | RTLD_GLOBAL);
+        if (!library) {
+            if (named) {
+                fail("cannot load the libpython %s named by " ENV_LIBPYTHON ": %s; set it to a shared libpython%s "
+                     "(<prefix>/lib/libpython%s.so.1.0)", named, dlerror(), config.python, config.python);
+                return -1;
+            }
+            continue;
+        }
+        void *version = dlsym(library, "Py_GetVersion");
+        if (!version || !dlsym(library, "Py_InitializeEx")) {
+            fail("%s%s is not a libpython (it has no Py_GetVersion or Py_InitializeEx); set " ENV_LIBPYTHON
+                 " to a shared libpython%s", candidates[k], named ? ", named by " ENV_LIBPYTHON "," : "",
+                 config.python);
+            dlclose(library);
+            return -1;
+        }
+        Dl_info info;
+        const char *found = candidates[k];
+        if (dladdr(version, &info) && info.dli_fname) found = info.dli_fname;
+        snprintf(loaded_libpython, sizeof loaded_libpython, "%s", found);
+        return 0;
+    }
+    fail("no libpython %s found: looked at %s; set " ENV_LIBPYTHON " to a shared libpython%s "
+         "(e.g. /usr/lib/x86_64-linux-gnu/libpython%s.so.1.0 or <prefix>/lib/libpython%s.so.1.0)",
+         config.python, looked, config.python, config.python, config.python);
+    return -1;
+}
+
+/* The Python home: the variable, the recorded home, or the loaded libpython's prefix. */
+static int find_home(int minor, char *home, size_t size) {
+    const char *named = getenv(ENV_HOME);
+    char holds[256];
+    if (named && *named) {
+        if (holds_standard_library(named, minor)) {
+            snprintf(home, size, "%s", named);
+            return 0;
+        }
+        standard_libraries_in(named, holds, sizeof holds);
+        fail("%s named by " ENV_HOME " does not hold the standard library of Python 3.%d, as the libpython %s needs: "
+             "no %s/lib/python3.%d/encodings%s; set " ENV_HOME " to that Python's prefix (its sys.base_prefix)",
+             named, minor, loaded_libpython, named, minor, is_directory(named) ? holds : " (it does not exist)");
+        return -1;
+    }
+    if (config.home[0] && holds_standard_library(config.home, minor)) {
+        snprintf(home, size, "%s", config.home);
+        return 0;
+    }
+    char prefix[PATH_MAX];
+    char looked[PATH_MAX * 4] = "";
+    if (realpath(loaded_libpython, prefix)) {
+        for (char *slash = strrchr(prefix, '/'); slash && slash != prefix; slash = strrchr(prefix, '/')) {
+            *slash = '\0';
+            if (holds_standard_library(prefix, minor)) {
+                snprintf(home, size, "%s", prefix);
+                return 0;
+            }
+            size_t used = strlen(looked);
+            snprintf(looked + used, sizeof looked - used, "%s%s", used ? ", " : "", prefix);
+        }
+    }
+    fail("no standard library of Python 3.%d for the libpython %s: looked for lib/python3.%d/encodings in %s%s%s%s; "
+         "set " ENV_HOME " to that Python's prefix (its sys.base_prefix)", minor, loaded_libpython, minor,
+         config.home[0] ? config.home : "", config.home[0] ? " (recorded at build)" : "", config.home[0] ? ", " : "",
+         looked);
+    return -1;
+}
+
+/* The site directories: the variable (even empty) or the recorded ones; each must exist. */
+static const char *site_directories(const char **origin) {
+    const char *named = getenv(ENV_PATH);
+    *origin = named ? ENV_PATH : "recorded at build";
+    const char *path = named ? named : config.path;
+    char missing[VALUE_MAX] = "";
+    size_t used = 0;
+    for (const char *p = path; *p;) {
+        size_t length = strcspn(p, ":");
+        char directory[PATH_MAX];
+        snprintf(directory, sizeof directory, "%.*s", (int)length, p);
+        if (length && !is_directory(directory) && used < sizeof missing) {
+            int n = snprintf(missing + used, sizeof missing - used, "%s%s", used ? ", " : "", directory);
+            if (n > 0) used += (size_t)n;
+        }
+        p += length + (p[length] == ':');
+    }
+    if (used) {
+        fail("the site director%s %s (%s) do%s not exist: set " ENV_PATH " to the ':'-separated site directories "
+             "holding the FMU's requirements (resources/requirements.txt), or to an empty value for only the Python "
+             "home's own", strchr(missing, ',') ? "ies" : "y", missing, *origin, strchr(missing, ',') ? "" : "es");
+        return NULL;
+    }
+    return path;
 }
 
 /* Start an interpreter for a host that has none; 0 on success. */
@@ -242,39 +470,70 @@ static int start_python(void) {
     IntVoid is_initialized = (IntVoid)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (is_initialized && is_initialized()) return 0; /* the host's own interpreter: use it */
     if (!is_initialized) {
-        if (!config.libpython[0]) {
-            snprintf(setup_error, sizeof setup_error,
-                     "the process has no Python and no libpython was recorded; set FORKLIFT_COSIM_LIBPYTHON");
-            return -1;
-        }
-        if (!dlopen(config.libpython, RTLD_NOW | RTLD_GLOBAL)) {
-            snprintf(setup_error, sizeof setup_error,
-                     "cannot load libpython %s (%s); on another machine set FORKLIFT_COSIM_LIBPYTHON to a shared "
-                     "libpython of the same minor version",
-                     config.libpython, dlerror());
-            return -1;
-        }
+        if (load_libpython() < 0) return -1;
+    } else { /* a libpython is in the process, not started: use that one */
+        Dl_info info;
+        if (dladdr((void *)is_initialized, &info) && info.dli_fname)
+            snprintf(loaded_libpython, sizeof loaded_libpython, "%s", info.dli_fname);
     }
+    StringVoid get_version = (StringVoid)python_symbol("Py_GetVersion");
+    if (!get_version) return -1;
+    int major = 0, minor = 0, built_major = 0, built_minor = 0;
+    const char *version = get_version(); /* callable before Py_Initialize */
+    if (sscanf(version, "%d.%d", &major, &minor) != 2 || major != 3) {
+        fail("the libpython %s reports version '%.40s', not a Python 3; set " ENV_LIBPYTHON " to a shared libpython%s",
+             loaded_libpython, version, config.python);
+        return -1;
+    }
+    int known = sscanf(config.python, "%d.%d", &built_major, &built_minor) == 2;
+    const char *named_path = getenv(ENV_PATH);
+    if (minor < MINIMUM_MINOR || (known && minor != built_minor && !named_path)) {
+        fail("the libpython %s is Python %d.%d, but this FMU was built with Python %s%s: set " ENV_LIBPYTHON
+             " to a shared libpython%s%s", loaded_libpython, major, minor, config.python,
+             minor < MINIMUM_MINOR ? " and its code needs 3.11 or newer"
+                                   : ", and its recorded site directories hold packages built for that version",
+             config.python,
+             minor < MINIMUM_MINOR ? "" : ", or " ENV_PATH " to site directories of this Python holding the FMU's "
+                                          "requirements (resources/requirements.txt)");
+        return -1;
+    }
+    static char home[PATH_MAX];
+    const char *origin;
+    if (find_home(minor, home, sizeof home) < 0) return -1;
+    const char *path = site_directories(&origin);
+    if (!path) return -1;
+
     DecodeLocale decode = (DecodeLocale)python_symbol("Py_DecodeLocale");
     SetWide set_home = (SetWide)python_symbol("Py_SetPythonHome");
     InitializeEx initialize = (InitializeEx)python_symbol("Py_InitializeEx");
-    RunString run = (RunString)python_symbol("PyRun_SimpleString");
     SaveThread save_thread = (SaveThread)python_symbol("PyEval_SaveThread");
-    if (!(decode && set_home && initialize && run && save_thread)) return -1;
-    if (config.home[0]) {
-        static wchar_t *home; /* Py_SetPythonHome keeps the pointer */
-        home = decode(config.home, NULL);
-        if (home) set_home(home);
+    if (!(decode && set_home && initialize && save_thread)) return -1;
+    static wchar_t *wide_home; /* Py_SetPythonHome keeps the pointer */
+    wide_home = decode(home, NULL);
+    if (!wide_home) {
+        fail("the Python home %s cannot be decoded in this locale", home);
+        return -1;
     }
+    set_home(wide_home);
     initialize(0); /* 0: leave the host's signal handlers alone */
-    /* site.addsitedir also reads the .pth files of the recorded site-packages */
-    static char script[VALUE_MAX * 2 + 256];
-    snprintf(script, sizeof script, "import site\nfor p in r'''%s'''.split(':'):\n    p and site.addsitedir(p)\n",
-             config.path);
-    int failed = run(script);
+    embedded = 1;
+    /* site.addsitedir also reads the .pth files of the site directories */
+    static char script[VALUE_MAX * 2 + 512];
+    snprintf(script, sizeof script,
+             "import sys\n"
+             "sys._forklift_cosim_message = ''\n"
+             "try:\n"
+             "    import site\n"
+             "    for _p in r'''%s'''.split(':'):\n"
+             "        _p and site.addsitedir(_p)\n"
+             "except BaseException as _e:\n"
+             "    sys._forklift_cosim_message = f'adding the site directories failed: {type(_e).__name__}: {_e}'\n",
+             path);
+    char problem[1024];
+    run_checked(script, problem, sizeof problem);
     save_thread(); /* release the GIL: pythonfmu takes it per call (PyGILState_Ensure) */
-    if (failed) {
-        snprintf(setup_error, sizeof setup_error, "adding the site directories %s failed", config.path);
+    if (problem[0]) {
+        fail("%s (%s, from %s)", problem, path, origin);
         return -1;
     }
     return 0;
@@ -290,39 +549,54 @@ static int start_python(void) {
  * link, and glibc aborts with "corrupted double-linked list"; whether it is there depends on
  * earlier frees, hence an abort in some exits only. The fix: reset the shared_ptr ourselves,
  * from an exit handler registered after the library's own (so it runs before both). The two
- * destructors then find it empty. Live instances keep the state alive through their own copies. */
+ * destructors then find it empty. (The state only joins a thread: pythonfmu finds our interpreter
+ * running and never finalizes it. Its instances hold no copy of it.) */
 static void (*real_finalizePythonInterpreter)(void);
 
 static void release_runtime_state(void) {
     if (real_finalizePythonInterpreter) real_finalizePythonInterpreter();
 }
 
-static int load_runtime(void) {
+/* This binary's path and model identifier (binaries/linux64/<Model>.so), for pythonfmu's library
+ * beside it and for messages. */
+static char binary_path[PATH_MAX];
+static char model_identifier[256] = "this";
+
+static int identify_self(void) {
     Dl_info self;
-    if (!dladdr((void *)&load_runtime, &self) || !self.dli_fname) {
-        snprintf(setup_error, sizeof setup_error, "cannot find the FMU binary's own directory");
+    if (!dladdr((void *)&identify_self, &self) || !self.dli_fname) {
+        fail("cannot find the FMU binary's own path (dladdr)");
         return -1;
     }
+    snprintf(binary_path, sizeof binary_path, "%s", self.dli_fname);
+    const char *slash = strrchr(binary_path, '/');
+    snprintf(model_identifier, sizeof model_identifier, "%.200s", slash ? slash + 1 : binary_path);
+    char *suffix = strstr(model_identifier, ".so");
+    if (suffix) *suffix = '\0';
+    return 0;
+}
+
+static int load_runtime(void) {
     char runtime[PATH_MAX];
-    snprintf(runtime, sizeof runtime, "%s", self.dli_fname);
+    snprintf(runtime, sizeof runtime, "%s", binary_path);
     char *slash = strrchr(runtime, '/');
     size_t dir_length = slash ? (size_t)(slash - runtime + 1) : 0;
     snprintf(runtime + dir_length, sizeof runtime - dir_length, "pythonfmu-export.so");
     void *library = dlopen(runtime, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!library) {
-        snprintf(setup_error, sizeof setup_error, "cannot load the FMU runtime %s: %s", runtime, dlerror());
+        fail("cannot load the FMU runtime %s: %s (the FMU's binaries/linux64/ is incomplete)", runtime, dlerror());
         return -1;
     }
 #define RESOLVE(ret, name, args)                                                                       \
     real_##name = (ret(*) args)dlsym(library, "fmi2" #name);                                          \
     if (!real_##name) {                                                                                \
-        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks fmi2" #name, runtime);    \
+        fail("the FMU runtime %s lacks fmi2" #name, runtime);                                         \
         return -1;                                                                                     \
     }
     FMI_FUNCTIONS(RESOLVE)
     real_finalizePythonInterpreter = (void (*)(void))dlsym(library, "finalizePythonInterpreter");
     if (!real_finalizePythonInterpreter) {
-        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks finalizePythonInterpreter", runtime);
+        fail("the FMU runtime %s lacks finalizePythonInterpreter", runtime);
         return -1;
     }
     atexit(release_runtime_state); /* after the library's own exit handler: runs before it */
@@ -351,31 +625,48 @@ static void resource_path(const char *location, char *path, size_t size) {
     path[n] = '\0';
 }
 
-/* The bundled pythonfmu wins over one the host's interpreter imported: resources/
- * forklift_cosim_runtime_swap.py puts it in sys.modules for pythonfmu's instantiation, which
- * imports the entry script and checks its class against sys.modules["pythonfmu"]. */
+/* The FMU's Python side of the loader, run from its staged package (resources/forklift_cosim/fmus/):
+ * runtime_swap.py makes the bundled pythonfmu win over one the host's interpreter imported (it is
+ * put in sys.modules for pythonfmu's instantiation, which imports the entry script and checks its
+ * class against sys.modules["pythonfmu"]); preflight.py imports the entry module as pythonfmu would
+ * and turns a failure into one line. Neither lets an exception reach PyRun_SimpleString. */
 typedef int (*GILEnsure)(void);
 typedef void (*GILRelease)(int);
 
-static void swap_runtime(const char *resources, const char *phase) {
-    static GILEnsure ensure;
-    static GILRelease release;
-    static RunString run;
-    if (!run) {
-        ensure = (GILEnsure)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
-        release = (GILRelease)dlsym(RTLD_DEFAULT, "PyGILState_Release");
-        run = (RunString)dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
-        if (!ensure || !release || !run) return;
+static void run_script(const char *resources, const char *script, const char *run_name, const char *init_globals,
+                       char *message, size_t size) {
+    GILEnsure ensure = (GILEnsure)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    GILRelease release = (GILRelease)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    if (!ensure || !release) {
+        snprintf(message, size, "the process's Python lacks PyGILState_Ensure");
+        return;
     }
-    char script[PATH_MAX + 256];
-    snprintf(script, sizeof script,
-             "import runpy as _forklift_cosim_runpy\n"
-             "_forklift_cosim_runpy.run_path(r'''%s/forklift_cosim_runtime_swap.py''', run_name='%s')\n"
-             "del _forklift_cosim_runpy\n",
-             resources, phase);
+    char code[PATH_MAX * 2 + 1024];
+    snprintf(code, sizeof code,
+             "import sys\n"
+             "sys._forklift_cosim_message = ''\n"
+             "try:\n"
+             "    import runpy\n"
+             "    runpy.run_path(r'''%s/forklift_cosim/fmus/%s''', init_globals={%s}, run_name='%s')\n"
+             "except BaseException as error:\n"
+             "    sys._forklift_cosim_message = f'%s failed: {type(error).__name__}: {error}'\n",
+             resources, script, init_globals, run_name, script);
     int gil = ensure();
-    run(script);
+    run_checked(code, message, size);
     release(gil);
+}
+
+static void swap_runtime(const char *resources, const char *phase) {
+    char ignored[256]; /* a failed swap leaves the host's pythonfmu in place: the entry script then says so */
+    run_script(resources, "runtime_swap.py", phase, "", ignored, sizeof ignored);
+}
+
+/* One line for the host when the FMU's code cannot be imported (preflight.py); "" when it can. */
+static void check_python_side(const char *resources, int verbose, char *message, size_t size) {
+    char init_globals[PATH_MAX + 512];
+    snprintf(init_globals, sizeof init_globals, "'model': '%s', 'verbose': %d, 'embedded': %d, 'libpython': r'''%s'''",
+             model_identifier, verbose ? 1 : 0, embedded, loaded_libpython);
+    run_script(resources, "preflight.py", "forklift_cosim_preflight", init_globals, message, size);
 }
 
 
@@ -650,12 +941,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 
     pthread_mutex_lock(&setup_lock);
     if (!ready && !setup_error[0]) {
-        read_config(resources);
-        if (!setup_error[0] && start_python() == 0 && load_runtime() == 0) ready = 1;
+        if (identify_self() == 0 && read_config(resources) == 0 && start_python() == 0 && load_runtime() == 0)
+            ready = 1;
     }
     pthread_mutex_unlock(&setup_lock);
-    if (!ready) {
-        log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s", setup_error);
+    if (!ready) { /* the same message for every instance: the process has no usable Python */
+        log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s FMU: %s", model_identifier, setup_error);
         return NULL;
     }
     if (!callbacks) {
@@ -682,6 +973,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     instance->relayed.logger = relay;
     instance->relayed.componentEnvironment = instance;
     swap_runtime(resources, "swap_in");
+    char problem[8192];
+    check_python_side(resources, logging_on, problem, sizeof problem);
+    if (problem[0]) { /* instead of pythonfmu's "Fatal py exception encountered: [ctor] findClass" */
+        swap_runtime(resources, "swap_out");
+        log_to(logger, env, who, fmi2Error, "fmi2Instantiate: %s", problem);
+        free(instance);
+        return NULL;
+    }
     registering = instance;
     instance->real = real_Instantiate(name, type, guid, location, &instance->relayed, visible, 1);
     registering = NULL;
@@ -699,13 +998,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
  * non-OK status was explained. */
 #define FORWARD(name, call) \
     Instance *instance = c; \
+    if (refused(instance, "fmi2" #name)) return fmi2Error; \
     instance->reported = 0; \
     return checked(instance, real_##name call, "fmi2" #name)
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
     drop_fast_path(c);
-    real_FreeInstance(REAL(c));
+    if (!((Instance *)c)->broken) real_FreeInstance(REAL(c)); /* broken: see checked() */
     free(c);
 }
 
@@ -744,6 +1044,7 @@ ACCESS(SetString, 'S', const fmi2String)
     EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) { \
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
         Instance *instance = c;                                                                        \
+        if (refused(instance, "fmi2" #name)) return fmi2Error;                                         \
         instance->reported = 0;                                                                        \
         if (instance->values) return checked(instance, fast, "fmi2" #name);                            \
         return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
@@ -753,6 +1054,7 @@ ACCESS(SetString, 'S', const fmi2String)
                                  const value_type v[]) {                                               \
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
         Instance *instance = c;                                                                        \
+        if (refused(instance, "fmi2" #name)) return fmi2Error;                                         \
         instance->reported = 0;                                                                        \
         if (instance->values && !any_tunable(instance, vr, n)) return checked(instance, fast, "fmi2" #name); \
         return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
@@ -780,10 +1082,11 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(ExitInitializationMode, (instance->real)); }
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate, (instance->real)); }
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    Instance *instance = c;
+    if (refused(instance, "fmi2Reset")) return fmi2Error;
     /* pythonfmu may make a new slave: drop the old one's fast path; a new slave registers again */
     drop_fast_path(c);
     registering = c;
-    Instance *instance = c;
     instance->reported = 0;
     fmi2Status status = real_Reset(instance->real);
     registering = NULL;
@@ -816,6 +1119,7 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueR
 }
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
     Instance *instance = c;
+    if (refused(instance, "fmi2DoStep")) return fmi2Error;
     if (instance->values) {
         instance->reported = 0;
         return checked(instance, fast_do_step(instance, t, h), "fmi2DoStep");
