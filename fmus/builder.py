@@ -23,6 +23,7 @@ from pathlib import Path
 from types import ModuleType
 
 import forklift_cosim
+from forklift_cosim.fmus.requirements import requirements_text
 
 PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
 # The staged subpackages; the orchestrator is not needed inside an FMU.
@@ -69,11 +70,10 @@ LOADER_SOURCE = Path(__file__).resolve().parent / "loader" / "fmu_loader.c"
 RUNTIME_CONFIG = "forklift_cosim_runtime.txt"
 # pythonfmu's export library, shipped beside the loader, which takes <Model>.so's place.
 RUNTIME_LIBRARY = "pythonfmu-export.so"
-RUNTIME_SWAP_SCRIPT = "forklift_cosim_runtime_swap.py"
 
 
 def _source_files() -> list[Path]:
-    files = [PACKAGE_ROOT / "__init__.py", LOADER_SOURCE]
+    files = [PACKAGE_ROOT / "__init__.py", *sorted(LOADER_SOURCE.parent.glob("*.c"))]  # fmu_loader.c includes the rest
     for name in STAGED_SUBPACKAGES:
         files += sorted(p for p in _subpackage_dir(name).rglob("*.py") if "__pycache__" not in p.parts)
     return files
@@ -98,9 +98,6 @@ def _stage_package(dest: Path) -> Path:
     return package
 
 
-REQUIREMENTS = "numpy>=1.24\nscipy>=1.10\n"
-
-
 ENTRY_SCRIPT = '''"""Entry script of the {model} FMU (pythonfmu loads it by name)."""
 import sys as _sys
 
@@ -118,41 +115,6 @@ del _sys
 _REFERENCE_HELD_FOR_PYTHONFMU = globals()
 '''
 
-# Run by the loader around pythonfmu's fmi2Instantiate (run_name "swap_in", then "swap_out"), in
-# a process whose interpreter already imported another pythonfmu (cofmupy pulls in 0.6.3): the
-# bundled runtime always wins. pythonfmu's instantiation imports the entry script and checks the
-# slave class against sys.modules["pythonfmu"], so the bundled pythonfmu is put there for the
-# call and the host's modules are put back after. Each FMU keeps its bundled modules for later.
-RUNTIME_SWAP = '''"""forklift-cosim: the bundled pythonfmu wins over one the host imported (see fmu_loader.c)."""
-import sys
-from pathlib import Path
-
-VERSION = {pythonfmu_version!r}
-BUNDLED = str(Path(__file__).resolve().parent)
-kept = sys.__dict__.setdefault("_forklift_cosim_runtimes", {{}})  # resources dir -> bundled modules
-stash = sys.__dict__.setdefault("_forklift_cosim_foreign", {{}})
-
-
-def runtime_modules():
-    return {{name: module for name, module in sys.modules.items()
-            if name == "pythonfmu" or name.startswith("pythonfmu.")}}
-
-
-if __name__ == "swap_in":
-    loaded = sys.modules.get("pythonfmu")
-    if loaded is not None and getattr(loaded, "__version__", None) != VERSION:
-        stash[BUNDLED] = runtime_modules()
-        for name in stash[BUNDLED]:
-            del sys.modules[name]
-        sys.modules.update(kept.get(BUNDLED, {{}}))
-elif __name__ == "swap_out" and BUNDLED in stash:
-    kept[BUNDLED] = runtime_modules()
-    for name in kept[BUNDLED]:
-        del sys.modules[name]
-    sys.modules.update(stash.pop(BUNDLED))
-'''
-
-
 def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path, loader: Path | None = None) -> Path:
     """Build one FMU into out_dir/<ModelName>.fmu and return its path."""
     import pythonfmu
@@ -163,7 +125,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path, loader: Path |
         script.write_text(ENTRY_SCRIPT.format(model=spec.model_name, module=spec.module,
                                               pythonfmu_version=pythonfmu.__version__))
         requirements = Path(tmp) / "requirements.txt"
-        requirements.write_text(REQUIREMENTS)
+        requirements.write_text(requirements_text(f"forklift_cosim.fmus.{spec.module}"))
         sys.path.insert(0, str(staged_package.parent))
         try:
             fmu = FmuBuilder.build_FMU(
@@ -212,7 +174,8 @@ def runtime_record() -> dict[str, str]:
     for path in paths:
         if ":" in path or "'''" in path or "\n" in path:
             raise RuntimeError(f"site directory {path!r} has a ':', ''' or newline: the FMU loader cannot record it")
-    return {"libpython": libpython, "home": sys.base_prefix, "path": ":".join(paths)}
+    return {"libpython": libpython, "home": sys.base_prefix, "path": ":".join(paths),
+            "python": f"{sys.version_info.major}.{sys.version_info.minor}"}
 
 
 _TYPE_LETTERS = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S", "Enumeration": "I"}
@@ -267,7 +230,7 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     description = _TOOL.sub(rf"\g<1>forklift-cosim {__version__} (PythonFMU {pythonfmu.__version__})\g<3>",
                             description, count=1)
     entries["modelDescription.xml"] = description.encode("utf-8")
-    entries[f"resources/{RUNTIME_SWAP_SCRIPT}"] = RUNTIME_SWAP.format(pythonfmu_version=pythonfmu.__version__).encode()
+    _linux_only(entries)
     # The GUID covers what the FMU is, not where the building machine keeps its Python.
     guid = content_guid({name: data for name, data in entries.items() if name != config})
     description = _GUID.sub(rf"\g<1>{guid}\g<3>", description, count=1)
@@ -284,11 +247,19 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     temporary.replace(fmu)
 
 
+def _linux_only(entries: dict[str, bytes]) -> None:
+    """Drop pythonfmu's binaries for other platforms (its win64 DLL): they lack our loader and were never
+    run. A Python FMU is for Linux x86-64 hosts (docs/python-fmus.md); the native FMUs run elsewhere."""
+    for name in [name for name in entries if name.startswith("binaries/") and not name.startswith("binaries/linux64/")]:
+        del entries[name]
+
+
 def _config_text(record: dict[str, str]) -> str:
     return ("# forklift-cosim FMU runtime record, read by binaries/linux64/<Model>.so (fmus/loader/fmu_loader.c).\n"
             "# On another machine override it with FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and\n"
-            "# FORKLIFT_COSIM_PYTHONPATH (':'-separated site directories holding numpy and scipy).\n"
-            + "".join(f"{key}={record[key]}\n" for key in ("guid", "libpython", "home", "path", "types")))
+            "# FORKLIFT_COSIM_PYTHONPATH (':'-separated site directories holding resources/requirements.txt's\n"
+            "# packages); docs/python-fmus.md says in which order the loader looks.\n"
+            + "".join(f"{key}={record[key]}\n" for key in ("guid", "python", "libpython", "home", "path", "types")))
 
 
 def _check_archive(fmu: Path, spec: FmuSpec) -> None:
