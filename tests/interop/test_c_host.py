@@ -12,19 +12,14 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
-import zipfile
 from pathlib import Path
 
 import pytest
-from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
+from interop_support import BARE_ENVIRONMENT, STEPS, Case, compile_host, libpython
 
 from forklift_cosim.fmus.builder import available_specs
 
-HOST_SOURCE = Path(__file__).parent / "c" / "fmu_host.c"
 MODELS = [spec.model_name for spec in available_specs()]
-STEPS = 20
 # Real parameters and inputs set in initialization mode: a working point where each law does something.
 STIMULI = {
     "ForkliftPlant": {"drive_voltage": 12.0, "steer_voltage": 3.0, "valve_cmd": 0.5, "payload_mass": 600.0},
@@ -38,81 +33,18 @@ STIMULI = {
 }
 
 
-# Like `env -i`, but for one BLAS thread (as in every test process, tests/conftest.py): nothing the
-# loader reads, and PathMPC's gain schedule takes a tenth of the time.
-BARE_ENVIRONMENT: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1"}
-
-
-def libpython() -> Path | None:
-    """The running interpreter's shared libpython (libpython3.X.so.1.0), or None for a static build."""
-    name, directory = sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LIBDIR")
-    if not (name and directory and ".so" in name):
-        return None
-    path = Path(directory) / name
-    return path if path.exists() else None
-
-
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
     if shutil.which("gcc") is None:
         pytest.skip("gcc is not installed")
     if libpython() is None:
         pytest.skip("this Python has no shared libpython to preload (built without --enable-shared)")
-    binary = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    subprocess.run(["gcc", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(HOST_SOURCE), "-ldl"],
-                   check=True, capture_output=True, text=True)
-    return binary
-
-
-class Case:
-    """One FMU, unzipped, with the value references of its stimuli and of all its Real outputs."""
-
-    def __init__(self, fmu: Path, directory: Path):
-        self.description = read_model_description(str(fmu))
-        self.model = self.description.coSimulation.modelIdentifier
-        with zipfile.ZipFile(fmu) as archive:
-            archive.extractall(directory)
-        self.directory = directory
-        self.step = float(self.description.defaultExperiment.stepSize)
-        variables = {v.name: v for v in self.description.modelVariables}
-        stimuli = STIMULI.get(self.description.modelName, {})
-        self.sets = [(variables[name].valueReference, value) for name, value in stimuli.items() if name in variables]
-        outputs = [v for v in self.description.modelVariables if v.causality == "output" and v.type == "Real"]
-        self.outputs = [v.valueReference for v in outputs]
-        self.output_starts = [None if v.start is None else float(v.start) for v in outputs]  # None: calculated
-
-    def in_c_host(self, host: Path, env: dict[str, str], options=(), guid: str | None = None,
-                  steps: int = STEPS) -> subprocess.CompletedProcess:
-        argv = [str(host), *options, str(self.directory), self.model, guid or self.description.guid,
-                repr(self.step), str(steps)]
-        for vr, value in self.sets:
-            argv += ["set", str(vr), repr(value)]
-        for vr in self.outputs:
-            argv += ["get", str(vr)]
-        return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
-
-    def through_fmpy(self) -> list[list[float]]:
-        slave = FMU2Slave(guid=self.description.guid, unzipDirectory=str(self.directory), modelIdentifier=self.model,
-                          instanceName="fmpy_host")
-        slave.instantiate()
-        slave.setupExperiment(startTime=0.0)
-        slave.enterInitializationMode()
-        if self.sets:
-            slave.setReal([vr for vr, _ in self.sets], [value for _, value in self.sets])
-        slave.exitInitializationMode()
-        self.initial_outputs = slave.getReal(self.outputs)
-        rows = []
-        for n in range(STEPS):
-            slave.doStep(currentCommunicationPoint=n * self.step, communicationStepSize=self.step)
-            rows.append([(n + 1) * self.step, *slave.getReal(self.outputs)])
-        slave.terminate()
-        slave.freeInstance()
-        return rows
+    return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
-    case = Case(fmu_dir / f"{model}.fmu", tmp_path / model)
+    case = Case(fmu_dir / f"{model}.fmu", tmp_path / model, STIMULI)
     done = case.in_c_host(host, BARE_ENVIRONMENT)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
@@ -124,7 +56,7 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
 @pytest.mark.parametrize("options", [("--global",), ("--dlclose",), ("--global", "--dlclose")])
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
     # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
-    case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI")
+    case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI", STIMULI)
     done = case.in_c_host(host, BARE_ENVIRONMENT, options, steps=2)
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.splitlines()) == 2
@@ -136,29 +68,6 @@ def test_a_wrong_guid_is_refused_with_a_reason(host, fmu_dir, tmp_path):
     assert done.returncode == 1
     assert "fmi2Instantiate: GUID {00000000-0000-4000-8000-000000000000} does not match" in done.stderr
     assert case.description.guid in done.stderr
-
-
-def test_a_missing_libpython_is_named(host, fmu_dir, tmp_path):
-    case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
-    done = case.in_c_host(host, {**BARE_ENVIRONMENT, "FORKLIFT_COSIM_LIBPYTHON": "/nonexistent/libpython3.so"})
-    assert done.returncode == 1
-    assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
-    assert "FORKLIFT_COSIM_LIBPYTHON" in done.stderr
-
-
-def test_the_recorded_runtime_can_be_overridden(host, fmu_dir, tmp_path):
-    # What another machine does: name its own libpython, home and site-packages.
-    case = Case(fmu_dir / "PathLQR.fmu", tmp_path / "PathLQR")
-    record = case.directory / "resources" / "forklift_cosim_runtime.txt"
-    kept = [line for line in record.read_text().splitlines() if line.startswith(("guid=", "types="))]
-    record.write_text("\n".join(kept) + "\n")  # as if built elsewhere: nothing of this machine's Python
-    site = os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]))
-    done = case.in_c_host(host, BARE_ENVIRONMENT)
-    assert done.returncode == 1 and "no libpython was recorded" in done.stderr
-    done = case.in_c_host(host, {**BARE_ENVIRONMENT, "FORKLIFT_COSIM_LIBPYTHON": str(libpython()),
-                                 "FORKLIFT_COSIM_PYTHONHOME": sys.base_prefix, "FORKLIFT_COSIM_PYTHONPATH": site})
-    assert done.returncode == 0, done.stderr
-    assert len(done.stdout.splitlines()) == STEPS
 
 
 def test_a_python_host_runs_the_fmu_in_its_own_interpreter(fmu_dir, tmp_path):
