@@ -20,6 +20,7 @@ import importlib.metadata
 import importlib.util
 import re
 import sys
+from functools import cache
 from pathlib import Path
 
 PACKAGE = "forklift_cosim"
@@ -96,6 +97,7 @@ def third_party_imports(module: str) -> set[str]:
     return found
 
 
+@cache
 def declared_ranges() -> dict[str, str]:
     """forklift-cosim's runtime dependencies: normalized distribution name -> requirement."""
     ranges = {}
@@ -112,9 +114,15 @@ def _normalized(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
+@cache
+def module_providers() -> dict[str, list[str]]:
+    """Top-level module -> the distributions that provide it (a scan of every installed one: once)."""
+    return dict(importlib.metadata.packages_distributions())
+
+
 def requirements_text(module: str) -> str:
     """resources/requirements.txt of the FMU whose code is `module` (forklift_cosim.fmus.<name>)."""
-    providers = importlib.metadata.packages_distributions()
+    providers = module_providers()
     ranges = declared_ranges()
     by_distribution: dict[str, list[str]] = {}
     for name in sorted(third_party_imports(module)):

@@ -10,17 +10,15 @@ this machine lacks is skipped.
 
 from __future__ import annotations
 
-import glob
 import os
 import shutil
 import subprocess
 import sys
 import sysconfig
-from functools import cache
 from pathlib import Path
 
 import pytest
-from interop_support import BARE_ENVIRONMENT, Case, compile_host, libpython
+from interop_support import BARE_ENVIRONMENT, Case, compile_host, libpython, python_of
 
 RECORD = "forklift_cosim_runtime.txt"
 BUILT = f"{sys.version_info.major}.{sys.version_info.minor}"
@@ -34,22 +32,6 @@ def host(tmp_path_factory) -> Path:
     if libpython() is None:
         pytest.skip("this Python has no shared libpython")
     return compile_host(tmp_path_factory.mktemp("c_host"))
-
-
-@cache
-def python_of(minor: int) -> dict[str, str] | None:
-    """Another Python 3.minor of this machine: its executable, shared libpython and home, or None."""
-    root = os.environ.get("PYENV_ROOT", str(Path.home() / ".pyenv"))
-    candidates = sorted(glob.glob(f"{root}/versions/3.{minor}.*/bin/python3.{minor}"))
-    candidates += [found for found in [shutil.which(f"python3.{minor}")] if found]
-    script = ("import sys, sysconfig as s; print(sys.executable); print(sys.base_prefix); "
-              "print(s.get_config_var('LIBDIR') + '/' + (s.get_config_var('INSTSONAME') or ''))")
-    for candidate in candidates:
-        done = subprocess.run([candidate, "-c", script], capture_output=True, text=True, timeout=60)
-        lines = done.stdout.split("\n")
-        if done.returncode == 0 and len(lines) >= 3 and lines[2].endswith(".so.1.0") and Path(lines[2]).exists():
-            return {"python": lines[0], "home": lines[1], "libpython": lines[2]}
-    return None
 
 
 def needs_python(minor: int) -> dict[str, str]:
