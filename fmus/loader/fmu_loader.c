@@ -5,15 +5,15 @@
  * the process has a Python interpreter:
  *   - a Python host (fmpy, libcosimpy, ...) already runs one: the FMU uses it and never
  *     finalizes it;
- *   - a C host has none: the loader loads the libpython recorded at build time with
- *     RTLD_GLOBAL (so Python's own extension modules find its symbols even when the host
- *     loaded this file with RTLD_LOCAL), initializes it with the recorded home and
- *     site-packages, and leaves it running until the process exits. It never calls
- *     Py_Finalize: pythonfmu only finalizes an interpreter it started itself, and this one it
- *     finds running.
- * The build records what it found in resources/forklift_cosim_runtime.txt (key=value lines);
- * the environment variables FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and
- * FORKLIFT_COSIM_PYTHONPATH override it on another machine.
+ *   - a C host has none: the loader finds a libpython, its home and the site directories (the
+ *     environment variables FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and
+ *     FORKLIFT_COSIM_PYTHONPATH, then what the build recorded in resources/forklift_cosim_runtime.txt,
+ *     then the dynamic linker: find_python.c, docs/python-fmus.md), checks each before Py_Initialize,
+ *     loads the libpython RTLD_GLOBAL (so Python's own extension modules find its symbols even when
+ *     the host loaded this file with RTLD_LOCAL) and leaves the interpreter running until the process
+ *     exits. It never calls Py_Finalize: pythonfmu only finalizes an interpreter it started itself,
+ *     and this one it finds running.
+ * Any failure to find a usable Python is one FMI log message, and fmi2Instantiate returns NULL.
  *
  * The loader also checks what pythonfmu does not: the GUID given to fmi2Instantiate, and the
  * type of every value reference in a get/set call (a wrong one is fmi2Error, logged, and the

@@ -1,7 +1,7 @@
 """Our FMUs run in a Python process that already imported another pythonfmu (cofmupy pulls in 0.6.3).
 
 The FMU's loader puts its bundled pythonfmu in sys.modules while pythonfmu instantiates the slave,
-and puts the host's back after (resources/forklift_cosim_runtime_swap.py).
+and puts the host's back after (fmus/runtime_swap.py, staged as resources/forklift_cosim/fmus/runtime_swap.py).
 """
 
 from __future__ import annotations
