@@ -16,9 +16,14 @@ and the rest is compared over the overlap.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.trace.reader import Trace
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 HELD_TYPES = ("Integer", "Enumeration", "Boolean", "String")  # aligned by holding, not interpolating
 SHOWN_TEXT = 40  # characters of a String value in the report
@@ -35,7 +40,7 @@ class SignalDiff:
     fmi_type: str = "Real"
     differing: int = 0  # samples that differ beyond the tolerance
     samples: int = 0  # samples compared
-    values: tuple = ()  # (A, B) at t_at_max, for the types that are not Real
+    values: tuple[Any, ...] = ()  # (A, B) at t_at_max, for the types that are not Real
 
     @property
     def exceeded(self) -> bool:
@@ -52,7 +57,7 @@ class SignalDiff:
         return f"DIFFERS {self.signal}{kind}: max |A-B| = {self.max_abs:.6g} {where}{shown} (tol {self.tol:g})"
 
 
-def _short(value) -> str:
+def _short(value: object) -> str:
     text = repr(value)
     return text if len(text) <= SHOWN_TEXT else text[:SHOWN_TEXT - 4] + "...'"
 
@@ -88,7 +93,8 @@ def _tolerance(tol: float | dict[str, float], signal: str) -> float:
     return float(tol)
 
 
-def _aligned(t_a, values_a, t_b, values_b, held: bool):
+def _aligned(t_a: NDArray[Any], values_a: NDArray[Any], t_b: NDArray[Any], values_b: NDArray[Any],
+             held: bool) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]] | None:
     """(t, A, B) on A's times within the overlap; None when the time ranges do not overlap."""
     import numpy as np
 
@@ -103,7 +109,8 @@ def _aligned(t_a, values_a, t_b, values_b, held: bool):
     return t, values_a[inside], np.interp(t, t_b, values_b)
 
 
-def _compare(signal: str, fmi_type: str, tol: float, t_a, values_a, t_b, values_b) -> SignalDiff | None:
+def _compare(signal: str, fmi_type: str, tol: float, t_a: NDArray[Any], values_a: NDArray[Any],
+             t_b: NDArray[Any], values_b: NDArray[Any]) -> SignalDiff | None:
     import numpy as np
 
     aligned = _aligned(t_a, values_a, t_b, values_b, held=fmi_type in HELD_TYPES)
@@ -124,7 +131,8 @@ def _compare(signal: str, fmi_type: str, tol: float, t_a, values_a, t_b, values_
                       int(np.count_nonzero(~(difference <= tol))), len(t), values)
 
 
-def _requested(signals: list[str] | None, components_a, components_b, trace_a, trace_b) -> dict[str, set[str] | None]:
+def _requested(signals: list[str] | None, components_a: list[str], components_b: list[str], trace_a: Trace,
+               trace_b: Trace) -> dict[str, set[str] | None]:
     requested: dict[str, set[str] | None] = {}
     for name in signals or []:
         component, _, variable = name.partition(".")
@@ -139,7 +147,7 @@ def _requested(signals: list[str] | None, components_a, components_b, trace_a, t
     return requested
 
 
-def diff(path_a, path_b, tol: float | dict = 0.0, signals: list[str] | None = None) -> DiffResult:
+def diff(path_a: str | Path, path_b: str | Path, tol: float | dict[str, float] = 0.0, signals: list[str] | None = None) -> DiffResult:
     """Compare the signals of two traces (module docstring).
 
     tol: absolute tolerance, one for all, or {"component.variable" | "component" | "*": tol}.

@@ -19,7 +19,7 @@ import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Iterator
+from typing import TYPE_CHECKING, Any, BinaryIO, Iterable, Iterator
 
 import orjson
 from mcap.exceptions import EndOfFile, McapError
@@ -60,7 +60,7 @@ def _parsed(data: bytes) -> list:
         return records
 
 
-def salvaged_records(stream) -> Iterator:
+def salvaged_records(stream: BinaryIO) -> Iterator[Any]:
     """The records of an MCAP file whose writer did not finish, up to its last complete one.
 
     Whole records are read as they are. The last one is cut off where the writer stopped: a chunk
