@@ -1,0 +1,84 @@
+"""Drive an FMU through fmpy with given parameters and an input sequence, collecting every output.
+
+The twin tests run a native FMU and its Python twin through this with the same inputs."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+@dataclass
+class Variables:
+    inputs: list[str]
+    outputs: list[str]
+
+
+class DrivenFmu:
+    """One instance of an FMU, initialized with the parameters, stepped by step()."""
+
+    def __init__(self, fmu: Path, parameters: dict | None = None, name: str = "twin"):
+        self.description = read_model_description(str(fmu))
+        self._unzipped = extract(str(fmu))
+        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipped,
+                             modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
+        self.by_name = {v.name: v for v in self.description.modelVariables}
+        self.inputs = [v.name for v in self.description.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in self.description.modelVariables if v.causality == "output"]
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for key, value in (parameters or {}).items():
+            self.set(key, value)
+        self.fmu.exitInitializationMode()
+
+    def set(self, name: str, value) -> None:
+        v = self.by_name[name]
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Boolean":
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            self.fmu.setInteger([v.valueReference], [int(value)])
+
+    def get_outputs(self) -> list[float]:
+        values = []
+        for name in self.outputs:
+            v = self.by_name[name]
+            if v.type == "Real":
+                values.append(self.fmu.getReal([v.valueReference])[0])
+            elif v.type == "Boolean":
+                values.append(float(self.fmu.getBoolean([v.valueReference])[0]))
+            else:
+                values.append(float(self.fmu.getInteger([v.valueReference])[0]))
+        return values
+
+    def run(self, times: Sequence[float], inputs: np.ndarray, *, status: list | None = None) -> np.ndarray:
+        """Step from times[k] to times[k+1] with inputs[k] (one column per self.inputs); outputs after each."""
+        rows = []
+        refs = [self.by_name[name].valueReference for name in self.inputs]
+        for k in range(len(times) - 1):
+            self.fmu.setReal(refs, [float(x) for x in inputs[k]])
+            self.fmu.doStep(times[k], times[k + 1] - times[k])
+            rows.append(self.get_outputs())
+        return np.array(rows)
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()
+            shutil.rmtree(self._unzipped, ignore_errors=True)
+
+
+def relative_mismatch(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| / max(|a|, |b|, tiny): the twins' worst relative difference on any output."""
+    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-300)
+    return float(np.max(np.abs(a - b) / scale)) if a.size else 0.0
