@@ -1,6 +1,11 @@
-"""Build every forklift-cosim FMU with pythonfmu.
+"""Build every forklift-cosim FMU: native (C99) twins where they exist, Python FMUs with pythonfmu.
 
-Each FMU carries the same staged copy of the package (forklift_cosim/{plant,
+Two kinds of build (`forklift-cosim build --kind`):
+- native (the default): the models with a native twin (fmus/native_build.py's NATIVE_SPECS) as C99 FMUs
+  that need no Python, every other model as its Python FMU;
+- python: every model as its Python FMU (the reference the native twins are tested against).
+
+Each Python FMU carries the same staged copy of the package (forklift_cosim/{plant,
 controllers,fmus}) in its resources/, because FMUs in one process share sys.modules
 and must therefore all import identical code. Each FMU gets its own uniquely named
 entry script (DESIGN.md: "give every FMU a unique script name").
@@ -72,19 +77,32 @@ RUNTIME_LIBRARY = "pythonfmu-export.so"
 RUNTIME_SWAP_SCRIPT = "forklift_cosim_runtime_swap.py"
 
 
+KINDS = ("native", "python")
+DEFAULT_KIND = "native"
+
+
 def _source_files() -> list[Path]:
+    from forklift_cosim.fmus.native_build import native_source_files
+
     files = [PACKAGE_ROOT / "__init__.py", LOADER_SOURCE]
     for name in STAGED_SUBPACKAGES:
         files += sorted(p for p in _subpackage_dir(name).rglob("*.py") if "__pycache__" not in p.parts)
-    return files
+    return files + native_source_files()
 
 
-def source_digest() -> str:
-    """A hash of every staged source file, so `make` rebuilds only when they change."""
+def source_digest(kind: str = DEFAULT_KIND) -> str:
+    """A hash of every source file and of the kind of build, so `make` rebuilds only when they change.
+
+    A native build also depends on whether ziglang can cross-compile (linux64 only without it)."""
+    from forklift_cosim.fmus.native_build import zig_available
+
     digest = hashlib.sha256()
     for path in _source_files():
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
+    digest.update(f"kind={kind}".encode())
+    if kind == "native":
+        digest.update(f"cross={zig_available()}".encode())
     return digest.hexdigest()
 
 
@@ -301,9 +319,16 @@ def _check_archive(fmu: Path, spec: FmuSpec) -> None:
             raise RuntimeError(f"{fmu}: missing {required}")
 
 
-def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, quiet: bool = False) -> list[Path]:
-    """Build the named FMUs (default: all) and write a digest stamp next to them."""
+def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, quiet: bool = False,
+              kind: str | None = None) -> list[Path]:
+    """Build the named FMUs (default: all) of the kind (None: the kind out_dir was built with, else native)
+    and write a digest stamp next to them."""
+    from forklift_cosim.fmus.native_build import NATIVE_BY_NAME, build_native_fmu, zig_available
+
     out_dir = Path(out_dir)
+    kind = kind or built_kind(out_dir) or DEFAULT_KIND
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind of FMU {kind!r}; one of: {', '.join(KINDS)}")
     out_dir.mkdir(parents=True, exist_ok=True)
     specs = available_specs()
     if names:
@@ -312,19 +337,42 @@ def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, qu
         if unknown:
             raise ValueError(f"unknown FMU(s) {unknown}; available: {sorted(by_name)}")
         specs = tuple(by_name[n] for n in names)
+    native = [s for s in specs if kind == "native" and s.model_name in NATIVE_BY_NAME]
+    python = [s for s in specs if s not in native]
     built = []
-    with tempfile.TemporaryDirectory(prefix="fcs_stage_") as stage:
-        staged = _stage_package(Path(stage))
-        loader = compile_loader(Path(stage))
-        for spec in specs:
-            built.append(build_fmu(spec, out_dir, staged, loader))
-            if not quiet:
-                print(f"built {built[-1]}", flush=True)
-    (out_dir / "SOURCE_DIGEST").write_text(source_digest() + "\n")
+    if native and not quiet and not zig_available():
+        print("note: ziglang is not installed: the native FMUs get linux64 binaries only "
+              "(install the ziglang package for win64 and darwin64)", flush=True)
+    for spec in native:
+        fmu, platforms = build_native_fmu(NATIVE_BY_NAME[spec.model_name], out_dir)
+        built.append(fmu)
+        if not quiet:
+            print(f"built {fmu} (native: {', '.join(platforms)})", flush=True)
+    if python:
+        with tempfile.TemporaryDirectory(prefix="fcs_stage_") as stage:
+            staged = _stage_package(Path(stage))
+            loader = compile_loader(Path(stage))
+            for spec in python:
+                built.append(build_fmu(spec, out_dir, staged, loader))
+                if not quiet:
+                    print(f"built {built[-1]} (Python)", flush=True)
+    (out_dir / "SOURCE_DIGEST").write_text(f"{source_digest(kind)} {kind}\n")
     return built
 
 
-def is_up_to_date(out_dir: Path = DEFAULT_OUT) -> bool:
+def built_kind(out_dir: Path) -> str | None:
+    """The kind of the last build into out_dir (its stamp), or None."""
     stamp = Path(out_dir) / "SOURCE_DIGEST"
-    return (stamp.exists() and stamp.read_text().strip() == source_digest()
+    try:
+        fields = stamp.read_text().split()
+    except OSError:
+        return None
+    return fields[1] if len(fields) == 2 and fields[1] in KINDS else None
+
+
+def is_up_to_date(out_dir: Path = DEFAULT_OUT, kind: str | None = None) -> bool:
+    """Whether out_dir holds every FMU, built from the current sources as the kind (None: as it was built)."""
+    stamp = Path(out_dir) / "SOURCE_DIGEST"
+    kind = kind or built_kind(out_dir)
+    return (kind is not None and stamp.exists() and stamp.read_text().split() == [source_digest(kind), kind]
             and all((Path(out_dir) / f"{s.model_name}.fmu").exists() for s in available_specs()))
