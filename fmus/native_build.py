@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import os
 import shutil
@@ -27,7 +28,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import SubElement, tostring
 
@@ -95,7 +96,7 @@ class NativeSpec:
     module: str  # forklift_cosim.fmus.<module> holds the Python FMU (and the table)
     law: str  # fmus/native/<law>.c and <law>.h (the ModelState)
     sources: tuple[str, ...] = ()  # further files of fmus/native it compiles with
-    constants: Callable[[], dict[str, float]] = field(default=dict)
+    constants: Callable[[], dict[str, Any]] = field(default=dict)  # name -> number or sequence
 
     def files(self) -> tuple[str, ...]:
         """Every source file the FMU carries, besides the generated header."""
@@ -152,7 +153,11 @@ def generate_header(spec: NativeSpec, table, guid: str, step_size: float) -> str
         f"#define MODEL_DEFAULT_STEP {_c_number(float(step_size))} /* {spec.model_name}.step_size */", "",
     ]
     for name, value in spec.constants().items():
-        lines.append(f"#define {name} {_c_number(value)}")
+        if isinstance(value, (list, tuple)):  # an array initializer and its length
+            lines.append(f"#define {name} {{{', '.join(_c_number(x) for x in value)}}}")
+            lines.append(f"#define {name}_LEN {len(value)}")
+        else:
+            lines.append(f"#define {name} {_c_number(value)}")
     lines += ["", "/* value references */", "enum {"]
     for vr, var in enumerate(table):
         lines.append(f"    VR_{var.name} = {vr},")

@@ -34,6 +34,18 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def python_fmu_dir(tmp_path_factory) -> Path:
+    """The Python FMUs of the models that have a native twin (fmu_dir holds the native ones): the twin
+    tests' reference, and the cheap Python FMUs (PID first) for the tests of the Python FMUs' loader."""
+    from forklift_cosim.fmus.builder import build_all
+    from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
+
+    out = tmp_path_factory.mktemp("python_fmus")
+    build_all(out, sorted(NATIVE_BY_NAME), quiet=True, kind="python")
+    return out
+
+
+@pytest.fixture(scope="session")
 def c_fmus(tmp_path_factory) -> dict[str, Path]:
     """The project's own C test FMUs (tests/fmus_c), compiled with gcc for this session: name -> .fmu."""
     import shutil

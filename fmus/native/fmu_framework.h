@@ -1,14 +1,32 @@
 /* The FMI 2.0 co-simulation framework shared by every native forklift-cosim FMU.
  *
  * One state machine, get/set, state save/restore and logging for all models, in the shape of the
- * Modelica Reference-FMUs: each model supplies
- *   - model_variables.h, GENERATED at build time from the model's Python variable table
- *     (forklift_cosim.fmus.<module>, fmus/base.py's Var): the ModelValues struct (one member per
- *     variable, in value-reference order), the variable table, MODEL_NAME, MODEL_GUID, and the
- *     constants the model takes from the Python declarations;
- *   - its own header, named by model_variables.h, defining ModelState: the law's internal state;
- *   - the three functions below.
- * Nothing but libm and the FMI 2.0 headers is used. Written from the FMI 2.0.1 standard.
+ * Modelica Reference-FMUs. Nothing but libm and the FMI 2.0 headers is used. Written from the
+ * FMI 2.0.1 standard.
+ *
+ * THE API FOR A MODEL (stable: the ported laws and the plant are written against it)
+ *   1. The variable table is the Python FMU's (forklift_cosim.fmus.<module>, fmus/base.py's Var), declared
+ *      once there. fmus/native_build.py generates from it model_variables.h with
+ *        - ModelValues: one member per variable, named as in Python, in value-reference order
+ *          (fmi2Real for Real, fmi2Integer for Integer and Enumeration (1-based items, ITEM_<VAR>_<ITEM>),
+ *          fmi2Boolean for Boolean); the framework keeps it at instance->state.values;
+ *        - VR_<name>, N_VARIABLES, MODEL_NAME, MODEL_GUID, MODEL_DEFAULT_STEP (the Python step_size);
+ *        - the constants the model's NativeSpec.constants() returns, as #defines (numbers; a sequence
+ *          becomes NAME {a, b, ...} and NAME_LEN), for values the Python law takes from its own
+ *          declarations (defaults, PlantParams()): read in C, never typed twice;
+ *        - #include "<law>.h", which defines ModelState.
+ *   2. ModelState (in fmus/native/<law>.h): every bit of the law's internal state, plain values only (no
+ *      pointers: fmi2GetFMUstate copies it with `=`, fmi2SerializeFMUstate with memcpy). The framework
+ *      keeps it at instance->state.model.
+ *   3. Three functions (fmus/native/<law>.c): model_initialize, model_parameters_changed, model_step
+ *      (below). They read parameters and inputs from instance->state.values and write its outputs;
+ *      failures go through fmu_fail / fmu_fail_step, worded as the Python twin words them.
+ *   4. A NativeSpec row in fmus/native_build.py (model name, Python module, law file, further sources,
+ *      constants) makes the builder build it instead of the Python FMU.
+ * The framework checks before the model sees anything: phases, value references, types, causality
+ * (outputs are never set, fixed parameters not after initialization), Enumeration ranges; after each
+ * step, that every Real output is finite (the Python base's check). A failed step is fmi2Discard and
+ * the instance stays failed, as the Python twin.
  */
 #ifndef FMU_FRAMEWORK_H
 #define FMU_FRAMEWORK_H
@@ -55,6 +73,8 @@ typedef struct {
 } Instance;
 
 /* --- what each model implements (the law's port; see the model's .c file) ----------------------- */
+/* Call order: fmi2ExitInitializationMode -> model_initialize once (and again after fmi2Reset); each
+ * fmi2DoStep -> model_parameters_changed (only if a tunable parameter was set) -> model_step. */
 
 /* Exit of initialization mode: check the parameters in instance->state.values and build the law in
  * instance->state.model. On a bad parameter call fmu_fail() and return -1; 0 when ready. */

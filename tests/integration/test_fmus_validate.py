@@ -7,6 +7,8 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
+
+from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -24,7 +26,7 @@ def test_fmu_validates_with_no_problems(fmu_dir, model):
 def test_model_description_carries_units_descriptions_and_capabilities(fmu_dir, model):
     with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
         root = ElementTree.fromstring(archive.read("modelDescription.xml"))
-        assert "resources/requirements.txt" in archive.namelist()
+        assert "resources/requirements.txt" in archive.namelist() or model in NATIVE_BY_NAME
     cosim = root.find("CoSimulation").attrib
     assert cosim["needsExecutionTool"] == "false"
     assert cosim["canGetAndSetFMUstate"] == "true"
@@ -75,19 +77,19 @@ def _raw_slave(fmu_dir, tmp_path, model, messages, guid=None, logging_on=False):
     return slave, {v.name: v for v in description.modelVariables}
 
 
-def test_the_guid_is_checked_at_instantiation(fmu_dir, tmp_path):
+def test_the_guid_is_checked_at_instantiation(python_fmu_dir, tmp_path):
     messages = []
-    slave, _ = _raw_slave(fmu_dir, tmp_path, "PID", messages, guid="{00000000-0000-4000-8000-000000000000}")
+    slave, _ = _raw_slave(python_fmu_dir, tmp_path, "PID", messages, guid="{00000000-0000-4000-8000-000000000000}")
     assert not slave.component
     assert any("GUID {00000000-0000-4000-8000-000000000000} does not match" in text for _, text in messages)
 
 
-def test_the_guid_follows_from_the_content(fmu_dir):
+def test_the_guid_follows_from_the_content(python_fmu_dir):
     from forklift_cosim.fmus.builder import content_guid
 
-    with zipfile.ZipFile(fmu_dir / "PID.fmu") as archive:
+    with zipfile.ZipFile(python_fmu_dir / "PID.fmu") as archive:
         entries = {name: archive.read(name) for name in archive.namelist()}
-    guid = read_model_description(str(fmu_dir / "PID.fmu")).guid
+    guid = read_model_description(str(python_fmu_dir / "PID.fmu")).guid
     entries.pop("resources/forklift_cosim_runtime.txt")  # where this machine's Python is: not content
     assert content_guid(entries) == guid
     changed = dict(entries)
@@ -117,11 +119,11 @@ def test_rebuilding_the_same_sources_gives_the_same_fmu(tmp_path):
     assert content(first) == content(second)
 
 
-def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(fmu_dir, tmp_path):
+def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(python_fmu_dir, tmp_path):
     import ctypes
 
     messages = []
-    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    slave, variables = _raw_slave(python_fmu_dir, tmp_path, "PID", messages)
     dll, component = slave.dll, slave.component
     flag_vr = variables["saturated"].valueReference
     vr, value = (ctypes.c_uint * 1)(flag_vr), (ctypes.c_double * 1)()
@@ -136,11 +138,11 @@ def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(fmu_d
     dll.fmi2FreeInstance(component)
 
 
-def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(fmu_dir, tmp_path):
+def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(python_fmu_dir, tmp_path):
     import ctypes
 
     messages = []
-    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    slave, variables = _raw_slave(python_fmu_dir, tmp_path, "PID", messages)
     dll, component = slave.dll, slave.component
 
     def vr(name):
@@ -174,11 +176,11 @@ def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(fmu_dir, tm
     plant.dll.fmi2FreeInstance(plant.component)
 
 
-def test_a_discarded_step_says_why_with_debug_logging_off(fmu_dir, tmp_path):
+def test_a_discarded_step_says_why_with_debug_logging_off(python_fmu_dir, tmp_path):
     import ctypes
 
     messages = []
-    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages, logging_on=False)
+    slave, variables = _raw_slave(python_fmu_dir, tmp_path, "PID", messages, logging_on=False)
     dll, component = slave.dll, slave.component
     for call in (dll.fmi2EnterInitializationMode, dll.fmi2ExitInitializationMode):
         assert call(component) == 0

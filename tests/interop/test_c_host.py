@@ -130,16 +130,16 @@ def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, option
     assert len(done.stdout.splitlines()) == 2
 
 
-def test_a_wrong_guid_is_refused_with_a_reason(host, fmu_dir, tmp_path):
-    case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
+def test_a_wrong_guid_is_refused_with_a_reason(host, python_fmu_dir, tmp_path):
+    case = Case(python_fmu_dir / "PID.fmu", tmp_path / "PID")
     done = case.in_c_host(host, BARE_ENVIRONMENT, guid="{00000000-0000-4000-8000-000000000000}")
     assert done.returncode == 1
     assert "fmi2Instantiate: GUID {00000000-0000-4000-8000-000000000000} does not match" in done.stderr
     assert case.description.guid in done.stderr
 
 
-def test_a_missing_libpython_is_named(host, fmu_dir, tmp_path):
-    case = Case(fmu_dir / "PID.fmu", tmp_path / "PID")
+def test_a_missing_libpython_is_named(host, python_fmu_dir, tmp_path):
+    case = Case(python_fmu_dir / "PID.fmu", tmp_path / "PID")
     done = case.in_c_host(host, {**BARE_ENVIRONMENT, "FORKLIFT_COSIM_LIBPYTHON": "/nonexistent/libpython3.so"})
     assert done.returncode == 1
     assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr

@@ -1,0 +1,208 @@
+/* A bare C co-simulation host for a system of FMI 2.0 FMUs in one process, with no FMI library and
+ * no Python: it dlopens each FMU's binaries/linux64/<Model>.so with RTLD_LOCAL, wires outputs to
+ * inputs, and steps every FMU at its own multiple of the base step, in the order given (Gauss-Seidel).
+ *
+ *   system_host BASE_STEP STEPS
+ *       fmu UNZIPPED_DIR MODEL_IDENTIFIER GUID EVERY [set VR VALUE]... [get VR]...   (once per FMU)
+ *       [connect FROM_FMU FROM_VR TO_FMU TO_VR]...
+ *
+ * "set" sets a Real in initialization mode; "get" names a Real output printed after each base step
+ * (every FMU's gets, in order, %.17g); "connect" copies a Real output of FMU FROM_FMU (0-based) to a
+ * Real input of TO_FMU before TO_FMU steps. At the end it reads /proc/self/maps and prints to stderr
+ * "libpython mappings: N" (N = the number of mapped files whose name holds "libpython"); with
+ * --no-python it exits 3 when N > 0. Exit 0 on success, 1 on an FMI error, 2 on bad arguments.
+ * Compile with: cc -o system_host system_host.c -ldl
+ */
+#include <dlfcn.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Boolean;
+typedef const char *fmi2String;
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+
+typedef struct {
+    void (*logger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
+                                     fmi2Boolean, fmi2Boolean);
+typedef fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
+typedef fmi2Status (*ComponentCall)(fmi2Component);
+typedef fmi2Status (*RealAccess)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
+typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+typedef void (*FreeInstance)(fmi2Component);
+
+#define MAX_FMUS 16
+#define MAX_VALUES 64
+#define MAX_CONNECTIONS 128
+
+typedef struct {
+    const char *dir, *model, *guid;
+    long every;
+    fmi2ValueReference set_vr[MAX_VALUES], get_vr[MAX_VALUES];
+    double set_value[MAX_VALUES], got[MAX_VALUES];
+    size_t n_set, n_get;
+    void *library;
+    fmi2Component instance;
+    RealAccess set_real, get_real;
+    DoStep do_step;
+    ComponentCall terminate;
+    FreeInstance free_instance;
+} Fmu;
+
+typedef struct {
+    int from, to;
+    fmi2ValueReference from_vr, to_vr;
+} Connection;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    (void)env;
+    if (status < fmi2Warning) return;
+    va_list args;
+    va_start(args, message);
+    fprintf(stderr, "[%s %s %d] ", instance, category, (int)status);
+    vfprintf(stderr, message, args);
+    fputc('\n', stderr);
+    va_end(args);
+}
+
+static void *resolve(void *library, const char *name) {
+    void *symbol = dlsym(library, name);
+    if (!symbol) {
+        fprintf(stderr, "system_host: %s not found: %s\n", name, dlerror());
+        exit(2);
+    }
+    return symbol;
+}
+
+static void check(fmi2Status status, const char *model, const char *call) {
+    if (status > fmi2Warning) {
+        fprintf(stderr, "system_host: %s: %s returned status %d\n", model, call, (int)status);
+        exit(1);
+    }
+}
+
+static int usage(const char *why) {
+    fprintf(stderr, "system_host: %s\nusage: system_host [--no-python] BASE_STEP STEPS fmu DIR MODEL GUID EVERY "
+            "[set VR VALUE]... [get VR]... ... [connect FROM VR TO VR]...\n", why);
+    return 2;
+}
+
+static void start(Fmu *fmu, int index) {
+    char binary[PATH_MAX], resources[PATH_MAX + 16], name[32];
+    snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", fmu->dir, fmu->model);
+    snprintf(resources, sizeof resources, "file://%s/resources", fmu->dir);
+    fmu->library = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
+    if (!fmu->library) {
+        fprintf(stderr, "system_host: cannot load %s: %s\n", binary, dlerror());
+        exit(2);
+    }
+    Instantiate instantiate = (Instantiate)resolve(fmu->library, "fmi2Instantiate");
+    SetupExperiment setup = (SetupExperiment)resolve(fmu->library, "fmi2SetupExperiment");
+    ComponentCall enter_init = (ComponentCall)resolve(fmu->library, "fmi2EnterInitializationMode");
+    ComponentCall exit_init = (ComponentCall)resolve(fmu->library, "fmi2ExitInitializationMode");
+    fmu->set_real = (RealAccess)resolve(fmu->library, "fmi2SetReal");
+    fmu->get_real = (RealAccess)resolve(fmu->library, "fmi2GetReal");
+    fmu->do_step = (DoStep)resolve(fmu->library, "fmi2DoStep");
+    fmu->terminate = (ComponentCall)resolve(fmu->library, "fmi2Terminate");
+    fmu->free_instance = (FreeInstance)resolve(fmu->library, "fmi2FreeInstance");
+    static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    snprintf(name, sizeof name, "fmu%d", index);
+    fmu->instance = instantiate(name, fmi2CoSimulation, fmu->guid, resources, &callbacks, 0, 0);
+    if (!fmu->instance) {
+        fprintf(stderr, "system_host: %s: fmi2Instantiate failed\n", fmu->model);
+        exit(1);
+    }
+    check(setup(fmu->instance, 0, 0.0, 0.0, 0, 0.0), fmu->model, "fmi2SetupExperiment");
+    check(enter_init(fmu->instance), fmu->model, "fmi2EnterInitializationMode");
+    if (fmu->n_set) check(fmu->set_real(fmu->instance, fmu->set_vr, fmu->n_set, fmu->set_value), fmu->model,
+                          "fmi2SetReal");
+    check(exit_init(fmu->instance), fmu->model, "fmi2ExitInitializationMode");
+}
+
+static int libpython_mappings(void) {
+    FILE *maps = fopen("/proc/self/maps", "r");
+    char line[PATH_MAX + 128];
+    int found = 0;
+    while (maps && fgets(line, sizeof line, maps)) found += strstr(line, "libpython") != NULL;
+    if (maps) fclose(maps);
+    return found;
+}
+
+int main(int argc, char **argv) {
+    static Fmu fmus[MAX_FMUS];
+    static Connection connections[MAX_CONNECTIONS];
+    int n_fmus = 0, n_connections = 0, no_python = 0, i = 1;
+    if (i < argc && strcmp(argv[i], "--no-python") == 0) no_python = 1, i++;
+    if (argc - i < 2) return usage("too few arguments");
+    double base = strtod(argv[i], NULL);
+    long steps = atol(argv[i + 1]);
+    for (i += 2; i < argc; i++) {
+        if (strcmp(argv[i], "fmu") == 0 && i + 4 < argc && n_fmus < MAX_FMUS) {
+            Fmu *f = &fmus[n_fmus++];
+            f->dir = argv[i + 1], f->model = argv[i + 2], f->guid = argv[i + 3], f->every = atol(argv[i + 4]);
+            if (f->every < 1) return usage("EVERY must be >= 1");
+            i += 4;
+        } else if (strcmp(argv[i], "set") == 0 && n_fmus && i + 2 < argc && fmus[n_fmus - 1].n_set < MAX_VALUES) {
+            Fmu *f = &fmus[n_fmus - 1];
+            f->set_vr[f->n_set] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
+            f->set_value[f->n_set++] = strtod(argv[i + 2], NULL);
+            i += 2;
+        } else if (strcmp(argv[i], "get") == 0 && n_fmus && i + 1 < argc && fmus[n_fmus - 1].n_get < MAX_VALUES) {
+            Fmu *f = &fmus[n_fmus - 1];
+            f->get_vr[f->n_get++] = (fmi2ValueReference)strtoul(argv[++i], NULL, 10);
+        } else if (strcmp(argv[i], "connect") == 0 && i + 4 < argc && n_connections < MAX_CONNECTIONS) {
+            Connection *c = &connections[n_connections++];
+            c->from = atoi(argv[i + 1]), c->from_vr = (fmi2ValueReference)strtoul(argv[i + 2], NULL, 10);
+            c->to = atoi(argv[i + 3]), c->to_vr = (fmi2ValueReference)strtoul(argv[i + 4], NULL, 10);
+            if (c->from < 0 || c->from >= n_fmus || c->to < 0 || c->to >= n_fmus) return usage("no such FMU");
+            i += 4;
+        } else {
+            return usage(argv[i]);
+        }
+    }
+    if (!n_fmus) return usage("no fmu");
+    for (int k = 0; k < n_fmus; k++) start(&fmus[k], k);
+    for (long n = 0; n < steps; n++) {
+        for (int k = 0; k < n_fmus; k++) {
+            Fmu *f = &fmus[k];
+            if (n % f->every) continue;
+            for (int c = 0; c < n_connections; c++) {
+                if (connections[c].to != k) continue;
+                double value;
+                Fmu *from = &fmus[connections[c].from];
+                check(from->get_real(from->instance, &connections[c].from_vr, 1, &value), from->model, "fmi2GetReal");
+                check(f->set_real(f->instance, &connections[c].to_vr, 1, &value), f->model, "fmi2SetReal");
+            }
+            check(f->do_step(f->instance, n * base, f->every * base, 1), f->model, "fmi2DoStep");
+        }
+        printf("%.17g", (n + 1) * base);
+        for (int k = 0; k < n_fmus; k++) {
+            Fmu *f = &fmus[k];
+            if (f->n_get) check(f->get_real(f->instance, f->get_vr, f->n_get, f->got), f->model, "fmi2GetReal");
+            for (size_t g = 0; g < f->n_get; g++) printf(" %.17g", f->got[g]);
+        }
+        putchar('\n');
+    }
+    for (int k = 0; k < n_fmus; k++) {
+        check(fmus[k].terminate(fmus[k].instance), fmus[k].model, "fmi2Terminate");
+        fmus[k].free_instance(fmus[k].instance);
+    }
+    int mapped = libpython_mappings();
+    fprintf(stderr, "libpython mappings: %d\n", mapped);
+    return no_python && mapped ? 3 : 0;
+}
