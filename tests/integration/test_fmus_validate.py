@@ -138,7 +138,7 @@ def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(pytho
     dll.fmi2FreeInstance(component)
 
 
-def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(python_fmu_dir, tmp_path):
+def test_integers_and_booleans_cross_the_loaders_fast_path_both_ways(python_fmu_dir, fmu_dir, tmp_path):
     import ctypes
 
     messages = []

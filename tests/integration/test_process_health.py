@@ -36,9 +36,9 @@ DELETE_POISON_EXIT = 97  # delete_poison.c's exit code for a write after delete
 VALGRIND = ["valgrind", "-q", "--undef-value-errors=no", "--leak-check=no", "--error-exitcode=99", "--num-callers=20"]
 
 
-def test_instantiating_does_not_drain_the_entry_modules_references(fmu_dir):
+def test_instantiating_does_not_drain_the_entry_modules_references(python_fmu_dir):
     def instance():
-        simulator = FmiSimulator("pid", fmu_dir / "PID.fmu")
+        simulator = FmiSimulator("pid", python_fmu_dir / "PID.fmu")
         simulator.configure(["ref"], ["u"])
         simulator.initialize({}, {}, 0.0)
         return simulator
@@ -67,8 +67,8 @@ def unzipped(fmu: Path, directory: Path) -> tuple[Path, str]:
 
 
 @pytest.mark.parametrize("options", [(), ("--dlclose",)], ids=["exit", "dlclose-then-exit"])
-def test_a_c_host_that_has_the_fmu_start_python_exits_without_an_invalid_access(c_host, fmu_dir, tmp_path, options):
-    directory, guid = unzipped(fmu_dir / "PID.fmu", tmp_path / "PID")
+def test_a_c_host_that_has_the_fmu_start_python_exits_without_an_invalid_access(c_host, python_fmu_dir, tmp_path, options):
+    directory, guid = unzipped(python_fmu_dir / "PID.fmu", tmp_path / "PID")
     done = subprocess.run([*VALGRIND, str(c_host), *options, str(directory), "PID", guid, "0.01", "3"],
                           env={"PYTHONMALLOC": "malloc"}, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-4000:]
@@ -172,19 +172,19 @@ ONE_INSTANCE = """
 """
 
 
-def test_the_exit_check_fails_every_time_without_the_loader(delete_poison, fmu_dir, tmp_path):
+def test_the_exit_check_fails_every_time_without_the_loader(delete_poison, python_fmu_dir, tmp_path):
     """The control: the same PID FMU with pythonfmu 0.7's own library as its binary (no loader)."""
     import pythonfmu
 
     if not pythonfmu.__version__.startswith("0.7."):
         pytest.skip(f"the double release at exit is pythonfmu 0.7's; this is {pythonfmu.__version__}")
     bare = tmp_path / "PID.fmu"
-    with zipfile.ZipFile(fmu_dir / "PID.fmu") as original, zipfile.ZipFile(bare, "w") as copy:
+    with zipfile.ZipFile(python_fmu_dir / "PID.fmu") as original, zipfile.ZipFile(bare, "w") as copy:
         for item in original.infolist():
             name = "binaries/linux64/pythonfmu-export.so" if item.filename == "binaries/linux64/PID.so" else item.filename
             copy.writestr(item, original.read(name))
     script = textwrap.dedent(ONE_INSTANCE)
-    for fmu, code in ((fmu_dir / "PID.fmu", 0), (bare, DELETE_POISON_EXIT), (bare, DELETE_POISON_EXIT)):
+    for fmu, code in ((python_fmu_dir / "PID.fmu", 0), (bare, DELETE_POISON_EXIT), (bare, DELETE_POISON_EXIT)):
         done = subprocess.run([sys.executable, "-c", script, str(fmu)], capture_output=True, text=True, timeout=120,
                               env={**os.environ, "LD_PRELOAD": str(delete_poison)})
         assert "done" in done.stdout and done.returncode == code, (fmu, done.returncode, done.stderr[-2000:])

@@ -60,8 +60,9 @@ def assert_twins(system, fmu_dir: Path, python_set: Path) -> None:
     for name in native:
         assert native[name].shape == python[name].shape and len(native[name]) > 0, name
         assert relative_mismatch(native[name], python[name]) <= TOLERANCE, name
-    moved = [name for name, rows in native.items() if np.ptp(rows, axis=0).max() > 0]
-    assert len(moved) == len(native), f"components whose outputs never moved: {set(native) - set(moved)}"
+    # not vacuous: the truck drove, and the native loops acted (a straight path leaves the steer loops idle)
+    moved = {name for name, rows in native.items() if np.ptp(rows, axis=0).max() > 0}
+    assert {"plant", "speed_pid", "drive_current", "fork"} <= moved, f"outputs that never moved: {set(native) - moved}"
 
 
 def smoke_scenarios() -> list[list[str]]:

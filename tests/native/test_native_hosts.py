@@ -41,6 +41,7 @@ def host(tmp_path_factory) -> Path:
 def far_copies(fmu_dir: Path, directory: Path) -> dict[str, Path]:
     """Each native FMU copied and unzipped into directory (nothing of the build's tree is reachable)."""
     unzipped = {}
+    directory.mkdir(parents=True)
     for model in NATIVE_BY_NAME:
         copy = directory / f"{model}.fmu"
         shutil.copyfile(fmu_dir / f"{model}.fmu", copy)
