@@ -17,7 +17,7 @@ from fmpy import read_model_description
 from forklift_cosim.fmus.native_build import (
     FMI2_COSIMULATION_FUNCTIONS, NATIVE_BY_NAME, NATIVE_SPECS, zig_available)
 from native.binaries import elf_linkage, macho_linkage, macho_slices, pe_linkage
-from native.twins import DrivenFmu, relative_mismatch
+from native.twins import DrivenFmu, initialization_messages, relative_mismatch
 
 TOLERANCE = 1e-9
 NATIVE = sorted(NATIVE_BY_NAME)
@@ -207,3 +207,16 @@ def test_a_sequence_constant_becomes_an_array_initializer_and_its_length():
     table, step = _table_and_step(spec)
     header = generate_header(spec, table, "{guid}", step)
     assert "#define GRID {0.5, 1.25}\n#define GRID_LEN 2\n#define ONE 2.0\n" in header
+
+
+# A bad parameter of each model: both twins refuse it at initialization with the same one line.
+BAD_PARAMETERS = {"PID": {"kp": -1.0}, "CurrentLoop": {"inductance": -0.001}, "ForkLoop": {"ki_down": float("nan")}}
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_a_bad_parameter_is_refused_with_the_python_twins_words(model, fmu_dir, python_twins):
+    native = initialization_messages(fmu_dir / f"{model}.fmu", BAD_PARAMETERS[model])
+    python = initialization_messages(python_twins / f"{model}.fmu", BAD_PARAMETERS[model])
+    # fmi2Error: this instance cannot go on (the Python twin's pythonfmu says fmi2Fatal, for all instances)
+    assert native[0] == 3 and python[0] in (3, 4)
+    assert [m for m in native[1] if "invalid" in m] == [m for m in python[1] if "invalid" in m] != []

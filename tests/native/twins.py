@@ -82,3 +82,40 @@ def relative_mismatch(a: np.ndarray, b: np.ndarray) -> float:
     """max |a - b| / max(|a|, |b|, tiny): the twins' worst relative difference on any output."""
     scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-300)
     return float(np.max(np.abs(a - b) / scale)) if a.size else 0.0
+
+
+def initialization_messages(fmu: Path, parameters: dict[str, float], name: str = "probe") -> tuple[int, list[str]]:
+    """Instantiate with a logger, set Real parameters, exit initialization: (its status, the logged lines)."""
+    import ctypes
+
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE, free)
+    from fmpy.logging import addLoggerProxy
+
+    description = read_model_description(str(fmu))
+    unzipped = extract(str(fmu))
+    messages: list[str] = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, instance, status, category, message:
+                                              messages.append(message.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
+    dll = slave.dll
+    component = dll.fmi2Instantiate(name.encode(), 1, description.guid.encode(),
+                                    ("file://" + str(unzipped) + "/resources").encode(), ctypes.byref(callbacks), 0, 0)
+    try:
+        assert component, messages
+        assert dll.fmi2SetupExperiment(component, 0, 0.0, 0.0, 0, 0.0) == 0
+        assert dll.fmi2EnterInitializationMode(component) == 0
+        by_name = {v.name: v.valueReference for v in description.modelVariables}
+        for key, value in parameters.items():
+            assert dll.fmi2SetReal(component, (ctypes.c_uint * 1)(by_name[key]), 1, (ctypes.c_double * 1)(value)) == 0
+        status = dll.fmi2ExitInitializationMode(component)
+    finally:
+        if component:
+            dll.fmi2FreeInstance(component)
+        shutil.rmtree(unzipped, ignore_errors=True)
+    return status, messages
