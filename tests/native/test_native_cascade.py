@@ -24,6 +24,7 @@ from forklift_cosim.orchestration.forklift.demo import demo_system
 from native.twins import relative_mismatch
 
 TOLERANCE = 1e-9
+FAST_STOP_S = 0.6
 SMOKE = Path(__file__).resolve().parents[2] / "campaigns" / "smoke.toml"
 
 
@@ -77,19 +78,20 @@ def _with_stop(system, stop_time: float | None):
     return system if stop_time is None else replace(system, stop_time_ns=int(stop_time * NS_PER_S))
 
 
-# Fast: the first 1.5 s of each (the start, the loops' transients, every rate's first steps).
+# Fast: the first FAST_STOP_S of each (the start, the loops' transients, every rate's first steps).
 @pytest.mark.parametrize("path", sorted(BUILTIN_PATHS))
 def test_every_shipped_path_runs_the_same_on_the_native_fmus(path, fmu_dir, python_set):
-    assert_twins(prepare_system("forklift", stop_time=1.5, assignments=[f"tracker.path={path}"]), fmu_dir, python_set)
+    system = prepare_system("forklift", stop_time=FAST_STOP_S, assignments=[f"tracker.path={path}"])
+    assert_twins(system, fmu_dir, python_set)
 
 
 @pytest.mark.parametrize("assignments", smoke_scenarios(), ids="/".join)
 def test_the_smoke_scenarios_run_the_same_on_the_native_fmus(assignments, fmu_dir, python_set):
-    assert_twins(prepare_system("forklift", stop_time=1.5, assignments=assignments), fmu_dir, python_set)
+    assert_twins(prepare_system("forklift", stop_time=FAST_STOP_S, assignments=assignments), fmu_dir, python_set)
 
 
 def test_the_demo_runs_the_same_on_the_native_fmus(fmu_dir, python_set):
-    assert_twins(_with_stop(demo_system(), 1.5), fmu_dir, python_set)
+    assert_twins(_with_stop(demo_system(), FAST_STOP_S), fmu_dir, python_set)
 
 
 # Slow: each to its end.
