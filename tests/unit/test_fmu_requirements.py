@@ -70,8 +70,12 @@ def test_the_requirements_differ_by_fmu():
 
 
 @pytest.mark.parametrize("model", sorted(SPECS))
-def test_each_built_fmu_carries_its_requirements_and_only_linux_binaries(fmu_dir, model):
-    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+def test_each_built_fmu_carries_its_requirements_and_only_linux_binaries(request, model):
+    from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
+
+    # The Python FMU of each model: the default build (fmu_dir) holds the native twin where there is one.
+    directory = request.getfixturevalue("python_fmu_dir" if model in NATIVE_BY_NAME else "fmu_dir")
+    with zipfile.ZipFile(directory / f"{model}.fmu") as archive:
         text = archive.read("resources/requirements.txt").decode()
         binaries = sorted(name for name in archive.namelist() if name.startswith("binaries/"))
     assert text == requirements_text(f"forklift_cosim.fmus.{SPECS[model].module}")
