@@ -257,7 +257,9 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
                 list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
             time.sleep(0.02)
         process.send_signal(signal.SIGTERM)
-        _, stderr = process.communicate(timeout=30)
+        # A bound for a hang, not a speed test: after the signal the campaign still writes its reports
+        # (matplotlib), which took more than 30 s at a load of 28 on 2 cores (its stdout was complete).
+        _, stderr = process.communicate(timeout=180)
     finally:
         if process.poll() is None:
             process.kill()
