@@ -1,5 +1,6 @@
 # make demo : set up (venv from uv.lock, build FMUs) and run the default cascade
 # make test : set up, check the lock, type-check and run the test suite (slow tests excluded; `make test-all` runs them)
+# make test-python : the suite on the Python FMUs (`build --kind python`) instead of the native twins
 # make lock : re-resolve uv.lock after a change to pyproject.toml (UPGRADE=1: newest versions allowed)
 #
 # PYTHON picks the interpreter (3.11, 3.12 or 3.13): `make test PYTHON=/path/to/python3.12`. The venv is
@@ -12,6 +13,7 @@ PY := $(VENV)/bin/python
 TOOLS := .tools
 UV := $(TOOLS)/bin/uv
 FMU_DIR := build/fmus
+PYTHON_FMU_DIR := build/fmus-python
 # uv: the project's venv is .venv, interpreters are the machine's own (never downloaded).
 export UV_PROJECT_ENVIRONMENT := $(VENV)
 export UV_PYTHON_DOWNLOADS := never
@@ -19,7 +21,7 @@ export UV_PYTHON_DOWNLOADS := never
 # its own bundled roots fail behind such a proxy (measured: 'invalid peer certificate: UnknownIssuer').
 export UV_SYSTEM_CERTS := 1
 
-.PHONY: demo test test-all fmus bench lock lock-check sync clean
+.PHONY: demo test test-all test-python fmus fmus-python bench lock lock-check sync clean
 
 $(UV): tools/uv-requirements.txt
 	$(PYTHON) -m venv $(TOOLS)
@@ -45,6 +47,10 @@ lock: $(UV)
 fmus: sync
 	$(VENV)/bin/forklift-cosim build --out $(FMU_DIR) --if-stale
 
+# Every model as its Python FMU (the reference the native twins are tested against).
+fmus-python: sync
+	$(VENV)/bin/forklift-cosim build --kind python --out $(PYTHON_FMU_DIR) --if-stale
+
 demo: fmus
 	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
 
@@ -63,6 +69,11 @@ test: fmus
 test-all: fmus
 	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest -m "slow or not slow"
+
+# The suite on the Python FMUs (tests/native skips: it needs the native build).
+test-python: fmus-python
+	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
+	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(PYTHON_FMU_DIR) $(PY) -m pytest
 
 bench: fmus
 	for b in benchmarks/*.py; do echo "== $$b"; FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) $$b; done

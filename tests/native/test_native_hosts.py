@@ -123,3 +123,28 @@ def test_the_host_sees_libpython_when_an_fmu_maps_it(host, python_fmu_dir, tmp_p
                           env={"OPENBLAS_NUM_THREADS": "1"}, capture_output=True, text=True, timeout=120)
     assert done.returncode == 3, done.stderr
     assert "libpython mappings: 0" not in done.stderr
+
+
+def test_fmucheck_finds_nothing_in_copies_far_from_the_build_with_no_environment(fmu_dir, tmp_path):
+    """fmuCheck (FORKLIFT_COSIM_FMUCHECK; not shipped: build it from its public sources) through
+    tools/fmucheck.py, which runs it with an empty environment."""
+    import json
+    import os
+    import sys
+
+    fmucheck = os.environ.get("FORKLIFT_COSIM_FMUCHECK")
+    if not fmucheck:
+        pytest.skip("FORKLIFT_COSIM_FMUCHECK is not set (the path of an fmuCheck binary)")
+    far = tmp_path / "far"
+    far.mkdir()
+    for model in NATIVE_BY_NAME:
+        shutil.copyfile(fmu_dir / f"{model}.fmu", far / f"{model}.fmu")
+    tool = Path(__file__).resolve().parents[2] / "tools" / "fmucheck.py"
+    done = subprocess.run([sys.executable, str(tool), fmucheck, "--fmu-dir", str(far)], capture_output=True,
+                          text=True, timeout=600)
+    results = json.loads(done.stdout)
+    assert {r["fmu"] for r in results} == set(NATIVE_BY_NAME)
+    for r in results:
+        assert (r["checker_warnings"], r["checker_errors"], r["fmu_warnings_and_errors"]) == (0, 0, 0), r
+        assert r["exit"] == "exit 0" and r["simulation_completed"] and r["last_row_at_stop_time"], r
+    assert done.returncode == 0, done.stderr

@@ -84,6 +84,11 @@ def relative_mismatch(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b) / scale)) if a.size else 0.0
 
 
+# The callbacks given to initialization_messages' instances, for the life of the process: an FMU may keep
+# the pointer (FMI 2.0), and a Python FMU's instance, garbage-collected later, still logs through it.
+_CALLBACKS_KEPT: list = []
+
+
 def initialization_messages(fmu: Path, parameters: dict[str, float], name: str = "probe") -> tuple[int, list[str]]:
     """Instantiate with a logger, set Real parameters, exit initialization: (its status, the logged lines)."""
     import ctypes
@@ -92,12 +97,16 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
                            fmi2CallbackLoggerTYPE, free)
     from fmpy.logging import addLoggerProxy
 
+    from forklift_cosim.orchestration.engine.simulators import arm_fmu_logger
+
     description = read_model_description(str(fmu))
     unzipped = extract(str(fmu))
     messages: list[str] = []
     callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, instance, status, category, message:
-                                              messages.append(message.decode()))
+    thunk = fmi2CallbackLoggerTYPE(lambda env, instance, status, category, message:
+                                   messages.append(message.decode()))
+    callbacks.logger = thunk
+    _CALLBACKS_KEPT.append((callbacks, thunk))
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(ctypes.byref(callbacks))
@@ -106,6 +115,7 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
     dll = slave.dll
     component = dll.fmi2Instantiate(name.encode(), 1, description.guid.encode(),
                                     ("file://" + str(unzipped) + "/resources").encode(), ctypes.byref(callbacks), 0, 0)
+    status = -1
     try:
         assert component, messages
         assert dll.fmi2SetupExperiment(component, 0, 0.0, 0.0, 0, 0.0) == 0
@@ -115,7 +125,10 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
             assert dll.fmi2SetReal(component, (ctypes.c_uint * 1)(by_name[key]), 1, (ctypes.c_double * 1)(value)) == 0
         status = dll.fmi2ExitInitializationMode(component)
     finally:
-        if component:
+        # After fmi2Fatal no call may follow (FMI 2.0, 2.1.3): freeing the Python twin's instance then
+        # corrupts this process's memory (measured: a segfault at the next garbage collection).
+        if component and status != 4:
             dll.fmi2FreeInstance(component)
+        arm_fmu_logger()  # fmpy's one proxy target back to the engine's logger: this thunk goes on return
         shutil.rmtree(unzipped, ignore_errors=True)
     return status, messages
