@@ -133,6 +133,15 @@ typedef struct {
     double steer_e, steer_g, steer_e_half, steer_g_half, drive_e, drive_g, drive_e_half, drive_g_half;
 } plant_plan;
 
+/* Constants folded once per parameter set (ForkliftPlantModel.__init__, _build_chassis, _build_hot). */
+typedef struct {
+    int dynamic, steer_drive, kinematic_steer_drive, noise_on, measured;
+    double fork_tip_ahead, inv_drive_inductance, nominal_drive_r_over_l, steer_quantum, drive_quantum,
+        inv_scrub_speed, drive_emf, steer_emf, steer_torque, inv_steer_inertia, inv_steer_inductance,
+        four_r_internal, gear_per_radius, rotor_mass, inv_wheelbase, force_per_amp, viscous_force,
+        limit_front, limit_rear;
+} plant_constants;
+
 /* Everything the model keeps. Plain data, no pointers: memcpy is get/set FMU state. */
 typedef struct {
     double inputs[PLANT_N_INPUTS]; /* as step() holds them: valve, payload, friction clamped, fork_stuck 0/1 */
@@ -150,6 +159,7 @@ typedef struct {
     double noise[5]; /* x, y, yaw, v, fork_height */
     plant_random random;
     /* derived caches */
+    plant_constants k;
     plant_operating_point op;
     int has_plan;
     plant_plan plan;
