@@ -96,6 +96,9 @@ class NativeSpec:
     law: str  # fmus/native/<law>.c and <law>.h (the ModelState)
     sources: tuple[str, ...] = ()  # further files of fmus/native it compiles with
     constants: Callable[[], dict[str, float]] = field(default=dict)
+    # C the law takes from the table itself (code that maps ModelValues to the law's own structs), placed in
+    # model_variables.h after the law's header: given the table in value-reference order.
+    declarations: Callable[[tuple], str] | None = None
 
     def files(self) -> tuple[str, ...]:
         """Every source file the FMU carries, besides the generated header."""
@@ -170,8 +173,10 @@ def generate_header(spec: NativeSpec, table, guid: str, step_size: float) -> str
         unit = f" [{var.unit}]" if var.unit else ""
         comment = f"{var.causality}{unit}: {var.description}".replace("*/", "* /")
         lines.append(f"    {_C_TYPES[kind]} {var.name}; /* {comment} */")
-    lines += ["} ModelValues;", "", f'#include "{spec.law}.h" /* ModelState */', "",
-              "#ifdef MODEL_VARIABLES_TABLE", "static const FmuVariable model_variables[N_VARIABLES] = {"]
+    lines += ["} ModelValues;", "", f'#include "{spec.law}.h" /* ModelState */', ""]
+    if spec.declarations is not None:
+        lines += [spec.declarations(table), ""]
+    lines += ["#ifdef MODEL_VARIABLES_TABLE", "static const FmuVariable model_variables[N_VARIABLES] = {"]
     for var in table:
         kind = {"Real": "FMU_REAL", "Integer": "FMU_INTEGER", "Boolean": "FMU_BOOLEAN",
                 "Enumeration": "FMU_ENUMERATION"}[_fmi_type_name(var)]
