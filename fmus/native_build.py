@@ -87,6 +87,39 @@ def _fork_loop_constants() -> dict[str, float]:
     }
 
 
+def _plant_declarations(table) -> str:
+    """The ForkliftPlant's mapping between ModelValues and plant_model.h's arrays and plant_params: every
+    PlantParams field the FMU exposes from its value, the others at PlantParams' default (as the Python
+    FMU's replace(PlantParams(), **parameters)); the inputs and outputs in plant/model.py's order."""
+    from dataclasses import fields
+
+    from forklift_cosim.plant.model import INPUT_NAMES, OUTPUT_NAMES
+    from forklift_cosim.plant.params import PlantParams
+
+    exposed = {var.name: var for var in table if var.causality == "parameter"}
+    defaults = PlantParams()
+    params = []
+    for item in fields(PlantParams):
+        name, default = item.name, getattr(defaults, item.name)
+        if name in exposed:  # an Enumeration's fmi2Integer is plant_model.h's 1-based enumeration
+            kind = _fmi_type_name(exposed[name])
+            value = {"Real": f"v->{name}", "Boolean": f"v->{name} != fmi2False"}.get(kind, f"(int)v->{name}")
+            params.append(f"    p->{name} = {value};")
+        elif isinstance(default, str):
+            raise ValueError(f"ForkliftPlant: PlantParams.{name} (text) must be an FMU parameter")
+        else:
+            params.append(f"    p->{name} = {_c_number(default)}; /* PlantParams default */")
+    boolean = {var.name for var in table if _fmi_type_name(var) == "Boolean"}  # a fault flag: 0 or 1 to the model
+    inputs = [f"    in[PLANT_IN_{name.upper()}] = v->{name}{' ? 1.0 : 0.0' if name in boolean else ''};"
+              for name in INPUT_NAMES]
+    outputs = [f"    v->{name} = out[PLANT_OUT_{name.upper()}];" for name in OUTPUT_NAMES]
+    return "\n".join([
+        "static inline void plant_params_from_values(plant_params *p, const ModelValues *v) {", *params, "}",
+        "static inline void plant_inputs_from_values(double in[PLANT_N_INPUTS], const ModelValues *v) {", *inputs,
+        "}", "static inline void plant_outputs_to_values(ModelValues *v, const double out[PLANT_N_OUTPUTS]) {",
+        *outputs, "}"])
+
+
 @dataclass(frozen=True)
 class NativeSpec:
     """A native twin: the Python FMU whose table it shares, and its C law."""
@@ -109,6 +142,8 @@ NATIVE_SPECS: tuple[NativeSpec, ...] = (
     NativeSpec("CurrentLoop", "current_loop", "current_loop", PID_LAW_SOURCES, _current_loop_constants),
     NativeSpec("PID", "pid", "pid", PID_LAW_SOURCES, _pid_constants),
     NativeSpec("ForkLoop", "fork_loop", "fork_loop", PID_LAW_SOURCES, _fork_loop_constants),
+    NativeSpec("ForkliftPlant", "plant", "plant_fmu", ("plant_model.h", "plant_model.c"),
+               declarations=_plant_declarations),
 )
 NATIVE_BY_NAME = {spec.model_name: spec for spec in NATIVE_SPECS}
 
