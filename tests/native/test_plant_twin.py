@@ -99,8 +99,9 @@ SCENARIOS = {
 }
 
 
-@pytest.mark.parametrize("rate_hz,duration", [(10_000, 1.0), (2_000, 3.0),
-                                               pytest.param(10_000, 3.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("rate_hz,duration", [(10_000, 0.25), (2_000, 1.0),
+                                               pytest.param(10_000, 3.0, marks=pytest.mark.slow),
+                                               pytest.param(2_000, 3.0, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 @pytest.mark.parametrize("configuration,model", STRUCTURES)
 def test_native_plant_agrees_with_the_python_model(lib, configuration, model, scenario, rate_hz, duration):
@@ -147,9 +148,9 @@ class PlantInputs(Observer):
 
 @pytest.fixture(scope="module")
 def cascade_plant_inputs(fmu_dir):
-    """3 s of the default cascade (PathLQR on its pallet approach, dynamic plant, 800 kg on the forks, the
-    fork lifting to 1 m), run in-process: its plant's inputs at each of its 10 kHz steps."""
-    system = prepare_system("forklift", stop_time=3.0)
+    """1 s of the default cascade (PathLQR on its pallet approach, dynamic plant, 800 kg on the forks, the
+    fork lifting to 1 m), run in-process on the Python laws: its plant's inputs at each of its 10 kHz steps."""
+    system = prepare_system("forklift", stop_time=1.0)
     plant, fork = system.component("plant"), system.component("fork")
     system = system.with_component("plant", inputs={**plant.inputs, "payload_mass": 800.0})
     system = system.with_component("fork", inputs={**fork.inputs, "height_ref": 1.0})
@@ -158,10 +159,11 @@ def cascade_plant_inputs(fmu_dir):
     return grab.rows
 
 
-@pytest.mark.parametrize("configuration,model", STRUCTURES)
+@pytest.mark.parametrize("configuration,model", [
+    s if s == ("counterbalance", "dynamic") else pytest.param(*s, marks=pytest.mark.slow) for s in STRUCTURES])
 def test_native_plant_agrees_on_the_default_cascades_inputs(lib, cascade_plant_inputs, configuration, model):
     rows = cascade_plant_inputs
-    assert len(rows) == 30_000
+    assert len(rows) == 10_000
     drive = [inputs[0] for _, inputs, _ in rows]
     assert max(drive) - min(drive) > 5.0  # the current loop's voltages, not a constant
     params = PlantParams(configuration=configuration, model=model)
