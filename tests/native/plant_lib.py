@@ -146,8 +146,13 @@ class NativePlant:
     def set_state(self, raw: bytes) -> None:
         ctypes.memmove(self._state, raw, len(raw))
 
-    def run(self, h: float, table: Sequence[Sequence[float]], count: int) -> None:
-        """count steps of h through the C loop, cycling over the rows of table."""
-        flat = [float(v) for row in table for v in row]
-        rows = (ctypes.c_double * len(flat))(*flat)
-        self._check(self._c.shim_run(self._state, self._params, h, rows, len(table), count, self._outputs))
+    @staticmethod
+    def table(rows: Sequence[Sequence[float]]) -> tuple[ctypes.Array, int]:
+        """Input rows (INPUT_NAMES order) as the C loop's flat table, and their number."""
+        flat = [float(v) for row in rows for v in row]
+        return (ctypes.c_double * len(flat))(*flat), len(rows)
+
+    def run(self, h: float, table: tuple[ctypes.Array, int], count: int) -> None:
+        """count steps of h through the C loop, cycling over the rows of table (from table())."""
+        values, rows = table
+        self._check(self._c.shim_run(self._state, self._params, h, values, rows, count, self._outputs))
