@@ -51,6 +51,11 @@ CASES = {
 }
 
 
+# ForkliftPlant (a Boolean input, a cascade's voltages) is driven by test_plant_fmu.py's recorded runs.
+WAVE_DRIVEN = sorted(CASES)
+assert set(WAVE_DRIVEN) | {"ForkliftPlant"} == set(NATIVE)
+
+
 def _inputs(model: str, driven: DrivenFmu) -> tuple[np.ndarray, np.ndarray]:
     _, step, duration, waves = CASES[model]
     times = np.arange(int(round(duration / step)) + 1) * step
@@ -58,7 +63,7 @@ def _inputs(model: str, driven: DrivenFmu) -> tuple[np.ndarray, np.ndarray]:
     return times, np.column_stack(columns)
 
 
-@pytest.mark.parametrize("model", NATIVE)
+@pytest.mark.parametrize("model", WAVE_DRIVEN)
 def test_each_native_fmu_matches_its_python_twin_on_every_output(model, fmu_dir, python_twins):
     native_fmu, python_fmu = fmu_dir / f"{model}.fmu", python_twins / f"{model}.fmu"
     assert read_model_description(str(native_fmu)).generationTool.endswith("(native C99)")
@@ -99,7 +104,7 @@ def test_the_model_descriptions_are_the_python_twins_plus_the_native_binary(fmu_
             assert not any(name.startswith("resources/") for name in names)  # no Python, no runtime file
 
 
-@pytest.mark.parametrize("model", NATIVE)
+@pytest.mark.parametrize("model", WAVE_DRIVEN)
 def test_a_state_restored_mid_run_replays_the_rest_bit_for_bit(model, fmu_dir):
     parameters = CASES[model][0][-1]
     driven = DrivenFmu(fmu_dir / f"{model}.fmu", parameters, name=model)
@@ -210,7 +215,8 @@ def test_a_sequence_constant_becomes_an_array_initializer_and_its_length():
 
 
 # A bad parameter of each model: both twins refuse it at initialization with the same one line.
-BAD_PARAMETERS = {"PID": {"kp": -1.0}, "CurrentLoop": {"inductance": -0.001}, "ForkLoop": {"ki_down": float("nan")}}
+BAD_PARAMETERS = {"PID": {"kp": -1.0}, "CurrentLoop": {"inductance": -0.001}, "ForkLoop": {"ki_down": float("nan")},
+                  "ForkliftPlant": {"drive_inductance": float("nan")}}
 
 
 @pytest.mark.parametrize("model", NATIVE)

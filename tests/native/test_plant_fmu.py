@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 import platform
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree
@@ -41,14 +39,8 @@ def native_fmu(fmu_dir) -> Path:
 
 
 @pytest.fixture(scope="module")
-def python_fmu(tmp_path_factory) -> Path:
-    """The Python ForkliftPlant FMU, built in a process of its own: pythonfmu cannot build in a process
-    that has loaded a Python FMU (its bundled pythonfmu replaces the installed one)."""
-    out = tmp_path_factory.mktemp("python_plant")
-    main = "import sys; from forklift_cosim.orchestration.cli.commands import main; sys.exit(main(sys.argv[1:]))"
-    subprocess.run([sys.executable, "-c", main, "build", "--kind", "python", "--only", "ForkliftPlant",
-                    "--out", str(out)], check=True, capture_output=True)
-    return out / "ForkliftPlant.fmu"
+def python_fmu(python_fmu_dir) -> Path:
+    return python_fmu_dir / "ForkliftPlant.fmu"
 
 
 def _description(fmu: Path) -> ElementTree.Element:

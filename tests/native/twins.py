@@ -104,6 +104,7 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
     slave = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
                       modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
     dll = slave.dll
+    status = None
     component = dll.fmi2Instantiate(name.encode(), 1, description.guid.encode(),
                                     ("file://" + str(unzipped) + "/resources").encode(), ctypes.byref(callbacks), 0, 0)
     try:
@@ -115,7 +116,9 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
             assert dll.fmi2SetReal(component, (ctypes.c_uint * 1)(by_name[key]), 1, (ctypes.c_double * 1)(value)) == 0
         status = dll.fmi2ExitInitializationMode(component)
     finally:
-        if component:
+        # FMI 2.0 2.1.3: no call after fmi2Fatal, not even fmi2FreeInstance; pythonfmu has released the
+        # instance's Python objects then, and freeing it again corrupts the interpreter (a later segfault)
+        if component and status != 4:
             dll.fmi2FreeInstance(component)
         shutil.rmtree(unzipped, ignore_errors=True)
     return status, messages
