@@ -6,8 +6,10 @@ and the all-Python one (`build --kind python`). benchmarks/native_cascade.py giv
 factors; this one says where a tick's time goes. Prints JSON, for each set:
 - real_time_factor: the stepping loop without recording (metrics on, as `run` has them), recorded
   to MCAP, and end to end (`forklift-cosim run` in a fresh process, by its wall and its CPU time);
-  end_to_end_s.cpu_outside_loop: that process's CPU time beyond its recorded loop (imports, FMU
-  loading, the tracker's design, the trace's end: a fixed cost of every run);
+  end_to_end_s.cpu_outside_loop: that process's CPU time beyond its recorded loop; end_to_end_cpu_split_s:
+  a run process's CPU by ablation, the interpreter and CLI start (`forklift-cosim --help`), the run's
+  fixed set-up (a one-tick run minus that: imports, FMU loading, the tracker's design, the trace), and
+  the CPU per simulated second (the whole run minus the one-tick run);
 - tick_split_us, one recorded 0.1 ms tick split by ablation (each part measured on its own):
     master      the compiled tick loop and the metrics observer, with FMI functions that do nothing;
     fmi_calls.C per component, one FMI cycle (fmi2SetReal, fmi2DoStep, fmi2GetReal) as the tick loop
@@ -63,17 +65,20 @@ def build_python_set(directory: Path) -> Path:
     return directory
 
 
-def end_to_end(directory: Path, stop_time: float, trace: Path) -> dict:
-    """`forklift-cosim run` of the cascade with its trace, in a fresh process: wall and CPU seconds."""
+def cli_process(*arguments: str) -> dict:
+    """A `forklift-cosim` process with the arguments: its wall and CPU seconds (user + system)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", CLI, "run", "--stop-time", str(stop_time), "--set",
-                    "tracker.path=figure_eight", "--fmu-dir", str(directory), "--out", str(trace), "--quiet"],
-                   check=True, capture_output=True)
+    subprocess.run([sys.executable, "-c", CLI, *arguments], check=True, capture_output=True)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall_s": wall, "cpu_s": cpu}
+    return {"wall_s": wall, "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)}
+
+
+def cascade_run(directory: Path, stop_time: float, trace: Path) -> dict:
+    """`forklift-cosim run` of the cascade with its trace, in a fresh process."""
+    return cli_process("run", "--stop-time", repr(stop_time), "--set", "tracker.path=figure_eight", "--fmu-dir",
+                       str(directory), "--out", str(trace), "--quiet")
 
 
 class HeldInputs(FmiSimulator):
@@ -148,7 +153,9 @@ def measure(system, directory: Path, scratch: Path, clock) -> dict:
         "bare": lambda: timed_run(system, directory),
         "recorded": lambda: timed_run(system, directory, record=scratch / "trace.mcap"),
         "master_alone": lambda: timed_run(system, directory, factory=IdleSimulator),
-        "end_to_end": lambda: end_to_end(directory, stop, scratch / "e2e.mcap"),
+        "end_to_end": lambda: cascade_run(directory, stop, scratch / "e2e.mcap"),
+        "one_tick_run": lambda: cascade_run(directory, TICK_NS * 1e-9, scratch / "tick.mcap"),  # a run's fixed cost
+        "cli_start": lambda: cli_process("--help"),  # the interpreter and the command line's imports
     }
     return {"ticks": ticks, "runs": runs, "cycles": lambda: component_cycles(system, directory, ticks // 10, clock)}
 
@@ -167,9 +174,15 @@ def summarize(best: dict, cycles: dict, plant_law: float | None, stop: float, ti
                              "end_to_end_wall": round(stop / e2e["wall_s"], 1),
                              "end_to_end_cpu": round(stop / e2e["cpu_s"], 1)},
         "end_to_end_s": {**{k: round(v, 3) for k, v in e2e.items()},
-                         # what a `run` process spends outside its loop: imports, FMU loading, the tracker's
-                         # design, the trace's end (measured with the CPU clock: a loop time by --clock cpu)
+                         # what a `run` process spends outside its loop (a loop time by --clock cpu)
                          "cpu_outside_loop": round(e2e["cpu_s"] - best["recorded"], 3)},
+        # a run's CPU seconds by ablation: the interpreter and CLI start; the run's fixed set-up (the
+        # engine's imports, FMU loading, the tracker's design, the trace opened and closed: a one-tick run
+        # minus the start); and per simulated second (the whole run minus the one-tick run, over its length)
+        "end_to_end_cpu_split_s": {
+            "cli_start": round(best["cli_start"]["cpu_s"], 3),
+            "run_setup": round(best["one_tick_run"]["cpu_s"] - best["cli_start"]["cpu_s"], 3),
+            "per_simulated_second": round((e2e["cpu_s"] - best["one_tick_run"]["cpu_s"]) / stop, 4)},
         "tick_split_us": {**{k: round(v, 3) for k, v in split.items()}, "sum": round(sum(split.values()), 3),
                           "measured_recorded_tick": round(tick["recorded"], 3)},
         "share_of_recorded_tick": {k: round(v / tick["recorded"], 3) for k, v in split.items()},
@@ -207,8 +220,8 @@ def main() -> None:
                 for key, run in plan["runs"].items():
                     value = run()
                     previous = best[name].get(key)
-                    if key == "end_to_end":
-                        best[name][key] = value if previous is None or value["wall_s"] < previous["wall_s"] else previous
+                    if isinstance(value, dict):  # a process: the round with the least CPU
+                        best[name][key] = value if previous is None or value["cpu_s"] < previous["cpu_s"] else previous
                     else:
                         best[name][key] = value if previous is None else min(previous, value)
                 measured = plan["cycles"]()

@@ -7,6 +7,8 @@
  * The Python's caches (plans per step size, the hot tuple, the reused end-of-step derivative)
  * are speed only: here the plan and the operating point are cached in the state, the rest is
  * recomputed, with the same results.
+ * Longer than 600 lines, plant_step and plant_outputs longer than 80: each twins one Python method line
+ * for line (ForkliftPlantModel.step and outputs, the hot path), so that the two read side by side.
  */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import platform
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree
@@ -44,8 +45,6 @@ def python_fmu(python_fmu_dir) -> Path:
 
 
 def _description(fmu: Path) -> ElementTree.Element:
-    import zipfile
-
     with zipfile.ZipFile(fmu) as archive:
         return ElementTree.fromstring(archive.read("modelDescription.xml"))
 
