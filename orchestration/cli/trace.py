@@ -1,4 +1,4 @@
-"""`forklift-cosim trace info|plot|export|diff|layout`: the trace tools (orchestration/trace/)."""
+"""`forklift-cosim trace info|plot|export|diff|layout|recover`: the trace tools (orchestration/trace/)."""
 
 from __future__ import annotations
 
@@ -115,8 +115,25 @@ def _run_recover(args) -> int:
     return ExitCode.OK
 
 
+def _add_recover_parser(commands) -> None:
+    recover_parser = commands.add_parser(
+        "recover", help="write a killed run's unfinished trace as a complete one",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="A run killed outright (SIGKILL, out of memory) leaves its trace as TRACE.PID.partial, "
+                    "without summary, its last chunk cut off. This writes what it holds, up to its last "
+                    "complete message, as a complete trace with status 'killed' and a warning on /events, "
+                    "then removes the .partial and the dead run's lock (docs/traces.md).",
+        epilog="examples:\n  forklift-cosim trace recover runs/demo/trace.mcap.4242.partial   (writes runs/demo/trace.mcap)\n"
+               "  forklift-cosim trace recover trace.mcap.4242.partial --out killed.mcap --keep")
+    recover_parser.add_argument("file", help="the unfinished trace (.partial)")
+    recover_parser.add_argument("--out", metavar="FILE", type=Path,
+                                help="the trace to write (default: FILE without .PID.partial; never overwritten)")
+    recover_parser.add_argument("--keep", action="store_true", help="keep the .partial file")
+    recover_parser.set_defaults(handler=_run_recover)
+
+
 def add_trace_parser(subparsers) -> argparse.ArgumentParser:
-    """Register `trace info|plot|export|diff` on an argparse subparsers object.
+    """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
 
     Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
     beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
@@ -202,19 +219,6 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
                              help="compare only this signal or component; repeatable (default: all)")
     diff_parser.set_defaults(handler=_run_diff)
 
-    recover_parser = commands.add_parser(
-        "recover", help="write a killed run's unfinished trace as a complete one",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="A run killed outright (SIGKILL, out of memory) leaves its trace as TRACE.PID.partial, "
-                    "without summary, its last chunk cut off. This writes what it holds, up to its last "
-                    "complete message, as a complete trace with status 'killed' and a warning on /events, "
-                    "then removes the .partial and the dead run's lock (docs/traces.md).",
-        epilog="examples:\n  forklift-cosim trace recover runs/demo/trace.mcap.4242.partial   (writes runs/demo/trace.mcap)\n"
-               "  forklift-cosim trace recover trace.mcap.4242.partial --out killed.mcap --keep")
-    recover_parser.add_argument("file", help="the unfinished trace (.partial)")
-    recover_parser.add_argument("--out", metavar="FILE", type=Path,
-                                help="the trace to write (default: FILE without .PID.partial; never overwritten)")
-    recover_parser.add_argument("--keep", action="store_true", help="keep the .partial file")
-    recover_parser.set_defaults(handler=_run_recover)
+    _add_recover_parser(commands)
     return trace
 

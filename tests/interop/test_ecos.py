@@ -115,3 +115,23 @@ def test_ecos_refuses_the_standard_enumeration_export_with_its_message(system, f
     ssp = export_ssp(system, tmp_path / "names.ssp", fmu_dir=fmu_dir)
     ran = in_ecos(ssp)
     assert ran.returncode == 1 and "ecos: Unknown XML node in ssv:Parameter" in ran.stderr, (ran.returncode, ran.stderr)
+
+
+def test_ecos_publishes_a_slow_components_step_after_one_base_step(c_fmus, tmp_path):
+    # Why multi-rate runs differ (module docstring), measured with the Counter test FMU (tests/fmus_c):
+    # a component of period 10 ms at a 1 ms base step is stepped doStep(0, 0.01) at t = 0, and its output
+    # `time` (the end of its last step) reads 0.01 from the first base step on; ours holds it until 10 ms.
+    from forklift_cosim.orchestration.engine.system import load_toml_system
+
+    system_file = tmp_path / "counters.toml"
+    system_file.write_text(f'name = "counters"\nstop_time = 0.1\n'
+                           f'[components.slow]\nfmu = "{c_fmus["Counter"]}"\nperiod = 0.01\n'
+                           f'[components.fast]\nfmu = "{c_fmus["Counter"]}"\nperiod = 0.001\n')
+    ssp = export_ssp(load_toml_system(system_file), tmp_path / "counters.ssp")
+    ran = subprocess.run([sys.executable, str(RUNNER), str(ssp), "0.001", "1", "11", PARAMETER_SET_NAME,
+                          "slow::time", "slow::step_size", "fast::time"], capture_output=True, text=True, timeout=120)
+    assert ran.returncode == 0, ran.stderr
+    rows = json.loads(ran.stdout)["rows"]
+    assert [row[0] for row in rows[:10]] == [0.01] * 10 and rows[10][0] > 0.019  # the next step at 10 ms
+    assert {row[1] for row in rows} == {0.01}  # doStep's h is the component's period
+    assert rows[0][2] == 0.001
