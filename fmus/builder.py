@@ -1,6 +1,11 @@
-"""Build every forklift-cosim FMU with pythonfmu.
+"""Build every forklift-cosim FMU: native (C99) twins where they exist, Python FMUs with pythonfmu.
 
-Each FMU carries the same staged copy of the package (forklift_cosim/{plant,
+Two kinds of build (`forklift-cosim build --kind`):
+- native (the default): the models with a native twin (fmus/native_build.py's NATIVE_SPECS) as C99 FMUs
+  that need no Python, every other model as its Python FMU;
+- python: every model as its Python FMU (the reference the native twins are tested against).
+
+Each Python FMU carries the same staged copy of the package (forklift_cosim/{plant,
 controllers,fmus}) in its resources/, because FMUs in one process share sys.modules
 and must therefore all import identical code. Each FMU gets its own uniquely named
 entry script (DESIGN.md: "give every FMU a unique script name").
@@ -23,11 +28,11 @@ from pathlib import Path
 from types import ModuleType
 
 import forklift_cosim
+from forklift_cosim.fmus.requirements import requirements_text
 
 PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
 # The staged subpackages; the orchestrator is not needed inside an FMU.
 STAGED_SUBPACKAGES = ("plant", "controllers", "fmus")
-DEFAULT_OUT = Path("build") / "fmus"
 
 
 @dataclass(frozen=True)
@@ -69,22 +74,34 @@ LOADER_SOURCE = Path(__file__).resolve().parent / "loader" / "fmu_loader.c"
 RUNTIME_CONFIG = "forklift_cosim_runtime.txt"
 # pythonfmu's export library, shipped beside the loader, which takes <Model>.so's place.
 RUNTIME_LIBRARY = "pythonfmu-export.so"
-RUNTIME_SWAP_SCRIPT = "forklift_cosim_runtime_swap.py"
+
+
+KINDS = ("native", "python")
+DEFAULT_KIND = "native"
 
 
 def _source_files() -> list[Path]:
-    files = [PACKAGE_ROOT / "__init__.py", LOADER_SOURCE]
+    from forklift_cosim.fmus.native_build import native_source_files
+
+    files = [PACKAGE_ROOT / "__init__.py", *sorted(LOADER_SOURCE.parent.glob("*.c"))]  # fmu_loader.c includes the rest
     for name in STAGED_SUBPACKAGES:
         files += sorted(p for p in _subpackage_dir(name).rglob("*.py") if "__pycache__" not in p.parts)
-    return files
+    return files + native_source_files()
 
 
-def source_digest() -> str:
-    """A hash of every staged source file, so `make` rebuilds only when they change."""
+def source_digest(kind: str = DEFAULT_KIND) -> str:
+    """A hash of every source file and of the kind of build, so `make` rebuilds only when they change.
+
+    A native build also depends on whether ziglang can cross-compile (linux64 only without it)."""
+    from forklift_cosim.fmus.native_build import zig_available
+
     digest = hashlib.sha256()
     for path in _source_files():
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
+    digest.update(f"kind={kind}".encode())
+    if kind == "native":
+        digest.update(f"cross={zig_available()}".encode())
     return digest.hexdigest()
 
 
@@ -96,9 +113,6 @@ def _stage_package(dest: Path) -> Path:
         shutil.copytree(_subpackage_dir(name), package / name,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     return package
-
-
-REQUIREMENTS = "numpy>=1.24\nscipy>=1.10\n"
 
 
 ENTRY_SCRIPT = '''"""Entry script of the {model} FMU (pythonfmu loads it by name)."""
@@ -118,41 +132,6 @@ del _sys
 _REFERENCE_HELD_FOR_PYTHONFMU = globals()
 '''
 
-# Run by the loader around pythonfmu's fmi2Instantiate (run_name "swap_in", then "swap_out"), in
-# a process whose interpreter already imported another pythonfmu (cofmupy pulls in 0.6.3): the
-# bundled runtime always wins. pythonfmu's instantiation imports the entry script and checks the
-# slave class against sys.modules["pythonfmu"], so the bundled pythonfmu is put there for the
-# call and the host's modules are put back after. Each FMU keeps its bundled modules for later.
-RUNTIME_SWAP = '''"""forklift-cosim: the bundled pythonfmu wins over one the host imported (see fmu_loader.c)."""
-import sys
-from pathlib import Path
-
-VERSION = {pythonfmu_version!r}
-BUNDLED = str(Path(__file__).resolve().parent)
-kept = sys.__dict__.setdefault("_forklift_cosim_runtimes", {{}})  # resources dir -> bundled modules
-stash = sys.__dict__.setdefault("_forklift_cosim_foreign", {{}})
-
-
-def runtime_modules():
-    return {{name: module for name, module in sys.modules.items()
-            if name == "pythonfmu" or name.startswith("pythonfmu.")}}
-
-
-if __name__ == "swap_in":
-    loaded = sys.modules.get("pythonfmu")
-    if loaded is not None and getattr(loaded, "__version__", None) != VERSION:
-        stash[BUNDLED] = runtime_modules()
-        for name in stash[BUNDLED]:
-            del sys.modules[name]
-        sys.modules.update(kept.get(BUNDLED, {{}}))
-elif __name__ == "swap_out" and BUNDLED in stash:
-    kept[BUNDLED] = runtime_modules()
-    for name in kept[BUNDLED]:
-        del sys.modules[name]
-    sys.modules.update(stash.pop(BUNDLED))
-'''
-
-
 def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path, loader: Path | None = None) -> Path:
     """Build one FMU into out_dir/<ModelName>.fmu and return its path."""
     import pythonfmu
@@ -163,7 +142,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path, staged_package: Path, loader: Path |
         script.write_text(ENTRY_SCRIPT.format(model=spec.model_name, module=spec.module,
                                               pythonfmu_version=pythonfmu.__version__))
         requirements = Path(tmp) / "requirements.txt"
-        requirements.write_text(REQUIREMENTS)
+        requirements.write_text(requirements_text(f"forklift_cosim.fmus.{spec.module}"))
         sys.path.insert(0, str(staged_package.parent))
         try:
             fmu = FmuBuilder.build_FMU(
@@ -212,7 +191,8 @@ def runtime_record() -> dict[str, str]:
     for path in paths:
         if ":" in path or "'''" in path or "\n" in path:
             raise RuntimeError(f"site directory {path!r} has a ':', ''' or newline: the FMU loader cannot record it")
-    return {"libpython": libpython, "home": sys.base_prefix, "path": ":".join(paths)}
+    return {"libpython": libpython, "home": sys.base_prefix, "path": ":".join(paths),
+            "python": f"{sys.version_info.major}.{sys.version_info.minor}"}
 
 
 _TYPE_LETTERS = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S", "Enumeration": "I"}
@@ -267,7 +247,7 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     description = _TOOL.sub(rf"\g<1>forklift-cosim {__version__} (PythonFMU {pythonfmu.__version__})\g<3>",
                             description, count=1)
     entries["modelDescription.xml"] = description.encode("utf-8")
-    entries[f"resources/{RUNTIME_SWAP_SCRIPT}"] = RUNTIME_SWAP.format(pythonfmu_version=pythonfmu.__version__).encode()
+    _linux_only(entries)
     # The GUID covers what the FMU is, not where the building machine keeps its Python.
     guid = content_guid({name: data for name, data in entries.items() if name != config})
     description = _GUID.sub(rf"\g<1>{guid}\g<3>", description, count=1)
@@ -284,11 +264,19 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     temporary.replace(fmu)
 
 
+def _linux_only(entries: dict[str, bytes]) -> None:
+    """Drop pythonfmu's binaries for other platforms (its win64 DLL): they lack our loader and were never
+    run. A Python FMU is for Linux x86-64 hosts (docs/python-fmus.md); the native FMUs run elsewhere."""
+    for name in [name for name in entries if name.startswith("binaries/") and not name.startswith("binaries/linux64/")]:
+        del entries[name]
+
+
 def _config_text(record: dict[str, str]) -> str:
     return ("# forklift-cosim FMU runtime record, read by binaries/linux64/<Model>.so (fmus/loader/fmu_loader.c).\n"
             "# On another machine override it with FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and\n"
-            "# FORKLIFT_COSIM_PYTHONPATH (':'-separated site directories holding numpy and scipy).\n"
-            + "".join(f"{key}={record[key]}\n" for key in ("guid", "libpython", "home", "path", "types")))
+            "# FORKLIFT_COSIM_PYTHONPATH (':'-separated site directories holding resources/requirements.txt's\n"
+            "# packages); docs/python-fmus.md says in which order the loader looks.\n"
+            + "".join(f"{key}={record[key]}\n" for key in ("guid", "python", "libpython", "home", "path", "types")))
 
 
 def _check_archive(fmu: Path, spec: FmuSpec) -> None:
@@ -301,9 +289,16 @@ def _check_archive(fmu: Path, spec: FmuSpec) -> None:
             raise RuntimeError(f"{fmu}: missing {required}")
 
 
-def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, quiet: bool = False) -> list[Path]:
-    """Build the named FMUs (default: all) and write a digest stamp next to them."""
+def build_all(out_dir: Path, names: list[str] | None = None, *, quiet: bool = False,
+              kind: str | None = None) -> list[Path]:
+    """Build the named FMUs (default: all) of the kind (None: the kind out_dir was built with, else native)
+    and write a digest stamp next to them."""
+    from forklift_cosim.fmus.native_build import NATIVE_BY_NAME, build_native_fmu, zig_available
+
     out_dir = Path(out_dir)
+    kind = kind or built_kind(out_dir) or DEFAULT_KIND
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind of FMU {kind!r}; one of: {', '.join(KINDS)}")
     out_dir.mkdir(parents=True, exist_ok=True)
     specs = available_specs()
     if names:
@@ -312,19 +307,42 @@ def build_all(out_dir: Path = DEFAULT_OUT, names: list[str] | None = None, *, qu
         if unknown:
             raise ValueError(f"unknown FMU(s) {unknown}; available: {sorted(by_name)}")
         specs = tuple(by_name[n] for n in names)
+    native = [s for s in specs if kind == "native" and s.model_name in NATIVE_BY_NAME]
+    python = [s for s in specs if s not in native]
     built = []
-    with tempfile.TemporaryDirectory(prefix="fcs_stage_") as stage:
-        staged = _stage_package(Path(stage))
-        loader = compile_loader(Path(stage))
-        for spec in specs:
-            built.append(build_fmu(spec, out_dir, staged, loader))
-            if not quiet:
-                print(f"built {built[-1]}", flush=True)
-    (out_dir / "SOURCE_DIGEST").write_text(source_digest() + "\n")
+    if native and not quiet and not zig_available():
+        print("note: ziglang is not installed: the native FMUs get linux64 binaries only "
+              "(install the ziglang package for win64 and darwin64)", flush=True)
+    for spec in native:
+        fmu, platforms = build_native_fmu(NATIVE_BY_NAME[spec.model_name], out_dir)
+        built.append(fmu)
+        if not quiet:
+            print(f"built {fmu} (native: {', '.join(platforms)})", flush=True)
+    if python:
+        with tempfile.TemporaryDirectory(prefix="fcs_stage_") as stage:
+            staged = _stage_package(Path(stage))
+            loader = compile_loader(Path(stage))
+            for spec in python:
+                built.append(build_fmu(spec, out_dir, staged, loader))
+                if not quiet:
+                    print(f"built {built[-1]} (Python)", flush=True)
+    (out_dir / "SOURCE_DIGEST").write_text(f"{source_digest(kind)} {kind}\n")
     return built
 
 
-def is_up_to_date(out_dir: Path = DEFAULT_OUT) -> bool:
+def built_kind(out_dir: Path) -> str | None:
+    """The kind of the last build into out_dir (its stamp), or None."""
     stamp = Path(out_dir) / "SOURCE_DIGEST"
-    return (stamp.exists() and stamp.read_text().strip() == source_digest()
+    try:
+        fields = stamp.read_text().split()
+    except OSError:
+        return None
+    return fields[1] if len(fields) == 2 and fields[1] in KINDS else None
+
+
+def is_up_to_date(out_dir: Path, kind: str | None = None) -> bool:
+    """Whether out_dir holds every FMU, built from the current sources as the kind (None: as it was built)."""
+    stamp = Path(out_dir) / "SOURCE_DIGEST"
+    kind = kind or built_kind(out_dir)
+    return (kind is not None and stamp.exists() and stamp.read_text().split() == [source_digest(kind), kind]
             and all((Path(out_dir) / f"{s.model_name}.fmu").exists() for s in available_specs()))

@@ -5,15 +5,15 @@
  * the process has a Python interpreter:
  *   - a Python host (fmpy, libcosimpy, ...) already runs one: the FMU uses it and never
  *     finalizes it;
- *   - a C host has none: the loader loads the libpython recorded at build time with
- *     RTLD_GLOBAL (so Python's own extension modules find its symbols even when the host
- *     loaded this file with RTLD_LOCAL), initializes it with the recorded home and
- *     site-packages, and leaves it running until the process exits. It never calls
- *     Py_Finalize: pythonfmu only finalizes an interpreter it started itself, and this one it
- *     finds running.
- * The build records what it found in resources/forklift_cosim_runtime.txt (key=value lines);
- * the environment variables FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and
- * FORKLIFT_COSIM_PYTHONPATH override it on another machine.
+ *   - a C host has none: the loader finds a libpython, its home and the site directories (the
+ *     environment variables FORKLIFT_COSIM_LIBPYTHON, FORKLIFT_COSIM_PYTHONHOME and
+ *     FORKLIFT_COSIM_PYTHONPATH, then what the build recorded in resources/forklift_cosim_runtime.txt,
+ *     then the dynamic linker: find_python.c, docs/python-fmus.md), checks each before Py_Initialize,
+ *     loads the libpython RTLD_GLOBAL (so Python's own extension modules find its symbols even when
+ *     the host loaded this file with RTLD_LOCAL) and leaves the interpreter running until the process
+ *     exits. It never calls Py_Finalize: pythonfmu only finalizes an interpreter it started itself,
+ *     and this one it finds running.
+ * Any failure to find a usable Python is one FMI log message, and fmi2Instantiate returns NULL.
  *
  * The loader also checks what pythonfmu does not: the GUID given to fmi2Instantiate, and the
  * type of every value reference in a get/set call (a wrong one is fmi2Error, logged, and the
@@ -40,6 +40,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <wchar.h>
 
 #define EXPORT __attribute__((visibility("default")))
@@ -108,20 +109,8 @@ typedef struct {
 #define DECLARE_POINTER(ret, name, args) static ret(*real_##name) args;
 FMI_FUNCTIONS(DECLARE_POINTER)
 
-/* ---- what the build recorded ------------------------------------------------------------ */
-#define VALUE_MAX 8192
-static struct {
-    char guid[128];
-    char libpython[PATH_MAX];
-    char home[PATH_MAX];
-    char path[VALUE_MAX];  /* ':'-separated site directories */
-    char types[VALUE_MAX]; /* one letter per value reference: R, I, B, S */
-    size_t n_types;
-} config;
-
-static pthread_mutex_t setup_lock = PTHREAD_MUTEX_INITIALIZER;
-static int ready;             /* the runtime is loaded and every real_* resolved */
-static char setup_error[VALUE_MAX + 256];
+/* ---- what the build recorded, and where this machine's Python is: find_python.c -------------- */
+#include "find_python.c"
 
 static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
                    const char *format, ...) __attribute__((format(printf, 5, 6)));
@@ -133,6 +122,7 @@ typedef struct {
     fmi2CallbackFunctions relayed; /* what pythonfmu gets: our relay as logger, this as environment */
     int debug_logging;             /* the host's loggingOn / fmi2SetDebugLogging */
     int reported;                  /* a warning or error was logged during the current call */
+    const char *broken;            /* the call after which pythonfmu released the slave (fmi2Fatal) */
     char name[256];
     /* the fast path (forklift_cosim_register), all NULL until the slave registered */
     void *values;       /* PyObject list: the slave's values, index = value reference */
@@ -162,13 +152,32 @@ static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status stat
 
 static const char *status_names[] = {"fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"};
 
-/* Every non-OK status says why: if the call logged nothing itself, say which call it was. */
+/* Every non-OK status says why: if the call logged nothing itself, say which call it was.
+ *
+ * An fmi2Fatal from pythonfmu means a Python exception reached it (handle_py_exception). It then
+ * has already released the slave's class, instance and log queue (cleanPyObject) but keeps the
+ * pointers, and its fmi2FreeInstance (~PySlaveInstance) releases them a second time; so would its
+ * fmi2Reset and any other call. The second release decrements freed memory; once glibc reuses it
+ * that is a heap corruption, found later as "corrupted double-linked list" (the PathMPPI aborts of
+ * long studies: a run whose parameters fail initialization raises FmuFailure from
+ * exit_initialization_mode). So the instance is marked broken: every later call is refused with
+ * fmi2Error, and fmi2FreeInstance frees only our side, leaving pythonfmu's small C++ wrapper. */
 static fmi2Status checked(Instance *instance, fmi2Status status, const char *call) {
+    if (status == fmi2Fatal && !instance->broken) instance->broken = call;
     if (status != fmi2OK && !instance->reported && instance->logger) {
         log_to(instance->logger, instance->environment, instance->name, status, "%s returned %s", call,
                status <= fmi2Pending ? status_names[status] : "an unknown status");
     }
     return status;
+}
+
+/* A call on an instance that failed fatally: refused, with a reason. */
+static int refused(Instance *instance, const char *call) {
+    if (!instance->broken) return 0;
+    log_to(instance->logger, instance->environment, instance->name, fmi2Error,
+           "%s: this instance is unusable since %s failed (fmi2Fatal); only fmi2FreeInstance is allowed", call,
+           instance->broken);
+    return 1;
 }
 
 static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name, fmi2Status status,
@@ -185,100 +194,6 @@ static void log_to(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, cons
     }
 }
 
-static void read_config(const char *resources) {
-    char file[PATH_MAX + 64];
-    snprintf(file, sizeof file, "%s/forklift_cosim_runtime.txt", resources);
-    FILE *stream = fopen(file, "r");
-    if (!stream) {
-        snprintf(setup_error, sizeof setup_error, "cannot read %s: the FMU was not built by forklift-cosim's builder",
-                 file);
-        return;
-    }
-    static char line[VALUE_MAX + 64];
-    while (fgets(line, sizeof line, stream)) {
-        line[strcspn(line, "\r\n")] = '\0';
-        char *value = strchr(line, '=');
-        if (!value) continue;
-        *value++ = '\0';
-        struct { const char *key; char *dest; size_t size; } keys[] = {
-            {"guid", config.guid, sizeof config.guid},          {"libpython", config.libpython, sizeof config.libpython},
-            {"home", config.home, sizeof config.home},          {"path", config.path, sizeof config.path},
-            {"types", config.types, sizeof config.types},
-        };
-        for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++) {
-            if (strcmp(line, keys[k].key) == 0) snprintf(keys[k].dest, keys[k].size, "%s", value);
-        }
-    }
-    fclose(stream);
-    config.n_types = strlen(config.types);
-    /* Another machine: its own libpython, home and site-packages. */
-    const char *override;
-    if ((override = getenv("FORKLIFT_COSIM_LIBPYTHON")) && *override)
-        snprintf(config.libpython, sizeof config.libpython, "%s", override);
-    if ((override = getenv("FORKLIFT_COSIM_PYTHONHOME")) && *override)
-        snprintf(config.home, sizeof config.home, "%s", override);
-    if ((override = getenv("FORKLIFT_COSIM_PYTHONPATH")) && *override)
-        snprintf(config.path, sizeof config.path, "%s", override);
-}
-
-/* Python C-API functions, looked up once libpython is in the process. */
-typedef int (*IntVoid)(void);
-typedef wchar_t *(*DecodeLocale)(const char *, size_t *);
-typedef void (*SetWide)(const wchar_t *);
-typedef void (*InitializeEx)(int);
-typedef int (*RunString)(const char *);
-typedef void *(*SaveThread)(void);
-
-static void *python_symbol(const char *name) {
-    void *symbol = dlsym(RTLD_DEFAULT, name);
-    if (!symbol && !setup_error[0])
-        snprintf(setup_error, sizeof setup_error, "the Python C-API function %s is missing from %s", name,
-                 config.libpython);
-    return symbol;
-}
-
-/* Start an interpreter for a host that has none; 0 on success. */
-static int start_python(void) {
-    IntVoid is_initialized = (IntVoid)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (is_initialized && is_initialized()) return 0; /* the host's own interpreter: use it */
-    if (!is_initialized) {
-        if (!config.libpython[0]) {
-            snprintf(setup_error, sizeof setup_error,
-                     "the process has no Python and no libpython was recorded; set FORKLIFT_COSIM_LIBPYTHON");
-            return -1;
-        }
-        if (!dlopen(config.libpython, RTLD_NOW | RTLD_GLOBAL)) {
-            snprintf(setup_error, sizeof setup_error,
-                     "cannot load libpython %s (%s); on another machine set FORKLIFT_COSIM_LIBPYTHON to a shared "
-                     "libpython of the same minor version",
-                     config.libpython, dlerror());
-            return -1;
-        }
-    }
-    DecodeLocale decode = (DecodeLocale)python_symbol("Py_DecodeLocale");
-    SetWide set_home = (SetWide)python_symbol("Py_SetPythonHome");
-    InitializeEx initialize = (InitializeEx)python_symbol("Py_InitializeEx");
-    RunString run = (RunString)python_symbol("PyRun_SimpleString");
-    SaveThread save_thread = (SaveThread)python_symbol("PyEval_SaveThread");
-    if (!(decode && set_home && initialize && run && save_thread)) return -1;
-    if (config.home[0]) {
-        static wchar_t *home; /* Py_SetPythonHome keeps the pointer */
-        home = decode(config.home, NULL);
-        if (home) set_home(home);
-    }
-    initialize(0); /* 0: leave the host's signal handlers alone */
-    /* site.addsitedir also reads the .pth files of the recorded site-packages */
-    static char script[VALUE_MAX * 2 + 256];
-    snprintf(script, sizeof script, "import site\nfor p in r'''%s'''.split(':'):\n    p and site.addsitedir(p)\n",
-             config.path);
-    int failed = run(script);
-    save_thread(); /* release the GIL: pythonfmu takes it per call (PyGILState_Ensure) */
-    if (failed) {
-        snprintf(setup_error, sizeof setup_error, "adding the site directories %s failed", config.path);
-        return -1;
-    }
-    return 0;
-}
 
 /* pythonfmu 0.7's export library keeps its interpreter state in a namespace-scope
  * std::shared_ptr whose destructor is registered with __cxa_atexit when the library loads, and it
@@ -290,39 +205,54 @@ static int start_python(void) {
  * link, and glibc aborts with "corrupted double-linked list"; whether it is there depends on
  * earlier frees, hence an abort in some exits only. The fix: reset the shared_ptr ourselves,
  * from an exit handler registered after the library's own (so it runs before both). The two
- * destructors then find it empty. Live instances keep the state alive through their own copies. */
+ * destructors then find it empty. (The state only joins a thread: pythonfmu finds our interpreter
+ * running and never finalizes it. Its instances hold no copy of it.) */
 static void (*real_finalizePythonInterpreter)(void);
 
 static void release_runtime_state(void) {
     if (real_finalizePythonInterpreter) real_finalizePythonInterpreter();
 }
 
-static int load_runtime(void) {
+/* This binary's path and model identifier (binaries/linux64/<Model>.so), for pythonfmu's library
+ * beside it and for messages. */
+static char binary_path[PATH_MAX];
+static char model_identifier[256] = "this";
+
+static int identify_self(void) {
     Dl_info self;
-    if (!dladdr((void *)&load_runtime, &self) || !self.dli_fname) {
-        snprintf(setup_error, sizeof setup_error, "cannot find the FMU binary's own directory");
+    if (!dladdr((void *)&identify_self, &self) || !self.dli_fname) {
+        fail("cannot find the FMU binary's own path (dladdr)");
         return -1;
     }
+    snprintf(binary_path, sizeof binary_path, "%s", self.dli_fname);
+    const char *slash = strrchr(binary_path, '/');
+    snprintf(model_identifier, sizeof model_identifier, "%.200s", slash ? slash + 1 : binary_path);
+    char *suffix = strstr(model_identifier, ".so");
+    if (suffix) *suffix = '\0';
+    return 0;
+}
+
+static int load_runtime(void) {
     char runtime[PATH_MAX];
-    snprintf(runtime, sizeof runtime, "%s", self.dli_fname);
+    snprintf(runtime, sizeof runtime, "%s", binary_path);
     char *slash = strrchr(runtime, '/');
     size_t dir_length = slash ? (size_t)(slash - runtime + 1) : 0;
     snprintf(runtime + dir_length, sizeof runtime - dir_length, "pythonfmu-export.so");
     void *library = dlopen(runtime, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!library) {
-        snprintf(setup_error, sizeof setup_error, "cannot load the FMU runtime %s: %s", runtime, dlerror());
+        fail("cannot load the FMU runtime %s: %s (the FMU's binaries/linux64/ is incomplete)", runtime, dlerror());
         return -1;
     }
 #define RESOLVE(ret, name, args)                                                                       \
     real_##name = (ret(*) args)dlsym(library, "fmi2" #name);                                          \
     if (!real_##name) {                                                                                \
-        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks fmi2" #name, runtime);    \
+        fail("the FMU runtime %s lacks fmi2" #name, runtime);                                         \
         return -1;                                                                                     \
     }
     FMI_FUNCTIONS(RESOLVE)
     real_finalizePythonInterpreter = (void (*)(void))dlsym(library, "finalizePythonInterpreter");
     if (!real_finalizePythonInterpreter) {
-        snprintf(setup_error, sizeof setup_error, "the FMU runtime %s lacks finalizePythonInterpreter", runtime);
+        fail("the FMU runtime %s lacks finalizePythonInterpreter", runtime);
         return -1;
     }
     atexit(release_runtime_state); /* after the library's own exit handler: runs before it */
@@ -351,290 +281,53 @@ static void resource_path(const char *location, char *path, size_t size) {
     path[n] = '\0';
 }
 
-/* The bundled pythonfmu wins over one the host's interpreter imported: resources/
- * forklift_cosim_runtime_swap.py puts it in sys.modules for pythonfmu's instantiation, which
- * imports the entry script and checks its class against sys.modules["pythonfmu"]. */
+/* The FMU's Python side of the loader, run from its staged package (resources/forklift_cosim/fmus/):
+ * runtime_swap.py makes the bundled pythonfmu win over one the host's interpreter imported (it is
+ * put in sys.modules for pythonfmu's instantiation, which imports the entry script and checks its
+ * class against sys.modules["pythonfmu"]); preflight.py imports the entry module as pythonfmu would
+ * and turns a failure into one line. Neither lets an exception reach PyRun_SimpleString. */
 typedef int (*GILEnsure)(void);
 typedef void (*GILRelease)(int);
 
-static void swap_runtime(const char *resources, const char *phase) {
-    static GILEnsure ensure;
-    static GILRelease release;
-    static RunString run;
-    if (!run) {
-        ensure = (GILEnsure)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
-        release = (GILRelease)dlsym(RTLD_DEFAULT, "PyGILState_Release");
-        run = (RunString)dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
-        if (!ensure || !release || !run) return;
+static void run_script(const char *resources, const char *script, const char *run_name, const char *init_globals,
+                       char *message, size_t size) {
+    GILEnsure ensure = (GILEnsure)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    GILRelease release = (GILRelease)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    if (!ensure || !release) {
+        snprintf(message, size, "the process's Python lacks PyGILState_Ensure");
+        return;
     }
-    char script[PATH_MAX + 256];
-    snprintf(script, sizeof script,
-             "import runpy as _forklift_cosim_runpy\n"
-             "_forklift_cosim_runpy.run_path(r'''%s/forklift_cosim_runtime_swap.py''', run_name='%s')\n"
-             "del _forklift_cosim_runpy\n",
-             resources, phase);
+    char code[PATH_MAX * 2 + 1024];
+    snprintf(code, sizeof code,
+             "import sys\n"
+             "sys._forklift_cosim_message = ''\n"
+             "try:\n"
+             "    import runpy\n"
+             "    runpy.run_path(r'''%s/forklift_cosim/fmus/%s''', init_globals={%s}, run_name='%s')\n"
+             "except BaseException as error:\n"
+             "    sys._forklift_cosim_message = f'%s failed: {type(error).__name__}: {error}'\n",
+             resources, script, init_globals, run_name, script);
     int gil = ensure();
-    run(script);
+    run_checked(code, message, size);
     release(gil);
 }
 
-
-/* ---- the fast path ------------------------------------------------------------------------ */
-typedef void *PyObj;
-static struct {
-    int (*gil_ensure)(void);
-    void (*gil_release)(int);
-    PyObj (*float_from_double)(double);
-    double (*float_as_double)(PyObj);
-    int (*list_set_item)(PyObj, ptrdiff_t, PyObj); /* steals the item */
-    PyObj (*list_get_item)(PyObj, ptrdiff_t);      /* borrowed */
-    ptrdiff_t (*list_size)(PyObj);
-    PyObj (*vectorcall)(PyObj, PyObj const *, size_t, PyObj);
-    PyObj (*call_no_args)(PyObj);
-    int (*is_true)(PyObj);
-    void (*inc_ref)(PyObj);
-    void (*dec_ref)(PyObj);
-    PyObj (*err_occurred)(void);
-    void (*err_fetch)(PyObj *, PyObj *, PyObj *);
-    PyObj (*object_str)(PyObj);
-    const char *(*unicode_as_utf8)(PyObj);
-    PyObj (*get_attr)(PyObj, const char *);
-    PyObj (*tuple_get_item)(PyObj, ptrdiff_t);     /* borrowed */
-    ptrdiff_t (*tuple_size)(PyObj);
-    char *(*bytes_as_string)(PyObj);
-    ptrdiff_t (*bytes_size)(PyObj);
-    long (*long_as_long)(PyObj);
-    PyObj (*long_from_long)(long);
-    PyObj (*bool_from_long)(long);
-    int resolved;                                  /* 1 all found, -1 some missing */
-} py;
-
-static int resolve_fast_path_api(void) {
-    if (py.resolved) return py.resolved;
-#define PY_API(field, symbol) if (!(*(void **)&py.field = dlsym(RTLD_DEFAULT, symbol))) { py.resolved = -1; return -1; }
-    PY_API(gil_ensure, "PyGILState_Ensure") PY_API(gil_release, "PyGILState_Release")
-    PY_API(float_from_double, "PyFloat_FromDouble") PY_API(float_as_double, "PyFloat_AsDouble")
-    PY_API(list_set_item, "PyList_SetItem") PY_API(list_get_item, "PyList_GetItem") PY_API(list_size, "PyList_Size")
-    PY_API(vectorcall, "PyObject_Vectorcall") PY_API(call_no_args, "PyObject_CallNoArgs")
-    PY_API(is_true, "PyObject_IsTrue") PY_API(inc_ref, "Py_IncRef") PY_API(dec_ref, "Py_DecRef")
-    PY_API(err_occurred, "PyErr_Occurred") PY_API(err_fetch, "PyErr_Fetch") PY_API(object_str, "PyObject_Str")
-    PY_API(unicode_as_utf8, "PyUnicode_AsUTF8") PY_API(get_attr, "PyObject_GetAttrString")
-    PY_API(tuple_get_item, "PyTuple_GetItem") PY_API(tuple_size, "PyTuple_Size")
-    PY_API(bytes_as_string, "PyBytes_AsString") PY_API(bytes_size, "PyBytes_Size") PY_API(long_as_long, "PyLong_AsLong")
-    PY_API(long_from_long, "PyLong_FromLong") PY_API(bool_from_long, "PyBool_FromLong")
-#undef PY_API
-    py.resolved = 1;
-    return 1;
+static void swap_runtime(const char *resources, const char *phase) {
+    char ignored[256]; /* a failed swap leaves the host's pythonfmu in place: the entry script then says so */
+    run_script(resources, "runtime_swap.py", phase, "", ignored, sizeof ignored);
 }
 
-/* The instance whose fmi2Instantiate (or fmi2Reset) is running on this thread: the one a
- * registering slave belongs to. */
-static __thread Instance *registering;
-
-static void drop_fast_path(Instance *instance) {
-    if (!instance->values) return;
-    int gil = py.gil_ensure();
-    py.dec_ref(instance->values);
-    py.dec_ref(instance->do_step);
-    py.dec_ref(instance->log_queue);
-    py.dec_ref(instance->drain_log);
-    py.gil_release(gil);
-    free(instance->tunable);
-    instance->values = instance->do_step = instance->log_queue = instance->drain_log = NULL;
-    instance->tunable = NULL;
+/* One line for the host when the FMU's code cannot be imported (preflight.py); "" when it can. */
+static void check_python_side(const char *resources, int verbose, char *message, size_t size) {
+    char init_globals[PATH_MAX + 512];
+    snprintf(init_globals, sizeof init_globals, "'model': '%s', 'verbose': %d, 'embedded': %d, 'libpython': r'''%s'''",
+             model_identifier, verbose ? 1 : 0, embedded, loaded_libpython);
+    run_script(resources, "preflight.py", "forklift_cosim_preflight", init_globals, message, size);
 }
 
-/* Called by the slave (FmuBase.__init__, through ctypes.PyDLL: the GIL is held) with what
- * FmuBase._fmi_fast_path() returns: (values list, bound do_step, log queue list, bound drain
- * method, bytes of tunable flags). 0: registered; -1: not inside our fmi2Instantiate, or the
- * tuple is not as expected (the slow path stays). */
-EXPORT int forklift_cosim_register(PyObj fast) {
-    Instance *instance = registering;
-    if (!instance || !fast || resolve_fast_path_api() < 0 || py.tuple_size(fast) != 5) return -1;
-    PyObj values = py.tuple_get_item(fast, 0), do_step = py.tuple_get_item(fast, 1);
-    PyObj log_queue = py.tuple_get_item(fast, 2), drain_log = py.tuple_get_item(fast, 3);
-    PyObj tunable = py.tuple_get_item(fast, 4);
-    ptrdiff_t n = py.list_size(values);
-    if (n < 0 || py.list_size(log_queue) < 0 || py.bytes_size(tunable) != n || (size_t)n != config.n_types) {
-        if (py.err_occurred()) { PyObj a, b, c; py.err_fetch(&a, &b, &c); if (a) py.dec_ref(a); if (b) py.dec_ref(b); if (c) py.dec_ref(c); }
-        return -1;
-    }
-    char *flags = malloc((size_t)n + 1);
-    if (!flags) return -1;
-    memcpy(flags, py.bytes_as_string(tunable), (size_t)n);
-    drop_fast_path(instance);
-    py.inc_ref(values);
-    py.inc_ref(do_step);
-    py.inc_ref(log_queue);
-    py.inc_ref(drain_log);
-    instance->values = values;
-    instance->do_step = do_step;
-    instance->log_queue = log_queue;
-    instance->drain_log = drain_log;
-    instance->tunable = flags;
-    instance->n_values = (size_t)n;
-    return 0;
-}
 
-/* The pending Python exception as an fmi2Error message; the GIL is held. */
-static void log_python_error(Instance *instance, const char *call) {
-    PyObj type = NULL, value = NULL, traceback = NULL;
-    py.err_fetch(&type, &value, &traceback);
-    PyObj text = value ? py.object_str(value) : NULL;
-    const char *message = text ? py.unicode_as_utf8(text) : NULL;
-    if (!message && py.err_occurred()) { PyObj a, b, c; py.err_fetch(&a, &b, &c); if (a) py.dec_ref(a); if (b) py.dec_ref(b); if (c) py.dec_ref(c); }
-    log_to(instance->logger, instance->environment, instance->name, fmi2Error, "%s: %s", call,
-           message ? message : "a Python exception without a message");
-    instance->reported = 1;
-    if (text) py.dec_ref(text);
-    if (type) py.dec_ref(type);
-    if (value) py.dec_ref(value);
-    if (traceback) py.dec_ref(traceback);
-}
-
-/* What the slave logged during the call, to the relay (as pythonfmu's flush would); GIL held. */
-static void drain_log(Instance *instance) {
-    if (py.list_size(instance->log_queue) <= 0) return;
-    PyObj entries = py.call_no_args(instance->drain_log);
-    if (!entries) {
-        log_python_error(instance, "draining the FMU's log");
-        return;
-    }
-    ptrdiff_t n = py.list_size(entries);
-    for (ptrdiff_t k = 0; k < n; k++) {
-        PyObj entry = py.list_get_item(entries, k);
-        long status = py.long_as_long(py.tuple_get_item(entry, 0));
-        const char *category = py.unicode_as_utf8(py.tuple_get_item(entry, 1));
-        const char *message = py.unicode_as_utf8(py.tuple_get_item(entry, 2));
-        if (category && message && status >= fmi2OK && status <= fmi2Pending)
-            relay(instance, instance->name, (fmi2Status)status, category, "%s", message);
-    }
-    py.dec_ref(entries);
-    if (py.err_occurred()) log_python_error(instance, "draining the FMU's log");
-}
-
-static fmi2Status fast_set_real(Instance *instance, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2OK;
-    for (size_t k = 0; k < n; k++) {
-        PyObj value = py.float_from_double(v[k]);
-        if (!value || py.list_set_item(instance->values, (ptrdiff_t)vr[k], value) < 0) {
-            log_python_error(instance, "fmi2SetReal");
-            status = fmi2Error;
-            break;
-        }
-    }
-    py.gil_release(gil);
-    return status;
-}
-
-static fmi2Status fast_get_real(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2OK;
-    for (size_t k = 0; k < n; k++) {
-        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
-        double value = item ? py.float_as_double(item) : -1.0;
-        if (value == -1.0 && py.err_occurred()) {
-            log_python_error(instance, "fmi2GetReal");
-            status = fmi2Error;
-            break;
-        }
-        v[k] = value;
-    }
-    py.gil_release(gil);
-    return status;
-}
-
-/* Integers (and Enumerations) and Booleans as pythonfmu's get_integer/get_boolean would give
- * them (int(value), bool(value)), and set as the Python int or bool its set path would store. */
-static fmi2Status fast_get_integer(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2OK;
-    for (size_t k = 0; k < n; k++) {
-        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
-        long value = item ? py.long_as_long(item) : -1;
-        if (value == -1 && py.err_occurred()) {
-            log_python_error(instance, "fmi2GetInteger");
-            status = fmi2Error;
-            break;
-        }
-        if (value > INT_MAX || value < INT_MIN) {
-            log_to(instance->logger, instance->environment, instance->name, fmi2Error,
-                   "fmi2GetInteger: value reference %u holds %ld, outside fmi2Integer", vr[k], value);
-            instance->reported = 1;
-            status = fmi2Error;
-            break;
-        }
-        v[k] = (fmi2Integer)value;
-    }
-    py.gil_release(gil);
-    return status;
-}
-
-static fmi2Status fast_get_boolean(Instance *instance, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2OK;
-    for (size_t k = 0; k < n; k++) {
-        PyObj item = py.list_get_item(instance->values, (ptrdiff_t)vr[k]);
-        int truth = item ? py.is_true(item) : -1;
-        if (truth < 0) {
-            log_python_error(instance, "fmi2GetBoolean");
-            status = fmi2Error;
-            break;
-        }
-        v[k] = truth ? 1 : 0; /* fmi2True, fmi2False */
-    }
-    py.gil_release(gil);
-    return status;
-}
-
-static fmi2Status fast_set_integer(Instance *instance, const fmi2ValueReference vr[], size_t n,
-                                   const fmi2Integer v[], int boolean) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2OK;
-    for (size_t k = 0; k < n; k++) {
-        PyObj value = boolean ? py.bool_from_long(v[k] != 0) : py.long_from_long(v[k]);
-        if (!value || py.list_set_item(instance->values, (ptrdiff_t)vr[k], value) < 0) {
-            log_python_error(instance, boolean ? "fmi2SetBoolean" : "fmi2SetInteger");
-            status = fmi2Error;
-            break;
-        }
-    }
-    py.gil_release(gil);
-    return status;
-}
-
-static int any_tunable(const Instance *instance, const fmi2ValueReference vr[], size_t n) {
-    for (size_t k = 0; k < n; k++)
-        if (instance->tunable[vr[k]]) return 1;
-    return 0;
-}
-
-static fmi2Status fast_do_step(Instance *instance, fmi2Real t, fmi2Real h) {
-    int gil = py.gil_ensure();
-    fmi2Status status = fmi2Error;
-    /* slot 0 is free for the bound method's self (PY_VECTORCALL_ARGUMENTS_OFFSET): no copy */
-    PyObj slots[3] = {NULL, py.float_from_double(t), py.float_from_double(h)};
-    PyObj *args = slots + 1;
-    if (args[0] && args[1]) {
-        PyObj result = py.vectorcall(instance->do_step, args, 2 | ((size_t)1 << (8 * sizeof(size_t) - 1)), NULL);
-        if (result) {
-            int ok = py.is_true(result);
-            py.dec_ref(result);
-            status = ok > 0 ? fmi2OK : fmi2Discard;
-            if (ok < 0) log_python_error(instance, "fmi2DoStep");
-        } else {
-            log_python_error(instance, "fmi2DoStep");
-        }
-    } else {
-        log_python_error(instance, "fmi2DoStep");
-    }
-    if (args[0]) py.dec_ref(args[0]);
-    if (args[1]) py.dec_ref(args[1]);
-    drain_log(instance);
-    py.gil_release(gil);
-    return status;
-}
+/* ---- the fast path: fast_path.c ---------------------------------------------------------- */
+#include "fast_path.c"
 
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
@@ -650,12 +343,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 
     pthread_mutex_lock(&setup_lock);
     if (!ready && !setup_error[0]) {
-        read_config(resources);
-        if (!setup_error[0] && start_python() == 0 && load_runtime() == 0) ready = 1;
+        if (identify_self() == 0 && read_config(resources) == 0 && start_python() == 0 && load_runtime() == 0)
+            ready = 1;
     }
     pthread_mutex_unlock(&setup_lock);
-    if (!ready) {
-        log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s", setup_error);
+    if (!ready) { /* the same message for every instance: the process has no usable Python */
+        log_to(logger, env, who, fmi2Fatal, "fmi2Instantiate: %s FMU: %s", model_identifier, setup_error);
         return NULL;
     }
     if (!callbacks) {
@@ -682,6 +375,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     instance->relayed.logger = relay;
     instance->relayed.componentEnvironment = instance;
     swap_runtime(resources, "swap_in");
+    char problem[8192];
+    check_python_side(resources, logging_on, problem, sizeof problem);
+    if (problem[0]) { /* instead of pythonfmu's "Fatal py exception encountered: [ctor] findClass" */
+        swap_runtime(resources, "swap_out");
+        log_to(logger, env, who, fmi2Error, "fmi2Instantiate: %s", problem);
+        free(instance);
+        return NULL;
+    }
     registering = instance;
     instance->real = real_Instantiate(name, type, guid, location, &instance->relayed, visible, 1);
     registering = NULL;
@@ -699,13 +400,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
  * non-OK status was explained. */
 #define FORWARD(name, call) \
     Instance *instance = c; \
+    if (refused(instance, "fmi2" #name)) return fmi2Error; \
     instance->reported = 0; \
     return checked(instance, real_##name call, "fmi2" #name)
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
     drop_fast_path(c);
-    real_FreeInstance(REAL(c));
+    if (!((Instance *)c)->broken) real_FreeInstance(REAL(c)); /* broken: see checked() */
     free(c);
 }
 
@@ -744,6 +446,7 @@ ACCESS(SetString, 'S', const fmi2String)
     EXPORT fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t n, value_type v[]) { \
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
         Instance *instance = c;                                                                        \
+        if (refused(instance, "fmi2" #name)) return fmi2Error;                                         \
         instance->reported = 0;                                                                        \
         if (instance->values) return checked(instance, fast, "fmi2" #name);                            \
         return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
@@ -753,6 +456,7 @@ ACCESS(SetString, 'S', const fmi2String)
                                  const value_type v[]) {                                               \
         if (wrong_types(c, vr, n, letter, "fmi2" #name)) return fmi2Error;                               \
         Instance *instance = c;                                                                        \
+        if (refused(instance, "fmi2" #name)) return fmi2Error;                                         \
         instance->reported = 0;                                                                        \
         if (instance->values && !any_tunable(instance, vr, n)) return checked(instance, fast, "fmi2" #name); \
         return checked(instance, real_##name(instance->real, vr, n, v), "fmi2" #name);                 \
@@ -780,10 +484,11 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(ExitInitializationMode, (instance->real)); }
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate, (instance->real)); }
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    Instance *instance = c;
+    if (refused(instance, "fmi2Reset")) return fmi2Error;
     /* pythonfmu may make a new slave: drop the old one's fast path; a new slave registers again */
     drop_fast_path(c);
     registering = c;
-    Instance *instance = c;
     instance->reported = 0;
     fmi2Status status = real_Reset(instance->real);
     registering = NULL;
@@ -816,6 +521,7 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueR
 }
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
     Instance *instance = c;
+    if (refused(instance, "fmi2DoStep")) return fmi2Error;
     if (instance->values) {
         instance->reported = 0;
         return checked(instance, fast_do_step(instance, t, h), "fmi2DoStep");

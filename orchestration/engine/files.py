@@ -15,6 +15,7 @@ import errno
 import glob
 import os
 import re
+import tempfile
 from pathlib import Path
 
 from forklift_cosim.orchestration.engine.errors import BadInput
@@ -50,6 +51,10 @@ def output_dir(path: str | Path, flag: str) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise BadInput(f"{flag} {path}: cannot create it: {error.strerror or error}") from None
+    try:  # a folder that exists may still refuse files (read-only, /proc, another user's)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError as error:
+        raise BadInput(f"{flag} {path}: cannot write into it: {error.strerror or error}") from None
     return path
 
 
@@ -140,5 +145,5 @@ class OutputLock:
     def __enter__(self) -> "OutputLock":
         return self.acquire()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()

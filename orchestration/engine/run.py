@@ -1,5 +1,5 @@
 """One run of any FMI 2.0 system: the execution composed with the trace recorder, the given
-observers and progress, and the outcome as a RunResult. Knows no application.
+observers and progress, and the outcome as a RunOutcome. Knows no application.
 
 `run_system` never raises for a failing simulation: a failed or interrupted run, or one whose
 trace could not be finished, is a result (its trace is complete up to the failure). Bad input
@@ -16,10 +16,9 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.errors import ObserverFailed, RunFailed, RunInterrupted
-from forklift_cosim.orchestration.engine.execution import Execution, RunResult, fmu_dir_default
+from forklift_cosim.orchestration.engine.execution import Execution, RunOutcome, fmu_dir_default
 from forklift_cosim.orchestration.engine.files import OutputLock, leftover_partials, output_file
-from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
-from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.observer import Observer, SceneDrawing
 from forklift_cosim.orchestration.engine.simulators import Simulator
 from forklift_cosim.orchestration.engine.system import SystemSpec
 
@@ -58,10 +57,10 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
                jacobi: bool | None = None, progress: bool = False, metadata: dict[str, str] | None = None,
                warn: Callable[[str], None] | None = None, observers: Sequence[Observer] = (),
                scene: Callable[[dict[str, Simulator]], dict[str, Any]] | None = None,
-               drawing: SceneDrawing | None = None, live=None) -> RunResult:
+               drawing: SceneDrawing | None = None, live: Any = None) -> RunOutcome:
     """Run `system` with `observers` (plus a recorder when trace_path is set, and a progress bar).
 
-    `scene(simulators)` gives what a 3D view draws besides the plant (RunInfo.scene), `drawing`
+    `scene(simulators)` gives what a 3D view draws besides the body frame (RunInfo.scene), `drawing`
     the application's entities (RunInfo.drawing).
     `live`: an engine.live.LiveServer that gets the trace's channels while the run goes.
     """
@@ -73,8 +72,7 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     recorder_options: dict[str, Any] = dict(
         decimation={c.name: c.record_every for c in system.components if c.record_every is not None},
         record_period_ns=round(float(recording.get("record_period", 0.01)) * 1e9),
-        scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)),
-        plant_component=execution.plant)
+        scene_rate_hz=float(recording.get("scene_rate_hz", 25.0)))
     if trace_path is not None:
         from forklift_cosim.orchestration.engine.recorder import McapRecorder
 
@@ -98,12 +96,12 @@ def run_system(system: SystemSpec, *, trace_path: Path | None = None, fmu_dir: P
     try:
         return execution.run(observers=observers, metadata=run_metadata(system, metadata))
     except RunFailed as failure:
-        return RunResult("failed", 0, 0.0, failure.error.time or 0.0, str(failure.error),
+        return RunOutcome("failed", 0, 0.0, failure.error.time or 0.0, str(failure.error),
                          warnings=execution.warnings)
     except RunInterrupted as interrupt:
-        return RunResult("interrupted", 0, 0.0, 0.0, str(interrupt), warnings=execution.warnings)
+        return RunOutcome("interrupted", 0, 0.0, 0.0, str(interrupt), warnings=execution.warnings)
     except ObserverFailed as failure:  # e.g. the trace could not be finished: the run fails
-        return RunResult("failed", 0, 0.0, 0.0, f"could not finish the run's observers: {failure}",
+        return RunOutcome("failed", 0, 0.0, 0.0, f"could not finish the run's observers: {failure}",
                          warnings=execution.warnings)
     finally:
         if lock is not None:

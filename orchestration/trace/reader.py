@@ -19,7 +19,7 @@ import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import TYPE_CHECKING, Any, BinaryIO, Iterable, Iterator
 
 import orjson
 from mcap.exceptions import EndOfFile, McapError
@@ -32,6 +32,9 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.foxglove import LOG_LEVELS
 from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_TOPIC_PREFIX, STATIC_SCENE_TOPIC
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEAD = struct.Struct("<BQ")  # every MCAP record: opcode, length of what follows
@@ -57,7 +60,7 @@ def _parsed(data: bytes) -> list:
         return records
 
 
-def salvaged_records(stream) -> Iterator:
+def salvaged_records(stream: BinaryIO) -> Iterator[Any]:
     """The records of an MCAP file whose writer did not finish, up to its last complete one.
 
     Whole records are read as they are. The last one is cut off where the writer stopped: a chunk
@@ -135,7 +138,7 @@ class _Index:
 class Trace:
     """One MCAP trace, opened lazily; every read opens the file anew, so reads may interleave."""
 
-    def __init__(self, path):
+    def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_file():
             raise TraceError(f"{self.path}: no such trace file")
@@ -207,7 +210,7 @@ class Trace:
             index.start_ns, index.end_ns = min(times), max(times)
         return index
 
-    def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
         """Messages of `topics` in file order, which is time order per channel in recorder-written traces."""
         topics = set(topics)
         index = self._index
@@ -283,7 +286,7 @@ class Trace:
         """(component, row of values in variables() order, None where missing) for every message."""
         keys = {SIGNALS_TOPIC_PREFIX + c: (c, tuple(self.variables(c))) for c in components}
         loads = orjson.loads
-        for channel, message in self._messages(keys):
+        for channel, message in self.messages(keys):
             component, names = keys[channel.topic]
             values = loads(message.data)
             # The recorder writes the keys in schema order; other writers may not.
@@ -314,7 +317,7 @@ class Trace:
             rows[component].append(row)
         return {c: _time_ordered(_columns(self.variables(c), rows[c], self.types(c))) for c in components}
 
-    def dataframe(self, component: str):
+    def dataframe(self, component: str) -> Any:
         """The component's signals as a pandas DataFrame with a "t" column [s]."""
         import pandas
 
@@ -323,7 +326,7 @@ class Trace:
     def events(self) -> list[dict]:
         """/events messages: {"t" [s], "t_ns", "level" ("info", "warning", ...), "source", "message"}."""
         events = []
-        for _, message in self._messages([EVENTS_TOPIC]):
+        for _, message in self.messages([EVENTS_TOPIC]):
             log = orjson.loads(message.data)
             level = log.get("level", 0)
             events.append({
@@ -337,7 +340,7 @@ class Trace:
 
     def scene_path(self) -> list[list[float]] | None:
         """The reference path [[x, y], ...] drawn in /scene/static, or None."""
-        for _, message in self._messages([STATIC_SCENE_TOPIC]):
+        for _, message in self.messages([STATIC_SCENE_TOPIC]):
             for entity in orjson.loads(message.data).get("entities", []):
                 if entity.get("id") == "path" and entity.get("lines"):
                     return [[p["x"], p["y"]] for p in entity["lines"][0]["points"]]
@@ -417,7 +420,7 @@ def _time_ordered(columns: dict) -> dict:
 
 
 # --- info -----------------------------------------------------------------------------------
-def info_text(path) -> str:
+def info_text(path: str | Path) -> str:
     """A human-readable summary of a trace."""
     trace = Trace(path)
     info = trace.info()
@@ -453,7 +456,7 @@ def info_text(path) -> str:
 
 
 # --- export ---------------------------------------------------------------------------------
-def export(path, out_dir, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS) -> list[Path]:
+def export(path: str | Path, out_dir: str | Path, fmt: str = "csv", chunk_size: int = DEFAULT_CHUNK_ROWS) -> list[Path]:
     """Write one `<component>.csv` (or `.parquet`) per component into `out_dir`; returns the files.
 
     Columns: t [s], then the inputs and outputs. Parquet fields carry their unit as field
