@@ -18,6 +18,8 @@ static struct {
     void (*dec_ref)(PyObj);
     PyObj (*err_occurred)(void);
     void (*err_fetch)(PyObj *, PyObj *, PyObj *);
+    void (*err_restore)(PyObj, PyObj, PyObj);    /* steals all three */
+    int (*gil_check)(void);
     PyObj (*object_str)(PyObj);
     const char *(*unicode_as_utf8)(PyObj);
     PyObj (*get_attr)(PyObj, const char *);
@@ -39,7 +41,8 @@ static int resolve_fast_path_api(void) {
     PY_API(list_set_item, "PyList_SetItem") PY_API(list_get_item, "PyList_GetItem") PY_API(list_size, "PyList_Size")
     PY_API(vectorcall, "PyObject_Vectorcall") PY_API(call_no_args, "PyObject_CallNoArgs")
     PY_API(is_true, "PyObject_IsTrue") PY_API(inc_ref, "Py_IncRef") PY_API(dec_ref, "Py_DecRef")
-    PY_API(err_occurred, "PyErr_Occurred") PY_API(err_fetch, "PyErr_Fetch") PY_API(object_str, "PyObject_Str")
+    PY_API(err_occurred, "PyErr_Occurred") PY_API(err_fetch, "PyErr_Fetch")
+    PY_API(err_restore, "PyErr_Restore") PY_API(gil_check, "PyGILState_Check") PY_API(object_str, "PyObject_Str")
     PY_API(unicode_as_utf8, "PyUnicode_AsUTF8") PY_API(get_attr, "PyObject_GetAttrString")
     PY_API(tuple_get_item, "PyTuple_GetItem") PY_API(tuple_size, "PyTuple_Size")
     PY_API(bytes_as_string, "PyBytes_AsString") PY_API(bytes_size, "PyBytes_Size") PY_API(long_as_long, "PyLong_AsLong")
@@ -47,6 +50,24 @@ static int resolve_fast_path_api(void) {
 #undef PY_API
     py.resolved = 1;
     return 1;
+}
+
+/* The host's logger, called with no Python exception set (relay). pythonfmu 0.7 drains the slave's
+ * log queue right after a Python call failed and before it fetches that call's exception
+ * (handle_py_exception), so it runs Python code under a set exception, which the C API leaves
+ * undefined. Measured with fmpy on fmi2ExitInitializationMode raising FmuFailure: under 3.12 the
+ * exception is gone by the time the message reaches this relay (pythonfmu then reports "unknown
+ * error"), under 3.13 it is still set; the host's logger, if it is Python (fmpy's ctypes
+ * callback), then fails at its first C call with a SystemError that ctypes prints as unraisable,
+ * and the message that names the bad parameter is lost. Set aside here and restored after,
+ * the exception reaches pythonfmu's own report too. */
+static void to_host_logger(Instance *instance, fmi2String name, fmi2Status status, fmi2String category,
+                           const char *message) {
+    PyObj type = NULL, value = NULL, traceback = NULL;
+    int set_aside = resolve_fast_path_api() > 0 && py.gil_check() && py.err_occurred();
+    if (set_aside) py.err_fetch(&type, &value, &traceback);
+    instance->logger(instance->environment, name, status, category, "%s", message);
+    if (set_aside) py.err_restore(type, value, traceback);
 }
 
 /* The instance whose fmi2Instantiate (or fmi2Reset) is running on this thread: the one a

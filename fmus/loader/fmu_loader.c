@@ -133,6 +133,9 @@ typedef struct {
     size_t n_values;
 } Instance;
 
+static void to_host_logger(Instance *instance, fmi2String name, fmi2Status status, fmi2String category,
+                           const char *message);
+
 /* pythonfmu drops every message, errors included, while debug logging is off. FMI 2.0 only
  * makes debug messages optional: pythonfmu logs everything to this relay, which passes on
  * warnings and errors always and the rest only with debug logging on. */
@@ -147,7 +150,7 @@ static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status stat
     va_start(args, format);
     vsnprintf(message, sizeof message, format ? format : "", args);
     va_end(args);
-    instance->logger(instance->environment, name, status, category, "%s", message);
+    to_host_logger(instance, name, status, category, message);
 }
 
 static const char *status_names[] = {"fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"};

@@ -191,6 +191,22 @@ def test_a_discarded_step_says_why_with_debug_logging_off(fmu_dir, tmp_path):
     dll.fmi2FreeInstance(component)
 
 
+def test_a_parameter_refused_at_initialization_is_named_to_a_python_logger(fmu_dir, tmp_path):
+    # pythonfmu logs while the refusal's exception is still set; under Python 3.13 a Python logger
+    # lost the message to a SystemError unless the loader sets the exception aside (fast_path.c).
+    import ctypes
+
+    messages = []
+    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    dll, component = slave.dll, slave.component
+    assert dll.fmi2EnterInitializationMode(component) == 0
+    kp = (ctypes.c_uint * 1)(variables["kp"].valueReference)
+    assert dll.fmi2SetReal(component, kp, 1, (ctypes.c_double * 1)(-1.0)) == 0
+    assert dll.fmi2ExitInitializationMode(component) == 4  # fmi2Fatal: pythonfmu got our exception
+    assert any(status == 3 and "'kp' = -1.0 is invalid" in text for status, text in messages), messages
+    dll.fmi2FreeInstance(component)
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_exact_outputs_hold_their_start_and_the_structure_is_declared(fmu_dir, tmp_path, model):
     from fmpy import extract
