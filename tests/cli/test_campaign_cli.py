@@ -12,8 +12,10 @@ import pytest
 from forklift_cosim.orchestration.cli.commands import main
 
 
-@pytest.mark.parametrize("filters, count", [(["--filter", "path=s_curve"], 2),
-                                            pytest.param([], 4, marks=pytest.mark.slow)])
+# Slow, both: the shipped smoke campaign end to end costs 8.5 s of CPU filtered to two runs (measured,
+# tools/suite_profile.py); the campaign command, its runs and every report are in test_campaign_runs.py.
+@pytest.mark.slow
+@pytest.mark.parametrize("filters, count", [(["--filter", "path=s_curve"], 2), ([], 4)])
 def test_smoke_campaign_passes_and_writes_every_report(tmp_path, fmu_dir, filters, count):
     out = tmp_path / "smoke"
     assert main(["campaign", "smoke", *filters, "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)]) == 0

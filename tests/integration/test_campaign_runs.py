@@ -273,6 +273,7 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
     assert {name: after[name] for name in kept} == kept
 
 
+@pytest.mark.slow  # a Dask LocalCluster's scheduler and worker processes: 14 s of CPU, the most of any default test
 def test_local_processes_and_a_dask_local_cluster_give_identical_metrics(tmp_path, fmu_dir):
     pytest.importorskip("distributed")
     # measurement noise drawn from the plant's seed: the two repeats differ, each executor agrees

@@ -66,7 +66,10 @@ def unzipped(fmu: Path, directory: Path) -> tuple[Path, str]:
     return directory, read_model_description(str(fmu)).guid
 
 
-@pytest.mark.parametrize("options", [(), ("--dlclose",)], ids=["exit", "dlclose-then-exit"])
+# Each costs about 6 s of CPU under valgrind; the plain exit stays in every run, and the dlclose
+# variant, the same loader's exit after an unload, runs with the slow tests.
+@pytest.mark.parametrize("options", [(), pytest.param(("--dlclose",), marks=pytest.mark.slow)],
+                         ids=["exit", "dlclose-then-exit"])
 def test_a_c_host_that_has_the_fmu_start_python_exits_without_an_invalid_access(c_host, fmu_dir, tmp_path, options):
     directory, guid = unzipped(fmu_dir / "PID.fmu", tmp_path / "PID")
     done = subprocess.run([*VALGRIND, str(c_host), *options, str(directory), "PID", guid, "0.01", "3"],
