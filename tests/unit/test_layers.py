@@ -19,6 +19,7 @@ private name (`from m import _helper`, `m._helper`): what a second module needs 
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import sys
 import tomllib
@@ -86,7 +87,8 @@ def _docstrings(tree: ast.AST) -> set[int]:
     return found
 
 
-def imported_names(module: str, source: str, is_package: bool = False) -> list[tuple[int, str]]:
+@functools.cache  # each module is parsed once per process: the per-module tests and the loop check share it
+def imported_names(module: str, source: str, is_package: bool = False) -> tuple[tuple[int, str], ...]:
     """(line, full name) of everything `module` imports, wherever in the module the import stands.
 
     `from a.b import c` gives both a.b and a.b.c (c may be a module). Relative imports are resolved
@@ -116,7 +118,7 @@ def imported_names(module: str, source: str, is_package: bool = False) -> list[t
                 found.append((node.lineno, node.args[0].value))
         elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
             found += [(node.lineno, match) for match in MODULE_IN_TEXT.findall(node.value)]
-    return found
+    return tuple(found)
 
 
 def upward_imports(module: str, source: str, is_package: bool = False) -> list[str]:
@@ -138,7 +140,8 @@ def upward_imports(module: str, source: str, is_package: bool = False) -> list[s
     return [f"{line}: {name} ({layer})" for (line, name), layer in bad.items()]
 
 
-def private_names_taken(source: str) -> list[str]:
+@functools.cache
+def private_names_taken(source: str) -> tuple[str, ...]:
     """'line: module._name' for each private name of a package module that `source` imports or reads."""
     tree = ast.parse(source)
     taken, modules = [], set()
@@ -154,7 +157,7 @@ def private_names_taken(source: str) -> list[str]:
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules \
                 and node.attr.startswith("_") and not node.attr.startswith("__"):
             taken.append(f"{node.lineno}: {node.value.id}.{node.attr}")
-    return taken
+    return tuple(taken)
 
 
 def import_graph() -> dict[str, set[str]]:
