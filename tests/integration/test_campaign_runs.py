@@ -251,13 +251,15 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
                "'--workers', '1']))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        # Safety nets only, never waited out when all goes well: on this 2-core machine at a load of
+        # 25 the campaign took over 60 s to finish its first run and over 30 s to stop after SIGTERM.
+        deadline = time.monotonic() + 600
         # one run done and the next under way (writing its trace): then the kill
         while time.monotonic() < deadline and not (
                 list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
             time.sleep(0.02)
         process.send_signal(signal.SIGTERM)
-        _, stderr = process.communicate(timeout=30)
+        _, stderr = process.communicate(timeout=300)
     finally:
         if process.poll() is None:
             process.kill()
