@@ -251,7 +251,9 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
                "'--workers', '1']))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        # Safety nets only, never waited out when all goes well: on this 2-core machine at a load of
+        # 25 the campaign took over 60 s to finish its first run and over 30 s to stop after SIGTERM.
+        deadline = time.monotonic() + 600
         # one run done and the next under way (writing its trace): then the kill
         while time.monotonic() < deadline and not (
                 list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
@@ -275,6 +277,7 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
     assert {name: after[name] for name in kept} == kept
 
 
+@pytest.mark.slow  # a Dask LocalCluster's scheduler and worker processes: 14 s of CPU, the most of any default test
 def test_local_processes_and_a_dask_local_cluster_give_identical_metrics(tmp_path, fmu_dir):
     pytest.importorskip("distributed")
     # measurement noise drawn from the plant's seed: the two repeats differ, each executor agrees
