@@ -12,17 +12,18 @@ What the MPC adds (§12.1, §12.2):
   truck will have there (from the measured speed towards the path's speed profile, within its
   acceleration limits) and about the feedforward steer of the curvature there, so it is
   time-varying. Coordinates are the LQR's deviations from the feedforward: states x_k (e_y,
-  e_theta, [rates], delta - delta_ff_k, [integral]), input u_k = delta_ref_k - delta_ff_k. Where
-  delta_ff changes from one step to the next, the steer-deviation state jumps by
-  -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). With the dynamic model the
+  e_theta, [rates], delta - delta_ff_k, [integral], delta_c - delta_ff_k with delta_c the command
+  sent last), input u_k the command's rate (PathLQR's design: the steer axis in the model, the
+  command a state). Where delta_ff changes from one step to the next, the steer-deviation states
+  jump by -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). With the dynamic model the
   feedforward and the heading reference are PathLQR's steady turn (understeer, slip angle theta_k,
   SteadyTurn) at each step, e_theta is taken about theta_k and jumps likewise, and the rates of the
   initial state are PathLQR's slip estimate. In the kinematic model the
   steer column is -v/(L cos^2 delta_ff): the exact linearisation of tan(delta) about delta_ff (on
   a straight path the LQR's -v/L);
 - constraints at every step of the horizon, on the absolute steer:
-    |delta_ref_k| <= steer_angle_max                                   (hard),
-    |delta_ref_k - delta_ref_k-1| <= steer_rate_max * T, delta_ref_-1 = the last command  (hard),
+    |delta_c_k+1| <= steer_angle_max                                   (hard, on the command state),
+    |u_k| <= steer_rate_max, the identified axis' slew                 (hard),
     |delta_k| <= atan(a_lat L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat           (soft),
   a_lat the tip-over limit of §11.1 of the truck as loaded (controllers/path.py tip_lateral_accel at
   the payload and fork height of this step, with the speed profile's tip_safety and braking margin:
@@ -72,7 +73,7 @@ from .tracker_settings import check_finite, setting
 _LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
 # PathLQR settings the MPC does not take: it has no e_y share cap and no alternative gain designs
 # (its special case is the scheduled DARE design).
-_LQR_ONLY = ("steer_share_max", "gain_design", "fixed_payload_mass")
+_LQR_ONLY = ("gain_design", "fixed_payload_mass")
 
 
 def _shared(name: str):
@@ -124,6 +125,8 @@ class PathMPCSettings:
     steer_deviation_max: float = _shared("steer_deviation_max")
     integral_max: float = _shared("integral_max")
     steer_max: float = _shared("steer_max")
+    steer_rate_max: float = _shared("steer_rate_max")  # a hard constraint here
+    steer_share_max: float | None = _shared("steer_share_max")
     use_integral: bool = _shared("use_integral")
     integral_steer_limit: float = _shared("integral_steer_limit")
     approach_angle_max: float = _shared("approach_angle_max")
@@ -143,9 +146,6 @@ class PathMPCSettings:
     # --- the MPC's own ------------------------------------------------------------------------------
     # 0.4 s, 0.6 m at cruise (§12.2: 10-20 steps).
     horizon: int = setting(20, "", "N: steps of sample_time in the prediction, 1..500", min=1, max=500)
-    # 1.5 rad/s (lock to lock in 1.6 s) is within the steer motor's ~3 rad/s and the value PathMPPI samples within.
-    steer_rate_max: float | None = setting(1.5, "rad/s", "rate of the steer command, hard (0 = none)", min=0.0,
-                                           none_is_zero=True)
     # The bound is the tip-over limit of the truck as loaded (§11.1, tip_lateral_accel: payload and fork height
     # of each step), with the speed profile's tip_safety and braking margin (module docstring).
     lateral_accel_constraint: bool = setting(True, "", "constrain v^2 tan|delta|/L to the tip-over limit of the "
@@ -183,7 +183,7 @@ class PathMPCSettings:
         if (isinstance(self.shift_steps_max, bool) or not isinstance(self.shift_steps_max, int)
                 or self.shift_steps_max < 0):
             raise ParameterError("shift_steps_max", self.shift_steps_max, "an integer >= 0")
-        for name in ("steer_rate_max", "time_limit"):
+        for name in ("time_limit",):
             value = getattr(self, name)
             if value is not None and (not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value)):
                 raise ParameterError(name, value, "a value > 0 (None or math.inf for none)")
@@ -198,8 +198,8 @@ class PathMPCSettings:
 
     @property
     def steer_rate(self) -> float:
-        """rad/s, the hard rate bound (math.inf: none)."""
-        return math.inf if self.steer_rate_max is None else float(self.steer_rate_max)
+        """rad/s, the hard rate bound."""
+        return float(self.steer_rate_max)
 
 
 def expm_batch(M: np.ndarray) -> np.ndarray:
@@ -321,9 +321,13 @@ class PathMPCTracker:
         self._load: tuple | None = None
         n = self.schedule.Q.shape[0]
         self.n = n
+        self._command_index = n - 1  # the command sent last: the design model's last state
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
-        # The plant's steering column in [A | B]: the lag state's column, or B.
-        self._steer_column = self._steer_index if self._lag else n
+        # The plant's steering column in [A | B] of the command model (PathLQR.command_model, n - 1
+        # states): the lag state's column, or B.
+        self._steer_column = self._steer_index if self._lag else n - 1
+        # The state the steer angle is: the lag's, or without one the command itself.
+        self._angle_index = self._steer_index if self._lag else self._command_index
         self._bases: dict = {}
         self._build_qp()
         self.reset()
@@ -358,22 +362,20 @@ class PathMPCTracker:
                 self._bd_entries.append(len(vals))
                 add(row + i, self._u.offset + k, 0.0)
             row += n
-        # Steer command box and rate.
+        # Steer command box (on the command state after each move) and rate (the input).
         self._box = _Family(row, 1, N)
         for k in range(N):
-            add(row + k, self._u.offset + k)
+            add(row + k, self._x.offset + (k + 1) * n + self._command_index)
         row += N
         self._rate = _Family(row, 1, N)
         for k in range(N):
             add(row + k, self._u.offset + k)
-            if k:
-                add(row + k, self._u.offset + k - 1, -1.0)
         row += N
         # Lateral acceleration on the steer at steps 1..N: steer - s <= b and steer + s >= -b, s >= 0.
         self._lat_hi, self._lat_lo, self._slack_rows = _Family(row, 1, N), _Family(row + N, 1, N), \
             _Family(row + 2 * N, 1, N)
         for k in range(N):
-            steer_col = (self._x.offset + (k + 1) * n + self._steer_index if self._lag else self._u.offset + k)
+            steer_col = self._x.offset + (k + 1) * n + self._angle_index
             add(row + k, steer_col), add(row + k, self._s.offset + k, -1.0)
             add(row + N + k, steer_col), add(row + N + k, self._s.offset + k, 1.0)
             add(row + 2 * N + k, self._s.offset + k)
@@ -467,12 +469,14 @@ class PathMPCTracker:
             if len(self._bases) > 8:  # payload changes: keep a few
                 self._bases.clear()
             basis = self._bases[key] = _SpeedBasis(
-                lambda v: self.lqr.continuous_design_model(v, payload), sign, self.settings.speed_floor)
+                lambda v: self.lqr.command_model(v, payload), sign, self.settings.speed_floor)
         return basis
 
     def _discrete_models(self, speeds: np.ndarray, steer_gain: np.ndarray, payload: float):
-        """(Ad, Bd) stacks at each step's speed, the steering column scaled by steer_gain (ZOH, exact)."""
-        n = self.n
+        """(Ad, Bd) stacks at each step's speed, the steering column scaled by steer_gain: the command model
+        held over a period (ZOH, exact), with the command as a state and its rate the input
+        (plant/linearise.py with_steer_command, stacked)."""
+        n = self.n - 1
         key = np.column_stack([speeds, steer_gain])
         unique, inverse = np.unique(key, axis=0, return_inverse=True)
         inverse = inverse.reshape(-1)
@@ -484,8 +488,15 @@ class PathMPCTracker:
                 AB[:, self._steer_index, self._steer_column] /= unique[:, 1]
         block = np.zeros((len(unique), n + 1, n + 1))
         block[:, :n, :] = AB * self.settings.sample_time
-        phi = expm_batch(block)
-        return phi[inverse, :n, :n], phi[inverse, :n, n]
+        phi = expm_batch(block)[inverse]
+        T = self.settings.sample_time
+        Ad = np.zeros((len(speeds), n + 1, n + 1))
+        Ad[:, :n, :] = phi[:, :n, :]
+        Ad[:, n, n] = 1.0
+        Bd = np.empty((len(speeds), n + 1))
+        Bd[:, :n] = T * phi[:, :n, n]
+        Bd[:, n] = T
+        return Ad, Bd
 
     def _set_model_values(self, speeds, steer_gain, payload) -> None:
         Ad, Bd = self._discrete_models(speeds, steer_gain, payload)
@@ -610,7 +621,11 @@ class PathMPCTracker:
         # The state, as PathLQR's (e_y clamped so a far-off truck converges at approach_angle_max).
         k_heading = K[2] if self._dynamic else K[1]
         approach_bound = st.approach_angle_max * abs(k_heading / K[0])
-        e_y_feedback = max(-approach_bound, min(approach_bound, e_y))
+        k_steer = K[-1] + (K[-3 if st.use_integral else -2] if self._lag else 0.0)
+        e_y_bound = approach_bound
+        if st.steer_share_max is not None:
+            e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max * abs(k_steer / K[0]))
+        e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
         if self._dynamic:
             # PathLQR's rate estimate: the steady response of the single-track model to the measured
             # steer (no slip below speed_floor, where the linear model is singular).
@@ -626,6 +641,7 @@ class PathMPCTracker:
             state.append(steer_angle - steer_ff)
         if st.use_integral:
             state.append(self._integral)
+        state.append(self._held_steer - steer_ff)
         x0 = np.array(state)
 
         t0 = time.perf_counter()
@@ -633,10 +649,12 @@ class PathMPCTracker:
                                                     np.array(K))
         solve_time = time.perf_counter() - t0
         limit, rate_step = self.steer_angle_max, st.steer_rate * st.sample_time
+        n_states = self.n
         max_slack = 0.0
         if solved:
             N = st.horizon
-            u_abs = z[self._u.offset:self._u.offset + N] + ff[:N]
+            commands = z[self._x.offset:self._x.offset + n_states * (N + 1)].reshape(N + 1, n_states)
+            u_abs = commands[1:, self._command_index] + ff[1:]
             self._plan, self._plan_age = u_abs, 0
             steer, fallback = float(u_abs[0]), FALLBACK_NONE
             max_slack = float(max(0.0, z[self._s.offset:self._s.offset + N].max()))
@@ -645,7 +663,8 @@ class PathMPCTracker:
             steer, fallback = float(self._plan[self._plan_age]), FALLBACK_SHIFTED
         else:
             self._plan = None
-            steer, fallback = float(steer_ff - sum(k * s for k, s in zip(K, x0))), FALLBACK_LQR
+            rate = max(-st.steer_rate, min(st.steer_rate, -sum(k * s for k, s in zip(K, x0))))
+            steer, fallback = self._held_steer + rate * st.sample_time, FALLBACK_LQR
         # The hard constraints, enforced on whatever is sent (a no-op on a solved plan, to tolerance).
         last = self._held_steer
         steer = max(last - rate_step, min(last + rate_step, steer))
@@ -653,8 +672,8 @@ class PathMPCTracker:
         on_bound = abs(steer_ref) >= limit - 1e-6 or abs(steer_ref - last) >= rate_step - 1e-6
         if st.use_integral and not on_bound and abs(e_y) <= approach_bound:
             # PathLQR's conditional integration and clamp of the integral's share of the steer.
-            k_integral = K[-1]
-            bound = st.integral_steer_limit / max(abs(k_integral), 1e-9)
+            k_integral = K[-2]
+            bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
             self._integral = max(-bound, min(bound, self._integral + e_y * dt))
         self._held_steer = steer_ref
 
@@ -671,9 +690,12 @@ class PathMPCTracker:
         xs = z[self._x.offset:self._x.offset + n * (N + 1)].reshape(N + 1, n)
         us = z[self._u.offset:self._u.offset + N]
         xs[0] = c[0]
+        rate = self.settings.steer_rate
         for k in range(N):
-            us[k] = min(u_hi[k], max(u_lo[k], -float(K @ xs[k])))
+            us[k] = min(rate, max(-rate, -float(K @ xs[k])))
             xs[k + 1] = Ad[k] @ xs[k] + Bd[k] * us[k] + c[k + 1]
+            # the steer box, as the QP's (the command state)
+            xs[k + 1, self._command_index] = min(u_hi[k], max(u_lo[k], xs[k + 1, self._command_index]))
         return z
 
     def _solve(self, x0, speeds, ff, theta_ref, steer_gain, payload, K):
@@ -686,6 +708,7 @@ class PathMPCTracker:
         # Dynamics: x_0 = x0; jumps of the steer deviation where delta_ff changes.
         c = np.zeros((N + 1, n))
         c[0] = x0
+        c[1:, self._command_index] = -(ff[1:] - ff[:-1])
         if self._lag:
             c[1:, self._steer_index] = -(ff[1:] - ff[:-1])
         if self._dynamic:  # and of the heading deviation where the steady turn's slip angle changes
@@ -694,15 +717,11 @@ class PathMPCTracker:
         l[dyn] = u[dyn] = c.ravel()
         limit = self.steer_angle_max
         box = slice(self._box.offset, self._box.offset + N)
-        l[box], u[box] = -limit - ff[:N], limit - ff[:N]
-        rate_step = st.steer_rate * st.sample_time
+        l[box], u[box] = -limit - ff[1:], limit - ff[1:]
         rate = slice(self._rate.offset, self._rate.offset + N)
-        shift = np.empty(N)
-        shift[0] = self._held_steer - ff[0]  # u_0 - (last - ff_0): the last command is a constant
-        shift[1:] = -(ff[1:N] - ff[:N - 1])
-        l[rate], u[rate] = shift - rate_step, shift + rate_step
-        # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N (lag state) or 0..N-1 (no lag).
-        steps = slice(1, N + 1) if self._lag else slice(0, N)
+        l[rate], u[rate] = -st.steer_rate, st.steer_rate
+        # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N.
+        steps = slice(1, N + 1)
         bound = np.arctan(self.lateral_accel_bound * self.wheelbase / speeds[steps] ** 2)
         hi = slice(self._lat_hi.offset, self._lat_hi.offset + N)
         lo = slice(self._lat_lo.offset, self._lat_lo.offset + N)
@@ -728,6 +747,5 @@ class PathMPCTracker:
             self._last_z, self._last_y = np.array(result.x), np.array(result.y)
             self.prediction = {"speeds": speeds, "steer_ff": ff, "steer_bound": bound,
                                "steer": (result.x[self._x.offset:self._x.offset + n * (N + 1)].reshape(N + 1, n)
-                                         [1:, self._steer_index] + ff[1:]) if self._lag
-                               else result.x[self._u.offset:self._u.offset + N] + ff[:N]}
+                                         [1:, self._angle_index] + ff[1:])}
         return status, int(result.info.iter), result.x, solved

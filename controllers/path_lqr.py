@@ -38,11 +38,13 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kinematic_error_model,
-                                            with_lateral_integral)
+                                            with_lateral_integral, with_steer_command,
+                                            with_steer_command_continuous)
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .lqr import GainSchedule, bryson
 from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
+from .steer_axis import STEER_AXIS
 from .tracker_settings import check_finite, check_positive_or_none, setting
 
 ErrorModel = tuple[np.ndarray, np.ndarray]  # continuous (A, B) of an error model
@@ -59,34 +61,49 @@ GAIN_DESIGNS = ("scheduled", "fixed_forward", "fixed_payload", "continuous")
 @dataclass
 class PathLQRSettings:
     """Parameters of the path-tracking LQR. Q and R come from Bryson's rule (§4.3): each *_max is the
-    allowance of one state or input; math.inf leaves a state unpenalised. SI units."""
+    allowance of one state or input; math.inf leaves a state unpenalised. SI units.
+
+    The steer axis is in the design (controllers/steer_axis.py): its lag (steer_time_constant) and
+    the command the tracker sent last are states, the command's rate is the input, bounded by the
+    axis' slew (steer_rate_max). The allowances (the rationale of each default):
+    - steer_rate_max: the input's allowance is the slew the axis has. The LQR then moves the command
+      as fast as the axis can follow, no faster: a rate it cannot follow only builds a lag the loop
+      did not plan for (with the old angle-command design that was the bang-bang limit cycle);
+    - lateral_error_max 0.3 m: with the rate weighted, the static e_y gain K_y/(K_delta + K_c) is
+      ~1 rad/m at 1.2 m/s, so full lock is asked only ~1 m off the path, where the approach-angle
+      clamp has taken over; 4 cm of error asks for 0.04 rad, which the axis slews to in 15 ms;
+    - heading_error_max 0.2 rad and the command allowance steer_max (full lock): a truck joining at
+      the approach angle is not charged for the steer that turns it back.
+    """
 
     path: str = shared_setting("path")
     model: str = setting("kinematic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
                          "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)",
                          choices=DESIGN_MODELS)
-    lateral_error_max: float = setting(0.05, "m", "Bryson allowance of e_y (Q = 1/max^2)", min=0.0)  # §4.3, §14.1
+    lateral_error_max: float = setting(0.3, "m", "Bryson allowance of e_y (Q = 1/max^2)", min=0.0)  # §4.3
     heading_error_max: float = setting(0.2, "rad", "Bryson allowance of e_theta", min=0.0)  # §14.1
     lateral_rate_max: float = math.inf  # m/s, dynamic model only
     heading_rate_max: float = math.inf  # rad/s, dynamic model only
     steer_deviation_max: float = math.inf  # rad, on delta - delta_ff (the steer-lag state)
     integral_max: float = setting(0.1, "m.s", "Bryson allowance of the e_y integral", min=0.0)
-    steer_max: float = setting(1.2, "rad", "Bryson allowance of the steer command (R)", min=0.0)
+    steer_max: float = setting(1.2, "rad", "Bryson allowance of the steer command's deviation from the "
+                               "feedforward (a state)", min=0.0)
+    steer_rate_max: float = setting(STEER_AXIS.rate_max, "rad/s", "slew limit of the steer command (the "
+                                    "identified steer axis'), and the Bryson allowance of its rate (R)", min=0.0)
     use_integral: bool = setting(True, "", "LQI: integral of e_y in the state (§8.2)")
     integral_steer_limit: float = setting(0.2, "rad", "clamp of the integral's share of the steer command",
                                           min=0.0)
     approach_angle_max: float = setting(0.7, "rad", "a truck far off the path converges at about this "
                                         "heading error", min=0.0)
-    # Cap of e_y's share of the steer command, as a fraction of the steer limit (None: no cap). With
-    # the slew-limited steer actuator of the full cascade, the uncapped high-gain loop saturates for
-    # any e_y above ~5 cm and limit-cycles (0.1 m off a straight path grew to 0.9 m); 0.8 cures it
-    # at the price of a slower approach from far off (the default system sets it).
-    steer_share_max: float | None = setting(None, "1", "cap of e_y's share of the steer command, fraction of "
+    # Cap of e_y's share of the static steer command (K_y/(K_delta + K_c) e_y), as a fraction of the
+    # steer limit (None: no cap): far off the path, e_y alone never asks for more than 0.8 of full
+    # lock, so the heading term keeps authority to end the turn-in before the truck crosses the path.
+    steer_share_max: float | None = setting(0.8, "1", "cap of e_y's share of the steer command, fraction of "
                                             "the steer limit (0 = no cap)", min=0.0, max=1.0, none_is_zero=True)
     use_feedforward: bool = setting(True, "", "curvature feedforward delta_ff = -atan(L*kappa) (§9.3), with "
                                     "the understeer term K_us*v^2*kappa of the dynamic model")
-    steer_time_constant: float = setting(0.15, "s", "lag of the closed steer loop in the design model (0 = none)",
-                                         min=0.0)
+    steer_time_constant: float = setting(STEER_AXIS.time_constant, "s", "lag of the closed steer loop in the "
+                                         "design model, the identified steer axis' (0 = none)", min=0.0)
     sample_time: float = setting(0.02, "s", "sampling period the gains are designed for", min=0.0)
     speeds: tuple = (-2.0, -1.2, -0.6, -0.2, 0.2, 0.6, 1.2, 2.0, 3.0)  # m/s, signed schedule grid
     payloads: tuple = (0.0, 500.0, 1000.0, 1500.0)  # kg, schedule grid
@@ -119,7 +136,7 @@ class PathLQRSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0.0) or math.isnan(value):
                 raise ParameterError(name, value, "a value > 0 (math.inf for no penalty)")
-        check_finite(self, ("steer_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor",
+        check_finite(self, ("steer_max", "steer_rate_max", "integral_steer_limit", "approach_angle_max", "sample_time", "speed_floor",
                             "goal_tolerance", "stop_speed", "stop_time"), positive=True)
         check_finite(self, ("steer_time_constant", "speed_lookahead"), positive=False)
         check_positive_or_none(self, ("wheelbase", "steer_angle_max"))
@@ -248,7 +265,8 @@ class PathLQRTracker:
             allowances.append(settings.steer_deviation_max)
         if settings.use_integral:
             allowances.append(settings.integral_max)
-        Q, R = bryson(allowances), bryson([settings.steer_max])
+        allowances.append(settings.steer_max)  # the command sent last
+        Q, R = bryson(allowances), bryson([settings.steer_rate_max])
         if settings.gain_design == "continuous":
             self.schedule: GainSchedule = ContinuousGainSchedule(settings.speeds, settings.payloads, self.design_model,
                                                    self.continuous_design_model, Q, R, settings.speed_floor)
@@ -257,8 +275,9 @@ class PathLQRTracker:
                                          settings.speed_floor)
         self.reset()
 
-    def continuous_design_model(self, v: float, payload_mass: float) -> ErrorModel:
-        """Continuous (A, B) of the design model at speed v [m/s] and payload [kg]."""
+    def command_model(self, v: float, payload_mass: float) -> ErrorModel:
+        """Continuous (A, B) of the error model driven by the steer command at speed v [m/s] and payload
+        [kg]: the path errors, the axis lag's state, the LQI integral; the input is the command."""
         tau = self.settings.steer_time_constant or None
         if self._dynamic:
             A, B = dynamic_error_model(v, self._design_plant, payload_mass, tau)
@@ -266,15 +285,32 @@ class PathLQRTracker:
             A, B = kinematic_error_model(v, self.wheelbase, tau)
         return with_lateral_integral(A, B) if self.settings.use_integral else (A, B)
 
+    def continuous_design_model(self, v: float, payload_mass: float) -> ErrorModel:
+        """Continuous (A, B) of the design model: command_model with the command as a state, its rate the input."""
+        return with_steer_command_continuous(*self.command_model(v, payload_mass))
+
     def design_model(self, v: float, payload_mass: float):
-        """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]."""
-        return discretize(*self.continuous_design_model(v, payload_mass), self.settings.sample_time)
+        """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]: the command model held
+        over a period, the command sent last a state, its rate the input (with_steer_command)."""
+        T = self.settings.sample_time
+        return with_steer_command(*discretize(*self.command_model(v, payload_mass), T), T)
+
+    def _gain_point(self, v: float, sigma: int, payload_mass: float) -> tuple[float, float]:
+        """(speed, payload) the gain is scheduled at (gain_design)."""
+        st = self.settings
+        gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
+        gain_payload = payload_mass
+        if st.gain_design == "fixed_forward":
+            gain_speed = abs(gain_speed)
+        elif st.gain_design == "fixed_payload":
+            gain_payload = st.fixed_payload_mass
+        return gain_speed, gain_payload
 
     def reset(self) -> None:
         self._hint: int | None = None
         self._integral = 0.0
         self._done = False
-        self._held_steer = 0.0
+        self._held_steer: float | None = None  # the command sent last (the measured steer before the first step)
 
     def get_state(self) -> dict:
         """The mutable state as plain values (for FMU state save)."""
@@ -285,7 +321,7 @@ class PathLQRTracker:
         self._hint = state["hint"]
         self._integral = float(state["integral"])
         self._done = bool(state["done"])
-        self._held_steer = float(state["held_steer"])
+        self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
              dt: float, fork_height: float = 0.0) -> TrackerOutput:
@@ -306,6 +342,9 @@ class PathLQRTracker:
         e_theta = wrap_angle(yaw - proj.heading)
         self._done = self._done or arrived
         progress = path.progress(proj)
+        limit = self.steer_angle_max
+        if self._held_steer is None:
+            self._held_steer = max(-limit, min(limit, steer_angle))
         if self._done:
             return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature,
                                  0.0, self._integral, proj.index, proj.segment, 0.0)
@@ -314,9 +353,12 @@ class PathLQRTracker:
         steer_ff = 0.0
         slip_model = self._dynamic and abs(v) >= st.speed_floor
         theta_ref = 0.0  # e_theta of the steady turn (the front axle's slip angle), dynamic model
+        K = self.schedule.gain_values(*self._gain_point(v, sigma, payload_mass))
         if st.use_feedforward:
-            # Read the curvature where the truck will be once the steer lag has caught up.
-            kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
+            # Read the curvature where the truck will be once the steer has caught up: the axis' lag
+            # plus the time constant 1/K_c of the command closing on the feedforward.
+            lead = st.steer_time_constant + 1.0 / max(abs(K[-1]), 1e-9)
+            kappa_ahead = path.curvature_at(proj.s + abs(v) * lead, proj.segment)
             steer_ff = -math.atan(sigma * L * kappa_ahead)
             if slip_model:
                 # Understeer: the steady turn of the single-track model at the path's yaw rate
@@ -325,13 +367,9 @@ class PathLQRTracker:
                 turn = SteadyTurn(v, self._design_plant, payload_mass)
                 delta_linear, theta_ref = turn.cornering(kappa_ahead * abs(v))
                 steer_ff += delta_linear + sigma * L * kappa_ahead
-        gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
-        gain_payload = payload_mass
-        if st.gain_design == "fixed_forward":
-            gain_speed = abs(gain_speed)
-        elif st.gain_design == "fixed_payload":
-            gain_payload = st.fixed_payload_mass
-        K = self.schedule.gain_values(gain_speed, gain_payload)
+        gain_speed = self._gain_point(v, sigma, payload_mass)[0]
+        k_command = K[-1]
+        k_steer = k_command + (K[-3 if st.use_integral else -2] if self._lag else 0.0)
 
         # A far-off truck would saturate the steer on e_y alone and circle. Clamp e_y where its
         # feedback balances the heading term at approach_angle_max, so it converges at that angle.
@@ -339,7 +377,8 @@ class PathLQRTracker:
         approach_bound = st.approach_angle_max * abs(k_heading / K[0])
         e_y_bound = approach_bound
         if st.steer_share_max is not None:
-            e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max / abs(K[0]))
+            # the static steer of e_y (all steer states equal, no rate) is K_y e_y / (K_delta + K_c)
+            e_y_bound = min(e_y_bound, st.steer_share_max * limit * abs(k_steer / K[0]))
         e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
         if self._dynamic:
             # Rates consistent with slip, from an estimate: trucks measure v (drive encoder), the
@@ -366,13 +405,15 @@ class PathLQRTracker:
         if st.use_integral:
             k_integral = K[k]
             feedback += k_integral * self._integral
-        steer = steer_ff - feedback
-        limit = self.steer_angle_max
+        feedback += k_command * (self._held_steer - steer_ff)
+        # The command moves at the rate the LQR asks, within the axis' slew, and stops at the steer limit.
+        rate = max(-st.steer_rate_max, min(st.steer_rate_max, -feedback))
+        steer = self._held_steer + rate * dt
         steer_ref = max(-limit, min(limit, steer))
-        if st.use_integral and steer_ref == steer and abs(e_y) <= approach_bound:
+        if st.use_integral and rate == -feedback and steer_ref == steer and abs(e_y) <= approach_bound:
             # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
             # the integral's share of the steer command.
-            bound = st.integral_steer_limit / max(abs(k_integral), 1e-9)
+            bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
             self._integral = max(-bound, min(bound, self._integral + e_y * dt))
         self._held_steer = steer_ref
 

@@ -9,6 +9,15 @@ positive steer (yaw_rate = -v tan(delta)/L turns the truck right), so each PID a
 (meas - ref) = e; the heading term flips with the travel direction sigma (B's steering entry
 is -v/L), the lateral term does not (the LQR's K has the same structure, see the gain schedule).
 The speed reference is the path's profile, as PathLQR's.
+
+Default gains, from the PIDs' own design (pid_design), not PathLQR's: on the straight-path kinematics
+e_y'' = v e_theta' = -(v^2/L) delta, the two P terms delta = k_y e_y + k_theta e_theta close
+    s^2 + (v k_theta / L) s + (v^2 k_y / L) = 0,   k_y = w^2 L / v^2,   k_theta = 2 zeta w L / v,
+a natural frequency w that grows with v at a damping zeta that does not (fixed gains, no schedule).
+The design speed is the fastest cruise of the shipped paths (2.5 m/s, double_lane_change), where w
+is highest; w there is a quarter of the steer axis' bandwidth 1/tau (controllers/steer_axis.py), so
+the axis lag costs ~14 deg of phase at crossover. (PathLQR's raw K_y and K_theta are no PID gains:
+its law also feeds back the steer states, and its static gains are K/(K_delta + K_c).)
 """
 
 from __future__ import annotations
@@ -22,7 +31,23 @@ from forklift_cosim.plant.params import PlantParams
 from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
 from .path_lqr import TrackerOutput
 from .pid import PID
+from .steer_axis import STEER_AXIS
 from .tracker_settings import check_finite, check_positive_or_none, setting
+
+DESIGN_SPEED = 2.5  # m/s, the fastest cruise of the shipped paths
+DESIGN_DAMPING = 0.9
+AXIS_BANDWIDTH_FRACTION = 0.25  # w = this / tau at DESIGN_SPEED
+
+
+def pid_design(speed: float = DESIGN_SPEED, wheelbase: float = PlantParams().wheelbase,
+               steer_time_constant: float = STEER_AXIS.time_constant, damping: float = DESIGN_DAMPING,
+               fraction: float = AXIS_BANDWIDTH_FRACTION) -> tuple[float, float]:
+    """(k_y [rad/m], k_theta [rad/rad]) of the two P terms (module docstring)."""
+    w = fraction / steer_time_constant
+    return w * w * wheelbase / speed**2, 2.0 * damping * w * wheelbase / speed
+
+
+_LATERAL_KP, _HEADING_KP = (round(k, 3) for k in pid_design())
 
 
 @dataclass
@@ -30,11 +55,11 @@ class PathPIDSettings:
     """Gains of the two PIDs [rad/m, rad/(m s), rad s/m] and [rad/rad, rad/(rad s), s]; SI units."""
 
     path: str = shared_setting("path")
-    # lateral_kp, heading_kp: the PathLQR gains at 1.2 m/s, empty (forward), for a fair start
-    lateral_kp: float = setting(27.7, "rad/m", "e_y PID: proportional gain", min=0.0)
+    # lateral_kp, heading_kp: pid_design() (module docstring)
+    lateral_kp: float = setting(_LATERAL_KP, "rad/m", "e_y PID: proportional gain", min=0.0)
     lateral_ki: float = setting(0.0, "rad/(m.s)", "e_y PID: integral gain", min=0.0)
     lateral_kd: float = setting(0.0, "rad.s/m", "e_y PID: derivative gain", min=0.0)
-    heading_kp: float = setting(14.4, "1", "e_theta PID: proportional gain [rad/rad]", min=0.0)
+    heading_kp: float = setting(_HEADING_KP, "1", "e_theta PID: proportional gain [rad/rad]", min=0.0)
     heading_ki: float = setting(0.0, "1/s", "e_theta PID: integral gain", min=0.0)
     heading_kd: float = setting(0.0, "s", "e_theta PID: derivative gain", min=0.0)
     derivative_filter: float = setting(10.0, "1", "N of each PID's derivative filter", min=0.0)

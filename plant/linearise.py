@@ -161,6 +161,40 @@ def with_lateral_integral(A: np.ndarray, B: np.ndarray):
     return A_aug, B_aug
 
 
+def with_steer_command(Ad: np.ndarray, Bd: np.ndarray, T: float):
+    """The discrete model with the steer command as a state and its rate as the input (the steer axis in
+    the design, article §7: the axis slews, so the tracker moves its command at a bounded rate).
+
+    (Ad, Bd) take the steer command delta_c as their input, held over a period. The tracker keeps the
+    command it sent last, delta_c[k], and sends delta_c[k+1] = delta_c[k] + T*w[k] at step k, which the
+    axis then follows over [k, k+1] (zero computational delay, docs/architecture.md "Master semantics"):
+        x[k+1] = Ad x[k] + Bd (delta_c[k] + T w[k]),    delta_c[k+1] = delta_c[k] + T w[k].
+    States [x, delta_c], input w [rad/s]: exact for a command held between samples."""
+    if not (np.isfinite(T) and T > 0.0):
+        raise ParameterError("sample_time", T, "a finite value > 0 s")
+    n = Ad.shape[0]
+    b = np.asarray(Bd, dtype=float).reshape(n)
+    A_aug = np.zeros((n + 1, n + 1))
+    A_aug[:n, :n] = Ad
+    A_aug[:n, n] = b
+    A_aug[n, n] = 1.0
+    B_aug = np.zeros((n + 1, 1))
+    B_aug[:n, 0] = T * b
+    B_aug[n, 0] = T
+    return A_aug, B_aug
+
+
+def with_steer_command_continuous(A: np.ndarray, B: np.ndarray):
+    """The continuous counterpart of with_steer_command: d(delta_c)/dt = w, the plant driven by delta_c."""
+    n = A.shape[0]
+    A_aug = np.zeros((n + 1, n + 1))
+    A_aug[:n, :n] = A
+    A_aug[:n, n] = np.asarray(B, dtype=float).reshape(n)
+    B_aug = np.zeros((n + 1, 1))
+    B_aug[n, 0] = 1.0
+    return A_aug, B_aug
+
+
 def discretize(A: np.ndarray, B: np.ndarray, T: float):
     """Exact zero-order-hold discretisation over T [s]: expm of [[A, B], [0, 0]]*T = [[Ad, Bd], [0, I]]."""
     if not (np.isfinite(T) and T > 0.0):

@@ -85,7 +85,7 @@ def cmd_run(args) -> int:
     if args.fmu_dir is not None and args.fmu_dir.exists() and not args.fmu_dir.is_dir():
         raise BadInput(f"--fmu-dir {args.fmu_dir}: is a file, not a directory of FMUs")
     system = prepare_system(args.system, assignments=args.set or [], stop_time=args.stop_time,
-                            tracker=args.tracker, step=args.step)
+                            tracker=args.tracker, step=args.step, warn=warn)
     trace = None if args.no_trace else Path(args.out or f"runs/{system.name}/trace.mcap")
     metrics = output_file(args.metrics, "--metrics") if args.metrics else None  # checked before the run
     live, pacing = None, []

@@ -50,8 +50,28 @@ def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], 
     builder.build_all(fmu_dir, quiet=True)
 
 
-def with_tracker(system: SystemSpec, tracker: str | None) -> SystemSpec:
-    """Swap the tracker component's FMU (--tracker lqr|mpc|mppi|pid), keeping its path."""
+# Each tracker model's settings dataclass (controllers/), whose setting() fields are its FMU parameters.
+_TRACKER_SETTINGS = {
+    "PathLQR": ("forklift_cosim.controllers.path_lqr", "PathLQRSettings"),
+    "PathMPC": ("forklift_cosim.controllers.mpc", "PathMPCSettings"),
+    "PathMPPI": ("forklift_cosim.controllers.mppi", "PathMPPISettings"),
+    "PathPID": ("forklift_cosim.controllers.path_pid", "PathPIDSettings"),
+}
+
+
+def tracker_parameters(model: str) -> set[str]:
+    """The parameter names of one of our tracker models (from its settings' declaration)."""
+    import importlib
+
+    from forklift_cosim.controllers.tracker_settings import setting_fields
+
+    module, name = _TRACKER_SETTINGS[model]
+    return {f.name for f in setting_fields(getattr(importlib.import_module(module), name))}
+
+
+def with_tracker(system: SystemSpec, tracker: str | None, warn: Callable[[str], None] | None = None) -> SystemSpec:
+    """Swap the tracker component's FMU (--tracker lqr|mpc|mppi|pid), keeping every parameter the system
+    gives its tracker that the new tracker has; warn names each one it drops."""
     system = resolve_roles(system)
     if tracker is None:
         return system
@@ -59,17 +79,24 @@ def with_tracker(system: SystemSpec, tracker: str | None) -> SystemSpec:
     trackers = [c for c in system.components if c.role == TRACKER]
     if not trackers:
         raise BadInput(f"--tracker: {system.source} has no {tracker_names_text()} component to swap")
+    known = tracker_parameters(model)
     for component in trackers:
-        keep = {k: v for k, v in component.parameters.items() if k == "path"}
+        keep = {k: v for k, v in component.parameters.items() if k in known}
+        dropped = sorted(set(component.parameters) - set(keep))
+        if dropped and warn is not None:
+            settings = ", ".join(f"{component.name}.{k} = {component.parameters[k]!r}" for k in dropped)
+            warn(f"--tracker {tracker}: {model} has no parameter for {settings}; dropped")
         system = system.with_component(component.name, fmu=model, parameters=keep)
     return system
 
 
 def prepare_system(source: str | Path | SystemSpec | None, *, assignments: Sequence[str] = (),
                    stop_time: float | None = None, tracker: str | None = None,
-                   step: float | None = None) -> SystemSpec:
+                   step: float | None = None, warn: Callable[[str], None] | None = None) -> SystemSpec:
+    """The system to run: loaded, its tracker swapped (warn names the settings the swap drops), the
+    stop time and the --set assignments applied."""
     system = source if isinstance(source, SystemSpec) else load_system(source or "forklift", step)
-    system = with_tracker(system, tracker)
+    system = with_tracker(system, tracker, warn)
     if stop_time is not None:
         stop = seconds_to_ns(stop_time, "--stop-time")
         if stop == 0:

@@ -21,7 +21,7 @@ from forklift_cosim.plant.params import ParameterError, PlantParams
 
 T = 0.02
 L = PlantParams().wheelbase
-UNCONSTRAINED = dict(steer_rate_max=None, lateral_accel_constraint=False, eps_abs=1e-9, eps_rel=1e-9,
+UNCONSTRAINED = dict(lateral_accel_constraint=False, eps_abs=1e-9, eps_rel=1e-9,
                      max_iter=4000, time_limit=None)
 REPRODUCIBLE = dict(time_limit=None)  # no wall-clock cap: the run cannot depend on the host's load
 
@@ -50,7 +50,8 @@ def test_lqr_is_the_unconstrained_special_case(model, payload, horizon):
         assert abs(b.steer_ref) < 0.9 * lqr.steer_angle_max  # not saturated: the unconstrained law
         moves.append(b.steer_ref)
         worst = max(worst, abs(a.steer_ref - b.steer_ref))
-    assert max(abs(m) for m in moves) > 0.05  # the states are not trivial
+    # the states are not trivial: the command moves by its rate over one period (the steer axis in the design)
+    assert max(abs(m) for m in moves) > 0.01
     assert worst < 1e-6, worst  # measured: ~1e-14 rad
 
 
