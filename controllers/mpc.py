@@ -13,17 +13,18 @@ What the MPC adds (§12.1, §12.2):
   acceleration limits) and about the feedforward steer of the curvature there, so it is
   time-varying. Coordinates are the LQR's deviations from the feedforward: states x_k (e_y,
   e_theta, [rates], delta - delta_ff_k, [integral], delta_c - delta_ff_k with delta_c the command
-  sent last), input u_k the command's rate (PathLQR's design: the steer axis in the model, the
-  command a state). Where delta_ff changes from one step to the next, the steer-deviation states
-  jump by -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). With the dynamic model the
+  sent at step k), input u_k the rate of the command's deviation (PathLQR's design: the steer axis
+  in the model, the command a state; the feedforward passes straight to the command). Where
+  delta_ff changes from one step to the next, the steer-lag state jumps by
+  -(delta_ff_k+1 - delta_ff_k) (the affine term of the dynamics). With the dynamic model the
   feedforward and the heading reference are PathLQR's steady turn (understeer, slip angle theta_k,
   SteadyTurn) at each step, e_theta is taken about theta_k and jumps likewise, and the rates of the
   initial state are PathLQR's slip estimate. In the kinematic model the
   steer column is -v/(L cos^2 delta_ff): the exact linearisation of tan(delta) about delta_ff (on
   a straight path the LQR's -v/L);
 - constraints at every step of the horizon, on the absolute steer:
-    |delta_c_k+1| <= steer_angle_max                                   (hard, on the command state),
-    |u_k| <= steer_rate_max, the identified axis' slew                 (hard),
+    |delta_c_k| <= steer_angle_max                                     (hard, on the command state),
+    |u_k| <= steer_rate_max, the identified axis' slew (steer_axis.py)   (hard),
     |delta_k| <= atan(a_lat L / v_k^2), i.e. v_k^2 tan|delta_k| / L <= a_lat           (soft),
   a_lat the tip-over limit of §11.1 of the truck as loaded (controllers/path.py tip_lateral_accel at
   the payload and fork height of this step, with the speed profile's tip_safety and braking margin:
@@ -510,6 +511,7 @@ class PathMPCTracker:
         self._integral = 0.0
         self._done = False
         self._held_steer: float | None = None  # the last command sent (None before the first step)
+        self._held_ff: float | None = None  # the feedforward it held
         self._plan: np.ndarray | None = None  # absolute steer commands of the last solved plan
         self._plan_age = 0
         self._last_z: np.ndarray | None = None
@@ -522,6 +524,7 @@ class PathMPCTracker:
         """The mutable state as plain values (for FMU state save): with the warm start (last_z, last_y)
         and OSQP's adapted rho, the next solve is the same as without the save and restore."""
         return {"hint": self._hint, "integral": self._integral, "done": self._done, "held_steer": self._held_steer,
+                "held_ff": self._held_ff,
                 "plan": None if self._plan is None else self._plan.tolist(), "plan_age": self._plan_age,
                 "last_z": None if self._last_z is None else self._last_z.tolist(),
                 "last_y": None if self._last_y is None else self._last_y.tolist(), "rho": self._rho}
@@ -531,6 +534,7 @@ class PathMPCTracker:
         self._integral = float(state["integral"])
         self._done = bool(state["done"])
         self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
+        self._held_ff = None if state["held_ff"] is None else float(state["held_ff"])
         self._plan = None if state["plan"] is None else np.array(state["plan"], dtype=float)
         self._plan_age = int(state["plan_age"])
         self._last_z = None if state["last_z"] is None else np.array(state["last_z"], dtype=float)
@@ -641,7 +645,10 @@ class PathMPCTracker:
             state.append(steer_angle - steer_ff)
         if st.use_integral:
             state.append(self._integral)
-        state.append(self._held_steer - steer_ff)
+        # PathLQR's command state: the deviation sent last from the feedforward it held (the feedforward
+        # passes straight to the command).
+        deviation = self._held_steer - (steer_ff if self._held_ff is None else self._held_ff)
+        state.append(deviation)
         x0 = np.array(state)
 
         t0 = time.perf_counter()
@@ -654,7 +661,7 @@ class PathMPCTracker:
         if solved:
             N = st.horizon
             commands = z[self._x.offset:self._x.offset + n_states * (N + 1)].reshape(N + 1, n_states)
-            u_abs = commands[1:, self._command_index] + ff[1:]
+            u_abs = commands[1:, self._command_index] + ff[:N]
             self._plan, self._plan_age = u_abs, 0
             steer, fallback = float(u_abs[0]), FALLBACK_NONE
             max_slack = float(max(0.0, z[self._s.offset:self._s.offset + N].max()))
@@ -664,18 +671,19 @@ class PathMPCTracker:
         else:
             self._plan = None
             rate = max(-st.steer_rate, min(st.steer_rate, -sum(k * s for k, s in zip(K, x0))))
-            steer, fallback = self._held_steer + rate * st.sample_time, FALLBACK_LQR
-        # The hard constraints, enforced on whatever is sent (a no-op on a solved plan, to tolerance).
-        last = self._held_steer
-        steer = max(last - rate_step, min(last + rate_step, steer))
+            steer, fallback = steer_ff + deviation + rate * st.sample_time, FALLBACK_LQR
+        # The hard constraints, enforced on whatever is sent (a no-op on a solved plan, to tolerance): the
+        # deviation's rate and the steer box.
+        steer = steer_ff + max(deviation - rate_step, min(deviation + rate_step, steer - steer_ff))
         steer_ref = max(-limit, min(limit, steer))
-        on_bound = abs(steer_ref) >= limit - 1e-6 or abs(steer_ref - last) >= rate_step - 1e-6
+        on_bound = (abs(steer_ref) >= limit - 1e-6
+                    or abs(steer_ref - steer_ff - deviation) >= rate_step - 1e-6)
         if st.use_integral and not on_bound and abs(e_y) <= approach_bound:
             # PathLQR's conditional integration and clamp of the integral's share of the steer.
             k_integral = K[-2]
             bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
             self._integral = max(-bound, min(bound, self._integral + e_y * dt))
-        self._held_steer = steer_ref
+        self._held_steer, self._held_ff = steer_ref, steer_ff
 
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
         return MPCOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff,
@@ -708,7 +716,6 @@ class PathMPCTracker:
         # Dynamics: x_0 = x0; jumps of the steer deviation where delta_ff changes.
         c = np.zeros((N + 1, n))
         c[0] = x0
-        c[1:, self._command_index] = -(ff[1:] - ff[:-1])
         if self._lag:
             c[1:, self._steer_index] = -(ff[1:] - ff[:-1])
         if self._dynamic:  # and of the heading deviation where the steady turn's slip angle changes
@@ -717,7 +724,7 @@ class PathMPCTracker:
         l[dyn] = u[dyn] = c.ravel()
         limit = self.steer_angle_max
         box = slice(self._box.offset, self._box.offset + N)
-        l[box], u[box] = -limit - ff[1:], limit - ff[1:]
+        l[box], u[box] = -limit - ff[:N], limit - ff[:N]  # the command sent at step k holds ff_k
         rate = slice(self._rate.offset, self._rate.offset + N)
         l[rate], u[rate] = -st.steer_rate, st.steer_rate
         # Lateral acceleration: |delta| <= atan(a L / v^2) at steps 1..N.
@@ -747,5 +754,5 @@ class PathMPCTracker:
             self._last_z, self._last_y = np.array(result.x), np.array(result.y)
             self.prediction = {"speeds": speeds, "steer_ff": ff, "steer_bound": bound,
                                "steer": (result.x[self._x.offset:self._x.offset + n * (N + 1)].reshape(N + 1, n)
-                                         [1:, self._angle_index] + ff[1:])}
+                                         [1:, self._angle_index] + (ff[1:] if self._lag else ff[:N]))}
         return status, int(result.info.iter), result.x, solved

@@ -63,15 +63,21 @@ class PathLQRSettings:
     """Parameters of the path-tracking LQR. Q and R come from Bryson's rule (§4.3): each *_max is the
     allowance of one state or input; math.inf leaves a state unpenalised. SI units.
 
-    The steer axis is in the design (controllers/steer_axis.py): its lag (steer_time_constant) and
-    the command the tracker sent last are states, the command's rate is the input, bounded by the
-    axis' slew (steer_rate_max). The allowances (the rationale of each default):
-    - steer_rate_max: the input's allowance is the slew the axis has. The LQR then moves the command
-      as fast as the axis can follow, no faster: a rate it cannot follow only builds a lag the loop
-      did not plan for (with the old angle-command design that was the bang-bang limit cycle);
-    - lateral_error_max 0.3 m: with the rate weighted, the static e_y gain K_y/(K_delta + K_c) is
-      ~1 rad/m at 1.2 m/s, so full lock is asked only ~1 m off the path, where the approach-angle
-      clamp has taken over; 4 cm of error asks for 0.04 rad, which the axis slews to in 15 ms;
+    The steer axis is in the design (controllers/steer_axis.py, article §7): its lag
+    (steer_time_constant) and the command's deviation from the feedforward are states, the rate of
+    that deviation is the input, bounded by the axis' slew (steer_rate_max); the feedforward passes
+    straight to the command. The allowances (the rationale of each default; figures for the
+    kinematic design, empty, docs/trackers.md):
+    - steer_rate_max: the input's allowance is the slew the axis has, so the LQR moves the command as
+      fast as the axis can follow and no faster: a rate it cannot follow only builds a lag the loop
+      did not plan for (with the old angle-command design, the bang-bang limit cycle of issue 25).
+      This weight sets the loop's speed: 1/K_c = 0.145 s at 1.2 m/s, about the axis' own lag;
+    - lateral_error_max 0.3 m: the static e_y gain K_y/(K_delta + K_c) is then 4.1 rad/m at
+      1.2 m/s (8.4 at 0.6, 2.4 at 2.0 m/s), so e_y alone asks for full lock only 0.29 m off the path
+      at 1.2 m/s, an error the axis corrects at its slew within the approach (lock in 0.4 s); past
+      that steer_share_max and the approach-angle clamp take over. The allowance equals the error at
+      which its own term reaches full lock at the shipped paths' middle cruise (1.2 m/s). The gains
+      barely depend on it (0.1 m gives 4.7 rad/m, 0.05 m 5.8): the rate weight dominates;
     - heading_error_max 0.2 rad and the command allowance steer_max (full lock): a truck joining at
       the approach angle is not charged for the steer that turns it back.
     """
@@ -311,17 +317,19 @@ class PathLQRTracker:
         self._integral = 0.0
         self._done = False
         self._held_steer: float | None = None  # the command sent last (the measured steer before the first step)
+        self._held_ff: float | None = None  # the feedforward it held
 
     def get_state(self) -> dict:
         """The mutable state as plain values (for FMU state save)."""
         return {"hint": self._hint, "integral": self._integral, "done": self._done,
-                "held_steer": self._held_steer}
+                "held_steer": self._held_steer, "held_ff": self._held_ff}
 
     def set_state(self, state: dict) -> None:
         self._hint = state["hint"]
         self._integral = float(state["integral"])
         self._done = bool(state["done"])
         self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
+        self._held_ff = None if state["held_ff"] is None else float(state["held_ff"])
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
              dt: float, fork_height: float = 0.0) -> TrackerOutput:
@@ -355,10 +363,8 @@ class PathLQRTracker:
         theta_ref = 0.0  # e_theta of the steady turn (the front axle's slip angle), dynamic model
         K = self.schedule.gain_values(*self._gain_point(v, sigma, payload_mass))
         if st.use_feedforward:
-            # Read the curvature where the truck will be once the steer has caught up: the axis' lag
-            # plus the time constant 1/K_c of the command closing on the feedforward.
-            lead = st.steer_time_constant + 1.0 / max(abs(K[-1]), 1e-9)
-            kappa_ahead = path.curvature_at(proj.s + abs(v) * lead, proj.segment)
+            # Read the curvature where the truck will be once the steer lag has caught up.
+            kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
             steer_ff = -math.atan(sigma * L * kappa_ahead)
             if slip_model:
                 # Understeer: the steady turn of the single-track model at the path's yaw rate
@@ -405,17 +411,20 @@ class PathLQRTracker:
         if st.use_integral:
             k_integral = K[k]
             feedback += k_integral * self._integral
-        feedback += k_command * (self._held_steer - steer_ff)
-        # The command moves at the rate the LQR asks, within the axis' slew, and stops at the steer limit.
+        # The command's deviation from the feedforward, as sent last; the feedforward itself passes
+        # straight to the command (a change of path curvature is no feedback error to ramp out).
+        command_deviation = self._held_steer - (steer_ff if self._held_ff is None else self._held_ff)
+        feedback += k_command * command_deviation
+        # The deviation moves at the rate the LQR asks, within the axis' slew; the command stops at the steer limit.
         rate = max(-st.steer_rate_max, min(st.steer_rate_max, -feedback))
-        steer = self._held_steer + rate * dt
+        steer = steer_ff + command_deviation + rate * dt
         steer_ref = max(-limit, min(limit, steer))
         if st.use_integral and rate == -feedback and steer_ref == steer and abs(e_y) <= approach_bound:
             # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
             # the integral's share of the steer command.
             bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
             self._integral = max(-bound, min(bound, self._integral + e_y * dt))
-        self._held_steer = steer_ref
+        self._held_steer, self._held_ff = steer_ref, steer_ff
 
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
         return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
