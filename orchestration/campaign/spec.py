@@ -42,7 +42,7 @@ MAX_ID_LENGTH = 100
 
 # Metric names a criterion may use (orchestration/forklift/metrics.py); saturation_time_<component> too.
 KNOWN_METRICS = (
-    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "rms_heading_error",
+    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "late_lateral_error", "rms_heading_error",
     "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
     "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
     "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal")

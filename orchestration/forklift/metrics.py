@@ -19,6 +19,7 @@ CURRENT_LOOP_INPUTS = ("i_ref", "i_meas")  # a component with these inputs (and 
 # Current loops are sampled about every millisecond, on an odd number of their steps, so a limit
 # cycle at the loop's Nyquist rate (sign flipping every step) cannot alias to a constant.
 CURRENT_SAMPLE_PERIOD = 1e-3  # s
+LATE_PROGRESS = 0.5  # share of the path after which a joined truck is judged holding it (late_lateral_error)
 
 
 class _Stats:
@@ -79,6 +80,7 @@ class MetricsObserver(Observer):
         # Everything is accumulated as it comes, so memory stays flat however long the run.
         self._lateral, self._heading, self._steer_ref, self._steer_step = _Stats(), _Stats(), _Stats(), _Stats()
         self._settled_at: float | None = None  # start of the current run of in-band |e_y| samples
+        self._late_lateral: float | None = None  # max |e_y| over the path's second half (progress >= 0.5)
         self._previous_steer_ref: float | None = None
         self._saturated_samples = {i: 0 for i in self.saturation}
         self._tip_margin = math.inf
@@ -112,6 +114,8 @@ class MetricsObserver(Observer):
                     self._settled_at = None
                 elif self._settled_at is None:
                     self._settled_at = t
+                if "progress" in names and outputs[names["progress"]] >= LATE_PROGRESS:
+                    self._late_lateral = max(self._late_lateral or 0.0, abs(error))
             if "heading_error" in names:
                 self._heading.add(outputs[names["heading_error"]])
             if "steer_ref" in names:
@@ -148,6 +152,8 @@ class MetricsObserver(Observer):
             m["rms_lateral_error"] = self._lateral.rms
             m["max_lateral_error"] = self._lateral.max_abs
             m["settling_time"] = self._settled_at if self._settled_at is not None else math.inf
+            # a truck that joined its path holds it: a limit cycle or a stall shows here (inf: never got there)
+            m["late_lateral_error"] = self._late_lateral if self._late_lateral is not None else math.inf
         if self._heading.count:
             m["rms_heading_error"] = self._heading.rms
             m["max_heading_error"] = self._heading.max_abs

@@ -107,15 +107,17 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
     assert results[1] > 1.5 * results[0]
 
 
-def test_starting_off_the_path_converges_and_the_uncapped_tracker_limit_cycles(fmu_dir):
+def test_starting_off_the_path_converges_and_a_command_faster_than_the_axis_limit_cycles(fmu_dir):
+    """The steer axis in the design (issue 25): 0.3 m off, the default PathLQR converges with its e_y cap
+    and without; designed for a command rate the axis cannot slew (30 rad/s against its 3), it swings."""
     settled = {}
-    # Capped, the 0.3 m offset is gone by 4 s (measured: |e_y| < 8 mm after 4 s); uncapped, the error swings
-    # past the start offset with a period of about 4 s (measured: 0.98 m at 4.5 s, -0.67 m at 6 s).
-    for share in (0.8, 0.0):  # the default system's cap, and none
-        system = forklift(6.0, ["tracker.path=straight", "plant.y0=0.3", f"tracker.steer_share_max={share}"])
+    for name, settings in (("default", []), ("uncapped", ["tracker.steer_share_max=0"]),
+                           ("too_fast", ["tracker.steer_rate_max=30"])):
+        system = forklift(8.0, ["tracker.path=straight", "plant.y0=0.3", *settings])
         signals = Signals("tracker")
         execute(system, signals, fmu_dir)
         t, e_y = signals.series("tracker", "lateral_error")
-        settled[share] = np.abs(e_y[t > 4.0]).max()
-    assert settled[0.8] < 0.02
-    assert settled[0.0] > 0.3  # saturated, slew-limited steer + high-gain LQR: a limit cycle
+        settled[name] = np.abs(e_y[t > 6.0]).max()
+    assert settled["default"] < 0.02, settled
+    assert settled["uncapped"] < 0.02, settled
+    assert settled["too_fast"] > 0.1, settled
