@@ -165,6 +165,9 @@ class Path:
         self._ss, self._hs, self._ks = self.s.tolist(), self.heading.tolist(), self.curvature.tolist()
         self._segment_of = np.concatenate(
             [np.full(seg.last - seg.first + 1, k) for k, seg in enumerate(self._segments)]).tolist()
+        self.braking_limit = math.inf  # m/s^2, the forward tip's (update_load)
+        self.tip_lateral_limit = math.inf  # m/s^2, the tip-over part of lateral_accel_limit (update_load)
+        self._cg_x = 0.0  # m, the CoG behind the front axle (update_load)
         self._set_lateral_accel(settings.lateral_accel_max)
 
     # Hysteresis of update_load: a tighter limit is applied once it is 0.2 % tighter (well inside
@@ -183,18 +186,47 @@ class Path:
 
         The profile's lateral-acceleration limit becomes min(lateral_accel_max, tip limit) at this
         payload [kg] and fork height [m]; True when the profile changed (with hysteresis). The one
-        limit PathLQR, PathMPPI and PathPID share."""
+        limit PathLQR, PathMPPI and PathPID share. The braking limit (braking_limit) likewise becomes
+        tip_safety^2 times the deceleration that tips the truck forward (linearise.tip_braking_decel)."""
         st = self.settings
         # The worst longitudinal case in a curve: the larger of the profile's accel and brake limits.
         margin = max(st.accel_max, st.decel_max)
-        limit = min(st.lateral_accel_max,
-                    tip_lateral_accel(plant, payload_mass, fork_height, margin, st.tip_safety))
+        self._cg_x = plant.cg_x(payload_mass)
+        self.tip_lateral_limit = tip_lateral_accel(plant, payload_mass, fork_height, margin, st.tip_safety)
+        limit = min(st.lateral_accel_max, self.tip_lateral_limit)
+        # Forward tip about the front axle: braking forward (accelerating in reverse) at most tip_safety^2
+        # of the deceleration that tips the loaded truck (issue 25: 1500 kg at 2.5 m tips at 0.85 m/s^2).
+        braking = st.tip_safety**2 * linearise.tip_braking_decel(plant, payload_mass, fork_height)
+        # Yaw authority: the steer wheel's grip, with the load that braking in the curve moves off it
+        # (1500 kg at 2.5 m braking at 0.6 m/s^2 leaves it 0.94 of its 3.2 kN), the same safety fraction.
+        grip = linearise.steer_grip_lateral_accel(plant, payload_mass, fork_height, -min(st.decel_max, braking))
+        limit = min(limit, st.tip_safety**2 * grip)
         limit = max(limit, 1e-3)  # a truck that would tip braking straight ahead still creeps on straights
-        current = self.lateral_accel_limit
-        if current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER):
+        if self._unchanged(self.lateral_accel_limit, limit) and self._unchanged(self.braking_limit, braking):
             return False
+        self.braking_limit = braking
         self._set_lateral_accel(limit)
         return True
+
+    def steer_bound(self, v: float, wheelbase: float) -> float:
+        """|delta| [rad] at which a turn at speed v [m/s] reaches the tip-over limit of the truck as loaded,
+        v^2 tan|delta| / L = tip_lateral_limit (the bound PathMPC's plan keeps, soft): a truck joining its
+        path from far off turns in no harder than its load allows (issue 25: LTR 1.0 from 1 m off at 30 deg)."""
+        return math.atan(self.tip_lateral_limit * wheelbase / max(v * v, 1e-9))
+
+    def join_speed(self, steer: float, wheelbase: float, steer_rate: float) -> float:
+        """Speed [m/s] at which the steer swinging at steer_rate [rad/s] from steer [rad] sways the CoG sideways
+        at the tip-over limit. The CoG sits cg_x behind the front axle, so a rear-steer truck's yaw
+        acceleration r' = v sec^2(delta) delta' / L swings it at a_y = cg_x |r'| (§10: the tail moves first).
+        Measured: the empty truck unwinding its steer at the axis' 3 rad/s at 1.07 m/s, a 1 m, 30 deg join,
+        swung its CoG at 2.9 m/s^2, LTR 1.0. A tracker joining from far off keeps below it."""
+        if self._cg_x <= 0.0:
+            return math.inf
+        return self.tip_lateral_limit * wheelbase * math.cos(steer) ** 2 / (self._cg_x * steer_rate)
+
+    def _unchanged(self, current: float, limit: float) -> bool:
+        """Within the hysteresis band of current (TIGHTER, LOOSER)."""
+        return current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER)
 
     # --- construction ----------------------------------------------------------------------------------
     @classmethod
@@ -264,12 +296,16 @@ class Path:
         accel = cap.copy()
         brake = cap.copy()
         for seg in self._segments:
+            # the forward tip bounds braking forwards and speeding up in reverse (the load ahead)
+            forward = seg.direction > 0
+            accel_max = st.accel_max if forward else min(st.accel_max, self.braking_limit)
+            decel_max = min(st.decel_max, self.braking_limit) if forward else st.decel_max
             accel[seg.first] = 0.0
             for i in range(seg.first + 1, seg.last + 1):
-                accel[i] = min(cap[i], math.sqrt(accel[i - 1] ** 2 + 2.0 * st.accel_max * seg.spacing))
+                accel[i] = min(cap[i], math.sqrt(accel[i - 1] ** 2 + 2.0 * accel_max * seg.spacing))
             brake[seg.last] = 0.0
             for i in range(seg.last - 1, seg.first - 1, -1):
-                brake[i] = min(cap[i], math.sqrt(brake[i + 1] ** 2 + 2.0 * st.decel_max * seg.spacing))
+                brake[i] = min(cap[i], math.sqrt(brake[i + 1] ** 2 + 2.0 * decel_max * seg.spacing))
         return accel, brake
 
     # --- queries -----------------------------------------------------------------------------------------

@@ -418,7 +418,9 @@ class PathLQRTracker:
         # The deviation moves at the rate the LQR asks, within the axis' slew; the command stops at the steer limit.
         rate = max(-st.steer_rate_max, min(st.steer_rate_max, -feedback))
         steer = steer_ff + command_deviation + rate * dt
-        steer_ref = max(-limit, min(limit, steer))
+        # the steer limit, and the tip-over bound of a turn at this speed (Path.steer_bound)
+        bound = min(limit, path.steer_bound(v, L))
+        steer_ref = max(-bound, min(bound, steer))
         if st.use_integral and rate == -feedback and steer_ref == steer and abs(e_y) <= approach_bound:
             # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
             # the integral's share of the steer command.
@@ -427,5 +429,8 @@ class PathLQRTracker:
         self._held_steer, self._held_ff = steer_ref, steer_ff
 
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
+        if abs(e_theta) > st.heading_error_max:
+            # Joining (heading beyond its allowance): no faster than the axis can swing the tail safely.
+            speed_ref = math.copysign(min(abs(speed_ref), path.join_speed(steer_ref, L, st.steer_rate_max)), speed_ref)
         return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
                              steer_ff, self._integral, proj.index, proj.segment, gain_speed)

@@ -134,7 +134,8 @@ class PathPIDTracker:
         steer_ff = -math.atan(sigma * self.wheelbase * proj.curvature) if st.use_feedforward else 0.0
         # PID.step(ref, meas) acts on ref - meas: with ref = e and meas = 0 it acts on +e.
         steer = steer_ff + self.lateral.step(e_y, 0.0, 0.0, dt) + sigma * self.heading.step(e_theta, 0.0, 0.0, dt)
-        limit = self.steer_angle_max
+        # the steer limit, and the tip-over bound of a turn at this speed (Path.steer_bound, as PathLQR's)
+        limit = min(self.steer_angle_max, path.steer_bound(v, self.wheelbase))
         steer_ref = max(-limit, min(limit, steer))
         self._held_steer = steer_ref
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * dt, st.stop_time)

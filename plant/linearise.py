@@ -107,6 +107,23 @@ def tip_lateral_accel(params: PlantParams, payload_mass: float, fork_height: flo
     return (GRAVITY * d / h - accel * half_track / edge) / (params.wheelbase / edge)
 
 
+def tip_braking_decel(params: PlantParams, payload_mass: float, fork_height: float) -> float:
+    """Deceleration [m/s^2] of forward travel (or acceleration in reverse) at which the plant's
+    load_transfer_ratio reaches 1 on the front axle's edge, on flat ground: the inertial load ahead,
+    h a = g cg_x, tips the truck forward about its front wheels (a raised load braking)."""
+    return GRAVITY * params.cg_x(payload_mass) / params.cg_height(payload_mass, fork_height)
+
+
+def steer_grip_lateral_accel(params: PlantParams, payload_mass: float, fork_height: float,
+                             accel: float = 0.0) -> float:
+    """Lateral acceleration [m/s^2] of a steady turn at which the steer wheel's tyre saturates: it carries
+    m a_y cg_x / L (moments about the front axle) against mu N_r, N_r its load with the longitudinal
+    transfer of a forward accel [m/s^2] (braking, accel < 0, moves load off it: yaw authority lost)."""
+    steer_load = params.axle_loads(payload_mass, fork_height, accel)[1]
+    return (params.friction_coefficient * steer_load * params.wheelbase
+            / (params.mass_total(payload_mass) * params.cg_x(payload_mass)))
+
+
 def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
                         steer_time_constant: float | None = None, fork_height: float = 0.0):
     """Continuous (A, B) of the single-track (bicycle) lateral error model, rear steer, at speed v [m/s].

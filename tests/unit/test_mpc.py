@@ -67,15 +67,15 @@ def test_expm_batch_matches_scipy():
 
 
 # --- constraints in closed loop with the plant ---------------------------------------------------------------
-def plant_cascade(tracker, duration=30.0, record=None, offset=0.0):
+def plant_cascade(tracker, duration=30.0, record=None, offset=0.0, heading=0.0):
     """The default cascade in-process (no FMI): tracker at 50 Hz, steer and speed PIDs at 100 Hz (the
     gains of orchestration/systems/forklift.toml), current loops and plant (plant/model.py) at 1 kHz.
     record(out, plant_outputs) is called after each tracker step; offset [m] starts the truck that far
-    left of the path."""
+    left of the path, heading [rad] turned that much to the left of it."""
     params = replace(PlantParams(), max_step=5e-4)
     x0, y0, yaw0 = tracker.path.pose_at(0.0)
     x0, y0 = x0 - offset * math.sin(yaw0), y0 + offset * math.cos(yaw0)
-    plant = ForkliftPlantModel(replace(params, x0=x0, y0=y0, yaw0=yaw0))
+    plant = ForkliftPlantModel(replace(params, x0=x0, y0=y0, yaw0=yaw0 + heading))
     steer_pid = PID(kp=200.0, ki=150.0, kd=25.0, u_min=-60.0, u_max=60.0, antiwindup="backcalc", derivative_filter=10.0)
     speed_pid = PID(kp=600.0, ki=400.0, u_min=-300.0, u_max=300.0, antiwindup="backcalc")
     steer_current, drive_current = CurrentLoop.for_steer_motor(params), CurrentLoop.for_drive_motor(params)

@@ -144,7 +144,8 @@ def test_starts_three_metres_off_the_path_and_converges():
     assert log[-1][-1].done
     # e_y's share is capped (steer_share_max) below full lock, the heading term adds to it
     assert 0.5 < np.abs(column(log, "steer_ref")).max() <= PlantParams().steer_angle_max
-    assert np.abs(e_y[times > 12.0]).max() < 0.005
+    # joining at the join speed (Path.join_speed) while the heading is beyond its allowance, then on the path
+    assert np.abs(e_y[times > times[-1] - 4.0]).max() < 0.005
     # No integration while e_y is clamped far from the path (anti-windup).
     assert np.all(column(log, "integral")[e_y > 1.0] == 0.0)
 
