@@ -358,11 +358,16 @@ class Path:
 
     def reference_speed(self, s: float, segment: int, lookahead: float) -> float:
         """Signed speed command [m/s] at arc length s [m]: the acceleration envelope `lookahead` [m]
-        ahead (within the segment) and the braking envelope at s, so it starts from rest and stops on the end."""
+        ahead (within the segment) and the braking envelope at s, so it starts from rest and stops on the end.
+        The envelope ahead counts only where it is higher than here: where the profile's cap drops (the
+        final approach, a bend) the braking envelope brings the speed down, and the look ahead would
+        step the command down by the difference (issue 25: 0.6 to 0.3 m/s at once 1.8 m before the
+        end, a braking step that tipped a raised load forward, LTR 1.25)."""
         seg = self._segments[segment]
         i, w = self._locate(seg, s + lookahead)
         accel = self._lerp(self._accel, i, w)
         i, w = self._locate(seg, s)
+        accel = max(accel, self._lerp(self._accel, i, w))
         return seg.direction * min(accel, self._lerp(self._brake, i, w))
 
     def speed_command(self, projection: Projection, lookahead: float, stop_time: float) -> float:

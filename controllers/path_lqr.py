@@ -83,7 +83,7 @@ class PathLQRSettings:
     """
 
     path: str = shared_setting("path")
-    model: str = setting("kinematic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
+    model: str = setting("dynamic", "", "design model: kinematic [e_y, e_theta] or dynamic single-track "
                          "[e_y, de_y, e_theta, de_theta] (slip rates and understeer feedforward)",
                          choices=DESIGN_MODELS)
     lateral_error_max: float = setting(0.3, "m", "Bryson allowance of e_y (Q = 1/max^2)", min=0.0)  # §4.3

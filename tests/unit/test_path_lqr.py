@@ -190,7 +190,8 @@ def test_curvature_feedforward_removes_the_steady_error_on_an_arc(tmp_path):
     path = arc_file(tmp_path)
     errors = {}
     for use_ff in (True, False):
-        tracker = PathLQRTracker(PathLQRSettings(path=path, use_feedforward=use_ff, use_integral=False))
+        tracker = PathLQRTracker(PathLQRSettings(path=path, use_feedforward=use_ff, use_integral=False,
+                                                 model="kinematic"))  # the kinematic design's steady state
         log = simulate(tracker)
         errors[use_ff], sample = steady_lateral_error(log, 9.0, 13.0)
         if not use_ff:
@@ -209,7 +210,7 @@ def test_lqi_removes_the_steady_error_under_a_lateral_disturbance():
     slip = 0.01  # rad of side slip, e.g. from a cross slope
     errors = {}
     for use_integral in (True, False):
-        tracker = PathLQRTracker(PathLQRSettings(path="straight", use_integral=use_integral))
+        tracker = PathLQRTracker(PathLQRSettings(path="straight", use_integral=use_integral, model="kinematic"))
         log = simulate(tracker, slip=slip)
         errors[use_integral], sample = steady_lateral_error(log, 12.0, 13.0)
         if not use_integral:
@@ -222,7 +223,7 @@ def test_lqi_removes_the_steady_error_under_a_lateral_disturbance():
 
 
 def test_integral_share_of_the_steer_is_clamped():
-    tracker = PathLQRTracker(PathLQRSettings(path="straight"))
+    tracker = PathLQRTracker(PathLQRSettings(path="straight", model="kinematic"))
     log = simulate(tracker, slip=0.3, duration=15.0)
     share = []
     for *_, out in log:
@@ -265,7 +266,7 @@ def test_reverse_to_pallet_through_the_cusps_onto_the_pallet():
 
 
 def test_without_steer_lag_model_the_two_state_design_tracks():
-    tracker = PathLQRTracker(PathLQRSettings(path="s_curve", steer_time_constant=0.0))
+    tracker = PathLQRTracker(PathLQRSettings(path="s_curve", steer_time_constant=0.0, model="kinematic"))
     assert len(tracker.schedule.gain(1.0, 0.0)) == 4  # e_y, e_theta, integral, the command
     log = simulate(tracker)
     assert log[-1][-1].done
