@@ -299,7 +299,8 @@ class PathLQRTracker:
         """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]: the command model held
         over a period, the command sent last a state, its rate the input (with_steer_command)."""
         T = self.settings.sample_time
-        return with_steer_command(*discretize(*self.command_model(v, payload_mass), T), T)
+        Ad, Bd = discretize(*self.command_model(v, payload_mass), T)
+        return with_steer_command(Ad, Bd, T)
 
     def _gain_point(self, v: float, sigma: int, payload_mass: float) -> tuple[float, float]:
         """(speed, payload) the gain is scheduled at (gain_design)."""
