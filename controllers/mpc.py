@@ -688,7 +688,7 @@ class PathMPCTracker:
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
         if abs(e_theta) > st.heading_error_max:
             # PathLQR's join speed: no faster than the axis can swing the tail safely (Path.join_speed).
-            speed_ref = math.copysign(min(abs(speed_ref), path.join_speed(steer_ref, L, st.steer_rate)), speed_ref)
+            speed_ref = path.join_speed_command(speed_ref, v, steer_ref, L, st.steer_rate)
         return MPCOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff,
                          self._integral, proj.index, proj.segment, gain_speed, solve_time, iterations, status,
                          fallback, max_slack)

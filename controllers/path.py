@@ -224,6 +224,21 @@ class Path:
             return math.inf
         return self.tip_lateral_limit * wheelbase * math.cos(steer) ** 2 / (self._cg_x * steer_rate)
 
+    def join_speed_command(self, speed_ref: float, v: float, steer: float, wheelbase: float,
+                           steer_rate: float) -> float:
+        """speed_ref [m/s] capped at join_speed, but no lower than the measured |v| less what the profile's
+        braking limit takes off in JOIN_BRAKING_TIME: the cap is approached braking at about that limit, not by
+        a step the speed loop would brake hard to follow (c10: a step from 0.96 to 0.54 m/s tipped a raised
+        load forward, LTR 1.02)."""
+        braking = min(self.settings.decel_max, self.braking_limit)
+        floor = max(abs(v) - braking * self.JOIN_BRAKING_TIME, 0.0)
+        cap = max(self.join_speed(steer, wheelbase, steer_rate), floor)
+        return math.copysign(min(abs(speed_ref), cap), speed_ref)
+
+    # s: the speed error the default speed PI (kp 600 A/(m/s), 12 N/A) turns into about the braking limit
+    # on the loaded truck: 0.5 s x 0.4 m/s^2 x 600 A/(m/s) x 12 N/A / 3.8 t = 0.38 m/s^2.
+    JOIN_BRAKING_TIME = 0.5
+
     def _unchanged(self, current: float, limit: float) -> bool:
         """Within the hysteresis band of current (TIGHTER, LOOSER)."""
         return current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER)

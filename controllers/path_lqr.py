@@ -432,6 +432,6 @@ class PathLQRTracker:
         speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
         if abs(e_theta) > st.heading_error_max:
             # Joining (heading beyond its allowance): no faster than the axis can swing the tail safely.
-            speed_ref = math.copysign(min(abs(speed_ref), path.join_speed(steer_ref, L, st.steer_rate_max)), speed_ref)
+            speed_ref = path.join_speed_command(speed_ref, v, steer_ref, L, st.steer_rate_max)
         return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
                              steer_ff, self._integral, proj.index, proj.segment, gain_speed)

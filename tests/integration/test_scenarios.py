@@ -107,9 +107,10 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
     assert results[1] > 1.5 * results[0]
 
 
-def test_starting_off_the_path_converges_and_a_command_faster_than_the_axis_limit_cycles(fmu_dir):
-    """The steer axis in the design (issue 25): 0.3 m off, the default PathLQR converges with its e_y cap
-    and without; designed for a command rate the axis cannot slew (30 rad/s against its 3), it swings."""
+def test_starting_off_the_path_converges_and_without_the_e_y_cap_the_steer_sticks_at_lock(fmu_dir):
+    """0.3 m off (issue 25), the default PathLQR (dynamic design, the steer axis in it) converges, also with a
+    command rate ten times the axis' slew; without the cap on e_y's share the steer sits at full lock and
+    the error stays (measured 6.7 mm, 2.8 mm; 0.19 m with the steer at 1.2 rad in every 2 s window)."""
     settled = {}
     for name, settings in (("default", []), ("uncapped", ["tracker.steer_share_max=0"]),
                            ("too_fast", ["tracker.steer_rate_max=30"])):
@@ -119,5 +120,5 @@ def test_starting_off_the_path_converges_and_a_command_faster_than_the_axis_limi
         t, e_y = signals.series("tracker", "lateral_error")
         settled[name] = np.abs(e_y[t > 6.0]).max()
     assert settled["default"] < 0.02, settled
-    assert settled["uncapped"] < 0.02, settled
-    assert settled["too_fast"] > 0.1, settled
+    assert settled["too_fast"] < 0.02, settled
+    assert settled["uncapped"] > 0.1, settled
