@@ -107,6 +107,23 @@ def tip_lateral_accel(params: PlantParams, payload_mass: float, fork_height: flo
     return (GRAVITY * d / h - accel * half_track / edge) / (params.wheelbase / edge)
 
 
+def tip_braking_decel(params: PlantParams, payload_mass: float, fork_height: float) -> float:
+    """Deceleration [m/s^2] of forward travel (or acceleration in reverse) at which the plant's
+    load_transfer_ratio reaches 1 on the front axle's edge, on flat ground: the inertial load ahead,
+    h a = g cg_x, tips the truck forward about its front wheels (a raised load braking)."""
+    return GRAVITY * params.cg_x(payload_mass) / params.cg_height(payload_mass, fork_height)
+
+
+def steer_grip_lateral_accel(params: PlantParams, payload_mass: float, fork_height: float,
+                             accel: float = 0.0) -> float:
+    """Lateral acceleration [m/s^2] of a steady turn at which the steer wheel's tyre saturates: it carries
+    m a_y cg_x / L (moments about the front axle) against mu N_r, N_r its load with the longitudinal
+    transfer of a forward accel [m/s^2] (braking, accel < 0, moves load off it: yaw authority lost)."""
+    steer_load = params.axle_loads(payload_mass, fork_height, accel)[1]
+    return (params.friction_coefficient * steer_load * params.wheelbase
+            / (params.mass_total(payload_mass) * params.cg_x(payload_mass)))
+
+
 def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
                         steer_time_constant: float | None = None, fork_height: float = 0.0):
     """Continuous (A, B) of the single-track (bicycle) lateral error model, rear steer, at speed v [m/s].
@@ -158,6 +175,40 @@ def with_lateral_integral(A: np.ndarray, B: np.ndarray):
     A_aug[:n, :n] = A
     A_aug[n, 0] = 1.0
     B_aug = np.vstack([B, np.zeros((1, B.shape[1]))])
+    return A_aug, B_aug
+
+
+def with_steer_command(Ad: np.ndarray, Bd: np.ndarray, T: float):
+    """The discrete model with the steer command as a state and its rate as the input (the steer axis in
+    the design, article §7: the axis slews, so the tracker moves its command at a bounded rate).
+
+    (Ad, Bd) take the steer command delta_c as their input, held over a period. The tracker keeps the
+    command it sent last, delta_c[k], and sends delta_c[k+1] = delta_c[k] + T*w[k] at step k, which the
+    axis then follows over [k, k+1] (zero computational delay, docs/architecture.md "Master semantics"):
+        x[k+1] = Ad x[k] + Bd (delta_c[k] + T w[k]),    delta_c[k+1] = delta_c[k] + T w[k].
+    States [x, delta_c], input w [rad/s]: exact for a command held between samples."""
+    if not (np.isfinite(T) and T > 0.0):
+        raise ParameterError("sample_time", T, "a finite value > 0 s")
+    n = Ad.shape[0]
+    b = np.asarray(Bd, dtype=float).reshape(n)
+    A_aug = np.zeros((n + 1, n + 1))
+    A_aug[:n, :n] = Ad
+    A_aug[:n, n] = b
+    A_aug[n, n] = 1.0
+    B_aug = np.zeros((n + 1, 1))
+    B_aug[:n, 0] = T * b
+    B_aug[n, 0] = T
+    return A_aug, B_aug
+
+
+def with_steer_command_continuous(A: np.ndarray, B: np.ndarray):
+    """The continuous counterpart of with_steer_command: d(delta_c)/dt = w, the plant driven by delta_c."""
+    n = A.shape[0]
+    A_aug = np.zeros((n + 1, n + 1))
+    A_aug[:n, :n] = A
+    A_aug[:n, n] = np.asarray(B, dtype=float).reshape(n)
+    B_aug = np.zeros((n + 1, 1))
+    B_aug[n, 0] = 1.0
     return A_aug, B_aug
 
 
