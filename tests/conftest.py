@@ -44,12 +44,28 @@ def fmu_dir(tmp_path_factory) -> Path:
 def python_fmu_dir(tmp_path_factory) -> Path:
     """The Python FMUs of the models that have a native twin (fmu_dir holds the native ones): the twin
     tests' reference, and the cheap Python FMUs (PID first) for the tests of the Python FMUs' loader."""
-    from forklift_cosim.fmus.builder import build_all
+    import subprocess
+    import sys
+
     from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
 
     out = tmp_path_factory.mktemp("python_fmus")
-    build_all(out, sorted(NATIVE_BY_NAME), quiet=True, kind="python")
+    # In a fresh process: a test of this worker may have run a Python FMU in-process, whose bundled
+    # pythonfmu (no export library) is then the worker's `pythonfmu`, and building needs the installed one.
+    subprocess.run([sys.executable, "-c", "from forklift_cosim.orchestration.cli import main; raise SystemExit(main())",
+                    "build", "--kind", "python", "--out", str(out), "--only", *sorted(NATIVE_BY_NAME)],
+                   check=True, capture_output=True, text=True, timeout=600)
     return out
+
+
+@pytest.fixture(scope="session")
+def python_fmus(fmu_dir, python_fmu_dir) -> dict[str, Path]:
+    """Every model's Python FMU (model name -> .fmu): the Python twins of the native ones, the rest
+    from fmu_dir. For the tests of the Python FMUs' loader, requirements and versions."""
+    from forklift_cosim.fmus.builder import available_specs
+
+    return {spec.model_name: (python_fmu_dir if (python_fmu_dir / f"{spec.model_name}.fmu").exists() else fmu_dir)
+            / f"{spec.model_name}.fmu" for spec in available_specs()}
 
 
 @pytest.fixture(scope="session")

@@ -90,12 +90,12 @@ def results_in(python: Path, directories: list[Path]) -> dict:
 
 
 @pytest.mark.parametrize("minor", [minor for minor in (11, 12, 13) if minor != sys.version_info.minor])
-def test_fmus_built_here_run_in_another_python_version_with_the_same_numbers(fmu_dir, tmp_path, minor):
+def test_fmus_built_here_run_in_another_python_version_with_the_same_numbers(python_fmus, tmp_path, minor):
     python = venv_of(minor, tmp_path / "venv")
     directories = []
     for spec in available_specs():
         directory = tmp_path / spec.model_name
-        with zipfile.ZipFile(fmu_dir / f"{spec.model_name}.fmu") as archive:
+        with zipfile.ZipFile(python_fmus[spec.model_name]) as archive:
             archive.extractall(directory)
         directories.append(directory)
     here, there = results_in(Path(sys.executable), directories), results_in(python, directories)

@@ -70,8 +70,8 @@ def test_the_requirements_differ_by_fmu():
 
 
 @pytest.mark.parametrize("model", sorted(SPECS))
-def test_each_built_fmu_carries_its_requirements_and_only_linux_binaries(fmu_dir, model):
-    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+def test_each_python_fmu_carries_its_requirements_and_only_linux_binaries(python_fmus, model):
+    with zipfile.ZipFile(python_fmus[model]) as archive:
         text = archive.read("resources/requirements.txt").decode()
         binaries = sorted(name for name in archive.namelist() if name.startswith("binaries/"))
     assert text == requirements_text(f"forklift_cosim.fmus.{SPECS[model].module}")
