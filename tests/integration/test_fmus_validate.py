@@ -193,13 +193,13 @@ def test_a_discarded_step_says_why_with_debug_logging_off(python_fmu_dir, tmp_pa
     dll.fmi2FreeInstance(component)
 
 
-def test_a_parameter_refused_at_initialization_is_named_to_a_python_logger(fmu_dir, tmp_path):
+def test_a_parameter_refused_at_initialization_is_named_to_a_python_logger(python_fmu_dir, tmp_path):
     # pythonfmu logs while the refusal's exception is still set; under Python 3.13 a Python logger
     # lost the message to a SystemError unless the loader sets the exception aside (fast_path.c).
     import ctypes
 
     messages = []
-    slave, variables = _raw_slave(fmu_dir, tmp_path, "PID", messages)
+    slave, variables = _raw_slave(python_fmu_dir, tmp_path, "PID", messages)  # the Python PID, not its native twin
     dll, component = slave.dll, slave.component
     assert dll.fmi2EnterInitializationMode(component) == 0
     kp = (ctypes.c_uint * 1)(variables["kp"].valueReference)

@@ -46,10 +46,12 @@ name = "slow"
 stop_time = 2.0
 """
 # The hashes (first 16 digits) the per-run resolution gave these runs before Resolver (main 0b430e4):
-# --resume compares them with the records of earlier campaigns, so they must not change.
+# --resume compares them with the records of earlier campaigns, so Resolver must not change them. The last
+# four (scenario b, the system's own tracker) changed with the system file itself, when the tracker's e_y cap
+# (steer_share_max) left forklift.toml for PathLQR's default; the first eight swap the tracker and kept theirs.
 VARIED_HASHES = ["d0c5c58f54019a57", "f36ad1d6655a0289", "c66c8b760cd0102c", "75b531a49215eb7b", "5b542a9023c8bf72",
-                 "78d7564504bed1a4", "ca87977703f94ba0", "0f671b3d420c0e67", "8975f98f1b15fca4", "a4c7d4728249f159",
-                 "be82bc0f2836baac", "7ca8228aefa7ea14"]
+                 "78d7564504bed1a4", "ca87977703f94ba0", "0f671b3d420c0e67", "c0f729055a5aad69", "bb880cea6cb4e1f1",
+                 "b9d6ec75b29f76d5", "88479135d636ff03"]
 
 
 @pytest.fixture(scope="module")
