@@ -101,7 +101,7 @@ def test_exported_archive_is_valid_ssp_and_says_what_the_system_says(tmp_path, f
     assert steer["kp"] == ("Real", "200.0") and "antiwindup" not in steer
     assert bound("plant")["model"] == ("Enumeration", "dynamic")  # SSP 1.0: the item's name
     assert steer["ff"] == ("Real", "0.0")  # an input start value
-    assert bound("tracker") == {"path": ("String", "pallet_approach"), "steer_share_max": ("Real", "0.8")}
+    assert bound("tracker") == {"path": ("String", "pallet_approach")}  # the e_y cap is the FMU's default now
     assert bound("fork") == {"height_ref": ("Real", "0.1")}
     assert not elements["drive_current"].parameterBindings  # nothing to set
 
