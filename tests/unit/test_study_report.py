@@ -64,7 +64,8 @@ def _tracker(**settings):
 
 
 def test_fixed_forward_uses_the_forward_gain_in_reverse():
-    scheduled, fixed = _tracker(), _tracker(gain_design="fixed_forward")
+    # the kinematic design: K = [e_y, e_theta, ...], K[1] the heading gain
+    scheduled, fixed = _tracker(model="kinematic"), _tracker(model="kinematic", gain_design="fixed_forward")
     for tracker in (scheduled, fixed):
         tracker.out = tracker.step(1.0, 0.002, 0.02, -1.2, 0.0, 0.0, 0.02)
     assert scheduled.out.gain_speed == pytest.approx(-1.2)
