@@ -9,7 +9,7 @@ from typing import Callable, Sequence
 
 from forklift_cosim.orchestration.engine.system import BadInput
 
-from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, _record, RunTask, _stopping,
+from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, run_record, RunTask, campaign_stopping,
                                                           execute_run, stop_workers)
 
 # --- executors ------------------------------------------------------------------------------------
@@ -21,7 +21,7 @@ def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask
     from forklift_cosim.orchestration.campaign.launcher import shared_launcher
     from forklift_cosim.orchestration.campaign.worker import worker_environment
 
-    _stopping.clear()
+    campaign_stopping.clear()
     # forks the workers (kept for the next campaign of this process); None: each is `python -c`
     launcher = shared_launcher(worker_environment(), tasks[0].fmu_dir) if tasks else None
     pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
@@ -77,7 +77,7 @@ def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
                     try:
                         record = future.result()
                     except Exception as error:  # the Dask worker itself died or the task could not run
-                        record = _record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
+                        record = run_record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
                                          wall_time=0.0, sim_time=0.0, metrics={"status": "crashed"}, warnings=[])
                         Path(task.run_dir).mkdir(parents=True, exist_ok=True)
                         write_json_atomic(Path(task.run_dir) / "metrics.json", record)
@@ -123,3 +123,32 @@ class CampaignProgress:
         if self.stream.isatty() and self.done:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class ExpansionProgress:
+    """'resolved 40000/100000 runs' on stderr while a large campaign is prepared: a live line on a
+    terminal, else a line every few seconds; nothing for a campaign prepared within a second."""
+
+    def __init__(self, stream=None, clock=time.monotonic, quiet_for: float = 1.0):
+        self.stream = stream or sys.stderr
+        self.clock = clock
+        self.started = clock()
+        self.quiet_for = quiet_for
+        self.last = None  # when a line was last written
+
+    def __call__(self, phase: str, done: int, total: int) -> None:
+        now = self.clock()
+        live = self.stream.isatty()
+        interval = 0.2 if live else 5.0
+        if done < total and (now - self.started < self.quiet_for
+                             or self.last is not None and now - self.last < interval):
+            return
+        if done == total and self.last is None:  # quick: say nothing
+            return
+        self.last = now
+        line = f"preparing the campaign: {phase} {done}/{total} runs ({now - self.started:.1f} s)"
+        if live:
+            self.stream.write(f"\r\x1b[K{line}" + ("\n" if done == total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()

@@ -30,7 +30,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, EventSpec, SystemSpec,
-                                                       parse_event, suggest)
+                                                       parse_event, stop_time_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
@@ -42,7 +42,7 @@ MAX_ID_LENGTH = 100
 
 # Metric names a criterion may use (orchestration/forklift/metrics.py); saturation_time_<component> too.
 KNOWN_METRICS = (
-    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "rms_heading_error",
+    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "late_lateral_error", "rms_heading_error",
     "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
     "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
     "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal")
@@ -59,17 +59,22 @@ class Value:
     where: str
 
 
-def _is_number(value) -> bool:
+def is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _number(where: str, value, *, positive=False, non_negative=False):
-    if not _is_number(value) or not math.isfinite(value):
+    if not is_number(value) or not math.isfinite(value):
         raise BadInput(f"{where}: expected a number, got {value!r}")
     if positive and not value > 0:
         raise BadInput(f"{where}: must be > 0, got {value!r}")
     if non_negative and value < 0:
         raise BadInput(f"{where}: must be >= 0, got {value!r}")
+    return value
+
+
+def _stop_time(where: str, value):
+    stop_time_to_ns(_number(where, value), where)  # > 0, a whole number of ns: as a system file's
     return value
 
 
@@ -87,7 +92,7 @@ def _tracker(where: str, value):
 
 
 def _scalar(where: str, value):
-    if isinstance(value, bool) or isinstance(value, str) or (_is_number(value) and not
+    if isinstance(value, bool) or isinstance(value, str) or (is_number(value) and not
                                                               (isinstance(value, float) and math.isnan(value))):
         return value
     raise BadInput(f"{where}: expected a number, boolean or string, got {value!r}")
@@ -95,7 +100,7 @@ def _scalar(where: str, value):
 
 # Named settings: key -> (checker, what it sets). Each goes to one variable of the system.
 SCALAR_SETTINGS: dict[str, tuple[Callable, str]] = {
-    "stop_time": (lambda w, v: _number(w, v, positive=True), "simulated time [s]"),
+    "stop_time": (lambda w, v: _stop_time(w, v), "simulated time [s]"),
     "tracker": (_tracker, "path tracker: lqr or mppi"),
     "path": (_string, "tracker.path: a built-in path name or a waypoint file"),
     "payload": (lambda w, v: _number(w, v, non_negative=True), "plant.payload_mass input [kg]"),
@@ -237,7 +242,7 @@ class Criterion:
             raise BadInput(f"{where}: '{text}' is not 'metric OP value' with OP one of {' '.join(OPERATORS)}{hint}")
         metric, op, raw = match.groups()
         literal = cls._literal(raw, f"{where} '{text}'")
-        if not _is_number(literal) and op not in ("==", "!="):
+        if not is_number(literal) and op not in ("==", "!="):
             raise BadInput(f"{where} '{text}': '{op}' compares numbers; {literal!r} is not a number (use == or !=)")
         if warn is not None and metric not in KNOWN_METRICS and not metric.startswith(PER_COMPONENT_METRIC_PREFIX):
             warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, KNOWN_METRICS)}; "
@@ -260,8 +265,8 @@ class Criterion:
             why = " (the run did not finish)" if status != "ok" else ""
             return Verdict(False, f"{self.text}: metric '{self.metric}' is missing (status {status}){why}")
         value = metrics[self.metric]
-        if _is_number(self.literal):
-            if not _is_number(value):
+        if is_number(self.literal):
+            if not is_number(value):
                 return Verdict(False, f"{self.text}: {self.metric} = {value!r} is not a number")
             value = float(value)
         elif type(value) is not type(self.literal):

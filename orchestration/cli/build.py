@@ -21,7 +21,9 @@ def add_build_parser(subparsers) -> argparse.ArgumentParser:
                "  forklift-cosim build --only PID PathLQR\n"
                "  forklift-cosim build --kind python --out build/fmus-python\n"
                "  forklift-cosim run --fmu-dir build/fmus-python    # a run on the Python FMUs")
-    build.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    build.add_argument("--out", type=Path, help="output directory (default: $FORKLIFT_COSIM_FMU_DIR or this "
+                                                "installation's folder in ~/.cache/forklift-cosim, where run, "
+                                                "campaign and the others look)")
     build.add_argument("--only", nargs="+", metavar="MODEL", help="build only these models, e.g. PID PathLQR")
     build.add_argument("--kind", choices=("native", "python"), default=None,
                        help="native: C99 twins where they exist, Python FMUs for the rest; python: every model as "
@@ -35,13 +37,17 @@ def add_build_parser(subparsers) -> argparse.ArgumentParser:
 def cmd_build(args) -> int:
     from forklift_cosim.fmus.builder import DEFAULT_KIND, build_all, is_up_to_date
     from forklift_cosim.fmus.native_build import NativeBuildError
+    from forklift_cosim.orchestration.engine.execution import fmu_dir_default
+    from forklift_cosim.orchestration.engine.files import output_dir
 
+    out = args.out if args.out is not None else fmu_dir_default()
     kind = args.kind or (None if args.only else DEFAULT_KIND)
-    if args.if_stale and not args.only and is_up_to_date(Path(args.out), kind):
-        print(f"FMUs in {args.out} are up to date ({kind})")
+    if args.if_stale and not args.only and is_up_to_date(out, kind):
+        print(f"FMUs in {out} are up to date ({kind})")
         return ExitCode.OK
+    output_dir(out, "--out")  # BadInput (exit 2) for a folder it cannot create or write into
     try:
-        build_all(Path(args.out), args.only or None, kind=kind)
+        build_all(out, args.only or None, kind=kind)
     except ValueError as error:  # an unknown model name in --only
         print(f"error: {error}", file=sys.stderr)
         return ExitCode.BAD_INPUT

@@ -232,7 +232,8 @@ def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder
 def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
     from fmpy.ssp.ssd import read_ssd
 
-    from forklift_cosim.orchestration.interop.ssp import export_ssp, load_ssp
+    from forklift_cosim.orchestration.interop.ssp import load_ssp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
 
     path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
     system = load_toml_system(path)
@@ -248,6 +249,86 @@ def test_every_type_survives_an_ssp_round_trip(tmp_path, c_fmus, jacobi):
     for component in ("a", "b"):
         for variable, values in runs["toml"][component].items():
             assert list(values) == list(runs["ssp"][component][variable]), (component, variable)
+
+
+def test_every_type_survives_an_integer_enumerations_export(tmp_path, c_fmus):
+    # `export --enumerations integers` (libcosim, Ecos) on a foreign FMU with every type: the Enumeration
+    # becomes an Integer in the copy, and the run is the TOML system's, every signal, as `trace diff` says
+    from forklift_cosim.orchestration.interop.ssp import load_ssp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
+    from forklift_cosim.orchestration.trace.compare import diff
+
+    system = load_toml_system(system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="")))
+    imported = load_ssp(export_ssp(system, tmp_path / "types.ssp", enumerations="integers"))
+    assert imported.component("a").parameters["mode"] == 2 and imported.component("a").inputs["e_in"] == 3
+    for name, spec in (("toml", system), ("ssp", imported)):
+        assert run_system(spec, trace_path=tmp_path / f"{name}.mcap").status == "ok"
+    assert Trace(tmp_path / "ssp.mcap").types("a")["e_out"] == "Integer"  # the copy's declaration
+    result = diff(tmp_path / "toml.mcap", tmp_path / "ssp.mcap")
+    assert result.ok and {d.fmi_type for d in result.signals} == {"Real", "Integer", "Enumeration", "Boolean",
+                                                                  "String"}, result.text()
+
+
+def test_trace_diff_compares_every_type_of_a_foreign_fmu(tmp_path, c_fmus, capsys):
+    path = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra=""))
+    assert run(path, tmp_path) == 0
+    same = tmp_path / "same.mcap"
+    same.write_bytes((tmp_path / "trace.mcap").read_bytes())
+    assert main(["trace", "diff", str(tmp_path / "trace.mcap"), str(same)]) == 0
+    assert "(Boolean, Enumeration, Integer, Real, String)" in capsys.readouterr().out
+    # another prefix for b: only b's String output differs, and a tolerance does not excuse a String
+    changed = system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="").replace('prefix = "B:"', 'prefix = "C:"'),
+                          name="changed")
+    assert main(["run", str(changed), "--out", str(tmp_path / "changed.mcap"), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["trace", "diff", str(tmp_path / "trace.mcap"), str(tmp_path / "changed.mcap"), "--tol", "1e9"]) == 1
+    out = capsys.readouterr().out
+    assert "1 beyond tolerance" in out and "DIFFERS b.s_out (String): 6 of 6 samples differ, first at t = 0 s: " \
+        "A 'B:', B 'C:'" in out, out  # at t = 0 b's input is not connected yet
+
+
+TYPED_OUTPUTS = {"r_out": "Real", "i_out": "Integer", "e_out": "Integer", "b_out": "Boolean", "s_out": "String"}
+
+
+@pytest.mark.parametrize("form", ["osp", "ssp"])
+def test_every_type_of_a_foreign_fmu_runs_in_libcosim_like_our_jacobi(form, c_fmus, tmp_path):
+    # The Types FMU (tests/fmus_c): Real, Integer, Boolean, String and an Enumeration (an Integer in the
+    # export's copy) set by the export, connected a -> b; every output at every 0.1 s step, both tools
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message
+
+    from forklift_cosim.orchestration.interop.osp import export_osp
+    from forklift_cosim.orchestration.interop.ssp_export import export_ssp
+
+    log_output_level(CosimLogLevel.ERROR)
+    system = load_toml_system(system_file(tmp_path, c_fmus, TWO_TYPES.format(extra="")))
+    if form == "osp":
+        execution = CosimExecution.from_osp_config_file(str(export_osp(system, tmp_path / "osp")))
+    else:
+        execution = CosimExecution.from_ssp_file(str(export_ssp(system, tmp_path / "t.ssp", enumerations="integers")))
+    observer = CosimObserver.create_last_value()
+    assert execution.add_observer(observer)
+    getters = {"Real": observer.last_real_values, "Integer": observer.last_integer_values,
+               "Boolean": observer.last_boolean_values, "String": observer.last_string_values}
+    index = {name: execution.slave_index_from_instance_name(name) for name in ("a", "b")}
+    references = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for name, i in index.items()}
+    theirs = []
+    for _ in range(5):
+        assert execution.step(1), get_last_error_message()
+        theirs.append({f"{name}.{variable}": getters[kind](i, [references[name][variable]])[0]
+                       for name, i in index.items() for variable, kind in TYPED_OUTPUTS.items()})
+    assert run_system(system, trace_path=tmp_path / "ours.mcap", jacobi=True).status == "ok"
+    trace = Trace(tmp_path / "ours.mcap")
+    signals = {name: trace.signals(name) for name in ("a", "b")}
+    ours = [{f"{name}.{variable}": signals[name][variable][step] for name in ("a", "b") for variable in TYPED_OUTPUTS}
+            for step in range(1, 6)]  # after the t = 0 row
+    for row in theirs:
+        for key, value in row.items():
+            row[key] = value.decode() if isinstance(value, bytes) else float(value)
+    assert theirs == ours and ours[-1]["b.s_out"] == "B:A:hello" and ours[-1]["a.i_out"] == 6
 
 
 def test_an_event_after_the_stop_time_warns(tmp_path, c_fmus, capsys):
