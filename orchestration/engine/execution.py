@@ -17,20 +17,47 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine import signals
-from forklift_cosim.orchestration.engine.foxglove import SceneDrawing
 from forklift_cosim.orchestration.engine.master import Action, Link, Master
-from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo
-from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator
-from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, SystemSpec, suggest
+from forklift_cosim.orchestration.engine.observer import ComponentInfo, Observer, RunInfo, SceneDrawing
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator, SimulationError, Simulator, VariableInfo
+from forklift_cosim.orchestration.engine.system import BadInput, ComponentSpec, EventSpec, SystemSpec, suggest
 from forklift_cosim.orchestration.engine.values import coerce, start_value
 
-__all__ = ["Execution", "RunResult", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
+__all__ = ["Execution", "RunOutcome", "coerce", "parse_assignment", "apply_assignments", "locate_fmu"]
 
-DEFAULT_FMU_DIR = Path("build") / "fmus"
+FMU_DIR_VARIABLE = "FORKLIFT_COSIM_FMU_DIR"
 
 
 def fmu_dir_default() -> Path:
-    return Path(os.environ.get("FORKLIFT_COSIM_FMU_DIR", DEFAULT_FMU_DIR))
+    """Where built-in model names find their FMUs: $FORKLIFT_COSIM_FMU_DIR, else a folder of the
+    user's cache for this installation, the same from any working directory (docs/campaigns.md)."""
+    configured = os.environ.get(FMU_DIR_VARIABLE)
+    return Path(configured) if configured else installation_cache() / "fmus"
+
+
+def installation_cache() -> Path:
+    """$XDG_CACHE_HOME (or ~/.cache)/forklift-cosim/<version>-<digest of the package's folder>: one
+    per installed copy (a wheel in a venv, a checkout), so that two never overwrite each other's
+    FMUs, and an upgrade starts afresh. Without a home folder: the temporary folder, per user."""
+    import hashlib
+    from importlib import metadata
+
+    import forklift_cosim
+
+    try:
+        version = metadata.version("forklift-cosim")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    package = str(Path(forklift_cosim.__file__).resolve().parent)
+    key = f"{version}-{hashlib.sha256(package.encode()).hexdigest()[:12]}"
+    cache = os.environ.get("XDG_CACHE_HOME")
+    try:
+        base = Path(cache) if cache and Path(cache).is_absolute() else Path.home() / ".cache"
+    except RuntimeError:  # no home folder to find
+        import tempfile
+
+        base = Path(tempfile.gettempdir()) / f"cache-{os.getuid()}"
+    return base / "forklift-cosim" / key
 
 
 def locate_fmu(component: ComponentSpec, system: SystemSpec, fmu_dir: Path) -> Path:
@@ -82,6 +109,9 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
     """Apply --set overrides to parameters (or input start values) of a system."""
     for text in assignments:
         instance, variable, value = parse_assignment(text)
+        if instance not in system.names:
+            raise BadInput(f"--set {text}: {system.source} has no component '{instance}'"
+                           f"{suggest(instance, system.names)}")
         component = system.component(instance)
         if simulators is not None:
             info = simulators[instance].variable(variable, "--set: ")
@@ -101,7 +131,7 @@ def apply_assignments(system: SystemSpec, assignments: Sequence[str], simulators
 
 
 @dataclass
-class RunResult:
+class RunOutcome:
     status: str  # ok, terminated (an FMU ended the simulation), failed, interrupted
     ticks: int
     wall_time: float
@@ -135,8 +165,9 @@ class Execution:
             path = locate_fmu(component, system, self.fmu_dir)
             try:
                 self.simulators[component.name] = simulator_factory(component.name, path)
-            except BadInput as error:
-                raise missing_fmu(component, system, self.fmu_dir, path) or error from None
+            except BadInput as error:  # named by the file and key that chose the FMU
+                raise missing_fmu(component, system, self.fmu_dir, path) or BadInput(
+                    f"{system.source}: components.{component.name}.fmu: {error}") from None
         self._resolve()
 
     def warn(self, message: str) -> None:
@@ -144,7 +175,7 @@ class Execution:
         self._warn(message)
 
     # --- checks ---------------------------------------------------------------------------------
-    def _resolve(self):
+    def _resolve(self) -> None:
         system = self.system
         names = list(self.simulators)
         index = {name: i for i, name in enumerate(names)}
@@ -166,16 +197,18 @@ class Execution:
                                f"{_items_text(source, target)}; a connection joins equal types")
         self.parameters: dict[str, dict[str, Any]] = {}
         self.input_starts: dict[str, dict[str, float]] = {}
+        set_texts = dict(system.set_texts)
         for component in system.components:
             simulator = self.simulators[component.name]
             where = f"{system.source}: components.{component.name}"
             params, starts = {}, {}
             for key, value in component.parameters.items():
-                key_where = (f"--set {component.name}.{key}={value}" if (component.name, key) in system.overridden
+                given = set_texts.get((component.name, key), value)  # as typed: 1e400, not the inf it reads as
+                key_where = (f"--set {component.name}.{key}={given}" if (component.name, key) in system.overridden
                              else f"{where}.parameters.{key}")
                 info = simulator.variable(key, f"{key_where}: ")
                 if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
-                    value = dict(system.set_texts).get((component.name, key), value)  # --set s=123: the text
+                    value = given  # --set s=123: the text
                 if info.causality == "input" and (component.name, key) in system.overridden:
                     starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
                     continue
@@ -221,9 +254,10 @@ class Execution:
                 self.warn(f"{event.key}.time: {event.time_ns / 1e9:g} s is not before the stop time "
                           f"{system.stop_time_ns / 1e9:g} s; the event never fires")
         self.order = self._order(index)
-        self.plant = next((c.name for c in system.components if c.role == "plant"), None)
+        pose = system.roles.pose
+        self.pose_component = next((c.name for c in system.components if pose is not None and c.role == pose), None)
 
-    def _action(self, event, index) -> Action:
+    def _action(self, event: EventSpec, index: dict[str, int]) -> Action:
         simulator = self.simulators[event.instance]
         info = simulator.variable(event.variable, f"{event.key}.target: ")
         k = index[event.instance]
@@ -247,38 +281,40 @@ class Execution:
         return Action(0, event.action, k, input=simulator.input_names.index(event.variable), value=value,
                       description=text)
 
-    def _order(self, index) -> list[int]:
-        """Cascade order: outer loops first by the connections, the plant(s) last; or the file's order."""
+    def _order(self, index: dict[str, int]) -> list[int]:
+        """Cascade order: outer loops first by the connections, the roles that step last (the plant) last;
+        or the file's order."""
         if self.system.order:
             return [index[name] for name in self.system.order]
-        plants = {c.name for c in self.system.components if c.role == "plant"}
-        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in plants}
+        last = {c.name for c in self.system.components if c.role in self.system.roles.steps_last}
+        graph: dict[str, set[str]] = {name: set() for name in self.simulators if name not in last}
         for connection in self.system.connections:
-            if connection.source not in plants and connection.target not in plants:
+            if connection.source not in last and connection.target not in last:
                 graph[connection.target].add(connection.source)
         try:
             controllers = list(TopologicalSorter(graph).static_order())
         except CycleError as error:
             self.warn(f"{self.system.source}: the controllers' connections form a loop {error.args[1]}; "
                       f"they step in file order (set 'order' to choose)")
-            controllers = [name for name in self.simulators if name not in plants]
+            controllers = [name for name in self.simulators if name not in last]
         # stable: keep file order among independent components
         file_order = list(self.simulators)
         controllers.sort(key=lambda name: (_depth(name, graph), file_order.index(name)))
-        return [index[name] for name in controllers] + [index[name] for name in file_order if name in plants]
+        return [index[name] for name in controllers] + [index[name] for name in file_order if name in last]
 
     # --- running ------------------------------------------------------------------------------
     def run(self, *, stop_ns: int | None = None, observers: Sequence[Observer] = (),
-            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunResult:
+            delays: dict[str, bool] | None = None, metadata: dict[str, str] | None = None) -> RunOutcome:
         stop_ns = stop_ns or self.system.stop_time_ns
         started = wallclock.perf_counter()
         with signals.deferred():  # no KeyboardInterrupt inside an FMU's code: the master acts between ticks
             ticks, master = self._run(stop_ns, observers, delays, metadata)
         wall = wallclock.perf_counter() - started
         status = "terminated" if master.terminated is not None else "ok"
-        return RunResult(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
+        return RunOutcome(status, ticks, wall, ticks * master.base_tick * 1e-9, warnings=self.warnings)
 
-    def _run(self, stop_ns, observers, delays, metadata):
+    def _run(self, stop_ns: int, observers: Sequence[Observer], delays: dict[str, bool] | None,
+             metadata: dict[str, str] | None) -> tuple[int, Master]:
         system = self.system
         names = list(self.simulators)
         try:
@@ -327,7 +363,7 @@ class Execution:
             system_name=self.system.name, components=tuple(components), base_tick_ns=master.base_tick,
             stop_time_ns=stop_ns, metadata=metadata,
             attachments={self._attachment_name(): self.system.text.encode()} if self.system.text else {},
-            scene=self.scene(), drawing=self._drawing,
+            scene=self.scene(), drawing=self._drawing, pose_component=self.pose_component,
         )
 
     def _attachment_name(self) -> str:
@@ -337,8 +373,8 @@ class Execution:
         return Path(source).name if source.endswith(".toml") else "system.toml"
 
     def scene(self) -> dict:
-        """What the trace's 3D view draws: the plant, and what the application's scene gives."""
-        scene: dict[str, Any] = {"path": None, "plant": self.plant}
+        """What the trace's 3D view draws besides the body frame: what the application's scene gives."""
+        scene: dict[str, Any] = {"path": None}
         if self._scene is not None:
             scene.update(self._scene(self.simulators))
         return scene
@@ -352,13 +388,13 @@ def _a(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _items_text(source, target) -> str:
+def _items_text(source: VariableInfo, target: VariableInfo) -> str:
     if source.type == target.type == "Enumeration":
         return f" ({', '.join(n for n, _ in source.items)} against {', '.join(n for n, _ in target.items)})"
     return ""
 
 
-def _start(simulator: Simulator, name: str):
+def _start(simulator: Simulator, name: str) -> Any:
     return start_value(simulator.variables[name])
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration import campaign as cp
+from forklift_cosim.orchestration.campaign.worker import live_workers
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
@@ -141,7 +142,7 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
     def crash_the_long_run():  # a segfault in native FMU code, as the campaign sees it
         # once the worker writes its trace it is running the FMUs, with faulthandler enabled
         pid = partial_trace_writer(out / "runs" / "c-long", time.monotonic() + 60)
-        if pid is not None and pid in cp._live:
+        if pid is not None and pid in live_workers:
             os.kill(pid, signal.SIGSEGV)
 
     threading.Thread(target=crash_the_long_run, daemon=True).start()
@@ -204,11 +205,11 @@ def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
 
     campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
-    worker._stopping.set()
+    worker.campaign_stopping.set()
     try:
         assert worker.execute_run(after) is None
     finally:
-        worker._stopping.clear()
+        worker.campaign_stopping.clear()
     assert not (Path(after.run_dir) / "worker.log").exists()  # no worker was started
 
 
@@ -250,13 +251,17 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
                "'--workers', '1']))"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        # Safety nets only, never waited out when all goes well: on this 2-core machine at a load of
+        # 25 the campaign took over 60 s to finish its first run and over 30 s to stop after SIGTERM.
+        deadline = time.monotonic() + 600
         # one run done and the next under way (writing its trace): then the kill
         while time.monotonic() < deadline and not (
                 list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
             time.sleep(0.02)
         process.send_signal(signal.SIGTERM)
-        _, stderr = process.communicate(timeout=30)
+        # A bound for a hang, not a speed test: after the signal the campaign still writes its reports
+        # (matplotlib), which took more than 30 s at a load of 28 on 2 cores (its stdout was complete).
+        _, stderr = process.communicate(timeout=180)
     finally:
         if process.poll() is None:
             process.kill()
@@ -272,6 +277,7 @@ def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_di
     assert {name: after[name] for name in kept} == kept
 
 
+@pytest.mark.slow  # a Dask LocalCluster's scheduler and worker processes: 14 s of CPU, the most of any default test
 def test_local_processes_and_a_dask_local_cluster_give_identical_metrics(tmp_path, fmu_dir):
     pytest.importorskip("distributed")
     # measurement noise drawn from the plant's seed: the two repeats differ, each executor agrees
