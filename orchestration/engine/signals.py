@@ -4,7 +4,8 @@ The FMUs run Python code in this process (pythonfmu), so a KeyboardInterrupt rai
 default handler can land inside an FMU's own code and turn into a fake "FMU fatal error", or
 leave an instance half-freed. Instead, while `install()` is in force:
 
-- outside `deferred()` blocks a signal raises KeyboardInterrupt at once (loading, checking);
+- outside `deferred()` blocks a signal raises KeyboardInterrupt at once (loading, checking), and
+  is noted as well, in case the raise lands in a finalizer, which swallows it;
 - inside them (every FMI call: instantiation, the master's loop, termination) it is only noted;
   the master looks at `PENDING` between ticks and stops there, as "interrupted", and a
   `deferred()` block that ends with a signal noted raises KeyboardInterrupt on leaving.
@@ -30,11 +31,14 @@ _depth = [0]
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
-    if _depth[0] > 0:
-        PENDING[0] = signum
-        STOP.value = 1
-        return
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+    # Noted even when raised: Python runs the handler wherever the main thread is, a finalizer
+    # included, and a KeyboardInterrupt raised in a __del__ is printed as unraisable and lost
+    # (measured under 3.13: a ZipFile.__del__ during loading, and the run went on to "ok").
+    # The note makes the run that follows stop at its first tick, as "interrupted".
+    PENDING[0] = signum
+    STOP.value = 1
+    if _depth[0] == 0:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def take() -> int | None:
@@ -71,3 +75,4 @@ def installed(signals: Sequence[signal.Signals] = HANDLED) -> Iterator[None]:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        take()  # a signal raised (and acted on) outside a deferred block is still noted

@@ -92,3 +92,20 @@ def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_di
     assert "status: interrupted" in out and f"by {signal.Signals(signum).name}" in out
     check_trace(trace)
     assert list(temp.iterdir()) == []     # the unpacked FMUs are removed
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_signal_whose_raise_lands_in_a_finalizer_still_stops_the_run():
+    # Python runs the handler wherever the main thread is; a KeyboardInterrupt raised in a __del__ is
+    # printed as unraisable and dropped (seen under 3.13: a ZipFile.__del__ while loading, run "ok").
+    class Finalized:
+        def __del__(self):
+            signals._handler(signal.SIGINT, None)
+
+    with signals.installed():
+        Finalized()
+        assert signals.PENDING[0] == signal.SIGINT  # noted: the master stops at its first tick
+        with pytest.raises(KeyboardInterrupt):
+            with signals.deferred():
+                pass
+    assert signals.PENDING[0] is None and signals.STOP.value == 0
