@@ -28,6 +28,7 @@ from pathlib import Path
 from types import ModuleType
 
 import forklift_cosim
+from forklift_cosim.fmus.archive import write_fmu
 from forklift_cosim.fmus.requirements import requirements_text
 
 PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
@@ -254,14 +255,7 @@ def _install_loader(fmu: Path, spec: FmuSpec, loader: Path) -> None:
     entries["modelDescription.xml"] = description.encode("utf-8")
     record = runtime_record() | {"guid": guid, "types": _variable_types(description)}
     entries[config] = _config_text(record).encode()
-    temporary = fmu.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, entries[name])
-    temporary.replace(fmu)
+    write_fmu(fmu, entries)
 
 
 def _linux_only(entries: dict[str, bytes]) -> None:

@@ -25,12 +25,13 @@ import subprocess
 import sys
 import tempfile
 import uuid
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import SubElement, tostring
+
+from forklift_cosim.fmus.archive import write_fmu
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -384,14 +385,7 @@ def build_native_fmu(spec: NativeSpec, out_dir: Path, *, cross: bool | None = No
                 platforms.append(platform)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{spec.model_name}.fmu"
-    temporary = fmu.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, entries[name])
-    temporary.replace(fmu)
+    write_fmu(fmu, entries)
     return fmu, platforms
 
 
