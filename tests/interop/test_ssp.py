@@ -29,7 +29,8 @@ from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
 from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.cli.export import add_export_parser
-from forklift_cosim.orchestration.interop.ssp import NS, export_ssp, load_ssp, seconds_text
+from forklift_cosim.orchestration.interop.ssp import NS, load_ssp, seconds_text
+from forklift_cosim.orchestration.interop.ssp_export import export_ssp
 from forklift_cosim.orchestration.engine.system import NS_PER_S, BadInput, EventSpec, load_toml_system
 
 SPEED_LOOP_SSD = (DATA / "speed_loop" / "SystemStructure.ssd").read_text()
@@ -101,7 +102,7 @@ def test_exported_archive_is_valid_ssp_and_says_what_the_system_says(tmp_path, f
     assert steer["kp"] == ("Real", "200.0") and "antiwindup" not in steer
     assert bound("plant")["model"] == ("Enumeration", "dynamic")  # SSP 1.0: the item's name
     assert steer["ff"] == ("Real", "0.0")  # an input start value
-    assert bound("tracker") == {"path": ("String", "pallet_approach")}  # the e_y cap is the FMU's default now
+    assert bound("tracker") == {"path": ("String", "pallet_approach")}  # the e_y cap is PathLQR's default now
     assert bound("fork") == {"height_ref": ("Real", "0.1")}
     assert not elements["drive_current"].parameterBindings  # nothing to set
 
@@ -159,6 +160,38 @@ def test_export_then_import_runs_bit_for_bit_like_the_toml_system(tmp_path, fmu_
             original.name, original.period_ns, original.parameters, original.inputs)
         assert Path(read.fmu).is_absolute() and Path(read.fmu).is_file()
     assert [str(c) for c in imported.connections] == [str(c) for c in system.connections]
+    every = {"plant": 10, "tracker": 1, "steer_pid": 1, "steer_current": 10}
+    assert run_steps(imported, fmu_dir, every) == run_steps(system, fmu_dir, every)
+
+
+def test_integer_enumerations_export_is_valid_ssp_and_fmi_and_runs_bit_for_bit(tmp_path, fmu_dir):
+    # `export --enumerations integers` (for libcosim and Ecos): FMU copies declare each Enumeration an Integer
+    import fmpy
+
+    system = prepare_system("forklift", stop_time=0.3, assignments=["tracker.path=s_curve", "plant.y0=0.3",
+                                                                    "steer_pid.antiwindup=clamp"])
+    assert system.component("plant").parameters["model"] == "dynamic"
+    ssp = export_ssp(system, tmp_path / "f.ssp", fmu_dir=fmu_dir, enumerations="integers")
+    ssd = read_ssd(str(ssp), validate=True)
+    bound = {e.name: {p.name: (p.type, p.value) for b in e.parameterBindings for p in b.parameterValues[0].parameters}
+             for e in ssd.system.elements}
+    assert bound["plant"]["model"] == ("Integer", "2")  # dynamic is item 2
+    assert bound["steer_pid"]["antiwindup"][0] == "Integer"
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"))
+    with zipfile.ZipFile(ssp) as archive:
+        copy = etree.fromstring(zipfile.ZipFile(archive.open("resources/ForkliftPlant.fmu")).read("modelDescription.xml"))
+        untouched = archive.read("resources/CurrentLoop.fmu") == (fmu_dir / "CurrentLoop.fmu").read_bytes()
+        root = etree.fromstring(archive.read("SystemStructure.ssd"))
+    connector = "ssd:System/ssd:Elements/ssd:Component[@name='plant']/ssd:Connectors/ssd:Connector[@name='model']"
+    assert root.find(f"{connector}/ssc:Integer", NS) is not None
+    assert schema.validate(copy), [f"line {e.line}: {e.message}" for e in schema.error_log]
+    assert copy.find("ModelVariables/ScalarVariable/Enumeration") is None
+    model = copy.find("ModelVariables/ScalarVariable[@name='model']/Integer")
+    assert (model.get("min"), model.get("max")) == ("1", "2")
+    assert untouched  # an FMU without Enumerations is copied as built
+    # our engine reads the Integer copy too, and the run is the TOML system's
+    imported = prepare_system(load_ssp(ssp))
+    assert imported.component("plant").parameters["model"] == 2
     every = {"plant": 10, "tracker": 1, "steer_pid": 1, "steer_current": 10}
     assert run_steps(imported, fmu_dir, every) == run_steps(system, fmu_dir, every)
 
@@ -340,6 +373,10 @@ def test_export_command_writes_ssp_and_osp(tmp_path, fmu_dir, capsys):
         "CurrentLoop.fmu", "ForkLoop.fmu", "ForkliftPlant.fmu", "OspSystemStructure.xml", "PID.fmu", "PathLQR.fmu"]
     with pytest.raises(BadInput, match="must end in .ssp"):
         export_command("--ssp", str(tmp_path / "forklift.zip"), "--fmu-dir", str(fmu_dir))
+    with pytest.raises(BadInput, match="--enumerations names: OSP has no Enumeration type"):
+        export_command("--osp", str(tmp_path / "osp"), "--enumerations", "names", "--fmu-dir", str(fmu_dir))
+    assert export_command("--ssp", str(ssp), "--enumerations", "integers", "--fmu-dir", str(fmu_dir)) == 0
+    assert load_ssp(ssp).component("plant").parameters["model"] == 2  # dynamic, as an Integer
     with pytest.raises(SystemExit):
         export_command("--ssp", str(ssp), "--osp", str(tmp_path))
 

@@ -64,7 +64,7 @@ def _tracker(**settings):
 
 
 def test_fixed_forward_uses_the_forward_gain_in_reverse():
-    # the kinematic design: K = [e_y, e_theta, ...], K[1] the heading gain
+    # the kinematic design, whose B has the closed-form steering entry -v/L used below
     scheduled, fixed = _tracker(model="kinematic"), _tracker(model="kinematic", gain_design="fixed_forward")
     for tracker in (scheduled, fixed):
         tracker.out = tracker.step(1.0, 0.002, 0.02, -1.2, 0.0, 0.0, 0.02)
