@@ -17,7 +17,7 @@ def cmd_campaign(args) -> int:
                         resume=args.resume, fmu_dir=args.fmu_dir)
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text}")
@@ -44,7 +44,7 @@ def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
                     "judge them against the criteria, and write summary.csv, summary.json, junit.xml, "
                     "report.html and runs/<id>/{trace.mcap,metrics.json} to DIR.")
     parser.add_argument("file", metavar="FILE", help="campaign file (.toml, format in campaigns/README.md)")
-    parser.add_argument("--workers", type=_positive_int, metavar="N",
+    parser.add_argument("--workers", type=positive_int, metavar="N",
                         help="runs at once (default: the number of CPUs; with --dask local, the cluster's workers)")
     parser.add_argument("--dask", metavar="ADDRESS|local",
                         help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' for a "

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.campaign import positive_int
 from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES, ExitCode
 
@@ -29,7 +30,7 @@ def add_studies_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("file", nargs="?", type=Path, help="a study campaign file (default: the shipped all.toml)")
     parser.add_argument("--claim", metavar="KEY", help="one shipped claim's campaign, e.g. c02_derivative_kick")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/campaigns/<name>)")
-    parser.add_argument("--workers", type=int, metavar="N", help="runs at once (default: the number of CPUs)")
+    parser.add_argument("--workers", type=positive_int, metavar="N", help="runs at once (default: the number of CPUs)")
     parser.add_argument("--fmu-dir", type=Path, help=FMU_DIR_HELP)
     parser.add_argument("--filter", action="append", default=[], metavar="TEXT|KEY=VALUE", help="as for campaign")
     parser.add_argument("--resume", action="store_true", help="as for campaign")

@@ -212,6 +212,7 @@ def test_a_payload_event_beyond_the_plants_range_is_bad_input(tmp_path, fmu_dir,
     ("run --stop-time abc", ["--stop-time", "invalid float value: 'abc'", "forklift-cosim run --help"]),
     ("campaign", ["campaign", "required: FILE"]),
     ("campaign smoke --workers 0", ["--workers", ">= 1"]),
+    ("studies --workers 0", ["studies", "--workers", ">= 1"]),  # it became 1 silently
 ])
 def test_a_usage_error_is_one_line_and_exit_2(arguments, words, capsys):
     with pytest.raises(SystemExit) as exit_:
