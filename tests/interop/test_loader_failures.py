@@ -43,7 +43,11 @@ def needs_python(minor: int) -> dict[str, str]:
 
 def system_libpython() -> str:
     """The dynamic linker's libpython of the build's version (Debian: /usr/lib/<triplet>/...), if any."""
-    listed = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True).stdout
+    # ldconfig sits in /sbin, which a user's (or CI's) PATH may lack
+    ldconfig = shutil.which("ldconfig") or shutil.which("ldconfig", path="/sbin:/usr/sbin")
+    if ldconfig is None:
+        pytest.skip("no ldconfig to ask the dynamic linker")
+    listed = subprocess.run([ldconfig, "-p"], capture_output=True, text=True).stdout
     for line in listed.splitlines():
         if f"libpython{BUILT}.so.1.0 " in line and "=>" in line:
             return line.split("=>")[1].strip()
