@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from forklift_cosim.orchestration.campaign.expand import package_version
-from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Campaign, Run, judge
+from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Campaign, Run, judge, run_criteria
 
 NOT_RUN = "not run"
 # Criteria-free columns of the pass/fail table, beside the metrics the criteria name.
@@ -79,7 +79,7 @@ def _rows(runs: Sequence[Run], records: dict[str, dict]) -> list[dict]:
             "settings": run.point.labels, "status": _status(record), "passed": passed,
             "error": (record or {}).get("error"),
             "criteria": [{"criterion": c.text, "passed": v.passed, "detail": v.reason}
-                         for c, v in zip(run.point.criteria, verdicts)],
+                         for c, v in zip(run_criteria(run, (record or {}).get("metrics", {})), verdicts)],
             "wall_time": (record or {}).get("wall_time"), "sim_time": (record or {}).get("sim_time"),
             "metrics": (record or {}).get("metrics", {}),
         })

@@ -45,7 +45,7 @@ KNOWN_METRICS = (
     "status", "rms_lateral_error", "max_lateral_error", "settling_time", "late_lateral_error", "rms_heading_error",
     "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
     "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
-    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal")
+    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal", "longest_stall")
 PER_COMPONENT_METRIC_PREFIX = "saturation_time_"
 
 
@@ -350,11 +350,26 @@ class Run:
         return self.point.id
 
 
+# Every tracking run (its metrics have longest_stall) is judged on progress too, so that no stalled run
+# passes: 2 s without progress (metrics.STALL_PROGRESS) while not done, far beyond the 0.3 s from rest.
+# A campaign's own criterion on longest_stall replaces it.
+STALL_CRITERION = "longest_stall <= 2.0"
+
+
+def run_criteria(run: Run, metrics: dict[str, Any]) -> tuple[Criterion, ...]:
+    """The run's criteria, with the stall criterion for a tracking run that names none of its own."""
+    criteria = run.point.criteria
+    if "longest_stall" in metrics and not any(c.metric == "longest_stall" for c in criteria):
+        criteria = criteria + (Criterion.parse(STALL_CRITERION, "the default progress criterion"),)
+    return criteria
+
+
 def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
     """(passed, verdicts of the criteria): a run passes when it finished ok and met every criterion."""
     if record is None:
         return False, []
-    verdicts = [criterion.judge(record.get("metrics", {})) for criterion in run.point.criteria]
+    metrics = record.get("metrics", {})
+    verdicts = [criterion.judge(metrics) for criterion in run_criteria(run, metrics)]
     return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
 
 

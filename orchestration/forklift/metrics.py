@@ -20,6 +20,9 @@ CURRENT_LOOP_INPUTS = ("i_ref", "i_meas")  # a component with these inputs (and 
 # cycle at the loop's Nyquist rate (sign flipping every step) cannot alias to a constant.
 CURRENT_SAMPLE_PERIOD = 1e-3  # s
 LATE_PROGRESS = 0.5  # share of the path after which a joined truck is judged holding it (late_lateral_error)
+# A stall: the tracker not done and its progress up by less than this share of the path (0.1 %: 2 cm of a
+# 20 m path, which a truck starting from rest at 0.5 m/s2 covers in 0.3 s) for longest_stall seconds.
+STALL_PROGRESS = 1e-3
 
 
 class _Stats:
@@ -90,6 +93,8 @@ class MetricsObserver(Observer):
         self._plant_at_done: Sequence[float] | None = None
         self._events: list[str] = []
         self._done_at: float | None = None
+        self._stall_from: tuple[float, float] | None = None  # (t, progress) when progress last rose
+        self._longest_stall = 0.0
         self._current_error = {i: _Stats() for i in self.current_loops}
         self._electrical_energy = {i: 0.0 for i in self.current_loops}
 
@@ -123,6 +128,8 @@ class MetricsObserver(Observer):
                     self._steer_step.add(steer_ref - self._previous_steer_ref)
                 self._previous_steer_ref = steer_ref
             self._tracker_last = list(outputs)
+            if "progress" in names and not ("done" in names and outputs[names["done"]] > 0.5):
+                self._track_stall(t, outputs[names["progress"]])
             if self._plant_at_done is None and "done" in names and outputs[names["done"]] > 0.5:
                 self._plant_at_done = self._plant_last  # the approach is over: judge the fork tip here
                 self._done_at = t
@@ -139,6 +146,11 @@ class MetricsObserver(Observer):
                 self._steer_rate_sq += outputs[names["steer_rate"]] ** 2
                 self._steer_rate_n += 1
             self._plant_last = list(outputs)
+
+    def _track_stall(self, t: float, progress: float) -> None:
+        if self._stall_from is None or progress >= self._stall_from[1] + STALL_PROGRESS:
+            self._stall_from = (t, progress)
+        self._longest_stall = max(self._longest_stall, t - self._stall_from[0])
 
     def on_event(self, t_ns: int, level: str, source: str, message: str) -> None:
         if level == "error":
@@ -172,6 +184,7 @@ class MetricsObserver(Observer):
             names = self._index[self.tracker]
             if "progress" in names:
                 m["final_progress"] = self._tracker_last[names["progress"]]
+                m["longest_stall"] = self._longest_stall
             if "done" in names:
                 m["path_done"] = self._tracker_last[names["done"]] > 0.5
                 m["time_to_goal"] = self._done_at if self._done_at is not None else math.inf

@@ -262,6 +262,21 @@ def test_a_failed_run_does_not_pass_even_if_its_criteria_do(forklift):
     assert cp.judge(run, None)[0] is False
 
 
+
+def test_a_stalled_tracking_run_fails_though_its_own_criteria_pass(forklift):
+    """Every tracking run (its metrics have longest_stall) carries the default progress criterion."""
+    run = cp.Run(points("[[scenarios]]\nname = 'a'\ncriteria = ['x < 1']")[0], forklift, "h")
+    moving = {"x": 0.5, "final_progress": 0.4, "longest_stall": 0.1}
+    assert cp.judge(run, {"status": "ok", "metrics": moving})[0] is True
+    passed, verdicts = cp.judge(run, {"status": "ok", "metrics": {**moving, "longest_stall": 7.5}})
+    assert passed is False and "longest_stall <= 2.0: longest_stall = 7.5" in verdicts[-1].reason
+    assert [row["criterion"] for row in _rows([run], {run.id: {"status": "ok", "metrics": moving}})[0]["criteria"]] \
+        == ["x < 1", cp.spec.STALL_CRITERION]
+    # a campaign's own stall criterion replaces the default
+    own = cp.Run(points("[[scenarios]]\nname = 'a'\ncriteria = ['longest_stall < 10']")[0], forklift, "h")
+    assert cp.judge(own, {"status": "ok", "metrics": {**moving, "longest_stall": 7.5}})[0] is True
+
+
 # --- resolution ------------------------------------------------------------------------------------
 
 def test_settings_become_inputs_or_parameters_by_the_fmus_causality(forklift):

@@ -65,3 +65,18 @@ def test_current_loop_error_is_sampled_on_an_odd_step_so_a_nyquist_limit_cycle_s
     assert m["current_error_rms_steer_current"] == pytest.approx(2.0)
     assert m["current_error_max_steer_current"] == pytest.approx(2.0)
     assert m["time_to_goal"] == pytest.approx(0.02) and m["path_done"] is True
+
+
+def test_longest_stall_is_the_time_without_progress_before_done():
+    observer = MetricsObserver()
+    info = RunInfo("test", (TRACKER, PID), 10_000_000, 10**9)
+    observer.subscriptions(info)
+    observer.start(info)
+    # 20 ms steps: moving 0.01 per step for 1 s, stalled at 0.5 for 3 s, moving again, then done and standing
+    progress = [0.01 * k for k in range(51)] + [0.5] * 150 + [0.5 + 0.01 * k for k in range(1, 11)]
+    for k, p in enumerate(progress):
+        observer.on_step(0, (k + 1) * 20_000_000, [0.0], [0.0, 0.0, 0.0, p, 0.0])
+    for k in range(200):  # done: standing at the goal is no stall
+        observer.on_step(0, (len(progress) + k + 1) * 20_000_000, [0.0], [0.0, 0.0, 0.0, 0.6, 1.0])
+    observer.finish("ok")
+    assert observer.metrics["longest_stall"] == pytest.approx(150 * 0.02)
