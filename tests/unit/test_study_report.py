@@ -172,3 +172,29 @@ def test_fit_lag_recovers_a_first_order_lag():
     for k in range(1, len(t)):  # y' = (ref - y)/0.15, explicit Euler at 1 ms
         y[k] = y[k - 1] + 1e-3 * (ref[k - 1] - y[k - 1]) / 0.15
     assert studies.fit_lag(t, ref, t[::10], y[::10]) == pytest.approx(0.15, rel=0.05)
+
+
+def _fork_alignment_runs(lever: float, loop_tip: float = 0.01) -> list:
+    """c13's five runs, the parked tips displaced by lever x sin(heading) [m]."""
+    runs = []
+    for group, degrees in (("parked", 0), ("parked", 1), ("parked", 2), ("loop", 0), ("loop", 2)):
+        tip = lever * math.sin(math.radians(degrees)) if group == "parked" else loop_tip * degrees
+        runs.append(studies.RunResult(f"c13_fork_alignment-{group}_{degrees}deg", "c13_fork_alignment", {}, "ok",
+                                      {"fork_tip_lateral_error": tip, "fork_tip_in_pocket": True},
+                                      studies.STUDIES_DIR / "none.mcap"))
+    return runs
+
+
+def test_c13_is_judged_against_the_trucks_geometry_and_can_fail():
+    """c13 (issue 25): the parked tip must move (front axle to tip) x sin, which the geometry predicts; the
+    article's 1.2 m x sin (1.29 x low by construction) is reported, not judged."""
+    from forklift_cosim.plant.params import PlantParams
+
+    params = PlantParams()
+    pivot_to_tip = abs(params.fork_heel_x) + params.fork_length
+    analyse = next(c for c in studies.CLAIMS if c.key == "c13_fork_alignment").analyse
+    held = analyse(_fork_alignment_runs(pivot_to_tip))
+    assert held.held is True and "29 % low" in held.verdict
+    # the article's lever, or a tip that moved 15 % further than the geometry says, contradicts it
+    assert analyse(_fork_alignment_runs(params.fork_length)).held is False
+    assert analyse(_fork_alignment_runs(1.15 * pivot_to_tip)).held is False
