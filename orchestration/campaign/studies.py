@@ -862,12 +862,13 @@ def _command_difference(a: RunResult, b: RunResult) -> float:
 def analyse_lqr_is_mpc(runs):
     if failed := _failed(runs):
         return failed
-    need = ("lqr_1.0", "mpc_1.0", "mpcrate_1.0", "lqr_1.5", "mpc_1.5")
+    need = ("lqr_1.2", "mpc_1.2", "mpcrate_1.2", "lqr_2.0", "mpc_2.0")
     by, missing = _cases(runs, need)
     if missing:
         return missing
-    pairs = (("unconstrained, 2 cm, 1 m/s", "lqr_1.0", "mpc_1.0"), ("steer rate 0.05 rad/s (control)", "lqr_1.0", "mpcrate_1.0"),
-             ("unconstrained, 3 cm, 1.5 m/s", "lqr_1.5", "mpc_1.5"))
+    pairs = (("unconstrained, 2 cm, 1.2 m/s", "lqr_1.2", "mpc_1.2"),
+             ("steer rate 0.05 rad/s (control)", "lqr_1.2", "mpcrate_1.2"),
+             ("unconstrained, 3 cm, 2.0 m/s", "lqr_2.0", "mpc_2.0"))
     rows: list[Row] = []
     for name, a, b in pairs:
         rows.append([name, _command_difference(by[a], by[b]) * 100.0, _m(by[a], "max_lateral_error", 1000.0),
@@ -877,7 +878,7 @@ def analyse_lqr_is_mpc(runs):
     survives = perturbed[1] < 10.0
     verdict = (f"{_verdict(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
                f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
-               f"{control[1]:.1f} %; at 1.5 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
+               f"{control[1]:.1f} %; at 2.0 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
                f"{'survives' if survives else 'does NOT survive'}).")
 
     def plot(ax):
