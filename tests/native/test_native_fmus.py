@@ -225,4 +225,7 @@ def test_a_bad_parameter_is_refused_with_the_python_twins_words(model, fmu_dir, 
     python = initialization_messages(python_twins / f"{model}.fmu", BAD_PARAMETERS[model])
     # fmi2Error: this instance cannot go on (the Python twin's pythonfmu says fmi2Fatal, for all instances)
     assert native[0] == 3 and python[0] in (3, 4)
-    assert [m for m in native[1] if "invalid" in m] == [m for m in python[1] if "invalid" in m] != []
+    # our FMUs' own line; pythonfmu's fatal report repeats the reason on Python 3.13 (the loader keeps the
+    # exception for it), so it is left out of the comparison
+    ours = [m for m in python[1] if "invalid" in m and not m.startswith("Fatal py exception")]
+    assert [m for m in native[1] if "invalid" in m] == ours != []
