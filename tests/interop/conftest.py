@@ -1,12 +1,23 @@
-"""Fixtures of the interop tests: SSP archives built at test time from the session's FMUs."""
+"""Fixtures of the interop tests: the C host and SSP archives, built at test time."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
 
-from interop_support import DATA, zip_ssp
+from interop_support import DATA, compile_host, libpython, zip_ssp
+
+
+@pytest.fixture(scope="session")
+def host(tmp_path_factory) -> Path:
+    """tests/interop/c/fmu_host.c compiled once for the session (test_c_host, test_loader_failures)."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    if libpython() is None:
+        pytest.skip("this Python has no shared libpython to preload (built without --enable-shared)")
+    return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.fixture(scope="session")

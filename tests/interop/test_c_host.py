@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from interop_support import BARE_ENVIRONMENT, STEPS, Case, compile_host, libpython
+from interop_support import BARE_ENVIRONMENT, STEPS, Case, libpython
 
 from forklift_cosim.fmus.builder import available_specs
 
@@ -31,15 +31,6 @@ STIMULI = {
     # time_limit 0: no wall-clock cap on OSQP, whose trips on a loaded host would make the two runs differ.
     "PathMPC": {"x": 0.1, "y": 0.2, "yaw": 0.05, "v": 0.5, "time_limit": 0.0},
 }
-
-
-@pytest.fixture(scope="module")
-def host(tmp_path_factory) -> Path:
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed")
-    if libpython() is None:
-        pytest.skip("this Python has no shared libpython to preload (built without --enable-shared)")
-    return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.mark.parametrize("model", MODELS)

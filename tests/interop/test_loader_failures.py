@@ -18,20 +18,11 @@ import sysconfig
 from pathlib import Path
 
 import pytest
-from interop_support import BARE_ENVIRONMENT, Case, compile_host, libpython, python_of
+from interop_support import BARE_ENVIRONMENT, Case, libpython, python_of
 
 RECORD = "forklift_cosim_runtime.txt"
 BUILT = f"{sys.version_info.major}.{sys.version_info.minor}"
 ELSEWHERE = "/nonexistent/build-machine"
-
-
-@pytest.fixture(scope="module")
-def host(tmp_path_factory) -> Path:
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed")
-    if libpython() is None:
-        pytest.skip("this Python has no shared libpython")
-    return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
 def needs_python(minor: int) -> dict[str, str]:
