@@ -20,6 +20,11 @@ export UV_PYTHON_DOWNLOADS := never
 # uv trusts the machine's certificate store, as pip, git and curl do (a site's or a proxy's CA included);
 # its own bundled roots fail behind such a proxy (measured: 'invalid peer certificate: UnknownIssuer').
 export UV_SYSTEM_CERTS := 1
+# Bytecode is written (an environment's PYTHONDONTWRITEBYTECODE is lifted here): uv installs the venv
+# without .pyc files, and the suite starts dozens of Python processes (xdist workers, campaign
+# workers and launchers, CLI runs, C hosts), each of which would otherwise compile numpy's, scipy's,
+# matplotlib's and the package's sources again (3 of the slowest test modules: 57 -> 39 s of CPU, measured).
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test test-all test-python fmus fmus-python bench lock lock-check sync clean
 
@@ -54,25 +59,17 @@ fmus-python: sync
 demo: fmus
 	$(VENV)/bin/forklift-cosim demo --fmu-dir $(FMU_DIR)
 
-# The sources byte-compiled once (compileall skips what is current): the suite starts dozens of Python
-# processes (campaign workers and launchers, CLI runs, C hosts), and with bytecode writing off
-# (PYTHONDONTWRITEBYTECODE) each would compile the package again (~0.1 s of CPU each, measured).
-PY_SOURCES := forklift_cosim orchestration controllers plant fmus tests tools
-
 # mypy on the package under its import names (tools/typecheck.py), then pytest on 2 xdist workers
 # (-n auto in addopts).
 test: fmus
 	$(PY) tools/typecheck.py
-	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest
 
 test-all: fmus
-	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(FMU_DIR) $(PY) -m pytest -m "slow or not slow"
 
 # The suite on the Python FMUs (tests/native skips: it needs the native build).
 test-python: fmus-python
-	$(PY) -m compileall -q $(PY_SOURCES) || true  # a syntax error is pytest's to report
 	FORKLIFT_COSIM_FMU_DIR=$(CURDIR)/$(PYTHON_FMU_DIR) $(PY) -m pytest
 
 bench: fmus
