@@ -11,58 +11,9 @@ in PlantParams are measured from the front axle, positive towards the rear; a po
 angle turns the rear wheel to the left; slope > 0 means the floor rises towards the truck's
 front (uphill when driving forward).
 
-Motion (article §7, §10, §11)
------------------------------
-Counterbalance: the front axle drives, the rear wheel steers, yaw_rate = -v tan(delta)/L.
-Steer-drive (reach / pallet truck): the rear wheel drives and steers at wheel speed v_s,
-v = v_s cos(delta), yaw_rate = -v_s sin(delta)/L, delta up to 90 degrees.
-
-``kinematic``: the wheels do not slide. The speed state is the driven wheel's rolling speed and
-its equation comes from the kinetic energy of the whole constrained truck (translation of the
-CoG, yaw about it, rotor): M(delta) s' = F - 1/2 dM/ddelta delta' s, where F is the drive force
-minus the losses and the grade's share. M(delta) grows with the yaw the steer angle ties to the
-speed; this is the exact limit of the dynamic model for infinitely stiff tyres.
-
-``dynamic``: single-track model, states u (front axle, longitudinal), w (front axle, lateral)
-and r (yaw rate), Newton-Euler about the combined CoG. Tyre lateral forces follow a brush model
-of x = -C * v_lat / |v_lon| (C tan alpha): F = x (1 - q + q^2/3), q = |x| / (3 mu N), and mu N
-once q >= 1. C = cornering_coefficient * N: each axle's stiffness is proportional to its load N,
-the static load of truck + payload plus the longitudinal transfer m (a_x + g sin slope) h / L
-(a_x = the forward acceleration over the previous internal step, h = the CoG height at the
-current fork height), so a loaded truck's light steer wheel slides first (§11.1) and braking
-unloads it further. External lateral forces at the CoG: the lateral_force disturbance and the
-cross slope's -m g sin(cross_slope); the kinematic model's no-slip truck ignores both in its
-motion (they still count in its tip margin).
-The slip is singular at standstill, so |v_lon| is floored at 0.3 m/s: below it a tyre acts as a
-stiff lateral damper (time constant ~5 ms) that pulls the motion onto the kinematic no-slip
-constraint, a smooth blend into the kinematic model. Simplification: with steer_drive the drive
-rotor's inertia is lumped into the longitudinal mass.
-
-Drive train, steer actuator, battery
-------------------------------------
-Both motors are DC / q-axis stand-ins: L di/dt = V - R i - k w_m, torque k i, through a gear.
-Rolling resistance and steer Coulomb friction use a smooth sign tanh(speed / 0.01), so a stopped
-truck neither chatters nor is pushed backwards. Steer Coulomb (scrub) torque =
-steer_coulomb_per_newton * steer-wheel load / (1 + |u| / steer_scrub_speed), times the input
-steer_friction_scale (also on the viscous part). The steer
-angle has hard stops at +-steer_angle_max (angle clamped, rate into the stop zeroed).
-
-Battery: v_bat = OCV - R_int * P / v_bat, P = V_d i_d + V_s i_s + auxiliary_power + pump
-power (pump flow * load pressure / 0.7 while lifting: a load-sensing pump works against the load
-pressure). This quadratic is solved exactly after every internal step. A motor command beyond
-the previous step's battery voltage is clamped to the terminal voltage the battery has while
-feeding that motor directly, solved from the same quadratic with the step's start currents
-(the applied voltages are then held over the internal step). Clamping to the previous step's
-voltage itself would close a one-step loop that oscillates at the Nyquist rate under heavy load.
-
-Fork (§15)
-----------
-Spool s' = (cmd - s)/tau, integrated exactly; opening e = sign(s) max(|s| - dz, 0)/(1 - dz).
-Lifting: e * lift_speed_max * sqrt((P_s - P)/(P_s - P_empty)); lowering: e * lower_speed_max *
-sqrt(P/P_empty), at most lower_speed_limit; always minus the leakage droop cylinder_leakage * P.
-The fork has no inertia, so its height is the integral of that velocity (Simpson's rule over the
-exact spool trajectory). Height limits stop it;
-fork_stuck > 0.5 freezes it.
+Motion (article §7, §10, §11): chassis.py, the kinematic and the dynamic (single-track) model.
+Drive train, steer actuator, battery and fork (§15): actuators.py; the operating point (payload,
+slope, friction): operating_point.py.
 
 Tip margin (§11.1)
 ------------------
@@ -105,9 +56,15 @@ from __future__ import annotations
 
 import math
 import random
-from typing import Sequence
+from typing import Any, Sequence
 
+from forklift_cosim.plant.actuators import (ForkConstants, battery_terminal_voltage, clamp_to_bus, fork_rate,
+                                            fork_substep, rl_decay)
+from forklift_cosim.plant.chassis import SMOOTH_SIGN_SPEED, build_chassis
+from forklift_cosim.plant.operating_point import OperatingPoint
 from forklift_cosim.plant.params import GRAVITY, PARAMETER_NAMES, ParameterError, PlantParams
+
+__all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "ForkliftPlantModel", "battery_terminal_voltage"]
 
 INPUT_NAMES = ("drive_voltage", "steer_voltage", "valve_cmd", "payload_mass", "slope",
                "fork_stuck", "steer_friction_scale", "cross_slope", "lateral_force")
@@ -118,119 +75,11 @@ OUTPUT_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "steer_angle", "steer_rate", "
                 "steer_wheel_load", "cg_height", "lateral_velocity", "front_slip_angle",
                 "rear_slip_angle", "battery_current", "payload_measured")
 
-SMOOTH_SIGN_SPEED = 0.01  # m/s (rolling) and rad/s (steer): width of the tanh smooth sign
-SLIP_SPEED_FLOOR = 0.3  # m/s: below it the dynamic model's tyres become lateral dampers
-PUMP_EFFICIENCY = 0.7  # hydraulic pump + motor, while lifting
 RESISTANCE_REFERENCE_TEMPERATURE = 20.0  # degC at which drive_resistance is given
 _TIME_SCALE = 2.0**100  # time is an integer count of 2**-100 s: every float h >= 2**-47 s is exact
 
 # Indices into the state tuple.
 _X, _Y, _YAW, _SPEED, _LATERAL, _YAW_RATE, _DRIVE_I, _DELTA, _DELTA_RATE, _STEER_I = range(10)
-
-
-def battery_terminal_voltage(open_circuit_voltage: float, internal_resistance: float, power: float) -> float:
-    """Terminal voltage [V] at which the battery delivers power [W]: v = OCV - R_int P / v.
-
-    Past its maximum power OCV^2 / (4 R_int) the battery collapses to the maximum-power point OCV/2.
-    """
-    discriminant = open_circuit_voltage**2 - 4.0 * internal_resistance * power
-    return 0.5 * (open_circuit_voltage + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * open_circuit_voltage
-
-
-def _clamp_to_bus(drive_v: float, steer_v: float, i_d: float, i_s: float, other_power: float, ocv: float,
-                  four_r_internal: float, bus: float) -> tuple[float, float]:
-    """The applied motor voltages when a command exceeds the bus (the guess bus): a clamped
-    inverter connects its motor to the battery, so its voltage v is the terminal voltage that
-    delivers the power at the step's start currents, v = OCV - R_int (v sum(sign i) + rest) / v,
-    solved exactly. (Clamping to the previous step's voltage instead makes a one-step loop that
-    oscillates at the Nyquist rate under a heavy load.)"""
-    r_internal = 0.25 * four_r_internal
-    clamped_current, rest = 0.0, other_power
-    if drive_v > bus or drive_v < -bus:
-        clamped_current += i_d if drive_v > 0.0 else -i_d
-    else:
-        rest += drive_v * i_d
-    if steer_v > bus or steer_v < -bus:
-        clamped_current += i_s if steer_v > 0.0 else -i_s
-    else:
-        rest += steer_v * i_s
-    source = ocv - r_internal * clamped_current
-    discriminant = source * source - four_r_internal * rest
-    v = 0.5 * (source + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * source
-    if drive_v > v or drive_v < -v:
-        drive_v = v if drive_v > 0.0 else -v
-    if steer_v > v or steer_v < -v:
-        steer_v = v if steer_v > 0.0 else -v
-    return drive_v, steer_v
-
-
-def _rl_decay(r_over_l: float, dt: float) -> tuple[float, ...]:
-    """Exact solution of i' = -a i + s over dt and dt/2 (a = R/L, s held): i(t) = E i0 + G s with
-    E = exp(-a t), G = (1 - E)/a; returns (E(dt), G(dt), E(dt/2), G(dt/2))."""
-    out = []
-    for t in (dt, 0.5 * dt):
-        x = r_over_l * t
-        decay = math.exp(-x)
-        out += [decay, -math.expm1(-x) / r_over_l if x else t]
-    return tuple(out)
-
-
-def _fork_rate(spool: float, dead_zone: float, lift_gain: float, lower_gain: float, lower_limit: float,
-               droop: float) -> float:
-    """Fork velocity [m/s] at a spool position, the leakage droop included."""
-    if spool > dead_zone:
-        return (spool - dead_zone) * lift_gain - droop
-    if spool < -dead_zone:
-        lowering = (spool + dead_zone) * lower_gain
-        return (lowering if lowering > -lower_limit else -lower_limit) - droop
-    return -droop
-
-
-class _OperatingPoint:
-    """Quantities that depend on the slowly varying inputs payload, slope and friction scale."""
-
-    def __init__(self, p: PlantParams, payload: float, slope: float, friction_scale: float):
-        self.payload = payload
-        self.slope = slope
-        self.friction_scale = friction_scale
-        mass = p.mass_total(payload)
-        self.mass = mass
-        self.cg_x = p.cg_x(payload)  # behind the front axle
-        self.yaw_inertia = p.yaw_inertia(payload)  # about the combined CoG
-        weight = mass * GRAVITY * math.cos(slope)
-        self.weight = weight
-        self.grade_force = mass * GRAVITY * math.sin(slope)  # along -body x
-        self.rolling_force = p.rolling_resistance * weight
-        self.steer_viscous = friction_scale * p.steer_viscous_friction
-        # Steer-wheel load = static_rear + transfer_per_height_accel * h * (accel + g sin slope),
-        # floored at 0 and at most the weight (PlantParams.axle_loads, per step).
-        self.static_rear = weight * self.cg_x / p.wheelbase
-        self.transfer_per_height = mass / p.wheelbase
-        self.grade_accel = GRAVITY * math.sin(slope)
-        self.scrub_per_newton = friction_scale * p.steer_coulomb_per_newton
-        # Fork hydraulics: opening-to-velocity gains with the 1/(1 - dz) of the opening folded in.
-        pressure = p.load_pressure(payload)
-        empty_pressure = p.load_pressure(0.0)
-        per_opening = 1.0 / (1.0 - p.valve_dead_zone)
-        headroom = max(p.supply_pressure - pressure, 0.0) / (p.supply_pressure - empty_pressure)
-        self.load_pressure = pressure
-        self.lift_gain = per_opening * p.lift_speed_max * math.sqrt(headroom)
-        self.lower_gain = per_opening * p.lower_speed_max * math.sqrt(pressure / empty_pressure)
-        self.droop = p.cylinder_leakage * pressure
-        self.pump_power_per_speed = pressure * p.cylinder_area / PUMP_EFFICIENCY  # W per m/s lifted
-        # CoG height h = (h_moment + lifted_mass * fork_height) / mass, with the carriage at
-        # fork_height_min inside cg_empty_z ("forks lowered").
-        self.height_moment = (p.mass_empty * p.cg_empty_z - p.carriage_mass * p.fork_height_min
-                              + payload * p.payload_cg_z)
-        self.lifted_mass = p.carriage_mass + payload
-        # Stability triangle: the edges from a front wheel's contact point (0, +-track/2) to the
-        # steer wheel's (L, 0), and the front axle. The diagonal edges are yawed by
-        # atan(track/2 / L) (17 deg) from the truck's axis; d is the CoG's distance to them.
-        half_track = 0.5 * p.track_front
-        edge = math.hypot(p.wheelbase, half_track)
-        self.tip_distance = half_track * (p.wheelbase - self.cg_x) / edge
-        self.tip_lateral_share = p.wheelbase / edge  # cos 17 deg: a lateral force's share normal to the edge
-        self.tip_longitudinal_share = half_track / edge  # sin 17 deg: a longitudinal force's share
 
 
 class ForkliftPlantModel:
@@ -281,11 +130,11 @@ class ForkliftPlantModel:
             params.steer_motor_constant * params.steer_gear_ratio / steer_inertia,
             1.0 / steer_inertia)
         self._chassis_op = [0.0] * 11  # operating-point numbers the chassis closure reads
-        self._chassis = self._build_chassis()
+        self._chassis = build_chassis(params, self._chassis_op)
         self.reset()
 
     @classmethod
-    def from_overrides(cls, **overrides) -> ForkliftPlantModel:
+    def from_overrides(cls, **overrides: Any) -> ForkliftPlantModel:
         """A model of PlantParams() with the given fields replaced, e.g. from_overrides(model="dynamic")."""
         for name, value in overrides.items():
             if name not in PARAMETER_NAMES:
@@ -387,47 +236,38 @@ class ForkliftPlantModel:
             self._update_args()
         if not h:
             return
+        self._integrate(drive_v, steer_v, valve, jammed)
+        self._ticks += self._plan_ticks
+        if self._measured:
+            self._measure(h)
 
-        hot = self._hot
-        if hot is None:
-            hot = self._build_hot()
-        (delta_max, fork_min, fork_max, thermal, auxiliary_power, ocv, four_r_internal, inv_drive_l,
-         inv_steer_l, drive_emf, steer_emf, steer_torque, inv_steer_inertia, chassis, pump_power_per_speed,
-         droop, dead_zone, lift_gain, lower_gain, lower_limit, kinematic_steer_drive, weight, static_rear, transfer, grade_accel, height_moment,
-         lifted_mass, op_mass, coefficient_front, coefficient_rear, scrub_per_newton, inv_scrub_speed,
-         steer_viscous, inv_smooth) = hot
+    def _integrate(self, drive_v: float, steer_v: float, valve: float, jammed: bool) -> None:
+        """step()'s internal steps by the exponential midpoint rule: explicit midpoint (RK2) on the mechanics,
+        each motor's R-L circuit solved exactly with its voltage held and its back-EMF at the midpoint."""
+        hot = self._hot if self._hot is not None else self._build_hot()
+        (delta_max, thermal, auxiliary_power, ocv, four_r_internal, inv_drive_l, inv_steer_l, drive_emf,
+         steer_emf, steer_torque, inv_steer_inertia, chassis, pump_power_per_speed, fork_constants,
+         kinematic_steer_drive, loads, scrub_per_newton, inv_scrub_speed, steer_viscous, inv_smooth) = hot
+        weight, static_rear, transfer, grade_accel, height_moment, lifted_mass, op_mass, front_k, rear_k = loads
         (n, dt, inv_dt, half, sixth, spool_decay, spool_decay_half, steer_e, steer_g, steer_e_half, steer_g_half,
          drive_e, drive_g, drive_e_half, drive_g_half) = self._step_plan
         x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s = self._state
         spool, fork, bus, temperature = self._spool, self._fork_height, self._battery_voltage, self._temperature
-        args: tuple[float, float, float, float] = self._args  # type: ignore[assignment]  # _update_args() ran above
+        args: tuple[float, float, float, float] = self._args  # type: ignore[assignment]  # step() ran _update_args()
         c_front, c_rear, f_external, scrub = args
-        tanh = math.tanh
-        u_previous = self._u
-        accel = self._accel
-        pump_power = self._pump_power
-        cg_height = self._cg_height
-        rear = self._steer_wheel_load
-        first = self._end_rates  # the chassis derivative outputs() evaluated at this very state, if any
-        self._end_rates = None
+        u_previous, accel, pump_power, tanh = self._u, self._accel, self._pump_power, math.tanh
+        cg_height, rear = self._cg_height, self._steer_wheel_load
+        first, self._end_rates = self._end_rates, None  # the chassis derivative outputs() made at this state, if any
         fork_rate_start = self._fork_rate_now
-        if fork_rate_start is None and not jammed:
-            fork_rate_start = _fork_rate(spool, dead_zone, lift_gain, lower_gain, lower_limit, droop)
+        if fork_rate_start is None:  # after a change of the operating point (unused while jammed)
+            fork_rate_start = 0.0 if jammed else fork_rate(spool, *fork_constants[2:])
         for _ in range(n):
-            # Exponential midpoint rule. Mechanics: explicit midpoint (RK2) on the chassis and steer
-            # accelerations. Electrics: each motor's R-L circuit solved exactly over the step with
-            # its applied voltage held and its back-EMF at the midpoint (at the start for the
-            # half-step predictor). Second order overall; the electrics are exact for a held EMF.
-            # The inverters cannot exceed the bus: a clamped one connects its motor to the battery.
-            vd, vs = drive_v, steer_v
+            vd, vs = drive_v, steer_v  # the inverters cannot exceed the bus: a clamped one connects its motor to it
             if vd > bus or vd < -bus or vs > bus or vs < -bus:
-                vd, vs = _clamp_to_bus(vd, vs, i_d, i_s, auxiliary_power + pump_power, ocv,
-                                       four_r_internal, bus)
-            drive_source, steer_source = vd * inv_drive_l, vs * inv_steer_l
+                vd, vs = clamp_to_bus(vd, vs, i_d, i_s, auxiliary_power + pump_power, ocv, four_r_internal, bus)
+            drive_source, steer_source, i_start = vd * inv_drive_l, vs * inv_steer_l, i_d
             if thermal:
-                drive_e, drive_g, drive_e_half, drive_g_half = _rl_decay(self._drive_r_over_l(temperature), dt)
-            i_start = i_d
-
+                drive_e, drive_g, drive_e_half, drive_g_half = rl_decay(self._drive_r_over_l(temperature), dt)
             if first is not None and first[1] is args:
                 d_speed, d_lateral, d_yaw_rate, u, r, wheel = first[0]
             else:
@@ -436,27 +276,19 @@ class ForkliftPlantModel:
             first = None
             d_rate = (steer_torque * i_s - (steer_viscous * rate + scrub * tanh(rate * inv_smooth))
                       * inv_steer_inertia)
-            # The half-step predictor.
             i_d_mid = drive_e_half * i_d + drive_g_half * (drive_source - drive_emf * wheel)
-            i_s_mid = steer_e_half * i_s + steer_g_half * (steer_source - steer_emf * rate)
-            yaw_mid = yaw + half * r
-            lateral_mid = lateral + half * d_lateral
-            rate_mid = rate + half * d_rate
+            i_s_mid = steer_e_half * i_s + steer_g_half * (steer_source - steer_emf * rate)  # the half-step predictor
+            yaw_mid, lateral_mid, rate_mid = yaw + half * r, lateral + half * d_lateral, rate + half * d_rate
             d_speed, d_lateral, d_yaw_rate, u, r, wheel = chassis(
                 speed + half * d_speed, lateral_mid, yaw_rate + half * d_yaw_rate, i_d_mid,
                 delta + half * rate, rate_mid, c_front, c_rear, f_external)
             d_rate = (steer_torque * i_s_mid - (steer_viscous * rate_mid + scrub * tanh(rate_mid * inv_smooth))
                       * inv_steer_inertia)
             cy, sy = math.cos(yaw_mid), math.sin(yaw_mid)
-            x += dt * (u * cy - lateral_mid * sy)
-            y += dt * (u * sy + lateral_mid * cy)
-            yaw += dt * r
-            speed += dt * d_speed
-            lateral += dt * d_lateral
-            yaw_rate += dt * d_yaw_rate
+            x, y = x + dt * (u * cy - lateral_mid * sy), y + dt * (u * sy + lateral_mid * cy)
+            yaw, speed, lateral, yaw_rate = yaw + dt * r, speed + dt * d_speed, lateral + dt * d_lateral, yaw_rate + dt * d_yaw_rate
             i_d = drive_e * i_d + drive_g * (drive_source - drive_emf * wheel)
-            delta += dt * rate_mid
-            rate += dt * d_rate
+            delta, rate = delta + dt * rate_mid, rate + dt * d_rate
             i_s = steer_e * i_s + steer_g * (steer_source - steer_emf * rate_mid)
             if delta > delta_max:  # mechanical steer stops
                 delta = delta_max
@@ -466,56 +298,37 @@ class ForkliftPlantModel:
                 delta = -delta_max
                 if rate < 0.0:
                     rate = 0.0
-
-            # Fork: Simpson's rule over the exact spool trajectory.
-            spool_end = valve + (spool - valve) * spool_decay
-            lift_speed = 0.0
-            if not jammed:
-                fork_rate_end = _fork_rate(spool_end, dead_zone, lift_gain, lower_gain, lower_limit, droop)
-                fork += sixth * (fork_rate_start + fork_rate_end + 4.0 * _fork_rate(  # type: ignore[operator]  # set when not jammed
-                    valve + (spool - valve) * spool_decay_half, dead_zone, lift_gain, lower_gain, lower_limit,
-                    droop))
-                if fork >= fork_max:
-                    fork = fork_max
-                else:
-                    if fork_rate_end + droop > 0.0:  # the valve lifts: the pump delivers
-                        lift_speed = fork_rate_end + droop
-                    if fork < fork_min:
-                        fork = fork_min
-                fork_rate_start = fork_rate_end
-            spool = spool_end
-
+            if jammed:
+                spool, lift_speed = valve + (spool - valve) * spool_decay, 0.0
+            else:
+                spool, fork, fork_rate_start, lift_speed = fork_substep(
+                    valve, spool, fork, fork_rate_start, spool_decay, spool_decay_half, sixth, fork_constants)
             pump_power = lift_speed * pump_power_per_speed
-            # battery_terminal_voltage(), inlined for speed.
             discriminant = ocv * ocv - four_r_internal * (vd * i_d + vs * i_s + auxiliary_power + pump_power)
-            bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv
-            # Forward acceleration over the internal step: the load transfer of the next one.
-            u_end = speed * math.cos(delta) if kinematic_steer_drive else speed
-            accel = (u_end - u_previous) * inv_dt
-            u_previous = u_end
+            bus = 0.5 * (ocv + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * ocv  # battery_terminal_voltage()
+            u_end = speed * math.cos(delta) if kinematic_steer_drive else speed  # its acceleration loads the next step
+            accel, u_previous = (u_end - u_previous) * inv_dt, u_end
             cg_height = (height_moment + lifted_mass * fork) / op_mass
             rear = static_rear + transfer * cg_height * (accel + grade_accel)
             rear = 0.0 if rear < 0.0 else (weight if rear > weight else rear)
-            c_front, c_rear = coefficient_front * (weight - rear), coefficient_rear * rear
+            c_front, c_rear = front_k * (weight - rear), rear_k * rear
             scrub = scrub_per_newton * rear / (1.0 + (u_end if u_end > 0.0 else -u_end) * inv_scrub_speed)
-            if thermal:  # copper loss by the trapezoidal rule; the thermal time constant is ~800 s
-                p = self.params
-                loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_d * i_d)
-                temperature += dt * (loss - (temperature - p.ambient_temperature)
-                                     / p.winding_thermal_resistance) / p.winding_thermal_capacity
-
+            if thermal:
+                temperature = self._heated(temperature, i_start, i_d, dt)
         self._state = (x, y, yaw, speed, lateral, yaw_rate, i_d, delta, rate, i_s)
         self._u, self._accel, self._cg_height, self._steer_wheel_load = u_previous, accel, cg_height, rear
         self._args = (c_front, c_rear, f_external, scrub)
-        self._spool, self._fork_height, self._battery_voltage = spool, fork, bus
-        self._temperature = temperature
-        self._applied_voltages = (vd, vs)
-        self._pump_power = pump_power
+        self._spool, self._fork_height, self._battery_voltage, self._temperature = spool, fork, bus, temperature
+        self._applied_voltages, self._pump_power = (vd, vs), pump_power
         self._fork_rate_now = None if jammed else fork_rate_start
-        self._ticks += self._plan_ticks
-        # Forward acceleration over the step: the load transfer of the next step (held over it).
-        if self._measured:
-            self._measure(h)
+
+    def _heated(self, temperature: float, i_start: float, i_end: float, dt: float) -> float:
+        """The drive winding's temperature after an internal step: copper loss by the trapezoidal rule
+        (the thermal time constant is ~800 s)."""
+        p = self.params
+        loss = 0.5 * self._drive_resistance(temperature) * (i_start * i_start + i_end * i_end)
+        return temperature + dt * (loss - (temperature - p.ambient_temperature)
+                                   / p.winding_thermal_resistance) / p.winding_thermal_capacity
 
     def _plan(self, h: float) -> None:
         """Internal step count, step size and decays for a communication step h, kept per h: a
@@ -540,23 +353,23 @@ class ForkliftPlantModel:
         tau = self.params.valve_time_constant
         step_plan = (substeps, dt, 1.0 / dt if dt else math.inf, 0.5 * dt, dt / 6.0, math.exp(-dt / tau),
                      math.exp(-0.5 * dt / tau),
-                     *_rl_decay(self.params.steer_resistance / self.params.steer_inductance, dt),
-                     *_rl_decay(self._nominal_drive_r_over_l, dt))
+                     *rl_decay(self.params.steer_resistance / self.params.steer_inductance, dt),
+                     *rl_decay(self._nominal_drive_r_over_l, dt))
         return int(h * _TIME_SCALE), step_plan
 
     def _build_hot(self) -> tuple:
-        """Every constant step() reads, for this parameter set, operating point and
-        cross slope, as one tuple (one unpack per step instead of ~50 attribute reads)."""
+        """Every constant _integrate() reads, for this parameter set, operating point and cross slope,
+        as one tuple (one unpack per step instead of ~50 attribute reads): its layout is _integrate's."""
         p, op = self.params, self._op
         tilt = math.cos(self._inputs[7])
+        fork_constants = (p.fork_height_min, p.fork_height_max, *self._fork_constants)
+        loads = (op.weight * tilt, op.static_rear * tilt, op.transfer_per_height, op.grade_accel, op.height_moment,
+                 op.lifted_mass, op.mass, p.cornering_coefficient_front, p.cornering_coefficient_rear)
         self._hot = (
-            p.steer_angle_max, p.fork_height_min, p.fork_height_max, p.thermal_model, p.auxiliary_power,
-            p.battery_open_circuit_voltage, 4.0 * p.battery_internal_resistance, self._inv_drive_inductance,
-            1.0 / p.steer_inductance, *self._electrical, self._chassis, op.pump_power_per_speed, op.droop,
-            *self._fork_constants[:4], self._kinematic_steer_drive, op.weight * tilt, op.static_rear * tilt, op.transfer_per_height,
-            op.grade_accel, op.height_moment, op.lifted_mass, op.mass, p.cornering_coefficient_front,
-            p.cornering_coefficient_rear, op.scrub_per_newton, self._inv_scrub_speed, op.steer_viscous,
-            1.0 / SMOOTH_SIGN_SPEED)
+            p.steer_angle_max, p.thermal_model, p.auxiliary_power, p.battery_open_circuit_voltage,
+            4.0 * p.battery_internal_resistance, self._inv_drive_inductance, 1.0 / p.steer_inductance,
+            *self._electrical, self._chassis, op.pump_power_per_speed, fork_constants, self._kinematic_steer_drive,
+            loads, op.scrub_per_newton, self._inv_scrub_speed, op.steer_viscous, 1.0 / SMOOTH_SIGN_SPEED)
         return self._hot
 
     def _check_finite(self, inputs: Sequence[float]) -> None:
@@ -581,7 +394,7 @@ class ForkliftPlantModel:
     # --- operating point and the derivative ---------------------------------------------------
     def _set_operating_point(self, payload: float, slope: float, friction_scale: float) -> None:
         p = self.params
-        op = self._op = _OperatingPoint(p, payload, slope, friction_scale)
+        op = self._op = OperatingPoint(p, payload, slope, friction_scale)
         gear_per_radius = p.drive_gear_ratio / p.wheel_radius
         rotor_mass = p.drive_rotor_inertia * gear_per_radius**2  # kg at the wheel
         mass = op.mass
@@ -619,98 +432,8 @@ class ForkliftPlantModel:
         self._output_constants = None
         return self._args
 
-    def _build_chassis(self):
-        """The chassis derivative as a closure over the parameter constants, built once per model.
-
-        chassis(speed, lateral, yaw_rate, i_d, delta, delta_rate, C_front, C_rear, F_external)
-        -> (speed', lateral', yaw_rate', u, yaw', wheel): the accelerations, the front axle's
-        forward speed, the yaw rate and the driven wheel's rolling speed (the drive back-EMF's).
-        The operating-point numbers are read from the list self._chassis_op, which
-        _set_operating_point() updates in place: a payload ramp rebuilds no closure.
-        """
-        p = self.params
-        dynamic, steer_drive = self._dynamic, self._steer_drive
-        wheelbase = p.wheelbase
-        inv_wheelbase = 1.0 / wheelbase
-        gear_per_radius = p.drive_gear_ratio / p.wheel_radius  # motor rad/s per m/s of the wheel
-        force_per_amp = p.drive_motor_constant * gear_per_radius
-        viscous_force = p.drive_viscous_friction * gear_per_radius**2  # N per m/s
-        inv_smooth = 1.0 / SMOOTH_SIGN_SPEED
-        # Brush-model limits 3 mu N = stiffness * 3 mu / coefficient (stiffness = coefficient * N).
-        limit_front = 3.0 * p.friction_coefficient / p.cornering_coefficient_front
-        limit_rear = 3.0 * p.friction_coefficient / p.cornering_coefficient_rear
-        third = 1.0 / 3.0
-        floor = SLIP_SPEED_FLOOR
-        cos, sin, tan, tanh = math.cos, math.sin, math.tan, math.tanh
-        k = self._chassis_op
-
-        def chassis(speed, lateral, yaw_rate, i_d, delta, delta_rate, stiffness_front, stiffness_rear,
-                    f_external):
-            (rolling_force, grade_force, mass, rotor_mass, drive_mass, inv_drive_mass, yaw_mass, cg_x,
-             rear_arm, inv_mass, inv_yaw_inertia) = k
-            if dynamic:
-                cd, sd = cos(delta), sin(delta)
-                u = speed
-                rear_lateral = lateral - wheelbase * yaw_rate
-                rear_lon = u * cd + rear_lateral * sd  # rear tyre frame
-                rear_lat = rear_lateral * cd - u * sd
-                wheel = rear_lon if steer_drive else u
-            else:
-                wheel = speed
-            f_drive = force_per_amp * i_d - viscous_force * wheel - rolling_force * tanh(wheel * inv_smooth)
-            if dynamic:
-                # Brush tyre: F = x (1 - q + q^2/3), x = C tan(alpha), q = |x| / (3 mu N); mu N past q = 1.
-                den = u if u > floor else (-u if u < -floor else floor)
-                f_front = -stiffness_front * lateral / den
-                lim = stiffness_front * limit_front
-                if f_front > lim:
-                    f_front = lim * third
-                elif f_front < -lim:
-                    f_front = -lim * third
-                elif f_front != 0.0:
-                    q = (f_front if f_front > 0.0 else -f_front) / lim
-                    f_front *= 1.0 - q + q * q * third
-                den = rear_lon if rear_lon > floor else (-rear_lon if rear_lon < -floor else floor)
-                f_rear = -stiffness_rear * rear_lat / den
-                lim = stiffness_rear * limit_rear
-                if f_rear > lim:
-                    f_rear = lim * third
-                elif f_rear < -lim:
-                    f_rear = -lim * third
-                elif f_rear != 0.0:
-                    q = (f_rear if f_rear > 0.0 else -f_rear) / lim
-                    f_rear *= 1.0 - q + q * q * third
-                if steer_drive:  # the drive force acts along the steered rear wheel
-                    f_x = f_drive * cd - f_rear * sd
-                    rear_f_y = f_rear * cd + f_drive * sd
-                else:
-                    f_x = f_drive - f_rear * sd
-                    rear_f_y = f_rear * cd
-                r = yaw_rate
-                d_yaw_rate = (cg_x * f_front - rear_arm * rear_f_y) * inv_yaw_inertia
-                return ((f_x - grade_force + mass * (lateral - cg_x * r) * r) * inv_drive_mass,
-                        (f_front + rear_f_y + f_external) * inv_mass - u * r + cg_x * d_yaw_rate,
-                        d_yaw_rate, u, r, wheel)
-            if steer_drive:
-                cd, sd = cos(delta), sin(delta)
-                u = speed * cd
-                r = -speed * sd * inv_wheelbase
-                m_eff = rotor_mass + mass * cd * cd + yaw_mass * sd * sd
-                half_dm = (yaw_mass - mass) * sd * cd
-                generalized = f_drive - grade_force * cd
-            else:
-                t = tan(delta)
-                u = speed
-                r = -speed * t * inv_wheelbase
-                m_eff = drive_mass + yaw_mass * t * t
-                half_dm = yaw_mass * t * (1.0 + t * t)
-                generalized = f_drive - grade_force
-            return (generalized - half_dm * delta_rate * speed) / m_eff, 0.0, 0.0, u, r, wheel
-
-        return chassis
-
     # --- outputs ------------------------------------------------------------------------------
-    def _drive_motor_speed(self, state) -> float:
+    def _drive_motor_speed(self, state: tuple[float, ...]) -> float:
         speed = state[_SPEED]
         if self._dynamic and self._steer_drive:  # the rear wheel's rolling speed
             delta = state[_DELTA]
@@ -774,7 +497,7 @@ class ForkliftPlantModel:
         fork = self._fork_height
         fork_velocity = 0.0 if inputs[5] else self._fork_rate_now
         if fork_velocity is None:
-            fork_velocity = self._fork_rate_now = _fork_rate(self._spool, *self._fork_constants)
+            fork_velocity = self._fork_rate_now = fork_rate(self._spool, *self._fork_constants)
         if (fork >= fork_max and fork_velocity > 0.0) or (fork <= fork_min and fork_velocity < 0.0):
             fork_velocity = 0.0
         cg_height = self._cg_height
