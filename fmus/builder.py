@@ -23,12 +23,12 @@ import sysconfig
 import tempfile
 import uuid
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
 import forklift_cosim
 from forklift_cosim.fmus.archive import write_fmu
+from forklift_cosim.fmus.catalogue import CATALOGUE, Entry
 from forklift_cosim.fmus.requirements import requirements_text
 
 PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
@@ -36,22 +36,9 @@ PACKAGE_ROOT = Path(forklift_cosim.__file__).resolve().parent
 STAGED_SUBPACKAGES = ("plant", "controllers", "fmus")
 
 
-@dataclass(frozen=True)
-class FmuSpec:
-    model_name: str  # the FMU's model name, class name and file stem
-    module: str  # forklift_cosim.fmus.<module> defines the class
-
-
-FMU_SPECS: tuple[FmuSpec, ...] = (
-    FmuSpec("ForkliftPlant", "plant"),
-    FmuSpec("CurrentLoop", "current_loop"),
-    FmuSpec("PID", "pid"),
-    FmuSpec("ForkLoop", "fork_loop"),
-    FmuSpec("PathLQR", "path_lqr"),
-    FmuSpec("PathMPPI", "path_mppi"),
-    FmuSpec("PathPID", "path_pid"),
-    FmuSpec("PathMPC", "path_mpc"),
-)
+# What is built: the catalogue's entries (fmus/catalogue.py, the one list of models), in its order.
+FmuSpec = Entry
+FMU_SPECS: tuple[FmuSpec, ...] = CATALOGUE
 
 
 def _module_dir(module: ModuleType) -> Path:

@@ -31,6 +31,7 @@ from typing import Any, Callable
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import SubElement, tostring
 
+from forklift_cosim.fmus import catalogue
 from forklift_cosim.fmus.archive import write_fmu
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
@@ -124,10 +125,9 @@ def _plant_declarations(table) -> str:
 
 @dataclass(frozen=True)
 class NativeSpec:
-    """A native twin: the Python FMU whose table it shares, and its C law."""
+    """A native twin: the Python FMU whose table it shares (a model of fmus/catalogue.py), and its C law."""
 
-    model_name: str
-    module: str  # forklift_cosim.fmus.<module> holds the Python FMU (and the table)
+    model_name: str  # the catalogue's entry, whose module holds the Python FMU (and the table)
     law: str  # fmus/native/<law>.c and <law>.h (the ModelState)
     sources: tuple[str, ...] = ()  # further files of fmus/native it compiles with
     constants: Callable[[], dict[str, Any]] = field(default=dict)  # name -> number or sequence
@@ -135,19 +135,25 @@ class NativeSpec:
     # model_variables.h after the law's header: given the table in value-reference order.
     declarations: Callable[[tuple], str] | None = None
 
+    @property
+    def module(self) -> str:
+        """forklift_cosim.fmus.<module> holds the Python FMU (the catalogue's module of the model)."""
+        return catalogue.entry(self.model_name).module
+
     def files(self) -> tuple[str, ...]:
         """Every source file the FMU carries, besides the generated header."""
         return FMI2_HEADERS + FRAMEWORK_SOURCES + self.sources + (f"{self.law}.h", f"{self.law}.c")
 
 
 NATIVE_SPECS: tuple[NativeSpec, ...] = (
-    NativeSpec("CurrentLoop", "current_loop", "current_loop", PID_LAW_SOURCES, _current_loop_constants),
-    NativeSpec("PID", "pid", "pid", PID_LAW_SOURCES, _pid_constants),
-    NativeSpec("ForkLoop", "fork_loop", "fork_loop", PID_LAW_SOURCES, _fork_loop_constants),
-    NativeSpec("ForkliftPlant", "plant", "plant_fmu", ("plant_model.h", "plant_model.c"),
+    NativeSpec("CurrentLoop", "current_loop", PID_LAW_SOURCES, _current_loop_constants),
+    NativeSpec("PID", "pid", PID_LAW_SOURCES, _pid_constants),
+    NativeSpec("ForkLoop", "fork_loop", PID_LAW_SOURCES, _fork_loop_constants),
+    NativeSpec("ForkliftPlant", "plant_fmu", ("plant_model.h", "plant_model.c"),
                declarations=_plant_declarations),
 )
-NATIVE_BY_NAME = {spec.model_name: spec for spec in NATIVE_SPECS}
+# Which models have a native twin: these, each a catalogue entry (entry() fails at import on any other name).
+NATIVE_BY_NAME = {catalogue.entry(spec.model_name).model_name: spec for spec in NATIVE_SPECS}
 
 
 def python_fmu_class(spec: NativeSpec):

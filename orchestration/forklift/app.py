@@ -10,6 +10,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from forklift_cosim.fmus import catalogue
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import RunOutcome, apply_assignments, fmu_dir_default
 from forklift_cosim.orchestration.engine.run import run_metadata, run_system as run_engine
@@ -39,7 +40,7 @@ def load_system(path: str | Path, step: float | None = None) -> SystemSpec:
 
 
 def _our_models(system: SystemSpec) -> set[str]:
-    return {c.fmu for c in system.components} & {model.name for model in MODELS}
+    return {c.fmu for c in system.components} & {model.model_name for model in MODELS}
 
 
 def builtin_fmus_ready(system: SystemSpec, fmu_dir: Path) -> bool:
@@ -73,23 +74,16 @@ def ensure_builtin_fmus(system: SystemSpec, fmu_dir: Path, log: Callable[[str], 
     builder.build_all(fmu_dir, quiet=True)
 
 
-# Each tracker model's settings dataclass (controllers/), whose setting() fields are its FMU parameters.
-_TRACKER_SETTINGS = {
-    "PathLQR": ("forklift_cosim.controllers.path_lqr", "PathLQRSettings"),
-    "PathMPC": ("forklift_cosim.controllers.mpc", "PathMPCSettings"),
-    "PathMPPI": ("forklift_cosim.controllers.mppi", "PathMPPISettings"),
-    "PathPID": ("forklift_cosim.controllers.path_pid", "PathPIDSettings"),
-}
-
-
 def tracker_parameters(model: str) -> set[str]:
-    """The parameter names of one of our tracker models (from its settings' declaration)."""
+    """The parameter names of one of our tracker models (from its settings' declaration, which the
+    catalogue names: fmus/catalogue.py, Entry.settings)."""
     import importlib
 
     from forklift_cosim.controllers.tracker_settings import setting_fields
 
-    module, name = _TRACKER_SETTINGS[model]
-    return {f.name for f in setting_fields(getattr(importlib.import_module(module), name))}
+    module, _, name = str(catalogue.entry(model).settings).rpartition(".")
+    settings = getattr(importlib.import_module(f"forklift_cosim.controllers.{module}"), name)
+    return {f.name for f in setting_fields(settings)}
 
 
 def with_tracker(system: SystemSpec, tracker: str | None, warn: Callable[[str], None] | None = None) -> SystemSpec:

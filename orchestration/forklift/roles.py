@@ -6,45 +6,30 @@ itself), "tracker" (the path tracker: its errors are the metrics, its `path_geom
 the scene, and `--tracker` swaps it) and "controller". `resolve_roles` gives every component of a
 system its role once, from its model name, and the role then travels with the component
 (ComponentSpec.role, ComponentInfo.role); nothing downstream compares model names again. Every
-command-line choice list of models comes from MODELS.
+command-line choice list of models comes from MODELS, which is the FMU catalogue
+(fmus/catalogue.py) seen by the application.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
+from forklift_cosim.fmus.catalogue import CATALOGUE, PLANT, ROLES, TRACKER, Entry
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.execution import locate_fmu
 from forklift_cosim.orchestration.engine.system import ComponentRoles, ComponentSpec, SystemSpec, suggest
 
-PLANT, TRACKER, CONTROLLER = "plant", "tracker", "controller"
-ROLES = (PLANT, TRACKER, CONTROLLER)
 ENGINE_ROLES = ComponentRoles(steps_last=frozenset({PLANT}), pose=PLANT)
 
 
-@dataclass(frozen=True)
-class Model:
-    name: str  # FMU model name (fmu = "<name>" in a system file)
-    role: str
-    key: str | None = None  # --tracker choice, for trackers
-
-
-MODELS = (
-    Model("ForkliftPlant", PLANT),
-    Model("PathLQR", TRACKER, "lqr"),
-    Model("PathMPC", TRACKER, "mpc"),
-    Model("PathMPPI", TRACKER, "mppi"),
-    Model("PathPID", TRACKER, "pid"),
-    Model("PID", CONTROLLER),
-    Model("CurrentLoop", CONTROLLER),
-    Model("ForkLoop", CONTROLLER),
-)
-PLANT_MODEL = next(m.name for m in MODELS if m.role == PLANT)
-TRACKER_MODELS: dict[str, str] = {str(m.key): m.name for m in MODELS if m.role == TRACKER}  # key -> model name
+# The models and their roles: the FMU catalogue (fmus/catalogue.py), where each is declared once.
+MODELS: tuple[Entry, ...] = CATALOGUE
+PLANT_MODEL = next(m.model_name for m in MODELS if m.role == PLANT)
+TRACKER_MODELS: dict[str, str] = {str(m.tracker_key): m.model_name for m in MODELS if m.role == TRACKER}  # key -> name
 TRACKER_KEYS = tuple(TRACKER_MODELS)
 SCENE_OUTPUT = "path_geometry"  # String output of a tracker: JSON with the path and the pallet
-_ROLE_OF = {m.name: m.role for m in MODELS}
+_ROLE_OF = {m.model_name: m.role for m in MODELS}
 
 
 def role_of(model_name: str) -> str | None:
