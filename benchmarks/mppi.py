@@ -1,10 +1,10 @@
-"""Cost of one PathMPPITracker.step() (controllers/mppi.py), as JSON.
+"""Cost of one PathMPPITracker.step() (controllers/mppi/), as JSON.
 
 - default: K = 1000 rollouts x T = 56 steps, float32, the inputs of a closed-loop run on s_curve
   (rear-steer kinematics, steer lag 0.15 s, speed lag 0.3 s, 50 Hz) replayed; every call timed,
   in ROUNDS rounds taken in turn with the other configurations; the least disturbed round counts.
 - scaling: the same replay with K in (250, 500, 1000, 2000) at T = 56, and T in (28, 56, 112) at K = 1000.
-- float64: the default case with the law's arrays in float64 (controllers.mppi.FLOAT patched).
+- float64: the default case with the law's arrays in float64 (FLOAT patched in every module of controllers/mppi and controllers/obstacles).
 - obstacle: the straight path with a 1 m box on it, the closed loop run live (the truck goes around).
 - breakdown: median time of each part of one iteration at the default size.
 
@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from forklift_cosim.controllers import mppi
-from forklift_cosim.controllers.mppi import PathMPPISettings, PathMPPITracker
+from forklift_cosim.controllers import mppi, obstacles
+from forklift_cosim.controllers.mppi import PathMPPISettings, PathMPPITracker, critics, model, optimizer
 
 PERIOD = 0.02  # s, 50 Hz
 REPLAY = 200  # calls timed per configuration and round
@@ -142,6 +142,12 @@ def _breakdown(inputs: list[tuple]) -> dict:
     return {name: round(value, 3) for name, value in parts.items()}
 
 
+def _set_float(dtype: type) -> None:
+    """The law's array precision: FLOAT of each module that computes with it."""
+    for module in (obstacles, model, critics, optimizer, mppi):
+        module.FLOAT = dtype
+
+
 def main() -> None:
     results = {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count(),
                "load_average": round(os.getloadavg()[0], 2), "control_period_s": PERIOD}
@@ -149,11 +155,11 @@ def main() -> None:
     configs = {f"K{k}_T56": PathMPPISettings(path="s_curve", batch_size=k) for k in (250, 500, 1000, 2000)}
     configs.update({f"K1000_T{t}": PathMPPISettings(path="s_curve", time_steps=t) for t in (28, 112)})
     replays = _replay_all(configs, inputs)
-    mppi.FLOAT = np.float64
+    _set_float(np.float64)
     try:
         replays["K1000_T56_float64"] = _replay_all({"float64": PathMPPISettings(path="s_curve")}, inputs)["float64"]
     finally:
-        mppi.FLOAT = np.float32
+        _set_float(np.float32)
     results["default_K1000_T56_float32"] = replays["K1000_T56"]
     results["scaling_K_at_T56"] = {k: replays[f"K{k}_T56"] for k in ("250", "500", "1000", "2000")}
     results["scaling_T_at_K1000"] = {t: replays[f"K1000_T{t}"] for t in ("28", "56", "112")}

@@ -152,7 +152,8 @@ def test_clearance_is_a_lower_bound_within_two_cell_diagonals():
 
 def test_the_footprint_with_the_forks_is_checked_not_the_reference_point():
     settings = PathMPPISettings()
-    footprint = Footprint.of_truck(PlantParams(), settings, L)
+    footprint = Footprint.of_truck(PlantParams(), L, settings.body_width, settings.body_rear_overhang,
+                                   settings.footprint_sample_spacing)
     assert footprint.front == pytest.approx(1.55) and footprint.rear == pytest.approx(2.05)
     costmap = Costmap([np.array(BOX)], [], (0.0, -5.0, 20.0, 5.0), settings.costmap_resolution)
 
