@@ -57,8 +57,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import MISSING, dataclass, field, fields, replace
-from typing import Callable, NamedTuple
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, NamedTuple
 
 import numpy as np
 import osqp
@@ -66,9 +66,10 @@ import scipy.sparse as sparse
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
-from .lqr import bracket, dlqr
-from .path import SpeedProfileSettings, tip_lateral_accel, wrap_angle
-from .path_lqr import PathLQRSettings, PathLQRTracker, SteadyTurn
+from .mpc_model import HorizonModel, TerminalCostSchedule
+from .path import SpeedProfileSettings, tip_lateral_accel
+from .path_lqr import PathLQRSettings, PathLQRTracker
+from .tracker_core import TrackerCore, clamp
 from .tracker_settings import check_finite, setting
 
 _LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
@@ -203,76 +204,6 @@ class PathMPCSettings:
         return float(self.steer_rate_max)
 
 
-def expm_batch(M: np.ndarray) -> np.ndarray:
-    """exp(M[i]) of a stack of small square matrices: scaling and squaring of a degree-18 Taylor series.
-
-    scipy's expm costs ~50 us per small matrix here; this costs about that for the whole stack.
-    With ||M/2^s||_1 <= 1/2 the truncation error is below 0.5^19/19! ~ 1.6e-23 (relative).
-    """
-    norm = float(np.abs(M).sum(axis=-2).max()) if M.size else 0.0
-    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    X = M / 2.0**squarings
-    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
-    result = eye + X / 18.0
-    for k in range(17, 0, -1):  # Horner: I + X/1 (I + X/2 (... (I + X/18)))
-        result = eye + (X @ result) / k
-    for _ in range(squarings):
-        result = result @ result
-    return result
-
-
-class _SpeedBasis:
-    """The continuous design model as A(v) = M0 + v M1 + M2/v for one direction and payload.
-
-    Both error models of plant/linearise.py have this form at a fixed sign of v (the kinematic one
-    is linear in v, the tyre terms of the dynamic one go as 1/|v| and sign(v)). The matrices come
-    from three evaluations and are checked at two more speeds, so a change of the models that
-    breaks the form is caught here rather than steering the truck with a wrong model.
-    """
-
-    def __init__(self, model, sign: int, speed_floor: float):
-        speeds = [sign * speed_floor * f for f in (1.0, 2.5, 8.0)]
-        blocks = [np.hstack(model(v)) for v in speeds]
-        basis = np.array([[1.0, v, 1.0 / v] for v in speeds])
-        self.M = np.einsum("ij,jkl->ikl", np.linalg.inv(basis), np.array(blocks))
-        for v in (sign * speed_floor * 1.7, sign * speed_floor * 15.0):
-            error = np.abs(self.at(np.array([v]))[0] - np.hstack(model(v))).max()
-            if error > 1e-9 * max(1.0, np.abs(self.M).max()):
-                raise ParameterError("model", "design model", f"A(v) = M0 + v M1 + M2/v (off by {error:.3g})")
-
-    def at(self, v: np.ndarray) -> np.ndarray:
-        """[A | B] at each speed of v (same sign as the basis), shape (len(v), n, n + 1)."""
-        return (self.M[0][None] + v[:, None, None] * self.M[1][None] + (1.0 / v)[:, None, None] * self.M[2][None])
-
-
-class TerminalCostSchedule:
-    """DARE solutions P on the LQR's grid of signed speed x payload, bilinear interpolation (exact on the grid).
-
-    A convex combination of positive semi-definite matrices stays positive semi-definite, so the
-    interpolated terminal cost is a valid one. Forward and reverse speeds are not blended.
-    """
-
-    def __init__(self, schedule, design: Callable[[float, float], tuple[np.ndarray, np.ndarray]], Q, R):
-        self.speed_floor = schedule.speed_floor
-        self.payloads = schedule.payloads
-        self._forward = tuple(v for v in schedule.speeds if v > 0.0)
-        self._reverse = tuple(v for v in schedule.speeds if v < 0.0)
-        table = {v: [dlqr(*design(v, m), Q, R)[1] for m in self.payloads] for v in schedule.speeds}
-        self._forward_P = [table[v] for v in self._forward]
-        self._reverse_P = [table[v] for v in self._reverse]
-
-    def at(self, v: float, m: float) -> np.ndarray:
-        if v >= 0.0:
-            grid, table, v = self._forward, self._forward_P, max(v, self.speed_floor)
-        else:
-            grid, table, v = self._reverse, self._reverse_P, min(v, -self.speed_floor)
-        i, wv = bracket(grid, v)
-        j, wm = bracket(self.payloads, m)
-        i1, j1 = min(i + 1, len(grid) - 1), min(j + 1, len(self.payloads) - 1)
-        return ((1 - wv) * ((1 - wm) * table[i][j] + wm * table[i][j1])
-                + wv * ((1 - wm) * table[i1][j] + wm * table[i1][j1]))
-
-
 class MPCOutput(NamedTuple):
     steer_ref: float  # rad, within the hard constraints
     speed_ref: float  # m/s, signed
@@ -301,23 +232,18 @@ class _Family(NamedTuple):
     count: int  # type: ignore[assignment]  # shadows tuple.count, which nothing here calls
 
 
-class PathMPCTracker:
+class PathMPCTracker(TrackerCore[PathMPCSettings]):
     """MPC path tracker with PathLQRTracker's step() signature and contract outputs (module docstring)."""
 
-    def __init__(self, settings: PathMPCSettings | None = None, plant: PlantParams | None = None):
-        self.settings = st = settings or PathMPCSettings()
-        st.validate()
-        # The LQR special case: its path, schedule (fallback gains, e_y clamp) and design model.
-        self.lqr = PathLQRTracker(st.lqr_settings(), plant)
-        self.plant = self.lqr.plant
-        self.path = self.lqr.path
-        self.wheelbase = self.lqr.wheelbase
-        self.steer_angle_max = self.lqr.steer_angle_max
+    def __init__(self, settings: PathMPCSettings | None = None, plant: PlantParams | None = None) -> None:
+        st = settings or PathMPCSettings()
+        super().__init__(st, plant, st.wheelbase)
+        # The LQR special case, on this path: its schedule (fallback gains, e_y clamp) and design model.
+        self.lqr = PathLQRTracker(st.lqr_settings(), self.plant, self.path)
         self.schedule = self.lqr.schedule
         self._lag = st.steer_time_constant > 0.0
         self._dynamic = st.model == "dynamic"
         self.terminal = TerminalCostSchedule(self.schedule, self.lqr.design_model, self.schedule.Q, self.schedule.R)
-        self._design_plant = replace(self.plant, wheelbase=self.wheelbase)  # PathLQR's (SteadyTurn)
         self.lateral_accel_bound = math.inf  # m/s^2, the tip limit at the load of the last step (step())
         self._load: tuple | None = None
         n = self.schedule.Q.shape[0]
@@ -326,10 +252,10 @@ class PathMPCTracker:
         self._steer_index = (4 if self._dynamic else 2) if self._lag else None
         # The plant's steering column in [A | B] of the command model (PathLQR.command_model, n - 1
         # states): the lag state's column, or B.
-        self._steer_column = self._steer_index if self._lag else n - 1
+        self._steer_column = self._steer_index if self._steer_index is not None else n - 1
         # The state the steer angle is: the lag's, or without one the command itself.
-        self._angle_index = self._steer_index if self._lag else self._command_index
-        self._bases: dict = {}
+        self._angle_index = self._steer_index if self._steer_index is not None else self._command_index
+        self.model = HorizonModel(self.lqr, st.horizon, self._steer_column, self._steer_index)
         self._build_qp()
         self.reset()
 
@@ -463,55 +389,17 @@ class PathMPCTracker:
     def _nominal_speed(self) -> float:
         return max(self.settings.speed_profile.cruise_speed, self.settings.speed_floor)
 
-    def _basis(self, sign: int, payload: float) -> _SpeedBasis:
-        key = (sign, payload)
-        basis = self._bases.get(key)
-        if basis is None:
-            if len(self._bases) > 8:  # payload changes: keep a few
-                self._bases.clear()
-            basis = self._bases[key] = _SpeedBasis(
-                lambda v: self.lqr.command_model(v, payload), sign, self.settings.speed_floor)
-        return basis
-
-    def _discrete_models(self, speeds: np.ndarray, steer_gain: np.ndarray, payload: float):
-        """(Ad, Bd) stacks at each step's speed, the steering column scaled by steer_gain: the command model
-        held over a period (ZOH, exact), with the command as a state and its rate the input
-        (plant/linearise.py with_steer_command, stacked)."""
-        n = self.n - 1
-        key = np.column_stack([speeds, steer_gain])
-        unique, inverse = np.unique(key, axis=0, return_inverse=True)
-        inverse = inverse.reshape(-1)
-        sign = 1 if speeds[0] > 0.0 else -1
-        AB = self._basis(sign, payload).at(unique[:, 0])
-        if not self._dynamic:
-            AB[:, :n, self._steer_column] *= unique[:, 1][:, None]
-            if self._lag:  # only the plant rows (the lag row's own entries are not the plant's)
-                AB[:, self._steer_index, self._steer_column] /= unique[:, 1]
-        block = np.zeros((len(unique), n + 1, n + 1))
-        block[:, :n, :] = AB * self.settings.sample_time
-        phi = expm_batch(block)[inverse]
-        T = self.settings.sample_time
-        Ad = np.zeros((len(speeds), n + 1, n + 1))
-        Ad[:, :n, :] = phi[:, :n, :]
-        Ad[:, n, n] = 1.0
-        Bd = np.empty((len(speeds), n + 1))
-        Bd[:, :n] = T * phi[:, :n, n]
-        Bd[:, n] = T
-        return Ad, Bd
-
-    def _set_model_values(self, speeds, steer_gain, payload) -> None:
-        Ad, Bd = self._discrete_models(speeds, steer_gain, payload)
+    def _set_model_values(self, speeds: np.ndarray, steer_gain: np.ndarray, payload: float) -> None:
+        Ad, Bd = self.model.discrete(speeds, steer_gain, payload)
         self._Ax[self._ad_pos] = -Ad
         self._Ax[self._bd_pos] = -Bd
         self._models = (Ad, Bd)
 
     # --- state -------------------------------------------------------------------------------------------
     def reset(self) -> None:
-        self._hint: int | None = None
+        super().reset()
         self._integral = 0.0
-        self._done = False
-        self._held_steer: float | None = None  # the last command sent (None before the first step)
-        self._held_ff: float | None = None  # the feedforward it held
+        self._held_ff: float | None = None  # the feedforward the held steer held
         self._plan: np.ndarray | None = None  # absolute steer commands of the last solved plan
         self._plan_age = 0
         self._last_z: np.ndarray | None = None
@@ -520,20 +408,17 @@ class PathMPCTracker:
         self._rho = RHO
         self._rho_pending: float | None = RHO  # the rho to set before the next solve, if any
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, Any]:
         """The mutable state as plain values (for FMU state save): with the warm start (last_z, last_y)
         and OSQP's adapted rho, the next solve is the same as without the save and restore."""
-        return {"hint": self._hint, "integral": self._integral, "done": self._done, "held_steer": self._held_steer,
-                "held_ff": self._held_ff,
+        return {**self.core_state(), "integral": self._integral, "held_ff": self._held_ff,
                 "plan": None if self._plan is None else self._plan.tolist(), "plan_age": self._plan_age,
                 "last_z": None if self._last_z is None else self._last_z.tolist(),
                 "last_y": None if self._last_y is None else self._last_y.tolist(), "rho": self._rho}
 
-    def set_state(self, state: dict) -> None:
-        self._hint = state["hint"]
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.set_core_state(state)
         self._integral = float(state["integral"])
-        self._done = bool(state["done"])
-        self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
         self._held_ff = None if state["held_ff"] is None else float(state["held_ff"])
         self._plan = None if state["plan"] is None else np.array(state["plan"], dtype=float)
         self._plan_age = int(state["plan_age"])
@@ -542,112 +427,45 @@ class PathMPCTracker:
         self._rho = self._rho_pending = float(state["rho"])
 
     # --- one control period ------------------------------------------------------------------------------
-    def _preview(self, proj, v_model: float, payload: float):
-        """Speeds [m/s, signed], feedforward steer [rad] and heading reference [rad] at steps 0..N of the
-        horizon, and the kinematic steering gain sec^2(delta_ff) at steps 0..N-1.
-
-        The feedforward is PathLQR's at each step's curvature and speed: -atan(sigma L kappa) and, with
-        the dynamic model, the steady turn of the same single-track model (SteadyTurn.cornering, here
-        from the design model's rows, vectorised over the horizon): the understeer term and the
-        front-axle slip angle theta the body crabs by (the heading reference of e_theta)."""
-        st, path, N = self.settings, self.path, self.settings.horizon
-        sigma, segment = proj.direction, proj.segment
-        profile = st.speed_profile
-        T = st.sample_time
-        sign = 1.0 if v_model > 0.0 else -1.0
-        L = self.wheelbase
-        speed_list: list[float] = []
-        ff_list: list[float] = []
-        kappas: list[float] = []
-        s, w = proj.s, abs(v_model)
-        end = proj.s + proj.distance_to_stop
-        for _ in range(N + 1):
-            speed_list.append(sign * w)
-            kappa = path.curvature_at(s, segment)
-            kappas.append(kappa)
-            ff_list.append(-math.atan(sigma * L * kappa) if st.use_feedforward else 0.0)
-            target = sigma * path.reference_speed(s, segment, st.speed_lookahead)
-            target = min(target, max(end - s, 0.0) / st.stop_time)
-            s += w * T
-            w = max(st.speed_floor, w + max(-profile.decel_max * T, min(profile.accel_max * T, target - w)))
-        speeds, ff = np.array(speed_list), np.array(ff_list)
-        theta = np.zeros(N + 1)
-        if self._dynamic and st.use_feedforward:
-            curvatures = np.array(kappas)
-            AB = self._basis(int(sign), payload).at(speeds)
-            col = self._steer_column
-            a12, a13, b1 = AB[:, 1, 2], AB[:, 1, 3], AB[:, 1, col]
-            a32, a33, b3 = AB[:, 3, 2], AB[:, 3, 3], AB[:, 3, col]
-            r = curvatures * np.abs(speeds)  # the path's yaw rate
-            r1, r3 = (speeds - a13) * r, -a33 * r
-            det = a12 * b3 - b1 * a32
-            ff = ff + (a12 * r3 - a32 * r1) / det + sigma * L * curvatures
-            theta = (r1 * b3 - b1 * r3) / det
-        gain = 1.0 / np.cos(ff[:N]) ** 2 if not self._dynamic else np.ones(N)
-        return speeds, ff, gain, theta
-
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
              dt: float, fork_height: float = 0.0) -> MPCOutput:
         """One control period, as PathLQRTracker.step: front-axle pose [m, rad], signed speed [m/s],
         measured steer angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI
         state), fork height [m] (the speed profile's tip-over limit, which is also the lateral-acceleration
         bound here)."""
-        st, path = self.settings, self.path
-        path.update_load(self.plant, payload_mass, fork_height)
+        st = self.settings
+        t = self.track(x, y, yaw, v, steer_angle, payload_mass, fork_height)
         if st.lateral_accel_constraint and (payload_mass, fork_height) != self._load:
             profile = st.speed_profile
             self._load = (payload_mass, fork_height)
             self.lateral_accel_bound = max(1e-3, tip_lateral_accel(self.plant, payload_mass, fork_height,
                                                                    profile.decel_max, profile.tip_safety))
-        proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
-        if crossed:
+        if t.crossed:
             self._integral = 0.0
             self._plan, self._last_z, self._last_y = None, None, None  # the plan was for the other segment
-        self._hint = proj.index
-        sigma = proj.direction
-        e_y = proj.e_y
-        e_theta = wrap_angle(yaw - proj.heading)
-        self._done = self._done or arrived
-        progress = path.progress(proj)
-        if self._held_steer is None:
-            self._held_steer = max(-self.steer_angle_max, min(self.steer_angle_max, steer_angle))
-        if self._done:
-            return MPCOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0,
-                             self._integral, proj.index, proj.segment, 0.0, 0.0, 0, SOLVER_UNSOLVED, FALLBACK_NONE,
-                             0.0)
+        if t.done:
+            return self.stopped(MPCOutput, t, integral=self._integral, solver_status=SOLVER_UNSOLVED,
+                                fallback=FALLBACK_NONE)
 
-        L = self.wheelbase
-        gain_speed = v if abs(v) >= st.speed_floor else sigma * st.speed_floor
+        gain_speed = v if abs(v) >= st.speed_floor else t.sigma * st.speed_floor
         K = self.schedule.gain_values(gain_speed, payload_mass)
-        speeds, ff, steer_gain, theta_ref = self._preview(proj, gain_speed, payload_mass)
+        speeds, ff, steer_gain, theta_ref = self.model.preview(t.projection, gain_speed, payload_mass)
         steer_ff = float(ff[0])
-
         # The state, as PathLQR's (e_y clamped so a far-off truck converges at approach_angle_max).
-        k_heading = K[2] if self._dynamic else K[1]
-        approach_bound = st.approach_angle_max * abs(k_heading / K[0])
-        k_steer = K[-1] + (K[-3 if st.use_integral else -2] if self._lag else 0.0)
-        e_y_bound = approach_bound
-        if st.steer_share_max is not None:
-            e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max * abs(k_steer / K[0]))
-        e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
-        if self._dynamic:
-            # PathLQR's rate estimate: the steady response of the single-track model to the measured
-            # steer (no slip below speed_floor, where the linear model is singular).
-            lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
-            if abs(v) >= st.speed_floor:
-                lateral_velocity, r_linear = SteadyTurn(v, self._design_plant, payload_mass).slip(steer_angle)
-                yaw_rate += r_linear + v * steer_angle / L
-            state = [e_y_feedback, v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta),
-                     e_theta - float(theta_ref[0]), yaw_rate - proj.curvature * sigma * v]
+        approach_bound, e_y_bound, k_steer = self.lqr.e_y_bounds(K)
+        state = [clamp(t.e_y, e_y_bound)]
+        if self._dynamic:  # PathLQR's rate estimate (the steady response of the single-track model)
+            e_y_rate, e_theta_rate = self.lqr.error_rates(t, v, steer_angle, payload_mass)
+            state += [e_y_rate, t.e_theta - float(theta_ref[0]), e_theta_rate]
         else:
-            state = [e_y_feedback, e_theta]
+            state.append(t.e_theta)
         if self._lag:
             state.append(steer_angle - steer_ff)
         if st.use_integral:
             state.append(self._integral)
         # PathLQR's command state: the deviation sent last from the feedforward it held (the feedforward
         # passes straight to the command).
-        deviation = self._held_steer - (steer_ff if self._held_ff is None else self._held_ff)
+        deviation = t.held_steer - (steer_ff if self._held_ff is None else self._held_ff)
         state.append(deviation)
         x0 = np.array(state)
 
@@ -655,43 +473,48 @@ class PathMPCTracker:
         status, iterations, z, solved = self._solve(x0, speeds, ff, theta_ref, steer_gain, payload_mass,
                                                     np.array(K))
         solve_time = time.perf_counter() - t0
-        limit, rate_step = self.steer_angle_max, st.steer_rate * st.sample_time
-        n_states = self.n
-        max_slack = 0.0
-        if solved:
-            N = st.horizon
-            commands = z[self._x.offset:self._x.offset + n_states * (N + 1)].reshape(N + 1, n_states)
-            u_abs = commands[1:, self._command_index] + ff[:N]
-            self._plan, self._plan_age = u_abs, 0
-            steer, fallback = float(u_abs[0]), FALLBACK_NONE
-            max_slack = float(max(0.0, z[self._s.offset:self._s.offset + N].max()))
-        elif self._plan is not None and self._plan_age + 1 <= min(st.shift_steps_max, st.horizon - 1):
-            self._plan_age += 1
-            steer, fallback = float(self._plan[self._plan_age]), FALLBACK_SHIFTED
-        else:
-            self._plan = None
-            rate = max(-st.steer_rate, min(st.steer_rate, -sum(k * s for k, s in zip(K, x0))))
-            steer, fallback = steer_ff + deviation + rate * st.sample_time, FALLBACK_LQR
+        steer, fallback, max_slack = self._steer_of(solved, z, ff, K, x0, steer_ff + deviation)
         # The hard constraints, enforced on whatever is sent (a no-op on a solved plan, to tolerance): the
         # deviation's rate and the steer box.
+        limit, rate_step = self.steer_angle_max, st.steer_rate * st.sample_time
         steer = steer_ff + max(deviation - rate_step, min(deviation + rate_step, steer - steer_ff))
-        steer_ref = max(-limit, min(limit, steer))
+        steer_ref = clamp(steer, limit)
         on_bound = (abs(steer_ref) >= limit - 1e-6
                     or abs(steer_ref - steer_ff - deviation) >= rate_step - 1e-6)
-        if st.use_integral and not on_bound and abs(e_y) <= approach_bound:
+        if st.use_integral and not on_bound and abs(t.e_y) <= approach_bound:
             # PathLQR's conditional integration and clamp of the integral's share of the steer.
             k_integral = K[-2]
             bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
-            self._integral = max(-bound, min(bound, self._integral + e_y * dt))
+            self._integral = clamp(self._integral + t.e_y * dt, bound)
         self._held_steer, self._held_ff = steer_ref, steer_ff
 
-        speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
-        if abs(e_theta) > st.heading_error_max:
+        speed_ref = self.path.speed_command(t.projection, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
+        if abs(t.e_theta) > st.heading_error_max:
             # PathLQR's join speed: no faster than the axis can swing the tail safely (Path.join_speed).
-            speed_ref = path.join_speed_command(speed_ref, v, steer_ref, L, st.steer_rate)
-        return MPCOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff,
-                         self._integral, proj.index, proj.segment, gain_speed, solve_time, iterations, status,
+            speed_ref = self.path.join_speed_command(speed_ref, v, steer_ref, self.wheelbase, st.steer_rate)
+        p = t.projection
+        return MPCOutput(steer_ref, speed_ref, t.e_y, t.e_theta, t.progress, False, p.curvature, steer_ff,
+                         self._integral, p.index, p.segment, gain_speed, solve_time, iterations, status,
                          fallback, max_slack)
+
+    def _steer_of(self, solved: bool, z: np.ndarray, ff: np.ndarray, K: list[float], x0: np.ndarray,
+                  held: float) -> tuple[float, int, float]:
+        """(steer [rad], fallback code, max slack [rad]) of this step: the QP's plan when solved, else
+        the last plan shifted while young enough, else PathLQR's move on the same state from the held
+        steer (held = steer_ff + deviation)."""
+        st = self.settings
+        if solved:
+            N, n_states = st.horizon, self.n
+            commands = z[self._x.offset:self._x.offset + n_states * (N + 1)].reshape(N + 1, n_states)
+            u_abs = commands[1:, self._command_index] + ff[:N]
+            self._plan, self._plan_age = u_abs, 0
+            return float(u_abs[0]), FALLBACK_NONE, float(max(0.0, z[self._s.offset:self._s.offset + N].max()))
+        if self._plan is not None and self._plan_age + 1 <= min(st.shift_steps_max, st.horizon - 1):
+            self._plan_age += 1
+            return float(self._plan[self._plan_age]), FALLBACK_SHIFTED, 0.0
+        self._plan = None
+        rate = clamp(-sum(k * s for k, s in zip(K, x0)), st.steer_rate)
+        return held + rate * st.sample_time, FALLBACK_LQR, 0.0
 
     def _lqr_rollout(self, c, K, u_lo, u_hi) -> np.ndarray:
         """A cold start: the plan of the LQR gain K (clipped to the steer box) through the step models."""

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable, NamedTuple
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
@@ -43,8 +43,9 @@ from forklift_cosim.plant.linearise import (discretize, dynamic_error_model, kin
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from .lqr import GainSchedule, bryson
-from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
+from .path import Path, SpeedProfileSettings, shared_setting
 from .steer_axis import STEER_AXIS
+from .tracker_core import TrackerCore, TrackerOutput, Tracking, clamp
 from .tracker_settings import check_finite, check_positive_or_none, setting
 
 ErrorModel = tuple[np.ndarray, np.ndarray]  # continuous (A, B) of an error model
@@ -152,7 +153,7 @@ class PathLQRSettings:
         self.speed_profile.validate()
 
 
-def continuous_lqr_gain(A, B, Q, R) -> np.ndarray:
+def continuous_lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """K = R^-1 B' P with P the CARE solution: the continuous-time LQR gain (§5.3), u = -K x."""
     P = solve_continuous_are(A, B, Q, R)
     return np.linalg.solve(R, B.T @ P)
@@ -167,8 +168,9 @@ class ContinuousGainSchedule(GainSchedule):
     continuous (A, B).
     """
 
-    def __init__(self, speeds, payloads, design, continuous_design: Callable[[float, float], ErrorModel], Q, R,
-                 speed_floor: float = 0.2):
+    def __init__(self, speeds: Sequence[float], payloads: Sequence[float], design: Callable[[float, float], ErrorModel],
+                 continuous_design: Callable[[float, float], ErrorModel], Q: np.ndarray, R: np.ndarray,
+                 speed_floor: float = 0.2) -> None:
         super().__init__(speeds, payloads, design, Q, R, speed_floor)
         gains = np.array([[continuous_lqr_gain(*continuous_design(v, m), self.Q, self.R)[0] for m in self.payloads]
                           for v in self.speeds])
@@ -224,22 +226,7 @@ def steady_slip(v: float, plant: PlantParams, payload_mass: float, delta: float)
     return SteadyTurn(v, plant, payload_mass).slip(delta)
 
 
-class TrackerOutput(NamedTuple):
-    steer_ref: float  # rad, saturated at steer_angle_max
-    speed_ref: float  # m/s, signed
-    lateral_error: float  # m, e_y (left of the path heading positive)
-    heading_error: float  # rad, wrap(yaw - path heading)
-    progress: float  # s/length, 0..1
-    done: bool  # reached the end and stopped (latched until reset)
-    curvature: float  # 1/m, at the foot point
-    steer_ff: float  # rad, curvature feedforward
-    integral: float  # m s, LQI state
-    path_index: int  # nearest path sample
-    segment: int  # direction segment (changes at cusps)
-    gain_speed: float  # m/s, the speed the gain was scheduled at
-
-
-class PathLQRTracker:
+class PathLQRTracker(TrackerCore[PathLQRSettings]):
     """Gain-scheduled LQR path tracker: steer_ref = delta_ff - K(v, m) x, clamped; speed_ref from the path.
 
     The schedule variable is the measured signed speed v, except when |v| < speed_floor: then
@@ -249,17 +236,15 @@ class PathLQRTracker:
     to the reverse gain as soon as the projection moves onto the reverse segment, before the
     wheels turn. (Scheduling on |v| alone would keep the forward gain, which is unstable in
     reverse, §10.3; scheduling on the profile speed alone would ignore an overshoot.)
+
+    path: a loaded path to steer on (PathMPC shares its own with its LQR special case); None loads it.
     """
 
-    def __init__(self, settings: PathLQRSettings | None = None, plant: PlantParams | None = None):
-        self.settings = settings = settings or PathLQRSettings()
-        settings.validate()
-        self.plant = plant = plant or PlantParams()
-        plant.validate()
-        self.wheelbase = settings.wheelbase or plant.wheelbase
-        self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
-        self.path = load_path(settings.path, settings.speed_profile, plant)
-        self._design_plant = replace(plant, wheelbase=self.wheelbase)
+    def __init__(self, settings: PathLQRSettings | None = None, plant: PlantParams | None = None,
+                 path: Path | None = None) -> None:
+        settings = settings or PathLQRSettings()
+        super().__init__(settings, plant, settings.wheelbase, path)
+        self._design_plant = replace(self.plant, wheelbase=self.wheelbase)
         self._lag = settings.steer_time_constant > 0.0
         self._dynamic = settings.model == "dynamic"
 
@@ -295,7 +280,7 @@ class PathLQRTracker:
         """Continuous (A, B) of the design model: command_model with the command as a state, its rate the input."""
         return with_steer_command_continuous(*self.command_model(v, payload_mass))
 
-    def design_model(self, v: float, payload_mass: float):
+    def design_model(self, v: float, payload_mass: float) -> ErrorModel:
         """Discrete (Ad, Bd) of the design model at speed v [m/s] and payload [kg]: the command model held
         over a period, the command sent last a state, its rate the input (with_steer_command)."""
         T = self.settings.sample_time
@@ -314,22 +299,17 @@ class PathLQRTracker:
         return gain_speed, gain_payload
 
     def reset(self) -> None:
-        self._hint: int | None = None
+        super().reset()
         self._integral = 0.0
-        self._done = False
-        self._held_steer: float | None = None  # the command sent last (the measured steer before the first step)
-        self._held_ff: float | None = None  # the feedforward it held
+        self._held_ff: float | None = None  # the feedforward the held steer held
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, Any]:
         """The mutable state as plain values (for FMU state save)."""
-        return {"hint": self._hint, "integral": self._integral, "done": self._done,
-                "held_steer": self._held_steer, "held_ff": self._held_ff}
+        return {**self.core_state(), "integral": self._integral, "held_ff": self._held_ff}
 
-    def set_state(self, state: dict) -> None:
-        self._hint = state["hint"]
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.set_core_state(state)
         self._integral = float(state["integral"])
-        self._done = bool(state["done"])
-        self._held_steer = None if state["held_steer"] is None else float(state["held_steer"])
         self._held_ff = None if state["held_ff"] is None else float(state["held_ff"])
 
     def step(self, x: float, y: float, yaw: float, v: float, steer_angle: float, payload_mass: float,
@@ -338,100 +318,112 @@ class PathLQRTracker:
         angle [rad], payload [kg], time since the last step dt [s] (integrates the LQI state), fork
         height [m] (the speed profile's tip-over limit)."""
         st = self.settings
-        path = self.path
-        path.update_load(self.plant, payload_mass, fork_height)
-        proj, crossed, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
-        if crossed:
+        t = self.track(x, y, yaw, v, steer_angle, payload_mass, fork_height)
+        if t.crossed:
             # Past a cusp, a fresh integral: a lateral bias learnt driving one way does not carry
             # over to the other.
             self._integral = 0.0
-        self._hint = proj.index
-        sigma = proj.direction
-        e_y = proj.e_y
-        e_theta = wrap_angle(yaw - proj.heading)
-        self._done = self._done or arrived
-        progress = path.progress(proj)
-        limit = self.steer_angle_max
-        if self._held_steer is None:
-            self._held_steer = max(-limit, min(limit, steer_angle))
-        if self._done:
-            return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature,
-                                 0.0, self._integral, proj.index, proj.segment, 0.0)
-
-        L = self.wheelbase
-        steer_ff = 0.0
-        slip_model = self._dynamic and abs(v) >= st.speed_floor
-        theta_ref = 0.0  # e_theta of the steady turn (the front axle's slip angle), dynamic model
+        if t.done:
+            return self.stopped(TrackerOutput, t, integral=self._integral)
+        sigma, e_y = t.sigma, t.e_y
+        steer_ff, theta_ref, turn = self._feedforward(v, t, payload_mass)
         K = self.schedule.gain_values(*self._gain_point(v, sigma, payload_mass))
-        if st.use_feedforward:
-            # Read the curvature where the truck will be once the steer lag has caught up.
-            kappa_ahead = path.curvature_at(proj.s + abs(v) * st.steer_time_constant, proj.segment)
-            steer_ff = -math.atan(sigma * L * kappa_ahead)
-            if slip_model:
-                # Understeer: the steady turn of the single-track model at the path's yaw rate
-                # kappa*|v|; its linear delta is -sigma*L*kappa plus the understeer term, added to
-                # the exact kinematic one.
-                turn = SteadyTurn(v, self._design_plant, payload_mass)
-                delta_linear, theta_ref = turn.cornering(kappa_ahead * abs(v))
-                steer_ff += delta_linear + sigma * L * kappa_ahead
         gain_speed = self._gain_point(v, sigma, payload_mass)[0]
         k_command = K[-1]
-        k_steer = k_command + (K[-3 if st.use_integral else -2] if self._lag else 0.0)
-
-        # A far-off truck would saturate the steer on e_y alone and circle. Clamp e_y where its
-        # feedback balances the heading term at approach_angle_max, so it converges at that angle.
-        k_heading = K[2] if self._dynamic else K[1]
-        approach_bound = st.approach_angle_max * abs(k_heading / K[0])
-        e_y_bound = approach_bound
-        if st.steer_share_max is not None:
-            # the static steer of e_y (all steer states equal, no rate) is K_y e_y / (K_delta + K_c)
-            e_y_bound = min(e_y_bound, st.steer_share_max * limit * abs(k_steer / K[0]))
-        e_y_feedback = max(-e_y_bound, min(e_y_bound, e_y))
-        if self._dynamic:
-            # Rates consistent with slip, from an estimate: trucks measure v (drive encoder), the
-            # steer angle and the payload (lift pressure) but not the lateral velocity, so v_F and
-            # r are the steady response of the same single-track model to the measured steer
-            # (steady_slip; the tyres' own lag, tens of ms, is left out). Below speed_floor the
-            # no-slip kinematics (v_F = 0, r = -v tan(delta)/L), where the linear model is singular.
-            lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
-            if slip_model:
-                turn = turn if st.use_feedforward else SteadyTurn(v, self._design_plant, payload_mass)
-                lateral_velocity, r_linear = turn.slip(steer_angle)
-                yaw_rate += r_linear + v * steer_angle / L  # the linear slip correction on the exact kinematics
-            e_y_rate = v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta)
-            e_theta_rate = yaw_rate - proj.curvature * sigma * v
-            feedback = (K[0] * e_y_feedback + K[1] * e_y_rate + K[2] * (e_theta - theta_ref)
-                        + K[3] * e_theta_rate)
-            k = 4
-        else:
-            feedback = K[0] * e_y_feedback + K[1] * e_theta
-            k = 2
-        if self._lag:
-            feedback += K[k] * (steer_angle - steer_ff)
-            k += 1
+        approach_bound, e_y_bound, k_steer = self.e_y_bounds(K)
+        feedback, k = self._state_feedback(K, t, v, steer_angle, payload_mass, clamp(e_y, e_y_bound),
+                                           steer_ff, theta_ref, turn)
         if st.use_integral:
             k_integral = K[k]
             feedback += k_integral * self._integral
         # The command's deviation from the feedforward, as sent last; the feedforward itself passes
         # straight to the command (a change of path curvature is no feedback error to ramp out).
-        command_deviation = self._held_steer - (steer_ff if self._held_ff is None else self._held_ff)
+        command_deviation = t.held_steer - (steer_ff if self._held_ff is None else self._held_ff)
         feedback += k_command * command_deviation
         # The deviation moves at the rate the LQR asks, within the axis' slew; the command stops at the steer limit.
-        rate = max(-st.steer_rate_max, min(st.steer_rate_max, -feedback))
+        rate = clamp(-feedback, st.steer_rate_max)
         steer = steer_ff + command_deviation + rate * dt
-        # the steer limit, and the tip-over bound of a turn at this speed (Path.steer_bound)
-        bound = min(limit, path.steer_bound(v, L))
-        steer_ref = max(-bound, min(bound, steer))
+        steer_ref = clamp(steer, self.steer_limit(v))
         if st.use_integral and rate == -feedback and steer_ref == steer and abs(e_y) <= approach_bound:
             # Conditional integration (not while the steer saturates or e_y is clamped), and clamp
             # the integral's share of the steer command.
             bound = st.integral_steer_limit * abs(k_steer) / max(abs(k_integral), 1e-9)
-            self._integral = max(-bound, min(bound, self._integral + e_y * dt))
+            self._integral = clamp(self._integral + e_y * dt, bound)
         self._held_steer, self._held_ff = steer_ref, steer_ff
 
-        speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
-        if abs(e_theta) > st.heading_error_max:
+        speed_ref = self.path.speed_command(t.projection, st.speed_lookahead + abs(v) * st.sample_time, st.stop_time)
+        if abs(t.e_theta) > st.heading_error_max:
             # Joining (heading beyond its allowance): no faster than the axis can swing the tail safely.
-            speed_ref = path.join_speed_command(speed_ref, v, steer_ref, L, st.steer_rate_max)
-        return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature,
-                             steer_ff, self._integral, proj.index, proj.segment, gain_speed)
+            speed_ref = self.path.join_speed_command(speed_ref, v, steer_ref, self.wheelbase, st.steer_rate_max)
+        p = t.projection
+        return TrackerOutput(steer_ref, speed_ref, e_y, t.e_theta, t.progress, False, p.curvature,
+                             steer_ff, self._integral, p.index, p.segment, gain_speed)
+
+    def _feedforward(self, v: float, t: Tracking, payload_mass: float) -> tuple[float, float, SteadyTurn | None]:
+        """(steer_ff, theta_ref [rad], the steady turn used or None): the curvature feedforward read where
+        the truck will be once the steer lag has caught up, and with the slip model (dynamic, |v| >=
+        speed_floor) the heading reference of the steady turn, the front axle's slip angle."""
+        st = self.settings
+        if not st.use_feedforward:
+            return 0.0, 0.0, None
+        p = t.projection
+        kappa_ahead = self.path.curvature_at(p.s + abs(v) * st.steer_time_constant, p.segment)
+        steer_ff = self.feedforward(t.sigma, kappa_ahead)
+        if not (self._dynamic and abs(v) >= st.speed_floor):
+            return steer_ff, 0.0, None
+        # Understeer: the steady turn of the single-track model at the path's yaw rate kappa*|v|; its
+        # linear delta is -sigma*L*kappa plus the understeer term, added to the exact kinematic one.
+        turn = SteadyTurn(v, self._design_plant, payload_mass)
+        delta_linear, theta_ref = turn.cornering(kappa_ahead * abs(v))
+        return steer_ff + (delta_linear + t.sigma * self.wheelbase * kappa_ahead), theta_ref, turn
+
+    def e_y_bounds(self, K: list[float]) -> tuple[float, float, float]:
+        """(approach_bound [m], e_y_bound [m], k_steer) of the gains K: a far-off truck would saturate the
+        steer on e_y alone and circle, so e_y is clamped where its feedback balances the heading term at
+        approach_angle_max (it converges at that angle), and to its share of the steer limit; k_steer is
+        the gain of the steer states together (K_delta + K_c)."""
+        st = self.settings
+        k_steer = K[-1] + (K[-3 if st.use_integral else -2] if self._lag else 0.0)
+        k_heading = K[2] if self._dynamic else K[1]
+        approach_bound = st.approach_angle_max * abs(k_heading / K[0])
+        e_y_bound = approach_bound
+        if st.steer_share_max is not None:
+            # the static steer of e_y (all steer states equal, no rate) is K_y e_y / (K_delta + K_c)
+            e_y_bound = min(e_y_bound, st.steer_share_max * self.steer_angle_max * abs(k_steer / K[0]))
+        return approach_bound, e_y_bound, k_steer
+
+    def error_rates(self, t: Tracking, v: float, steer_angle: float, payload_mass: float,
+                    turn: SteadyTurn | None = None) -> tuple[float, float]:
+        """(de_y/dt [m/s], de_theta/dt [rad/s]) of the dynamic model, from an estimate: trucks measure v
+        (drive encoder), the steer angle and the payload (lift pressure) but not the lateral velocity,
+        so v_F and r are the steady response of the same single-track model to the measured steer
+        (steady_slip; the tyres' own lag, tens of ms, is left out; turn: that model's steady turn at
+        v, if made already). Below speed_floor the no-slip kinematics (v_F = 0, r = -v tan(delta)/L),
+        where the linear model is singular."""
+        L = self.wheelbase
+        lateral_velocity, yaw_rate = 0.0, -v * math.tan(steer_angle) / L
+        if abs(v) >= self.settings.speed_floor:
+            turn = turn or SteadyTurn(v, self._design_plant, payload_mass)
+            lateral_velocity, r_linear = turn.slip(steer_angle)
+            yaw_rate += r_linear + v * steer_angle / L  # the linear slip correction on the exact kinematics
+        e_theta = t.e_theta
+        return (v * math.sin(e_theta) + lateral_velocity * math.cos(e_theta),
+                yaw_rate - t.projection.curvature * t.sigma * v)
+
+    def _state_feedback(self, K: list[float], t: Tracking, v: float, steer_angle: float, payload_mass: float,
+                        e_y_feedback: float, steer_ff: float, theta_ref: float,
+                        turn: SteadyTurn | None) -> tuple[float, int]:
+        """(K x over the error states and the steer lag's, the index in K of the next state)."""
+        if self._dynamic:
+            e_theta = t.e_theta
+            e_y_rate, e_theta_rate = self.error_rates(t, v, steer_angle, payload_mass, turn)
+            feedback = (K[0] * e_y_feedback + K[1] * e_y_rate + K[2] * (e_theta - theta_ref)
+                        + K[3] * e_theta_rate)
+            k = 4
+        else:
+            feedback = K[0] * e_y_feedback + K[1] * t.e_theta
+            k = 2
+        if self._lag:
+            feedback += K[k] * (steer_angle - steer_ff)
+            k += 1
+        return feedback, k

@@ -22,16 +22,16 @@ its law also feeds back the steer states, and its static gains are K/(K_delta + 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 from forklift_cosim.plant.params import PlantParams
 
-from .path import SpeedProfileSettings, load_path, shared_setting, wrap_angle
-from .path_lqr import TrackerOutput
+from .path import SpeedProfileSettings, shared_setting
 from .pid import PID
 from .steer_axis import STEER_AXIS
+from .tracker_core import TrackerCore, TrackerOutput, clamp
 from .tracker_settings import check_finite, check_positive_or_none, setting
 
 DESIGN_SPEED = 2.5  # m/s, the fastest cruise of the shipped paths
@@ -80,17 +80,12 @@ class PathPIDSettings:
         self.speed_profile.validate()
 
 
-class PathPIDTracker:
+class PathPIDTracker(TrackerCore[PathPIDSettings]):
     """Two PIDs on the path errors, summed: step() as PathLQRTracker.step, the same TrackerOutput."""
 
-    def __init__(self, settings: PathPIDSettings | None = None, plant: PlantParams | None = None):
-        self.settings = settings = settings or PathPIDSettings()
-        settings.validate()
-        self.plant = plant = plant or PlantParams()
-        plant.validate()
-        self.wheelbase = plant.wheelbase
-        self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
-        self.path = load_path(settings.path, settings.speed_profile, plant)
+    def __init__(self, settings: PathPIDSettings | None = None, plant: PlantParams | None = None) -> None:
+        super().__init__(settings or PathPIDSettings(), plant)  # the plant's wheelbase: the PIDs know no model
+        settings = self.settings
         # derivative on the error: the PIDs' set point is the path itself, it never steps
         pid = partial(PID, antiwindup="conditional", derivative_on="error", derivative_filter=settings.derivative_filter)
         self.lateral = pid(settings.lateral_kp, settings.lateral_ki, settings.lateral_kd)
@@ -98,19 +93,17 @@ class PathPIDTracker:
         self.reset()
 
     def reset(self) -> None:
-        self._hint: int | None = None
-        self._done = False
-        self._held_steer = 0.0
+        super().reset()
+        self._held_steer = 0.0  # straight ahead until the first command (its C twin holds the same)
         self.lateral.reset()
         self.heading.reset()
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, Any]:
         """The mutable state as plain values (for FMU state save)."""
-        return {"hint": self._hint, "done": self._done, "held_steer": self._held_steer,
-                "lateral": self.lateral.get_state(), "heading": self.heading.get_state()}
+        return {**self.core_state(), "lateral": self.lateral.get_state(), "heading": self.heading.get_state()}
 
-    def set_state(self, state: dict) -> None:
-        self._hint, self._done, self._held_steer = state["hint"], bool(state["done"]), float(state["held_steer"])
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.set_core_state(state)
         self.lateral.set_state(state["lateral"])
         self.heading.set_state(state["heading"])
 
@@ -120,24 +113,16 @@ class PathPIDTracker:
         (unused: the PIDs know no model), payload [kg] and fork height [m] (the speed profile's
         tip-over limit only), dt [s] since the last step."""
         st = self.settings
-        path = self.path
-        path.update_load(self.plant, payload_mass, fork_height)
-        proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
-        self._hint = proj.index
-        sigma = proj.direction
-        e_y, e_theta = proj.e_y, wrap_angle(yaw - proj.heading)
-        self._done = self._done or arrived
-        progress = path.progress(proj)
-        if self._done:
-            return TrackerOutput(self._held_steer, 0.0, e_y, e_theta, progress, True, proj.curvature, 0.0, 0.0,
-                                 proj.index, proj.segment, 0.0)
-        steer_ff = -math.atan(sigma * self.wheelbase * proj.curvature) if st.use_feedforward else 0.0
+        t = self.track(x, y, yaw, v, steer_angle, payload_mass, fork_height)
+        if t.done:
+            return self.stopped(TrackerOutput, t)
+        p, sigma = t.projection, t.sigma
+        steer_ff = self.feedforward(sigma, p.curvature) if st.use_feedforward else 0.0
         # PID.step(ref, meas) acts on ref - meas: with ref = e and meas = 0 it acts on +e.
-        steer = steer_ff + self.lateral.step(e_y, 0.0, 0.0, dt) + sigma * self.heading.step(e_theta, 0.0, 0.0, dt)
+        steer = steer_ff + self.lateral.step(t.e_y, 0.0, 0.0, dt) + sigma * self.heading.step(t.e_theta, 0.0, 0.0, dt)
         # the steer limit, and the tip-over bound of a turn at this speed (Path.steer_bound, as PathLQR's)
-        limit = min(self.steer_angle_max, path.steer_bound(v, self.wheelbase))
-        steer_ref = max(-limit, min(limit, steer))
+        steer_ref = clamp(steer, self.steer_limit(v))
         self._held_steer = steer_ref
-        speed_ref = path.speed_command(proj, st.speed_lookahead + abs(v) * dt, st.stop_time)
-        return TrackerOutput(steer_ref, speed_ref, e_y, e_theta, progress, False, proj.curvature, steer_ff, 0.0,
-                             proj.index, proj.segment, 0.0)
+        speed_ref = self.path.speed_command(p, st.speed_lookahead + abs(v) * dt, st.stop_time)
+        return TrackerOutput(steer_ref, speed_ref, t.e_y, t.e_theta, t.progress, False, p.curvature, steer_ff, 0.0,
+                             p.index, p.segment, 0.0)

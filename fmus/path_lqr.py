@@ -3,10 +3,11 @@ over signed speed and payload (law in forklift_cosim.controllers.path_lqr)."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
-from forklift_cosim.fmus.base import OUTPUT, real
-from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, setting_parameters,
-                                         settings_from_parameters)
+from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, diagnostics,
+                                         setting_parameters, settings_from_parameters)
 
 
 class PathLQR(TrackerFmu):
@@ -18,14 +19,8 @@ class PathLQR(TrackerFmu):
         *setting_parameters(PathLQRSettings),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
-        real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
-        real("steer_ff", OUTPUT, 0.0, "rad", "curvature feedforward"),
-        real("integral", OUTPUT, 0.0, "m.s", "LQI integral of e_y"),
-        real("gain_speed", OUTPUT, 0.0, "m/s", "speed the gain was scheduled at"),
+        *diagnostics("curvature", "steer_ff", "integral", "gain_speed"),
     )
 
-    def make_tracker(self, p):
+    def make_tracker(self, p: SimpleNamespace) -> PathLQRTracker:
         return PathLQRTracker(settings_from_parameters(PathLQRSettings, p))
-
-    def extra_outputs(self, out):
-        return [out.curvature, out.steer_ff, out.integral, out.gain_speed]

@@ -4,11 +4,13 @@ shared ones and the MPC's own); the host's Python needs osqp (docs/other-tools.m
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from forklift_cosim.controllers.mpc import (FALLBACK_DESCRIPTIONS, FALLBACKS, SOLVER_STATUS_DESCRIPTIONS,
-                                            SOLVER_STATUSES, PathMPCSettings, PathMPCTracker)
+                                            SOLVER_STATUSES, MPCOutput, PathMPCSettings, PathMPCTracker)
 from forklift_cosim.fmus.base import OUTPUT, Var, real
-from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, setting_parameters,
-                                         settings_from_parameters)
+from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, diagnostics,
+                                         setting_parameters, settings_from_parameters)
 
 
 class PathMPC(TrackerFmu):
@@ -20,10 +22,7 @@ class PathMPC(TrackerFmu):
         *setting_parameters(PathMPCSettings),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
-        real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
-        real("steer_ff", OUTPUT, 0.0, "rad", "curvature feedforward at the truck"),
-        real("integral", OUTPUT, 0.0, "m.s", "LQI integral of e_y"),
-        real("gain_speed", OUTPUT, 0.0, "m/s", "the model's speed at the first step"),
+        *diagnostics("curvature", "steer_ff", "integral", "gain_speed"),
         real("solve_time", OUTPUT, 0.0, "s", "wall time of the QP update and solve (0 unless report_solve_time)"),
         real("max_slack", OUTPUT, 0.0, "rad", "largest lateral-acceleration slack of the plan"),
         Var("iterations", OUTPUT, 0, description="OSQP iterations of this step's solve (0: none)", min=0),
@@ -34,13 +33,9 @@ class PathMPC(TrackerFmu):
             items=FALLBACKS, item_descriptions=FALLBACK_DESCRIPTIONS),
     )
 
-    def make_tracker(self, p):
+    def make_tracker(self, p: SimpleNamespace) -> PathMPCTracker:
         return PathMPCTracker(settings_from_parameters(PathMPCSettings, p))
 
-    def extra_outputs(self, out):
+    def law_output(self, out: MPCOutput) -> MPCOutput:
         # Wall clock only on request: off, two runs (and the C host against fmpy) give the same outputs.
-        solve_time = out.solve_time if self.law.settings.report_solve_time else 0.0
-        self.set_value("iterations", out.iterations)
-        self.set_value("solver_status", out.solver_status)
-        self.set_value("fallback", out.fallback)
-        return [out.curvature, out.steer_ff, out.integral, out.gain_speed, solve_time, out.max_slack]
+        return out if self.law.settings.report_solve_time else out._replace(solve_time=0.0)

@@ -4,10 +4,13 @@ the path, the goal, the limits and the obstacles (law in forklift_cosim.controll
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
+from typing import Sequence
+
 from forklift_cosim.controllers.mppi import PathMPPISettings, PathMPPITracker
 from forklift_cosim.fmus.base import OUTPUT, Var, real
-from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, setting_parameters,
-                                         settings_from_parameters)
+from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, diagnostics,
+                                         setting_parameters, settings_from_parameters)
 
 TRAJECTORY_STRIDE = 4  # optimal_trajectory keeps every 4th rollout pose, and the last
 
@@ -26,15 +29,18 @@ class PathMPPI(TrackerFmu):
         real("best_cost", OUTPUT, 0.0, "1", "lowest rollout cost of the last iteration"),
         real("mean_cost", OUTPUT, 0.0, "1", "mean rollout cost of the last iteration"),
         Var("blocked", OUTPUT, False, description="true while every rollout collides and the tracker commands a stop"),
-        real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
+        *diagnostics("curvature"),
         Var("optimal_trajectory", OUTPUT, "",
             description="JSON [[x, y], ...] of the optimal rollout, every 4th pose (with publish_trajectory)"),
     )
 
-    def make_tracker(self, p):
+    own_outputs = ("optimal_trajectory",)
+    law: PathMPPITracker
+
+    def make_tracker(self, p: SimpleNamespace) -> PathMPPITracker:
         return PathMPPITracker(settings_from_parameters(PathMPPISettings, p))
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         outputs = super().step(t, h, inputs)
         trajectory = self.law.optimal_trajectory
         if trajectory is not None:
@@ -43,7 +49,3 @@ class PathMPPI(TrackerFmu):
                 points.append(trajectory[-1].round(3).tolist())
             self.set_value("optimal_trajectory", json.dumps(points))
         return outputs
-
-    def extra_outputs(self, out):
-        self.set_value("blocked", bool(out.blocked))
-        return [out.effective_sample_size, out.best_cost, out.mean_cost, out.curvature]

@@ -4,10 +4,11 @@ compared with: same inputs and outputs as PathLQR."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
-from forklift_cosim.fmus.base import OUTPUT, real
-from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, setting_parameters,
-                                         settings_from_parameters)
+from forklift_cosim.fmus.tracker import (TRACKER_INPUTS, TRACKER_OUTPUTS, TrackerFmu, diagnostics,
+                                         setting_parameters, settings_from_parameters)
 
 
 class PathPID(TrackerFmu):
@@ -18,12 +19,8 @@ class PathPID(TrackerFmu):
         *setting_parameters(PathPIDSettings),
         *TRACKER_INPUTS,
         *TRACKER_OUTPUTS,
-        real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
-        real("steer_ff", OUTPUT, 0.0, "rad", "curvature feedforward"),
+        *diagnostics("curvature", "steer_ff"),
     )
 
-    def make_tracker(self, p):
+    def make_tracker(self, p: SimpleNamespace) -> PathPIDTracker:
         return PathPIDTracker(settings_from_parameters(PathPIDSettings, p))
-
-    def extra_outputs(self, out):
-        return [out.curvature, out.steer_ff]

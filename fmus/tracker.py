@@ -8,9 +8,14 @@ from __future__ import annotations
 import json
 import math
 from abc import abstractmethod
-from typing import Any
+from operator import attrgetter
+from types import SimpleNamespace
+from typing import Any, ClassVar, Sequence, TypeVar
 
-from forklift_cosim.controllers.tracker_settings import setting_fields, settings_from_values
+from pythonfmu.variables import Boolean, Real
+
+from forklift_cosim.controllers.path import Path
+from forklift_cosim.controllers.tracker_settings import PathTracker, setting_fields, settings_from_values
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
 
 TRACKER_INPUTS = (
@@ -35,7 +40,7 @@ TRACKER_OUTPUTS = (
 )
 
 
-def setting_parameters(settings_cls) -> tuple[Var, ...]:
+def setting_parameters(settings_cls: type) -> tuple[Var, ...]:
     """The FMU parameter rows of a tracker's settings dataclass, one per setting() field (nested ones
     included), in declaration order: name, start, unit, description and range from the field."""
     rows = []
@@ -50,40 +55,69 @@ def setting_parameters(settings_cls) -> tuple[Var, ...]:
     return tuple(rows)
 
 
-def settings_from_parameters(settings_cls, params):
+def settings_from_parameters(settings_cls: type[SettingsT], params: SimpleNamespace) -> SettingsT:
     """The tracker's settings from the FMU's parameter values (the inverse of setting_parameters)."""
     return settings_from_values(settings_cls, vars(params))
 
+
+SettingsT = TypeVar("SettingsT")
 
 PATH_POINTS_MAX = 400  # decimation of the path drawn in the trace
 PALLET = {"width": 0.8, "depth": 1.2, "height": 0.144, "pocket_height": 0.1, "pocket_bottom": 0.022}  # EPAL
 
 
+# Outputs that more than one tracker has, declared once: each tracker lists the ones it has by name
+# (diagnostics()) after the contract outputs. Its law's output has a field of each name.
+DIAGNOSTICS: dict[str, Var] = {var.name: var for var in (
+    real("curvature", OUTPUT, 0.0, "1/m", "path curvature at the foot point"),
+    real("steer_ff", OUTPUT, 0.0, "rad", "curvature feedforward at the truck"),
+    real("integral", OUTPUT, 0.0, "m.s", "LQI integral of e_y"),
+    real("gain_speed", OUTPUT, 0.0, "m/s", "speed the gains (PathMPC: the model of the first step) were "
+         "scheduled at"),
+)}
+
+
+def diagnostics(*names: str) -> tuple[Var, ...]:
+    """The shared output rows of these names (DIAGNOSTICS), in this order."""
+    return tuple(DIAGNOSTICS[name] for name in names)
+
+
 class TrackerFmu(FmuBase):
     """Base of the tracker FMUs: builds the law (a controllers.tracker_settings.PathTracker), steps
-    it, publishes the path geometry. The law's state is saved by FmuBase's default (self.law)."""
+    it, publishes the path geometry. The law's state is saved by FmuBase's default (self.law).
+
+    Every output but path_geometry and own_outputs is the field of the same name of the law's step
+    result (a NamedTuple): the Reals in the table's order, the others set as they change."""
+
+    own_outputs: ClassVar[tuple[str, ...]] = ()  # outputs the FMU class sets itself (beside path_geometry)
+    law: PathTracker  # made by initialize()
 
     @abstractmethod
-    def make_tracker(self, params):
+    def make_tracker(self, params: SimpleNamespace) -> PathTracker:
         """The tracking law for these parameters."""
 
-    def extra_outputs(self, out) -> list[float]:
-        """Real outputs declared after the contract ones, from the law's step result."""
-        return []
+    def law_output(self, out: Any) -> Any:
+        """The law's step result as the outputs take it (default: as it is)."""
+        return out
 
-    def initialize(self, params):
+    def initialize(self, params: SimpleNamespace) -> None:
         self.law = self.make_tracker(params)
         self.set_value("path_geometry", json.dumps(path_geometry(self.law.path)))
+        own = {"path_geometry", *self.own_outputs}
+        self._reals = attrgetter(*self._output_names)
+        self._others = tuple((var.name, var.fmi_type is Boolean) for var in self.table
+                             if var.causality == OUTPUT and var.fmi_type is not Real and var.name not in own)
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         x, y, yaw, v, steer_angle, payload_mass, fork_height = inputs
-        out = self.law.step(x, y, yaw, v, steer_angle, payload_mass, h, fork_height)
-        self.set_value("done", bool(out.done))
-        return [out.steer_ref, out.speed_ref, out.lateral_error, out.heading_error, out.progress,
-                *self.extra_outputs(out)]
+        out = self.law_output(self.law.step(x, y, yaw, v, steer_angle, payload_mass, h, fork_height))
+        for name, boolean in self._others:
+            value = getattr(out, name)
+            self.set_value(name, bool(value) if boolean else value)
+        return list(self._reals(out))
 
 
-def path_geometry(path) -> dict:
+def path_geometry(path: Path) -> dict[str, Any]:
     """The path as a decimated polyline, and the pallet (centre of its footprint) if the path has one."""
     stride = max(1, math.ceil(len(path.x) / PATH_POINTS_MAX))
     points = [[round(float(x), 4), round(float(y), 4)] for x, y in zip(path.x[::stride], path.y[::stride])]

@@ -3,14 +3,15 @@ smooth, send, shift; controllers/mppi/__init__.py) and its state."""
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
 from ..obstacles import FLOAT, Costmap, Footprint, parse_obstacles
-from ..path import Projection, load_path, wrap_angle
+from ..path import Projection
+from ..tracker_core import TrackerCore
 from .critics import Critic, CriticContext, PathAlignCritic, SegmentGeometry, default_critics
 from .model import ForkliftModel
 from .settings import PathMPPISettings
@@ -58,28 +59,25 @@ class MPPIOutput(NamedTuple):
     blocked: bool  # every rollout collided: the tracker commands a stop
 
 
-class PathMPPITracker:
+class PathMPPITracker(TrackerCore[PathMPPISettings]):
     """MPPI path tracker (module docstring). Same step() signature and contract outputs as
-    PathLQRTracker; lateral_error, heading_error, progress and done come from the same path projection.
+    PathLQRTracker; lateral_error, heading_error, progress and done come from the same path projection
+    (the tracker core's, controllers/tracker_core.py), and the held steer is the reference sent last.
 
     critics: the critic instances (default: default_critics(settings.weights)); adding a critic is
     adding a Critic subclass to CRITICS (and its weight to CriticWeights) or passing an instance here.
     """
 
     def __init__(self, settings: PathMPPISettings | None = None, plant: PlantParams | None = None,
-                 critics: Sequence[Critic] | None = None):
-        self.settings = settings = settings or PathMPPISettings()
-        settings.validate()
-        self.plant = plant = plant or PlantParams()
-        plant.validate()
-        self.wheelbase = settings.wheelbase or plant.wheelbase
-        self.steer_angle_max = settings.steer_angle_max or plant.steer_angle_max
-        self.path = path = load_path(settings.path, settings.speed_profile, plant)
+                 critics: Sequence[Critic] | None = None) -> None:
+        settings = settings or PathMPPISettings()
+        super().__init__(settings, plant, settings.wheelbase)
+        path = self.path
         self.model = ForkliftModel(self.wheelbase, self.steer_angle_max, settings)
-        self.footprint = Footprint.of_truck(plant, self.wheelbase, settings.body_width, settings.body_rear_overhang,
-                                            settings.footprint_sample_spacing)
+        self.footprint = Footprint.of_truck(self.plant, self.wheelbase, settings.body_width,
+                                            settings.body_rear_overhang, settings.footprint_sample_spacing)
         polygons, grids = parse_obstacles(settings.obstacles)
-        self.costmap = None
+        self.costmap: Costmap | None = None
         if polygons or grids:
             margin = self.footprint.front + self.footprint.rear + settings.inflation_radius + 2.0
             bounds = (path.x.min() - margin, path.y.min() - margin, path.x.max() + margin, path.y.max() + margin)
@@ -95,22 +93,19 @@ class PathMPPITracker:
 
     # --- state -----------------------------------------------------------------------------------------------
     def reset(self) -> None:
-        self._hint: int | None = None
-        self._done = False
+        super().reset()
         self._sequence: np.ndarray | None = None  # (2, T): speed [m/s], steer rate [rad/s]; None until the first step
         self._sent: list[list[float]] = []  # [age s, speed, steer rate, steer] of the controls sent, newest last
         self._rng = np.random.default_rng(self.settings.seed)
         self.optimal_trajectory = None
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, Any]:
         """The mutable state as plain values and arrays (for FMU state save)."""
-        return {"hint": self._hint, "done": self._done,
-                "sequence": None if self._sequence is None else self._sequence.copy(),
+        return {**self.core_state(), "sequence": None if self._sequence is None else self._sequence.copy(),
                 "sent": [list(entry) for entry in self._sent], "rng": self._rng.bit_generator.state}
 
-    def set_state(self, state: dict) -> None:
-        self._hint = state["hint"]
-        self._done = bool(state["done"])
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.set_core_state(state)
         self._sequence = None if state["sequence"] is None else np.array(state["sequence"], dtype=float)
         self._sent = [list(entry) for entry in state["sent"]]
         self._rng = np.random.default_rng()
@@ -126,23 +121,17 @@ class PathMPPITracker:
         if not dt > 0.0:
             raise ParameterError("dt", dt, "a time step > 0 s")
         st = self.settings
-        path = self.path
-        if path.update_load(self.plant, payload_mass, fork_height):
+        t = self.track(x, y, yaw, v, steer_angle, payload_mass, fork_height)
+        if t.load_changed:
             for segment in self.segments:
-                segment.refresh_speed(path)
-        proj, _, arrived = path.follow(x, y, v, self._hint, st.goal_tolerance, st.stop_speed)
-        self._hint = proj.index
-        e_theta = wrap_angle(yaw - proj.heading)
-        progress = path.progress(proj)
-        self._done = self._done or arrived
-        last_speed, last_steer = (self._sent[-1][1], self._sent[-1][3]) if self._sent else (v, steer_angle)
-        if self._done:
-            return MPPIOutput(last_steer, 0.0, proj.e_y, e_theta, progress, True, proj.curvature,
-                              proj.index, proj.segment, 0.0, 0.0, 0.0, False)
-        segment = self.segments[proj.segment]
+                segment.refresh_speed(self.path)
+        if t.done:
+            return self.stopped(MPPIOutput, t)
+        proj, last_steer = t.projection, t.held_steer
+        last_speed = self._sent[-1][1] if self._sent else v
         if self._sequence is None:
             self._sequence = self.initial_sequence(proj)
-        context = self._context(segment, (x, y, yaw), proj)
+        context = self._context(self.segments[proj.segment], (x, y, yaw), proj)
         history = self._history(v)
         state = ((x, y, yaw), v, steer_angle, last_speed, last_steer, dt)
         for _ in range(st.iteration_count):
@@ -157,7 +146,7 @@ class PathMPPITracker:
             self.optimal_trajectory = self._optimal_trajectory(self._sequence, state, proj.direction)
         self._send(speed_ref, steer_rate, steer_ref, dt)
         self._sequence = self._shifted(self._sequence, dt)
-        return MPPIOutput(steer_ref, speed_ref, proj.e_y, e_theta, progress, False, proj.curvature, proj.index,
+        return MPPIOutput(steer_ref, speed_ref, t.e_y, t.e_theta, t.progress, False, proj.curvature, proj.index,
                           proj.segment, float(1.0 / np.sum(weights**2)), float(costs.min()), float(costs.mean()),
                           blocked)
 
@@ -228,7 +217,9 @@ class PathMPPITracker:
         return history
 
     def _send(self, speed: float, steer_rate: float, steer: float, dt: float) -> None:
-        """Record a sent control; ages count from when each was sent, as of the next step."""
+        """Record a sent control (the held steer is its steer); ages count from when each was sent, as of
+        the next step."""
+        self._held_steer = steer
         for entry in self._sent:
             entry[0] += dt
         self._sent.append([dt, speed, steer_rate, steer])

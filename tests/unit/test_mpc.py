@@ -12,7 +12,8 @@ from fakes import kinematic_loop
 from forklift_cosim.controllers.current_loop import CurrentLoop
 from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACKS,
                                             SOLVER_STATUSES, SOLVER_UNSOLVED, PathMPCSettings,
-                                            PathMPCTracker, expm_batch)
+                                            PathMPCTracker)
+from forklift_cosim.controllers.mpc_model import expm_batch
 from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 from forklift_cosim.controllers.pid import PID
@@ -285,8 +286,8 @@ def test_dynamic_feedforward_is_pathlqrs_steady_turn():
     s_arc = float(path.s[np.argmax(np.abs(path.curvature - 0.4) < 1e-4)]) + 0.2
     proj = path.project(*path.pose_at(s_arc)[:2], None)
     v = abs(float(path.speed[proj.index]))
-    speeds, ff, _, theta = mpc._preview(proj, v, 500.0)
-    turn = SteadyTurn(v, mpc._design_plant, 500.0)
+    speeds, ff, _, theta = mpc.model.preview(proj, v, 500.0)
+    turn = SteadyTurn(v, replace(mpc.plant, wheelbase=mpc.wheelbase), 500.0)
     kappa = path.curvature_at(proj.s, proj.segment)
     delta, theta0 = turn.cornering(kappa * v)
     assert speeds[0] == v and abs(theta0) > 1e-4
