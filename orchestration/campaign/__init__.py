@@ -7,7 +7,8 @@ from forklift_cosim.orchestration.campaign.expand import expand, resolve, resolv
 from forklift_cosim.orchestration.campaign.runner import default_out, list_runs, make_tasks, prepare, run_campaign
 from forklift_cosim.orchestration.campaign.spec import (Campaign, Criterion, Run, RunPoint, judge, load_campaign,
                                                         parse_campaign)
-from forklift_cosim.orchestration.campaign.worker import RunTask, worker_main
+from forklift_cosim.orchestration.campaign.protocol import RunTask
+from forklift_cosim.orchestration.campaign.worker import worker_main
 
 __all__ = ["Campaign", "CampaignProgress", "Criterion", "Run", "RunPoint", "RunTask", "default_out",
            "expand", "judge", "list_runs", "load_campaign", "make_tasks", "parse_campaign", "prepare", "resolve",

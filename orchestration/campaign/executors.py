@@ -5,27 +5,26 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TextIO
 
 from forklift_cosim.orchestration.engine.system import BadInput
 
-from forklift_cosim.orchestration.campaign.worker import (write_json_atomic, run_record, RunTask, campaign_stopping,
-                                                          execute_run, stop_workers)
+from forklift_cosim.orchestration.campaign.protocol import RunTask
+from forklift_cosim.orchestration.campaign.results import RECORD_FILE, Record, failed_record, write_json_atomic
+from forklift_cosim.orchestration.campaign.supervisor import (campaign_stopping, execute_run, shared_launcher,
+                                                              stop_workers, worker_environment)
 
 # --- executors ------------------------------------------------------------------------------------
 
-def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask, dict], None]) -> None:
+def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask, Record], None]) -> None:
     """Run the tasks over `workers` concurrent worker processes."""
-    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-
-    from forklift_cosim.orchestration.campaign.launcher import shared_launcher
-    from forklift_cosim.orchestration.campaign.worker import worker_environment
+    from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 
     campaign_stopping.clear()
     # forks the workers (kept for the next campaign of this process); None: each is `python -c`
     launcher = shared_launcher(worker_environment(), tasks[0].fmu_dir) if tasks else None
     pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="campaign")
-    futures: dict = {}
+    futures: dict[Future[Record | None], RunTask] = {}
     try:
         futures.update({pool.submit(execute_run, task, launcher): task for task in tasks})
         pending = set(futures)
@@ -45,7 +44,7 @@ def run_local(tasks: Sequence[RunTask], workers: int, on_done: Callable[[RunTask
 
 
 def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
-             on_done: Callable[[RunTask, dict], None]) -> None:
+             on_done: Callable[[RunTask, Record], None]) -> None:
     """Run the tasks on a Dask cluster: `local` starts a LocalCluster, else the scheduler's address.
 
     Each task still runs its run in a worker process of its own, so a crash costs one run and not
@@ -77,10 +76,9 @@ def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
                     try:
                         record = future.result()
                     except Exception as error:  # the Dask worker itself died or the task could not run
-                        record = run_record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}",
-                                         wall_time=0.0, sim_time=0.0, metrics={"status": "crashed"}, warnings=[])
+                        record = failed_record(task, "crashed", f"Dask task failed: {type(error).__name__}: {error}")
                         Path(task.run_dir).mkdir(parents=True, exist_ok=True)
-                        write_json_atomic(Path(task.run_dir) / "metrics.json", record)
+                        write_json_atomic(Path(task.run_dir) / RECORD_FILE, record)
                     if record is not None:
                         on_done(task, record)
             except BaseException:
@@ -96,7 +94,7 @@ def run_dask(tasks: Sequence[RunTask], address: str, workers: int,
 class CampaignProgress:
     """done/total, failures and the ETA on stderr: one line per run, or a live line on a terminal."""
 
-    def __init__(self, total: int, stream=None, width: int = 28):
+    def __init__(self, total: int, stream: TextIO | None = None, width: int = 28):
         self.total = total
         self.done = 0
         self.failed = 0
@@ -104,7 +102,7 @@ class CampaignProgress:
         self.width = width
         self.started = time.perf_counter()
 
-    def update(self, run_id: str, record: dict, passed: bool) -> None:
+    def update(self, run_id: str, record: Record, passed: bool) -> None:
         self.done += 1
         self.failed += 0 if passed else 1
         elapsed = time.perf_counter() - self.started
@@ -129,12 +127,13 @@ class ExpansionProgress:
     """'resolved 40000/100000 runs' on stderr while a large campaign is prepared: a live line on a
     terminal, else a line every few seconds; nothing for a campaign prepared within a second."""
 
-    def __init__(self, stream=None, clock=time.monotonic, quiet_for: float = 1.0):
+    def __init__(self, stream: TextIO | None = None, clock: Callable[[], float] = time.monotonic,
+                 quiet_for: float = 1.0):
         self.stream = stream or sys.stderr
         self.clock = clock
         self.started = clock()
         self.quiet_for = quiet_for
-        self.last = None  # when a line was last written
+        self.last: float | None = None  # when a line was last written
 
     def __call__(self, phase: str, done: int, total: int) -> None:
         now = self.clock()

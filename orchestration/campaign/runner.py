@@ -18,7 +18,8 @@ from forklift_cosim.orchestration.forklift.app import load_system
 from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, judge,
                                                         load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
-from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
+from forklift_cosim.orchestration.campaign.protocol import RunTask
+from forklift_cosim.orchestration.campaign.results import RECORD_FILE, REPORT_FILES, TRACE_FILE, Record, read_record
 from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress, ExpansionProgress
 from forklift_cosim.orchestration.campaign.capacity import machine_capacity, worker_count
 
@@ -103,17 +104,17 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     runs_dir.mkdir(parents=True, exist_ok=True)
     # A filtered run reports on its selection only, so it writes beside the full summary, not over it.
     report_dir = out_dir / "filtered" if filters else out_dir
-    for stale in ("summary.csv", "summary.json", "junit.xml", "report.html"):  # rewritten at the end; a
+    for stale in REPORT_FILES:  # rewritten at the end; a
         (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
-    records: dict[str, dict] = {}
+    records: dict[str, Record] = {}
     if resume:
         for run in runs:
-            record = read_record(runs_dir / run.id / "metrics.json")
+            record = read_record(runs_dir / run.id / RECORD_FILE)
             # --resume keeps a run that ended (ok with its trace still there, or failed in the simulation);
             # crashed and timed-out runs, and ok runs whose trace was deleted, run again
             timed_out = "timed out" in str(record.get("error") or "") if record else False
             trace_kept = record is not None and (record.get("status") != "ok"
-                                                 or (runs_dir / run.id / "trace.mcap").exists())
+                                                 or (runs_dir / run.id / TRACE_FILE).exists())
             if record and record.get("hash") == run.hash and record.get("status") in ("ok", "failed") \
                     and not timed_out and trace_kept:
                 records[run.id] = record
@@ -129,7 +130,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     by_id = {run.id: run for run in runs}
     progress = CampaignProgress(len(todo), progress_stream)
 
-    def on_done(task: RunTask, record: dict) -> None:
+    def on_done(task: RunTask, record: Record) -> None:
         records[task.run_id] = record
         progress.update(task.run_id, record, judge(by_id[task.run_id], record)[0])
 

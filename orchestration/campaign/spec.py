@@ -34,8 +34,6 @@ from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, Even
 from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
-COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
-# (--resume runs crashed and timed-out runs again, see runner.run_campaign)
 MAX_RUNS = 100_000  # the most runs one campaign may expand to (campaigns/README.md, "Limits")
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from forklift_cosim.orchestration import campaign as cp
-from forklift_cosim.orchestration.campaign.worker import live_workers
+from forklift_cosim.orchestration.campaign.supervisor import live_workers
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
@@ -156,8 +156,8 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
 
 
 def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process_of_its_own(tmp_path, fmu_dir):
-    from forklift_cosim.orchestration.campaign.launcher import start_launcher
-    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+    from forklift_cosim.orchestration.campaign.supervisor import start_launcher
+    from forklift_cosim.orchestration.campaign.supervisor import execute_run, worker_environment
 
     campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     long, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
@@ -180,8 +180,8 @@ def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process
 
 def test_a_launcher_started_from_a_thread_outlives_the_thread(tmp_path, fmu_dir):
     # PR_SET_PDEATHSIG would end it with the thread that started it; another thread's campaign may share it.
-    from forklift_cosim.orchestration.campaign.launcher import start_launcher
-    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+    from forklift_cosim.orchestration.campaign.supervisor import start_launcher
+    from forklift_cosim.orchestration.campaign.supervisor import execute_run, worker_environment
 
     started = []
     thread = threading.Thread(target=lambda: started.append(start_launcher(worker_environment())))
@@ -201,15 +201,15 @@ def test_a_launcher_started_from_a_thread_outlives_the_thread(tmp_path, fmu_dir)
 
 
 def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
-    from forklift_cosim.orchestration.campaign import worker
+    from forklift_cosim.orchestration.campaign import supervisor
 
     campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
-    worker.campaign_stopping.set()
+    supervisor.campaign_stopping.set()
     try:
-        assert worker.execute_run(after) is None
+        assert supervisor.execute_run(after) is None
     finally:
-        worker.campaign_stopping.clear()
+        supervisor.campaign_stopping.clear()
     assert not (Path(after.run_dir) / "worker.log").exists()  # no worker was started
 
 

@@ -142,8 +142,8 @@ set = { "tracker.temperature" = 0.3, "tracker.approach_distance" = 0.3, "plant.v
 def test_a_campaign_worker_running_pathmppi_writes_no_deleted_memory_at_exit(delete_poison, fmu_dir, tmp_path,
                                                                               monkeypatch, forked):
     from forklift_cosim.orchestration import campaign as cp
-    from forklift_cosim.orchestration.campaign.launcher import start_launcher
-    from forklift_cosim.orchestration.campaign.worker import execute_run, worker_environment
+    from forklift_cosim.orchestration.campaign.supervisor import start_launcher
+    from forklift_cosim.orchestration.campaign.supervisor import execute_run, worker_environment
 
     source = tmp_path / "exit.toml"
     source.write_text(MPPI_WORKER)
