@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from forklift_cosim.orchestration.campaign import studies
+from forklift_cosim.orchestration.campaign.results import read_results
 from forklift_cosim.orchestration.cli import main
 
 SMOKE_CLAIMS = (pytest.param("c02_derivative_kick", id="c02"),  # 2 x 2 s simulated
@@ -18,7 +19,7 @@ def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
     out = tmp_path / key
     code = main(["studies", "--claim", key, "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)])
     assert code == 0
-    [(claim, runs, finding)] = studies.study_findings(studies.load_results(out))
+    [(claim, runs, finding)] = studies.study_findings(read_results(out))
     from forklift_cosim.orchestration.campaign.expand import expand
     from forklift_cosim.orchestration.campaign.spec import load_campaign
 
@@ -32,6 +33,6 @@ def test_smoke_claim_holds_and_page_has_its_section(key, fmu_dir, tmp_path):
 def test_every_claim_is_judged(fmu_dir, tmp_path):
     out = tmp_path / "studies"
     main(["studies", "--out", str(out), "--workers", "2", "--fmu-dir", str(fmu_dir)])
-    found = studies.study_findings(studies.load_results(out))
+    found = studies.study_findings(read_results(out))
     assert [claim.key for claim, _, _ in found] == [claim.key for claim in studies.CLAIMS]
     assert all(finding.held is not None for _, _, finding in found), [f.verdict for _, _, f in found]

@@ -9,7 +9,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from forklift_cosim.orchestration.campaign import studies
+from forklift_cosim.orchestration.campaign import analysis, studies
+from forklift_cosim.orchestration.campaign.analyses_loops import analyse_antiwindup
+from forklift_cosim.orchestration.campaign.results import RunRecord
 from forklift_cosim.orchestration.campaign.expand import expand
 from forklift_cosim.orchestration.campaign.spec import load_campaign
 
@@ -35,22 +37,21 @@ def test_all_toml_is_a_valid_campaign_holding_every_claim_the_runner_can_run():
 
 def test_double_integral_of_a_constant_is_a_parabola():
     t = np.linspace(0.0, 2.0, 201)
-    y = studies.double_integral(t, np.full_like(t, 3.0))
+    y = analysis.double_integral(t, np.full_like(t, 3.0))
     assert y == pytest.approx(1.5 * t * t, abs=1e-12)
 
 
 def test_settle_time_is_when_the_signal_enters_the_band_for_good():
     t = np.arange(0.0, 5.0, 0.01)
     value = np.where(t < 2.0, 0.0, 1.0) + np.where((t > 3.0) & (t < 3.5), 0.5, 0.0)
-    assert studies.settle_time(t, value, 1.0, 0.02, 1.0) == pytest.approx(3.5, abs=0.011)
-    assert studies.settle_time(t, np.zeros_like(t), 1.0, 0.02, 1.0) == math.inf
+    assert analysis.settle_time(t, value, 1.0, 0.02, 1.0) == pytest.approx(3.5, abs=0.011)
+    assert analysis.settle_time(t, np.zeros_like(t), 1.0, 0.02, 1.0) == math.inf
 
 
 def test_a_claim_without_runs_or_with_a_failed_run_is_not_judged():
-    assert studies.analyse_antiwindup([]).held is None
-    failed = studies.RunResult("c01-x", "c01_antiwindup", {}, "failed", {}, studies.STUDIES_DIR / "none.mcap",
-                               "boom")
-    assert studies.analyse_antiwindup([failed]).held is None
+    assert analyse_antiwindup([]).held is None
+    failed = RunRecord("c01-x", "c01_antiwindup", {}, "failed", {}, studies.STUDIES_DIR / "none.mcap", "boom")
+    assert analyse_antiwindup([failed]).held is None
 
 
 # --- the gain designs the studies compare (controllers/path_lqr.py, gain_design) ------------------
@@ -154,14 +155,14 @@ def test_the_rear_axle_zero_fit_finds_v_over_L_and_its_sign():
     for v in (1.0, 0.5, -1.0):
         delta = np.where(t > 0.1, 0.1, 0.0) * (1.0 - np.exp(-np.maximum(t - 0.1, 0.0) / 0.15))  # a lagged step
         first = np.concatenate([[0.0], np.cumsum(np.diff(t) * (v * np.tan(delta))[1:])])
-        rear = first - studies.double_integral(t, v * v * np.tan(delta)) / 1.6  # v (L s - v)/(L s^2), L = 1.6 m
+        rear = first - analysis.double_integral(t, v * v * np.tan(delta)) / 1.6  # v (L s - v)/(L s^2), L = 1.6 m
         plant = {"t": t, "v": np.full_like(t, v), "steer_angle": delta, "rear_axle_y": rear}
-        zero, a, b = studies._rear_axle_zero(plant, 0.0)
+        zero, a, b = analysis.rear_axle_zero(plant, 0.0)
         assert zero == pytest.approx(v / 1.6, rel=0.02) and b == pytest.approx(1 / 1.6, rel=0.02)
 
 
 def test_tracker_bandwidth_grows_with_speed_and_is_below_the_steer_loop():
-    slow, fast = studies.tracker_bandwidth(0.5), studies.tracker_bandwidth(1.5)
+    slow, fast = analysis.tracker_bandwidth(0.5), analysis.tracker_bandwidth(1.5)
     assert 0.1 < slow < fast < 2.0
 
 
@@ -171,7 +172,7 @@ def test_fit_lag_recovers_a_first_order_lag():
     y = np.zeros_like(t)
     for k in range(1, len(t)):  # y' = (ref - y)/0.15, explicit Euler at 1 ms
         y[k] = y[k - 1] + 1e-3 * (ref[k - 1] - y[k - 1]) / 0.15
-    assert studies.fit_lag(t, ref, t[::10], y[::10]) == pytest.approx(0.15, rel=0.05)
+    assert analysis.fit_lag(t, ref, t[::10], y[::10]) == pytest.approx(0.15, rel=0.05)
 
 
 def _fork_alignment_runs(lever: float, loop_tip: float = 0.01) -> list:
@@ -179,9 +180,9 @@ def _fork_alignment_runs(lever: float, loop_tip: float = 0.01) -> list:
     runs = []
     for group, degrees in (("parked", 0), ("parked", 1), ("parked", 2), ("loop", 0), ("loop", 2)):
         tip = lever * math.sin(math.radians(degrees)) if group == "parked" else loop_tip * degrees
-        runs.append(studies.RunResult(f"c13_fork_alignment-{group}_{degrees}deg", "c13_fork_alignment", {}, "ok",
-                                      {"fork_tip_lateral_error": tip, "fork_tip_in_pocket": True},
-                                      studies.STUDIES_DIR / "none.mcap"))
+        runs.append(RunRecord(f"c13_fork_alignment-{group}_{degrees}deg", "c13_fork_alignment", {}, "ok",
+                              {"fork_tip_lateral_error": tip, "fork_tip_in_pocket": True},
+                              studies.STUDIES_DIR / "none.mcap"))
     return runs
 
 
@@ -198,3 +199,36 @@ def test_c13_is_judged_against_the_trucks_geometry_and_can_fail():
     # the article's lever, or a tip that moved 15 % further than the geometry says, contradicts it
     assert analyse(_fork_alignment_runs(params.fork_length)).held is False
     assert analyse(_fork_alignment_runs(1.15 * pivot_to_tip)).held is False
+
+
+# --- the figures apart from the analyses (figures.py draws an analysis.Plot) ------------------------
+
+def test_a_plot_of_every_kind_is_drawn_as_its_data_says():
+    from matplotlib.figure import Figure
+
+    from forklift_cosim.orchestration.campaign.analysis import Bars, Histogram, Line, Mark, Plot
+    from forklift_cosim.orchestration.campaign.figures import draw, png
+
+    x = np.arange(4.0)
+    plot = Plot("x [m]", "y [m]", lines=[Line(x, x ** 2, "square", "o-", "k", 1.0), Line(x, -x, None, ":")],
+                bars=[Bars(x - 0.2, x + 1.0, 0.4, "bars")], histograms=[Histogram(np.linspace(1, 9, 50), 10, "h")],
+                marks=[Mark("band", (0.5, 1.5)), Mark("at 2", (2.0,)), Mark("level", level=3.0, color="r")],
+                yscale="symlog", linthresh=0.5, xticks=(x, ["a", "b", "c", "d"]))
+    ax = Figure().add_subplot()
+    draw(plot, ax)
+    assert [line.get_label() for line in ax.get_lines()][:2] == ["square", "_child1"]
+    assert list(ax.get_lines()[0].get_ydata()) == [0.0, 1.0, 4.0, 9.0]
+    assert ax.get_yscale() == "symlog" and ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["a", "b", "c", "d"]
+    assert {t.get_text() for t in ax.get_legend().get_texts()} >= {"square", "bars", "h", "band", "at 2", "level"}
+    assert png(Plot("t [s]", lines=[Line(x, x)], xscale="log", yscale="log", equal_aspect=True)).startswith(b"\x89PNG")
+
+
+def test_an_analysis_returns_its_figure_as_data_and_draws_nothing():
+    from forklift_cosim.orchestration.campaign.analysis import Plot
+
+    runs = _fork_alignment_runs(1.55)
+    analyse = next(c for c in studies.CLAIMS if c.key == "c13_fork_alignment").analyse
+    finding = analyse(runs)
+    assert isinstance(finding.plot, Plot) and [line.label for line in finding.plot.lines] == [
+        "measured, parked", "measured, loop", "article: 1.2 m x sin"]
