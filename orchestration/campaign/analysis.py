@@ -15,7 +15,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from forklift_cosim.orchestration.campaign.report import rank_runs, task_failure
+from forklift_cosim.orchestration.campaign.judged import rank_runs, task_failure
 from forklift_cosim.orchestration.campaign.results import RunRecord
 
 Row = list[Any]  # a table row: the case, then numbers or words

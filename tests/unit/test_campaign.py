@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -17,7 +18,8 @@ import pytest
 from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
-from forklift_cosim.orchestration.campaign.report import _rows, write_junit, write_reports
+from forklift_cosim.orchestration.campaign.judged import judged_rows as _rows
+from forklift_cosim.orchestration.campaign.report import write_junit, write_reports
 from forklift_cosim.orchestration.engine.simulators import VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput
 from forklift_cosim.orchestration.forklift.app import load_system
@@ -507,7 +509,7 @@ def test_the_hash_follows_the_sources_the_fmus_were_built_from(forklift):
 
 
 def test_a_metric_is_plotted_only_when_two_runs_have_it():
-    from forklift_cosim.orchestration.campaign.report import _metric_figure
+    from forklift_cosim.orchestration.campaign.report_page import metric_figure as _metric_figure
 
     def row(name, metrics):
         return {"id": name, "scenario": "s", "settings": {"scenario": "s"}, "passed": True, "metrics": metrics}
@@ -515,3 +517,44 @@ def test_a_metric_is_plotted_only_when_two_runs_have_it():
     assert _metric_figure([row("a", {"e": 1.0, "f": 2.0})]) is None
     names, png = _metric_figure([row("a", {"e": 1.0, "f": 2.0}), row("b", {"e": 3.0})])
     assert names == ["e"] and png.startswith("data:image/png;base64,")
+
+
+SHARED_AND_VARYING = """
+[campaign]
+name = 'table'
+criteria = ['status == "ok"', 'rms_lateral_error < 0.1']
+[defaults]
+path = 'straight'
+[[scenarios]]
+name = 'loads'
+speed = 1.0
+grid = {payload = [0, 1500]}
+[[scenarios]]
+name = 'gains'
+repeats = 2
+list = [{set = {"tracker.kp" = 1.0}}, {set = {"tracker.kp" = 2.0}, y0 = 0.5}]
+"""
+
+
+def test_the_runs_table_shows_per_run_what_varies_within_its_group_and_the_rest_in_its_heading(tmp_path, forklift):
+    """The report's runs table (report.html): a table per scenario, a column per setting that varies
+    within it, what its runs share in its heading, and no column of another group's settings."""
+    from forklift_cosim.orchestration.campaign.report_page import run_groups
+
+    campaign = parse(SHARED_AND_VARYING)
+    runs = [cp.Run(p, forklift, f"hash{i}") for i, p in enumerate(cp.expand(campaign))]
+    records = {run.id: {"status": "ok", "wall_time": 1.0,
+                        "metrics": {"status": "ok", "rms_lateral_error": 0.01, "final_progress": 1.0}} for run in runs}
+    loads, gains = run_groups(_rows(runs, records))
+    assert (loads.name, loads.varying, loads.shared) == ("loads", ["payload"], {"path": "straight", "speed": 1.0})
+    assert (gains.varying, gains.shared) == (["seed", "tracker.kp", "y0"], {"path": "straight"})
+    assert loads.metrics == gains.metrics == ["rms_lateral_error", "final_progress"]
+    assert [loads.label(row) for row in loads.rows] == ["payload=0", "payload=1500"]
+
+    write_reports(campaign, runs, records, tmp_path)
+    page = (tmp_path / "report.html").read_text()
+    tables = re.findall(r"<table class='runs'><tr>(.*?)</tr>", page)
+    headers = [[re.sub("<[^>]+>", "", h) for h in re.findall(r"<th>(.*?)</th>", t)] for t in tables]
+    tail = ["rms_lateral_error", "final_progress", "task", "wall [s]", "why it failed"]
+    assert headers == [["run", "verdict", "payload", *tail], ["run", "verdict", "seed", "tracker.kp", "y0", *tail]]
+    assert "path = straight &middot; speed = 1</p>" in page  # the group's heading holds what its runs share

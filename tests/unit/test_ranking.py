@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from forklift_cosim.orchestration.campaign.report import rank_runs, task_failure
+from forklift_cosim.orchestration.campaign.judged import rank_runs, task_failure
 
 
 def _row(name, rms, done, progress, status="ok"):
