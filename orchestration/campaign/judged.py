@@ -9,7 +9,8 @@ import math
 from typing import Any, Sequence
 
 from forklift_cosim.orchestration.campaign.results import Record
-from forklift_cosim.orchestration.campaign.spec import KNOWN_METRICS, Run, judge, run_criteria
+from forklift_cosim.orchestration.campaign.spec import Run, judge, run_criteria
+from forklift_cosim.orchestration.forklift.metrics import METRICS, metric_of
 
 NOT_RUN = "not run"
 Row = dict[str, Any]  # a judged run: id, hash, scenario, seed, settings, status, passed, error, criteria, ...
@@ -79,8 +80,12 @@ def judged_rows(runs: Sequence[Run], records: dict[str, Record]) -> list[Row]:
 
 
 def metric_names(rows: Sequence[Row]) -> list[str]:
-    present = {name for row in rows for name in row["metrics"] if name not in ("status", "errors")}
-    return [m for m in KNOWN_METRICS if m in present] + sorted(present - set(KNOWN_METRICS))
+    """The metric columns the rows have: the run's metrics in the metrics table's order (forklift/
+    metrics.py), then the per-component ones and any other by name; not status and errors (no column)."""
+    present = {name for row in rows for name in row["metrics"]}
+    order = {metric.name: i for i, metric in enumerate(METRICS)}
+    columns = [name for name in present if (metric := metric_of(name)) is None or metric.column]
+    return sorted(columns, key=lambda name: (order.get(name, len(order)), name))
 
 
 def setting_names(rows: Sequence[Row]) -> list[str]:

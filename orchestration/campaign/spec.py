@@ -32,19 +32,13 @@ from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, EventSpec, SystemSpec,
                                                        parse_event, stop_time_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
+from forklift_cosim.orchestration.forklift.metrics import METRICS, metric_of
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
 MAX_RUNS = 100_000  # the most runs one campaign may expand to (campaigns/README.md, "Limits")
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
 
-# Metric names a criterion may use (orchestration/forklift/metrics.py); saturation_time_<component> too.
-KNOWN_METRICS = (
-    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "late_lateral_error", "rms_heading_error",
-    "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
-    "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
-    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal", "longest_stall")
-PER_COMPONENT_METRIC_PREFIX = "saturation_time_"
 
 
 # --- values and their origins ---------------------------------------------------------------------
@@ -242,8 +236,8 @@ class Criterion:
         literal = cls._literal(raw, f"{where} '{text}'")
         if not is_number(literal) and op not in ("==", "!="):
             raise BadInput(f"{where} '{text}': '{op}' compares numbers; {literal!r} is not a number (use == or !=)")
-        if warn is not None and metric not in KNOWN_METRICS and not metric.startswith(PER_COMPONENT_METRIC_PREFIX):
-            warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, KNOWN_METRICS)}; "
+        if warn is not None and metric_of(metric) is None:  # the metrics' one table (forklift/metrics.py)
+            warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, [m.name for m in METRICS])}; "
                  f"a run without it fails this criterion")
         return cls(text.strip(), metric, op, literal, where)
 

@@ -8,6 +8,7 @@ criteria can refer to them (docs/campaigns.md, "Metrics").
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
@@ -23,6 +24,63 @@ LATE_PROGRESS = 0.5  # share of the path after which a joined truck is judged ho
 # A stall: the tracker not done and its progress up by less than this share of the path (0.1 %: 2 cm of a
 # 20 m path, which a truck starting from rest at 0.5 m/s2 covers in 0.3 s) for longest_stall seconds.
 STALL_PROGRESS = 1e-3
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A metric a run may report: its name (with <instance> for one per component), unit and meaning."""
+
+    name: str
+    unit: str
+    meaning: str
+    column: bool = True  # a value a report tabulates and plots (status and errors are not)
+
+    @property
+    def prefix(self) -> str | None:
+        """A per-component metric's name before <instance>; None for a metric of the run."""
+        return self.name.removesuffix(INSTANCE) if self.name.endswith(INSTANCE) else None
+
+
+INSTANCE = "<instance>"
+# Every metric MetricsObserver reports, in the order the reports list them; campaign criteria may
+# name any of them (docs/campaigns.md, "Metrics", describes each; a test holds the two together).
+METRICS = (
+    Metric("status", "", "how the run ended: ok, failed, interrupted or terminated", column=False),
+    Metric("rms_lateral_error", "m", "RMS of the tracker's lateral error e_y"),
+    Metric("max_lateral_error", "m", "largest |e_y|"),
+    Metric("settling_time", "s", "after which |e_y| stays below the settle band (inf: never)"),
+    Metric("late_lateral_error", "m", "largest |e_y| over the second half of the path (inf: never got there)"),
+    Metric("rms_heading_error", "rad", "RMS of the tracker's heading error"),
+    Metric("max_heading_error", "rad", "largest |heading error|"),
+    Metric("steer_effort_rms", "rad", "RMS of the steer command"),
+    Metric("steer_ref_jitter", "rad", "RMS of the steer command's change per tracker period"),
+    Metric("steer_rate_rms", "rad/s", "RMS of the plant's steer rate"),
+    Metric("min_tip_margin", "", "smallest tip-over margin (1 - load transfer ratio)"),
+    Metric("max_load_transfer_ratio", "", "largest lateral load transfer ratio"),
+    Metric("drive_energy", "J", "mechanical energy the drive put in"),
+    Metric("fork_tip_lateral_error", "m", "fork tip against the pallet pocket's centre, sideways"),
+    Metric("fork_tip_vertical_error", "m", "fork tip against the pallet pocket's centre, vertically"),
+    Metric("fork_tip_insertion", "m", "how far the fork tip is past the pallet's face"),
+    Metric("fork_tip_in_pocket", "", "the fork tip within the pocket's room (true/false)"),
+    Metric("final_progress", "", "the tracker's progress along its path at the end (0..1)"),
+    Metric("path_done", "", "the tracker reached the end of its path (true/false)"),
+    Metric("time_to_goal", "s", "when the tracker was done (inf: not done)"),
+    Metric("longest_stall", "s", "longest time not done with progress rising < STALL_PROGRESS of the path"),
+    Metric("saturation_time_" + INSTANCE, "s", "time a component's `saturated` output was set"),
+    Metric("current_error_rms_" + INSTANCE, "A", "RMS of a current loop's error (i_ref - i_meas)"),
+    Metric("current_error_max_" + INSTANCE, "A", "largest |error| of a current loop"),
+    Metric("electrical_energy_" + INSTANCE, "J", "a current loop's electrical energy (voltage x current)"),
+    Metric("errors", "", "the error events of the run, as text", column=False),
+)
+
+
+def metric_of(name: str) -> Metric | None:
+    """The table's entry for a metric name (a per-component name matches its <instance> entry), or None."""
+    for metric in METRICS:
+        prefix = metric.prefix
+        if name == metric.name or (prefix is not None and name.startswith(prefix) and len(name) > len(prefix)):
+            return metric
+    return None
 
 
 class _Stats:

@@ -122,6 +122,9 @@ def test_failing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, fmu_dir, c
         return {m for m, v in record["metrics"].items() if type(v) in (int, float) and math.isfinite(v)}
     panels = re.search(r"<img alt='metrics: ([^']*)'", html).group(1).split(", ")
     assert set(panels) == numeric(records["cases-nominal"]) & numeric(records["missed"]) and len(panels) > 10
+    from forklift_cosim.orchestration.forklift.metrics import metric_of
+
+    assert [name for name in records["cases-nominal"]["metrics"] if metric_of(name) is None] == []  # one table
     assert "cases-bad_mass: failed (no trace)" in html
     assert (out / "runs" / "cases-nominal" / "trace.mcap").stat().st_size > 0
 

@@ -80,3 +80,27 @@ def test_longest_stall_is_the_time_without_progress_before_done():
         observer.on_step(0, (len(progress) + k + 1) * 20_000_000, [0.0], [0.0, 0.0, 0.0, 0.6, 1.0])
     observer.finish("ok")
     assert observer.metrics["longest_stall"] == pytest.approx(150 * 0.02)
+
+
+def test_every_metric_a_run_reports_is_in_the_one_table_and_the_docs_describe_each():
+    from pathlib import Path
+
+    from forklift_cosim.orchestration.forklift.metrics import INSTANCE, METRICS, metric_of
+
+    reported = run([0.2, -0.1, 0.03], steer=[0.0, 0.1, 0.3], saturated=(1,))
+    assert [name for name in reported if metric_of(name) is None] == []
+    assert metric_of("saturation_time_steer_pid").name == "saturation_time_" + INSTANCE
+    assert metric_of("saturation_time_") is None and metric_of("rms_lateral") is None
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "campaigns.md").read_text()
+    assert [m.name for m in METRICS if f"`{m.name}`" not in docs] == []
+
+
+def test_a_criterion_on_a_metric_of_the_table_is_not_warned_about_and_one_off_it_is():
+    from forklift_cosim.orchestration.campaign.spec import Criterion
+
+    warned: list[str] = []
+    for text in ("current_error_rms_steer_current < 1", "late_lateral_error < 0.02", 'status == "ok"'):
+        Criterion.parse(text, "c", warned.append)
+    assert warned == []
+    Criterion.parse("rms_lateral_eror < 1", "c", warned.append)
+    assert len(warned) == 1 and "did you mean" in warned[0] and "rms_lateral_error" in warned[0]
