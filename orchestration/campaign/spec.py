@@ -22,6 +22,7 @@ metrics.json; metrics.json is written atomically and records the run's hash, whi
 from __future__ import annotations
 
 import math
+import operator
 import re
 import tomllib
 from dataclasses import dataclass
@@ -201,9 +202,14 @@ def merge(settings: dict[str, Value], more: dict[str, Value]) -> dict[str, Value
 
 # --- criteria -----------------------------------------------------------------------------------
 
-_CRITERION = re.compile(r"^\s*([A-Za-z_]\w*)\s*(<=|>=|==|!=|<|>)\s*(\S.*?)\s*$")
+# The operators a criterion may use, and what each compares: the one table of them.
+OPERATORS: dict[str, Callable[[Any, Any], bool]] = {"<": operator.lt, "<=": operator.le, ">": operator.gt,
+                                                    ">=": operator.ge, "==": operator.eq, "!=": operator.ne}
+EQUALITY = ("==", "!=")  # the operators that also compare booleans and strings
+_CRITERION = re.compile(r"^\s*([A-Za-z_]\w*)\s*("
+                        + "|".join(re.escape(op) for op in sorted(OPERATORS, key=len, reverse=True))
+                        + r")\s*(\S.*?)\s*$")
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$|^[+-]?inf$")
-OPERATORS = ("<", "<=", ">", ">=", "==", "!=")
 
 
 @dataclass(frozen=True)
@@ -228,13 +234,13 @@ class Criterion:
             raise BadInput(f"{where}: a criterion is a string 'metric OP value', got {text!r}")
         match = _CRITERION.match(text)
         if not match:
-            operator = re.search(r"[<>=!]+|\b(is|in|and|or|not)\b", text)
-            hint = (f"; '{operator.group(0)}' is not an operator" if operator and operator.group(0) not in OPERATORS
+            written = re.search(r"[<>=!]+|\b(is|in|and|or|not)\b", text)
+            hint = (f"; '{written.group(0)}' is not an operator" if written and written.group(0) not in OPERATORS
                     else "")
             raise BadInput(f"{where}: '{text}' is not 'metric OP value' with OP one of {' '.join(OPERATORS)}{hint}")
         metric, op, raw = match.groups()
         literal = cls._literal(raw, f"{where} '{text}'")
-        if not is_number(literal) and op not in ("==", "!="):
+        if not is_number(literal) and op not in EQUALITY:
             raise BadInput(f"{where} '{text}': '{op}' compares numbers; {literal!r} is not a number (use == or !=)")
         if warn is not None and metric_of(metric) is None:  # the metrics' one table (forklift/metrics.py)
             warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, [m.name for m in METRICS])}; "
@@ -263,9 +269,7 @@ class Criterion:
             value = float(value)
         elif type(value) is not type(self.literal):
             return Verdict(False, f"{self.text}: {self.metric} = {value!r} is not a {type(self.literal).__name__}")
-        passed = {"<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
-                  ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "!=": lambda a, b: a != b}[self.op](
-            value, self.literal)
+        passed = OPERATORS[self.op](value, self.literal)
         shown = f"{value:.6g}" if isinstance(value, float) else repr(value)
         return Verdict(passed, f"{self.metric} = {shown}" if passed else f"{self.text}: {self.metric} = {shown}")
 
