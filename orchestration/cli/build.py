@@ -6,10 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 
 
-def add_build_parser(subparsers) -> argparse.ArgumentParser:
+def add_build_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     build = subparsers.add_parser(
         "build", help="build every FMU as DIR/<Model>.fmu", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Build the FMUs. By default (--kind native) the models that have a native twin (CurrentLoop, "
@@ -34,7 +35,7 @@ def add_build_parser(subparsers) -> argparse.ArgumentParser:
     return build
 
 
-def cmd_build(args) -> int:
+def cmd_build(args: argparse.Namespace) -> int:
     from forklift_cosim.fmus.builder import DEFAULT_KIND, build_all, is_up_to_date
     from forklift_cosim.fmus.native_build import NativeBuildError
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default

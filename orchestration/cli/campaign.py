@@ -5,23 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers, positive_int
 from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES
 
 
-def cmd_campaign(args) -> int:
+def cmd_campaign(args: argparse.Namespace) -> int:
     if args.list:
         return list_runs(args.file, args.filter or [], args.fmu_dir)
     return run_campaign(args.file, out=args.out, workers=args.workers, dask=args.dask, filters=args.filter or [],
                         resume=args.resume, fmu_dir=args.fmu_dir)
-
-
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text}")
-    return value
 
 
 CAMPAIGN_EPILOG = f"""\
@@ -35,7 +29,7 @@ examples:
 """
 
 
-def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
+def add_campaign_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     """Add the `campaign` command to the forklift-cosim command line."""
     parser = subparsers.add_parser(
         "campaign", help="run a campaign of scenarios and judge each run",

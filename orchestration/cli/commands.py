@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import NoReturn
 
+from forklift_cosim.orchestration.cli.parsing import AddParser
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES, ExitCode
 
 EPILOG = f"""\
@@ -30,31 +32,31 @@ class OneLineParser(argparse.ArgumentParser):
     """A usage error is one line naming the flag (its subcommands' parsers are of this class too),
     exit 2 like every bad input; the usage is in --help."""
 
-    def error(self, message: str):
+    def error(self, message: str) -> NoReturn:
         self.exit(ExitCode.BAD_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from forklift_cosim.orchestration.cli.build import add_build_parser
-    from forklift_cosim.orchestration.cli.campaign import add_campaign_parser
-    from forklift_cosim.orchestration.cli.export import add_export_parser
-    from forklift_cosim.orchestration.cli.run import add_demo_parser, add_run_parser
-    from forklift_cosim.orchestration.cli.studies import add_studies_parser
-    from forklift_cosim.orchestration.cli.trace import add_trace_parser
+def command_table() -> tuple[tuple[str, AddParser], ...]:
+    """The commands, in the order --help lists them, each with the function that adds its parser: the
+    one table of them (a new command is its module's add_<name>_parser and a line here; a test checks
+    that every such function of the command modules is in it)."""
+    from forklift_cosim.orchestration.cli import build, campaign, export, run, studies, trace
 
+    return (("build", build.add_build_parser), ("run", run.add_run_parser), ("demo", run.add_demo_parser),
+            ("campaign", campaign.add_campaign_parser), ("studies", studies.add_studies_parser),
+            ("trace", trace.add_trace_parser), ("export", export.add_export_parser))
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="forklift-cosim",
         description="FMI co-simulation of a forklift's motion-control cascade: build the FMUs, run systems "
                     "and campaigns, inspect traces.",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    add_build_parser(commands)
-    add_run_parser(commands)
-    add_demo_parser(commands)
-    add_campaign_parser(commands)
-    add_studies_parser(commands)
-    add_trace_parser(commands)
-    add_export_parser(commands)
+    for name, add_parser in command_table():
+        added = add_parser(commands)
+        assert commands.choices.get(name) is added, f"{add_parser.__name__} adds no command '{name}'"
     return parser
 
 

@@ -6,13 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.interop.ssp_export import ENUMERATION_MODES, ENUMERATIONS_AS_INTEGERS, ENUMERATIONS_AS_NAMES
 
 
-def add_export_parser(subparsers) -> argparse.ArgumentParser:
+def add_export_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     """Register `export SYSTEM --ssp FILE.ssp | --osp DIR`; its handler returns the exit code."""
     export = subparsers.add_parser(
         "export", help="write a system for other tools (SSP archive or OSP system structure)",
@@ -46,7 +47,7 @@ def add_export_parser(subparsers) -> argparse.ArgumentParser:
     return export
 
 
-def _run_export(args) -> int:
+def _run_export(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
     from forklift_cosim.orchestration.forklift.app import ensure_builtin_fmus, prepare_system
     from forklift_cosim.orchestration.interop.ssp_export import export_ssp

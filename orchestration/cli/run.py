@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode, for_status
 
 FMU_DIR_HELP = ("where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR, else this installation's "
@@ -46,7 +47,7 @@ def print_summary(result, trace: Path | None) -> None:
         print(f"trace: {trace}")
 
 
-def add_run_parser(subparsers) -> argparse.ArgumentParser:
+def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
 
     run = subparsers.add_parser(
@@ -78,7 +79,7 @@ def add_run_parser(subparsers) -> argparse.ArgumentParser:
     return run
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.engine.errors import BadInput
     from forklift_cosim.orchestration.engine.files import atomic_write, output_file
     from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
@@ -112,7 +113,7 @@ def cmd_run(args) -> int:
     return for_status(result.status)
 
 
-def add_demo_parser(subparsers) -> argparse.ArgumentParser:
+def add_demo_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
 
     demo = subparsers.add_parser(
@@ -130,7 +131,7 @@ def add_demo_parser(subparsers) -> argparse.ArgumentParser:
     return demo
 
 
-def cmd_demo(args) -> int:
+def cmd_demo(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.demo import run_demo
 
     result = run_demo(Path(args.out), tracker=args.tracker, fmu_dir=args.fmu_dir, warn=warn, summary=print_summary)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.campaign import positive_int
+from forklift_cosim.orchestration.cli.parsing import Subparsers, positive_int
 from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES, ExitCode
 
@@ -21,7 +21,7 @@ examples:
 """
 
 
-def add_studies_parser(subparsers) -> argparse.ArgumentParser:
+def add_studies_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
         "studies", help="run the article's claims as campaigns and write studies.html",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
@@ -41,7 +41,7 @@ def add_studies_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def cmd_studies(args) -> int:
+def cmd_studies(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.campaign import studies
     from forklift_cosim.orchestration.campaign.runner import default_out, run_campaign
     from forklift_cosim.orchestration.campaign.spec import load_campaign

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
@@ -48,7 +49,7 @@ def _non_negative(text: str) -> float:
 def _command(function):
     """Run a trace command; an unreadable file is a TraceError, which the CLI reports as bad input."""
 
-    def handler(args) -> int:
+    def handler(args: argparse.Namespace) -> int:
         try:
             return function(args)
         except OSError as error:
@@ -58,13 +59,13 @@ def _command(function):
 
 
 @_command
-def _run_info(args) -> int:
+def _run_info(args: argparse.Namespace) -> int:
     print(info_text(args.file))
     return ExitCode.OK
 
 
 @_command
-def _run_plot(args) -> int:
+def _run_plot(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
     plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
@@ -74,7 +75,7 @@ def _run_plot(args) -> int:
 
 
 @_command
-def _run_layout(args) -> int:
+def _run_layout(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
 
     layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
@@ -83,14 +84,14 @@ def _run_layout(args) -> int:
 
 
 @_command
-def _run_export(args) -> int:
+def _run_export(args: argparse.Namespace) -> int:
     for path in export(args.file, args.dir, "parquet" if args.parquet else "csv"):
         print(f"wrote {path}")
     return ExitCode.OK
 
 
 @_command
-def _run_diff(args) -> int:
+def _run_diff(args: argparse.Namespace) -> int:
     tolerances = {"*": args.tol, **dict(args.signal_tol)}
     trace_a = Trace(args.a)
     known = set(trace_a.components()) | {f"{c}.{v}" for c in trace_a.components() for v in trace_a.variables(c)}
@@ -104,7 +105,7 @@ def _run_diff(args) -> int:
 
 
 @_command
-def _run_recover(args) -> int:
+def _run_recover(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.trace.recover import recover
 
     recovered = recover(args.file, args.out, keep=args.keep)
@@ -132,7 +133,7 @@ def _add_recover_parser(commands) -> None:
     recover_parser.set_defaults(handler=_run_recover)
 
 
-def add_trace_parser(subparsers) -> argparse.ArgumentParser:
+def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
 
     Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ

@@ -37,3 +37,22 @@ def test_tracker_choices_are_the_registry(command):
     [parser] = [p for path, p in COMMANDS if path == (command,)]
     [action] = [a for a in parser._actions if "--tracker" in a.option_strings]
     assert tuple(action.choices) == TRACKER_KEYS == ("lqr", "mpc", "mppi", "pid")
+
+
+def test_the_commands_come_from_one_table_that_holds_every_command_module_adds():
+    """commands.command_table is the one list of commands: every add_<name>_parser of a command module
+    is in it, and the parser each adds is the command the table names."""
+    import inspect
+    import pkgutil
+
+    from forklift_cosim.orchestration import cli
+    from forklift_cosim.orchestration.cli.commands import command_table
+
+    table = command_table()
+    adders = set()
+    for module in pkgutil.iter_modules(cli.__path__):
+        imported = __import__(f"{cli.__name__}.{module.name}", fromlist=["_"])
+        adders |= {function for name, function in inspect.getmembers(imported, inspect.isfunction)
+                   if name.startswith("add_") and name.endswith("_parser") and function.__module__ == imported.__name__}
+    assert adders == {add for _, add in table}
+    assert [name for name, _ in table] == [path[0] for path, _ in COMMANDS if len(path) == 1]
