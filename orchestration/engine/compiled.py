@@ -35,7 +35,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
+import numpy as np
+
 from forklift_cosim.orchestration.engine import signals
+from forklift_cosim.orchestration.engine.batch import StepBatch
 from forklift_cosim.orchestration.engine.errors import BadInput, CosimError, SimulationError
 
 SOURCE = Path(__file__).with_name("fastloop.c")
@@ -85,7 +88,8 @@ class _Transfer(ctypes.Structure):
 class _Plan(ctypes.Structure):
     _fields_ = [("n_components", _i32), ("n_transfers", _i32), ("components", ctypes.POINTER(_Component)),
                 ("transfers", ctypes.POINTER(_Transfer)), ("slots", ctypes.POINTER(_f64)), ("base_ns", _i64),
-                ("captures", ctypes.POINTER(_f64)), ("capture_capacity", _i64), ("n_captures", _i64),
+                ("captures", ctypes.POINTER(_f64)), ("capture_width", _i64), ("capture_capacity", _i64),
+                ("n_captures", _i64),
                 ("stop", ctypes.POINTER(_i32)), ("tick", _i64), ("failed", _i32), ("failed_call", _i32),
                 ("status", _i32), ("failed_output", _i32)]
 
@@ -215,7 +219,8 @@ class CompiledLoop:
     re-routes an input; `run_segment` steps a range of ticks and hands back the observed steps."""
 
     @classmethod
-    def for_master(cls, master: Any, subscribers: Sequence, fixed_h: Sequence[float | None]) -> "CompiledLoop | None":
+    def for_master(cls, master: Any, everies: Sequence[Sequence[int]], fixed_h: Sequence[float | None]
+                   ) -> "CompiledLoop | None":
         """The loop for this run, or None when the Python loop must run it all.
 
         `master` is the engine.master.Master that runs it (typed Any: master.py imports this module)."""
@@ -230,9 +235,10 @@ class CompiledLoop:
         parts = [getattr(s, "compiled_parts", lambda: None)() for s in master.simulators]
         if all(p is None for p in parts):
             return None
-        return cls(master, parts, subscribers, fixed_h)
+        return cls(master, parts, everies, fixed_h)
 
-    def __init__(self, master: Any, parts: list[dict | None], subscribers: Sequence, fixed_h: Sequence[float | None]):
+    def __init__(self, master: Any, parts: list[dict | None], everies: Sequence[Sequence[int]],
+                 fixed_h: Sequence[float | None]):
         loaded = _libraries()
         assert not isinstance(loaded, str), loaded  # for_master checked available()
         released, held = loaded
@@ -255,6 +261,11 @@ class CompiledLoop:
         self._kinds = kinds
         self._ranges = [(master.output_offset[k], master.output_offset[k] + master.n_outputs[k]) for k in self.members]
         self._output_fixes = [(slot, kind) for slot, kind in sorted(kinds.items()) if kind is not None]
+        # per component: (output position, int or bool) of its non-Real outputs (members only)
+        self._output_kinds: list[list[tuple[int, Callable]]] = [[] for _ in master.simulators]
+        for k in self.members:
+            self._output_kinds[k] = [(p, kind) for p, code in self._part(k)["output_kinds"]
+                                     if (kind := _KINDS[code]) is not None]
         # Jacobi: (connection slot, output slot, every how many ticks), as Master builds them. C makes
         # the transfers from its members; the others' sources are constant during a segment, so
         # Python makes them once after it.
@@ -270,12 +281,13 @@ class CompiledLoop:
         self.components = (_Component * max(1, len(self.members)))()
         self._last: dict[int, list] = {}
         self._pending: dict[int, Any] = {}
-        self._subscribers = subscribers
-        self.observed = [k for k in self.members if subscribers[k]]
+        self._everies = everies  # per component: the observers' decimations (a step is captured when one is due)
+        self.observed = [k for k in self.members if everies[k]]
+        self._width = 3 + max((master.n_inputs[k] + master.n_outputs[k] for k in self.observed), default=0)
         for position, k in enumerate(self.members):
             self._fill(self.components[position], k, fixed_h[k])
         self.plan = _Plan(n_components=len(self.members), n_transfers=len(transfers), components=self.components,
-                          transfers=self._transfers, base_ns=master.base_tick,
+                          transfers=self._transfers, base_ns=master.base_tick, capture_width=self._width,
                           stop=ctypes.cast(ctypes.addressof(signals.STOP), ctypes.POINTER(_i32)))
         self._captures: Any = None
         self._capacity_for(self.chunk)
@@ -329,7 +341,7 @@ class CompiledLoop:
         c.delayed = int(bool(master.delays[k]))
         self._pending[k] = pending = (_f64 * max(1, c.n_outputs))()
         c.pending = pending
-        everies = sorted({every for _, every in self._subscribers[k]})
+        everies = sorted(set(self._everies[k]))
         c.n_every = len(everies)
         c.every = _array(_i64, everies)
         c.inputs = (_f64 * max(1, c.n_inputs))()
@@ -343,8 +355,7 @@ class CompiledLoop:
         master = self.master
 
         def capacity(ticks: int) -> int:
-            return sum((ticks // master.factors[k] + 1) * (3 + master.n_inputs[k] + master.n_outputs[k])
-                       for k in self.observed)
+            return sum((ticks // master.factors[k] + 1) * self._width for k in self.observed)
 
         while chunk > 1 and capacity(chunk) > MAX_CAPTURE_VALUES:
             chunk //= 2
@@ -382,10 +393,9 @@ class CompiledLoop:
                     fixes.append((i, kind))
             self._input_fixes[k] = fixes
 
-    def run_segment(self, tick: int, end: int, steps: list[int], pending: list) -> tuple[int, list, Any]:
-        """Step ticks [tick, end) in C. Returns the first tick not completed, the observed steps
-        [(component, tick, step count, inputs, outputs)], and the error to raise (or None) once
-        the observed steps are delivered."""
+    def run_segment(self, tick: int, end: int, steps: list[int], pending: list) -> tuple[int, StepBatch | None, Any]:
+        """Step ticks [tick, end) in C. Returns the first tick not completed, the observed steps (a
+        StepBatch, None: none), and the error to raise (or None) once the observed steps are delivered."""
         master, plan = self.master, self.plan
         values = master.values
         if len(values) != self.n_slots:
@@ -440,9 +450,8 @@ class CompiledLoop:
             part["sync_time"](c.last_time)
             part["restore_sent"]([None if last is None else last[:c.in_groups[g].n] if c.in_groups[g].has_last else True
                                   for g, last in enumerate(self._last[k])])
-        captures = self._captured()
         error = self._error() if failed else None
-        return reached, captures, error
+        return reached, self._captured(), error
 
     def adapt(self, ticks: int, elapsed: float) -> None:
         """After a segment of `ticks` that took `elapsed` s of wall time with its observers: when the
@@ -476,26 +485,15 @@ class CompiledLoop:
                 raw[position] = kind(raw[position])
         return raw
 
-    def _captured(self) -> list:
-        master = self.master
+    def _captured(self) -> StepBatch | None:
+        """The segment's captured steps (None: none), as a view of the capture buffer."""
         count = self.plan.n_captures
         if not count:
-            return []
-        buffer = self._captures[:count]
-        observed = []
-        at = 0
-        n_inputs, n_outputs, members = master.n_inputs, master.n_outputs, self.members
-        while at < count:
-            k, tick, step_count = members[int(buffer[at])], int(buffer[at + 1]), int(buffer[at + 2])
-            middle = at + 3 + n_inputs[k]
-            end = middle + n_outputs[k]
-            inputs, outputs = buffer[at + 3:middle], buffer[middle:end]
-            for i, kind in self._input_fixes[k]:
-                inputs[i] = kind(inputs[i])
-            self._outputs(k, outputs)
-            observed.append((k, tick, step_count, inputs, outputs))
-            at = end
-        return observed
+            return None
+        master = self.master
+        records = np.ctypeslib.as_array(self._captures)[:count].reshape(-1, self._width)
+        return StepBatch(records, self.members, master.n_inputs, master.n_outputs, master.periods, master.base_tick,
+                         self._input_fixes, self._output_kinds)
 
     def _error(self) -> Exception:
         """The error the Python loop would raise for the failure fcs_run reported."""

@@ -82,7 +82,8 @@ typedef struct {
     Transfer *transfers;
     double *slots;
     int64_t base_ns;
-    double *captures;       /* per observed step: index, tick, steps, inputs, outputs */
+    double *captures;       /* per observed step, capture_width doubles: index, tick, steps, inputs, outputs, padding */
+    int64_t capture_width;  /* 3 + the largest inputs + outputs of an observed component: rows of one width */
     int64_t capture_capacity;
     int64_t n_captures;     /* doubles written */
     volatile int32_t *stop; /* set by the signal handler: stop before the next tick */
@@ -185,7 +186,7 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
                 c->steps++;
                 int due = 0;
                 for (int32_t e = 0; e < c->n_every; e++) due |= c->steps % c->every[e] == 0;
-                int64_t size = 3 + c->n_inputs + c->n_outputs;
+                const int64_t size = plan->capture_width;
                 if (due) {
                     if (plan->n_captures + size > plan->capture_capacity) /* the host sizes it for the segment */
                         return fail(plan, k, CAPTURES_FULL, 0, tick);
@@ -195,6 +196,7 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
                     record[2] = (double)c->steps;
                     memcpy(record + 3, inputs, (size_t)c->n_inputs * sizeof(double));
                     memcpy(record + 3 + c->n_inputs, outputs, bytes);
+                    for (int64_t p = 3 + c->n_inputs + c->n_outputs; p < size; p++) record[p] = 0.0;
                     plan->n_captures += size;
                 }
             }

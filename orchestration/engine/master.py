@@ -205,142 +205,31 @@ class Master:
         """Step until stop_ns; return the number of ticks done. Observers are always finished."""
         if stop_ns % self.base_tick:
             raise BadInput(f"stop time {stop_ns} ns is not a multiple of the base tick {self.base_tick} ns")
-        ticks = stop_ns // self.base_tick
-        count = len(self.simulators)
-        if run_info is None:
-            run_info = self._bare_run_info(stop_ns)
-        subscribers: list[list[tuple[Callable, int]]] = [[] for _ in range(count)]
-        for observer in observers:
-            for k, every in observer.subscriptions(run_info).items():
-                if not isinstance(every, int) or isinstance(every, bool):
-                    raise BadInput(f"{type(observer).__name__}.subscriptions: component {k} every {every!r} "
-                                   f"must be an integer number of steps")
-                if every >= 1:
-                    subscribers[k].append((observer.on_step, every))
-        for observer in observers:
-            observer.start(run_info)
-
-        def log_event(tick: int, level: str, source: str, message: str) -> None:
-            for observer in observers:
-                observer.on_event(tick * self.base_tick, level, source, message)
-
+        run = _Run(self, stop_ns // self.base_tick, observers, actions,
+                   run_info if run_info is not None else self._bare_run_info(stop_ns))
         self.terminated: SimulationTerminated | None = None
-        schedule = sorted(actions, key=lambda a: a.tick)
-        next_action = 0
-        active: list = []
         status = "failed"
-        tick = 0
         try:
-            self._publish_initial_outputs()
-            for k in range(count):
-                if subscribers[k]:
-                    inputs = [self.values[i] for i in self.input_source[k]]
-                    outputs = self.values[self.output_offset[k]:self.output_offset[k] + self.n_outputs[k]]
-                    for observer in observers:
-                        observer.on_initial(k, inputs, outputs)
-            values, sources, n_outputs = self.values, self.input_source, self.n_outputs
-            simulators, transfers, hyper = self.simulators, self._transfers, self.hyperperiod
-            steps = [0] * count
-            pending: list[list[float] | None] = [None] * count
-            base = self.base_tick
-            jacobi = self.jacobi
-            # An FMU that cannot handle variable communication step sizes gets h = period / 1e9, the
-            # same double at every step; the others get libcosim's h (see the comment below).
-            fixed_h = [self.periods[k] / 1e9 if getattr(s, "fixed_step", False) else None
-                       for k, s in enumerate(simulators)]
-            numeric = [getattr(s, "numeric_outputs", None) for s in simulators]
-            numeric = [None if n is None or n == n_outputs[k] else n for k, n in enumerate(numeric)]
-            plans = self._plans(sources, subscribers, fixed_h, numeric)
-            # The tick loop in C for the components that can hand over their FMI calls (engine/compiled.py);
-            # this loop runs the ticks it leaves: those where another component is due, those while a
-            # ramp is in progress, and every tick without it.
-            compiled = CompiledLoop.for_master(self, subscribers, fixed_h)
-            self.loop = "python" if compiled is None else "compiled"
-            self.compiled_ticks = 0
-            next_tick = schedule[0].tick if schedule else ticks + 1
-            interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
-            while tick < ticks:
-                if interrupt[0] is not None:
-                    raise KeyboardInterrupt(signal_name(signals.take()))
-                if tick >= next_tick:
-                    while next_action < len(schedule) and schedule[next_action].tick <= tick:
-                        action = schedule[next_action]
-                        self._apply(action, tick, active)
-                        log_event(tick, "info", self.names[action.component], action.description)
-                        next_action += 1
-                    next_tick = schedule[next_action].tick if next_action < len(schedule) else ticks + 1
-                    sources = self.input_source
-                    plans = self._plans(sources, subscribers, fixed_h, numeric)
-                    if compiled is not None:
-                        compiled.rebuild(sources)
-                end = tick if compiled is None or active else \
-                    compiled.segment_end(tick, min(next_tick, ticks, tick + compiled.chunk))
-                if compiled is not None and end > tick:
-                    started, first = wallclock(), tick
-                    with compiled.signals_held():
-                        reached, observed, error = compiled.run_segment(tick, end, steps, pending)
-                        for k, tick, count, inputs, outputs in observed:  # the steps it captured, in order
-                            t_ns = tick * base + self.periods[k]
-                            for on_step, every in subscribers[k]:
-                                if count % every == 0:
-                                    on_step(k, t_ns, inputs, outputs)
-                        tick = reached
-                    self.compiled_ticks += tick - first
-                    if error is not None:
-                        raise error
-                    compiled.adapt(end - first, wallclock() - started)
-                    continue
-                if active:  # a ramp that has reached its end value holds it: the slot keeps it
-                    active[:] = [entry for entry in active if not entry[1](tick)]
-                t_ns = tick * base
-                t = t_ns / 1e9
-                for k, gather, bias, set_inputs, do_step, get_outputs, period, h, n_numeric, first, end, delayed, \
-                        subscribed in plans[tick % hyper]:
-                    inputs = gather(values)
-                    if bias:
-                        for i, value in bias.items():
-                            inputs[i] += value
-                    set_inputs(inputs)
-                    # libcosim's arithmetic: t = n/1e9, h = (n + d)/1e9 - t, so Jacobi runs are bit-identical
-                    step = h or (t_ns + period) / 1e9 - t
-                    do_step(t, step)
-                    outputs = get_outputs()
-                    total = sum(outputs) if n_numeric is None else sum(outputs[:n_numeric])
-                    if total - total != 0.0:
-                        self._raise_non_finite(k, outputs, t + step)
-                    if delayed:
-                        if pending[k] is not None:
-                            values[first:end] = pending[k]
-                        pending[k] = outputs
-                    else:
-                        values[first:end] = outputs
-                    if subscribed:
-                        steps[k] += 1
-                        for on_step, every in subscribed:
-                            if steps[k] % every == 0:
-                                on_step(k, t_ns + period, inputs, outputs)
-                if jacobi:
-                    for destination, source in transfers[(tick + 1) % hyper]:
-                        values[destination] = values[source]
-                tick += 1
+            run.steps_until_stop()
             status = "ok"
         except SimulationTerminated as end:
             # FMI 2.0: the slave ended the simulation; every step up to this tick is complete.
             status = "terminated"
             self.terminated = end
-            log_event(tick, "info", end.instance, str(end))
+            run.log_event("info", end.instance, str(end))
         except SimulationError as error:
-            log_event(tick, "error", error.instance, str(error))
+            run.log_event("error", error.instance, str(error))
             raise RunFailed(error) from None
         except OSError as error:  # an observer could not write (a full disk): the run fails, cleanly
             failure = SimulationError("master", f"an observer could not write: {error.strerror or error}",
-                                      tick * self.base_tick * 1e-9)
+                                      run.tick * self.base_tick * 1e-9)
             raise RunFailed(failure) from None
         except KeyboardInterrupt as interrupt:
             status = "interrupted"
             by = f" by {interrupt.args[0]}" if interrupt.args else ""
-            log_event(tick, "warning", "master", f"interrupted{by} at t={tick * self.base_tick * 1e-9:.6g} s")
-            raise RunInterrupted(f"interrupted{by} at t={tick * self.base_tick * 1e-9:.6g} s") from None
+            at = f"interrupted{by} at t={run.tick * self.base_tick * 1e-9:.6g} s"
+            run.log_event("warning", "master", at)
+            raise RunInterrupted(at) from None
         finally:
             # Every observer is finished even if one fails (its failure must not lose the others'
             # files); the failures are kept, and they fail a run that would otherwise have passed.
@@ -352,7 +241,7 @@ class Master:
                     self.finish_failures.append(f"{type(observer).__name__}.finish: {error}")
         if self.finish_failures:
             raise ObserverFailed(self.finish_failures)
-        return tick
+        return run.tick
 
     def _plans(self, sources: Sequence, subscribers: Sequence, fixed_h: Sequence[float | None],
                numeric: Sequence[int | None]) -> list[list[tuple]]:
@@ -387,6 +276,159 @@ class Master:
         if found is not None:
             name, value = found
             raise SimulationError(self.names[k], f"output '{name}' = {value} is not finite", time, name)
+
+
+class _Run:
+    """One Master.run's state and its parts: the observers' subscriptions, the actions due, the Python
+    tick, the compiled segments and the delivery of their captured steps (docs/master.md)."""
+
+    def __init__(self, master: Master, ticks: int, observers: Sequence[Observer], actions: Sequence[Action],
+                 run_info: RunInfo):
+        self.master, self.ticks, self.observers = master, ticks, list(observers)
+        count = len(master.simulators)
+        # per component: (on_step, every) of each observer that takes its steps one by one, and the
+        # observers that take a segment's captured steps at once (Observer.on_batch)
+        self.subscribers: list[list[tuple[Callable, int]]] = [[] for _ in range(count)]
+        self.batch_observers: list[Observer] = []
+        everies: list[set[int]] = [set() for _ in range(count)]
+        for observer in observers:
+            batched = type(observer).on_batch is not Observer.on_batch
+            wanted = observer.subscriptions(run_info).items()
+            for k, every in wanted:
+                if not isinstance(every, int) or isinstance(every, bool):
+                    raise BadInput(f"{type(observer).__name__}.subscriptions: component {k} every {every!r} "
+                                   f"must be an integer number of steps")
+                if every >= 1:
+                    self.subscribers[k].append((observer.on_step, every))
+                    everies[k].add(every)
+            if batched and wanted:
+                self.batch_observers.append(observer)
+        # the per-step subscribers that are not batch observers (a captured step goes to these one by one)
+        self.stepwise = [[(on_step, every) for on_step, every in subscribed
+                          if getattr(on_step, "__self__", None) not in self.batch_observers]
+                         for subscribed in self.subscribers]
+        self.everies = [sorted(e) for e in everies]
+        for observer in observers:
+            observer.start(run_info)
+        self.schedule = sorted(actions, key=lambda a: a.tick)
+        self.next_action = 0
+        self.active: list = []  # ramps in progress
+        self.tick = 0
+        self.steps = [0] * count
+        self.pending: list[list[float] | None] = [None] * count
+
+    def log_event(self, level: str, source: str, message: str) -> None:
+        for observer in self.observers:
+            observer.on_event(self.tick * self.master.base_tick, level, source, message)
+
+    def steps_until_stop(self) -> None:
+        master = self.master
+        master._publish_initial_outputs()
+        for k, subscribed in enumerate(self.subscribers):
+            if subscribed:
+                inputs = [master.values[i] for i in master.input_source[k]]
+                outputs = master.values[master.output_offset[k]:master.output_offset[k] + master.n_outputs[k]]
+                for observer in self.observers:
+                    observer.on_initial(k, inputs, outputs)
+        # An FMU that cannot handle variable communication step sizes gets h = period / 1e9, the
+        # same double at every step; the others get libcosim's h (see _python_tick).
+        self.fixed_h = [master.periods[k] / 1e9 if getattr(s, "fixed_step", False) else None
+                        for k, s in enumerate(master.simulators)]
+        numeric = [getattr(s, "numeric_outputs", None) for s in master.simulators]
+        self.numeric = [None if n is None or n == master.n_outputs[k] else n for k, n in enumerate(numeric)]
+        self.plans = master._plans(master.input_source, self.subscribers, self.fixed_h, self.numeric)
+        # The tick loop in C for the components that can hand over their FMI calls (engine/compiled.py);
+        # the Python tick runs the ticks it leaves: those where another component is due, those while
+        # a ramp is in progress, and every tick without it.
+        self.compiled = CompiledLoop.for_master(master, self.everies, self.fixed_h)
+        master.loop = "python" if self.compiled is None else "compiled"
+        master.compiled_ticks = 0
+        self.next_tick = self.schedule[0].tick if self.schedule else self.ticks + 1
+        interrupt = signals.PENDING  # a SIGINT/SIGTERM noted during an FMI call: acted on between ticks
+        compiled = self.compiled
+        while self.tick < self.ticks:
+            if interrupt[0] is not None:
+                raise KeyboardInterrupt(signal_name(signals.take()))
+            if self.tick >= self.next_tick:
+                self._apply_due_actions()
+            tick = self.tick
+            end = tick if compiled is None or self.active else \
+                compiled.segment_end(tick, min(self.next_tick, self.ticks, tick + compiled.chunk))
+            if compiled is not None and end > tick:
+                self._compiled_segment(compiled, end)
+            else:
+                self._python_tick()
+
+    def _apply_due_actions(self) -> None:
+        master, schedule = self.master, self.schedule
+        while self.next_action < len(schedule) and schedule[self.next_action].tick <= self.tick:
+            action = schedule[self.next_action]
+            master._apply(action, self.tick, self.active)
+            self.log_event("info", master.names[action.component], action.description)
+            self.next_action += 1
+        self.next_tick = schedule[self.next_action].tick if self.next_action < len(schedule) else self.ticks + 1
+        self.plans = master._plans(master.input_source, self.subscribers, self.fixed_h, self.numeric)
+        if self.compiled is not None:
+            self.compiled.rebuild(master.input_source)
+
+    def _compiled_segment(self, compiled: CompiledLoop, end: int) -> None:
+        """Ticks [tick, end) in C; then their captured steps to the observers, in order."""
+        master = self.master
+        started, first = wallclock(), self.tick
+        with compiled.signals_held():
+            reached, batch, error = compiled.run_segment(first, end, self.steps, self.pending)
+            if batch is not None:
+                for observer in self.batch_observers:
+                    observer.on_batch(batch)
+                periods, base, stepwise = master.periods, master.base_tick, self.stepwise
+                for k, tick, count, inputs, outputs in batch.rows(stepwise):  # the steps one by one, in order
+                    t_ns = tick * base + periods[k]
+                    for on_step, every in stepwise[k]:
+                        if count % every == 0:
+                            on_step(k, t_ns, inputs, outputs)
+            self.tick = reached
+        master.compiled_ticks += reached - first
+        if error is not None:
+            raise error
+        compiled.adapt(end - first, wallclock() - started)
+
+    def _python_tick(self) -> None:
+        """One tick in Python: the due components in order (gather, set, doStep, get, publish)."""
+        master, tick = self.master, self.tick
+        values, steps, pending = master.values, self.steps, self.pending
+        if self.active:  # a ramp that has reached its end value holds it: the slot keeps it
+            self.active[:] = [entry for entry in self.active if not entry[1](tick)]
+        t_ns = tick * master.base_tick
+        t = t_ns / 1e9
+        for k, gather, bias, set_inputs, do_step, get_outputs, period, h, n_numeric, first, end, delayed, \
+                subscribed in self.plans[tick % master.hyperperiod]:
+            inputs = gather(values)
+            if bias:
+                for i, value in bias.items():
+                    inputs[i] += value
+            set_inputs(inputs)
+            # libcosim's arithmetic: t = n/1e9, h = (n + d)/1e9 - t, so Jacobi runs are bit-identical
+            step = h or (t_ns + period) / 1e9 - t
+            do_step(t, step)
+            outputs = get_outputs()
+            total = sum(outputs) if n_numeric is None else sum(outputs[:n_numeric])
+            if total - total != 0.0:
+                master._raise_non_finite(k, outputs, t + step)
+            if delayed:
+                if pending[k] is not None:
+                    values[first:end] = pending[k]
+                pending[k] = outputs
+            else:
+                values[first:end] = outputs
+            if subscribed:
+                steps[k] += 1
+                for on_step, every in subscribed:
+                    if steps[k] % every == 0:
+                        on_step(k, t_ns + period, inputs, outputs)
+        if master.jacobi:
+            for destination, source in master._transfers[(tick + 1) % master.hyperperiod]:
+                values[destination] = values[source]
+        self.tick = tick + 1
 
 
 def _gatherer(slots: Sequence[int]) -> Callable[[list], list]:

@@ -9,7 +9,10 @@ recorder, metrics, progress) need nothing else.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
+
+if TYPE_CHECKING:  # batch.py imports numpy; an observer module need not
+    from forklift_cosim.orchestration.engine.batch import StepBatch
 
 EVENT_LEVELS = ("info", "warning", "error")
 FINISH_STATUSES = ("ok", "terminated", "failed", "interrupted")  # terminated: an FMU ended the run (fmi2Terminated)
@@ -109,6 +112,12 @@ class Observer:
         order of the component's input_names and output_names. They may be reused buffers:
         copy what you keep.
         """
+
+    def on_batch(self, batch: StepBatch) -> None:
+        """Optional: an observer that defines it gets the steps the compiled tick loop captured in one
+        segment at once (numpy arrays, engine/batch.py) instead of an on_step call per step; the
+        steps the Python tick loop takes still come through on_step, in order with the batches.
+        It filters its own steps: a step is in the batch when any observer's decimation is due."""
 
     def on_initial(self, component: int, inputs: Sequence, outputs: Sequence) -> None:
         """The values at t = 0, after initialization and before the first step: the inputs held at 0
