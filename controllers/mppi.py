@@ -116,6 +116,9 @@ from .tracker_settings import check_finite, check_positive_or_none, nested, sett
 FLOAT = np.float32
 SAVITZKY_GOLAY = np.array([-21.0, 14.0, 39.0, 54.0, 59.0, 54.0, 39.0, 14.0, -21.0]) / 231.0
 SAVITZKY_GOLAY_HISTORY = 4  # controls sent before the sequence that pad the filter in front
+# rad: beyond this heading error the truck is joining its path and keeps to Path.join_speed, as PathLQR and
+# PathMPC do beyond their heading allowance (PathLQRSettings.heading_error_max, 0.2 rad)
+JOIN_HEADING_ERROR = 0.2
 
 
 # --- settings ----------------------------------------------------------------------------------------------
@@ -1072,6 +1075,12 @@ class PathMPPITracker:
             self._sequence = np.zeros((2, st.time_steps))
         speed_ref, steer_rate = (float(u) for u in self._sequence[:, 0])
         steer_ref = last_steer + steer_rate * dt  # within the stops: _constrain saw to it
+        if abs(e_theta) > JOIN_HEADING_ERROR:
+            # The kinematic rollouts know no tyre grip: joining, the sequence keeps to the join speed
+            # (issue 25: loaded, forks high, it joined at 1.6 m/s, the steer tyre saturated, and hunted +-0.2 m).
+            cap = path.join_speed_command(math.inf, v, steer_ref, self.wheelbase, st.steer_rate_max)
+            speed_ref = math.copysign(min(abs(speed_ref), cap), speed_ref)
+            np.clip(self._sequence[0], -cap, cap, out=self._sequence[0])
         if st.publish_trajectory:
             self.optimal_trajectory = self._optimal_trajectory(self._sequence, state, proj.direction)
         self._send(speed_ref, steer_rate, steer_ref, dt)

@@ -167,7 +167,7 @@ class Path:
             [np.full(seg.last - seg.first + 1, k) for k, seg in enumerate(self._segments)]).tolist()
         self.braking_limit = math.inf  # m/s^2, the forward tip's (update_load)
         self.tip_lateral_limit = math.inf  # m/s^2, the tip-over part of lateral_accel_limit (update_load)
-        self._cg_x = 0.0  # m, the CoG behind the front axle (update_load)
+        self.sway_yaw_accel = self.authority_yaw_accel = math.inf  # rad/s^2, join_speed's (update_load)
         self._set_lateral_accel(settings.lateral_accel_max)
 
     # Hysteresis of update_load: a tighter limit is applied once it is 0.2 % tighter (well inside
@@ -191,7 +191,6 @@ class Path:
         st = self.settings
         # The worst longitudinal case in a curve: the larger of the profile's accel and brake limits.
         margin = max(st.accel_max, st.decel_max)
-        self._cg_x = plant.cg_x(payload_mass)
         self.tip_lateral_limit = tip_lateral_accel(plant, payload_mass, fork_height, margin, st.tip_safety)
         limit = min(st.lateral_accel_max, self.tip_lateral_limit)
         # Forward tip about the front axle: braking forward (accelerating in reverse) at most tip_safety^2
@@ -202,6 +201,7 @@ class Path:
         grip = linearise.steer_grip_lateral_accel(plant, payload_mass, fork_height, -min(st.decel_max, braking))
         limit = min(limit, st.tip_safety**2 * grip)
         limit = max(limit, 1e-3)  # a truck that would tip braking straight ahead still creeps on straights
+        self._join_limits(plant, payload_mass, fork_height)
         if self._unchanged(self.lateral_accel_limit, limit) and self._unchanged(self.braking_limit, braking):
             return False
         self.braking_limit = braking
@@ -214,15 +214,35 @@ class Path:
         path from far off turns in no harder than its load allows (issue 25: LTR 1.0 from 1 m off at 30 deg)."""
         return math.atan(self.tip_lateral_limit * wheelbase / max(v * v, 1e-9))
 
+    def _join_limits(self, plant: PlantParams, payload_mass: float, fork_height: float) -> None:
+        """The two limits of a joining truck's speed (join_speed), from the truck as loaded:
+        - the tail's sway: the CoG sits cg_x behind the front axle, so a yaw acceleration r' swings it
+          sideways at cg_x |r'|, at most tip_lateral_limit (§10: the tail moves first);
+        - yaw authority: about the front axle (its stiff, heavily loaded tyres hold it) the steer tyre
+          alone accelerates the yaw, F_r L = I_A r' with I_A = I_z + m cg_x^2, and it grips at most
+          mu N_r. Near the path (delta ~ 0) the steer swinging at its slew asks r' = v delta' / L, so
+          v <= tip_safety mu N_r L^2 / (I_A delta'); force is linear in v there, so tip_safety is the
+          fraction of that speed, as of the tip-over speed. At rated load with the forks at 2.5 m the
+          steer wheel carries 9 % of the weight against the load's yaw inertia: 0.35 m/s at 3 rad/s
+          (empty: 1.8, above the sway's 0.97). Measured (the envelope's 1 m, 30 deg start, loaded forks
+          high): joining at 1.5 m/s the steer tyre ran at 95-100 % of its grip, the truck overshot the
+          path by 12 cm and hunted with the tyre saturated; the linear design model knows no grip."""
+        st = self.settings
+        cg_x = plant.cg_x(payload_mass)
+        self.sway_yaw_accel = self.tip_lateral_limit / cg_x if cg_x > 0.0 else math.inf  # rad/s^2
+        inertia = plant.yaw_inertia(payload_mass) + plant.mass_total(payload_mass) * cg_x**2
+        steer_load = plant.axle_loads(payload_mass, fork_height)[1]
+        self.authority_yaw_accel = (st.tip_safety * plant.friction_coefficient * steer_load * plant.wheelbase
+                                    / inertia)  # rad/s^2
+
     def join_speed(self, steer: float, wheelbase: float, steer_rate: float) -> float:
-        """Speed [m/s] at which the steer swinging at steer_rate [rad/s] from steer [rad] sways the CoG sideways
-        at the tip-over limit. The CoG sits cg_x behind the front axle, so a rear-steer truck's yaw
-        acceleration r' = v sec^2(delta) delta' / L swings it at a_y = cg_x |r'| (§10: the tail moves first).
-        Measured: the empty truck unwinding its steer at the axis' 3 rad/s at 1.07 m/s, a 1 m, 30 deg join,
-        swung its CoG at 2.9 m/s^2, LTR 1.0. A tracker joining from far off keeps below it."""
-        if self._cg_x <= 0.0:
-            return math.inf
-        return self.tip_lateral_limit * wheelbase * math.cos(steer) ** 2 / (self._cg_x * steer_rate)
+        """Speed [m/s] of a truck joining its path from far off, the steer swinging at steer_rate [rad/s] from
+        steer [rad], a rear-steer truck's yaw accelerating at r' = v sec^2(delta) delta' / L (_join_limits):
+        no faster than the sway of its tail at the tip-over limit allows (measured: the empty truck unwinding
+        its steer at the axis' 3 rad/s at 1.07 m/s, a 1 m, 30 deg join, swung its CoG at 2.9 m/s^2, LTR 1.0),
+        nor than its steer tyre's grip gives the yaw authority for near the path."""
+        sway = self.sway_yaw_accel * wheelbase * math.cos(steer) ** 2 / steer_rate
+        return min(sway, self.authority_yaw_accel * wheelbase / steer_rate)
 
     def join_speed_command(self, speed_ref: float, v: float, steer: float, wheelbase: float,
                            steer_rate: float) -> float:

@@ -189,6 +189,27 @@ def test_tip_limited_speed_for_raised_forks_with_payload_is_the_closed_form():
                                                                   max(st.accel_max, st.decel_max), st.tip_safety), rtol=1e-3)
 
 
+def test_join_speed_is_the_sway_limit_empty_and_the_steer_tyres_yaw_authority_loaded_high():
+    # Yaw acceleration r' = v delta' / L near the path. Empty: the tail's sway cg_x r' at the tip limit binds
+    # (0.98 m/s at the axis' 3 rad/s). 1500 kg on forks at 2.5 m: the steer tyre's grip mu N_r about the front
+    # axle against the yaw inertia there, tip_safety of it, binds at 0.35 m/s (the sway would allow 4.1).
+    plant = PlantParams()
+    path = load_path("straight", plant=plant)
+    L, rate = plant.wheelbase, 3.0
+    assert path.join_speed(0.0, L, rate) == pytest.approx(path.tip_lateral_limit * L / (plant.cg_x(0.0) * rate))
+    assert path.join_speed(0.0, L, rate) == pytest.approx(0.98, abs=0.01)
+    path.update_load(plant, 1500.0, 2.5)
+    cg_x, mass = plant.cg_x(1500.0), plant.mass_total(1500.0)
+    steer_load = mass * GRAVITY * cg_x / L
+    inertia = plant.yaw_inertia(1500.0) + mass * cg_x**2
+    authority = path.settings.tip_safety * plant.friction_coefficient * steer_load * L**2 / (inertia * rate)
+    assert path.join_speed(0.0, L, rate) == pytest.approx(authority)
+    assert authority == pytest.approx(0.35, abs=0.01)
+    assert path.tip_lateral_limit * L / (cg_x * rate) > 10 * authority
+    # at lock the sway term (sec^2 delta) binds again
+    assert path.join_speed(1.2, L, rate) < authority
+
+
 def test_update_load_has_hysteresis_and_follows_the_forks_down():
     plant = PlantParams()
     st = SpeedProfileSettings(lateral_accel_max=3.0)
