@@ -12,11 +12,12 @@ import math
 import re
 from importlib import metadata as package_metadata
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from forklift_cosim.orchestration.engine.execution import coerce, locate_fmu
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER, resolve_roles, tracker_names_text
-from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, SystemSpec,
+from forklift_cosim.orchestration.engine.values import VariableInfo
+from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, ComponentSpec, EventSpec, SystemSpec,
                                                         period_from_rate, stop_time_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import load_system
 
@@ -27,7 +28,7 @@ PROGRESS_EVERY = 1000  # runs between progress reports while resolving and check
 
 # --- expansion ------------------------------------------------------------------------------------
 
-def _label(value) -> str:
+def _label(value: Any) -> str:
     text = f"{value:g}" if isinstance(value, float) else str(value)
     return re.sub(r"[^A-Za-z0-9_.+=-]", "_", text)
 
@@ -88,7 +89,7 @@ def expand(campaign: Campaign) -> list[RunPoint]:
 
 # --- filters --------------------------------------------------------------------------------------
 
-def _filter_value(text: str):
+def _filter_value(text: str) -> bool | float | str:
     if text.lower() in ("true", "false"):
         return text.lower() == "true"
     try:
@@ -114,7 +115,7 @@ def select(points: Sequence[RunPoint], filters: Sequence[str]) -> list[RunPoint]
     return selected
 
 
-def _matches(value, wanted) -> bool:
+def _matches(value: Any, wanted: Any) -> bool:
     if isinstance(wanted, bool) or isinstance(value, bool):
         return value is wanted
     if isinstance(wanted, float) and is_number(value):
@@ -221,7 +222,7 @@ class Resolver:
             choice.by_role[role] = names[:1] if role == PLANT else names
         return choice.by_role[role]
 
-    def _coerce(self, value, info, where: str):
+    def _coerce(self, value: Any, info: VariableInfo, where: str) -> Any:
         key = (info, type(value), repr(value))  # repr: -0.0 is not 0.0 (its JSON, so its hash, differs)
         if key not in self._coerced:
             self._coerced[key] = coerce(value, info, where)  # items, min, max too
@@ -349,7 +350,7 @@ def _component_description(component: ComponentSpec, base_dir: Path,
             "inputs": c.inputs, "delay": c.delay, "role": c.role, "record_every": c.record_every}
 
 
-def _events_description(events) -> list[dict]:
+def _events_description(events: Sequence[EventSpec]) -> list[dict[str, Any]]:
     return [{"time_ns": e.time_ns, "action": e.action, "target": e.target, "value": e.value,
              "duration_ns": e.duration_ns} for e in events]
 
@@ -379,11 +380,11 @@ def describe(system: SystemSpec, seed: int, sources: str = "", *, components: bo
     return description
 
 
-def canonical_json(data) -> str:
+def canonical_json(data: Any) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=True)
 
 
-def _encoded(value) -> str:
+def _encoded(value: Any) -> str:
     """canonical_json(value), quicker for a plain int."""
     return str(value) if type(value) is int else canonical_json(value)
 

@@ -29,7 +29,7 @@ _XML_INVALID = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
-def _strict(value):
+def _strict(value: Any) -> Any:
     """JSON without NaN/Infinity (which strict parsers reject): non-finite floats as strings."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
@@ -66,7 +66,7 @@ def _xml_text(text: Any) -> str:
     return _XML_INVALID.sub("", _ANSI.sub("", str(text)))
 
 
-def _seconds(value) -> str:
+def _seconds(value: Any) -> str:
     return f"{max(0.0, float(value or 0.0)):.3f}"
 
 

@@ -21,7 +21,7 @@ from forklift_cosim.orchestration.campaign.spec import Campaign
 
 # --- HTML -----------------------------------------------------------------------------------------
 
-def _png(figure) -> str:
+def _png(figure: Any) -> str:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=80)
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
@@ -76,7 +76,7 @@ def metric_figure(rows: Sequence[dict]) -> tuple[list[str], str] | None:
     axis, others = _sweep_axis(rows)
     many_scenarios = len({r["scenario"] for r in rows}) > 1
 
-    def group_of(row) -> str:
+    def group_of(row: Row) -> str:
         return ", ".join(f"{k}={row['settings'].get(k)}" for k in ["scenario", *others]
                          if k != "scenario" or many_scenarios)
 

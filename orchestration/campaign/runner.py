@@ -8,7 +8,12 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Sequence
+from types import FrameType
+from typing import Any, Callable, Sequence, TextIO
+
+Warn = Callable[[str], None]
+Progress = Callable[[str, int, int], None]  # (phase, done, total)
+SignalHandler = Any  # what signal.signal returns: a handler, SIG_DFL/SIG_IGN or None (None here too: not the main thread)
 
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
@@ -29,8 +34,8 @@ def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
-            build: bool = True, progress=None) -> tuple[Campaign, list[Run]]:
+def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn: Warn = _warn,
+            build: bool = True, progress: Progress | None = None) -> tuple[Campaign, list[Run]]:
     """Load, expand, select and resolve a campaign's runs, checked against the FMUs.
 
     progress(phase, done, total): told while the runs are resolved and checked (ExpansionProgress)."""
@@ -43,8 +48,8 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
     return campaign, _resolved(campaign, points, systems[0], fmu_dir, warn, progress)
 
 
-def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, fmu_dir: Path, warn,
-              progress) -> list[Run]:
+def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, fmu_dir: Path, warn: Warn,
+              progress: Progress | None) -> list[Run]:
     digest = Path(fmu_dir) / "SOURCE_DIGEST"
     sources = digest.read_text().strip() if digest.exists() else ""
     runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources, progress)
@@ -52,7 +57,7 @@ def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, 
     return runs
 
 
-def _points(path: str | Path, filters: Sequence[str], warn) -> tuple[Campaign, list[RunPoint], list[SystemSpec]]:
+def _points(path: str | Path, filters: Sequence[str], warn: Warn) -> tuple[Campaign, list[RunPoint], list[SystemSpec]]:
     """The campaign, its selected points, and its system (first) with each tracker they choose."""
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
@@ -81,7 +86,7 @@ def default_out(campaign: Campaign) -> Path:
 
 def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | None = None, dask: str | None = None,
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
-                 warn=_warn, progress_stream=None, report: bool = True) -> int:
+                 warn: Warn = _warn, progress_stream: TextIO | None = None, report: bool = True) -> int:
     """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
     from forklift_cosim.orchestration.campaign import report as campaign_report
     from forklift_cosim.orchestration.campaign import studies
@@ -177,23 +182,23 @@ def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir:
                     run.system, str(runs_dir / run.id), str(fmu_dir), campaign.timeout) for run in runs]
 
 
-def _sigterm_as_interrupt():
+def _sigterm_as_interrupt() -> SignalHandler:
     """A kill (SIGTERM) stops the campaign like Ctrl-C: workers stopped, completed runs kept."""
     if threading.current_thread() is not threading.main_thread():
         return None
 
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
 
     return signal.signal(signal.SIGTERM, handler)
 
 
-def _restore_sigterm(previous) -> None:
+def _restore_sigterm(previous: SignalHandler) -> None:
     if previous is not None:
         signal.signal(signal.SIGTERM, previous)
 
 
-def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn=_warn) -> int:
+def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn: Warn = _warn) -> int:
     """Print the runs; builds nothing: with FMUs that are missing or stale, the runs are listed
     from the campaign alone, without their hashes (which need the FMUs' variables and sources)."""
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default

@@ -52,11 +52,11 @@ class Value:
     where: str
 
 
-def is_number(value) -> bool:
+def is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _number(where: str, value, *, positive=False, non_negative=False):
+def _number(where: str, value: Any, *, positive: bool = False, non_negative: bool = False) -> float:
     if not is_number(value) or not math.isfinite(value):
         raise BadInput(f"{where}: expected a number, got {value!r}")
     if positive and not value > 0:
@@ -66,25 +66,25 @@ def _number(where: str, value, *, positive=False, non_negative=False):
     return value
 
 
-def _stop_time(where: str, value):
+def _stop_time(where: str, value: Any) -> float:
     stop_time_to_ns(_number(where, value), where)  # > 0, a whole number of ns: as a system file's
     return value
 
 
-def _string(where: str, value):
+def _string(where: str, value: Any) -> str:
     if not isinstance(value, str) or not value:
         raise BadInput(f"{where}: expected a non-empty string, got {value!r}")
     return value
 
 
-def _tracker(where: str, value):
+def _tracker(where: str, value: Any) -> str:
     if value not in TRACKER_MODELS:
         raise BadInput(f"{where}: {value!r} is not one of {', '.join(TRACKER_MODELS)}"
                        f"{suggest(str(value), TRACKER_MODELS)}")
     return value
 
 
-def _scalar(where: str, value):
+def _scalar(where: str, value: Any) -> float | bool | str:
     if isinstance(value, bool) or isinstance(value, str) or (is_number(value) and not
                                                               (isinstance(value, float) and math.isnan(value))):
         return value
@@ -134,7 +134,7 @@ def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def _check_flat_setting(key: str, value, where: str):
+def _check_flat_setting(key: str, value: Any, where: str) -> Any:
     """One flat setting: a named scalar, 'rates.<component>' or '<instance>.<variable>'."""
     if key in SCALAR_SETTINGS:
         return SCALAR_SETTINGS[key][0](where, value)
@@ -369,19 +369,19 @@ def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
     return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
 
 
-def _int(where: str, value, minimum: int) -> int:
+def _int(where: str, value: Any, minimum: int) -> int:
     if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
         raise BadInput(f"{where}: expected a whole number >= {minimum}, got {value!r}")
     return value
 
 
-def _criteria(value, where: str, warn) -> tuple[Criterion, ...]:
+def _criteria(value: Any, where: str, warn: Callable[[str], None] | None) -> tuple[Criterion, ...]:
     if not isinstance(value, list):
         raise BadInput(f"{where}: expected a list of strings 'metric OP value', got {value!r}")
     return tuple(Criterion.parse(text, f"{where}[{i}]", warn) for i, text in enumerate(value))
 
 
-def _sweep_values(key: str, values, where: str) -> tuple[Value, ...]:
+def _sweep_values(key: str, values: Any, where: str) -> tuple[Value, ...]:
     if not isinstance(values, list) or not values:
         raise BadInput(f"{where}: a sweep takes a non-empty list of values, got {values!r}")
     checked = tuple(Value(_check_flat_setting(key, v, f"{where}[{i}]"), f"{where}[{i}]") for i, v in enumerate(values))
@@ -392,7 +392,7 @@ def _sweep_values(key: str, values, where: str) -> tuple[Value, ...]:
     return checked
 
 
-def _parse_sweep(table, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]:
+def _parse_sweep(table: Any, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]:
     if not isinstance(table, dict) or not table:
         raise BadInput(f"{where}: expected a table of lists {{setting = [values, ...]}}, got {table!r}")
     flat = {}
@@ -411,8 +411,8 @@ def _parse_sweep(table, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]
     return tuple((key, _sweep_values(key, values, f"{where}.{key}")) for key, values in flat.items())
 
 
-def _parse_scenario(table, index: int, where: str, defaults: tuple[dict[str, Value], tuple[EventSpec, ...]],
-                    campaign_table: dict, campaign_where: str, warn) -> Scenario:
+def _parse_scenario(table: Any, index: int, where: str, defaults: tuple[dict[str, Value], tuple[EventSpec, ...]],
+                    campaign_table: dict[str, Any], campaign_where: str, warn: Callable[[str], None] | None) -> Scenario:
     if not isinstance(table, dict):
         raise BadInput(f"{where}: expected a table [[scenarios]], got {table!r}")
     own, events = _parse_settings(table, where, SCENARIO_KEYS)

@@ -6,9 +6,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode, for_status
+
+if TYPE_CHECKING:  # the engine is imported when a run starts, not for --help
+    from forklift_cosim.orchestration.engine.execution import RunOutcome
 
 FMU_DIR_HELP = ("where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR, else this installation's "
                 "folder in ~/.cache/forklift-cosim, the same from any folder; built if stale)")
@@ -28,7 +32,7 @@ def warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def print_summary(result, trace: Path | None) -> None:
+def print_summary(result: RunOutcome, trace: Path | None) -> None:
     print(f"status: {result.status}")
     if result.error:
         print(f"error: {result.error}")

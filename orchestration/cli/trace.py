@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forklift_cosim.orchestration.cli.parsing import Subparsers
+from forklift_cosim.orchestration.cli.parsing import Handler, Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
@@ -46,7 +46,7 @@ def _non_negative(text: str) -> float:
     return value
 
 
-def _command(function):
+def _command(function: Handler) -> Handler:
     """Run a trace command; an unreadable file is a TraceError, which the CLI reports as bad input."""
 
     def handler(args: argparse.Namespace) -> int:
@@ -116,7 +116,7 @@ def _run_recover(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def _add_recover_parser(commands) -> None:
+def _add_recover_parser(commands: Subparsers) -> None:
     recover_parser = commands.add_parser(
         "recover", help="write a killed run's unfinished trace as a complete one",
         formatter_class=argparse.RawDescriptionHelpFormatter,
