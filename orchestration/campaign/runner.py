@@ -111,18 +111,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     report_dir = out_dir / "filtered" if filters else out_dir
     for stale in REPORT_FILES:  # rewritten at the end; a
         (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
-    records: dict[str, Record] = {}
-    if resume:
-        for run in runs:
-            record = read_record(runs_dir / run.id / RECORD_FILE)
-            # --resume keeps a run that ended (ok with its trace still there, or failed in the simulation);
-            # crashed and timed-out runs, and ok runs whose trace was deleted, run again
-            timed_out = "timed out" in str(record.get("error") or "") if record else False
-            trace_kept = record is not None and (record.get("status") != "ok"
-                                                 or (runs_dir / run.id / TRACE_FILE).exists())
-            if record and record.get("hash") == run.hash and record.get("status") in ("ok", "failed") \
-                    and not timed_out and trace_kept:
-                records[run.id] = record
+    records = _resumable(runs, runs_dir) if resume else {}
     todo = [run for run in runs if run.id not in records]
     if dask is None or dask == "local":  # a remote cluster has its own machines
         workers, note = worker_count(workers, len(todo), machine_capacity())
@@ -158,6 +147,31 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         paths = campaign_report.write_reports(campaign, runs, records, report_dir)
         paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
+    passed = _print_outcome(campaign, runs, records)
+    lock.release()
+    if interrupted:
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
+
+
+def _resumable(runs: Sequence[Run], runs_dir: Path) -> dict[str, Record]:
+    """The records --resume keeps: of a run that ended (ok with its trace still there, or failed in the
+    simulation) with the run's hash; crashed and timed-out runs, and ok runs whose trace was deleted, run again."""
+    records = {}
+    for run in runs:
+        record = read_record(runs_dir / run.id / RECORD_FILE)
+        if record is None:
+            continue
+        timed_out = "timed out" in str(record.get("error") or "")
+        trace_kept = record.get("status") != "ok" or (runs_dir / run.id / TRACE_FILE).exists()
+        if record.get("hash") == run.hash and record.get("status") in ("ok", "failed") and not timed_out \
+                and trace_kept:
+            records[run.id] = record
+    return records
+
+
+def _print_outcome(campaign: Campaign, runs: Sequence[Run], records: dict[str, Record]) -> int:
+    """'campaign NAME: P/N passed' and a FAIL line per run that failed, on stdout; the number passed."""
     results = [judge(run, records.get(run.id)) for run in runs]
     passed = sum(1 for ok, _ in results if ok)
     missing = sum(1 for run in runs if run.id not in records)
@@ -171,10 +185,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
             else:
                 reasons = [v.reason for v in verdicts if not v.passed]
             print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
-    lock.release()
-    if interrupted:
-        return ExitCode.INTERRUPTED
-    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
+    return passed
 
 
 def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir: Path) -> list[RunTask]:

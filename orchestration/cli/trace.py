@@ -133,18 +133,7 @@ def _add_recover_parser(commands: Subparsers) -> None:
     recover_parser.set_defaults(handler=_run_recover)
 
 
-def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
-    """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
-
-    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
-    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
-    """
-    trace = subparsers.add_parser(
-        "trace", help="inspect MCAP traces (info, plot, export, diff, layout, recover)",
-        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
-        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
-
+def _add_info_parser(commands: Subparsers) -> None:
     info = commands.add_parser(
         "info", help="summarise a trace", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Print a trace's status, duration, metadata, attachments, channels with message "
@@ -153,6 +142,8 @@ def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     info.add_argument("file", help="MCAP trace")
     info.set_defaults(handler=_run_info)
 
+
+def _add_plot_parser(commands: Subparsers) -> None:
     plot_parser = commands.add_parser(
         "plot", help="plot signals against time into a PNG or SVG",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -175,6 +166,8 @@ def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
                              help="output image, .png, .svg or .pdf (default: the trace's name with .png)")
     plot_parser.set_defaults(handler=_run_plot)
 
+
+def _add_layout_parser(commands: Subparsers) -> None:
     layout_parser = commands.add_parser(
         "layout", help="write the Foxglove layout for the default cascade",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -188,6 +181,8 @@ def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     layout_parser.add_argument("--trace", metavar="FILE", help="take the limits and the current loops from this trace")
     layout_parser.set_defaults(handler=_run_layout)
 
+
+def _add_export_parser(commands: Subparsers) -> None:
     export_parser = commands.add_parser(
         "export", help="write each component's signals to CSV or Parquet",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -201,6 +196,8 @@ def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     export_parser.add_argument("dir", help="output directory (created if missing)")
     export_parser.set_defaults(handler=_run_export)
 
+
+def _add_diff_parser(commands: Subparsers) -> None:
     diff_parser = commands.add_parser(
         "diff", help="compare the signals of two traces", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Report the largest absolute difference of every signal between traces A and B. Times "
@@ -220,6 +217,23 @@ def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
                              help="compare only this signal or component; repeatable (default: all)")
     diff_parser.set_defaults(handler=_run_diff)
 
+
+def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
+    """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
+
+    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
+    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
+    """
+    trace = subparsers.add_parser(
+        "trace", help="inspect MCAP traces (info, plot, export, diff, layout, recover)",
+        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
+        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
+    _add_info_parser(commands)
+    _add_plot_parser(commands)
+    _add_layout_parser(commands)
+    _add_export_parser(commands)
+    _add_diff_parser(commands)
     _add_recover_parser(commands)
     return trace
 
