@@ -113,7 +113,7 @@ def _tip_over_row(run: RunRecord, margin: float) -> Row:
 
 
 def analyse_tip_over(runs: list[RunRecord]) -> Finding:
-    from forklift_cosim.controllers.path import SpeedProfileSettings
+    from forklift_cosim.controllers.speed_profile import SpeedProfileSettings
 
     if failed := not_judged(runs):
         return failed
