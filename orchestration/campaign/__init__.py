@@ -4,9 +4,9 @@ reported (runner, report, studies). The names below are its Python API."""
 
 from forklift_cosim.orchestration.campaign.executors import CampaignProgress, run_dask, run_local
 from forklift_cosim.orchestration.campaign.expand import expand, resolve, resolve_all, run_hash, select
-from forklift_cosim.orchestration.campaign.runner import default_out, list_runs, make_tasks, prepare, run_campaign
-from forklift_cosim.orchestration.campaign.spec import (Campaign, Criterion, Run, RunPoint, judge, load_campaign,
-                                                        parse_campaign)
+from forklift_cosim.orchestration.campaign.runner import list_runs, make_tasks, prepare, run_campaign
+from forklift_cosim.orchestration.campaign.spec import (Campaign, Criterion, Run, RunPoint, default_out, judge,
+                                                        load_campaign, parse_campaign)
 from forklift_cosim.orchestration.campaign.protocol import RunTask
 from forklift_cosim.orchestration.campaign.worker import worker_main
 

@@ -301,3 +301,39 @@ def analyse_qp_solve_time(runs: list[RunRecord]) -> Finding:
                 yscale="log")
     return Finding(held, verdict, ["case", "median solve [ms]", "p99 [ms]", "max [ms]", "median iterations",
                                    "max iterations", "fallback steps", "max e_y [mm]", "task"], rows, plot)
+
+
+ENVELOPE_CASE_STYLES = ("-", "--", ":", "-.")  # a line style per starting case, a colour per tracker
+
+
+def analyse_envelope(runs: list[RunRecord]) -> Finding:
+    """The envelope campaign (campaigns/envelope.toml): every tracker from every start must meet the
+    campaign's own criteria (reach the end, hold the path over its second half, keep the load
+    transfer); the finding is the campaign's verdicts, with what each run measured."""
+    if not runs:
+        return Finding(None, "no run of the envelope campaign in its output", [], [])
+    rows: list[Row] = []
+    lines = []
+    trackers = list(dict.fromkeys(str(run.settings.get("tracker", "?")) for run in runs))
+    cases_seen = list(dict.fromkeys(case_of(run).split("-")[0] for run in runs))
+    for run in runs:
+        tracker, case = str(run.settings.get("tracker", "?")), case_of(run).split("-")[0]
+        verdict = "pass" if run.passed else ("; ".join(run.failures) or f"the run {run.status}")
+        rows.append([tracker, case, metric(run, "late_lateral_error", 1000.0), metric(run, "max_lateral_error", 1000.0),
+                     run.metrics.get("path_done", run.status), metric(run, "time_to_goal"),
+                     metric(run, "max_load_transfer_ratio"), verdict])
+        if run.status == "ok":
+            signals = run.signals("tracker")
+            lines.append(Line(signals["t"], signals["lateral_error"] * 1000.0, f"{tracker} {case}",
+                              ENVELOPE_CASE_STYLES[cases_seen.index(case) % len(ENVELOPE_CASE_STYLES)],
+                              f"C{trackers.index(tracker) % 10}", 1.0))
+    judged = [run.passed for run in runs]
+    held = None if any(p is None for p in judged) else all(judged)
+    failed = [f"{r[0]} {r[1]}: {r[7]}" for r in rows if r[7] != "pass"]
+    verdict = (f"{verdict_word(held)}. {sum(bool(p) for p in judged)}/{len(runs)} runs met the envelope's criteria "
+               f"({len(trackers)} trackers x {len(cases_seen)} starts). Late e_y (second half of the path): "
+               + ", ".join(f"{r[0]} {r[1]} {r[2]:.1f} mm" for r in rows) + "."
+               + (" Failed: " + "; ".join(failed) + "." if failed else ""))
+    plot = Plot("t [s]", "e_y [mm]", lines, yscale="symlog", linthresh=10.0)
+    return Finding(held, verdict, ["tracker", "start", "late e_y [mm]", "max e_y [mm]", "path done",
+                                   "time to goal [s]", "max LTR", "verdict"], rows, plot)

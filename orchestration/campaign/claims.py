@@ -19,10 +19,10 @@ from forklift_cosim.orchestration.campaign.analyses_loops import (analyse_antiwi
                                                                   analyse_fork_alignment, analyse_layer_separation,
                                                                   analyse_lqi, analyse_multirate,
                                                                   analyse_nonminimum_phase, analyse_reverse)
-from forklift_cosim.orchestration.campaign.analyses_trackers import (analyse_lqr_is_mpc, analyse_mppi,
-                                                                     analyse_payload_schedule, analyse_qp_solve_time,
-                                                                     analyse_sharp_bend, analyse_tip_over,
-                                                                     analyse_two_pids)
+from forklift_cosim.orchestration.campaign.analyses_trackers import (analyse_envelope, analyse_lqr_is_mpc,
+                                                                     analyse_mppi, analyse_payload_schedule,
+                                                                     analyse_qp_solve_time, analyse_sharp_bend,
+                                                                     analyse_tip_over, analyse_two_pids)
 from forklift_cosim.orchestration.campaign.analysis import Analysis
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.system import suggest
@@ -48,6 +48,7 @@ class Claim:
     analyse: Analysis
     mechanism: str = ""  # why the effect should appear in the setup and vanish in the control
     falsified_if: str = ""  # what outcome of the runs would contradict the claim
+    campaign: str | None = None  # a shipped campaign of its own, whose output holds its runs (None: the study's)
 
 
 CLAIMS = (
@@ -141,6 +142,21 @@ CLAIMS = (
           falsified_if='no overshoot, slower settling or lost tracking as the ratio falls to ~1, or interaction already at the nominal ratio.'),
 )
 CLAIMS_BY_KEY = {claim.key: claim for claim in CLAIMS}
+
+# Beyond the article: the claims the project makes of itself, each judged on a shipped campaign of its
+# own (every run of that campaign's output), on the same page after the article's.
+CAMPAIGN_CLAIMS = (
+    Claim("envelope", "issue 25",
+          "Every path tracker joins its path from where a driver left the truck (1 m off, parallel or heading "
+          "30 deg away, empty or at rated load with the forks raised), reaches the path's end, holds it within "
+          "2 cm over its second half and keeps the load transfer ratio below 0.9.", analyse_envelope,
+          mechanism="The join speed is bounded by the tip-over and by how fast the steer axis can swing the tail, "
+                    "and e_y's share of the steer command is capped, so a large offset neither tips the truck nor "
+                    "drives the steer into a limit cycle at full lock.",
+          falsified_if="any tracker from any start not reaching the end, with a late e_y of 2 cm or more, or a "
+                       "load transfer ratio of 0.9 or more (the campaign's own criteria, campaigns/envelope.toml).",
+          campaign="envelope"),
+)
 
 
 # --- the campaign files ---------------------------------------------------------------------------

@@ -24,6 +24,7 @@ TRACE_FILE = "trace.mcap"
 LOG_FILE = "worker.log"
 SUMMARY_FILE = "summary.json"
 REPORT_FILES = ("summary.csv", SUMMARY_FILE, "junit.xml", "report.html")
+FILTERED = "filtered"  # the folder of a filtered campaign's reports, beside its runs/
 
 Record = dict[str, Any]  # a metrics.json, as JSON data
 
@@ -69,6 +70,8 @@ class RunRecord:
     trace_path: Path
     error: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)  # the rest of its record (wall_time, warnings, ...)
+    passed: bool | None = None  # met every criterion (summary.json), None when not judged
+    failures: tuple[str, ...] = ()  # why each criterion it missed failed
 
     def signals(self, component: str) -> dict[str, Any]:
         """The component's recorded signals: numpy arrays by name, with "t" [s]."""
@@ -81,13 +84,16 @@ def read_results(out_dir: Path) -> list[RunRecord]:
     """The runs of a finished campaign: those DIR/summary.json lists, each with its record from
     DIR/runs/<id>/metrics.json (a run without one keeps the summary's status, or 'missing')."""
     summary = json.loads((out_dir / SUMMARY_FILE).read_text())
+    # a filtered campaign's reports are in DIR/filtered, beside its runs in DIR/runs
+    runs_dir = out_dir / "runs" if (out_dir / "runs").is_dir() or out_dir.name != FILTERED else out_dir.parent / "runs"
     results = []
     for run in summary["runs"]:
-        run_dir = out_dir / "runs" / run["id"]
+        run_dir = runs_dir / run["id"]
         record = read_record(run_dir / RECORD_FILE) or {}
         extra = {k: v for k, v in record.items() if k not in ("id", "scenario", "settings", "status", "metrics",
                                                               "error")}
+        failures = tuple(c.get("detail", "") for c in run.get("criteria", []) if not c.get("passed"))
         results.append(RunRecord(run["id"], run["scenario"], run.get("settings", {}), run.get("status") or "missing",
                                  record.get("metrics", run.get("metrics") or {}), run_dir / TRACE_FILE,
-                                 run.get("error"), extra))
+                                 run.get("error"), extra, run.get("passed"), failures))
     return results

@@ -20,11 +20,12 @@ from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
 from forklift_cosim.orchestration.forklift.app import load_system
 
-from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, judge,
+from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, default_out, judge,
                                                         load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
 from forklift_cosim.orchestration.campaign.protocol import RunTask
-from forklift_cosim.orchestration.campaign.results import RECORD_FILE, REPORT_FILES, TRACE_FILE, Record, read_record
+from forklift_cosim.orchestration.campaign.results import (FILTERED, RECORD_FILE, REPORT_FILES, TRACE_FILE, Record,
+                                                           read_record)
 from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress, ExpansionProgress
 from forklift_cosim.orchestration.campaign.capacity import machine_capacity, worker_count
 
@@ -80,14 +81,14 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
         raise BadInput(f"{tracker.where}: {error}") from None
 
 
-def default_out(campaign: Campaign) -> Path:
-    return campaign.out if campaign.out is not None else Path("runs") / "campaigns" / campaign.name
-
-
 def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | None = None, dask: str | None = None,
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
-                 warn: Warn = _warn, progress_stream: TextIO | None = None, report: bool = True) -> int:
-    """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
+                 warn: Warn = _warn, progress_stream: TextIO | None = None, report: bool = True,
+                 study_outputs: dict[str, Path] | None = None) -> int:
+    """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed).
+
+    study_outputs: for a study campaign's page, where the claims judged on campaigns of their own find
+    those campaigns' outputs (studies.campaign_outputs() by default)."""
     from forklift_cosim.orchestration.campaign import report as campaign_report
     from forklift_cosim.orchestration.campaign import studies
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
@@ -108,7 +109,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     # A filtered run reports on its selection only, so it writes beside the full summary, not over it.
-    report_dir = out_dir / "filtered" if filters else out_dir
+    report_dir = out_dir / FILTERED if filters else out_dir
     for stale in REPORT_FILES:  # rewritten at the end; a
         (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
     records = _resumable(runs, runs_dir) if resume else {}
@@ -145,7 +146,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     if report:
         report_dir.mkdir(parents=True, exist_ok=True)
         paths = campaign_report.write_reports(campaign, runs, records, report_dir)
-        paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
+        paths += studies.write_if_study(path, out_dir, study_outputs)  # the claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
     passed = _print_outcome(campaign, runs, records)
     lock.release()

@@ -513,6 +513,11 @@ def parse_campaign(data: dict, source: str = "<string>", base_dir: Path = Path("
     return Campaign(name, source, str(table.get("description", "")), system, out, timeout, scenarios)
 
 
+def default_out(campaign: Campaign) -> Path:
+    """Where a campaign writes when no --out is given: its file's `out`, else runs/campaigns/<name>."""
+    return campaign.out if campaign.out is not None else Path("runs") / "campaigns" / campaign.name
+
+
 def campaign_file(path: str | Path) -> Path:
     """A campaign file: a path, or the name of a shipped campaign (e.g. 'smoke', 'studies/all')."""
     from forklift_cosim import campaigns

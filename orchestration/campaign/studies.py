@@ -25,15 +25,27 @@ from pathlib import Path
 from typing import Any
 
 from forklift_cosim.orchestration.campaign.analysis import Finding, verdict_word
-from forklift_cosim.orchestration.campaign.claims import (ALL_FILE, CLAIMS, CLAIMS_BY_KEY, STUDIES_DIR, Claim,
-                                                          claim_files, combine, scenario_descriptions, study_file)
+from forklift_cosim.orchestration.campaign.claims import (ALL_FILE, CAMPAIGN_CLAIMS, CLAIMS, CLAIMS_BY_KEY,
+                                                          STUDIES_DIR, Claim, claim_files, combine,
+                                                          scenario_descriptions, study_file)
 from forklift_cosim.orchestration.campaign.figures import png
-from forklift_cosim.orchestration.campaign.results import RunRecord, read_results
+from forklift_cosim.orchestration.campaign.results import SUMMARY_FILE, RunRecord, read_results
+from forklift_cosim.orchestration.campaign.spec import campaign_file as shipped_campaign
+from forklift_cosim.orchestration.campaign.spec import default_out, load_campaign
 
-__all__ = ["ALL_FILE", "CLAIMS", "CLAIMS_BY_KEY", "STUDIES_DIR", "claim_files", "combine", "study_file",
-           "study_findings", "write_if_study", "write_studies"]
+__all__ = ["ALL_FILE", "CAMPAIGN_CLAIMS", "CLAIMS", "CLAIMS_BY_KEY", "STUDIES_DIR", "campaign_findings",
+           "campaign_outputs", "claim_files", "combine", "study_file", "study_findings", "write_if_study",
+           "write_studies"]
 
 Judged = tuple[Claim, list[RunRecord], Finding]
+
+
+def _analysed(claim: Claim, runs: list[RunRecord]) -> Finding:
+    try:
+        return claim.analyse(runs)
+    except (OSError, KeyError, ValueError, ArithmeticError, IndexError) as error:  # a trace unreadable,
+        # without a signal, or too short for the analysis
+        return Finding(None, f"not judged: {type(error).__name__}: {error}", [], [])
 
 
 def study_findings(results: list[RunRecord]) -> list[Judged]:
@@ -42,12 +54,30 @@ def study_findings(results: list[RunRecord]) -> list[Judged]:
     for claim in CLAIMS:
         runs = [r for r in results if r.scenario == claim.key]
         if runs:
-            try:
-                finding = claim.analyse(runs)
-            except (OSError, KeyError, ValueError, ArithmeticError, IndexError) as error:  # a trace unreadable,
-                # without a signal, or too short for the analysis
-                finding = Finding(None, f"not judged: {type(error).__name__}: {error}", [], [])
-            found.append((claim, runs, finding))
+            found.append((claim, runs, _analysed(claim, runs)))
+    return found
+
+
+def campaign_outputs() -> dict[str, Path]:
+    """Where each claim of CAMPAIGN_CLAIMS finds its campaign's output by default: that campaign's own
+    default output (its file's `out`, else runs/campaigns/<name>, from the working directory)."""
+    return {claim.key: default_out(load_campaign(shipped_campaign(str(claim.campaign))))
+            for claim in CAMPAIGN_CLAIMS}
+
+
+def campaign_findings(outputs: dict[str, Path]) -> list[Judged]:
+    """Each claim of CAMPAIGN_CLAIMS judged on every run of its campaign's output (outputs[key]); a
+    claim whose campaign has not written one is inconclusive, saying how to run it."""
+    found = []
+    for claim in CAMPAIGN_CLAIMS:
+        out = outputs.get(claim.key)
+        if out is None or not (Path(out) / SUMMARY_FILE).is_file():
+            finding = Finding(None, f"not run: no {SUMMARY_FILE} in {out}; `forklift-cosim campaign {claim.campaign} "
+                                    f"--out {out}` runs it", [], [])
+            found.append((claim, [], finding))
+            continue
+        runs = read_results(Path(out))
+        found.append((claim, runs, _analysed(claim, runs)))
     return found
 
 
@@ -91,12 +121,19 @@ def _section(claim: Claim, runs: list[RunRecord], finding: Finding, description:
             + "</section>")
 
 
-def write_studies(out_dir: Path, campaign_file: Path | None = None) -> Path:
-    """DIR/studies.html from the campaign output in DIR; the campaign file gives the setups."""
+def write_studies(out_dir: Path, campaign_file: Path | None = None, outputs: dict[str, Path] | None = None) -> Path:
+    """DIR/studies.html from the campaign output in DIR (the campaign file gives the setups), with the
+    claims of CAMPAIGN_CLAIMS judged on their campaigns' outputs (`outputs`: key -> DIR; by default
+    campaign_outputs())."""
     out_dir = Path(out_dir)
     descriptions = scenario_descriptions(campaign_file) if campaign_file else {}
+    for claim in CAMPAIGN_CLAIMS:
+        description = load_campaign(shipped_campaign(str(claim.campaign))).description
+        descriptions[claim.key] = f"campaign {claim.campaign}: {description}"
+    judged = study_findings(read_results(out_dir))
+    judged += campaign_findings(campaign_outputs() if outputs is None else outputs)
     sections, summary_rows = [], []
-    for claim, runs, finding in study_findings(read_results(out_dir)):
+    for claim, runs, finding in judged:
         verdict = verdict_word(finding.held)
         summary_rows.append(f"<tr><td><a href='#{claim.key}'>{claim.key}</a></td><td>{claim.section}</td>"
                             f"<td class='{verdict}'>{verdict}</td></tr>")
@@ -114,8 +151,8 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None) -> Path:
     return path
 
 
-def write_if_study(campaign_file: str | Path, out_dir: Path) -> list[Path]:
+def write_if_study(campaign_file: str | Path, out_dir: Path, outputs: dict[str, Path] | None = None) -> list[Path]:
     """The hook for runner.run_campaign: [DIR/studies.html] when the campaign holds a study
     scenario (one named after a claim), else []."""
     names = scenario_descriptions(Path(campaign_file))
-    return [write_studies(Path(out_dir), Path(campaign_file))] if set(names) & set(CLAIMS_BY_KEY) else []
+    return [write_studies(Path(out_dir), Path(campaign_file), outputs)] if set(names) & set(CLAIMS_BY_KEY) else []

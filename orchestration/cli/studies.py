@@ -17,6 +17,7 @@ examples:
   forklift-cosim studies --workers 2                      every claim (the shipped studies/all.toml)
   forklift-cosim studies --claim c02_derivative_kick --out runs/c02
   forklift-cosim studies --report-only --out runs/campaigns/studies
+  forklift-cosim studies --report-only --out runs/campaigns/studies --envelope runs/envelope
   forklift-cosim studies --write-all all.toml             regenerate all.toml from the claim files
 """
 
@@ -35,6 +36,9 @@ def add_studies_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--filter", action="append", default=[], metavar="TEXT|KEY=VALUE", help="as for campaign")
     parser.add_argument("--resume", action="store_true", help="as for campaign")
     parser.add_argument("--report-only", action="store_true", help="only write studies.html from --out")
+    parser.add_argument("--envelope", type=Path, metavar="DIR",
+                        help="the envelope campaign's output, judged on the page too (default: where `forklift-cosim "
+                             "campaign envelope` writes, runs/campaigns/envelope)")
     parser.add_argument("--write-all", type=Path, metavar="FILE",
                         help="write all.toml (every claim file combined) to FILE and exit")
     parser.set_defaults(handler=cmd_studies)
@@ -43,8 +47,8 @@ def add_studies_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
 
 def cmd_studies(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.campaign import studies
-    from forklift_cosim.orchestration.campaign.runner import default_out, run_campaign
-    from forklift_cosim.orchestration.campaign.spec import load_campaign
+    from forklift_cosim.orchestration.campaign.runner import run_campaign
+    from forklift_cosim.orchestration.campaign.spec import default_out, load_campaign
     from forklift_cosim.orchestration.engine.errors import BadInput
 
     if args.write_all is not None:
@@ -55,9 +59,10 @@ def cmd_studies(args: argparse.Namespace) -> int:
         raise BadInput("studies: give a FILE or --claim, not both")
     file = studies.study_file(args.claim) if args.file is None else args.file
     out = args.out or default_out(load_campaign(file))
+    outputs = None if args.envelope is None else {"envelope": args.envelope}
     if args.report_only:
-        print(f"studies: {studies.write_studies(Path(out).resolve(), file)}", file=sys.stderr)
+        print(f"studies: {studies.write_studies(Path(out).resolve(), file, outputs)}", file=sys.stderr)
         return ExitCode.OK
     # run_campaign writes studies.html itself, as a study campaign's report
     return ExitCode(run_campaign(file, out=out, workers=args.workers, fmu_dir=args.fmu_dir,
-                                 filters=args.filter, resume=args.resume))
+                                 filters=args.filter, resume=args.resume, study_outputs=outputs))

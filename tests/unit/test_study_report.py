@@ -232,3 +232,43 @@ def test_an_analysis_returns_its_figure_as_data_and_draws_nothing():
     finding = analyse(runs)
     assert isinstance(finding.plot, Plot) and [line.label for line in finding.plot.lines] == [
         "measured, parked", "measured, loop", "article: 1.2 m x sin"]
+
+
+# --- the envelope campaign, judged on the studies page (claims.CAMPAIGN_CLAIMS) ---------------------
+
+class _Traced(RunRecord):
+    """A run whose tracker trace is a decaying e_y, without a trace file."""
+
+    def signals(self, component: str) -> dict:
+        t = np.linspace(0.0, 30.0, 301)
+        return {"t": t, "lateral_error": np.exp(-t)}
+
+
+def _envelope_run(tracker: str, case: str, passed: bool) -> RunRecord:
+    metrics = {"status": "ok", "late_lateral_error": 0.004 if passed else 0.035, "max_lateral_error": 1.0,
+               "path_done": True, "time_to_goal": 25.0, "max_load_transfer_ratio": 0.5}
+    failures = () if passed else ("late_lateral_error < 0.02: late_lateral_error = 0.035",)
+    return _Traced(f"join-{case}-tracker={tracker}", "join", {"tracker": tracker}, "ok", metrics,
+                   studies.STUDIES_DIR / "none.mcap", passed=passed, failures=failures)
+
+
+def test_the_envelope_holds_only_when_every_tracker_meets_the_campaigns_criteria_from_every_start():
+    from forklift_cosim.orchestration.campaign.analyses_trackers import analyse_envelope
+
+    runs = [_envelope_run(t, c, True) for t in ("lqr", "pid") for c in ("left_1m_parallel", "right_1m_away_30deg")]
+    held = analyse_envelope(runs)
+    assert held.held is True and "4/4 runs met" in held.verdict and len(held.plot.lines) == 4
+    assert [row[:2] for row in held.rows][:2] == [["lqr", "left_1m_parallel"], ["lqr", "right_1m_away_30deg"]]
+    runs[3] = _envelope_run("pid", "right_1m_away_30deg", False)
+    failed = analyse_envelope(runs)
+    assert failed.held is False and "pid right_1m_away_30deg: late_lateral_error < 0.02" in failed.verdict
+    assert analyse_envelope([]).held is None
+
+
+def test_the_studies_page_says_how_to_run_the_envelope_when_its_output_is_missing(tmp_path):
+    (tmp_path / "summary.json").write_text('{"runs": []}')
+    [(claim, runs, finding)] = studies.campaign_findings({"envelope": tmp_path / "nowhere"})
+    assert claim.key == "envelope" and runs == [] and finding.held is None
+    assert "forklift-cosim campaign envelope --out" in finding.verdict
+    page = studies.write_studies(tmp_path, outputs={"envelope": tmp_path / "nowhere"}).read_text()
+    assert "id='envelope'" in page and "campaign envelope: Join the path" in page
