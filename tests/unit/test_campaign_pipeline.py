@@ -1,0 +1,81 @@
+"""The campaign as a one-way pipeline (issue 26, step 2): spec (the file, its criteria and their
+judging) -> expansion -> execution -> results -> reports and studies, driven by the runner. Every
+module of orchestration/campaign/ imports, wherever the import stands (inside functions too), only
+modules of its own stage or of earlier ones; and within execution the campaign's side (supervisor,
+executors) and the worker processes' side (worker, launcher) import nothing of each other: they
+share protocol.py and results.py. (test_layers.py checks the layers around the campaign and loops.)
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+CAMPAIGN = Path(__file__).resolve().parents[2] / "orchestration" / "campaign"
+PACKAGE = "forklift_cosim.orchestration.campaign"
+# In order; each stage may import its own modules and those of the stages before it.
+PIPELINE: tuple[tuple[str, frozenset[str]], ...] = (
+    ("spec", frozenset({"spec"})),
+    ("expansion", frozenset({"expand"})),
+    ("what execution hands on: tasks and run records", frozenset({"protocol", "results"})),
+    ("execution", frozenset({"capacity", "worker", "launcher", "supervisor", "executors"})),
+    ("results, judged", frozenset({"judged"})),
+    ("reports and studies", frozenset({"report_page", "report", "analysis", "analyses_loops", "analyses_trackers",
+                                       "figures", "claims", "studies"})),
+    ("the runner", frozenset({"runner"})),
+)
+WORKER_SIDE = frozenset({"worker", "launcher"})
+CAMPAIGN_SIDE = frozenset({"supervisor", "executors"})
+STAGE = {module: i for i, (_, modules) in enumerate(PIPELINE) for module in modules}
+
+
+def campaign_imports(source: str) -> set[str]:
+    """The campaign modules a module's import statements name (absolute or relative, at any depth)."""
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: within orchestration/campaign
+                base = f"{PACKAGE}.{base}" if base else PACKAGE
+            names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        found |= {name[len(PACKAGE) + 1:].split(".")[0] for name in names if name.startswith(PACKAGE + ".")}
+    return found & set(STAGE)
+
+
+MODULES = sorted(path.stem for path in CAMPAIGN.glob("*.py") if path.stem != "__init__")
+
+
+def test_every_module_of_the_campaign_has_its_stage():
+    assert [m for m in MODULES if m not in STAGE] == [] and [m for m in STAGE if m not in MODULES] == []
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_a_stage_imports_only_itself_and_the_stages_before_it(module):
+    later = {name for name in campaign_imports((CAMPAIGN / f"{module}.py").read_text()) if STAGE[name] > STAGE[module]}
+    assert not later, f"{module} ({PIPELINE[STAGE[module]][0]}) imports a later stage: " + ", ".join(
+        f"{name} ({PIPELINE[STAGE[name]][0]})" for name in sorted(later))
+
+
+@pytest.mark.parametrize("module", sorted(WORKER_SIDE | CAMPAIGN_SIDE))
+def test_the_parents_and_the_childs_sides_of_execution_stand_apart(module):
+    other = CAMPAIGN_SIDE if module in WORKER_SIDE else WORKER_SIDE
+    crossing = campaign_imports((CAMPAIGN / f"{module}.py").read_text()) & other
+    assert not crossing, f"{module} imports the other side of execution: {', '.join(sorted(crossing))}"
+
+
+@pytest.mark.parametrize("source, found", [
+    ("from forklift_cosim.orchestration.campaign.report import write_reports", {"report"}),
+    ("def f():\n    from .studies import write_if_study", {"studies"}),
+    ("from . import supervisor", {"supervisor"}),
+    ("import forklift_cosim.orchestration.campaign.runner as runner", {"runner"}),
+    ("COMMAND = 'from forklift_cosim.orchestration.campaign.worker import worker_main'", set()),  # a command: no import
+    ("from forklift_cosim.orchestration.engine.system import BadInput", set()),
+])
+def test_the_check_sees_every_kind_of_import_statement(source, found):
+    assert campaign_imports(source) == found
