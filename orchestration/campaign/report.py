@@ -5,11 +5,8 @@ self-contained report.html (report_page.py).
 
 from __future__ import annotations
 
-import base64
 import csv
 import datetime
-import html
-import io
 import json
 import math
 import platform
@@ -19,7 +16,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from forklift_cosim.orchestration.campaign.expand import package_version
-from forklift_cosim.orchestration.campaign.judged import (NOT_RUN, Row, failure_text, is_numeric, judged_rows,
+from forklift_cosim.orchestration.campaign.judged import (NOT_RUN, Row, failure_text, judged_rows,
                                                           metric_names, setting_names, totals)
 from forklift_cosim.orchestration.campaign.report_page import write_html
 from forklift_cosim.orchestration.campaign.results import Record
@@ -40,7 +37,7 @@ def _strict(value: Any) -> Any:
     return value
 
 
-def write_csv(rows: Sequence[dict], path: Path) -> None:
+def write_csv(rows: Sequence[Row], path: Path) -> None:
     settings, metrics = setting_names(rows), metric_names(rows)
     with open(path, "w", newline="") as file:
         writer = csv.writer(file)
@@ -54,7 +51,7 @@ def write_csv(rows: Sequence[dict], path: Path) -> None:
                              *[row["metrics"].get(m, "") for m in metrics]])
 
 
-def write_json(campaign: Campaign, rows: Sequence[dict], path: Path) -> None:
+def write_json(campaign: Campaign, rows: Sequence[Row], path: Path) -> None:
     data = {"campaign": campaign.name, "description": campaign.description, "source": campaign.source,
             "system": campaign.system, "version": package_version(), "totals": totals(rows), "runs": rows}
     path.write_text(json.dumps(_strict(data), indent=2, allow_nan=False, default=str))
@@ -70,7 +67,7 @@ def _seconds(value: Any) -> str:
     return f"{max(0.0, float(value or 0.0)):.3f}"
 
 
-def write_junit(campaign: Campaign, rows: Sequence[dict], path: Path) -> None:
+def write_junit(campaign: Campaign, rows: Sequence[Row], path: Path) -> None:
     """testsuites > testsuite > testcase per run; a criterion not met is a <failure>, a run that
     failed or crashed an <error>, a run not run <skipped>."""
     failures = sum(1 for r in rows if r["status"] == "ok" and not r["passed"])
@@ -112,7 +109,7 @@ def write_junit(campaign: Campaign, rows: Sequence[dict], path: Path) -> None:
     ET.ElementTree(suites).write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def write_reports(campaign: Campaign, runs: Sequence[Run], records: dict[str, dict], out_dir: Path,
+def write_reports(campaign: Campaign, runs: Sequence[Run], records: dict[str, Record], out_dir: Path,
                   html_report: bool = True) -> list[Path]:
     """Write summary.csv, summary.json, junit.xml and report.html into out_dir; their paths."""
     rows = judged_rows(runs, records)

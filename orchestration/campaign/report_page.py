@@ -27,7 +27,7 @@ def _png(figure: Any) -> str:
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
-def _sweep_axis(rows: Sequence[dict]) -> tuple[str | None, list[str]]:
+def _sweep_axis(rows: Sequence[Row]) -> tuple[str | None, list[str]]:
     """The numeric setting to plot metrics against (varies most, set in every run), and the others that vary."""
     varying = []
     for key in setting_names(rows):
@@ -49,7 +49,7 @@ PANEL_WIDTH, PANEL_HEIGHT = 2.6, 1.75  # in; the height holds the panel's title 
 GROUPS_IN_LEGEND = 8  # more groups than this: no legend (it would hide the panels)
 
 
-def _plotted_metrics(rows: Sequence[dict]) -> list[tuple[str, dict[str, float]]]:
+def _plotted_metrics(rows: Sequence[Row]) -> list[tuple[str, dict[str, float]]]:
     """(metric, {run id: finite value}) for each metric at least two runs have: one value is in the
     table already, and a plot of one point says no more."""
     plotted = []
@@ -61,7 +61,7 @@ def _plotted_metrics(rows: Sequence[dict]) -> list[tuple[str, dict[str, float]]]
     return plotted
 
 
-def metric_figure(rows: Sequence[dict]) -> tuple[list[str], str] | None:
+def metric_figure(rows: Sequence[Row]) -> tuple[list[str], str] | None:
     """Each metric across the sweep, one panel per metric (_plotted_metrics): (the metrics in panel
     order, the figure as a PNG data URI), or None when no metric has two values.
 

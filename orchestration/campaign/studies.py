@@ -50,7 +50,7 @@ def _analysed(claim: Claim, runs: list[RunRecord]) -> Finding:
 
 def study_findings(results: list[RunRecord]) -> list[Judged]:
     """Each claim with runs in the results, analysed."""
-    found = []
+    found: list[Judged] = []
     for claim in CLAIMS:
         runs = [r for r in results if r.scenario == claim.key]
         if runs:
@@ -68,7 +68,7 @@ def campaign_outputs() -> dict[str, Path]:
 def campaign_findings(outputs: dict[str, Path]) -> list[Judged]:
     """Each claim of CAMPAIGN_CLAIMS judged on every run of its campaign's output (outputs[key]); a
     claim whose campaign has not written one is inconclusive, saying how to run it."""
-    found = []
+    found: list[Judged] = []
     for claim in CAMPAIGN_CLAIMS:
         out = outputs.get(claim.key)
         if out is None or not (Path(out) / SUMMARY_FILE).is_file():
