@@ -76,7 +76,11 @@ def campaign_findings(outputs: dict[str, Path]) -> list[Judged]:
                                     f"--out {out}` runs it", [], [])
             found.append((claim, [], finding))
             continue
-        runs = read_results(Path(out))
+        try:
+            runs = read_results(Path(out))
+        except (OSError, ValueError, KeyError) as error:  # a summary.json being written, or not one of ours
+            found.append((claim, [], Finding(None, f"not judged: {out}: {type(error).__name__}: {error}", [], [])))
+            continue
         found.append((claim, runs, _analysed(claim, runs)))
     return found
 

@@ -272,3 +272,12 @@ def test_the_studies_page_says_how_to_run_the_envelope_when_its_output_is_missin
     assert "forklift-cosim campaign envelope --out" in finding.verdict
     page = studies.write_studies(tmp_path, outputs={"envelope": tmp_path / "nowhere"}).read_text()
     assert "id='envelope'" in page and "campaign envelope: Join the path" in page
+
+
+def test_an_unreadable_envelope_output_leaves_its_claim_inconclusive_and_the_page_written(tmp_path):
+    (tmp_path / "summary.json").write_text('{"runs": []}')
+    broken = tmp_path / "envelope"
+    broken.mkdir()
+    (broken / "summary.json").write_text('{"runs": [')  # half written
+    [(_, _, finding)] = studies.campaign_findings({"envelope": broken})
+    assert finding.held is None and finding.verdict.startswith(f"not judged: {broken}: JSONDecodeError")
