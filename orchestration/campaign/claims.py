@@ -8,6 +8,7 @@ page in studies.py.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,15 +180,24 @@ def claim_files(directory: Path = STUDIES_DIR) -> list[Path]:
 
 def combine(files: Sequence[Path]) -> str:
     """all.toml's text: the header, then each claim file's scenarios verbatim (from its first
-    [[scenarios]]; a claim file keeps its run settings in its scenario, not in [defaults])."""
+    [[scenarios]]; a claim file keeps its run settings in its scenario, not in [defaults]). The
+    criteria of a claim file's [campaign] beyond all.toml's own go into its scenario, so that a claim
+    is judged alike alone and in all.toml (c01's waiver of the stall criterion for a truck that stands)."""
+    shared = tomllib.loads(ALL_HEADER)["campaign"]["criteria"]
     parts = [ALL_HEADER]
     for path in files:
         text = path.read_text()
         data = tomllib.loads(text)
         if "defaults" in data:
             raise ValueError(f"{path}: a claim file keeps its settings in its scenario, not in [defaults]")
-        start = text.index("[[scenarios]]")
-        parts.append(f"\n# --- {path.name} " + "-" * max(0, 80 - len(path.name)) + "\n" + text[start:])
+        scenarios = text[text.index("[[scenarios]]"):]
+        own = [c for c in data.get("campaign", {}).get("criteria", []) if c not in shared]
+        if own:
+            if any("criteria" in scenario for scenario in data["scenarios"]):
+                raise ValueError(f"{path}: criteria in [campaign] and in a scenario; keep them in one place")
+            line = f"criteria = [{', '.join(json.dumps(c) for c in own)}]  # this claim's [campaign] criteria\n"
+            scenarios = scenarios.replace("[[scenarios]]\n", "[[scenarios]]\n" + line, 1)
+        parts.append(f"\n# --- {path.name} " + "-" * max(0, 80 - len(path.name)) + "\n" + scenarios)
     return "".join(parts)
 
 

@@ -281,3 +281,13 @@ def test_an_unreadable_envelope_output_leaves_its_claim_inconclusive_and_the_pag
     (broken / "summary.json").write_text('{"runs": [')  # half written
     [(_, _, finding)] = studies.campaign_findings({"envelope": broken})
     assert finding.held is None and finding.verdict.startswith(f"not judged: {broken}: JSONDecodeError")
+
+
+def test_a_claim_is_judged_on_the_same_criteria_alone_and_in_all_toml():
+    """all.toml carries each claim file's [campaign] criteria into its scenario (c01, c02 and c07 waive
+    the stall criterion: their truck stands or reverses a few metres), so `studies` judges as `--claim` does."""
+    combined = {p.scenario: {c.text for c in p.criteria}
+                for p in expand(load_campaign(studies.STUDIES_DIR / studies.ALL_FILE))}
+    for path in studies.claim_files():
+        alone = {p.scenario: {c.text for c in p.criteria} for p in expand(load_campaign(path))}
+        assert alone == {key: combined[key] for key in alone}, path.name
