@@ -120,7 +120,7 @@ def _section(claim: Claim, runs: list[RunRecord], finding: Finding, description:
             + (f"<p><b>Mechanism.</b> {html.escape(claim.mechanism)}</p>" if claim.mechanism else "")
             + f"{figure}{_table(finding)}"
             f"<p><b>Measured and verdict: <span class='{verdict}'>{verdict}</span>.</b> "
-            f"{html.escape(finding.verdict)}</p>"
+            f"{html.escape(finding.verdict.removeprefix(f'{verdict}. '))}</p>"  # the word is said once
             + (f"<p><b>Would falsify it.</b> {html.escape(claim.falsified_if)}</p>" if claim.falsified_if else "")
             + "</section>")
 
