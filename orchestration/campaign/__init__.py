@@ -1,6 +1,8 @@
-"""The campaign runner: a TOML file (spec) expands into resolved, hashed runs (expand), each run
-in a worker process of its own (worker) on local processes or Dask (executors), judged and
-reported (runner, report, studies). The names below are its Python API."""
+"""The campaign runner, a one-way pipeline (docs/campaigns.md, "The pipeline"): the file and its
+criteria (spec) expand into resolved, hashed runs (expand), each run in a worker process of its
+own (supervisor, executors; worker, launcher) whose record (results) is judged (judged) and
+reported (report, report_page; the studies: claims, analyses_*, figures, studies), driven by the
+runner. The names below are its Python API."""
 
 from forklift_cosim.orchestration.campaign.executors import CampaignProgress, run_dask, run_local
 from forklift_cosim.orchestration.campaign.expand import expand, resolve, resolve_all, run_hash, select

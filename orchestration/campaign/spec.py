@@ -1,9 +1,10 @@
 """The campaign file: its format, validation, criteria (and judging a run by them) and the data of
 runs (Campaign, RunPoint, Run).
 
-The rest of the runner: expand.py (sweeps, filters, resolution, hashing), worker.py (one run in a
-process of its own), executors.py (local processes, Dask, progress), runner.py (prepare, run),
-report.py and studies.py (the reports, made from the results alone).
+The first stage of the campaign's pipeline (docs/campaigns.md, "The pipeline"); the later ones:
+expand.py (sweeps, filters, resolution, hashing), execution (supervisor.py and executors.py on the
+campaign's side, worker.py and launcher.py in the worker processes), results.py and judged.py (the
+records and their verdicts), report.py and the studies (made from the results alone), runner.py.
 
 The file format is documented with examples in campaigns/README.md. In short:
 
@@ -13,7 +14,7 @@ The file format is documented with examples in campaigns/README.md. In short:
     [[scenarios]] name, the same settings, criteria (added), repeats, seed, and sweeps:
                  grid (cartesian product), zip (parallel lists), list (explicit cases)
 
-Every run is one process of its own (forked by campaign/launcher.py, or `python -c ...worker_main()`),
+Every run is one process of its own (forked by the launcher, or `python -c ...worker_main()`),
 so a crash in native FMU code only loses that run. A run's directory runs/<id>/ holds trace.mcap, worker.log and
 metrics.json; metrics.json is written atomically and records the run's hash, which is what
 `--resume` compares. A campaign's runs reach the FMUs only through FMI (forklift/app.run_system).
