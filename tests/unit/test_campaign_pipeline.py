@@ -79,3 +79,24 @@ def test_the_parents_and_the_childs_sides_of_execution_stand_apart(module):
 ])
 def test_the_check_sees_every_kind_of_import_statement(source, found):
     assert campaign_imports(source) == found
+
+
+def _all_imports(source: str) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            found.add(node.module or "")
+    return found
+
+
+@pytest.mark.parametrize("module", ["analysis", "analyses_loops", "analyses_trackers", "claims"])
+def test_the_analyses_draw_nothing_the_figures_judge_nothing(module):
+    """As python-control's timeresp and timeplot: the claims and their analyses import no plotting
+    (their figures are data), and figures.py draws a Plot without any analysis."""
+    drawing = {name for name in _all_imports((CAMPAIGN / f"{module}.py").read_text())
+               if name.split(".")[0] == "matplotlib"} | (campaign_imports((CAMPAIGN / f"{module}.py").read_text())
+                                                         & {"figures", "studies"})
+    assert not drawing, f"{module} draws: {sorted(drawing)}"
+    assert campaign_imports((CAMPAIGN / "figures.py").read_text()) == {"analysis"}
