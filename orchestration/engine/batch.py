@@ -21,6 +21,12 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 
+# A batch observer's break-even: below this many steps, numpy's fixed cost per call (a few us, some
+# ten of them per batch) is more than on_step costs for the steps one by one (measured with the
+# Python tracker's 200-tick segments, which hold about 40 steps: numpy took twice the time).
+SMALL_BATCH = 200
+
+
 @dataclass(frozen=True)
 class ComponentSteps:
     """One component's captured steps of a batch, in order (numpy arrays, one row per step)."""
@@ -44,7 +50,7 @@ class StepBatch:
         self.n_inputs, self.n_outputs = n_inputs, n_outputs  # by component index
         self.periods_ns, self.base_tick_ns = periods_ns, base_tick_ns
         self.input_kinds, self.output_kinds = input_kinds, output_kinds  # by component index: (position, int|bool)
-        self._positions = records[:, 0].astype(np.int64)
+        self.positions = records[:, 0].astype(np.int64)
         self._cache: dict[int, ComponentSteps | None] = {}
 
     def __len__(self) -> int:
@@ -59,7 +65,7 @@ class StepBatch:
     def _steps_of(self, k: int) -> ComponentSteps | None:
         if k not in self.components:
             return None
-        index = np.flatnonzero(self._positions == self.components.index(k))
+        index = np.flatnonzero(self.positions == self.components.index(k))
         if not len(index):
             return None
         rows = self.records[index]
@@ -86,11 +92,45 @@ class StepBatch:
     def rows(self, wanted: Sequence[Any]) -> Iterator[tuple[int, int, int, list, list]]:
         """(component, tick, step count, inputs, outputs) of each step of a component k with wanted[k]
         non-empty, in the order the steps were taken."""
-        chosen = [p for p, k in enumerate(self.components) if wanted[k]]
-        if not chosen:
-            return
-        records = self.records if len(chosen) == len(self.components) else \
-            self.records[np.isin(self._positions, chosen)]
-        for record in records.tolist():
-            k, inputs, outputs = self._values(record)
+        components, n_inputs, n_outputs = self.components, self.n_inputs, self.n_outputs
+        input_kinds, output_kinds = self.input_kinds, self.output_kinds
+        for record in self.records.tolist():
+            k = components[int(record[0])]
+            if not wanted[k]:
+                continue
+            middle = 3 + n_inputs[k]
+            inputs, outputs = record[3:middle], record[middle:middle + n_outputs[k]]
+            for i, kind in input_kinds[k]:
+                inputs[i] = kind(inputs[i])
+            for i, kind in output_kinds[k]:
+                outputs[i] = kind(outputs[i])
             yield k, int(record[1]), int(record[2]), inputs, outputs
+
+    def deliver(self, subscribers: Sequence[Sequence[tuple[Callable, int]]]) -> None:
+        """Each step to the on_step functions of `subscribers[k]` ((on_step, every) pairs) whose every
+        divides its step count, in the order the steps were taken: what the master does for observers
+        without on_batch, and what an on_batch may do with a batch too small for numpy to pay."""
+        base = self.base_tick_ns
+        by_position = []  # per position: what a row of it needs (None: nobody wants its steps)
+        for k in self.components:
+            middle = 3 + self.n_inputs[k]
+            by_position.append((k, middle, middle + self.n_outputs[k], self.input_kinds[k], self.output_kinds[k],
+                                subscribers[k], self.periods_ns[k]) if subscribers[k] else None)
+        width = max((entry[2] for entry in by_position if entry is not None), default=0)
+        if not width:
+            return
+        for record in self.records[:, :width].tolist():
+            entry = by_position[int(record[0])]
+            if entry is None:
+                continue
+            k, middle, end, input_kinds, output_kinds, subscribed, period = entry
+            inputs, outputs = record[3:middle], record[middle:end]
+            for i, kind in input_kinds:
+                inputs[i] = kind(inputs[i])
+            for i, kind in output_kinds:
+                outputs[i] = kind(outputs[i])
+            count = int(record[2])
+            t_ns = int(record[1]) * base + period
+            for on_step, every in subscribed:
+                if count % every == 0:
+                    on_step(k, t_ns, inputs, outputs)

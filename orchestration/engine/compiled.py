@@ -41,7 +41,7 @@ from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.engine.batch import StepBatch
 from forklift_cosim.orchestration.engine.errors import BadInput, CosimError, SimulationError
 
-SOURCE = Path(__file__).with_name("fastloop.c")
+SOURCES = (Path(__file__).with_name("fastloop.c"), Path(__file__).with_name("tracewrite.c"))  # one library
 MODE_VARIABLE = "FORKLIFT_COSIM_MASTER"
 MODES = ("auto", "compiled", "python")
 CACHE_VARIABLE = "FORKLIFT_COSIM_CACHE"
@@ -144,7 +144,8 @@ def _build(target: Path, compiler: list[str]) -> None:
     os.close(handle)
     try:
         # ISO C and no contraction: the loop's few floating-point operations round as Python's do.
-        command = [*compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch, str(SOURCE)]
+        command = [*compiler, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", scratch,
+                   *map(str, SOURCES)]
         try:
             done = subprocess.run(command, capture_output=True, text=True)
         except OSError as error:  # $CC names no program
@@ -176,9 +177,9 @@ def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
             return "no C compiler (cc, gcc or $CC)"
         # the name covers the compiler command too: a build with other flags is another library
         try:
-            source = SOURCE.read_bytes()
+            source = b"\0".join(path.read_bytes() for path in SOURCES)
         except OSError as error:  # an installation without its package data
-            return f"cannot read {SOURCE}: {error.strerror or error}"
+            return f"cannot read {error.filename}: {error.strerror or error}"
         key = source + platform.machine().encode() + "\0".join(compiler).encode()
         name = f"fastloop-{hashlib.sha256(key).hexdigest()[:16]}.so"
         problems = []
@@ -201,6 +202,13 @@ def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
                 library.fcs_run.restype = ctypes.c_int
             return released, held
         return "; ".join(problems)
+
+
+def shared_library() -> ctypes.CDLL | None:
+    """The library (the GIL released in its calls) for other C parts built with the loop (tracewrite.c),
+    or None where it cannot be built."""
+    loaded = _libraries()
+    return None if isinstance(loaded, str) else loaded[0]
 
 
 def available() -> str | None:

@@ -380,12 +380,7 @@ class _Run:
             if batch is not None:
                 for observer in self.batch_observers:
                     observer.on_batch(batch)
-                periods, base, stepwise = master.periods, master.base_tick, self.stepwise
-                for k, tick, count, inputs, outputs in batch.rows(stepwise):  # the steps one by one, in order
-                    t_ns = tick * base + periods[k]
-                    for on_step, every in stepwise[k]:
-                        if count % every == 0:
-                            on_step(k, t_ns, inputs, outputs)
+                batch.deliver(self.stepwise)  # to the other observers, the steps one by one
             self.tick = reached
         master.compiled_ticks += reached - first
         if error is not None:

@@ -43,7 +43,7 @@ import mimetypes
 import os
 from pathlib import Path
 from math import gcd
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import orjson
 from mcap.writer import CompressionType, Writer
@@ -53,6 +53,11 @@ from .errors import BadInput
 from .files import partial_path
 from .values import JSON_TYPES
 from .observer import EVENT_LEVELS, FINISH_STATUSES, ComponentInfo, Observer, RunInfo, SceneDrawing
+
+if TYPE_CHECKING:  # numpy only where a batch is written: the trace commands import this module without it
+    import numpy as np
+
+    from .batch import StepBatch
 
 SIGNALS_TOPIC_PREFIX = "/signals/"
 TF_TOPIC = "/tf"
@@ -64,6 +69,7 @@ DEFAULT_RECORD_PERIOD_NS = 10_000_000  # 100 Hz
 POSE_OUTPUTS = ("x", "y", "yaw")
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+_KIND_CODES = {"Integer": 1, "Enumeration": 1, "Boolean": 2}  # tracewrite.c's value kinds; the others 0, Real
 _STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
 
 
@@ -114,9 +120,14 @@ class McapFileWriter(Writer):
 
 
 def default_writer_factory() -> Callable:
-    """SdkWriter when the Foxglove SDK is installed (it writes the same file faster), else McapFileWriter."""
+    """TraceWriter (messages in C, the fastest: benchmarks/recording.py) where the compiled loop's library
+    builds; else SdkWriter when the Foxglove SDK is installed (it writes the same file faster than
+    McapFileWriter), else McapFileWriter."""
+    from . import trace_writer
     from .sdk_writer import SdkWriter, sdk_available
 
+    if trace_writer.available():
+        return trace_writer.TraceWriter
     return SdkWriter if sdk_available() else McapFileWriter
 
 
@@ -173,6 +184,13 @@ class McapRecorder(Observer):
         self._writer: Any = None  # the writer_factory's (duck-typed: McapFileWriter, SdkWriter, ...) once started
         self._tf_channel: int | None = None  # set when a pose component paces /tf and /scene
         self._handlers: list[Callable] = []
+        self._plan_by_index: dict[int, tuple[int, int, int]] = {}
+        self._signal_channels: dict[int, int] = {}  # component index -> its /signals channel
+        self._body_view: _BodyView | None = None
+        self._components: tuple[ComponentInfo, ...] = ()
+        self._pose_k: int | None = None  # the pose component's index
+        self._batch_keep: list = []  # what the batch formats point into
+        self._batch_formats: tuple[tuple[int, ...], Any] | None = None  # (the batch's components, their formats)
         self._initial_writers: dict[int, Callable] = {}
         self._lines: dict[str, list] = {}
         self._last_t_ns = 0
@@ -219,6 +237,7 @@ class McapRecorder(Observer):
     def start(self, run: RunInfo) -> None:
         # Everything that can reject the run is checked before the file is created.
         body, plan = self._plan(run)
+        self._components, self._plan_by_index, self._signal_channels, self._pose_k = run.components, plan, {}, body
         schemas = {index: signal_schema(run.components[index]) for index, (_, signal_stride, _) in plan.items()
                    if signal_stride}
         drawing = run.drawing or SceneDrawing()
@@ -269,12 +288,14 @@ class McapRecorder(Observer):
                     "record_every": str(call_every * signal_stride),
                     "index": str(index),  # the system's order; writers may store channels otherwise
                 })
+                self._signal_channels[index] = channel_id
                 write_signals = self._signal_writer(channel_id, ("t", *component.input_names, *component.output_names))
                 self._initial_writers[index] = write_signals
             if index == body:
                 self._tf_channel = channel(TF_TOPIC, foxglove.FRAME_TRANSFORM_SCHEMA)
-                self._handlers[index] = self._body_writer(
-                    _BodyView(component, drawing, self._tf_channel), write_signals, signal_stride, scene_stride)
+                self._body_view = _BodyView(component, drawing, self._tf_channel)
+                self._handlers[index] = self._body_writer(self._body_view, write_signals, signal_stride, scene_stride,
+                                                          component.period_ns * call_every)
             elif write_signals is not None:  # always: a component is planned for its signals or as the body
                 self._handlers[index] = write_signals
         if static:
@@ -301,12 +322,9 @@ class McapRecorder(Observer):
         return write_signals
 
     def _body_writer(self, body: _BodyView, write_signals: Callable | None, signal_stride: int,
-                     scene_stride: int) -> Callable:
-        calls = 0
-
+                     scene_stride: int, call_period_ns: int) -> Callable:
         def write_body(t_ns: int, inputs: Sequence[float], outputs: Sequence[float]) -> None:
-            nonlocal calls
-            calls += 1
+            calls = t_ns // call_period_ns  # the calls so far: every call_every-th step (a step ends at n * period)
             if write_signals is not None and calls % signal_stride == 0:
                 write_signals(t_ns, inputs, outputs)
             if calls % scene_stride == 0:
@@ -335,6 +353,68 @@ class McapRecorder(Observer):
         if t_ns > self._last_t_ns:
             self._last_t_ns = t_ns
         self._handlers[component](t_ns, inputs, outputs)
+
+    def on_batch(self, batch: StepBatch) -> None:
+        """A segment's steps at once: with a writer that takes rows (TraceWriter), the /signals messages
+        of the recorded steps in one orjson call and one C call between the scene's steps; with the other
+        writers, on_step per recorded step. Either way the same messages in the same order."""
+        import numpy as np
+
+        from .batch import SMALL_BATCH
+
+        if len(batch) < SMALL_BATCH or not hasattr(self._writer, "add_rows"):
+            batch.deliver([[(self.on_step, self._plan_by_index[k][0])] if k in self._plan_by_index else []
+                           for k in range(len(self._handlers))])
+            return
+        formats, signal_every, scene_every, channels, periods = self._formats_for(batch)
+        records, positions = batch.records, batch.positions
+        count = records[:, 2].astype(np.int64)
+        signals = (signal_every[positions] > 0) & (count % np.maximum(signal_every[positions], 1) == 0)
+        scene = (scene_every[positions] > 0) & (count % np.maximum(scene_every[positions], 1) == 0)
+        chosen = np.flatnonzero(signals | scene)
+        if not len(chosen):
+            return
+        chosen_positions = positions[chosen]
+        t_ns = records[chosen, 1].astype(np.int64) * batch.base_tick_ns + periods[chosen_positions]
+        table = np.empty((len(chosen), records.shape[1] - 2))
+        table[:, 0] = t_ns / 1e9
+        table[:, 1:] = records[chosen, 3:]
+        text = orjson.dumps(table.reshape(-1), option=_JSON_OPTIONS)
+        row_channels = np.where(signals[chosen], channels[chosen_positions], -1).astype(np.int32)
+        row_positions = chosen_positions.astype(np.int32)
+        cursor, start = [0], 0
+        for row in np.flatnonzero(scene[chosen]).tolist():  # the scene after its step's signals, as on_step
+            self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, row + 1, cursor)
+            assert self._body_view is not None  # a scene is planned for the body only
+            self._write_scene(int(t_ns[row]), self._body_view, batch.values(int(chosen[row]))[2])
+            start = row + 1
+        self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, len(chosen), cursor)
+        self._last_t_ns = max(self._last_t_ns, int(t_ns.max()))
+
+    def _formats_for(self, batch: StepBatch) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """By the batch's positions: the RowFormats, the signal and scene decimations (0: none), the
+        /signals channels (-1: none) and the periods; made once per run (a run's batches share them)."""
+        import numpy as np
+
+        key = tuple(batch.components)
+        if self._batch_formats is None or self._batch_formats[0] != key:
+            from .trace_writer import RowFormat, row_format
+
+            formats, keep, planned = (RowFormat * max(1, len(key)))(), [], []
+            for position, k in enumerate(key):
+                component = self._components[k]
+                call_every, signal_stride, scene_stride = self._plan_by_index.get(k, (0, 0, 0))
+                channel = self._signal_channels.get(k, -1)
+                names = (*component.input_names, *component.output_names)
+                kinds = [_KIND_CODES.get(component.types.get(name, "Real"), 0) for name in names]
+                formats[position], kept = row_format(channel, names, kinds)
+                keep.append(kept)
+                scene = call_every * scene_stride if self._body_view is not None and k == self._pose_k else 0
+                planned.append((call_every * signal_stride if channel >= 0 else 0, scene, channel, component.period_ns))
+            arrays = [np.array(column, dtype=np.int64) for column in zip(*planned)]
+            self._batch_formats = (key, (formats, *arrays))
+            self._batch_keep = keep
+        return self._batch_formats[1]
 
     def add_line(self, t_ns: int, name: str, points: Sequence[Sequence[float]]) -> None:
         """Draw a line (e.g. a tracker's predicted trajectory) through `points` ([x, y] or [x, y, z], m, map frame).

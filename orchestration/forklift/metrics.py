@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
+import numpy as np
+
+from forklift_cosim.orchestration.engine.batch import SMALL_BATCH, StepBatch
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER
 
@@ -38,9 +41,22 @@ class _Stats:
         self.sum_squares += value * value
         self.max_abs = max(self.max_abs, abs(value))
 
+    def add_many(self, values: np.ndarray) -> None:
+        """add() of each value in turn, with the same roundings (a sequential sum)."""
+        if len(values):
+            self.count += len(values)
+            self.sum_squares = _sequential_sum(self.sum_squares, values * values)
+            self.max_abs = max(self.max_abs, float(np.max(np.abs(values))))
+
     @property
     def rms(self) -> float:
         return math.sqrt(self.sum_squares / self.count)
+
+
+def _sequential_sum(start: float, terms: np.ndarray) -> float:
+    """start + terms[0] + terms[1] + ... left to right, as a Python loop adds (np.add.accumulate is
+    sequential; np.sum would pair terms and round otherwise)."""
+    return float(np.add.accumulate(np.concatenate(([start], terms)))[-1]) if len(terms) else start
 
 
 class MetricsObserver(Observer):
@@ -146,6 +162,68 @@ class MetricsObserver(Observer):
                 self._steer_rate_sq += outputs[names["steer_rate"]] ** 2
                 self._steer_rate_n += 1
             self._plant_last = list(outputs)
+
+    def on_batch(self, batch: StepBatch) -> None:
+        """The compiled loop's steps of a segment: what on_step does per step, with numpy for the fast
+        components (the same sums in the same order, so the metrics are bit-identical); the tracker's
+        steps (50 Hz) go through on_step, each seeing the plant sample that preceded it. A batch too small
+        for numpy to pay (the segments between a Python tracker's steps) goes through on_step whole."""
+        if len(batch) < SMALL_BATCH:
+            batch.deliver([[(self.on_step, self.every[k])] if k in self.every else []
+                           for k in range(len(self.run.components))])
+            return
+        plant_rows = None
+        for k in self.every:
+            steps = batch.steps_of(k)
+            if steps is None or k == self.tracker:
+                continue
+            chosen = np.flatnonzero(steps.count % self.every[k] == 0)
+            if not len(chosen):
+                continue
+            inputs, outputs = steps.inputs[chosen], steps.outputs[chosen]
+            if k in self.saturation:
+                self._saturated_samples[k] += int(np.count_nonzero(outputs[:, self.saturation[k]] > 0.5))
+            if k in self.current_loops:
+                ref, meas, volt = self.current_loops[k]
+                self._current_error[k].add_many(inputs[:, ref] - inputs[:, meas])
+                if volt is not None:
+                    dt = self.every[k] * self.run.components[k].period_ns * 1e-9
+                    self._electrical_energy[k] = _sequential_sum(self._electrical_energy[k],
+                                                                 outputs[:, volt] * inputs[:, meas] * dt)
+            if k == self.plant:
+                self._plant_batch(k, inputs, outputs)
+                plant_rows = steps.index[chosen]
+        k_tracker = self.tracker
+        tracker = batch.steps_of(k_tracker) if k_tracker is not None else None
+        if tracker is not None and k_tracker is not None:
+            plant_last = self._plant_last
+            for row, t_ns, count in zip(tracker.index.tolist(), tracker.t_ns.tolist(), tracker.count.tolist()):
+                if count % self.every[k_tracker]:
+                    continue
+                if plant_rows is not None:  # the plant's last sample before this step, in the order taken
+                    before = int(np.searchsorted(plant_rows, row)) - 1
+                    self._plant_last = batch.values(int(plant_rows[before]))[2] if before >= 0 else plant_last
+                _, inputs_list, outputs_list = batch.values(row)
+                self.on_step(k_tracker, t_ns, inputs_list, outputs_list)
+        if plant_rows is not None:
+            self._plant_last = batch.values(int(plant_rows[-1]))[2]
+
+    def _plant_batch(self, k: int, inputs: np.ndarray, outputs: np.ndarray) -> None:
+        """The plant's part of on_step over the chosen steps of a batch (not its _plant_last)."""
+        names = self._index[k]
+        if "tip_margin" in names:
+            self._tip_margin = min(self._tip_margin, float(np.min(outputs[:, names["tip_margin"]])))
+        if "load_transfer_ratio" in names:
+            self._load_transfer = max(self._load_transfer, float(np.max(outputs[:, names["load_transfer_ratio"]])))
+        dt = self.every[k] * self.run.components[k].period_ns * 1e-9
+        plant_inputs = self.run.components[k].input_names
+        if "drive_current" in names and "drive_voltage" in plant_inputs:
+            self._energy = _sequential_sum(self._energy, inputs[:, plant_inputs.index("drive_voltage")]
+                                           * outputs[:, names["drive_current"]] * dt)
+        if "steer_rate" in names:
+            rate = outputs[:, names["steer_rate"]]
+            self._steer_rate_sq = _sequential_sum(self._steer_rate_sq, rate * rate)
+            self._steer_rate_n += len(rate)
 
     def _track_stall(self, t: float, progress: float) -> None:
         if self._stall_from is None or progress >= self._stall_from[1] + STALL_PROGRESS:

@@ -15,6 +15,7 @@ from mcap.stream_reader import StreamReader
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine.files import leftover_partials
 from forklift_cosim.orchestration.engine.sdk_writer import sdk_available
+from forklift_cosim.orchestration.engine.trace_writer import available as trace_writer_available
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 from forklift_cosim.orchestration.trace.recover import recover
@@ -23,7 +24,8 @@ STEPS = 2000
 # The SDK streams the chunk in progress through an 8 kB buffer: for part of it to be on disk, its
 # compressed data must pass that: 256 kB chunks (measured: 1103 messages of the cut one read back).
 SDK_STEPS, SDK_CHUNK = 6_000, 1 << 18
-WRITERS = ["sdk", "mcap"]  # engine.sdk_writer.SdkWriter, engine.recorder.McapFileWriter
+WRITERS = ["trace", "sdk", "mcap"]  # engine.trace_writer.TraceWriter, sdk_writer.SdkWriter, recorder.McapFileWriter
+FACTORIES = {"trace": "trace_writer.TraceWriter", "sdk": "sdk_writer.SdkWriter", "mcap": "recorder.McapFileWriter"}
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +38,8 @@ def made(tmp_path_factory) -> dict[str, Path]:
 def unfinished(made, tmp_path):
     """unfinished(writer): a copy in tmp_path of the writer's unfinished trace and its lock."""
     def copy(writer: str) -> Path:
+        if writer == "trace" and not trace_writer_available():
+            pytest.skip("no C compiler: TraceWriter is not built here")
         if writer == "sdk" and not sdk_available():
             pytest.skip("foxglove-sdk is not installed (the live extra)")
         if not any(made[writer].iterdir()):
@@ -55,10 +59,10 @@ def write_unfinished(tmp_path: Path, writer: str) -> None:
 import os, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 import test_trace_types as typed
-from forklift_cosim.orchestration.engine import recorder
+from forklift_cosim.orchestration.engine import recorder, sdk_writer, trace_writer
 alive = []
 typed.write_typed({str(tmp_path / "t.mcap")!r}, steps={steps}, finish=None, alive=alive, chunk_size={chunk},
-                  writer_factory=recorder.McapFileWriter if {writer!r} == "mcap" else None)
+                  writer_factory={FACTORIES[writer]})
 open({str(tmp_path / "t.mcap.lock")!r}, "w").write(str(os.getpid()))  # what OutputLock leaves
 os._exit(0)
 """
@@ -86,7 +90,7 @@ def test_an_unfinished_trace_reads_to_its_last_complete_message(unfinished, writ
     assert list(signals["t"]) == [k * 10_000_000 / 1e9 for k in range(1, len(signals["t"]) + 1)]  # no gap, in order
     if writer == "sdk":  # it streams the chunk in progress to the file: part of it is read back too
         assert info["messages"] > messages_in_whole_chunks(partial) + 10
-    else:  # the mcap package's writer keeps the chunk in progress in memory: lost with the process
+    else:  # TraceWriter and the mcap package's writer keep the chunk in progress in memory: lost with the process
         assert info["messages"] == messages_in_whole_chunks(partial)
 
 
