@@ -22,6 +22,7 @@ metrics.json; metrics.json is written atomically and records the run's hash, whi
 from __future__ import annotations
 
 import math
+import operator
 import re
 import tomllib
 from dataclasses import dataclass
@@ -32,21 +33,13 @@ from forklift_cosim.orchestration.engine.values import INT32_MAX
 from forklift_cosim.orchestration.engine.system import (NS_PER_S, BadInput, EventSpec, SystemSpec,
                                                        parse_event, stop_time_to_ns, suggest)
 from forklift_cosim.orchestration.forklift.app import BUILTIN_SYSTEMS
+from forklift_cosim.orchestration.forklift.metrics import METRICS, metric_of
 from forklift_cosim.orchestration.forklift.roles import TRACKER_MODELS
 
-COMPLETED_STATUSES = ("ok", "failed", "crashed")  # recorded in metrics.json; "interrupted" is not
-# (--resume runs crashed and timed-out runs again, see runner.run_campaign)
 MAX_RUNS = 100_000  # the most runs one campaign may expand to (campaigns/README.md, "Limits")
 RATES_PREFIX = "rates."
 MAX_ID_LENGTH = 100
 
-# Metric names a criterion may use (orchestration/forklift/metrics.py); saturation_time_<component> too.
-KNOWN_METRICS = (
-    "status", "rms_lateral_error", "max_lateral_error", "settling_time", "late_lateral_error", "rms_heading_error",
-    "max_heading_error", "steer_effort_rms", "steer_ref_jitter", "steer_rate_rms", "min_tip_margin",
-    "max_load_transfer_ratio", "drive_energy", "fork_tip_lateral_error", "fork_tip_vertical_error",
-    "fork_tip_insertion", "fork_tip_in_pocket", "final_progress", "path_done", "time_to_goal", "longest_stall")
-PER_COMPONENT_METRIC_PREFIX = "saturation_time_"
 
 
 # --- values and their origins ---------------------------------------------------------------------
@@ -209,9 +202,14 @@ def merge(settings: dict[str, Value], more: dict[str, Value]) -> dict[str, Value
 
 # --- criteria -----------------------------------------------------------------------------------
 
-_CRITERION = re.compile(r"^\s*([A-Za-z_]\w*)\s*(<=|>=|==|!=|<|>)\s*(\S.*?)\s*$")
+# The operators a criterion may use, and what each compares: the one table of them.
+OPERATORS: dict[str, Callable[[Any, Any], bool]] = {"<": operator.lt, "<=": operator.le, ">": operator.gt,
+                                                    ">=": operator.ge, "==": operator.eq, "!=": operator.ne}
+EQUALITY = ("==", "!=")  # the operators that also compare booleans and strings
+_CRITERION = re.compile(r"^\s*([A-Za-z_]\w*)\s*("
+                        + "|".join(re.escape(op) for op in sorted(OPERATORS, key=len, reverse=True))
+                        + r")\s*(\S.*?)\s*$")
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$|^[+-]?inf$")
-OPERATORS = ("<", "<=", ">", ">=", "==", "!=")
 
 
 @dataclass(frozen=True)
@@ -236,16 +234,16 @@ class Criterion:
             raise BadInput(f"{where}: a criterion is a string 'metric OP value', got {text!r}")
         match = _CRITERION.match(text)
         if not match:
-            operator = re.search(r"[<>=!]+|\b(is|in|and|or|not)\b", text)
-            hint = (f"; '{operator.group(0)}' is not an operator" if operator and operator.group(0) not in OPERATORS
+            written = re.search(r"[<>=!]+|\b(is|in|and|or|not)\b", text)
+            hint = (f"; '{written.group(0)}' is not an operator" if written and written.group(0) not in OPERATORS
                     else "")
             raise BadInput(f"{where}: '{text}' is not 'metric OP value' with OP one of {' '.join(OPERATORS)}{hint}")
         metric, op, raw = match.groups()
         literal = cls._literal(raw, f"{where} '{text}'")
-        if not is_number(literal) and op not in ("==", "!="):
+        if not is_number(literal) and op not in EQUALITY:
             raise BadInput(f"{where} '{text}': '{op}' compares numbers; {literal!r} is not a number (use == or !=)")
-        if warn is not None and metric not in KNOWN_METRICS and not metric.startswith(PER_COMPONENT_METRIC_PREFIX):
-            warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, KNOWN_METRICS)}; "
+        if warn is not None and metric_of(metric) is None:  # the metrics' one table (forklift/metrics.py)
+            warn(f"{where} '{text}': '{metric}' is not a known metric{suggest(metric, [m.name for m in METRICS])}; "
                  f"a run without it fails this criterion")
         return cls(text.strip(), metric, op, literal, where)
 
@@ -271,9 +269,7 @@ class Criterion:
             value = float(value)
         elif type(value) is not type(self.literal):
             return Verdict(False, f"{self.text}: {self.metric} = {value!r} is not a {type(self.literal).__name__}")
-        passed = {"<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
-                  ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "!=": lambda a, b: a != b}[self.op](
-            value, self.literal)
+        passed = OPERATORS[self.op](value, self.literal)
         shown = f"{value:.6g}" if isinstance(value, float) else repr(value)
         return Verdict(passed, f"{self.metric} = {shown}" if passed else f"{self.text}: {self.metric} = {shown}")
 
