@@ -9,8 +9,9 @@ The records are the C loop's capture buffer (engine/fastloop.c), one row per cap
 [position in the loop's components, tick, the component's step count, inputs..., outputs..., padding].
 A step is captured when any observer's decimation of its component is due, so an observer filters
 its own steps (`count % every == 0`). Integer and Boolean values are floats in the arrays (exact:
-FMI 2.0 Integers are 32-bit); `rows` gives them back as int and bool. The arrays are valid during
-the on_batch call only: the loop reuses the buffer.
+FMI 2.0 Integers are 32-bit); a String output's value is its offset in `texts` (UTF-8, NUL-ended).
+`values`, `rows` and `deliver` give them back as int, bool and str. The arrays are valid during the
+on_batch call only: the loop reuses the buffer.
 """
 
 from __future__ import annotations
@@ -44,12 +45,13 @@ class StepBatch:
     def __init__(self, records: np.ndarray, components: Sequence[int], n_inputs: Sequence[int],
                  n_outputs: Sequence[int], periods_ns: Sequence[int], base_tick_ns: int,
                  input_kinds: Sequence[Sequence[tuple[int, Callable]]],
-                 output_kinds: Sequence[Sequence[tuple[int, Callable]]]):
+                 output_kinds: Sequence[Sequence[tuple[int, Callable]]], texts: bytes = b""):
         self.records = records  # [rows, width] float64
         self.components = list(components)
         self.n_inputs, self.n_outputs = n_inputs, n_outputs  # by component index
         self.periods_ns, self.base_tick_ns = periods_ns, base_tick_ns
-        self.input_kinds, self.output_kinds = input_kinds, output_kinds  # by component index: (position, int|bool)
+        self.input_kinds, self.output_kinds = input_kinds, output_kinds  # by component index: (position, int|bool|str)
+        self.texts = texts  # the String outputs: each NUL-ended, its offset in the output's place
         self.positions = records[:, 0].astype(np.int64)
         self._cache: dict[int, ComponentSteps | None] = {}
 

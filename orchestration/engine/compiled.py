@@ -32,6 +32,7 @@ import subprocess
 import tempfile
 import threading
 import time
+import weakref
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
@@ -45,9 +46,10 @@ SOURCES = (Path(__file__).with_name("fastloop.c"), Path(__file__).with_name("tra
 MODE_VARIABLE = "FORKLIFT_COSIM_MASTER"
 MODES = ("auto", "compiled", "python")
 CACHE_VARIABLE = "FORKLIFT_COSIM_CACHE"
-REAL, INTEGER, BOOLEAN = 0, 1, 2
-TYPE_CODES = {"Real": REAL, "Integer": INTEGER, "Enumeration": INTEGER, "Boolean": BOOLEAN}
-_KINDS: dict[int, Callable[[Any], Any] | None] = {REAL: None, INTEGER: int, BOOLEAN: bool}  # back to Python values
+REAL, INTEGER, BOOLEAN, STRING = 0, 1, 2, 3  # STRING: outputs only, recorded but not connected
+TYPE_CODES = {"Real": REAL, "Integer": INTEGER, "Enumeration": INTEGER, "Boolean": BOOLEAN, "String": STRING}
+# back to Python values (Strings are handled apart: C gives an offset into the captured texts)
+_KINDS: dict[int, Callable[[Any], Any] | None] = {REAL: None, INTEGER: int, BOOLEAN: bool, STRING: None}
 DO_STEP_CALL, NON_FINITE, CAPTURES_FULL = -1, -2, -3
 _HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 SEGMENT_WALL_S = (0.01, 0.05)  # a segment's wall time, its observers' included, is kept in this band:
@@ -67,7 +69,12 @@ _i32, _i64, _f64, _ptr = ctypes.c_int32, ctypes.c_int64, ctypes.c_double, ctypes
 class _Group(ctypes.Structure):
     _fields_ = [("type", _i32), ("call", _i32), ("function", _ptr), ("vrs", ctypes.POINTER(ctypes.c_uint)),
                 ("n", _i64), ("positions", ctypes.POINTER(_i32)), ("reals", ctypes.POINTER(_f64)),
-                ("ints", ctypes.POINTER(_i32)), ("last", ctypes.POINTER(_i32)), ("has_last", _i32)]
+                ("ints", ctypes.POINTER(_i32)), ("last", ctypes.POINTER(_i32)), ("has_last", _i32),
+                ("strings", ctypes.POINTER(ctypes.c_char_p))]
+
+
+class _Strings(ctypes.Structure):
+    _fields_ = [("data", ctypes.POINTER(ctypes.c_char)), ("size", _i64), ("capacity", _i64)]
 
 
 class _Component(ctypes.Structure):
@@ -90,7 +97,8 @@ class _Plan(ctypes.Structure):
                 ("transfers", ctypes.POINTER(_Transfer)), ("slots", ctypes.POINTER(_f64)), ("base_ns", _i64),
                 ("captures", ctypes.POINTER(_f64)), ("capture_width", _i64), ("capture_capacity", _i64),
                 ("n_captures", _i64),
-                ("stop", ctypes.POINTER(_i32)), ("tick", _i64), ("failed", _i32), ("failed_call", _i32),
+                ("stop", ctypes.POINTER(_i32)), ("strings", ctypes.POINTER(_Strings)), ("tick", _i64),
+                ("failed", _i32), ("failed_call", _i32),
                 ("status", _i32), ("failed_output", _i32)]
 
 
@@ -200,6 +208,8 @@ def _libraries() -> tuple[ctypes.CDLL, ctypes.PyDLL] | str:
             for library in (released, held):
                 library.fcs_run.argtypes = [ctypes.POINTER(_Plan), _i64, _i64]
                 library.fcs_run.restype = ctypes.c_int
+                library.fcs_strings_new.restype = ctypes.POINTER(_Strings)
+                library.fcs_strings_free.argtypes = [ctypes.POINTER(_Strings)]
             return released, held
         return "; ".join(problems)
 
@@ -241,6 +251,13 @@ class CompiledLoop:
                 raise CompiledUnavailable(f"{MODE_VARIABLE}=compiled: the compiled master loop cannot be built: {reason}")
             return None
         parts = [getattr(s, "compiled_parts", lambda: None)() for s in master.simulators]
+        # A String output is only recorded in C (its text captured with the step): one that feeds
+        # an input, or is published a step late, leaves its component to the Python loop.
+        for k, part in enumerate(parts):
+            if part is not None and any(g["type"] == STRING for g in part["outputs"]):
+                strings = {p for g in part["outputs"] if g["type"] == STRING for p in g["positions"]}
+                if master.delays[k] or any(link.source == k and link.output in strings for link in master.links):
+                    parts[k] = None
         if all(p is None for p in parts):
             return None
         return cls(master, parts, everies, fixed_h)
@@ -274,6 +291,8 @@ class CompiledLoop:
         for k in self.members:
             self._output_kinds[k] = [(p, kind) for p, code in self._part(k)["output_kinds"]
                                      if (kind := _KINDS[code]) is not None]
+        # (component, output slot, group, index in it) of each String output: written back after a segment
+        self._string_outputs: list[tuple[int, int, Any, int]] = []
         # Jacobi: (connection slot, output slot, every how many ticks), as Master builds them. C makes
         # the transfers from its members; the others' sources are constant during a segment, so
         # Python makes them once after it.
@@ -294,9 +313,13 @@ class CompiledLoop:
         self._width = 3 + max((master.n_inputs[k] + master.n_outputs[k] for k in self.observed), default=0)
         for position, k in enumerate(self.members):
             self._fill(self.components[position], k, fixed_h[k])
+        strings = released.fcs_strings_new()
+        if not strings:
+            raise MemoryError("compiled master: no memory for the captured texts")
+        weakref.finalize(self, released.fcs_strings_free, strings)
         self.plan = _Plan(n_components=len(self.members), n_transfers=len(transfers), components=self.components,
                           transfers=self._transfers, base_ns=master.base_tick, capture_width=self._width,
-                          stop=ctypes.cast(ctypes.addressof(signals.STOP), ctypes.POINTER(_i32)))
+                          stop=ctypes.cast(ctypes.addressof(signals.STOP), ctypes.POINTER(_i32)), strings=strings)
         self._captures: Any = None
         self._capacity_for(self.chunk)
         self.rebuild(master.input_source)
@@ -321,11 +344,12 @@ class CompiledLoop:
                        positions=_array(_i32, spec["positions"]))
         group.reals = (_f64 * max(1, n))()
         group.ints = (_i32 * max(1, n))()
+        group.strings = (ctypes.c_char_p * max(1, n))()
         last = None
         if spec.get("held"):
             last = (_i32 * max(1, n))()
             group.last = last
-        self._keep += [spec["vrs"], group, group.positions, group.reals, group.ints, last]
+        self._keep += [spec["vrs"], group, group.positions, group.reals, group.ints, group.strings, last]
         return group, last
 
     def _fill(self, c: _Component, k: int, fixed_h: float | None) -> None:
@@ -341,6 +365,9 @@ class CompiledLoop:
         in_groups = [group for group, _ in made]
         self._last[k] = [last for _, last in made]  # the held groups' arrays (None: sent at every step)
         out_groups = [self._group(g, calls.index(g["call"]))[0] for g in part["outputs"]]
+        for spec, group in zip(part["outputs"], out_groups):
+            if spec["type"] == STRING:
+                self._string_outputs += [(k, master.output_offset[k] + p, group, j) for j, p in enumerate(spec["positions"])]
         c.n_in_groups, c.n_out_groups = len(in_groups), len(out_groups)
         c.in_groups = (_Group * max(1, len(in_groups)))(*in_groups)
         c.out_groups = (_Group * max(1, len(out_groups)))(*out_groups)
@@ -446,6 +473,9 @@ class CompiledLoop:
             values[destination] = slots[destination]
         for destination, kind in self._transfer_fixes:
             values[destination] = kind(values[destination])
+        for _, slot, group, j in self._string_outputs:  # what the FMU gave last (valid until its next call)
+            text = group.strings[j]
+            values[slot] = text.decode("utf-8") if text else ""
         for destination, source, period in self._python_transfers:
             if reached // period > tick // period:  # (t + 1) % period == 0 for some t in [tick, reached)
                 values[destination] = values[source]
@@ -500,8 +530,16 @@ class CompiledLoop:
             return None
         master = self.master
         records = np.ctypeslib.as_array(self._captures)[:count].reshape(-1, self._width)
+        output_kinds = self._output_kinds
+        if self._string_outputs:  # a String output's value is its offset in the captured texts
+            captured = self.plan.strings.contents
+            texts = ctypes.string_at(captured.data, captured.size) if captured.size else b""
+            decode = functools.partial(_text_at, texts)
+            output_kinds = [list(kinds) for kinds in output_kinds]
+            for k, slot, _, _ in self._string_outputs:
+                output_kinds[k].append((slot - master.output_offset[k], decode))
         return StepBatch(records, self.members, master.n_inputs, master.n_outputs, master.periods, master.base_tick,
-                         self._input_fixes, self._output_kinds)
+                         self._input_fixes, output_kinds, texts if self._string_outputs else b"")
 
     def _error(self) -> Exception:
         """The error the Python loop would raise for the failure fcs_run reported."""
@@ -532,6 +570,12 @@ class CompiledLoop:
         except CosimError as error:  # SimulationError, SimulationTerminated: as the Python loop raises them
             return error
         return SimulationError(master.names[k], f"{name} returned status {plan.status}", t_ns / 1e9)
+
+
+def _text_at(texts: bytes, offset: float) -> str:
+    """The captured String at `offset` in the segment's texts (NUL-ended)."""
+    start = int(offset)
+    return texts[start:texts.index(b"\0", start)].decode("utf-8")
 
 
 def _kind_of(value: Any) -> Callable | None:

@@ -19,15 +19,17 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef int (*SetReal)(void *, const unsigned int *, size_t, const double *);
 typedef int (*SetInt)(void *, const unsigned int *, size_t, const int *);
 typedef int (*GetReal)(void *, const unsigned int *, size_t, double *);
 typedef int (*GetInt)(void *, const unsigned int *, size_t, int *);
+typedef int (*GetString)(void *, const unsigned int *, size_t, const char **);
 typedef int (*DoStep)(void *, double, double, int);
 
-enum { REAL = 0, INTEGER = 1, BOOLEAN = 2 };
+enum { REAL = 0, INTEGER = 1, BOOLEAN = 2, STRING = 3 }; /* STRING: outputs only */
 enum { DO_STEP_CALL = -1, NON_FINITE = -2, CAPTURES_FULL = -3 };
 
 typedef struct {
@@ -41,7 +43,13 @@ typedef struct {
     int32_t *ints;            /* n values, INTEGER and BOOLEAN */
     int32_t *last;            /* inputs: the values sent last (held inputs are sent when they change); NULL: always */
     int32_t has_last;         /* 0: send at the next step whatever the value */
+    const char **strings;     /* STRING outputs: what fmi2GetString gave (valid until the FMU's next call) */
 } Group;
+
+typedef struct {
+    char *data;               /* the captured steps' String outputs, each ended by NUL */
+    int64_t size, capacity;
+} Strings;
 
 typedef struct {
     void *component;
@@ -87,6 +95,7 @@ typedef struct {
     int64_t capture_capacity;
     int64_t n_captures;     /* doubles written */
     volatile int32_t *stop; /* set by the signal handler: stop before the next tick */
+    Strings *strings;       /* a captured String output is its offset here (in its value's place) */
     /* the outcome of fcs_run */
     int64_t tick;           /* the first tick not completed */
     int32_t failed;         /* index into components of the component that failed, -1: none */
@@ -130,10 +139,43 @@ static int set_inputs(Component *c, const double *inputs, int32_t *call, int *st
     return 0;
 }
 
+/* The step's String outputs copied into plan->strings, each one's offset in its value's place. 1: no memory. */
+static int capture_strings(Plan *plan, const Component *c, double *values) {
+    for (int32_t g = 0; g < c->n_out_groups; g++) {
+        const Group *group = &c->out_groups[g];
+        if (group->type != STRING) continue;
+        for (int64_t j = 0; j < group->n; j++) {
+            const char *text = group->strings[j] ? group->strings[j] : "";
+            int64_t length = (int64_t)strlen(text) + 1;
+            Strings *strings = plan->strings;
+            if (strings->size + length > strings->capacity) {
+                int64_t capacity = strings->capacity ? strings->capacity : 4096;
+                while (capacity < strings->size + length) capacity *= 2;
+                char *grown = realloc(strings->data, (size_t)capacity);
+                if (!grown) return 1;
+                strings->data = grown;
+                strings->capacity = capacity;
+            }
+            memcpy(strings->data + strings->size, text, (size_t)length);
+            values[group->positions[j]] = (double)strings->size;
+            strings->size += length;
+        }
+    }
+    return 0;
+}
+
+Strings *fcs_strings_new(void) { return calloc(1, sizeof(Strings)); }
+
+void fcs_strings_free(Strings *strings) {
+    if (strings) free(strings->data);
+    free(strings);
+}
+
 /* Steps ticks [tick, end). 0: done or stopped by *stop (plan->tick says where); 1: a call failed
  * or an output was not finite (plan->failed and the rest say which; no later call was made). */
 int fcs_run(Plan *plan, int64_t tick, int64_t end) {
     plan->n_captures = 0;
+    plan->strings->size = 0;
     plan->failed = -1;
     for (; tick < end; tick++) {
         if (*plan->stop) break;
@@ -159,6 +201,10 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
                     status = ((GetReal)group->function)(c->component, group->vrs, (size_t)group->n, group->reals);
                     if (status > 1) return fail(plan, k, group->call, status, tick);
                     for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = group->reals[j];
+                } else if (group->type == STRING) {
+                    status = ((GetString)group->function)(c->component, group->vrs, (size_t)group->n, group->strings);
+                    if (status > 1) return fail(plan, k, group->call, status, tick);
+                    for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = 0.0; /* a stand-in */
                 } else {
                     status = ((GetInt)group->function)(c->component, group->vrs, (size_t)group->n, group->ints);
                     if (status > 1) return fail(plan, k, group->call, status, tick);
@@ -197,6 +243,7 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
                     memcpy(record + 3, inputs, (size_t)c->n_inputs * sizeof(double));
                     memcpy(record + 3 + c->n_inputs, outputs, bytes);
                     for (int64_t p = 3 + c->n_inputs + c->n_outputs; p < size; p++) record[p] = 0.0;
+                    if (capture_strings(plan, c, record + 3 + c->n_inputs)) return fail(plan, k, CAPTURES_FULL, 0, tick);
                     plan->n_captures += size;
                 }
             }

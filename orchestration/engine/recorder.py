@@ -69,7 +69,7 @@ DEFAULT_RECORD_PERIOD_NS = 10_000_000  # 100 Hz
 POSE_OUTPUTS = ("x", "y", "yaw")
 
 _JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
-_KIND_CODES = {"Integer": 1, "Enumeration": 1, "Boolean": 2}  # tracewrite.c's value kinds; the others 0, Real
+_KIND_CODES = {"Integer": 1, "Enumeration": 1, "Boolean": 2, "String": 3}  # tracewrite.c's value kinds; Real 0
 _STATUS_LEVEL = {"ok": "info", "terminated": "info", "failed": "error", "interrupted": "warning"}
 
 
@@ -384,11 +384,13 @@ class McapRecorder(Observer):
         row_positions = chosen_positions.astype(np.int32)
         cursor, start = [0], 0
         for row in np.flatnonzero(scene[chosen]).tolist():  # the scene after its step's signals, as on_step
-            self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, row + 1, cursor)
+            self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, row + 1, cursor,
+                                  batch.texts)
             assert self._body_view is not None  # a scene is planned for the body only
             self._write_scene(int(t_ns[row]), self._body_view, batch.values(int(chosen[row]))[2])
             start = row + 1
-        self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, len(chosen), cursor)
+        self._writer.add_rows(text, table.shape[1], row_positions, row_channels, t_ns, formats, start, len(chosen), cursor,
+                              batch.texts)
         self._last_t_ns = max(self._last_t_ns, int(t_ns.max()))
 
     def _formats_for(self, batch: StepBatch) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

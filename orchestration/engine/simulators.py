@@ -449,7 +449,7 @@ class FmiSimulator(Simulator):
 
     def compiled_parts(self) -> dict | None:
         """The FMI functions and batched calls of set_inputs/do_step/get_outputs, for the compiled
-        loop to make the same calls: None before initialization or with a String among them."""
+        loop to make the same calls: None before initialization or with a String input."""
         if self._fmu is None:
             return None
         return self._compiled_parts(lambda name: ctypes.cast(self._raw(name), ctypes.c_void_p).value,
@@ -457,8 +457,8 @@ class FmiSimulator(Simulator):
 
     def _compiled_parts(self, address: Callable[[str], int | None], component: int, runs_python: bool) -> dict | None:
         """compiled_parts with the FMI functions `address` gives by name (an idle stand-in in a benchmark)."""
-        if any(self.variables[n].type == "String" for n in self.input_names + self.output_names):
-            return None
+        if any(self.variables[n].type == "String" for n in self.input_names):
+            return None  # (String outputs are fetched and captured in C: compiled.py decides what it takes)
         from forklift_cosim.orchestration.engine.compiled import TYPE_CODES
 
         def specs(groups: list, real_only: bool, vrs: Any, count: int, inputs: bool) -> list[dict]:

@@ -67,7 +67,7 @@ def _library() -> Any | None:
         library.tw_raw.argtypes = [chunk, ctypes.c_char_p, _i64]
         library.tw_message.argtypes = [chunk, _i32, _i64, ctypes.c_char_p, _i64]
         library.tw_rows.argtypes = [chunk, ctypes.c_char_p, _i64, ctypes.POINTER(_i64), ctypes.POINTER(_i64), _i64, _i64,
-                                    _ptr, _ptr, _ptr, ctypes.POINTER(RowFormat), _i64]
+                                    _ptr, _ptr, _ptr, ctypes.POINTER(RowFormat), ctypes.c_char_p, _i64, _i64]
         library.tw_reset.argtypes = [chunk]
         library._trace_writer_typed = True
     return library
@@ -79,7 +79,7 @@ def available() -> bool:
 
 def row_format(channel: int, keys: Sequence[str], kinds: Sequence[int]) -> tuple[RowFormat, list]:
     """The RowFormat of messages {"t": ..., keys[0]: ..., ...} on `channel` (kinds: 0 Real, 1 Integer,
-    2 Boolean), and the ctypes objects it points into (keep them while it is used)."""
+    2 Boolean, 3 String), and the ctypes objects it points into (keep them while it is used)."""
     import orjson
 
     texts = [b'{"t":'] + [b"," + orjson.dumps(key) + b":" for key in keys]
@@ -96,7 +96,7 @@ class TraceWriter:
     """register_schema / register_channel / add_message / add_rows / add_metadata / add_attachment /
     flush / finish / close, on a file it owns."""
 
-    def __init__(self, path: str | Path, chunk_size: int = 1 << 20, compression_level: int = 3):
+    def __init__(self, path: str | Path, chunk_size: int = 1 << 20, compression_level: int = 1):
         library = _library()
         if library is None:
             raise RuntimeError("TraceWriter needs the C library of the compiled master loop (no C compiler here)")
@@ -168,16 +168,17 @@ class TraceWriter:
         self._flush_if_full()
 
     def add_rows(self, text: bytes, row_tokens: int, positions: Any, channels: Any, log_times: Any,
-                 formats: Any, start: int, stop: int, cursor: list[int]) -> None:
+                 formats: Any, start: int, stop: int, cursor: list[int], texts: bytes = b"") -> None:
         """Messages of rows [start, stop) of a batch (tracewrite.c's tw_rows): `text` is orjson's flat array
         of every row's numbers, `row_tokens` a row's count of them, `positions`/`channels`/`log_times`
-        int32/int32/int64 numpy arrays per row, `formats` a RowFormat array by position. `cursor` ([byte
-        offset]) says where row `start` begins in text and is moved to where `stop` begins."""
+        int32/int32/int64 numpy arrays per row, `formats` a RowFormat array by position, `texts` the
+        String values (a String's number is its offset there, NUL-ended). `cursor` ([byte offset]) says
+        where row `start` begins in text and is moved to where `stop` begins."""
         at, row = _i64(cursor[0]), _i64(start)
         while True:
             status = self._lib.tw_rows(self._chunk, text, len(text), ctypes.byref(at), ctypes.byref(row), stop, row_tokens,
                                        positions.ctypes.data, channels.ctypes.data, log_times.ctypes.data, formats,
-                                       self.chunk_size)
+                                       texts, len(texts), self.chunk_size)
             if status != CHUNK_FULL:
                 self._check(status)
                 break

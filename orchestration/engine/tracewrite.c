@@ -18,7 +18,7 @@
 #include <string.h>
 
 enum { MESSAGE_OPCODE = 0x05, MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8 };
-enum { REAL = 0, INTEGER = 1, BOOLEAN = 2 };
+enum { REAL = 0, INTEGER = 1, BOOLEAN = 2, STRING = 3 };
 
 typedef struct {
     int64_t *entries; /* (log_time, offset in the chunk) pairs */
@@ -40,7 +40,7 @@ typedef struct {
     int32_t n_values;           /* inputs + outputs: the tokens after t that the message takes */
     const char *keys;           /* the key texts, concatenated: '{"t":', ',"<name>":' per value */
     const int64_t *key_offsets; /* n_values + 2 offsets into keys: where each key text starts, and the end */
-    const int8_t *kinds;        /* per value: REAL, INTEGER or BOOLEAN */
+    const int8_t *kinds;        /* per value: REAL, INTEGER, BOOLEAN or STRING (its number: an offset in texts) */
 } RowFormat;
 
 Chunk *tw_new(void) { return calloc(1, sizeof(Chunk)); }
@@ -145,6 +145,43 @@ static const char *token(const char *text, int64_t length, int64_t *cursor, int6
     return start;
 }
 
+/* A JSON string of text (UTF-8) at out, escaped as orjson escapes: '"', '\\', and the control
+ * characters below 0x20 (\b \t \n \f \r, the others \u00XX); everything else as it is. */
+static uint8_t *json_string(uint8_t *out, const char *text) {
+    static const char hex[] = "0123456789abcdef";
+    *out++ = '"';
+    for (const unsigned char *at = (const unsigned char *)text; *at; at++) {
+        unsigned char ch = *at;
+        if (ch == '"' || ch == '\\') {
+            *out++ = '\\';
+            *out++ = ch;
+        } else if (ch < 0x20) {
+            const char *short_form = ch == '\b' ? "b" : ch == '\t' ? "t" : ch == '\n' ? "n" : ch == '\f' ? "f"
+                                     : ch == '\r' ? "r" : NULL;
+            *out++ = '\\';
+            if (short_form) {
+                *out++ = (uint8_t)short_form[0];
+            } else {
+                memcpy(out, "u00", 3);
+                out += 3;
+                *out++ = (uint8_t)hex[ch >> 4];
+                *out++ = (uint8_t)hex[ch & 15];
+            }
+        } else {
+            *out++ = ch;
+        }
+    }
+    *out++ = '"';
+    return out;
+}
+
+/* The String a STRING token (its offset, as orjson wrote the number) stands for; "" if out of range. */
+static const char *text_of(const char *value, int64_t size, const char *texts, int64_t texts_size) {
+    int64_t offset = 0;
+    for (int64_t i = 0; i < size && value[i] >= '0' && value[i] <= '9'; i++) offset = 10 * offset + (value[i] - '0');
+    return offset < texts_size ? texts + offset : "";
+}
+
 /* Rows [*row, n_rows) of a batch: text is orjson's flat array of the rows, row_tokens numbers each
  * (t, then the component's values, then padding). Row r is of format formats[positions[r]] unless
  * channels[r] < 0 (a row kept for the scene only: its tokens are skipped). Stops after the message
@@ -153,7 +190,7 @@ static const char *token(const char *text, int64_t length, int64_t *cursor, int6
  * to go on. */
 int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t *row, int64_t n_rows,
             int64_t row_tokens, const int32_t *positions, const int32_t *channels, const int64_t *log_times,
-            const RowFormat *formats, int64_t chunk_size) {
+            const RowFormat *formats, const char *texts, int64_t texts_size, int64_t chunk_size) {
     for (; *row < n_rows; (*row)++) {
         int64_t r = *row, size = 0, used = 0;
         if (channels[r] < 0) {
@@ -163,8 +200,13 @@ int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t
         const RowFormat *format = &formats[positions[r]];
         /* room: the keys, and at most the row's text itself (every token plus its separator) */
         int64_t begin = *cursor, scan = *cursor;
-        for (int64_t t = 0; t < row_tokens; t++) token(text, length, &scan, &size);
-        int64_t room = format->key_offsets[format->n_values + 1] + (scan - begin) + 8 * (format->n_values + 1) + 1;
+        int64_t room = format->key_offsets[format->n_values + 1] + 8 * (format->n_values + 1) + 1;
+        for (int64_t t = 0; t < row_tokens; t++) {
+            const char *value = token(text, length, &scan, &size);
+            if (t >= 1 && t <= format->n_values && format->kinds[t - 1] == STRING)  /* escaped: 6 bytes a byte at most */
+                room += 6 * (int64_t)strlen(text_of(value, size, texts, texts_size)) + 2;
+        }
+        room += scan - begin;
         int64_t start = c->size;
         int status = begin_message(c, channels[r], log_times[r], room);
         if (status) return status;
@@ -175,7 +217,9 @@ int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t
             at += format->key_offsets[v + 1] - key;
             const char *value = token(text, length, cursor, &size);
             int kind = v == 0 ? REAL : format->kinds[v - 1];
-            if (kind == BOOLEAN) {
+            if (kind == STRING) {
+                at = json_string(at, text_of(value, size, texts, texts_size));
+            } else if (kind == BOOLEAN) {
                 int is_false = (size == 3 && memcmp(value, "0.0", 3) == 0) || (size == 4 && memcmp(value, "-0.0", 4) == 0);
                 memcpy(at, is_false ? "false" : "true", is_false ? 5 : 4);
                 at += is_false ? 5 : 4;

@@ -242,8 +242,8 @@ def test_a_signal_stops_both_loops_at_the_same_tick(monkeypatch, fmu_dir):
         monkeypatch.setenv(compiled.MODE_VARIABLE, loop)
         execution = Execution(cascade(), fmu_dir=fmu_dir)
         tap = Tap(1)
-        with pytest.raises(CosimError) as stopped:
-            execution.run(observers=[SignalAt(7), tap])
+        with pytest.raises(CosimError) as stopped:  # delayed, the tracker (a String output) steps in Python ticks
+            execution.run(observers=[SignalAt(7), tap], delays={"tracker": True})
         assert execution.master.loop == loop
         results[loop] = (str(stopped.value), tap.steps, tap.status)
     assert results["compiled"] == results["python"]
