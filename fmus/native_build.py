@@ -134,10 +134,43 @@ class NativeSpec:
     # C the law takes from the table itself (code that maps ModelValues to the law's own structs), placed in
     # model_variables.h after the law's header: given the table in value-reference order.
     declarations: Callable[[tuple], str] | None = None
+    # String variable -> its buffer's bytes (its longest value + 1), where STRING_CAPACITY is not enough
+    string_capacity: Callable[[], dict[str, int]] = field(default=dict)
+    # generated sources beside model_variables.h (file name -> text): data designed or sampled at build time
+    generated: Callable[[], dict[str, str]] = field(default=dict)
+    # adds to the modelDescription's root (before ModelVariables): what the generated data holds
+    annotate: Callable[[Any], None] | None = None
 
     def files(self) -> tuple[str, ...]:
         """Every source file the FMU carries, besides the generated header."""
         return FMI2_HEADERS + FRAMEWORK_SOURCES + self.sources + (f"{self.law}.h", f"{self.law}.c")
+
+
+PATH_LAW_SOURCES = ("path_law.h", "path_law.c")
+
+
+def _tracker_capacity() -> dict[str, int]:
+    from forklift_cosim.fmus import native_trackers
+
+    return native_trackers.string_capacity()
+
+
+def _path_sources() -> dict[str, str]:
+    from forklift_cosim.fmus import native_trackers
+
+    return native_trackers.path_sources()
+
+
+def _lqr_sources() -> dict[str, str]:
+    from forklift_cosim.fmus import native_trackers
+
+    return native_trackers.lqr_sources()
+
+
+def _lqr_annotation(root) -> None:
+    from forklift_cosim.fmus import native_trackers
+
+    native_trackers.schedule_annotation(root)
 
 
 NATIVE_SPECS: tuple[NativeSpec, ...] = (
@@ -146,6 +179,10 @@ NATIVE_SPECS: tuple[NativeSpec, ...] = (
     NativeSpec("ForkLoop", "fork_loop", "fork_loop", PID_LAW_SOURCES, _fork_loop_constants),
     NativeSpec("ForkliftPlant", "plant", "plant_fmu", ("plant_model.h", "plant_model.c"),
                declarations=_plant_declarations),
+    NativeSpec("PathLQR", "path_lqr", "path_lqr", PATH_LAW_SOURCES + ("gain_schedule.h", "gain_schedule.c"),
+               string_capacity=_tracker_capacity, generated=_lqr_sources, annotate=_lqr_annotation),
+    NativeSpec("PathPID", "path_pid", "path_pid", PATH_LAW_SOURCES + PID_LAW_SOURCES,
+               string_capacity=_tracker_capacity, generated=_path_sources),
 )
 NATIVE_BY_NAME = {spec.model_name: spec for spec in NATIVE_SPECS}
 
@@ -161,6 +198,7 @@ _C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
     "time".split())
+STRING_CAPACITY = 1024  # bytes of a String variable's buffer unless its NativeSpec says (a file name's room)
 _C_TYPES = {"Real": "fmi2Real", "Integer": "fmi2Integer", "Boolean": "fmi2Boolean", "Enumeration": "fmi2Integer"}
 
 
@@ -204,29 +242,40 @@ def generate_header(spec: NativeSpec, table, guid: str, step_size: float) -> str
     for var in table:
         for value, item in enumerate(var.items, start=1):
             lines.append(f"#define ITEM_{var.name.upper()}_{item.upper()} {value}")
+    capacities = {var.name: spec.string_capacity().get(var.name, STRING_CAPACITY) for var in table
+                  if _fmi_type_name(var) == "String"}
     lines += ["", "typedef struct {"]
     for var in table:
         kind = _fmi_type_name(var)
-        if kind not in _C_TYPES:
+        if kind not in _C_TYPES and kind != "String":
             raise ValueError(f"{spec.model_name}.{var.name}: the native framework has no {kind} variables")
         if var.name in _C_KEYWORDS or not var.name.isidentifier():
             raise ValueError(f"{spec.model_name}.{var.name}: not a C identifier")
         unit = f" [{var.unit}]" if var.unit else ""
         comment = f"{var.causality}{unit}: {var.description}".replace("*/", "* /")
-        lines.append(f"    {_C_TYPES[kind]} {var.name}; /* {comment} */")
+        if kind == "String":  # a value in the struct (the state is a plain copy), its longest value + 1
+            lines.append(f"    char {var.name}[{capacities[var.name]}]; /* {comment} */")
+        else:
+            lines.append(f"    {_C_TYPES[kind]} {var.name}; /* {comment} */")
     lines += ["} ModelValues;", "", f'#include "{spec.law}.h" /* ModelState */', ""]
     if spec.declarations is not None:
         lines += [spec.declarations(table), ""]
     lines += ["#ifdef MODEL_VARIABLES_TABLE", "static const FmuVariable model_variables[N_VARIABLES] = {"]
     for var in table:
         kind = {"Real": "FMU_REAL", "Integer": "FMU_INTEGER", "Boolean": "FMU_BOOLEAN",
-                "Enumeration": "FMU_ENUMERATION"}[_fmi_type_name(var)]
+                "Enumeration": "FMU_ENUMERATION", "String": "FMU_STRING"}[_fmi_type_name(var)]
         causality = {"parameter": "FMU_PARAMETER", "input": "FMU_INPUT", "output": "FMU_OUTPUT"}[var.causality]
         start = var.fmi_start
-        start_text = _c_number(float(start) if not isinstance(start, bool) else start)
+        if kind == "FMU_STRING":
+            start_text, text, capacity = "0.0", _c_string(start), capacities[var.name]
+            if len(start.encode()) >= capacity:
+                raise ValueError(f"{spec.model_name}.{var.name}: start {start!r} longer than its capacity {capacity}")
+        else:
+            start_text, text, capacity = _c_number(float(start) if not isinstance(start, bool) else start), "NULL", 0
         items = ", ".join(f"{name} ({value})" for name, value in var.enumeration_items)
         lines.append(f"    {{{_c_string(var.name)}, {kind}, {causality}, {int(var.tunable)}, "
-                     f"offsetof(ModelValues, {var.name}), {start_text}, {_c_string(items)}, {len(var.items)}}},")
+                     f"offsetof(ModelValues, {var.name}), {start_text}, {_c_string(items)}, {len(var.items)}, "
+                     f"{text}, {capacity}}},")
     lines += ["};", "#endif", "", "#endif", ""]
     return "\n".join(lines)
 
@@ -247,6 +296,8 @@ def model_description(spec: NativeSpec, guid: str, version: str) -> str:
     sources = SubElement(cosim, "SourceFiles")
     for name in [n for n in spec.files() if n.endswith(".c")]:
         SubElement(sources, "File", name=name)
+    if spec.annotate is not None:
+        spec.annotate(root)
     return parseString(tostring(root, "UTF-8")).toprettyxml(indent="\t", encoding="UTF-8").decode("utf-8")
 
 
@@ -264,6 +315,8 @@ def native_guid(spec: NativeSpec, version: str) -> str:
     digest.update(generate_header(spec, table, "", step).encode())
     for name in spec.files():
         digest.update(name.encode() + b"\0" + (NATIVE_DIR / _source_path(name)).read_bytes())
+    for name, text in sorted(spec.generated().items()):
+        digest.update(name.encode() + b"\0" + text.encode())
     return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
 
 
@@ -278,6 +331,8 @@ def write_sources(spec: NativeSpec, directory: Path, guid: str) -> list[Path]:
         shutil.copyfile(NATIVE_DIR / _source_path(name), directory / name)
     table, step = _table_and_step(spec)
     (directory / GENERATED_HEADER).write_text(generate_header(spec, table, guid, step))
+    for name, text in spec.generated().items():
+        (directory / name).write_text(text)
     return sorted(directory.iterdir())
 
 

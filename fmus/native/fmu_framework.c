@@ -74,6 +74,8 @@ static void start_values(Instance *instance) {
             *(fmi2Real *)(values + v->offset) = v->start;
         else if (v->type == FMU_BOOLEAN)
             *(fmi2Boolean *)(values + v->offset) = v->start != 0.0;
+        else if (v->type == FMU_STRING)
+            snprintf(values + v->offset, v->capacity, "%s", v->start_string);
         else
             *(fmi2Integer *)(values + v->offset) = (fmi2Integer)v->start;
     }
@@ -208,7 +210,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* --- get and set --------------------------------------------------------------------------------- */
 
-static const char *const type_names[] = {"Real", "Integer", "Boolean", "Integer"};
+static const char *const type_names[] = {"Real", "Integer", "Boolean", "Integer", "String"};
 
 /* The variable of vr if it exists and has the type, else NULL after one logged line. */
 static const FmuVariable *variable(Instance *instance, const char *call, fmi2ValueReference vr, FmuType type) {
@@ -299,16 +301,36 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     Instance *instance = c;
     if (!allowed(instance, "fmi2GetString", ANY_PHASE)) return fmi2Error;
     if (!arguments_ok(instance, "fmi2GetString", vr, n, value)) return fmi2Error;
-    if (n) say(instance, fmi2Error, "fmi2GetString: %s has no String variables", MODEL_NAME);
-    return n ? fmi2Error : fmi2OK;
+    const char *values = (const char *)&instance->state.values;
+    for (size_t k = 0; k < n; k++) { /* valid until the instance's next call (FMI 2.0, 2.1.7) */
+        const FmuVariable *v = variable(instance, "fmi2GetString", vr[k], FMU_STRING);
+        if (!v) return fmi2Error;
+        value[k] = values + v->offset;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) {
     Instance *instance = c;
-    if (!allowed(instance, "fmi2SetString", ANY_PHASE)) return fmi2Error;
+    unsigned phases = IN(PHASE_INSTANTIATED) | IN(PHASE_INITIALIZING) | IN(PHASE_STEPPING);
+    if (!allowed(instance, "fmi2SetString", phases)) return fmi2Error;
     if (!arguments_ok(instance, "fmi2SetString", vr, n, value)) return fmi2Error;
-    if (n) say(instance, fmi2Error, "fmi2SetString: %s has no String variables", MODEL_NAME);
-    return n ? fmi2Error : fmi2OK;
+    for (size_t k = 0; k < n; k++) { /* all checked before any is set */
+        const FmuVariable *v = variable(instance, "fmi2SetString", vr[k], FMU_STRING);
+        if (!v || !settable(instance, "fmi2SetString", vr[k], v)) return fmi2Error;
+        if (!value[k] || strlen(value[k]) >= v->capacity) {
+            say(instance, fmi2Error, "fmi2SetString: %s (value reference %u) takes a text of at most %zu bytes%s",
+                v->name, vr[k], v->capacity - 1, value[k] ? "" : ", not NULL");
+            return fmi2Error;
+        }
+    }
+    char *values = (char *)&instance->state.values;
+    for (size_t k = 0; k < n; k++) {
+        const FmuVariable *v = &model_variables[vr[k]];
+        memcpy(values + v->offset, value[k], strlen(value[k]) + 1);
+        if (v->tunable && instance->phase == PHASE_STEPPING) instance->state.tunable_changed = 1;
+    }
+    return fmi2OK;
 }
 
 /* --- stepping ------------------------------------------------------------------------------------ */

@@ -9,7 +9,8 @@
  *      once there. fmus/native_build.py generates from it model_variables.h with
  *        - ModelValues: one member per variable, named as in Python, in value-reference order
  *          (fmi2Real for Real, fmi2Integer for Integer and Enumeration (1-based items, ITEM_<VAR>_<ITEM>),
- *          fmi2Boolean for Boolean); the framework keeps it at instance->state.values;
+ *          fmi2Boolean for Boolean, char[capacity] for String: a value, never a pointer, so a copy of the
+ *          state is the state); the framework keeps it at instance->state.values;
  *        - VR_<name>, N_VARIABLES, MODEL_NAME, MODEL_GUID, MODEL_DEFAULT_STEP (the Python step_size);
  *        - the constants the model's NativeSpec.constants() returns, as #defines (numbers; a sequence
  *          becomes NAME {a, b, ...} and NAME_LEN), for values the Python law takes from its own
@@ -36,7 +37,7 @@
 #include "fmi2Functions.h"
 #include "law_support.h"
 
-typedef enum { FMU_REAL, FMU_INTEGER, FMU_BOOLEAN, FMU_ENUMERATION } FmuType;
+typedef enum { FMU_REAL, FMU_INTEGER, FMU_BOOLEAN, FMU_ENUMERATION, FMU_STRING } FmuType;
 typedef enum { FMU_PARAMETER, FMU_INPUT, FMU_OUTPUT } FmuCausality;
 
 /* One row of the generated variable table (index = value reference). */
@@ -49,6 +50,8 @@ typedef struct {
     double start;         /* the FMI start value (an Enumeration's item value, a Boolean's 0/1) */
     const char *items;    /* an Enumeration's items for messages: "none (1), conditional (2), ..." */
     int n_items;          /* an Enumeration's number of items (values 1..n_items) */
+    const char *start_string; /* a String's start value (NULL for the other types) */
+    size_t capacity;      /* a String's buffer in ModelValues (char[capacity]): its longest value + 1 */
 } FmuVariable;
 
 #include "model_variables.h" /* generated: ModelValues, ModelState (via the model's header), the table */

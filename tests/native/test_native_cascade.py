@@ -63,7 +63,7 @@ def assert_twins(system, fmu_dir: Path, python_set: Path) -> None:
         assert relative_mismatch(native[name], python[name]) <= TOLERANCE, name
     # not vacuous: the truck drove, and the native loops acted (a straight path leaves the steer loops idle)
     moved = {name for name, rows in native.items() if np.ptp(rows, axis=0).max() > 0}
-    assert {"plant", "speed_pid", "drive_current", "fork"} <= moved, f"outputs that never moved: {set(native) - moved}"
+    assert {"plant", "speed_pid", "drive_current", "fork", "tracker"} <= moved, f"outputs that never moved: {set(native) - moved}"
 
 
 def smoke_scenarios() -> list[list[str]]:

@@ -53,7 +53,8 @@ CASES = {
 
 # ForkliftPlant (a Boolean input, a cascade's voltages) is driven by test_plant_fmu.py's recorded runs.
 WAVE_DRIVEN = sorted(CASES)
-assert set(WAVE_DRIVEN) | {"ForkliftPlant"} == set(NATIVE)
+# The trackers (a pose along a path) are driven by test_native_trackers.py.
+assert set(WAVE_DRIVEN) | {"ForkliftPlant", "PathLQR", "PathPID"} == set(NATIVE)
 
 
 def _inputs(model: str, driven: DrivenFmu) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +217,8 @@ def test_a_sequence_constant_becomes_an_array_initializer_and_its_length():
 
 # A bad parameter of each model: both twins refuse it at initialization with the same one line.
 BAD_PARAMETERS = {"PID": {"kp": -1.0}, "CurrentLoop": {"inductance": -0.001}, "ForkLoop": {"ki_down": float("nan")},
-                  "ForkliftPlant": {"drive_inductance": float("nan")}}
+                  "ForkliftPlant": {"drive_inductance": float("nan")}, "PathLQR": {"stop_time": -1.0},
+                  "PathPID": {"lateral_kp": -1.0}}
 
 
 @pytest.mark.parametrize("model", NATIVE)

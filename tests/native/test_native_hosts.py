@@ -4,6 +4,7 @@ libpython; the same system through fmpy gives the same doubles."""
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 import zipfile
@@ -52,48 +53,67 @@ def far_copies(fmu_dir: Path, directory: Path) -> dict[str, Path]:
 
 
 class Wired:
-    """SYSTEM's FMUs with their descriptions, as arguments for the host and for fmpy."""
+    """A system's FMUs with their descriptions, as arguments for the host and for fmpy: (model, every base
+    steps, sets (Real, Enumeration item or String values), gets) per FMU and the wires, as SYSTEM and WIRES."""
 
-    def __init__(self, unzipped: dict[str, Path]):
-        self.unzipped = unzipped
-        self.descriptions = [read_model_description(str(unzipped[model])) for model, *_ in SYSTEM]
-        self.vr = [{v.name: v.valueReference for v in d.modelVariables} for d in self.descriptions]
+    def __init__(self, unzipped: dict[str, Path], system=SYSTEM, wires=WIRES, base_step: float = BASE_STEP,
+                 steps: int = STEPS):
+        self.unzipped, self.system, self.wires, self.base_step, self.steps = unzipped, system, wires, base_step, steps
+        self.descriptions = [read_model_description(str(unzipped[model])) for model, *_ in system]
+        self.variables = [{v.name: v for v in d.modelVariables} for d in self.descriptions]
+        self.vr = [{name: v.valueReference for name, v in variables.items()} for variables in self.variables]
+
+    def _typed(self, k: int, name: str, value) -> tuple[str, object]:
+        """("set" | "seti" | "sets", the FMI value) of a set: an Enumeration's item name becomes its value."""
+        variable = self.variables[k][name]
+        if variable.type == "String":
+            return "sets", str(value)
+        if variable.type == "Enumeration":
+            items = [item.name for item in variable.declaredType.items]
+            return "seti", items.index(value) + 1 if isinstance(value, str) else int(value)
+        if variable.type != "Real":
+            raise ValueError(f"{name}: the host sets Real, Enumeration and String values, not {variable.type}")
+        return "set", float(value)
 
     def host_arguments(self) -> list[str]:
-        argv = [repr(BASE_STEP), str(STEPS)]
-        for k, (model, every, sets, gets) in enumerate(SYSTEM):
+        argv = [repr(self.base_step), str(self.steps)]
+        for k, (model, every, sets, gets) in enumerate(self.system):
             argv += ["fmu", str(self.unzipped[model]), model, self.descriptions[k].guid, str(every)]
             for name, value in sets.items():
-                argv += ["set", str(self.vr[k][name]), repr(value)]
+                kind, typed = self._typed(k, name, value)
+                argv += [kind, str(self.vr[k][name]), typed if kind == "sets" else repr(typed)]
             for name in gets:
                 argv += ["get", str(self.vr[k][name])]
-        for source, output, target, input_ in WIRES:
+        for source, output, target, input_ in self.wires:
             argv += ["connect", str(source), str(self.vr[source][output]), str(target), str(self.vr[target][input_])]
         return argv
 
     def through_fmpy(self) -> list[list[float]]:
         slaves = []
-        for k, (model, _every, sets, _gets) in enumerate(SYSTEM):
+        for k, (model, _every, sets, _gets) in enumerate(self.system):
             slave = FMU2Slave(guid=self.descriptions[k].guid, unzipDirectory=str(self.unzipped[model]),
                               modelIdentifier=model, instanceName=f"fmu{k}")
             slave.instantiate()
             slave.setupExperiment(startTime=0.0)
             slave.enterInitializationMode()
-            slave.setReal([self.vr[k][n] for n in sets], list(sets.values()))
+            for name, value in sets.items():
+                kind, typed = self._typed(k, name, value)
+                setter = {"set": slave.setReal, "seti": slave.setInteger, "sets": slave.setString}[kind]
+                setter([self.vr[k][name]], [typed])
             slave.exitInitializationMode()
             slaves.append(slave)
         rows = []
-        for n in range(STEPS):
-            for k, (_model, every, _sets, _gets) in enumerate(SYSTEM):
+        for n in range(self.steps):
+            for k, (_model, every, _sets, _gets) in enumerate(self.system):
                 if n % every:
                     continue
-                for source, output, target, input_ in WIRES:
+                for source, output, target, input_ in self.wires:
                     if target == k:
                         value = slaves[source].getReal([self.vr[source][output]])
                         slaves[k].setReal([self.vr[k][input_]], value)
-                slaves[k].doStep(n * BASE_STEP, every * BASE_STEP)
-            row = [(n + 1) * BASE_STEP]
-            for k, (_model, _every, _sets, gets) in enumerate(SYSTEM):
+                slaves[k].doStep(n * self.base_step, every * self.base_step)
+            row = [(n + 1) * self.base_step]
+            for k, (_model, _every, _sets, gets) in enumerate(self.system):
                 row += slaves[k].getReal([self.vr[k][name] for name in gets])
             rows.append(row)
         for slave in slaves:
@@ -111,6 +131,50 @@ def test_a_bare_c_host_runs_a_system_of_native_fmus_with_no_environment_and_no_p
     in_c = [[float(x) for x in line.split()] for line in done.stdout.splitlines()]
     assert len(in_c) == STEPS and in_c == wired.through_fmpy()  # %.17g: the same doubles
     assert len({tuple(row[1:]) for row in in_c}) > STEPS // 20  # the system moved
+
+
+# What the cascade test reads after each base step: the truck's pose and speed, the tracker's commands.
+CASCADE_GETS = {"plant": ("x", "y", "v"), "tracker": ("steer_ref", "speed_ref", "lateral_error", "progress")}
+
+
+def default_cascade() -> tuple[tuple, tuple, float]:
+    """`forklift-cosim run`'s default system, every component native (the default tracker, PathLQR, too), as
+    the host runs it: each at its own rate, Gauss-Seidel in the system's order, its parameters and constant
+    inputs set at initialization."""
+    from forklift_cosim.orchestration.forklift.app import prepare_system
+    from forklift_cosim.orchestration.engine.system import NS_PER_S
+
+    cascade = prepare_system("forklift")
+    assert {c.fmu for c in cascade.components} <= set(NATIVE_BY_NAME), "the default cascade is not all native"
+    base_ns = math.gcd(*(c.period_ns for c in cascade.components))
+    index = {c.name: k for k, c in enumerate(cascade.components)}
+    system = []
+    for c in cascade.components:
+        constants = {name: value for name, value in c.inputs.items() if not isinstance(value, bool)}
+        assert all(value is False for value in c.inputs.values() if isinstance(value, bool)), c.inputs  # the starts
+        system.append((c.fmu, c.period_ns // base_ns, {**c.parameters, **constants}, CASCADE_GETS.get(c.name, ())))
+    wires = tuple((index[w.source], w.source_var, index[w.target], w.target_var) for w in cascade.connections)
+    return system, wires, base_ns / NS_PER_S
+
+
+def test_a_bare_c_host_runs_the_default_cascade_all_native_with_no_python(host, fmu_dir, tmp_path):
+    """Issue 24: a system made only of native FMUs (the default cascade) runs in a bare C host with an empty
+    environment, from copies far from the build, and never maps libpython; fmpy gives the same doubles."""
+    system, wires, base_step = default_cascade()
+    unzipped = far_copies(fmu_dir, tmp_path / "far")
+    long_run = Wired(unzipped, system, wires, base_step, 40000)  # 4 s at 10 kHz
+    done = subprocess.run([str(host), "--no-python", *long_run.host_arguments()], env={}, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "libpython mappings: 0" in done.stderr
+    rows = [[float(x) for x in line.split()] for line in done.stdout.splitlines()]
+    assert len(rows) == 40000
+    names = [name for _model, _every, _sets, gets in system for name in gets]
+    last = dict(zip(names, rows[-1][1:]))
+    assert last["v"] > 0.5 and last["speed_ref"] > 0.5 and last["progress"] > 0.05, last  # it drives the path
+    assert abs(last["lateral_error"]) < 0.05 and last["x"] > 1.0, last
+    short = Wired(unzipped, system, wires, base_step, 5000)
+    assert rows[:5000] == short.through_fmpy()  # %.17g: the same doubles
 
 
 def test_the_host_sees_libpython_when_an_fmu_maps_it(host, python_fmu_dir, tmp_path):

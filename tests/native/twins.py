@@ -45,6 +45,8 @@ class DrivenFmu:
             self.fmu.setReal([v.valueReference], [float(value)])
         elif v.type == "Boolean":
             self.fmu.setBoolean([v.valueReference], [bool(value)])
+        elif v.type == "String":
+            self.fmu.setString([v.valueReference], [str(value)])
         else:
             self.fmu.setInteger([v.valueReference], [int(value)])
 
@@ -56,9 +58,14 @@ class DrivenFmu:
                 values.append(self.fmu.getReal([v.valueReference])[0])
             elif v.type == "Boolean":
                 values.append(float(self.fmu.getBoolean([v.valueReference])[0]))
+            elif v.type == "String":  # a tracker's path_geometry: compared on its own (get_string)
+                continue
             else:
                 values.append(float(self.fmu.getInteger([v.valueReference])[0]))
         return values
+
+    def get_string(self, name: str) -> str:
+        return self.fmu.getString([self.by_name[name].valueReference])[0].decode()
 
     def run(self, times: Sequence[float], inputs: np.ndarray, *, status: list | None = None) -> np.ndarray:
         """Step from times[k] to times[k+1] with inputs[k] (one column per self.inputs); outputs after each."""
@@ -89,8 +96,9 @@ def relative_mismatch(a: np.ndarray, b: np.ndarray) -> float:
 _CALLBACKS_KEPT: list = []
 
 
-def initialization_messages(fmu: Path, parameters: dict[str, float], name: str = "probe") -> tuple[int, list[str]]:
-    """Instantiate with a logger, set Real parameters, exit initialization: (its status, the logged lines)."""
+def initialization_messages(fmu: Path, parameters: dict[str, float | str], name: str = "probe") -> tuple[int, list[str]]:
+    """Instantiate with a logger, set Real (and String) parameters, exit initialization: (its status, the logged
+    lines)."""
     import ctypes
 
     from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
@@ -122,7 +130,12 @@ def initialization_messages(fmu: Path, parameters: dict[str, float], name: str =
         assert dll.fmi2EnterInitializationMode(component) == 0
         by_name = {v.name: v.valueReference for v in description.modelVariables}
         for key, value in parameters.items():
-            assert dll.fmi2SetReal(component, (ctypes.c_uint * 1)(by_name[key]), 1, (ctypes.c_double * 1)(value)) == 0
+            if isinstance(value, str):
+                text = (ctypes.c_char_p * 1)(value.encode())
+                assert dll.fmi2SetString(component, (ctypes.c_uint * 1)(by_name[key]), 1, text) == 0
+            else:
+                assert dll.fmi2SetReal(component, (ctypes.c_uint * 1)(by_name[key]), 1,
+                                       (ctypes.c_double * 1)(value)) == 0
         status = dll.fmi2ExitInitializationMode(component)
     finally:
         # After fmi2Fatal no call may follow (FMI 2.0, 2.1.3): freeing the Python twin's instance then

@@ -3,10 +3,11 @@
  * inputs, and steps every FMU at its own multiple of the base step, in the order given (Gauss-Seidel).
  *
  *   system_host BASE_STEP STEPS
- *       fmu UNZIPPED_DIR MODEL_IDENTIFIER GUID EVERY [set VR VALUE]... [get VR]...   (once per FMU)
+ *       fmu UNZIPPED_DIR MODEL_IDENTIFIER GUID EVERY [set VR VALUE]... [seti VR INT]... [sets VR TEXT]...
+ *           [get VR]...   (once per FMU)
  *       [connect FROM_FMU FROM_VR TO_FMU TO_VR]...
  *
- * "set" sets a Real in initialization mode; "get" names a Real output printed after each base step
+ * "set" sets a Real in initialization mode, "seti" an Integer (or Enumeration), "sets" a String; "get" names a Real output printed after each base step
  * (every FMU's gets, in order, %.17g); "connect" copies a Real output of FMU FROM_FMU (0-based) to a
  * Real input of TO_FMU before TO_FMU steps. At the end it reads /proc/self/maps and prints to stderr
  * "libpython mappings: N" (N = the number of mapped files whose name holds "libpython"); with
@@ -42,6 +43,8 @@ typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2Strin
 typedef fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
 typedef fmi2Status (*ComponentCall)(fmi2Component);
 typedef fmi2Status (*RealAccess)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
+typedef fmi2Status (*IntegerSet)(fmi2Component, const fmi2ValueReference[], size_t, const int[]);
+typedef fmi2Status (*StringSet)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]);
 typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
 typedef void (*FreeInstance)(fmi2Component);
 
@@ -55,6 +58,10 @@ typedef struct {
     fmi2ValueReference set_vr[MAX_VALUES], get_vr[MAX_VALUES];
     double set_value[MAX_VALUES], got[MAX_VALUES];
     size_t n_set, n_get;
+    fmi2ValueReference int_vr[MAX_VALUES], text_vr[MAX_VALUES];
+    int int_value[MAX_VALUES];
+    fmi2String text_value[MAX_VALUES];
+    size_t n_int, n_text;
     void *library;
     fmi2Component instance;
     RealAccess set_real, get_real;
@@ -131,6 +138,12 @@ static void start(Fmu *fmu, int index) {
     check(enter_init(fmu->instance), fmu->model, "fmi2EnterInitializationMode");
     if (fmu->n_set) check(fmu->set_real(fmu->instance, fmu->set_vr, fmu->n_set, fmu->set_value), fmu->model,
                           "fmi2SetReal");
+    if (fmu->n_int)
+        check(((IntegerSet)resolve(fmu->library, "fmi2SetInteger"))(fmu->instance, fmu->int_vr, fmu->n_int,
+                                                                     fmu->int_value), fmu->model, "fmi2SetInteger");
+    if (fmu->n_text)
+        check(((StringSet)resolve(fmu->library, "fmi2SetString"))(fmu->instance, fmu->text_vr, fmu->n_text,
+                                                                   fmu->text_value), fmu->model, "fmi2SetString");
     check(exit_init(fmu->instance), fmu->model, "fmi2ExitInitializationMode");
 }
 
@@ -161,6 +174,16 @@ int main(int argc, char **argv) {
             Fmu *f = &fmus[n_fmus - 1];
             f->set_vr[f->n_set] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
             f->set_value[f->n_set++] = strtod(argv[i + 2], NULL);
+            i += 2;
+        } else if (strcmp(argv[i], "seti") == 0 && n_fmus && i + 2 < argc && fmus[n_fmus - 1].n_int < MAX_VALUES) {
+            Fmu *f = &fmus[n_fmus - 1];
+            f->int_vr[f->n_int] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
+            f->int_value[f->n_int++] = atoi(argv[i + 2]);
+            i += 2;
+        } else if (strcmp(argv[i], "sets") == 0 && n_fmus && i + 2 < argc && fmus[n_fmus - 1].n_text < MAX_VALUES) {
+            Fmu *f = &fmus[n_fmus - 1];
+            f->text_vr[f->n_text] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
+            f->text_value[f->n_text++] = argv[i + 2];
             i += 2;
         } else if (strcmp(argv[i], "get") == 0 && n_fmus && i + 1 < argc && fmus[n_fmus - 1].n_get < MAX_VALUES) {
             Fmu *f = &fmus[n_fmus - 1];
