@@ -16,6 +16,9 @@ from fmpy.fmi2 import FMU2Slave
 
 DATA = Path(__file__).parent / "data"
 HOST_SOURCE = Path(__file__).parent / "c" / "fmu_host.c"
+_ROOT = Path(__file__).resolve().parents[2]
+# the FMI 2.0 headers and the C hosts' shared header (tests/c/fmi2_host.h)
+HOST_INCLUDES = ("-I", str(_ROOT / "fmus" / "native" / "fmi2"), "-I", str(_ROOT / "tests" / "c"))
 STEPS = 20
 
 
@@ -51,8 +54,8 @@ def libpython() -> Path | None:
 def compile_host(directory: Path) -> Path:
     """tests/interop/c/fmu_host.c, compiled with gcc into directory/fmu_host."""
     binary = directory / "fmu_host"
-    subprocess.run(["gcc", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(HOST_SOURCE), "-ldl"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(["gcc", "-O1", "-Wall", "-Wextra", "-Werror", *HOST_INCLUDES, "-o", str(binary), str(HOST_SOURCE),
+                    "-ldl"], check=True, capture_output=True, text=True)
     return binary
 
 

@@ -61,7 +61,7 @@ def test_a_wrong_guid_is_refused_with_a_reason(host, python_fmu_dir, tmp_path):
     assert case.description.guid in done.stderr
 
 
-def test_a_python_host_runs_the_fmu_in_its_own_interpreter(fmu_dir, tmp_path):
+def test_a_python_host_runs_the_fmu_in_its_own_interpreter(python_fmus, tmp_path):
     # The loader finds the host's interpreter running and maps no libpython of its own: pointed at
     # a copy under another name, it would map a second one.
     if libpython() is None:
@@ -75,7 +75,7 @@ def test_a_python_host_runs_the_fmu_in_its_own_interpreter(fmu_dir, tmp_path):
         "maps = {line.split()[-1] for line in open('/proc/self/maps') if 'libpython' in line}\n"
         "print(len(maps))\n"
     )
-    done = subprocess.run([sys.executable, "-c", script, str(fmu_dir / "PathLQR.fmu")], capture_output=True,
+    done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PathLQR"])], capture_output=True,
                           text=True, timeout=120, env={**os.environ, "FORKLIFT_COSIM_LIBPYTHON": str(other)})
     assert done.returncode == 0, done.stderr[-2000:]
     assert int(done.stdout.split()[-1]) == 1

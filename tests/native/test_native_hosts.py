@@ -17,6 +17,9 @@ from fmpy.fmi2 import FMU2Slave
 from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
 
 HOST_SOURCE = Path(__file__).parent / "c" / "system_host.c"
+_ROOT = Path(__file__).resolve().parents[2]
+# the FMI 2.0 headers and the C hosts' shared header (tests/c/fmi2_host.h)
+HOST_INCLUDES = ("-I", str(_ROOT / "fmus" / "native" / "fmi2"), "-I", str(_ROOT / "tests" / "c"))
 BASE_STEP, STEPS = 1e-4, 3000
 # (model, every base steps, Real sets, gets); then the wiring (from, output, to, input). A working point
 # where each law acts: the PID drives the current loop's reference and the fork loop's height reference.
@@ -34,8 +37,8 @@ def host(tmp_path_factory) -> Path:
     if compiler is None:
         pytest.skip("no C compiler (cc)")
     binary = tmp_path_factory.mktemp("system_host") / "system_host"
-    subprocess.run([compiler, "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(HOST_SOURCE), "-ldl"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run([compiler, "-O1", "-Wall", "-Wextra", "-Werror", *HOST_INCLUDES, "-o", str(binary), str(HOST_SOURCE),
+                    "-ldl"], check=True, capture_output=True, text=True)
     return binary
 
 

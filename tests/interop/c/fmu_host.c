@@ -9,72 +9,18 @@
  * "set VR VALUE" sets a Real (parameter or input) in initialization mode; "get VR" names a Real
  * output printed after each step. Each printed line is "time value value ...", %.17g so
  * that a Python reader gets the doubles back exactly. Exit code 0 on success, 1 on an FMI
- * error, 2 on bad arguments or a missing binary. Compile with: gcc -o fmu_host fmu_host.c -ldl
+ * error, 2 on bad arguments or a missing binary. Compile with:
+ *   gcc -I fmus/native/fmi2 -I tests/c -o fmu_host tests/interop/c/fmu_host.c -ldl
  * It needs no environment: a forklift-cosim FMU starts its own Python (docs/c-hosts.md).
  */
-#include <dlfcn.h>
-#include <limits.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 #include <unistd.h>
 
-/* The FMI 2.0 types this host uses (fmi2TypesPlatform.h, fmi2FunctionTypes.h). */
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Boolean;
-typedef const char *fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-
-typedef struct {
-    void (*logger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
-
-typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
-                                     const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
-typedef fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-typedef fmi2Status (*ComponentCall)(fmi2Component);
-typedef fmi2Status (*RealAccess)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
-typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-typedef void (*FreeInstance)(fmi2Component);
+static const char *const host_name = "fmu_host";
+#include "fmi2_host.h" /* tests/c: the FMI 2.0 types, logger, resolve, check, load */
 
 #define MAX_VALUES 64
 
-static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    (void)env;
-    if (status < fmi2Warning) return;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s %s %d] ", instance, category, (int)status);
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
-
-static void *resolve(void *library, const char *name) {
-    void *symbol = dlsym(library, name);
-    if (!symbol) {
-        fprintf(stderr, "fmu_host: %s not found: %s\n", name, dlerror());
-        exit(2);
-    }
-    return symbol;
-}
-
-static void check(fmi2Status status, const char *call) {
-    if (status > fmi2Warning) {
-        fprintf(stderr, "fmu_host: %s returned status %d\n", call, (int)status);
-        exit(1);
-    }
-}
+static void check(fmi2Status status, const char *call) { host_check(status, NULL, call); }
 
 int main(int argc, char **argv) {
     int mode = RTLD_LOCAL, unload = 0;
@@ -114,31 +60,27 @@ int main(int argc, char **argv) {
         }
     }
 
-    char binary[PATH_MAX], resources[PATH_MAX + 16];
-    snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", fmu_dir, model);
-    snprintf(resources, sizeof resources, "file://%s/resources", fmu_dir);
-    void *library = dlopen(binary, RTLD_NOW | mode);
-    if (!library) {
-        fprintf(stderr, "fmu_host: cannot load %s: %s\n", binary, dlerror());
-        return 2;
-    }
-    Instantiate instantiate = (Instantiate)resolve(library, "fmi2Instantiate");
-    SetupExperiment setup = (SetupExperiment)resolve(library, "fmi2SetupExperiment");
-    ComponentCall enter_init = (ComponentCall)resolve(library, "fmi2EnterInitializationMode");
-    ComponentCall exit_init = (ComponentCall)resolve(library, "fmi2ExitInitializationMode");
-    RealAccess set_real = (RealAccess)resolve(library, "fmi2SetReal");
-    RealAccess get_real = (RealAccess)resolve(library, "fmi2GetReal");
-    DoStep do_step = (DoStep)resolve(library, "fmi2DoStep");
-    ComponentCall terminate = (ComponentCall)resolve(library, "fmi2Terminate");
-    FreeInstance free_instance = (FreeInstance)resolve(library, "fmi2FreeInstance");
+    char resources[PATH_MAX + 16];
+    void *library = host_load(fmu_dir, model, mode, resources);
+    fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)host_resolve(library, "fmi2Instantiate");
+    fmi2SetupExperimentTYPE *setup = (fmi2SetupExperimentTYPE *)host_resolve(library, "fmi2SetupExperiment");
+    fmi2EnterInitializationModeTYPE *enter_init =
+        (fmi2EnterInitializationModeTYPE *)host_resolve(library, "fmi2EnterInitializationMode");
+    fmi2ExitInitializationModeTYPE *exit_init =
+        (fmi2ExitInitializationModeTYPE *)host_resolve(library, "fmi2ExitInitializationMode");
+    fmi2SetRealTYPE *set_real = (fmi2SetRealTYPE *)host_resolve(library, "fmi2SetReal");
+    fmi2GetRealTYPE *get_real = (fmi2GetRealTYPE *)host_resolve(library, "fmi2GetReal");
+    fmi2DoStepTYPE *do_step = (fmi2DoStepTYPE *)host_resolve(library, "fmi2DoStep");
+    fmi2TerminateTYPE *terminate = (fmi2TerminateTYPE *)host_resolve(library, "fmi2Terminate");
+    fmi2FreeInstanceTYPE *free_instance = (fmi2FreeInstanceTYPE *)host_resolve(library, "fmi2FreeInstance");
 
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component fmu = instantiate("c_host", fmi2CoSimulation, guid, resources, &callbacks, 0, 0);
+    fmi2CallbackFunctions callbacks = {host_logger, calloc, free, NULL, NULL};
+    fmi2Component fmu = instantiate("c_host", fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2False);
     if (!fmu) {
         fprintf(stderr, "fmu_host: fmi2Instantiate failed\n");
         return 1;
     }
-    check(setup(fmu, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");
+    check(setup(fmu, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
     check(enter_init(fmu), "fmi2EnterInitializationMode");
     if (n_set) check(set_real(fmu, set_vr, n_set, set_value), "fmi2SetReal");
     check(exit_init(fmu), "fmi2ExitInitializationMode");

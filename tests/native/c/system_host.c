@@ -12,41 +12,10 @@
  * Real input of TO_FMU before TO_FMU steps. At the end it reads /proc/self/maps and prints to stderr
  * "libpython mappings: N" (N = the number of mapped files whose name holds "libpython"); with
  * --no-python it exits 3 when N > 0. Exit 0 on success, 1 on an FMI error, 2 on bad arguments.
- * Compile with: cc -o system_host system_host.c -ldl
+ * Compile with: cc -I fmus/native/fmi2 -I tests/c -o system_host system_host.c -ldl
  */
-#include <dlfcn.h>
-#include <limits.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Boolean;
-typedef const char *fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-
-typedef struct {
-    void (*logger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
-
-typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
-                                     fmi2Boolean, fmi2Boolean);
-typedef fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-typedef fmi2Status (*ComponentCall)(fmi2Component);
-typedef fmi2Status (*RealAccess)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
-typedef fmi2Status (*IntegerSet)(fmi2Component, const fmi2ValueReference[], size_t, const int[]);
-typedef fmi2Status (*StringSet)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]);
-typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-typedef void (*FreeInstance)(fmi2Component);
+static const char *const host_name = "system_host";
+#include "fmi2_host.h" /* tests/c: the FMI 2.0 types, logger, resolve, check, load, libpython count */
 
 #define MAX_FMUS 16
 #define MAX_VALUES 64
@@ -59,49 +28,22 @@ typedef struct {
     double set_value[MAX_VALUES], got[MAX_VALUES];
     size_t n_set, n_get;
     fmi2ValueReference int_vr[MAX_VALUES], text_vr[MAX_VALUES];
-    int int_value[MAX_VALUES];
+    fmi2Integer int_value[MAX_VALUES];
     fmi2String text_value[MAX_VALUES];
     size_t n_int, n_text;
     void *library;
     fmi2Component instance;
-    RealAccess set_real, get_real;
-    DoStep do_step;
-    ComponentCall terminate;
-    FreeInstance free_instance;
+    fmi2SetRealTYPE *set_real;
+    fmi2GetRealTYPE *get_real;
+    fmi2DoStepTYPE *do_step;
+    fmi2TerminateTYPE *terminate;
+    fmi2FreeInstanceTYPE *free_instance;
 } Fmu;
 
 typedef struct {
     int from, to;
     fmi2ValueReference from_vr, to_vr;
 } Connection;
-
-static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    (void)env;
-    if (status < fmi2Warning) return;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s %s %d] ", instance, category, (int)status);
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
-
-static void *resolve(void *library, const char *name) {
-    void *symbol = dlsym(library, name);
-    if (!symbol) {
-        fprintf(stderr, "system_host: %s not found: %s\n", name, dlerror());
-        exit(2);
-    }
-    return symbol;
-}
-
-static void check(fmi2Status status, const char *model, const char *call) {
-    if (status > fmi2Warning) {
-        fprintf(stderr, "system_host: %s: %s returned status %d\n", model, call, (int)status);
-        exit(1);
-    }
-}
 
 static int usage(const char *why) {
     fprintf(stderr, "system_host: %s\nusage: system_host [--no-python] BASE_STEP STEPS fmu DIR MODEL GUID EVERY "
@@ -110,50 +52,39 @@ static int usage(const char *why) {
 }
 
 static void start(Fmu *fmu, int index) {
-    char binary[PATH_MAX], resources[PATH_MAX + 16], name[32];
-    snprintf(binary, sizeof binary, "%s/binaries/linux64/%s.so", fmu->dir, fmu->model);
-    snprintf(resources, sizeof resources, "file://%s/resources", fmu->dir);
-    fmu->library = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
-    if (!fmu->library) {
-        fprintf(stderr, "system_host: cannot load %s: %s\n", binary, dlerror());
-        exit(2);
-    }
-    Instantiate instantiate = (Instantiate)resolve(fmu->library, "fmi2Instantiate");
-    SetupExperiment setup = (SetupExperiment)resolve(fmu->library, "fmi2SetupExperiment");
-    ComponentCall enter_init = (ComponentCall)resolve(fmu->library, "fmi2EnterInitializationMode");
-    ComponentCall exit_init = (ComponentCall)resolve(fmu->library, "fmi2ExitInitializationMode");
-    fmu->set_real = (RealAccess)resolve(fmu->library, "fmi2SetReal");
-    fmu->get_real = (RealAccess)resolve(fmu->library, "fmi2GetReal");
-    fmu->do_step = (DoStep)resolve(fmu->library, "fmi2DoStep");
-    fmu->terminate = (ComponentCall)resolve(fmu->library, "fmi2Terminate");
-    fmu->free_instance = (FreeInstance)resolve(fmu->library, "fmi2FreeInstance");
-    static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    char resources[PATH_MAX + 16], name[32];
+    fmu->library = host_load(fmu->dir, fmu->model, RTLD_LOCAL, resources);
+    fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)host_resolve(fmu->library, "fmi2Instantiate");
+    fmi2SetupExperimentTYPE *setup = (fmi2SetupExperimentTYPE *)host_resolve(fmu->library, "fmi2SetupExperiment");
+    fmi2EnterInitializationModeTYPE *enter_init =
+        (fmi2EnterInitializationModeTYPE *)host_resolve(fmu->library, "fmi2EnterInitializationMode");
+    fmi2ExitInitializationModeTYPE *exit_init =
+        (fmi2ExitInitializationModeTYPE *)host_resolve(fmu->library, "fmi2ExitInitializationMode");
+    fmu->set_real = (fmi2SetRealTYPE *)host_resolve(fmu->library, "fmi2SetReal");
+    fmu->get_real = (fmi2GetRealTYPE *)host_resolve(fmu->library, "fmi2GetReal");
+    fmu->do_step = (fmi2DoStepTYPE *)host_resolve(fmu->library, "fmi2DoStep");
+    fmu->terminate = (fmi2TerminateTYPE *)host_resolve(fmu->library, "fmi2Terminate");
+    fmu->free_instance = (fmi2FreeInstanceTYPE *)host_resolve(fmu->library, "fmi2FreeInstance");
+    static const fmi2CallbackFunctions callbacks = {host_logger, calloc, free, NULL, NULL};
     snprintf(name, sizeof name, "fmu%d", index);
-    fmu->instance = instantiate(name, fmi2CoSimulation, fmu->guid, resources, &callbacks, 0, 0);
+    fmu->instance = instantiate(name, fmi2CoSimulation, fmu->guid, resources, &callbacks, fmi2False, fmi2False);
     if (!fmu->instance) {
         fprintf(stderr, "system_host: %s: fmi2Instantiate failed\n", fmu->model);
         exit(1);
     }
-    check(setup(fmu->instance, 0, 0.0, 0.0, 0, 0.0), fmu->model, "fmi2SetupExperiment");
-    check(enter_init(fmu->instance), fmu->model, "fmi2EnterInitializationMode");
-    if (fmu->n_set) check(fmu->set_real(fmu->instance, fmu->set_vr, fmu->n_set, fmu->set_value), fmu->model,
-                          "fmi2SetReal");
+    host_check(setup(fmu->instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmu->model, "fmi2SetupExperiment");
+    host_check(enter_init(fmu->instance), fmu->model, "fmi2EnterInitializationMode");
+    if (fmu->n_set)
+        host_check(fmu->set_real(fmu->instance, fmu->set_vr, fmu->n_set, fmu->set_value), fmu->model, "fmi2SetReal");
     if (fmu->n_int)
-        check(((IntegerSet)resolve(fmu->library, "fmi2SetInteger"))(fmu->instance, fmu->int_vr, fmu->n_int,
-                                                                     fmu->int_value), fmu->model, "fmi2SetInteger");
+        host_check(((fmi2SetIntegerTYPE *)host_resolve(fmu->library, "fmi2SetInteger"))(fmu->instance, fmu->int_vr,
+                                                                                       fmu->n_int, fmu->int_value),
+                   fmu->model, "fmi2SetInteger");
     if (fmu->n_text)
-        check(((StringSet)resolve(fmu->library, "fmi2SetString"))(fmu->instance, fmu->text_vr, fmu->n_text,
-                                                                   fmu->text_value), fmu->model, "fmi2SetString");
-    check(exit_init(fmu->instance), fmu->model, "fmi2ExitInitializationMode");
-}
-
-static int libpython_mappings(void) {
-    FILE *maps = fopen("/proc/self/maps", "r");
-    char line[PATH_MAX + 128];
-    int found = 0;
-    while (maps && fgets(line, sizeof line, maps)) found += strstr(line, "libpython") != NULL;
-    if (maps) fclose(maps);
-    return found;
+        host_check(((fmi2SetStringTYPE *)host_resolve(fmu->library, "fmi2SetString"))(fmu->instance, fmu->text_vr,
+                                                                                     fmu->n_text, fmu->text_value),
+                   fmu->model, "fmi2SetString");
+    host_check(exit_init(fmu->instance), fmu->model, "fmi2ExitInitializationMode");
 }
 
 int main(int argc, char **argv) {
@@ -178,7 +109,7 @@ int main(int argc, char **argv) {
         } else if (strcmp(argv[i], "seti") == 0 && n_fmus && i + 2 < argc && fmus[n_fmus - 1].n_int < MAX_VALUES) {
             Fmu *f = &fmus[n_fmus - 1];
             f->int_vr[f->n_int] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
-            f->int_value[f->n_int++] = atoi(argv[i + 2]);
+            f->int_value[f->n_int++] = (fmi2Integer)atoi(argv[i + 2]);
             i += 2;
         } else if (strcmp(argv[i], "sets") == 0 && n_fmus && i + 2 < argc && fmus[n_fmus - 1].n_text < MAX_VALUES) {
             Fmu *f = &fmus[n_fmus - 1];
@@ -208,24 +139,24 @@ int main(int argc, char **argv) {
                 if (connections[c].to != k) continue;
                 double value;
                 Fmu *from = &fmus[connections[c].from];
-                check(from->get_real(from->instance, &connections[c].from_vr, 1, &value), from->model, "fmi2GetReal");
-                check(f->set_real(f->instance, &connections[c].to_vr, 1, &value), f->model, "fmi2SetReal");
+                host_check(from->get_real(from->instance, &connections[c].from_vr, 1, &value), from->model, "fmi2GetReal");
+                host_check(f->set_real(f->instance, &connections[c].to_vr, 1, &value), f->model, "fmi2SetReal");
             }
-            check(f->do_step(f->instance, n * base, f->every * base, 1), f->model, "fmi2DoStep");
+            host_check(f->do_step(f->instance, n * base, f->every * base, 1), f->model, "fmi2DoStep");
         }
         printf("%.17g", (n + 1) * base);
         for (int k = 0; k < n_fmus; k++) {
             Fmu *f = &fmus[k];
-            if (f->n_get) check(f->get_real(f->instance, f->get_vr, f->n_get, f->got), f->model, "fmi2GetReal");
+            if (f->n_get) host_check(f->get_real(f->instance, f->get_vr, f->n_get, f->got), f->model, "fmi2GetReal");
             for (size_t g = 0; g < f->n_get; g++) printf(" %.17g", f->got[g]);
         }
         putchar('\n');
     }
     for (int k = 0; k < n_fmus; k++) {
-        check(fmus[k].terminate(fmus[k].instance), fmus[k].model, "fmi2Terminate");
+        host_check(fmus[k].terminate(fmus[k].instance), fmus[k].model, "fmi2Terminate");
         fmus[k].free_instance(fmus[k].instance);
     }
-    int mapped = libpython_mappings();
+    int mapped = host_libpython_mappings();
     fprintf(stderr, "libpython mappings: %d\n", mapped);
     return no_python && mapped ? 3 : 0;
 }
