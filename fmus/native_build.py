@@ -184,9 +184,9 @@ NATIVE_SPECS: tuple[NativeSpec, ...] = (
     NativeSpec("ForkLoop", "fork_loop", PID_LAW_SOURCES, _fork_loop_constants),
     NativeSpec("ForkliftPlant", "plant_fmu", ("plant_model.h", "plant_model.c"),
                declarations=_plant_declarations),
-    NativeSpec("PathLQR", "path_lqr", "path_lqr", PATH_LAW_SOURCES + ("gain_schedule.h", "gain_schedule.c"),
+    NativeSpec("PathLQR", "path_lqr", PATH_LAW_SOURCES + ("gain_schedule.h", "gain_schedule.c"),
                string_capacity=_tracker_capacity, generated=_lqr_sources, annotate=_lqr_annotation),
-    NativeSpec("PathPID", "path_pid", "path_pid", PATH_LAW_SOURCES + PID_LAW_SOURCES,
+    NativeSpec("PathPID", "path_pid", PATH_LAW_SOURCES + PID_LAW_SOURCES,
                string_capacity=_tracker_capacity, generated=_path_sources),
 )
 # Which models have a native twin: these, each a catalogue entry (entry() fails at import on any other name).

@@ -58,6 +58,8 @@ double tracker_plant_yaw_inertia(double payload_mass) {
     return truck + load;
 }
 
+
+
 /* linearise.tip_lateral_accel */
 static double plant_tip_lateral_accel(double payload_mass, double fork_height, double accel) {
     double half_track = 0.5 * TRACKER_PLANT_TRACK_FRONT;
@@ -151,16 +153,27 @@ static int unchanged(double current, double limit) {
     return current * (1.0 - PATH_TIGHTER) <= limit && limit <= current * (1.0 + PATH_LOOSER);
 }
 
+/* _join_limits: the tail's sway and the steer tyre's yaw authority */
+static void join_limits(PathState *path, double payload_mass, double fork_height) {
+    double cg_x = tracker_plant_cg_x(payload_mass);
+    path->sway_yaw_accel = cg_x > 0.0 ? path->tip_lateral_limit / cg_x : INFINITY;
+    double inertia = tracker_plant_yaw_inertia(payload_mass) + tracker_plant_mass_total(payload_mass) * pow(cg_x, 2.0);
+    double front, steer_load;
+    plant_axle_loads(payload_mass, fork_height, 0.0, &front, &steer_load);
+    path->authority_yaw_accel = (path->settings.tip_safety * TRACKER_PLANT_FRICTION_COEFFICIENT * steer_load
+                                 * TRACKER_PLANT_WHEELBASE / inertia);
+}
+
 int path_update_load(PathState *path, double payload_mass, double fork_height) {
     const SpeedProfile *st = &path->settings;
     double margin = PY_MAX(st->accel_max, st->decel_max);
-    path->cg_x = tracker_plant_cg_x(payload_mass);
     path->tip_lateral_limit = tip_lateral_accel(payload_mass, fork_height, margin, st->tip_safety);
     double limit = PY_MIN(st->lateral_accel_max, path->tip_lateral_limit);
     double braking = pow(st->tip_safety, 2.0) * plant_tip_braking_decel(payload_mass, fork_height);
     double grip = plant_steer_grip_lateral_accel(payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
     limit = PY_MIN(limit, pow(st->tip_safety, 2.0) * grip);
     limit = PY_MAX(limit, 1e-3);
+    join_limits(path, payload_mass, fork_height);
     if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)) return 0;
     path->braking_limit = braking;
     set_lateral_accel(path, limit);
@@ -207,7 +220,7 @@ int path_load(PathState *path, const char *name, const SpeedProfile *settings, L
     path->settings = *settings;
     path->braking_limit = INFINITY;
     path->tip_lateral_limit = INFINITY;
-    path->cg_x = 0.0;
+    path->sway_yaw_accel = path->authority_yaw_accel = INFINITY;
     set_lateral_accel(path, settings->lateral_accel_max);
     path_update_load(path, 0.0, TRACKER_PLANT_FORK_HEIGHT_MIN); /* empty, forks lowered until told otherwise */
     return 0;
@@ -355,8 +368,8 @@ double path_steer_bound(const PathState *path, double v, double wheelbase) {
 }
 
 static double join_speed(const PathState *path, double steer, double wheelbase, double steer_rate) {
-    if (path->cg_x <= 0.0) return INFINITY;
-    return path->tip_lateral_limit * wheelbase * pow(cos(steer), 2.0) / (path->cg_x * steer_rate);
+    double sway = path->sway_yaw_accel * wheelbase * pow(cos(steer), 2.0) / steer_rate;
+    return PY_MIN(sway, path->authority_yaw_accel * wheelbase / steer_rate);
 }
 
 double path_join_speed_command(const PathState *path, double speed_ref, double v, double steer, double wheelbase,

@@ -1,6 +1,6 @@
 /* The port of controllers/path.py's per-step Path (projection with its windowed search, foot point,
- * segment hand-over at cusps, the speed profile's envelopes rebuilt when the load changes,
- * speed_command), with the PlantParams() functions its tip-over limit reads (plant/params.py,
+ * segment hand-over at cusps) and of its base, controllers/speed_profile.py's SpeedProfile (the envelopes
+ * rebuilt when the load changes, speed_command, the join and steer bounds), with the PlantParams() functions its tip-over limit reads (plant/params.py,
  * plant/linearise.py). The Python module is the reference and documents the law; each expression keeps
  * its evaluation order (Python's x ** 2 is pow(x, 2.0), numpy's array ** 2 is x * x).
  *
@@ -45,7 +45,7 @@ typedef struct {
 typedef struct {
     int path; /* index into path_data */
     SpeedProfile settings;
-    double lateral_accel_limit, braking_limit, tip_lateral_limit, cg_x;
+    double lateral_accel_limit, braking_limit, tip_lateral_limit, sway_yaw_accel, authority_yaw_accel;
     double accel[PATH_SAMPLES_MAX], brake[PATH_SAMPLES_MAX];
 } PathState;
 
