@@ -871,14 +871,18 @@ def analyse_lqr_is_mpc(runs):
              ("unconstrained, 3 cm, 2.0 m/s", "lqr_2.0", "mpc_2.0"))
     rows: list[Row] = []
     for name, a, b in pairs:
-        rows.append([name, _command_difference(by[a], by[b]) * 100.0, _m(by[a], "max_lateral_error", 1000.0),
-                     _m(by[b], "max_lateral_error", 1000.0), _m(by[b], "settling_time")])
+        ua, ub = (by[n].signals("tracker")["steer_ref"] for n in (a, b))
+        n = min(len(ua), len(ub))
+        rows.append([name, float(np.max(np.abs(ua[:n] - ub[:n]))), _command_difference(by[a], by[b]) * 100.0,
+                     _m(by[a], "max_lateral_error", 1000.0), _m(by[b], "max_lateral_error", 1000.0),
+                     _m(by[b], "settling_time")])
     same, control, perturbed = rows
-    held = same[1] < 10.0 and control[1] > 3.0 * same[1] and control[1] > 10.0
-    survives = perturbed[1] < 10.0
-    verdict = (f"{_verdict(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
-               f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
-               f"{control[1]:.1f} %; at 2.0 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
+    # At a grid speed held constant the unconstrained MPC is the LQR to rounding (issue 25: 1e-6 rad).
+    held = same[1] < 1e-6 and control[1] > 1e-3
+    survives = perturbed[1] < 1e-6
+    verdict = (f"{_verdict(held)}. Steer command of PathMPC against PathLQR's, largest difference: without "
+               f"constraints {same[1]:.1e} rad ({same[2]:.1e} % rms), with a binding 0.05 rad/s steer-rate bound "
+               f"(control) {control[1]:.3f} rad; at 2.0 m/s from 3 cm {perturbed[1]:.1e} rad (the verdict "
                f"{'survives' if survives else 'does NOT survive'}).")
 
     def plot(ax):
@@ -888,7 +892,8 @@ def analyse_lqr_is_mpc(runs):
         ax.set_xlabel("t [s]")
         ax.set_ylabel("steer_ref [rad]")
 
-    return Finding(held, verdict, ["comparison", "rms command difference [%]", "LQR max e_y [mm]",
+    return Finding(held, verdict, ["comparison", "max command difference [rad]", "rms command difference [%]",
+                                   "LQR max e_y [mm]",
                                    "MPC max e_y [mm]", "MPC settling [s]"], rows, _figure(plot))
 
 
@@ -1047,8 +1052,9 @@ CLAIMS = (
           "cost) the MPC's first move is u = -Kx.", analyse_lqr_is_mpc,
           mechanism="Unconstrained, the QP's optimum is the Riccati recursion from x_N' P x_N, stationary at P: "
                     "every stage's gain is K, whatever the horizon.",
-          falsified_if="the unconstrained MPC's command differing from LQR's by more than 10 % rms, or a binding "
-                       "constraint leaving them alike (the comparison could not see a difference)."),
+          falsified_if="the unconstrained MPC's command differing from LQR's by more than 1e-6 rad at a grid speed "
+                       "held constant, or a binding constraint leaving them within 1e-3 rad (the comparison could "
+                       "not see a difference)."),
     Claim("c15_sharp_bend", "§12.1, §12.3",
           "Near a sharp bend at speed a clamped LQR reacts late, MPC sees the bend coming, and a reference that "
           "already satisfies the constraints is the highest-return rung: under it plain LQR rarely saturates.",
