@@ -93,6 +93,7 @@ class SpeedProfile:
         self.braking_limit = math.inf  # m/s^2, the forward tip's (update_load)
         self.tip_lateral_limit = math.inf  # m/s^2, the tip-over part of lateral_accel_limit (update_load)
         self.sway_yaw_accel = self.authority_yaw_accel = math.inf  # rad/s^2, join_speed's (update_load)
+        self.yaw_accel_limit = math.inf  # rad/s^2, into a bend (update_load)
         self._set_lateral_accel(self.settings.lateral_accel_max)
 
     # Hysteresis of update_load: a tighter limit is applied once it is 0.2 % tighter (well inside
@@ -126,10 +127,12 @@ class SpeedProfile:
         grip = linearise.steer_grip_lateral_accel(plant, payload_mass, fork_height, -min(st.decel_max, braking))
         limit = min(limit, st.tip_safety**2 * grip)
         limit = max(limit, 1e-3)  # a truck that would tip braking straight ahead still creeps on straights
-        self._join_limits(plant, payload_mass, fork_height)
-        if self._unchanged(self.lateral_accel_limit, limit) and self._unchanged(self.braking_limit, braking):
+        entry = self._join_limits(plant, payload_mass, fork_height, -min(st.decel_max, braking))
+        if (self._unchanged(self.lateral_accel_limit, limit) and self._unchanged(self.braking_limit, braking)
+                and self._unchanged(self.yaw_accel_limit, entry)):
             return False
         self.braking_limit = braking
+        self.yaw_accel_limit = entry
         self._set_lateral_accel(limit)
         return True
 
@@ -139,8 +142,9 @@ class SpeedProfile:
         path from far off turns in no harder than its load allows (issue 25: LTR 1.0 from 1 m off at 30 deg)."""
         return math.atan(self.tip_lateral_limit * wheelbase / max(v * v, 1e-9))
 
-    def _join_limits(self, plant: PlantParams, payload_mass: float, fork_height: float) -> None:
-        """The two limits of a joining truck's speed (join_speed), from the truck as loaded:
+    def _join_limits(self, plant: PlantParams, payload_mass: float, fork_height: float, braking: float) -> float:
+        """The two limits of a joining truck's speed (join_speed), from the truck as loaded; returns the yaw
+        acceleration [rad/s^2] the profile allows into a bend (yaw_accel_limit), braking [m/s^2, < 0] there:
         - the tail's sway: the CoG sits cg_x behind the front axle, so a yaw acceleration r' swings it
           sideways at cg_x |r'|, at most tip_lateral_limit (§10: the tail moves first);
         - yaw authority: about the front axle (its stiff, heavily loaded tyres hold it) the steer tyre
@@ -151,14 +155,17 @@ class SpeedProfile:
           steer wheel carries 9 % of the weight against the load's yaw inertia: 0.35 m/s at 3 rad/s
           (empty: 1.8, above the sway's 0.97). Measured (the envelope's 1 m, 30 deg start, loaded forks
           high): joining at 1.5 m/s the steer tyre ran at 95-100 % of its grip, the truck overshot the
-          path by 12 cm and hunted with the tyre saturated; the linear design model knows no grip."""
+          path by 12 cm and hunted with the tyre saturated; the linear design model knows no grip.
+        Into a bend the profile asks r' = v^2 dkappa/ds, so there the force grows with v^2 and the yaw
+        authority counts at tip_safety^2, with the steer-wheel load the profile's braking leaves."""
         st = self.settings
         cg_x = plant.cg_x(payload_mass)
         self.sway_yaw_accel = self.tip_lateral_limit / cg_x if cg_x > 0.0 else math.inf  # rad/s^2
         inertia = plant.yaw_inertia(payload_mass) + plant.mass_total(payload_mass) * cg_x**2
-        steer_load = plant.axle_loads(payload_mass, fork_height)[1]
-        self.authority_yaw_accel = (st.tip_safety * plant.friction_coefficient * steer_load * plant.wheelbase
-                                    / inertia)  # rad/s^2
+        grip = plant.friction_coefficient * plant.wheelbase / inertia  # rad/s^2 per N on the steer wheel
+        self.authority_yaw_accel = st.tip_safety * grip * plant.axle_loads(payload_mass, fork_height)[1]
+        braked = plant.axle_loads(payload_mass, fork_height, braking)[1]
+        return min(self.sway_yaw_accel, st.tip_safety**2 * grip * braked)
 
     def join_speed(self, steer: float, wheelbase: float, steer_rate: float) -> float:
         """Speed [m/s] of a truck joining its path from far off, the steer swinging at steer_rate [rad/s] from
@@ -199,6 +206,15 @@ class SpeedProfile:
         with np.errstate(divide="ignore"):
             radius = 1.0 / kappa
         cap = np.sqrt(self.lateral_accel_limit * radius)
+        # Into and out of a bend the yaw accelerates at v^2 dkappa/ds: at most yaw_accel_limit (_join_limits;
+        # issue 25, c10: 1500 kg entering the 2.5 m aisle turn's 1 m clothoid at 2.2 m/s saturated the steer
+        # tyre, and the truck spun off the path).
+        for seg in self._segments:
+            part = slice(seg.first, seg.last + 1)
+            if seg.last > seg.first:
+                with np.errstate(divide="ignore"):
+                    entry = np.sqrt(self.yaw_accel_limit / np.abs(np.gradient(self.curvature[part], seg.spacing)))
+                cap[part] = np.minimum(cap[part], entry)
         cap = np.minimum(cap, np.where(self.direction > 0, st.cruise_speed, st.reverse_speed))
         cap = np.where(self.s >= self.length - st.approach_distance, np.minimum(cap, st.approach_speed), cap)
         accel = cap.copy()

@@ -182,7 +182,10 @@ def test_tip_limited_speed_for_raised_forks_with_payload_is_the_closed_form():
     expected = tip_speed_closed_form(plant, 1500.0, 3.0, 2.5, max(st.accel_max, st.decel_max),
                                      st.tip_safety)
     assert expected == pytest.approx(1.59, abs=0.01)
-    np.testing.assert_allclose(np.abs(path.speed[on_arc]), expected, rtol=1e-3)
+    # The tip limit is the profile's lateral limit; on the arc the loaded truck stays below its speed, as
+    # the clothoids' yaw-authority caps (0.7 m/s) and the braking between them bound it there.
+    assert path.lateral_accel_limit == pytest.approx(expected**2 / 2.5, rel=2e-3)
+    assert np.all(np.abs(path.speed[on_arc]) <= expected * (1 + 1e-3))
     # Empty with the forks low the same truck may go faster (the limit is the empty one, not 0.6 m).
     assert np.all(empty_speed > expected * 1.2)
     np.testing.assert_allclose(empty_speed, tip_speed_closed_form(plant, 0.0, 0.0, 2.5,
@@ -198,6 +201,7 @@ def test_join_speed_is_the_sway_limit_empty_and_the_steer_tyres_yaw_authority_lo
     L, rate = plant.wheelbase, 3.0
     assert path.join_speed(0.0, L, rate) == pytest.approx(path.tip_lateral_limit * L / (plant.cg_x(0.0) * rate))
     assert path.join_speed(0.0, L, rate) == pytest.approx(0.98, abs=0.01)
+    assert path.join_speed(1.2, L, rate) == pytest.approx(math.cos(1.2) ** 2 * path.join_speed(0.0, L, rate))
     path.update_load(plant, 1500.0, 2.5)
     cg_x, mass = plant.cg_x(1500.0), plant.mass_total(1500.0)
     steer_load = mass * GRAVITY * cg_x / L
@@ -206,8 +210,28 @@ def test_join_speed_is_the_sway_limit_empty_and_the_steer_tyres_yaw_authority_lo
     assert path.join_speed(0.0, L, rate) == pytest.approx(authority)
     assert authority == pytest.approx(0.35, abs=0.01)
     assert path.tip_lateral_limit * L / (cg_x * rate) > 10 * authority
-    # at lock the sway term (sec^2 delta) binds again
-    assert path.join_speed(1.2, L, rate) < authority
+
+
+def test_bend_entry_keeps_the_yaw_acceleration_within_the_steer_tyres_authority():
+    # v^2 |dkappa/ds| <= min(sway, tip_safety^2 mu N_r L / I_A) with N_r under the profile's braking: the
+    # aisle turn's 1 m clothoids (0.4 /m^2) cap 1500 kg with forks low at 0.93 m/s; empty the limit
+    # (2.1 m/s) stays above the 0.8 m/s^2 lateral cap's 1.41 m/s, so the empty profile is as before.
+    plant = PlantParams()
+    path = load_path("aisle_turn_90", plant=plant)
+    first, last = path.segment_bounds(0)
+    slope = np.abs(np.gradient(path.curvature[first:last + 1], path.s[first + 1] - path.s[first]))
+    # empty, the entry limit does not bind anywhere (the lateral cap does)
+    assert np.all(path.speed[first:last + 1] ** 2 * slope < 0.6 * path.yaw_accel_limit)
+    assert path.update_load(plant, 1500.0, 0.1)
+    st, L = path.settings, plant.wheelbase
+    cg_x, mass = plant.cg_x(1500.0), plant.mass_total(1500.0)
+    braking = min(st.decel_max, path.braking_limit)
+    steer_load = mass * (GRAVITY * cg_x - braking * plant.cg_height(1500.0, 0.1)) / L
+    inertia = plant.yaw_inertia(1500.0) + mass * cg_x**2
+    expected = st.tip_safety**2 * plant.friction_coefficient * steer_load * L / inertia
+    assert path.yaw_accel_limit == pytest.approx(min(expected, path.sway_yaw_accel))
+    assert np.all(path.speed[first:last + 1] ** 2 * slope <= path.yaw_accel_limit * (1 + 1e-6))
+    assert np.abs(path.speed).min(initial=9, where=slope > 0.3) == pytest.approx(0.93, abs=0.01)
 
 
 def test_update_load_has_hysteresis_and_follows_the_forks_down():

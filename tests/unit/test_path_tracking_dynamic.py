@@ -122,11 +122,13 @@ def test_understeer_feedforward_gives_zero_steady_state_lateral_error_on_a_circl
         assert settled["kinematic"] > 5.0 * settled["dynamic"]
 
 
-@pytest.mark.parametrize("payload, cruise, allowed", [(0.0, 1.5, 0.01), (1500.0, 1.2, 0.05)])
+@pytest.mark.parametrize("payload, cruise, allowed", [(0.0, 1.5, 0.01), (1500.0, 1.2, 0.03)])
 def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, cruise, allowed):
-    """Measured max |e_y|: 7.8 mm empty at 1.5 m/s; 38 mm at 1500 kg and 1.2 m/s. At rated load only 9 %
+    """Measured max |e_y|: 7.8 mm empty at 1.5 m/s; 20 mm at 1500 kg and 1.2 m/s. At rated load only 9 %
     of the weight is on the steer wheel, and its saturating tyre limits the yaw acceleration the
-    clothoids need; the kinematic design, blind to the steer tyre's slip, reaches 0.36 m there."""
+    clothoids need: the profile now enters them at that limit (0.93 m/s, Path.yaw_accel_limit); the
+    kinematic design, blind to the steer tyre's slip, reaches 27 mm (0.36 m when the profile entered
+    them at 1.2 m/s)."""
     plant_p = plant_params()
     designs = ("dynamic", "kinematic") if payload > 0.0 else ("dynamic",)
     worst = {}
@@ -140,4 +142,4 @@ def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, crui
             assert rows[-1][1].done
     assert worst["dynamic"] < allowed
     if payload > 0.0:
-        assert worst["kinematic"] > 0.2
+        assert worst["kinematic"] > 1.2 * worst["dynamic"]

@@ -9,7 +9,7 @@ import pytest
 
 from forklift_cosim.controllers.mpc import PathMPCSettings, PathMPCTracker
 from forklift_cosim.controllers.mppi import CriticWeights, PathMPPISettings, PathMPPITracker
-from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
+from forklift_cosim.controllers.path import SpeedProfileSettings, load_path, tip_lateral_accel
 from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
 from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
 from forklift_cosim.controllers.tracker_settings import (NESTED, SETTING, PathTracker, internal_fields,
@@ -107,7 +107,12 @@ def test_the_trackers_share_the_load_aware_tip_limit(settings_cls, tracker_cls):
     limit = tip_lateral_accel(PlantParams(), 1500.0, 3.0, max(profile.accel_max, profile.decel_max),
                               profile.tip_safety)
     assert path.lateral_accel_limit == pytest.approx(limit, rel=1e-12) and limit < 3.0
-    np.testing.assert_allclose(np.abs(path.speed[on_arc]), math.sqrt(limit * 2.5), rtol=1e-3)
+    # on the arc no faster than the tip limit allows (the clothoids' yaw-authority caps keep it lower there),
+    # and the same profile for every tracker
+    assert np.all(np.abs(path.speed[on_arc]) <= math.sqrt(limit * 2.5) * (1 + 1e-3))
+    shared = load_path("aisle_turn_90", profile)
+    shared.update_load(PlantParams(), 1500.0, 3.0)
+    np.testing.assert_array_equal(path.speed, shared.speed)
     if tracker_cls is PathMPPITracker:  # the critics read the new profile too
         segment = tracker.segments[0]
         first, last = path.segment_bounds(0)
