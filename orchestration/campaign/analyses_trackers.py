@@ -205,19 +205,24 @@ def analyse_lqr_is_mpc(runs: list[RunRecord]) -> Finding:
              ("unconstrained, 3 cm, 2.0 m/s", "lqr_2.0", "mpc_2.0"))
     rows: list[Row] = []
     for name, a, b in pairs:
-        rows.append([name, command_difference(by[a], by[b]) * 100.0, metric(by[a], "max_lateral_error", 1000.0),
-                     metric(by[b], "max_lateral_error", 1000.0), metric(by[b], "settling_time")])
+        ua, ub = (by[n].signals("tracker")["steer_ref"] for n in (a, b))
+        n = min(len(ua), len(ub))
+        rows.append([name, float(np.max(np.abs(ua[:n] - ub[:n]))), command_difference(by[a], by[b]) * 100.0,
+                     metric(by[a], "max_lateral_error", 1000.0), metric(by[b], "max_lateral_error", 1000.0),
+                     metric(by[b], "settling_time")])
     same, control, perturbed = rows
-    held = same[1] < 10.0 and control[1] > 3.0 * same[1] and control[1] > 10.0
-    survives = perturbed[1] < 10.0
-    verdict = (f"{verdict_word(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
-               f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
-               f"{control[1]:.1f} %; at 2.0 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
+    # At a grid speed held constant the unconstrained MPC is the LQR to rounding (issue 25: 1e-6 rad).
+    held = same[1] < 1e-6 and control[1] > 1e-3
+    survives = perturbed[1] < 1e-6
+    verdict = (f"{verdict_word(held)}. Steer command of PathMPC against PathLQR's, largest difference: without "
+               f"constraints {same[1]:.1e} rad ({same[2]:.1e} % rms), with a binding 0.05 rad/s steer-rate bound "
+               f"(control) {control[1]:.3f} rad; at 2.0 m/s from 3 cm {perturbed[1]:.1e} rad (the verdict "
                f"{'survives' if survives else 'does NOT survive'}).")
     lines = [Line(tracker["t"], tracker["steer_ref"], n, "--" if n.startswith("mpc") else "-")
              for n, tracker in ((n, by[n].signals("tracker")) for n in need)]
-    return Finding(held, verdict, ["comparison", "rms command difference [%]", "LQR max e_y [mm]",
-                                   "MPC max e_y [mm]", "MPC settling [s]"], rows, Plot("t [s]", "steer_ref [rad]", lines))
+    return Finding(held, verdict, ["comparison", "max command difference [rad]", "rms command difference [%]",
+                                   "LQR max e_y [mm]", "MPC max e_y [mm]", "MPC settling [s]"], rows,
+                   Plot("t [s]", "steer_ref [rad]", lines))
 
 
 def analyse_sharp_bend(runs: list[RunRecord]) -> Finding:

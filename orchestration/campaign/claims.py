@@ -118,8 +118,9 @@ CLAIMS = (
           "cost) the MPC's first move is u = -Kx.", analyse_lqr_is_mpc,
           mechanism="Unconstrained, the QP's optimum is the Riccati recursion from x_N' P x_N, stationary at P: "
                     "every stage's gain is K, whatever the horizon.",
-          falsified_if="the unconstrained MPC's command differing from LQR's by more than 10 % rms, or a binding "
-                       "constraint leaving them alike (the comparison could not see a difference)."),
+          falsified_if="the unconstrained MPC's command differing from LQR's by more than 1e-6 rad at a grid speed "
+                       "held constant, or a binding constraint leaving them within 1e-3 rad (the comparison could "
+                       "not see a difference)."),
     Claim("c15_sharp_bend", "§12.1, §12.3",
           "Near a sharp bend at speed a clamped LQR reacts late, MPC sees the bend coming, and a reference that "
           "already satisfies the constraints is the highest-return rung: under it plain LQR rarely saturates.",
