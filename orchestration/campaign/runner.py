@@ -8,17 +8,24 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Sequence
+from types import FrameType
+from typing import Any, Callable, Sequence, TextIO
+
+Warn = Callable[[str], None]
+Progress = Callable[[str, int, int], None]  # (phase, done, total)
+SignalHandler = Any  # what signal.signal returns: a handler, SIG_DFL/SIG_IGN or None (None here too: not the main thread)
 
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.forklift.roles import resolve_roles
 from forklift_cosim.orchestration.engine.system import BadInput, SystemSpec
 from forklift_cosim.orchestration.forklift.app import load_system
 
-from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, judge,
+from forklift_cosim.orchestration.campaign.spec import (Campaign, RunPoint, Run, campaign_file, default_out, judge,
                                                         load_campaign)
 from forklift_cosim.orchestration.campaign.expand import expand, select, fmu_variables, resolve_all, check_runs
-from forklift_cosim.orchestration.campaign.worker import read_record, RunTask
+from forklift_cosim.orchestration.campaign.protocol import RunTask
+from forklift_cosim.orchestration.campaign.results import (FILTERED, RECORD_FILE, REPORT_FILES, TRACE_FILE, Record,
+                                                           read_record)
 from forklift_cosim.orchestration.campaign.executors import run_local, run_dask, CampaignProgress, ExpansionProgress
 from forklift_cosim.orchestration.campaign.capacity import machine_capacity, worker_count
 
@@ -28,8 +35,8 @@ def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn=_warn,
-            build: bool = True, progress=None) -> tuple[Campaign, list[Run]]:
+def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), warn: Warn = _warn,
+            build: bool = True, progress: Progress | None = None) -> tuple[Campaign, list[Run]]:
     """Load, expand, select and resolve a campaign's runs, checked against the FMUs.
 
     progress(phase, done, total): told while the runs are resolved and checked (ExpansionProgress)."""
@@ -42,8 +49,8 @@ def prepare(path: str | Path, *, fmu_dir: Path, filters: Sequence[str] = (), war
     return campaign, _resolved(campaign, points, systems[0], fmu_dir, warn, progress)
 
 
-def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, fmu_dir: Path, warn,
-              progress) -> list[Run]:
+def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, fmu_dir: Path, warn: Warn,
+              progress: Progress | None) -> list[Run]:
     digest = Path(fmu_dir) / "SOURCE_DIGEST"
     sources = digest.read_text().strip() if digest.exists() else ""
     runs = resolve_all(campaign, points, fmu_variables(fmu_dir), base, sources, progress)
@@ -51,7 +58,7 @@ def _resolved(campaign: Campaign, points: Sequence[RunPoint], base: SystemSpec, 
     return runs
 
 
-def _points(path: str | Path, filters: Sequence[str], warn) -> tuple[Campaign, list[RunPoint], list[SystemSpec]]:
+def _points(path: str | Path, filters: Sequence[str], warn: Warn) -> tuple[Campaign, list[RunPoint], list[SystemSpec]]:
     """The campaign, its selected points, and its system (first) with each tracker they choose."""
     campaign = load_campaign(path, warn)
     points = select(expand(campaign), filters)
@@ -74,14 +81,14 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
         raise BadInput(f"{tracker.where}: {error}") from None
 
 
-def default_out(campaign: Campaign) -> Path:
-    return campaign.out if campaign.out is not None else Path("runs") / "campaigns" / campaign.name
-
-
 def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | None = None, dask: str | None = None,
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
-                 warn=_warn, progress_stream=None, report: bool = True) -> int:
-    """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed)."""
+                 warn: Warn = _warn, progress_stream: TextIO | None = None, report: bool = True,
+                 study_outputs: dict[str, Path] | None = None) -> int:
+    """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed).
+
+    study_outputs: for a study campaign's page, where the claims judged on campaigns of their own find
+    those campaigns' outputs (studies.campaign_outputs() by default)."""
     from forklift_cosim.orchestration.campaign import report as campaign_report
     from forklift_cosim.orchestration.campaign import studies
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default
@@ -102,21 +109,10 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     # A filtered run reports on its selection only, so it writes beside the full summary, not over it.
-    report_dir = out_dir / "filtered" if filters else out_dir
-    for stale in ("summary.csv", "summary.json", "junit.xml", "report.html"):  # rewritten at the end; a
+    report_dir = out_dir / FILTERED if filters else out_dir
+    for stale in REPORT_FILES:  # rewritten at the end; a
         (report_dir / stale).unlink(missing_ok=True)  # killed campaign must not leave an old one looking current
-    records: dict[str, dict] = {}
-    if resume:
-        for run in runs:
-            record = read_record(runs_dir / run.id / "metrics.json")
-            # --resume keeps a run that ended (ok with its trace still there, or failed in the simulation);
-            # crashed and timed-out runs, and ok runs whose trace was deleted, run again
-            timed_out = "timed out" in str(record.get("error") or "") if record else False
-            trace_kept = record is not None and (record.get("status") != "ok"
-                                                 or (runs_dir / run.id / "trace.mcap").exists())
-            if record and record.get("hash") == run.hash and record.get("status") in ("ok", "failed") \
-                    and not timed_out and trace_kept:
-                records[run.id] = record
+    records = _resumable(runs, runs_dir) if resume else {}
     todo = [run for run in runs if run.id not in records]
     if dask is None or dask == "local":  # a remote cluster has its own machines
         workers, note = worker_count(workers, len(todo), machine_capacity())
@@ -129,7 +125,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     by_id = {run.id: run for run in runs}
     progress = CampaignProgress(len(todo), progress_stream)
 
-    def on_done(task: RunTask, record: dict) -> None:
+    def on_done(task: RunTask, record: Record) -> None:
         records[task.run_id] = record
         progress.update(task.run_id, record, judge(by_id[task.run_id], record)[0])
 
@@ -150,8 +146,33 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
     if report:
         report_dir.mkdir(parents=True, exist_ok=True)
         paths = campaign_report.write_reports(campaign, runs, records, report_dir)
-        paths += studies.write_if_study(path, out_dir)  # the article's claims: one page per study campaign
+        paths += studies.write_if_study(path, out_dir, study_outputs)  # the claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
+    passed = _print_outcome(campaign, runs, records)
+    lock.release()
+    if interrupted:
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
+
+
+def _resumable(runs: Sequence[Run], runs_dir: Path) -> dict[str, Record]:
+    """The records --resume keeps: of a run that ended (ok with its trace still there, or failed in the
+    simulation) with the run's hash; crashed and timed-out runs, and ok runs whose trace was deleted, run again."""
+    records = {}
+    for run in runs:
+        record = read_record(runs_dir / run.id / RECORD_FILE)
+        if record is None:
+            continue
+        timed_out = "timed out" in str(record.get("error") or "")
+        trace_kept = record.get("status") != "ok" or (runs_dir / run.id / TRACE_FILE).exists()
+        if record.get("hash") == run.hash and record.get("status") in ("ok", "failed") and not timed_out \
+                and trace_kept:
+            records[run.id] = record
+    return records
+
+
+def _print_outcome(campaign: Campaign, runs: Sequence[Run], records: dict[str, Record]) -> int:
+    """'campaign NAME: P/N passed' and a FAIL line per run that failed, on stdout; the number passed."""
     results = [judge(run, records.get(run.id)) for run in runs]
     passed = sum(1 for ok, _ in results if ok)
     missing = sum(1 for run in runs if run.id not in records)
@@ -165,10 +186,7 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
             else:
                 reasons = [v.reason for v in verdicts if not v.passed]
             print(f"  FAIL {run.id}: {'; '.join(reasons)}", file=sys.stdout)
-    lock.release()
-    if interrupted:
-        return ExitCode.INTERRUPTED
-    return ExitCode.OK if passed == len(runs) else ExitCode.FAILED
+    return passed
 
 
 def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir: Path) -> list[RunTask]:
@@ -176,23 +194,23 @@ def make_tasks(campaign: Campaign, runs: Sequence[Run], runs_dir: Path, fmu_dir:
                     run.system, str(runs_dir / run.id), str(fmu_dir), campaign.timeout) for run in runs]
 
 
-def _sigterm_as_interrupt():
+def _sigterm_as_interrupt() -> SignalHandler:
     """A kill (SIGTERM) stops the campaign like Ctrl-C: workers stopped, completed runs kept."""
     if threading.current_thread() is not threading.main_thread():
         return None
 
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
 
     return signal.signal(signal.SIGTERM, handler)
 
 
-def _restore_sigterm(previous) -> None:
+def _restore_sigterm(previous: SignalHandler) -> None:
     if previous is not None:
         signal.signal(signal.SIGTERM, previous)
 
 
-def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn=_warn) -> int:
+def list_runs(path: str | Path, filters: Sequence[str], fmu_dir: Path | None, warn: Warn = _warn) -> int:
     """Print the runs; builds nothing: with FMUs that are missing or stale, the runs are listed
     from the campaign alone, without their hashes (which need the FMUs' variables and sources)."""
     from forklift_cosim.orchestration.engine.execution import fmu_dir_default

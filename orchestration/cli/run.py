@@ -6,8 +6,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from forklift_cosim.orchestration.cli.parsing import Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode, for_status
+
+if TYPE_CHECKING:  # the engine is imported when a run starts, not for --help
+    from forklift_cosim.orchestration.engine.execution import RunOutcome
 
 FMU_DIR_HELP = ("where the built-in FMUs are (default: $FORKLIFT_COSIM_FMU_DIR, else this installation's "
                 "folder in ~/.cache/forklift-cosim, the same from any folder; built if stale)")
@@ -27,7 +32,7 @@ def warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-def print_summary(result, trace: Path | None) -> None:
+def print_summary(result: RunOutcome, trace: Path | None) -> None:
     print(f"status: {result.status}")
     if result.error:
         print(f"error: {result.error}")
@@ -46,7 +51,7 @@ def print_summary(result, trace: Path | None) -> None:
         print(f"trace: {trace}")
 
 
-def add_run_parser(subparsers) -> argparse.ArgumentParser:
+def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
 
     run = subparsers.add_parser(
@@ -78,7 +83,7 @@ def add_run_parser(subparsers) -> argparse.ArgumentParser:
     return run
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.engine.errors import BadInput
     from forklift_cosim.orchestration.engine.files import atomic_write, output_file
     from forklift_cosim.orchestration.forklift.app import prepare_system, run_system
@@ -112,7 +117,7 @@ def cmd_run(args) -> int:
     return for_status(result.status)
 
 
-def add_demo_parser(subparsers) -> argparse.ArgumentParser:
+def add_demo_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS, tracker_names_text
 
     demo = subparsers.add_parser(
@@ -130,7 +135,7 @@ def add_demo_parser(subparsers) -> argparse.ArgumentParser:
     return demo
 
 
-def cmd_demo(args) -> int:
+def cmd_demo(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.demo import run_demo
 
     result = run_demo(Path(args.out), tracker=args.tracker, fmu_dir=args.fmu_dir, warn=warn, summary=print_summary)

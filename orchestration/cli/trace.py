@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from forklift_cosim.orchestration.cli.parsing import Handler, Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
 from forklift_cosim.orchestration.engine.system import suggest
@@ -45,10 +46,10 @@ def _non_negative(text: str) -> float:
     return value
 
 
-def _command(function):
+def _command(function: Handler) -> Handler:
     """Run a trace command; an unreadable file is a TraceError, which the CLI reports as bad input."""
 
-    def handler(args) -> int:
+    def handler(args: argparse.Namespace) -> int:
         try:
             return function(args)
         except OSError as error:
@@ -58,13 +59,13 @@ def _command(function):
 
 
 @_command
-def _run_info(args) -> int:
+def _run_info(args: argparse.Namespace) -> int:
     print(info_text(args.file))
     return ExitCode.OK
 
 
 @_command
-def _run_plot(args) -> int:
+def _run_plot(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
     plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
@@ -74,7 +75,7 @@ def _run_plot(args) -> int:
 
 
 @_command
-def _run_layout(args) -> int:
+def _run_layout(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
 
     layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
@@ -83,14 +84,14 @@ def _run_layout(args) -> int:
 
 
 @_command
-def _run_export(args) -> int:
+def _run_export(args: argparse.Namespace) -> int:
     for path in export(args.file, args.dir, "parquet" if args.parquet else "csv"):
         print(f"wrote {path}")
     return ExitCode.OK
 
 
 @_command
-def _run_diff(args) -> int:
+def _run_diff(args: argparse.Namespace) -> int:
     tolerances = {"*": args.tol, **dict(args.signal_tol)}
     trace_a = Trace(args.a)
     known = set(trace_a.components()) | {f"{c}.{v}" for c in trace_a.components() for v in trace_a.variables(c)}
@@ -104,7 +105,7 @@ def _run_diff(args) -> int:
 
 
 @_command
-def _run_recover(args) -> int:
+def _run_recover(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.trace.recover import recover
 
     recovered = recover(args.file, args.out, keep=args.keep)
@@ -115,7 +116,7 @@ def _run_recover(args) -> int:
     return ExitCode.OK
 
 
-def _add_recover_parser(commands) -> None:
+def _add_recover_parser(commands: Subparsers) -> None:
     recover_parser = commands.add_parser(
         "recover", help="write a killed run's unfinished trace as a complete one",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -132,18 +133,7 @@ def _add_recover_parser(commands) -> None:
     recover_parser.set_defaults(handler=_run_recover)
 
 
-def add_trace_parser(subparsers) -> argparse.ArgumentParser:
-    """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
-
-    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
-    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
-    """
-    trace = subparsers.add_parser(
-        "trace", help="inspect MCAP traces (info, plot, export, diff, layout, recover)",
-        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
-        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
-
+def _add_info_parser(commands: Subparsers) -> None:
     info = commands.add_parser(
         "info", help="summarise a trace", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Print a trace's status, duration, metadata, attachments, channels with message "
@@ -152,6 +142,8 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     info.add_argument("file", help="MCAP trace")
     info.set_defaults(handler=_run_info)
 
+
+def _add_plot_parser(commands: Subparsers) -> None:
     plot_parser = commands.add_parser(
         "plot", help="plot signals against time into a PNG or SVG",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -174,6 +166,8 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
                              help="output image, .png, .svg or .pdf (default: the trace's name with .png)")
     plot_parser.set_defaults(handler=_run_plot)
 
+
+def _add_layout_parser(commands: Subparsers) -> None:
     layout_parser = commands.add_parser(
         "layout", help="write the Foxglove layout for the default cascade",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -187,6 +181,8 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     layout_parser.add_argument("--trace", metavar="FILE", help="take the limits and the current loops from this trace")
     layout_parser.set_defaults(handler=_run_layout)
 
+
+def _add_export_parser(commands: Subparsers) -> None:
     export_parser = commands.add_parser(
         "export", help="write each component's signals to CSV or Parquet",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -200,6 +196,8 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
     export_parser.add_argument("dir", help="output directory (created if missing)")
     export_parser.set_defaults(handler=_run_export)
 
+
+def _add_diff_parser(commands: Subparsers) -> None:
     diff_parser = commands.add_parser(
         "diff", help="compare the signals of two traces", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Report the largest absolute difference of every signal between traces A and B. Times "
@@ -219,6 +217,23 @@ def add_trace_parser(subparsers) -> argparse.ArgumentParser:
                              help="compare only this signal or component; repeatable (default: all)")
     diff_parser.set_defaults(handler=_run_diff)
 
+
+def add_trace_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
+    """Register `trace info|plot|export|diff|layout|recover` on an argparse subparsers object.
+
+    Each command sets `args.handler`, which returns the exit code: 0 ok, 1 traces differ
+    beyond tolerance (diff), 2 bad input (missing or corrupt file, unknown signal).
+    """
+    trace = subparsers.add_parser(
+        "trace", help="inspect MCAP traces (info, plot, export, diff, layout, recover)",
+        description="Inspect the MCAP traces that runs write. Foxglove opens them too.",
+        epilog=_TRACE_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = trace.add_subparsers(dest="trace_command", metavar="COMMAND", required=True)
+    _add_info_parser(commands)
+    _add_plot_parser(commands)
+    _add_layout_parser(commands)
+    _add_export_parser(commands)
+    _add_diff_parser(commands)
     _add_recover_parser(commands)
     return trace
 

@@ -8,8 +8,12 @@ criteria can refer to them (docs/campaigns.md, "Metrics").
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Sequence
 
+import numpy as np
+
+from forklift_cosim.orchestration.engine.batch import SMALL_BATCH, StepBatch
 from forklift_cosim.orchestration.engine.observer import Observer, RunInfo
 from forklift_cosim.orchestration.forklift.roles import PLANT, TRACKER
 
@@ -25,6 +29,63 @@ LATE_PROGRESS = 0.5  # share of the path after which a joined truck is judged ho
 STALL_PROGRESS = 1e-3
 
 
+@dataclass(frozen=True)
+class Metric:
+    """A metric a run may report: its name (with <instance> for one per component), unit and meaning."""
+
+    name: str
+    unit: str
+    meaning: str
+    column: bool = True  # a value a report tabulates and plots (status and errors are not)
+
+    @property
+    def prefix(self) -> str | None:
+        """A per-component metric's name before <instance>; None for a metric of the run."""
+        return self.name.removesuffix(INSTANCE) if self.name.endswith(INSTANCE) else None
+
+
+INSTANCE = "<instance>"
+# Every metric MetricsObserver reports, in the order the reports list them; campaign criteria may
+# name any of them (docs/campaigns.md, "Metrics", describes each; a test holds the two together).
+METRICS = (
+    Metric("status", "", "how the run ended: ok, failed, interrupted or terminated", column=False),
+    Metric("rms_lateral_error", "m", "RMS of the tracker's lateral error e_y"),
+    Metric("max_lateral_error", "m", "largest |e_y|"),
+    Metric("settling_time", "s", "after which |e_y| stays below the settle band (inf: never)"),
+    Metric("late_lateral_error", "m", "largest |e_y| over the second half of the path (inf: never got there)"),
+    Metric("rms_heading_error", "rad", "RMS of the tracker's heading error"),
+    Metric("max_heading_error", "rad", "largest |heading error|"),
+    Metric("steer_effort_rms", "rad", "RMS of the steer command"),
+    Metric("steer_ref_jitter", "rad", "RMS of the steer command's change per tracker period"),
+    Metric("steer_rate_rms", "rad/s", "RMS of the plant's steer rate"),
+    Metric("min_tip_margin", "", "smallest tip-over margin (1 - load transfer ratio)"),
+    Metric("max_load_transfer_ratio", "", "largest lateral load transfer ratio"),
+    Metric("drive_energy", "J", "mechanical energy the drive put in"),
+    Metric("fork_tip_lateral_error", "m", "fork tip against the pallet pocket's centre, sideways"),
+    Metric("fork_tip_vertical_error", "m", "fork tip against the pallet pocket's centre, vertically"),
+    Metric("fork_tip_insertion", "m", "how far the fork tip is past the pallet's face"),
+    Metric("fork_tip_in_pocket", "", "the fork tip within the pocket's room (true/false)"),
+    Metric("final_progress", "", "the tracker's progress along its path at the end (0..1)"),
+    Metric("path_done", "", "the tracker reached the end of its path (true/false)"),
+    Metric("time_to_goal", "s", "when the tracker was done (inf: not done)"),
+    Metric("longest_stall", "s", "longest time not done with progress rising < STALL_PROGRESS of the path"),
+    Metric("saturation_time_" + INSTANCE, "s", "time a component's `saturated` output was set"),
+    Metric("current_error_rms_" + INSTANCE, "A", "RMS of a current loop's error (i_ref - i_meas)"),
+    Metric("current_error_max_" + INSTANCE, "A", "largest |error| of a current loop"),
+    Metric("electrical_energy_" + INSTANCE, "J", "a current loop's electrical energy (voltage x current)"),
+    Metric("errors", "", "the error events of the run, as text", column=False),
+)
+
+
+def metric_of(name: str) -> Metric | None:
+    """The table's entry for a metric name (a per-component name matches its <instance> entry), or None."""
+    for metric in METRICS:
+        prefix = metric.prefix
+        if name == metric.name or (prefix is not None and name.startswith(prefix) and len(name) > len(prefix)):
+            return metric
+    return None
+
+
 class _Stats:
     """Running RMS and maximum magnitude of a signal, in constant memory."""
 
@@ -38,9 +99,22 @@ class _Stats:
         self.sum_squares += value * value
         self.max_abs = max(self.max_abs, abs(value))
 
+    def add_many(self, values: np.ndarray) -> None:
+        """add() of each value in turn, with the same roundings (a sequential sum)."""
+        if len(values):
+            self.count += len(values)
+            self.sum_squares = _sequential_sum(self.sum_squares, values * values)
+            self.max_abs = max(self.max_abs, float(np.max(np.abs(values))))
+
     @property
     def rms(self) -> float:
         return math.sqrt(self.sum_squares / self.count)
+
+
+def _sequential_sum(start: float, terms: np.ndarray) -> float:
+    """start + terms[0] + terms[1] + ... left to right, as a Python loop adds (np.add.accumulate is
+    sequential; np.sum would pair terms and round otherwise)."""
+    return float(np.add.accumulate(np.concatenate(([start], terms)))[-1]) if len(terms) else start
 
 
 class MetricsObserver(Observer):
@@ -146,6 +220,68 @@ class MetricsObserver(Observer):
                 self._steer_rate_sq += outputs[names["steer_rate"]] ** 2
                 self._steer_rate_n += 1
             self._plant_last = list(outputs)
+
+    def on_batch(self, batch: StepBatch) -> None:
+        """The compiled loop's steps of a segment: what on_step does per step, with numpy for the fast
+        components (the same sums in the same order, so the metrics are bit-identical); the tracker's
+        steps (50 Hz) go through on_step, each seeing the plant sample that preceded it. A batch too small
+        for numpy to pay (the segments between a Python tracker's steps) goes through on_step whole."""
+        if len(batch) < SMALL_BATCH:
+            batch.deliver([[(self.on_step, self.every[k])] if k in self.every else []
+                           for k in range(len(self.run.components))])
+            return
+        plant_rows = None
+        for k in self.every:
+            steps = batch.steps_of(k)
+            if steps is None or k == self.tracker:
+                continue
+            chosen = np.flatnonzero(steps.count % self.every[k] == 0)
+            if not len(chosen):
+                continue
+            inputs, outputs = steps.inputs[chosen], steps.outputs[chosen]
+            if k in self.saturation:
+                self._saturated_samples[k] += int(np.count_nonzero(outputs[:, self.saturation[k]] > 0.5))
+            if k in self.current_loops:
+                ref, meas, volt = self.current_loops[k]
+                self._current_error[k].add_many(inputs[:, ref] - inputs[:, meas])
+                if volt is not None:
+                    dt = self.every[k] * self.run.components[k].period_ns * 1e-9
+                    self._electrical_energy[k] = _sequential_sum(self._electrical_energy[k],
+                                                                 outputs[:, volt] * inputs[:, meas] * dt)
+            if k == self.plant:
+                self._plant_batch(k, inputs, outputs)
+                plant_rows = steps.index[chosen]
+        k_tracker = self.tracker
+        tracker = batch.steps_of(k_tracker) if k_tracker is not None else None
+        if tracker is not None and k_tracker is not None:
+            plant_last = self._plant_last
+            for row, t_ns, count in zip(tracker.index.tolist(), tracker.t_ns.tolist(), tracker.count.tolist()):
+                if count % self.every[k_tracker]:
+                    continue
+                if plant_rows is not None:  # the plant's last sample before this step, in the order taken
+                    before = int(np.searchsorted(plant_rows, row)) - 1
+                    self._plant_last = batch.values(int(plant_rows[before]))[2] if before >= 0 else plant_last
+                _, inputs_list, outputs_list = batch.values(row)
+                self.on_step(k_tracker, t_ns, inputs_list, outputs_list)
+        if plant_rows is not None:
+            self._plant_last = batch.values(int(plant_rows[-1]))[2]
+
+    def _plant_batch(self, k: int, inputs: np.ndarray, outputs: np.ndarray) -> None:
+        """The plant's part of on_step over the chosen steps of a batch (not its _plant_last)."""
+        names = self._index[k]
+        if "tip_margin" in names:
+            self._tip_margin = min(self._tip_margin, float(np.min(outputs[:, names["tip_margin"]])))
+        if "load_transfer_ratio" in names:
+            self._load_transfer = max(self._load_transfer, float(np.max(outputs[:, names["load_transfer_ratio"]])))
+        dt = self.every[k] * self.run.components[k].period_ns * 1e-9
+        plant_inputs = self.run.components[k].input_names
+        if "drive_current" in names and "drive_voltage" in plant_inputs:
+            self._energy = _sequential_sum(self._energy, inputs[:, plant_inputs.index("drive_voltage")]
+                                           * outputs[:, names["drive_current"]] * dt)
+        if "steer_rate" in names:
+            rate = outputs[:, names["steer_rate"]]
+            self._steer_rate_sq = _sequential_sum(self._steer_rate_sq, rate * rate)
+            self._steer_rate_n += len(rate)
 
     def _track_stall(self, t: float, progress: float) -> None:
         if self._stall_from is None or progress >= self._stall_from[1] + STALL_PROGRESS:
