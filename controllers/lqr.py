@@ -11,6 +11,7 @@ from bisect import bisect_right
 from typing import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, solve_discrete_are
 
 from forklift_cosim.plant.params import ParameterError
@@ -28,7 +29,7 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ParameterError("R", R.tolist(), "positive definite (a free input gives K -> infinity)")
 
 
-def dlqr(Ad, Bd, Q, R):
+def dlqr(Ad: ArrayLike, Bd: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Infinite-horizon discrete LQR: minimise sum x'Qx + u'Ru subject to x+ = Ad x + Bd u.
 
     Returns (K, P, closed_loop_eigs) with u = -K x, K = (R + Bd'P Bd)^-1 Bd'P Ad and P the
@@ -44,7 +45,7 @@ def dlqr(Ad, Bd, Q, R):
     return K, P, np.linalg.eigvals(Ad - Bd @ K)
 
 
-def dare_residual(Ad, Bd, Q, R, P) -> float:
+def dare_residual(Ad: ArrayLike, Bd: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike) -> float:
     """Largest |entry| of Ad'P Ad - P - Ad'P Bd (R + Bd'P Bd)^-1 Bd'P Ad + Q, relative to max(1, max|P|)."""
     Ad, Bd, Q, R, P = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Ad, Bd, Q, R, P))
     Bd = Bd.reshape(Ad.shape[0], -1)
@@ -91,7 +92,7 @@ class GainSchedule:
 
     def __init__(self, speeds: Sequence[float], payloads: Sequence[float],
                  design: Callable[[float, float], tuple[np.ndarray, np.ndarray]],
-                 Q, R, speed_floor: float = 0.2):
+                 Q: ArrayLike, R: ArrayLike, speed_floor: float = 0.2) -> None:
         if not (isinstance(speed_floor, (int, float)) and math.isfinite(speed_floor) and speed_floor > 0.0):
             raise ParameterError("speed_floor", speed_floor, "a finite value > 0 m/s")
         self.speed_floor = float(speed_floor)

@@ -147,7 +147,8 @@ class PID:
         self.p_term, self.d_term, self.i_term = p, d, self._integral
         self.u_unsat = u_new + shift
 
-    def _apply_gains(self, kp, ki, kd, tracking_time, derivative_filter) -> None:
+    def _apply_gains(self, kp: float, ki: float, kd: float, tracking_time: float | None,
+                     derivative_filter: float) -> None:
         for name, value in (("kp", kp), ("ki", ki), ("kd", kd)):
             _check_gain(name, value)
         _check_positive_or_none("tracking_time", tracking_time)

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Iterable, Iterator, NamedTuple, Protocol, runtime_checkable
+from typing import Any, Callable, Iterable, Iterator, NamedTuple, Protocol, TypeVar, runtime_checkable
 
 from forklift_cosim.plant.params import ParameterError
+
+SettingsT = TypeVar("SettingsT")  # a settings dataclass
 
 SETTING = "tracker_setting"  # key of the metadata of a setting field
 NESTED = "tracker_settings_nested"  # key of a nested settings dataclass field
@@ -42,7 +44,7 @@ def setting(default: Any, unit: str, description: str, *, min: float | None = No
     return dataclasses.field(default=default, metadata=meta)
 
 
-def nested(factory, fmu_name: str = "{}") -> Any:
+def nested(factory: Callable[[], Any], fmu_name: str = "{}") -> Any:
     """A field holding a settings dataclass whose settings are exposed as well, each as fmu_name.format(name)."""
     return dataclasses.field(default_factory=factory, metadata={NESTED: fmu_name})
 
@@ -56,7 +58,8 @@ class SettingField(NamedTuple):
     meta: Setting
 
 
-def setting_fields(cls, defaults=None, pattern: str = "{}", prefix: tuple[str, ...] = ()) -> Iterator[SettingField]:
+def setting_fields(cls: type[Any], defaults: Any = None, pattern: str = "{}",
+                   prefix: tuple[str, ...] = ()) -> Iterator[SettingField]:
     """Every exposed setting of a settings dataclass (nested ones included), in declaration order."""
     defaults = defaults if defaults is not None else cls()
     for f in dataclasses.fields(cls):
@@ -86,12 +89,12 @@ def check_positive_or_none(settings: Any, names: Iterable[str]) -> None:
             raise ParameterError(name, value, "None (the plant's) or a finite value > 0")
 
 
-def internal_fields(cls) -> list[str]:
+def internal_fields(cls: type[Any]) -> list[str]:
     """Fields of a settings dataclass that are not FMU parameters (neither setting() nor nested())."""
     return [f.name for f in dataclasses.fields(cls) if SETTING not in f.metadata and NESTED not in f.metadata]
 
 
-def settings_from_values(cls, values: dict[str, Any], defaults=None):
+def settings_from_values(cls: type[SettingsT], values: dict[str, Any], defaults: SettingsT | None = None) -> SettingsT:
     """The settings dataclass from FMU parameter values by FMU name (missing names keep the defaults).
 
     The inverse of setting_fields: 0 becomes None where the setting says so, flags become bool."""
@@ -99,7 +102,7 @@ def settings_from_values(cls, values: dict[str, Any], defaults=None):
     return _rebuild(defaults, "{}", values)
 
 
-def _rebuild(obj, pattern: str, values: dict[str, Any]):
+def _rebuild(obj: Any, pattern: str, values: dict[str, Any]) -> Any:
     changes = {}
     for f in dataclasses.fields(obj):
         current = getattr(obj, f.name)

@@ -59,7 +59,7 @@ class Var:
     items: tuple[str, ...] = ()
     item_descriptions: tuple[str, ...] = ()  # one per item, or none
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.items and self.start not in self.items:
             raise ValueError(f"Var {self.name}: start {self.start!r} is not one of its items {self.items}")
         if self.item_descriptions and len(self.item_descriptions) != len(self.items):
@@ -112,7 +112,7 @@ class Var:
         raise ParameterError(self.name, value, "one of " + ", ".join(f"{v} ({n})" for n, v in self.enumeration_items))
 
 
-def real(name, causality, start=0.0, unit="", description="", **kw) -> Var:
+def real(name: str, causality: str, start: float = 0.0, unit: str = "", description: str = "", **kw: Any) -> Var:
     """A Real variable; the start value is coerced to float so 0 does not become an Integer."""
     return Var(name, causality, float(start), unit, description, **kw)
 
@@ -120,7 +120,7 @@ def real(name, causality, start=0.0, unit="", description="", **kw) -> Var:
 class _AnnotatedReal(Real):
     """pythonfmu's Real with the unit, min and max it does not write itself."""
 
-    def __init__(self, var: Var, **kwargs):
+    def __init__(self, var: Var, **kwargs: Any) -> None:
         super().__init__(var.name, **kwargs)
         self._extra = {key: value for key, value in
                        (("unit", var.unit or None), ("min", var.min), ("max", var.max)) if value is not None}
@@ -136,7 +136,7 @@ class _AnnotatedReal(Real):
 class _AnnotatedInteger(Integer):
     """pythonfmu's Integer with the min and max it does not write itself (FMI 2.0 Integers have no unit)."""
 
-    def __init__(self, var: Var, **kwargs):
+    def __init__(self, var: Var, **kwargs: Any) -> None:
         super().__init__(var.name, **kwargs)
         self._extra = {key: int(value) for key, value in (("min", var.min), ("max", var.max)) if value is not None}
 
@@ -151,7 +151,7 @@ class Enumeration(Integer):
     """FMI 2.0 Enumeration, which pythonfmu 0.7 lacks: Integer-valued (fmi2Get/SetInteger reach it, as
     pythonfmu's Integer), written <Enumeration declaredType=...> against a TypeDefinitions SimpleType."""
 
-    def __init__(self, var: Var, **kwargs):
+    def __init__(self, var: Var, **kwargs: Any) -> None:
         super().__init__(var.name, **kwargs)
         self.declared_type = var.declared_type
 
@@ -198,7 +198,7 @@ class FmuBase(Fmi2Slave):
     author = "forklift-cosim"
     version = None  # set by the builder from the package version
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         if "logger" in kwargs:  # instantiated by pythonfmu's binary, not by the builder or in-process
             _repay_entry_module_reference(kwargs.get("resources"))
@@ -228,7 +228,7 @@ class FmuBase(Fmi2Slave):
         if "logger" in kwargs:
             _register_with_loader(self, kwargs.get("resources"))
 
-    def _scalar_variable(self, index: int, var: Var):
+    def _scalar_variable(self, index: int, var: Var) -> Any:
         causality = getattr(Fmi2Causality, var.causality)
         kwargs = dict(
             causality=causality,
@@ -302,7 +302,7 @@ class FmuBase(Fmi2Slave):
         return SimpleNamespace(**{v.name: v.law_value(self._values[i]) for i, v in enumerate(self._vars)
                                   if v.causality == PARAMETER})
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
         # pythonfmu can only report a Python exception here, as fmi2Fatal; our logged
         # message (fmi2Error category) says what was wrong.
         try:
@@ -350,7 +350,7 @@ class FmuBase(Fmi2Slave):
             return False
         return True
 
-    def _publish(self, outputs, time: float) -> None:
+    def _publish(self, outputs: Sequence[float] | None, time: float) -> None:
         if outputs is None:
             return
         if len(outputs) != len(self._output_names):
@@ -365,7 +365,7 @@ class FmuBase(Fmi2Slave):
     def _who(self) -> str:
         return f"{self.modelName} '{self.instance_name}'"
 
-    def _fail(self, message: str, raise_: bool = True):
+    def _fail(self, message: str, raise_: bool = True) -> None:
         """Log the message (fmi2Error category) and leave the FMU in a failed state."""
         self._failed = message
         self.log(message, Fmi2Status.error)
@@ -376,14 +376,14 @@ class FmuBase(Fmi2Slave):
     # instead of pythonfmu's per-variable isinstance check and lambda call (DESIGN.md, "Per-call
     # cost"). A host passes the same value-reference list at every step: it is checked once.
     # Through FMI the loader's fast path reads and writes _values itself (_fmi_fast_path).
-    def get_real(self, vrs):
+    def get_real(self, vrs: Sequence[int]) -> list[float]:
         if vrs is not self._checked_vrs[0]:
             self._check_real(vrs)
             self._checked_vrs = (vrs, self._checked_vrs[1])
         values = self._values
         return [values[vr] for vr in vrs]
 
-    def set_real(self, vrs, values):
+    def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
         if vrs is not self._checked_vrs[1]:
             self._check_real(vrs)
             if self._tunable.isdisjoint(vrs):  # a set of a tunable is never taken as checked
@@ -394,7 +394,7 @@ class FmuBase(Fmi2Slave):
         if vrs is not self._checked_vrs[1]:
             self._tunable_changed = True
 
-    def _check_real(self, vrs) -> None:
+    def _check_real(self, vrs: Sequence[int]) -> None:
         if not self._real_refs.issuperset(vrs):
             raise TypeError(f"{self.instance_name}: a value reference in {vrs} is not a Real")
 
@@ -418,24 +418,24 @@ class FmuBase(Fmi2Slave):
         return entries
 
     # --- state save and restore ---------------------------------------------------------------
-    def _get_fmu_state(self):
+    def _get_fmu_state(self) -> dict[str, Any]:
         return {"values": list(self._values), "law": self.law_state(), "failed": self._failed}
 
-    def _set_fmu_state(self, state):
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
         self._values[:] = state["values"]
         self._failed = state["failed"]
         self.restore_law_state(state["law"])
 
     @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
     @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
         return pickle.loads(data)
 
     # --- model description ----------------------------------------------------------------------
-    def to_xml(self, model_options=dict()):
+    def to_xml(self, model_options: dict[str, Any] = dict()) -> Element:
         root = super().to_xml(model_options)
         # FMI 2.0 order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment
         position = list(root).index(root.find("CoSimulation")) + 1

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any, Sequence
+
 from forklift_cosim.controllers.current_loop import CurrentLoop as CurrentLoopLaw
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
 from forklift_cosim.plant.params import PlantParams
@@ -33,7 +36,7 @@ class CurrentLoop(FmuBase):
         Var("saturated", OUTPUT, False, description="true while the voltage is limited by the bus"),
     )
 
-    def initialize(self, p):
+    def initialize(self, p: SimpleNamespace) -> None:
         # Designed (and checked) for the default step here; the law redesigns and re-checks at the
         # first doStep whose h differs, failing with the rate and the bandwidth in the message.
         self.law = CurrentLoopLaw(p.resistance, p.inductance, p.motor_constant,
@@ -43,14 +46,14 @@ class CurrentLoop(FmuBase):
         self.law.check_stable()
         self._law_step, self._saturated_slot = self.law.step, self._index["saturated"]
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         i_ref, i_meas, omega, v_bus = inputs
         voltage = self._law_step(i_ref, i_meas, omega, v_bus, h)
         self._values[self._saturated_slot] = self.law.saturated  # the Boolean output, beside step()'s Reals
         return [voltage]
 
-    def law_state(self):
+    def law_state(self) -> Any:
         return self.law.get_state()
 
-    def restore_law_state(self, state):
+    def restore_law_state(self, state: Any) -> None:
         self.law.set_state(state)

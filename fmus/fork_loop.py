@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any, Sequence
+
 from forklift_cosim.controllers.fork_loop import ForkLoop as ForkLoopLaw
 from forklift_cosim.controllers.pid import ANTIWINDUP_SCHEMES
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
@@ -31,19 +34,19 @@ class ForkLoop(FmuBase):
         real("height_error", OUTPUT, 0.0, "m", "height_ref - height"),
     )
 
-    def initialize(self, p):
+    def initialize(self, p: SimpleNamespace) -> None:
         self.law = ForkLoopLaw(kp_up=p.kp_up, ki_up=p.ki_up, kd_up=p.kd_up, kp_down=p.kp_down,
                                ki_down=p.ki_down, kd_down=p.kd_down, antiwindup=p.antiwindup,
                                gravity_ff=p.gravity_ff, rate_ff=p.rate_ff,
                                dead_zone_compensation=p.dead_zone_compensation)
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         height_ref, height, payload_mass = inputs
         valve = self.law.step(height_ref, height, payload_mass, h)
         return [valve, height_ref - height]
 
-    def law_state(self):
+    def law_state(self) -> Any:
         return self.law.get_state()
 
-    def restore_law_state(self, state):
+    def restore_law_state(self, state: Any) -> None:
         self.law.set_state(state)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any, Sequence
+
 from forklift_cosim.controllers.pid import ANTIWINDUP_SCHEMES, DERIVATIVE_INPUTS
 from forklift_cosim.controllers.pid import PID as PIDLaw
 from forklift_cosim.fmus.base import INPUT, OUTPUT, PARAMETER, FmuBase, Var, real
@@ -50,25 +53,25 @@ class PID(FmuBase):
         Var("saturated", OUTPUT, False, description="true while the output is limited"),
     )
 
-    def initialize(self, p):
+    def initialize(self, p: SimpleNamespace) -> None:
         self.law = PIDLaw(p.kp, p.ki, p.kd, u_min=p.u_min, u_max=p.u_max, antiwindup=p.antiwindup,
                           tracking_time=p.tracking_time or None, derivative_filter=p.derivative_filter,
                           derivative_on=p.derivative_on)
 
-    def parameters_changed(self, p):
+    def parameters_changed(self, p: SimpleNamespace) -> None:
         self.law.set_gains(kp=p.kp, ki=p.ki, kd=p.kd)
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         ref, meas, ff = inputs
         law = self.law
         u = law.step(ref, meas, ff, h)
         self.set_value("saturated", law.saturated)
         return [u, law.u_unsat, law.i_term]
 
-    def law_state(self):
+    def law_state(self) -> Any:
         return self.law.get_state()
 
-    def restore_law_state(self, state):
+    def restore_law_state(self, state: Any) -> None:
         self.law.set_state(state)
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any, Sequence
+
 import math
 from dataclasses import replace
 
@@ -153,21 +156,21 @@ class ForkliftPlant(FmuBase):
     step_size = 1e-4
     variables = _variables()
 
-    def initialize(self, params):
+    def initialize(self, params: SimpleNamespace) -> None:
         self.model = ForkliftPlantModel(replace(_DEFAULTS, **vars(params)))
         self.model.reset()
         self._model_step, self._model_outputs = self.model.step, self.model.outputs  # bound once, not per step
 
-    def initial_outputs(self):
+    def initial_outputs(self) -> Sequence[float] | None:
         self.model.step(0.0, self.inputs())  # take in the input start values (payload) at t = 0
         return self.model.outputs()
 
-    def step(self, t, h, inputs):
+    def step(self, t: float, h: float, inputs: list) -> Sequence[float]:
         self._model_step(h, inputs)
         return self._model_outputs()
 
-    def law_state(self):
+    def law_state(self) -> Any:
         return self.model.get_state()
 
-    def restore_law_state(self, state):
+    def restore_law_state(self, state: Any) -> None:
         self.model.set_state(state)

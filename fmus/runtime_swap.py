@@ -12,6 +12,7 @@ Only the standard library: this runs before the FMU's own code is importable.
 import re
 import sys
 from pathlib import Path
+from types import ModuleType
 
 BUNDLED = str(Path(__file__).resolve().parents[2])  # the FMU's resources/, which holds pythonfmu/
 _found = re.search(r"""__version__\s*=\s*["']([^"']+)""",
@@ -21,7 +22,7 @@ kept = sys.__dict__.setdefault("_forklift_cosim_runtimes", {})  # resources dir 
 stash = sys.__dict__.setdefault("_forklift_cosim_foreign", {})
 
 
-def runtime_modules():
+def runtime_modules() -> dict[str, ModuleType]:
     return {name: module for name, module in sys.modules.items()
             if name == "pythonfmu" or name.startswith("pythonfmu.")}
 

@@ -30,7 +30,7 @@ def _check_speed(v: float) -> None:
         raise ParameterError("v", v, "a finite, non-zero speed (B's steering column vanishes at v = 0)")
 
 
-def _append_steer_lag(A: np.ndarray, B: np.ndarray, steer_time_constant: float | None):
+def _append_steer_lag(A: np.ndarray, B: np.ndarray, steer_time_constant: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Append the closed steer loop as a state: d(delta)/dt = (delta_ref - delta)/tau; the input becomes delta_ref."""
     if steer_time_constant is None or steer_time_constant == 0.0:
         return A, B
@@ -46,7 +46,7 @@ def _append_steer_lag(A: np.ndarray, B: np.ndarray, steer_time_constant: float |
     return A_lag, B_lag
 
 
-def kinematic_error_model(v: float, wheelbase: float, steer_time_constant: float | None = None):
+def kinematic_error_model(v: float, wheelbase: float, steer_time_constant: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Continuous (A, B) of the rear-steer kinematic error model linearised at speed v [m/s].
 
     States [e_y (m), e_theta (rad)], input delta (rad); with a steer time constant tau [s] the
@@ -125,7 +125,7 @@ def steer_grip_lateral_accel(params: PlantParams, payload_mass: float, fork_heig
 
 
 def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
-                        steer_time_constant: float | None = None, fork_height: float = 0.0):
+                        steer_time_constant: float | None = None, fork_height: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Continuous (A, B) of the single-track (bicycle) lateral error model, rear steer, at speed v [m/s].
 
     States [e_y (m), de_y/dt (m/s), e_theta (rad), de_theta/dt (rad/s)] (+ delta - delta_ff with a
@@ -168,7 +168,7 @@ def dynamic_error_model(v: float, params: PlantParams, payload_mass: float,
     return _append_steer_lag(A, B, steer_time_constant)
 
 
-def with_lateral_integral(A: np.ndarray, B: np.ndarray):
+def with_lateral_integral(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Append x_I with dx_I/dt = e_y (state 0) for LQI (article §8.2); x_I is the last state."""
     n = A.shape[0]
     A_aug = np.zeros((n + 1, n + 1))
@@ -178,7 +178,7 @@ def with_lateral_integral(A: np.ndarray, B: np.ndarray):
     return A_aug, B_aug
 
 
-def with_steer_command(Ad: np.ndarray, Bd: np.ndarray, T: float):
+def with_steer_command(Ad: np.ndarray, Bd: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """The discrete model with the steer command as a state and its rate as the input (the steer axis in
     the design, article §7: the axis slews, so the tracker moves its command at a bounded rate).
 
@@ -201,7 +201,7 @@ def with_steer_command(Ad: np.ndarray, Bd: np.ndarray, T: float):
     return A_aug, B_aug
 
 
-def with_steer_command_continuous(A: np.ndarray, B: np.ndarray):
+def with_steer_command_continuous(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The continuous counterpart of with_steer_command: d(delta_c)/dt = w, the plant driven by delta_c."""
     n = A.shape[0]
     A_aug = np.zeros((n + 1, n + 1))
@@ -212,7 +212,7 @@ def with_steer_command_continuous(A: np.ndarray, B: np.ndarray):
     return A_aug, B_aug
 
 
-def discretize(A: np.ndarray, B: np.ndarray, T: float):
+def discretize(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation over T [s]: expm of [[A, B], [0, 0]]*T = [[Ad, Bd], [0, I]]."""
     if not (np.isfinite(T) and T > 0.0):
         raise ParameterError("sample_time", T, "a finite value > 0 s")
@@ -226,7 +226,7 @@ def discretize(A: np.ndarray, B: np.ndarray, T: float):
     return phi[:n, :n], phi[:n, n:]
 
 
-def rear_axle_lateral_tf(v: float, wheelbase: float):
+def rear_axle_lateral_tf(v: float, wheelbase: float) -> tuple[np.ndarray, np.ndarray]:
     """Transfer function delta -> lateral position of the steer (rear) axle, straight-line linearisation.
 
     Y_R(s)/Delta(s) = v*(L*s - v)/(L*s^2) (article §10.2): a zero at s = v/L, in the right half

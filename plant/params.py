@@ -35,7 +35,7 @@ class ParameterError(ValueError):
     so the FMU can log one precise message instead of a traceback.
     """
 
-    def __init__(self, name: str, value, allowed: str):
+    def __init__(self, name: str, value: object, allowed: str) -> None:
         self.name = name
         self.value = value
         self.allowed = allowed
@@ -57,7 +57,7 @@ def _finite(name: str, value: float) -> None:
         raise ParameterError(name, value, "a finite number")
 
 
-def _integer(name: str, value) -> None:
+def _integer(name: str, value: object) -> None:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ParameterError(name, value, "an integer")
 

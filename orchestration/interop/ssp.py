@@ -17,12 +17,15 @@ import shutil
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
 from forklift_cosim.orchestration.engine.system import (ALGORITHMS, MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec,
                                                  Connection, SystemSpec, check_name, parse_event, suggest)
+
+if TYPE_CHECKING:
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -402,7 +405,7 @@ def _vendor(element: ET.Element, tag: str) -> dict[str, str]:
     return dict(found[0].attrib) if found else {}
 
 
-def _period(element: ET.Element, where: str, step_ns: int | None, base_step_ns: int | None, fmu) -> int:
+def _period(element: ET.Element, where: str, step_ns: int | None, base_step_ns: int | None, fmu: FmuArchive) -> int:
     for hint in _osp_annotations(element):
         if _local(hint.tag) == "StepSizeHint":
             return _duration_ns(hint.get("value"), f"{where} osp:StepSizeHint")

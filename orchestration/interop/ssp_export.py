@@ -35,7 +35,7 @@ from typing import Any, Callable, Sequence
 from xml.etree import ElementTree as ET
 
 from forklift_cosim.orchestration.engine.system import SystemSpec
-from forklift_cosim.orchestration.engine.values import start_value
+from forklift_cosim.orchestration.engine.values import VariableInfo, start_value
 from forklift_cosim.orchestration.interop.ssp import (BASE_UNIT_FIELDS, CONNECTOR_KINDS, FMU_TYPE, NS,
                                                       OSP_ANNOTATION, PARAMETER_SET_TYPE, SSD_NAME, VALUE_TYPES,
                                                       VENDOR_ANNOTATION, qualified, seconds_text, value_text,
@@ -137,7 +137,7 @@ def plan_export(system: SystemSpec, fmu_dir: Path | None = None,
                       reduce(math.gcd, (c.period_ns for c in components)), frozenset(retyped))
 
 
-def _as_integer(info):
+def _as_integer(info: VariableInfo) -> VariableInfo:
     """An Enumeration's VariableInfo as the Integer an `integer_enumerations` FMU copy declares."""
     if info.type != "Enumeration":
         return info
@@ -187,7 +187,7 @@ def write_fmu(plan: ExportPlan, file_name: str) -> bytes:
     return integer_enumerations(path) if file_name in plan.retyped else path.read_bytes()
 
 
-def enumeration_name(component: ExportedComponent, variable) -> str:
+def enumeration_name(component: ExportedComponent, variable: VariableInfo) -> str:
     """An Enumeration type's name in the SSD: its FMU's file and declaredType (or the variable)."""
     return f"{Path(component.fmu_file).stem}.{variable.declared_type or variable.name}"
 
