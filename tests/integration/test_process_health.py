@@ -26,8 +26,8 @@ import pytest
 from fmpy import read_model_description
 
 from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+from interop.interop_support import compile_host  # the interop tests' C host, built the same way
 
-HOST_SOURCE = Path(__file__).resolve().parents[1] / "interop" / "c" / "fmu_host.c"
 DELETE_POISON_SOURCE = Path(__file__).resolve().parent / "c" / "delete_poison.c"
 DELETE_POISON_EXIT = 97  # delete_poison.c's exit code for a write after delete
 # Uninitialised-value reports are CPython's own (no suppression file): only invalid accesses,
@@ -55,9 +55,7 @@ def test_instantiating_does_not_drain_the_entry_modules_references(python_fmu_di
 def c_host(tmp_path_factory) -> Path:
     if shutil.which("gcc") is None or shutil.which("valgrind") is None:
         pytest.skip("needs gcc and valgrind")
-    binary = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    subprocess.run(["gcc", "-O1", "-o", str(binary), str(HOST_SOURCE), "-ldl"], check=True)
-    return binary
+    return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
 def unzipped(fmu: Path, directory: Path) -> tuple[Path, str]:
