@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -41,20 +44,33 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def python_fmu_dir(tmp_path_factory) -> Path:
+def python_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The Python FMUs of the models that have a native twin (fmu_dir holds the native ones): the twin
-    tests' reference, and the cheap Python FMUs (PID first) for the tests of the Python FMUs' loader."""
-    import subprocess
-    import sys
+    tests' reference, and the cheap Python FMUs (PID first) for the tests of the Python FMUs' loader.
 
+    Built once for all xdist workers (a lock in their shared temporary root), and kept beside
+    FORKLIFT_COSIM_FMU_DIR while the sources do not change (`make test`): each worker built its own,
+    3-4 s of CPU per build of the six (measured)."""
+    from forklift_cosim.fmus.builder import source_digest
     from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
 
-    out = tmp_path_factory.mktemp("python_fmus")
-    # In a fresh process: a test of this worker may have run a Python FMU in-process, whose bundled
-    # pythonfmu (no export library) is then the worker's `pythonfmu`, and building needs the installed one.
-    subprocess.run([sys.executable, "-c", "from forklift_cosim.orchestration.cli import main; raise SystemExit(main())",
-                    "build", "--kind", "python", "--out", str(out), "--only", *sorted(NATIVE_BY_NAME)],
-                   check=True, capture_output=True, text=True, timeout=600)
+    configured = os.environ.get("FORKLIFT_COSIM_FMU_DIR")
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the workers' shared basetemp
+    out = Path(configured).parent / "fmus-python-twins" if configured else root / "python_fmus"
+    stamp, expected = out / "SOURCE_DIGEST", f"{source_digest('python')} python\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f"{out.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # the other worker waits here while one builds
+        fresh = stamp.exists() and stamp.read_text() == expected
+        if not (fresh and all((out / f"{name}.fmu").exists() for name in NATIVE_BY_NAME)):
+            # In a fresh process: a test of this worker may have run a Python FMU in-process, whose bundled
+            # pythonfmu (no export library) is then the worker's `pythonfmu`, and building needs the installed one.
+            subprocess.run([sys.executable, "-c",
+                            "from forklift_cosim.orchestration.cli import main; raise SystemExit(main())",
+                            "build", "--kind", "python", "--out", str(out), "--only", *sorted(NATIVE_BY_NAME)],
+                           check=True, capture_output=True, text=True, timeout=600)
     return out
 
 

@@ -193,6 +193,8 @@ def test_obstacles_from_json_polygons_and_an_occupancy_grid_file(tmp_path):
 
 
 # --- closed loop -----------------------------------------------------------------------------------------------
+# 3-5 s of CPU; test_tracks_the_s_curve guards the tracking, the stop at the end and the speed profile.
+@pytest.mark.slow
 def test_tracks_the_straight_path_and_stops_at_its_end():
     tracker = PathMPPITracker(PathMPPISettings(path="straight"))
     log, _ = simulate(tracker, period=0.05)  # control period = model_dt: Nav2's whole-step shift
@@ -217,6 +219,8 @@ def test_tracks_the_s_curve():
     assert np.all(np.diff(column(log, "progress")) >= -1e-3)
     assert np.abs(column(log, "steer_ref")).max() <= tracker.steer_angle_max
     assert np.abs(np.diff(column(log, "steer_ref"))).max() <= tracker.settings.steer_rate_max * 0.04 + 1e-9
+    speeds = np.array([entry[4] for entry in log])
+    assert speeds.max() > 0.95 * tracker.path.settings.cruise_speed  # it drives the profile (measured 0.985)
 
 
 def test_goes_around_an_obstacle_on_the_path_without_touching_it():
@@ -340,10 +344,10 @@ def test_settings_validation(change, name):
 
 # --- through FMI -------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def mppi_fmu(tmp_path_factory):
-    from forklift_cosim.fmus.builder import build_all
-
-    return build_all(tmp_path_factory.mktemp("mppi_fmu"), ["PathMPPI"], quiet=True)[0]
+def mppi_fmu(fmu_dir):
+    # The session's build (PathMPPI has no native twin): a build of its own here cost 1-2 s of CPU, and
+    # failed in a worker that had run a Python FMU in-process before (its bundled pythonfmu, no export library).
+    return fmu_dir / "PathMPPI.fmu"
 
 
 def test_runs_through_fmi_with_obstacles_trajectory_and_state_restore(mppi_fmu):
