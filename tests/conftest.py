@@ -107,25 +107,30 @@ def _fmu_logger_armed():
     arm_fmu_logger()
 
 
-# The modules whose tests take longest (CPU seconds per module, `--durations`), longest first. They run
-# first; with `--maxschedchunk 1` (pyproject addopts) xdist hands out one test at a time, so the long
-# ones spread over both workers and short ones fill in at the end: no long test is left to run alone.
+# The modules whose single tests take longest (CPU seconds per test, tools/suite_profile.py), longest
+# first. They run first; with `--maxschedchunk 1` (pyproject addopts) xdist hands out one test at a time,
+# so the long ones spread over both workers and short ones fill in at the end: no long test is left to
+# run alone while the other worker idles.
 LONG_MODULES = (
     "integration/test_campaign_runs.py",
-    "cli/test_campaign_cli.py",
-    "integration/test_process_health.py",
     "unit/test_mppi.py",
-    "interop/test_c_host.py",
-    "integration/test_scenarios.py",
-    "integration/test_studies.py",
-    "interop/test_libcosim.py",
-    "integration/test_viewing.py",
+    "integration/test_process_health.py",
     "unit/test_mpc.py",
-    "integration/test_cosim.py",
+    "integration/test_studies.py",
+    "integration/test_wheel.py",
+    "integration/test_viewing.py",
+    "native/test_native_fmus.py",
+    "integration/test_generic_fmus.py",
+    "integration/test_kill_recovery.py",
+    "unit/test_trace.py",
     "unit/test_plant_accuracy.py",
-    "interop/test_ssp.py",
-    "cli/test_live_cli.py",
-    "integration/test_signals.py",
+    "integration/test_fatal_instance.py",
+    "unit/test_mpc_equals_lqr.py",
+    "unit/test_path_tracking_dynamic.py",
+    "interop/test_c_host.py",
+    "native/test_native_cascade.py",
+    "unit/test_live.py",
+    "unit/test_current_loop.py",
 )
 
 
