@@ -7,6 +7,7 @@ import argparse
 import pytest
 
 from forklift_cosim.orchestration.cli.commands import build_parser
+from forklift_cosim.fmus.catalogue import CATALOGUE
 from forklift_cosim.orchestration.forklift.roles import TRACKER_KEYS
 
 
@@ -36,7 +37,8 @@ def test_the_commands_are_all_reachable_from_one_entry_point():
 def test_tracker_choices_are_the_registry(command):
     [parser] = [p for path, p in COMMANDS if path == (command,)]
     [action] = [a for a in parser._actions if "--tracker" in a.option_strings]
-    assert tuple(action.choices) == TRACKER_KEYS == ("lqr", "mpc", "mppi", "pid")
+    assert tuple(action.choices) == TRACKER_KEYS == tuple(e.tracker_key for e in CATALOGUE if e.tracker_key)
+    assert {"lqr", "mpc", "mppi", "pid"} <= set(TRACKER_KEYS)
 
 
 def test_the_commands_come_from_one_table_that_holds_every_command_module_adds():

@@ -2,30 +2,40 @@
 it, the settings rebuilt from FMU values, the tracker protocol, and the limits the trackers share."""
 
 import dataclasses
+import importlib
 import math
+import typing
 
 import numpy as np
 import pytest
 
-from forklift_cosim.controllers.mpc import PathMPCSettings, PathMPCTracker
+from forklift_cosim.controllers.mpc import PathMPCSettings
 from forklift_cosim.controllers.mppi import CriticWeights, PathMPPISettings, PathMPPITracker
 from forklift_cosim.controllers.path import SpeedProfileSettings, tip_lateral_accel
-from forklift_cosim.controllers.path_lqr import PathLQRSettings, PathLQRTracker
-from forklift_cosim.controllers.path_pid import PathPIDSettings, PathPIDTracker
+from forklift_cosim.controllers.path_lqr import PathLQRSettings
+from forklift_cosim.controllers.path_pid import PathPIDSettings
 from forklift_cosim.controllers.tracker_settings import (NESTED, SETTING, PathTracker, internal_fields,
                                                          setting_fields, settings_from_values)
 from forklift_cosim.fmus.base import PARAMETER
-from forklift_cosim.fmus.path_lqr import PathLQR
-from forklift_cosim.fmus.path_mpc import PathMPC
+from forklift_cosim.fmus.catalogue import CATALOGUE, TRACKER, Entry
 from forklift_cosim.fmus.path_mppi import PathMPPI
-from forklift_cosim.fmus.path_pid import PathPID
 from forklift_cosim.fmus.tracker import TRACKER_INPUTS, settings_from_parameters
 from forklift_cosim.fmus.units import SI_EXPONENTS
 from forklift_cosim.plant.params import PlantParams
 
-TRACKERS = [(PathLQR, PathLQRSettings, PathLQRTracker), (PathMPPI, PathMPPISettings, PathMPPITracker),
-            (PathPID, PathPIDSettings, PathPIDTracker), (PathMPC, PathMPCSettings, PathMPCTracker)]
-IDS = ["PathLQR", "PathMPPI", "PathPID", "PathMPC"]
+
+def tracker_classes(entry: Entry) -> tuple[type, type, type]:
+    """(FMU class, settings class, tracker class) of a tracker of the catalogue: the FMU from its module,
+    the settings its entry names, the tracker its FMU's make_tracker returns."""
+    fmu = getattr(importlib.import_module(f"forklift_cosim.fmus.{entry.module}"), entry.model_name)
+    module, _, name = str(entry.settings).rpartition(".")
+    settings_cls = getattr(importlib.import_module(f"forklift_cosim.controllers.{module}"), name)
+    return fmu, settings_cls, typing.get_type_hints(fmu.make_tracker)["return"]
+
+
+# Every tracker of the catalogue: a new one is covered without being listed here.
+TRACKERS = [tracker_classes(entry) for entry in CATALOGUE if entry.role == TRACKER]
+IDS = [entry.model_name for entry in CATALOGUE if entry.role == TRACKER]
 # What stays out of the FMU tables, and why: unbounded Bryson allowances (an FMU Real start of inf
 # is not portable) and the gain-schedule grids (tuples).
 _LQR_INTERNAL = {"lateral_rate_max", "heading_rate_max", "steer_deviation_max", "speeds", "payloads"}
@@ -56,8 +66,8 @@ def test_every_settings_field_appears_in_its_fmu_table_with_unit_and_description
     # Every field is a setting, except those listed (with their reason) above.
     for cls, f in all_settings_fields(settings_cls):
         if SETTING not in f.metadata and NESTED not in f.metadata:
-            assert f.name in INTERNAL[cls], f"{cls.__name__}.{f.name} is neither a setting() nor listed internal"
-    assert set(internal_fields(settings_cls)) == INTERNAL[settings_cls]
+            assert f.name in INTERNAL.get(cls, set()), f"{cls.__name__}.{f.name} is neither a setting() nor listed internal"
+    assert set(internal_fields(settings_cls)) == INTERNAL.get(settings_cls, set())
 
 
 @pytest.mark.parametrize("fmu, settings_cls, _", TRACKERS, ids=IDS)
