@@ -112,7 +112,15 @@ def component_cycles(system, directory: Path, ticks: int, clock) -> dict:
     """Per component: its model, steps per tick and FMI cycle [us] alone, on the inputs the cascade gave
     it after 2 simulated seconds (held)."""
     HeldInputs.last = {}
-    Execution(stopped(system, 2.0), fmu_dir=directory, simulator_factory=HeldInputs).run()
+    previous = os.environ.get("FORKLIFT_COSIM_MASTER")
+    os.environ["FORKLIFT_COSIM_MASTER"] = "python"  # set_inputs sees every step's inputs in the Python loop only
+    try:
+        Execution(stopped(system, 2.0), fmu_dir=directory, simulator_factory=HeldInputs).run()
+    finally:
+        if previous is None:
+            del os.environ["FORKLIFT_COSIM_MASTER"]
+        else:
+            os.environ["FORKLIFT_COSIM_MASTER"] = previous
     execution = Execution(system, fmu_dir=directory)
     cycles = {}
     for component in system.components:

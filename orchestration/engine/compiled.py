@@ -70,7 +70,7 @@ class _Group(ctypes.Structure):
     _fields_ = [("type", _i32), ("call", _i32), ("function", _ptr), ("vrs", ctypes.POINTER(ctypes.c_uint)),
                 ("n", _i64), ("positions", ctypes.POINTER(_i32)), ("reals", ctypes.POINTER(_f64)),
                 ("ints", ctypes.POINTER(_i32)), ("last", ctypes.POINTER(_i32)), ("has_last", _i32),
-                ("strings", ctypes.POINTER(ctypes.c_char_p))]
+                ("strings", ctypes.POINTER(ctypes.c_char_p)), ("captured", ctypes.POINTER(_i64))]
 
 
 class _Strings(ctypes.Structure):
@@ -85,7 +85,7 @@ class _Component(ctypes.Structure):
                 ("out_groups", ctypes.POINTER(_Group)), ("n_outputs", _i32), ("delayed", _i32),
                 ("first_slot", _i64), ("has_pending", _i32), ("n_every", _i32), ("pending", ctypes.POINTER(_f64)),
                 ("every", ctypes.POINTER(_i64)), ("steps", _i64), ("last_time", _f64),
-                ("inputs", ctypes.POINTER(_f64)), ("outputs", ctypes.POINTER(_f64))]
+                ("inputs", ctypes.POINTER(_f64)), ("outputs", ctypes.POINTER(_f64)), ("next_due", _i64)]
 
 
 class _Transfer(ctypes.Structure):
@@ -345,11 +345,12 @@ class CompiledLoop:
         group.reals = (_f64 * max(1, n))()
         group.ints = (_i32 * max(1, n))()
         group.strings = (ctypes.c_char_p * max(1, n))()
+        group.captured = (_i64 * max(1, n))()
         last = None
         if spec.get("held"):
             last = (_i32 * max(1, n))()
             group.last = last
-        self._keep += [spec["vrs"], group, group.positions, group.reals, group.ints, group.strings, last]
+        self._keep += [spec["vrs"], group, group.positions, group.reals, group.ints, group.strings, group.captured, last]
         return group, last
 
     def _fill(self, c: _Component, k: int, fixed_h: float | None) -> None:

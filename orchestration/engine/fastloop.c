@@ -44,6 +44,7 @@ typedef struct {
     int32_t *last;            /* inputs: the values sent last (held inputs are sent when they change); NULL: always */
     int32_t has_last;         /* 0: send at the next step whatever the value */
     const char **strings;     /* STRING outputs: what fmi2GetString gave (valid until the FMU's next call) */
+    int64_t *captured;        /* STRING outputs: offset of the text captured last in the segment (-1: none) */
 } Group;
 
 typedef struct {
@@ -77,6 +78,7 @@ typedef struct {
     double last_time;       /* t of the last doStep (the FMI layer's error reports use it) */
     double *inputs;         /* scratch, n_inputs */
     double *outputs;        /* scratch, n_outputs */
+    int64_t next_due;       /* the next tick it steps at (a multiple of factor) */
 } Component;
 
 typedef struct {
@@ -146,8 +148,13 @@ static int capture_strings(Plan *plan, const Component *c, double *values) {
         if (group->type != STRING) continue;
         for (int64_t j = 0; j < group->n; j++) {
             const char *text = group->strings[j] ? group->strings[j] : "";
-            int64_t length = (int64_t)strlen(text) + 1;
             Strings *strings = plan->strings;
+            int64_t last = group->captured[j];
+            if (last >= 0 && strcmp(strings->data + last, text) == 0) { /* unchanged (a tracker's path): once */
+                values[group->positions[j]] = (double)last;
+                continue;
+            }
+            int64_t length = (int64_t)strlen(text) + 1;
             if (strings->size + length > strings->capacity) {
                 int64_t capacity = strings->capacity ? strings->capacity : 4096;
                 while (capacity < strings->size + length) capacity *= 2;
@@ -158,6 +165,7 @@ static int capture_strings(Plan *plan, const Component *c, double *values) {
             }
             memcpy(strings->data + strings->size, text, (size_t)length);
             values[group->positions[j]] = (double)strings->size;
+            group->captured[j] = strings->size;
             strings->size += length;
         }
     }
@@ -177,13 +185,21 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
     plan->n_captures = 0;
     plan->strings->size = 0;
     plan->failed = -1;
+    for (int32_t k = 0; k < plan->n_components; k++) {
+        Component *c = &plan->components[k];
+        c->next_due = (tick + c->factor - 1) / c->factor * c->factor;
+        for (int32_t g = 0; g < c->n_out_groups; g++)
+            if (c->out_groups[g].type == STRING)
+                for (int64_t j = 0; j < c->out_groups[g].n; j++) c->out_groups[g].captured[j] = -1;
+    }
     for (; tick < end; tick++) {
         if (*plan->stop) break;
         const int64_t t_ns = tick * plan->base_ns;
         const double t = (double)t_ns / 1e9;
         for (int32_t k = 0; k < plan->n_components; k++) {
             Component *c = &plan->components[k];
-            if (tick % c->factor) continue;
+            if (tick != c->next_due) continue;
+            c->next_due += c->factor;
             double *inputs = c->inputs, *outputs = c->outputs;
             for (int32_t i = 0; i < c->n_inputs; i++) inputs[i] = plan->slots[c->input_slots[i]];
             for (int32_t b = 0; b < c->n_biases; b++) inputs[c->bias_inputs[b]] += c->bias_values[b];

@@ -42,7 +42,8 @@ class _Chunk(ctypes.Structure):
     _fields_ = [("data", ctypes.POINTER(ctypes.c_uint8)), ("size", _i64), ("capacity", _i64), ("start_time", _i64),
                 ("end_time", _i64), ("n_messages", _i64), ("n_channels", _i32), ("indexes", ctypes.POINTER(_Index)),
                 ("channel_counts", ctypes.POINTER(_i64)), ("message_count", _i64), ("first_time", _i64),
-                ("last_time", _i64)]
+                ("last_time", _i64), ("cache_text", ctypes.c_void_p), ("cache_capacity", _i64), ("cache_at", _i64),
+                ("cache_size", _i64)]
 
 
 class RowFormat(ctypes.Structure):

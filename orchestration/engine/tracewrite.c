@@ -33,6 +33,9 @@ typedef struct {
     Index *indexes;          /* per channel, of the chunk */
     int64_t *channel_counts; /* per channel, of the file */
     int64_t message_count, first_time, last_time;  /* of the file */
+    char *cache_text;        /* the String escaped last (a tracker's path, the same at every step): */
+    int64_t cache_capacity;  /* its raw text, and where in the chunk its escaped form is (size < 0: none) */
+    int64_t cache_at, cache_size;
 } Chunk;
 
 typedef struct {
@@ -43,13 +46,18 @@ typedef struct {
     const int8_t *kinds;        /* per value: REAL, INTEGER, BOOLEAN or STRING (its number: an offset in texts) */
 } RowFormat;
 
-Chunk *tw_new(void) { return calloc(1, sizeof(Chunk)); }
+Chunk *tw_new(void) {
+    Chunk *c = calloc(1, sizeof(Chunk));
+    if (c) c->cache_size = -1;
+    return c;
+}
 
 void tw_free(Chunk *c) {
     if (!c) return;
     for (int32_t i = 0; i < c->n_channels; i++) free(c->indexes[i].entries);
     free(c->indexes);
     free(c->channel_counts);
+    free(c->cache_text);
     free(c->data);
     free(c);
 }
@@ -175,6 +183,27 @@ static uint8_t *json_string(uint8_t *out, const char *text) {
     return out;
 }
 
+/* A String's JSON at out: copied from the chunk when it is the one escaped last, else escaped (and
+ * remembered). NULL: out of memory. */
+static uint8_t *string_value(Chunk *c, uint8_t *out, const char *text) {
+    if (c->cache_size >= 0 && strcmp(c->cache_text, text) == 0) {
+        memcpy(out, c->data + c->cache_at, (size_t)c->cache_size);
+        return out + c->cache_size;
+    }
+    int64_t length = (int64_t)strlen(text) + 1;
+    if (length > c->cache_capacity) {
+        char *grown = realloc(c->cache_text, (size_t)length);
+        if (!grown) return NULL;
+        c->cache_text = grown;
+        c->cache_capacity = length;
+    }
+    memcpy(c->cache_text, text, (size_t)length);
+    uint8_t *end = json_string(out, text);
+    c->cache_at = out - c->data;
+    c->cache_size = end - out;
+    return end;
+}
+
 /* The String a STRING token (its offset, as orjson wrote the number) stands for; "" if out of range. */
 static const char *text_of(const char *value, int64_t size, const char *texts, int64_t texts_size) {
     int64_t offset = 0;
@@ -204,7 +233,7 @@ int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t
         for (int64_t t = 0; t < row_tokens; t++) {
             const char *value = token(text, length, &scan, &size);
             if (t >= 1 && t <= format->n_values && format->kinds[t - 1] == STRING)  /* escaped: 6 bytes a byte at most */
-                room += 6 * (int64_t)strlen(text_of(value, size, texts, texts_size)) + 2;
+                room += 6 * (int64_t)strlen(text_of(value, size, texts, texts_size)) + 2 + (c->cache_size > 0 ? c->cache_size : 0);
         }
         room += scan - begin;
         int64_t start = c->size;
@@ -218,7 +247,8 @@ int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t
             const char *value = token(text, length, cursor, &size);
             int kind = v == 0 ? REAL : format->kinds[v - 1];
             if (kind == STRING) {
-                at = json_string(at, text_of(value, size, texts, texts_size));
+                at = string_value(c, at, text_of(value, size, texts, texts_size));
+                if (!at) return 1;
             } else if (kind == BOOLEAN) {
                 int is_false = (size == 3 && memcmp(value, "0.0", 3) == 0) || (size == 4 && memcmp(value, "-0.0", 4) == 0);
                 memcpy(at, is_false ? "false" : "true", is_false ? 5 : 4);
@@ -244,6 +274,7 @@ int tw_rows(Chunk *c, const char *text, int64_t length, int64_t *cursor, int64_t
 /* After Python has written the chunk out: start the next one empty. */
 void tw_reset(Chunk *c) {
     c->size = 0;
+    c->cache_size = -1;  /* its escaped form left with the chunk */
     c->n_messages = 0;
     c->start_time = c->end_time = 0;
     for (int32_t i = 0; i < c->n_channels; i++) c->indexes[i].n = 0;

@@ -26,7 +26,7 @@ def test_rows_are_the_json_orjson_writes_for_every_kind(tmp_path):
     offsets = np.cumsum([0] + [len(text.encode()) + 1 for text in TEXTS])[:-1]
     rows, expected = [], []
     for n, real in enumerate(REALS):
-        integer, boolean, string = (-1) ** n * n * 1000003, n % 2 == 1, n % len(TEXTS)
+        integer, boolean, string = (-1) ** n * n * 1000003, n % 2 == 1, (n // 2) % len(TEXTS)  # pairs: the cache
         t_ns = (n + 1) * 10_000_000
         rows.append([t_ns / 1e9, real, float(integer), float(boolean), float(offsets[string]), 0.5, 0.0])  # + padding
         expected.append(orjson.dumps({"t": t_ns / 1e9, "r": real, "i": integer, "b": boolean, "s": TEXTS[string],
