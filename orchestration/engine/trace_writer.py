@@ -9,7 +9,8 @@ those orjson gives the recorder's dict); single messages (/tf, /scene, /events) 
 The file is an MCAP file as the other writers write it: header, then Schema and Channel records in
 the first chunk (and repeated in the summary), zstd chunks of `chunk_size` uncompressed bytes, each
 written to disk with its message indexes as soon as it is full (a killed process leaves every
-complete chunk readable), metadata and attachments between chunks, and a summary with statistics,
+complete chunk readable; a full chunk is compressed and written by the writer's own thread, on the
+second core, while the run goes on), metadata and attachments between chunks, and a summary with statistics,
 chunk, attachment and metadata indexes and summary offsets. The rare records are the `mcap`
 package's (mcap.records); only the messages' bytes are made here.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import struct
 import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -115,6 +117,8 @@ class TraceWriter:
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._offset = 0
+        self._thread: ThreadPoolExecutor | None = None  # compresses and writes the full chunks
+        self._pending: Future | None = None
 
     # --- records outside the messages -----------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -150,11 +154,13 @@ class TraceWriter:
         self._flush_if_full()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._drain()
         record = self._record(Metadata(name=name, metadata=dict(data)))
         self._metadata_indexes.append(MetadataIndex(offset=self._offset, length=len(record), name=name))
         self._write(record)
 
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
+        self._drain()
         record = self._record(Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type,
                                          data=bytes(data)))
         self._attachment_indexes.append(AttachmentIndex(
@@ -195,39 +201,54 @@ class TraceWriter:
             self._write_chunk()
 
     def _write_chunk(self) -> None:
-        """The chunk in progress, compressed, and its message indexes, to the file; then an empty one."""
+        """The chunk in progress and its message indexes, copied; compressed and written by the writer's
+        thread (zstd and the file release the GIL: the second core, while this one steps on); then an
+        empty chunk. One chunk at most waits to be written."""
         chunk = self._state
         if chunk.size == 0:
             return
         data = ctypes.string_at(chunk.data, chunk.size)
+        indexes = [(channel, ctypes.string_at(chunk.indexes[channel].entries, 16 * chunk.indexes[channel].n))
+                   for channel in range(chunk.n_channels) if chunk.indexes[channel].n]
+        times = (chunk.start_time, chunk.end_time)
+        self._lib.tw_reset(self._chunk)
+        self._drain()
+        if self._thread is None:
+            self._thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace-chunks")
+        self._pending = self._thread.submit(self._write_chunk_records, data, indexes, times)
+
+    def _drain(self) -> None:
+        """Wait for the chunk being written (its failure raises here)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def _write_chunk_records(self, data: bytes, indexes: list[tuple[int, bytes]], times: tuple[int, int]) -> None:
         start = self._offset
         compressed = self._compressor.compress(data)
-        record = self._record(Chunk(compression="zstd", data=compressed,
-                                    message_start_time=chunk.start_time, message_end_time=chunk.end_time,
-                                    uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)))
+        record = self._record(Chunk(compression="zstd", data=compressed, message_start_time=times[0],
+                                    message_end_time=times[1], uncompressed_crc=zlib.crc32(data),
+                                    uncompressed_size=len(data)))
         self._write(record)
         index_start, offsets = self._offset, {}
-        for channel in range(chunk.n_channels):
-            index = chunk.indexes[channel]
-            if index.n:
-                offsets[channel] = self._offset
-                entries = ctypes.string_at(index.entries, 16 * index.n)
-                self._write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), channel, len(entries))
-                            + entries)
+        for channel, entries in indexes:
+            offsets[channel] = self._offset
+            self._write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), channel, len(entries)) + entries)
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.start_time, message_end_time=chunk.end_time, chunk_start_offset=start,
-            chunk_length=len(record), message_index_offsets=offsets, message_index_length=self._offset - index_start,
-            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data)))
-        self._lib.tw_reset(self._chunk)
+            message_start_time=times[0], message_end_time=times[1], chunk_start_offset=start, chunk_length=len(record),
+            message_index_offsets=offsets, message_index_length=self._offset - index_start, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=len(data)))
         self._file.flush()
 
     def flush(self) -> None:
+        self._drain()
         self._file.flush()
 
     # --- the end ----------------------------------------------------------------------------------
     def finish(self) -> None:
         """The last chunk, the summary and the footer."""
         self._write_chunk()
+        self._drain()
         self._write(self._record(DataEnd(data_section_crc=0)))
         chunk = self._state
         counts = {channel.id: chunk.channel_counts[channel.id] for channel in self._channels
@@ -257,6 +278,14 @@ class TraceWriter:
                                         summary_crc=crc)) + MAGIC)
 
     def close(self) -> None:
+        try:
+            self._drain()
+        except OSError:
+            pass  # a chunk that could not be written: finish (which drains first) has raised it
+        finally:
+            if self._thread is not None:
+                self._thread.shutdown()
+                self._thread = None
         if not self._file.closed:
             self._file.close()
         if self._chunk:

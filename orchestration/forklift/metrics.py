@@ -254,14 +254,17 @@ class MetricsObserver(Observer):
         k_tracker = self.tracker
         tracker = batch.steps_of(k_tracker) if k_tracker is not None else None
         if tracker is not None and k_tracker is not None:
-            plant_last = self._plant_last
+            plant_last, done = self._plant_last, self._index[k_tracker].get("done")
             for row, t_ns, count in zip(tracker.index.tolist(), tracker.t_ns.tolist(), tracker.count.tolist()):
                 if count % self.every[k_tracker]:
                     continue
-                if plant_rows is not None:  # the plant's last sample before this step, in the order taken
+                _, inputs_list, outputs_list = batch.values(row)
+                # on_step reads the plant's last sample only when the tracker first says done: then the
+                # one before this step, in the order the steps were taken
+                if plant_rows is not None and self._plant_at_done is None and done is not None \
+                        and outputs_list[done] > 0.5:
                     before = int(np.searchsorted(plant_rows, row)) - 1
                     self._plant_last = batch.values(int(plant_rows[before]))[2] if before >= 0 else plant_last
-                _, inputs_list, outputs_list = batch.values(row)
                 self.on_step(k_tracker, t_ns, inputs_list, outputs_list)
         if plant_rows is not None:
             self._plant_last = batch.values(int(plant_rows[-1]))[2]
