@@ -45,3 +45,8 @@ const char *law_repr(double value, char buffer[32]) {
     }
     return buffer;
 }
+
+double law_square(double x) {
+    volatile double two = 2.0; /* not a constant: the call stays pow() */
+    return pow(fabs(x), two);
+}

@@ -53,8 +53,8 @@ void tracker_plant_cornering_stiffness(double payload_mass, double *front, doubl
 double tracker_plant_yaw_inertia(double payload_mass) {
     double x_cg = tracker_plant_cg_x(payload_mass);
     double truck = TRACKER_PLANT_MASS_EMPTY
-                   * (pow(TRACKER_PLANT_YAW_GYRATION_RADIUS, 2.0) + pow(TRACKER_PLANT_CG_EMPTY_X - x_cg, 2.0));
-    double load = payload_mass * (pow(TRACKER_PLANT_PAYLOAD_YAW_EXTENT, 2.0) + pow(TRACKER_PLANT_PAYLOAD_CG_X - x_cg, 2.0));
+                   * (law_square(TRACKER_PLANT_YAW_GYRATION_RADIUS) + law_square(TRACKER_PLANT_CG_EMPTY_X - x_cg));
+    double load = payload_mass * (law_square(TRACKER_PLANT_PAYLOAD_YAW_EXTENT) + law_square(TRACKER_PLANT_PAYLOAD_CG_X - x_cg));
     return truck + load;
 }
 
@@ -83,7 +83,7 @@ static double plant_steer_grip_lateral_accel(double payload_mass, double fork_he
 /* path.py's tip_lateral_accel: safety^2 times the plant's limit */
 static double tip_lateral_accel(double payload_mass, double fork_height, double longitudinal_accel, double safety) {
     double limit = plant_tip_lateral_accel(payload_mass, fork_height, longitudinal_accel);
-    return pow(safety, 2.0) * PY_MAX(limit, 0.0);
+    return law_square(safety) * PY_MAX(limit, 0.0);
 }
 
 /* --- settings ---------------------------------------------------------------------------------------- */
@@ -142,10 +142,10 @@ static void set_lateral_accel(PathState *path, double lateral_accel) {
         double *accel = path->accel, *brake = path->brake;
         accel[seg->first] = 0.0;
         for (int i = seg->first + 1; i <= seg->last; i++)
-            accel[i] = PY_MIN(accel[i], sqrt(pow(accel[i - 1], 2.0) + 2.0 * accel_max * seg->spacing));
+            accel[i] = PY_MIN(accel[i], sqrt(law_square(accel[i - 1]) + 2.0 * accel_max * seg->spacing));
         brake[seg->last] = 0.0;
         for (int i = seg->last - 1; i >= seg->first; i--)
-            brake[i] = PY_MIN(brake[i], sqrt(pow(brake[i + 1], 2.0) + 2.0 * decel_max * seg->spacing));
+            brake[i] = PY_MIN(brake[i], sqrt(law_square(brake[i + 1]) + 2.0 * decel_max * seg->spacing));
     }
 }
 
@@ -157,7 +157,7 @@ static int unchanged(double current, double limit) {
 static void join_limits(PathState *path, double payload_mass, double fork_height) {
     double cg_x = tracker_plant_cg_x(payload_mass);
     path->sway_yaw_accel = cg_x > 0.0 ? path->tip_lateral_limit / cg_x : INFINITY;
-    double inertia = tracker_plant_yaw_inertia(payload_mass) + tracker_plant_mass_total(payload_mass) * pow(cg_x, 2.0);
+    double inertia = tracker_plant_yaw_inertia(payload_mass) + tracker_plant_mass_total(payload_mass) * law_square(cg_x);
     double front, steer_load;
     plant_axle_loads(payload_mass, fork_height, 0.0, &front, &steer_load);
     path->authority_yaw_accel = (path->settings.tip_safety * TRACKER_PLANT_FRICTION_COEFFICIENT * steer_load
@@ -169,9 +169,9 @@ int path_update_load(PathState *path, double payload_mass, double fork_height) {
     double margin = PY_MAX(st->accel_max, st->decel_max);
     path->tip_lateral_limit = tip_lateral_accel(payload_mass, fork_height, margin, st->tip_safety);
     double limit = PY_MIN(st->lateral_accel_max, path->tip_lateral_limit);
-    double braking = pow(st->tip_safety, 2.0) * plant_tip_braking_decel(payload_mass, fork_height);
+    double braking = law_square(st->tip_safety) * plant_tip_braking_decel(payload_mass, fork_height);
     double grip = plant_steer_grip_lateral_accel(payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
-    limit = PY_MIN(limit, pow(st->tip_safety, 2.0) * grip);
+    limit = PY_MIN(limit, law_square(st->tip_safety) * grip);
     limit = PY_MAX(limit, 1e-3);
     join_limits(path, payload_mass, fork_height);
     if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)) return 0;
@@ -240,7 +240,7 @@ static int nearest_in(const PathData *data, const PathSegment *seg, double x, do
 }
 
 static double distance2(const PathData *data, int i, double x, double y) {
-    return pow(data->x[i] - x, 2.0) + pow(data->y[i] - y, 2.0);
+    return law_square(data->x[i] - x) + law_square(data->y[i] - y);
 }
 
 static double lerp(const double *values, int a, double w) { return values[a] + w * (values[a + 1] - values[a]); }
@@ -258,8 +258,8 @@ static Projection foot(const PathState *path, int seg_index, int i, double x, do
         double bx = xs[b + 1] - xs[b], by = ys[b + 1] - ys[b];
         double u = ((x - xs[b]) * bx + (y - ys[b]) * by) / (bx * bx + by * by);
         u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
-        if (pow(xs[b] + u * bx - x, 2.0) + pow(ys[b] + u * by - y, 2.0)
-            < pow(xs[a] + w * dx - x, 2.0) + pow(ys[a] + w * dy - y, 2.0))
+        if (law_square(xs[b] + u * bx - x) + law_square(ys[b] + u * by - y)
+            < law_square(xs[a] + w * dx - x) + law_square(ys[a] + w * dy - y))
             a = b, w = u, dx = bx, dy = by;
     }
     Projection p;
@@ -302,7 +302,7 @@ static Projection project(const PathState *path, double x, double y, int hint) {
                 break;
         }
         if (walked == PATH_WINDOW) best = -1.0; /* window exhausted: not a local minimum */
-        if (best < 0.0 || best > pow(PATH_FAR_DISTANCE, 2.0)) {
+        if (best < 0.0 || best > law_square(PATH_FAR_DISTANCE)) {
             int j = nearest_in(data, seg, x, y);
             if (best < 0.0 || distance2(data, j, x, y) < best) i = j;
         }
@@ -368,7 +368,7 @@ double path_steer_bound(const PathState *path, double v, double wheelbase) {
 }
 
 static double join_speed(const PathState *path, double steer, double wheelbase, double steer_rate) {
-    double sway = path->sway_yaw_accel * wheelbase * pow(cos(steer), 2.0) / steer_rate;
+    double sway = path->sway_yaw_accel * wheelbase * law_square(cos(steer)) / steer_rate;
     return PY_MIN(sway, path->authority_yaw_accel * wheelbase / steer_rate);
 }
 

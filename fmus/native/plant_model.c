@@ -16,6 +16,8 @@
 
 #include "plant_model.h"
 
+#include "law_support.h"
+
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -92,8 +94,8 @@ static void float_repr(double x, char *out, size_t size) {
     snprintf(out, size, "%s", text);
 }
 
-/* float ** 2 as CPython's float_pow computes it: pow() of the magnitude (even power). */
-static double square(double x) { return pow(fabs(x), 2.0); }
+/* float ** 2 as CPython's float_pow computes it: pow() of the magnitude (law_square: not folded into x * x). */
+static double square(double x) { return law_square(x); }
 
 /* math.hypot(x, y): CPython's vector_norm, correctly rounded in all but rare cases (the exact
  * scaled squares, a compensated sum, one differential correction). Inputs finite here. */

@@ -65,7 +65,8 @@ def _shim_source() -> str:
 
 
 def build_plant_lib(directory: Path) -> Path:
-    """Compile fmus/native/plant_model.c with the shim into directory/libplant_model.so."""
+    """Compile fmus/native/plant_model.c (and law_support.c, its law_square) with the shim into
+    directory/libplant_model.so."""
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         raise FileNotFoundError("no C compiler (cc) on PATH")
@@ -74,7 +75,7 @@ def build_plant_lib(directory: Path) -> Path:
     shim.write_text(_shim_source())
     library = directory / "libplant_model.so"
     subprocess.run([compiler, *CFLAGS, f"-I{SOURCE_DIR}", "-o", str(library), str(SOURCE_DIR / "plant_model.c"),
-                    str(shim), "-lm"], check=True, capture_output=True, text=True)
+                    str(SOURCE_DIR / "law_support.c"), str(shim), "-lm"], check=True, capture_output=True, text=True)
     return library
 
 

@@ -231,3 +231,28 @@ def test_a_bad_parameter_is_refused_with_the_python_twins_words(model, fmu_dir, 
     # exception for it), so it is left out of the comparison
     ours = [m for m in python[1] if "invalid" in m and not m.startswith("Fatal py exception")]
     assert [m for m in native[1] if "invalid" in m] == ours != []
+
+
+def test_law_square_is_pythons_float_power_not_a_product(tmp_path):
+    """gcc folds pow(x, 2.0) into x * x, which differs from libm's pow (CPython's x ** 2) in the last bit for
+    about 1 in 1200 arguments: a cascade at rated load parted from its twin by 1 ulp at 1.34 s (measured)."""
+    import random
+    import shutil
+    import subprocess
+
+    compiler = shutil.which("cc")
+    if compiler is None:
+        pytest.skip("no C compiler (cc)")
+    rng = random.Random(7)
+    values = [x for x in (rng.uniform(-3.0, 3.0) for _ in range(200000)) if x**2 != x * x][:50]
+    assert len(values) == 50  # the case exists
+    native = Path(__file__).resolve().parents[2] / "fmus" / "native"
+    main = tmp_path / "square.c"
+    main.write_text('#include <stdio.h>\n#include <stdlib.h>\n#include "law_support.h"\n'
+                    'int main(int argc, char **argv) {\n    for (int k = 1; k < argc; k++)\n'
+                    '        printf("%.17g\\n", law_square(strtod(argv[k], NULL)));\n    return 0;\n}\n')
+    binary = tmp_path / "square"
+    subprocess.run([compiler, "-std=c99", "-O2", "-ffp-contract=off", f"-I{native}", "-o", str(binary), str(main),
+                    str(native / "law_support.c"), "-lm"], check=True)
+    done = subprocess.run([str(binary), *(repr(x) for x in values)], capture_output=True, text=True, check=True)
+    assert [float(line) for line in done.stdout.split()] == [x**2 for x in values]
