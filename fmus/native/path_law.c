@@ -5,7 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "path_data.h" /* generated: the shipped paths, PATH_SAMPLED_SPACING, PATH_ALLOWED */
+#include "path_data.h" /* generated: the shipped paths, PATH_SAMPLED_SPACING, PATH_BUILTIN_NAMES */
 
 /* Path's hysteresis of update_load and its search constants */
 #define PATH_TIGHTER 0.002
@@ -207,8 +207,8 @@ int path_load(PathState *path, const char *name, const SpeedProfile *settings, L
         if (strcmp(name, path_data[k].name) == 0) path->path = k;
     snprintf(quoted, sizeof quoted, "'%.70s'", name);
     if (path->path < 0) {
-        snprintf(allowed, sizeof allowed, "%s (the native FMU has the built-in paths only: a waypoint file is "
-                 "splined by the Python FMU, `build --kind python`)", PATH_ALLOWED);
+        snprintf(allowed, sizeof allowed, "a built-in path name (%s) in the native FMU (a waypoint file is "
+                 "splined by the Python FMU: `forklift-cosim build --kind python`)", PATH_BUILTIN_NAMES);
         return law_parameter_error(error, "path", quoted, allowed);
     }
     if (validate_profile(settings, error)) return -1;
