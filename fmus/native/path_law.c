@@ -119,20 +119,39 @@ double path_wrap_angle(double angle) {
     return mod - LAW_PI;
 }
 
+/* np.gradient(curvature[first..last], spacing) at sample i of a segment (uniform spacing, first-order edges) */
+static double curvature_gradient(const PathData *data, const PathSegment *seg, int i) {
+    const double *f = data->curvature;
+    if (i == seg->first) return (f[i + 1] - f[i]) / seg->spacing;
+    if (i == seg->last) return (f[i] - f[i - 1]) / seg->spacing;
+    return (f[i + 1] - f[i - 1]) / (2. * seg->spacing);
+}
+
 /* _speed_envelopes, then _set_lateral_accel's tables */
 static void set_lateral_accel(PathState *path, double lateral_accel) {
     const PathData *data = path_data_of(path);
     const SpeedProfile *st = &path->settings;
+    double *cap = path->accel; /* the cap, then the acceleration envelope over it */
     path->lateral_accel_limit = lateral_accel;
-    double approach_from = data->length - st->approach_distance;
     for (int i = 0; i < data->n; i++) {
         double kappa = fabs(data->curvature[i]);
         double radius = 1.0 / kappa;
-        double cap = sqrt(path->lateral_accel_limit * radius);
+        cap[i] = sqrt(path->lateral_accel_limit * radius);
+    }
+    for (int k = 0; k < data->n_segments; k++) { /* into a bend the yaw accelerates at v^2 dkappa/ds */
+        const PathSegment *seg = &data->segments[k];
+        if (seg->last <= seg->first) continue;
+        for (int i = seg->first; i <= seg->last; i++) {
+            double entry = sqrt(path->yaw_accel_limit / fabs(curvature_gradient(data, seg, i)));
+            cap[i] = entry < cap[i] ? entry : cap[i]; /* np.minimum (no NaN here) */
+        }
+    }
+    double approach_from = data->length - st->approach_distance;
+    for (int i = 0; i < data->n; i++) {
         double cruise = data->direction[i] > 0 ? st->cruise_speed : st->reverse_speed;
-        cap = cruise < cap ? cruise : cap; /* np.minimum (no NaN here) */
-        if (data->s[i] >= approach_from) cap = st->approach_speed < cap ? st->approach_speed : cap;
-        path->accel[i] = path->brake[i] = cap;
+        cap[i] = cruise < cap[i] ? cruise : cap[i];
+        if (data->s[i] >= approach_from) cap[i] = st->approach_speed < cap[i] ? st->approach_speed : cap[i];
+        path->brake[i] = cap[i];
     }
     for (int k = 0; k < data->n_segments; k++) {
         const PathSegment *seg = &data->segments[k];
@@ -153,15 +172,18 @@ static int unchanged(double current, double limit) {
     return current * (1.0 - PATH_TIGHTER) <= limit && limit <= current * (1.0 + PATH_LOOSER);
 }
 
-/* _join_limits: the tail's sway and the steer tyre's yaw authority */
-static void join_limits(PathState *path, double payload_mass, double fork_height) {
+/* _join_limits: the tail's sway and the steer tyre's yaw authority; returns the yaw acceleration the profile
+ * allows into a bend, braking [m/s^2, < 0] there */
+static double join_limits(PathState *path, double payload_mass, double fork_height, double braking) {
     double cg_x = tracker_plant_cg_x(payload_mass);
     path->sway_yaw_accel = cg_x > 0.0 ? path->tip_lateral_limit / cg_x : INFINITY;
     double inertia = tracker_plant_yaw_inertia(payload_mass) + tracker_plant_mass_total(payload_mass) * law_square(cg_x);
-    double front, steer_load;
+    double grip = TRACKER_PLANT_FRICTION_COEFFICIENT * TRACKER_PLANT_WHEELBASE / inertia;
+    double front, steer_load, braked;
     plant_axle_loads(payload_mass, fork_height, 0.0, &front, &steer_load);
-    path->authority_yaw_accel = (path->settings.tip_safety * TRACKER_PLANT_FRICTION_COEFFICIENT * steer_load
-                                 * TRACKER_PLANT_WHEELBASE / inertia);
+    path->authority_yaw_accel = path->settings.tip_safety * grip * steer_load;
+    plant_axle_loads(payload_mass, fork_height, braking, &front, &braked);
+    return PY_MIN(path->sway_yaw_accel, law_square(path->settings.tip_safety) * grip * braked);
 }
 
 int path_update_load(PathState *path, double payload_mass, double fork_height) {
@@ -173,9 +195,12 @@ int path_update_load(PathState *path, double payload_mass, double fork_height) {
     double grip = plant_steer_grip_lateral_accel(payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
     limit = PY_MIN(limit, law_square(st->tip_safety) * grip);
     limit = PY_MAX(limit, 1e-3);
-    join_limits(path, payload_mass, fork_height);
-    if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)) return 0;
+    double entry = join_limits(path, payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
+    if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)
+        && unchanged(path->yaw_accel_limit, entry))
+        return 0;
     path->braking_limit = braking;
+    path->yaw_accel_limit = entry;
     set_lateral_accel(path, limit);
     return 1;
 }
@@ -221,6 +246,7 @@ int path_load(PathState *path, const char *name, const SpeedProfile *settings, L
     path->braking_limit = INFINITY;
     path->tip_lateral_limit = INFINITY;
     path->sway_yaw_accel = path->authority_yaw_accel = INFINITY;
+    path->yaw_accel_limit = INFINITY;
     set_lateral_accel(path, settings->lateral_accel_max);
     path_update_load(path, 0.0, TRACKER_PLANT_FORK_HEIGHT_MIN); /* empty, forks lowered until told otherwise */
     return 0;
