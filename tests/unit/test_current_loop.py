@@ -135,6 +135,25 @@ def test_sampled_loop_poles_are_inside_the_unit_circle_with_and_without_the_dela
 
 
 @pytest.mark.parametrize("motor", MOTORS)
+def test_step_response_samples_are_the_designed_closed_loop_and_reconcile_its_63_percent_time(motor):
+    """Issue 25 ask 7: a 10 A step at 10 kHz reaches 63 % at the 4th sample (0.40 ms), not the 0.26 ms of a
+    1 kHz first-order loop plus one sample. The design T(z) = g / (z^2 - z + g) holds two samples before the
+    current moves (the PWM delay, then the ZOH period): its samples are 0, 0, g, g(2 - g)... exactly, and a
+    first-order 1 kHz lag plus two samples would take 0.36 ms (docs/current_loop.md)."""
+    resistance, inductance, k_e = MOTORS[motor]
+    loop = _make(motor)
+    g = loop.loop_gain
+    currents, _, _ = step_response(loop.step, resistance, inductance, k_e, 10_000, i_ref=10.0, duration=2e-3)
+    designed = [0.0, 0.0]
+    for _ in range(len(currents)):
+        designed.append(designed[-1] - g * designed[-2] + g)
+    # currents[k] is the current after period k: sample k + 1 of T(z)'s response to a step at sample 0
+    np.testing.assert_allclose(currents / 10.0, designed[1:len(currents) + 1], atol=1e-12)
+    first = int(np.argmax(currents >= 0.632 * 10.0)) + 1
+    assert first == 4  # 0.40 ms
+
+
+@pytest.mark.parametrize("motor", MOTORS)
 @pytest.mark.parametrize("rate_hz", RATES_HZ)
 def test_step_response_bandwidth_and_overshoot_match_the_design(motor, rate_hz):
     resistance, inductance, k_e = MOTORS[motor]
