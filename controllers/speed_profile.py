@@ -165,7 +165,8 @@ class SpeedProfile:
         grip = plant.friction_coefficient * plant.wheelbase / inertia  # rad/s^2 per N on the steer wheel
         self.authority_yaw_accel = st.tip_safety * grip * plant.axle_loads(payload_mass, fork_height)[1]
         braked = plant.axle_loads(payload_mass, fork_height, braking)[1]
-        return min(self.sway_yaw_accel, st.tip_safety**2 * grip * braked)
+        # floored as the lateral limit is: 0 would give 0/0 on a straight
+        return max(min(self.sway_yaw_accel, st.tip_safety**2 * grip * braked), 1e-3)
 
     def join_speed(self, steer: float, wheelbase: float, steer_rate: float) -> float:
         """Speed [m/s] of a truck joining its path from far off, the steer swinging at steer_rate [rad/s] from

@@ -134,6 +134,19 @@ static void set_lateral_accel(PathState *path, double lateral_accel) {
         if (data->s[i] >= approach_from) cap = st->approach_speed < cap ? st->approach_speed : cap;
         path->accel[i] = path->brake[i] = cap;
     }
+    /* into and out of a bend: v^2 |dkappa/ds| <= yaw_accel_limit, dkappa/ds as np.gradient per segment (a
+     * minimum, so its order among the caps does not matter) */
+    for (int k = 0; k < data->n_segments; k++) {
+        const PathSegment *seg = &data->segments[k];
+        const double *f = data->curvature, h = seg->spacing;
+        if (seg->last <= seg->first) continue;
+        for (int i = seg->first; i <= seg->last; i++) {
+            double slope = i == seg->first ? (f[i + 1] - f[i]) / h
+                         : i == seg->last ? (f[i] - f[i - 1]) / h : (f[i + 1] - f[i - 1]) / (2.0 * h);
+            double entry = sqrt(path->yaw_accel_limit / fabs(slope));
+            if (entry < path->accel[i]) path->accel[i] = path->brake[i] = entry;
+        }
+    }
     for (int k = 0; k < data->n_segments; k++) {
         const PathSegment *seg = &data->segments[k];
         int forward = seg->direction > 0;
@@ -153,15 +166,19 @@ static int unchanged(double current, double limit) {
     return current * (1.0 - PATH_TIGHTER) <= limit && limit <= current * (1.0 + PATH_LOOSER);
 }
 
-/* _join_limits: the tail's sway and the steer tyre's yaw authority */
-static void join_limits(PathState *path, double payload_mass, double fork_height) {
+/* _join_limits: the tail's sway and the steer tyre's yaw authority; returns the yaw acceleration the profile
+ * allows into a bend, braking [m/s^2, < 0] there */
+static double join_limits(PathState *path, double payload_mass, double fork_height, double braking) {
+    const SpeedProfile *st = &path->settings;
     double cg_x = tracker_plant_cg_x(payload_mass);
     path->sway_yaw_accel = cg_x > 0.0 ? path->tip_lateral_limit / cg_x : INFINITY;
     double inertia = tracker_plant_yaw_inertia(payload_mass) + tracker_plant_mass_total(payload_mass) * pow(cg_x, 2.0);
-    double front, steer_load;
+    double grip = TRACKER_PLANT_FRICTION_COEFFICIENT * TRACKER_PLANT_WHEELBASE / inertia;
+    double front, steer_load, braked;
     plant_axle_loads(payload_mass, fork_height, 0.0, &front, &steer_load);
-    path->authority_yaw_accel = (path->settings.tip_safety * TRACKER_PLANT_FRICTION_COEFFICIENT * steer_load
-                                 * TRACKER_PLANT_WHEELBASE / inertia);
+    path->authority_yaw_accel = st->tip_safety * grip * steer_load;
+    plant_axle_loads(payload_mass, fork_height, braking, &front, &braked);
+    return PY_MAX(PY_MIN(path->sway_yaw_accel, pow(st->tip_safety, 2.0) * grip * braked), 1e-3);
 }
 
 int path_update_load(PathState *path, double payload_mass, double fork_height) {
@@ -173,9 +190,11 @@ int path_update_load(PathState *path, double payload_mass, double fork_height) {
     double grip = plant_steer_grip_lateral_accel(payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
     limit = PY_MIN(limit, pow(st->tip_safety, 2.0) * grip);
     limit = PY_MAX(limit, 1e-3);
-    join_limits(path, payload_mass, fork_height);
-    if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)) return 0;
+    double entry = join_limits(path, payload_mass, fork_height, -PY_MIN(st->decel_max, braking));
+    if (unchanged(path->lateral_accel_limit, limit) && unchanged(path->braking_limit, braking)
+        && unchanged(path->yaw_accel_limit, entry)) return 0;
     path->braking_limit = braking;
+    path->yaw_accel_limit = entry;
     set_lateral_accel(path, limit);
     return 1;
 }
@@ -221,6 +240,7 @@ int path_load(PathState *path, const char *name, const SpeedProfile *settings, L
     path->braking_limit = INFINITY;
     path->tip_lateral_limit = INFINITY;
     path->sway_yaw_accel = path->authority_yaw_accel = INFINITY;
+    path->yaw_accel_limit = INFINITY;
     set_lateral_accel(path, settings->lateral_accel_max);
     path_update_load(path, 0.0, TRACKER_PLANT_FORK_HEIGHT_MIN); /* empty, forks lowered until told otherwise */
     return 0;

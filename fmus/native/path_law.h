@@ -45,7 +45,7 @@ typedef struct {
 typedef struct {
     int path; /* index into path_data */
     SpeedProfile settings;
-    double lateral_accel_limit, braking_limit, tip_lateral_limit, sway_yaw_accel, authority_yaw_accel;
+    double lateral_accel_limit, braking_limit, tip_lateral_limit, sway_yaw_accel, authority_yaw_accel, yaw_accel_limit;
     double accel[PATH_SAMPLES_MAX], brake[PATH_SAMPLES_MAX];
 } PathState;
 
