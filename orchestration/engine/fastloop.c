@@ -2,7 +2,7 @@
  *
  * It runs the same steps as Master.run's Python loop (docs/architecture.md, "Master
  * semantics"), for systems whose every component is an FMI 2.0 co-simulation FMU with numeric
- * inputs and outputs: per tick, each due component in order gathers its inputs from the slots,
+ * inputs (and numeric or String outputs): per tick, each due component in order gathers its inputs from the slots,
  * adds its biases, sets them (Reals always; Integers and Booleans when they changed), steps,
  * gets its outputs, checks that they are finite and publishes them (or holds them one step when
  * delayed); then the Jacobi transfers due at the next tick. The FMI functions are called
@@ -179,9 +179,8 @@ void fcs_strings_free(Strings *strings) {
     free(strings);
 }
 
-/* Steps ticks [tick, end). 0: done or stopped by *stop (plan->tick says where); 1: a call failed
- * or an output was not finite (plan->failed and the rest say which; no later call was made). */
-int fcs_run(Plan *plan, int64_t tick, int64_t end) {
+/* A segment's start: its captures empty, each component's next tick, no String captured yet. */
+static void start_segment(Plan *plan, int64_t tick) {
     plan->n_captures = 0;
     plan->strings->size = 0;
     plan->failed = -1;
@@ -192,6 +191,60 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
             if (c->out_groups[g].type == STRING)
                 for (int64_t j = 0; j < c->out_groups[g].n; j++) c->out_groups[g].captured[j] = -1;
     }
+}
+
+/* The component's outputs, one batched get per type, in output order. 1: a call failed (*call, *status). */
+static int get_outputs(Component *c, double *outputs, int32_t *call, int *status) {
+    for (int32_t g = 0; g < c->n_out_groups; g++) {
+        Group *group = &c->out_groups[g];
+        if (group->type == REAL) {
+            *status = ((GetReal)group->function)(c->component, group->vrs, (size_t)group->n, group->reals);
+            if (*status <= 1)
+                for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = group->reals[j];
+        } else if (group->type == STRING) {
+            *status = ((GetString)group->function)(c->component, group->vrs, (size_t)group->n, group->strings);
+            if (*status <= 1)
+                for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = 0.0; /* a stand-in */
+        } else {
+            *status = ((GetInt)group->function)(c->component, group->vrs, (size_t)group->n, group->ints);
+            if (*status <= 1)
+                for (int64_t j = 0; j < group->n; j++)
+                    outputs[group->positions[j]] =
+                        group->type == BOOLEAN ? (double)(group->ints[j] != 0) : (double)group->ints[j];
+        }
+        if (*status > 1) {
+            *call = group->call;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The step counted, and captured when an observer's decimation is due. 1: no room (the host sizes the
+ * buffer for the segment) or no memory for its Strings. */
+static int capture(Plan *plan, Component *c, int32_t k, int64_t tick) {
+    c->steps++;
+    int due = 0;
+    for (int32_t e = 0; e < c->n_every; e++) due |= c->steps % c->every[e] == 0;
+    if (!due) return 0;
+    const int64_t size = plan->capture_width;
+    if (plan->n_captures + size > plan->capture_capacity) return 1;
+    double *record = plan->captures + plan->n_captures;
+    record[0] = (double)k; /* its position in components */
+    record[1] = (double)tick;
+    record[2] = (double)c->steps;
+    memcpy(record + 3, c->inputs, (size_t)c->n_inputs * sizeof(double));
+    memcpy(record + 3 + c->n_inputs, c->outputs, (size_t)c->n_outputs * sizeof(double));
+    for (int64_t p = 3 + c->n_inputs + c->n_outputs; p < size; p++) record[p] = 0.0;
+    if (capture_strings(plan, c, record + 3 + c->n_inputs)) return 1;
+    plan->n_captures += size;
+    return 0;
+}
+
+/* Steps ticks [tick, end). 0: done or stopped by *stop (plan->tick says where); 1: a call failed
+ * or an output was not finite (plan->failed and the rest say which; no later call was made). */
+int fcs_run(Plan *plan, int64_t tick, int64_t end) {
+    start_segment(plan, tick);
     for (; tick < end; tick++) {
         if (*plan->stop) break;
         const int64_t t_ns = tick * plan->base_ns;
@@ -211,24 +264,7 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
             c->last_time = t;
             status = c->do_step(c->component, t, step, 1);
             if (status > 1) return fail(plan, k, DO_STEP_CALL, status, tick);
-            for (int32_t g = 0; g < c->n_out_groups; g++) {
-                Group *group = &c->out_groups[g];
-                if (group->type == REAL) {
-                    status = ((GetReal)group->function)(c->component, group->vrs, (size_t)group->n, group->reals);
-                    if (status > 1) return fail(plan, k, group->call, status, tick);
-                    for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = group->reals[j];
-                } else if (group->type == STRING) {
-                    status = ((GetString)group->function)(c->component, group->vrs, (size_t)group->n, group->strings);
-                    if (status > 1) return fail(plan, k, group->call, status, tick);
-                    for (int64_t j = 0; j < group->n; j++) outputs[group->positions[j]] = 0.0; /* a stand-in */
-                } else {
-                    status = ((GetInt)group->function)(c->component, group->vrs, (size_t)group->n, group->ints);
-                    if (status > 1) return fail(plan, k, group->call, status, tick);
-                    for (int64_t j = 0; j < group->n; j++)
-                        outputs[group->positions[j]] =
-                            group->type == BOOLEAN ? (double)(group->ints[j] != 0) : (double)group->ints[j];
-                }
-            }
+            if (get_outputs(c, outputs, &call, &status)) return fail(plan, k, call, status, tick);
             for (int32_t j = 0; j < c->n_outputs; j++) {
                 if (!isfinite(outputs[j])) {
                     plan->failed_output = j;
@@ -244,25 +280,7 @@ int fcs_run(Plan *plan, int64_t tick, int64_t end) {
             } else {
                 memcpy(published, outputs, bytes);
             }
-            if (c->n_every) {
-                c->steps++;
-                int due = 0;
-                for (int32_t e = 0; e < c->n_every; e++) due |= c->steps % c->every[e] == 0;
-                const int64_t size = plan->capture_width;
-                if (due) {
-                    if (plan->n_captures + size > plan->capture_capacity) /* the host sizes it for the segment */
-                        return fail(plan, k, CAPTURES_FULL, 0, tick);
-                    double *record = plan->captures + plan->n_captures;
-                    record[0] = (double)k; /* its position in components */
-                    record[1] = (double)tick;
-                    record[2] = (double)c->steps;
-                    memcpy(record + 3, inputs, (size_t)c->n_inputs * sizeof(double));
-                    memcpy(record + 3 + c->n_inputs, outputs, bytes);
-                    for (int64_t p = 3 + c->n_inputs + c->n_outputs; p < size; p++) record[p] = 0.0;
-                    if (capture_strings(plan, c, record + 3 + c->n_inputs)) return fail(plan, k, CAPTURES_FULL, 0, tick);
-                    plan->n_captures += size;
-                }
-            }
+            if (c->n_every && capture(plan, c, k, tick)) return fail(plan, k, CAPTURES_FULL, 0, tick);
         }
         for (int32_t x = 0; x < plan->n_transfers; x++) {
             const Transfer *transfer = &plan->transfers[x];
