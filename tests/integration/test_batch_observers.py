@@ -4,6 +4,7 @@ trace, message for message and byte for byte, and the same metrics, bit for bit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,8 +27,8 @@ ELECTRICAL = ("plant", "steer_current", "drive_current")
 
 
 def cascade():
-    """The cascade with its electrical layer at 2 kHz and its tracker at 1 Hz, so the compiled loop's
-    segments (between the Python tracker's steps) hold batches far above SMALL_BATCH; a bias event
+    """The cascade with its electrical layer at 2 kHz and its tracker at 1 Hz (a Python tracker's
+    steps end the compiled loop's segments), so its batches are far above SMALL_BATCH; a bias event
     mid-run re-routes an input."""
     system = prepare_system("forklift", stop_time=2.5, assignments=["tracker.path=s_curve"])
     system = replace(system, components=tuple(
@@ -45,6 +46,14 @@ class Batches(MetricsObserver):
     def on_batch(self, batch: StepBatch) -> None:
         Batches.sizes.append(len(batch))
         super().on_batch(batch)
+
+
+@pytest.fixture(autouse=True)
+def long_segments(monkeypatch):
+    """Segments of 2048 ticks whatever the machine's load: the compiled loop sizes them by the wall
+    clock (10-50 ms), so on a busy machine they stay short and the batches below SMALL_BATCH."""
+    monkeypatch.setattr(compiled, "FIRST_CHUNK_TICKS", 2048)
+    monkeypatch.setattr(compiled, "SEGMENT_WALL_S", (0.0, math.inf))
 
 
 def run(loop: str, path: Path, writer, monkeypatch) -> dict:
