@@ -321,7 +321,9 @@ def analyse_layer_separation(runs: list[RunRecord]) -> Finding:
     f_tracker = tracker_bandwidth(1.5)
     rows: list[Row] = []
     for n in need:
-        current_hz = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or 200.0
+        # the auto bandwidth at the run's rate (controllers/current_loop.auto_bandwidth), as _multirate_row
+        rate = float(by[n].settings.get("rates.steer_current", 10000))
+        current_hz = float(by[n].settings.get("steer_current.bandwidth", 0.0)) or min(rate / 10.0, 2000.0)
         # the current loop against the steer loop as designed (the nominal run's), the steer loop as it ran
         rows.append([n, current_hz, steer_bw[n], current_hz / steer_bw["nominal"], steer_bw[n] / f_tracker,
                      lag[n] * 1000.0, metric(by[n], "max_lateral_error", 1000.0),
@@ -345,7 +347,8 @@ def analyse_layer_separation(runs: list[RunRecord]) -> Finding:
     def show(v: float | None) -> str:
         return "none in the sweep" if v is None else f"ratio {v:.1f}"
 
-    verdict = (f"{verdict_word(held)}. Nominal: current loop 200 Hz, steer loop {base[2]:.2f} Hz (lag {base[5]:.0f} ms, "
+    verdict = (f"{verdict_word(held)}. Nominal: current loop {base[1]:.0f} Hz, steer loop {base[2]:.2f} Hz "
+               f"(lag {base[5]:.0f} ms, "
                f"fitted while driving), tracker {f_tracker:.2f} Hz (two-state DARE at 1.5 m/s): ratios "
                f"{base[3]:.0f} and {base[4]:.1f}, max e_y {base[6]:.1f} mm. Current/steer ratio " + ", ".join(
                    f"{r[3]:.1f}: max e_y {r[6]:.1f} mm (steer lag {r[5]:.0f} ms)" for r in current)
