@@ -147,8 +147,9 @@ CLAIMS_BY_KEY = {claim.key: claim for claim in CLAIMS}
 
 # Beyond the article: the claims the project makes of itself, each judged on a shipped campaign of its
 # own (every run of that campaign's output), on the same page after the article's.
+ENVELOPE_CLAIM = "envelope"  # its key; `studies --envelope DIR` gives its campaign's output
 CAMPAIGN_CLAIMS = (
-    Claim("envelope", "issue 25",
+    Claim(ENVELOPE_CLAIM, "issue 25",
           "Every path tracker joins its path from where a driver left the truck (1 m off, parallel or heading "
           "30 deg away, empty or at rated load with the forks raised), reaches the path's end, holds it within "
           "2 cm over its second half and keeps the load transfer ratio below 0.9.", analyse_envelope,

@@ -18,6 +18,7 @@ from typing import Any
 
 from forklift_cosim.orchestration.campaign.expand import package_version
 from forklift_cosim.orchestration.campaign.protocol import RunTask
+from forklift_cosim.orchestration.engine.errors import BadInput
 
 RECORD_FILE = "metrics.json"
 TRACE_FILE = "trace.mcap"
@@ -83,7 +84,14 @@ class RunRecord:
 def read_results(out_dir: Path) -> list[RunRecord]:
     """The runs of a finished campaign: those DIR/summary.json lists, each with its record from
     DIR/runs/<id>/metrics.json (a run without one keeps the summary's status, or 'missing')."""
-    summary = json.loads((out_dir / SUMMARY_FILE).read_text())
+    path = out_dir / SUMMARY_FILE
+    try:
+        summary = json.loads(path.read_text())
+        summary["runs"]
+    except FileNotFoundError:
+        raise BadInput(f"{path}: no campaign summary here (run the campaign with --out {out_dir} first)") from None
+    except (OSError, ValueError, KeyError, TypeError) as error:  # half written, or not a campaign's
+        raise BadInput(f"{path}: not a campaign summary ({type(error).__name__}: {error})") from None
     # a filtered campaign's reports are in DIR/filtered, beside its runs in DIR/runs
     runs_dir = out_dir / "runs" if (out_dir / "runs").is_dir() or out_dir.name != FILTERED else out_dir.parent / "runs"
     results = []

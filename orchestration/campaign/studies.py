@@ -30,6 +30,7 @@ from forklift_cosim.orchestration.campaign.claims import (ALL_FILE, CAMPAIGN_CLA
                                                           scenario_descriptions, study_file)
 from forklift_cosim.orchestration.campaign.figures import png
 from forklift_cosim.orchestration.campaign.results import SUMMARY_FILE, RunRecord, read_results
+from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.campaign.spec import campaign_file as shipped_campaign
 from forklift_cosim.orchestration.campaign.spec import default_out, load_campaign
 
@@ -78,8 +79,8 @@ def campaign_findings(outputs: dict[str, Path]) -> list[Judged]:
             continue
         try:
             runs = read_results(Path(out))
-        except (OSError, ValueError, KeyError) as error:  # a summary.json being written, or not one of ours
-            found.append((claim, [], Finding(None, f"not judged: {out}: {type(error).__name__}: {error}", [], [])))
+        except BadInput as error:  # a summary.json being written, or not one of ours: the reader says which
+            found.append((claim, [], Finding(None, f"not judged: {error}", [], [])))
             continue
         found.append((claim, runs, _analysed(claim, runs)))
     return found

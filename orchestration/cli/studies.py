@@ -47,6 +47,8 @@ def add_studies_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
 
 def cmd_studies(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.campaign import studies
+    from forklift_cosim.orchestration.campaign.claims import ENVELOPE_CLAIM
+    from forklift_cosim.orchestration.campaign.results import SUMMARY_FILE
     from forklift_cosim.orchestration.campaign.runner import run_campaign
     from forklift_cosim.orchestration.campaign.spec import default_out, load_campaign
     from forklift_cosim.orchestration.engine.errors import BadInput
@@ -59,7 +61,12 @@ def cmd_studies(args: argparse.Namespace) -> int:
         raise BadInput("studies: give a FILE or --claim, not both")
     file = studies.study_file(args.claim) if args.file is None else args.file
     out = args.out or default_out(load_campaign(file))
-    outputs = None if args.envelope is None else {"envelope": args.envelope}
+    outputs = None
+    if args.envelope is not None:
+        if not (args.envelope / SUMMARY_FILE).is_file():  # a mistyped folder would show the claim as not run
+            raise BadInput(f"studies: --envelope {args.envelope}: no {SUMMARY_FILE} there (`forklift-cosim "
+                           f"campaign envelope --out {args.envelope}` writes one)")
+        outputs = {**studies.campaign_outputs(), ENVELOPE_CLAIM: args.envelope}
     if args.report_only:
         print(f"studies: {studies.write_studies(Path(out).resolve(), file, outputs)}", file=sys.stderr)
         return ExitCode.OK

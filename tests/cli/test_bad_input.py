@@ -222,3 +222,25 @@ def test_a_usage_error_is_one_line_and_exit_2(arguments, words, capsys):
     assert len(err.strip().splitlines()) == 1, err  # not the 7 lines of usage of issue 27
     for word in words:
         assert word in err, (word, err)
+
+
+@pytest.mark.parametrize("make, flag", [
+    (lambda d: None, "--out"),  # no summary.json: a report of nothing
+    (lambda d: (d / "summary.json").write_text('{"runs": ['), "--out"),  # half written
+    (lambda d: (d / "summary.json").write_text('{"runs": []}'), "--envelope"),  # a mistyped envelope folder
+])
+def test_studies_report_of_a_folder_without_a_campaign_is_one_line_exit_2(tmp_path, capsys, make, flag):
+    """Both used to pass: a missing summary.json reached the user as an unexpected FileNotFoundError
+    (exit 1), and a mistyped --envelope folder showed the claim as "not run" with exit 0."""
+    out = tmp_path / "studies"
+    out.mkdir()
+    make(out)
+    arguments = ["studies", "--report-only", "--out", str(out)]
+    if flag == "--envelope":
+        arguments += ["--envelope", str(tmp_path / "envelop")]
+    code = main(arguments)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err and "unexpected" not in err
+    assert len([line for line in err.splitlines() if "error" in line]) == 1, err
+    assert "summary" in err and (flag != "--envelope" or "--envelope" in err), err

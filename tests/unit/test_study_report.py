@@ -280,7 +280,8 @@ def test_an_unreadable_envelope_output_leaves_its_claim_inconclusive_and_the_pag
     broken.mkdir()
     (broken / "summary.json").write_text('{"runs": [')  # half written
     [(_, _, finding)] = studies.campaign_findings({"envelope": broken})
-    assert finding.held is None and finding.verdict.startswith(f"not judged: {broken}: JSONDecodeError")
+    assert finding.held is None and finding.verdict.startswith(
+        f"not judged: {broken / 'summary.json'}: not a campaign summary (JSONDecodeError")
 
 
 def test_a_claim_is_judged_on_the_same_criteria_alone_and_in_all_toml():
