@@ -186,6 +186,10 @@ def test_tip_limited_speed_for_raised_forks_with_payload_is_the_closed_form():
     # the clothoids' yaw-authority caps (0.7 m/s) and the braking between them bound it there.
     assert path.lateral_accel_limit == pytest.approx(expected**2 / 2.5, rel=2e-3)
     assert np.all(np.abs(path.speed[on_arc]) <= expected * (1 + 1e-3))
+    # and no slower than the tightest clothoid's cap sqrt(limit / |dkappa/ds|): on the arc itself (dkappa/ds = 0)
+    # only the envelopes out of and into the clothoids bound it (measured 0.81-1.36 m/s against a 0.77 cap)
+    clothoid_cap = math.sqrt(path.yaw_accel_limit / np.max(np.abs(np.gradient(path.curvature, path.s))))
+    assert np.all(np.abs(path.speed[on_arc]) >= clothoid_cap * (1 - 1e-3))
     # Empty with the forks low the same truck may go faster (the limit is the empty one, not 0.6 m).
     assert np.all(empty_speed > expected * 1.2)
     np.testing.assert_allclose(empty_speed, tip_speed_closed_form(plant, 0.0, 0.0, 2.5,
