@@ -78,7 +78,7 @@ _LQR_FIELDS = {f.name: f for f in fields(PathLQRSettings)}
 _LQR_ONLY = ("gain_design", "fixed_payload_mass")
 
 
-def _shared(name: str):
+def _shared(name: str) -> Any:
     """PathLQR's own declaration of a shared setting (default, unit, description): declared once, there."""
     f = _LQR_FIELDS[name]
     if f.default_factory is not MISSING:
@@ -232,6 +232,18 @@ class _Family(NamedTuple):
     count: int  # type: ignore[assignment]  # shadows tuple.count, which nothing here calls
 
 
+def _csc_with_positions(rows: list[int], cols: list[int], vals: list[float],
+                        shape: tuple[int, int]) -> tuple[sparse.csc_matrix, np.ndarray]:
+    """The CSC matrix of the (row, col, value) entries, and where each entry landed in its data (found by
+    converting with the entry numbers as data), so that the values changed each step are written in place."""
+    order = sparse.coo_matrix((np.arange(1, len(vals) + 1, dtype=float), (rows, cols)), shape=shape).tocsc()
+    position = np.empty(len(vals), dtype=np.int64)
+    position[order.data.astype(np.int64) - 1] = np.arange(len(vals))
+    matrix = sparse.csc_matrix((np.array(vals)[order.data.astype(np.int64) - 1], order.indices, order.indptr),
+                               shape=shape)
+    return matrix, position
+
+
 class PathMPCTracker(TrackerCore[PathMPCSettings]):
     """MPC path tracker with PathLQRTracker's step() signature and contract outputs (module docstring)."""
 
@@ -261,15 +273,33 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
 
     # --- the QP, built once ------------------------------------------------------------------------------
     def _build_qp(self) -> None:
+        """The QP's sparsity, fixed once (each step then only writes values): A, P, bounds, shift maps, OSQP."""
         st, n, N = self.settings, self.n, self.settings.horizon
         self._x = _Family(0, n, N + 1)
         self._u = _Family(self._x.offset + n * (N + 1), 1, N)
         self._s = _Family(self._u.offset + N, 1, N)
         nz = self._s.offset + N
-        rows, cols, vals = [], [], []
+        m = self._build_constraints(nz)
+        self._build_cost(nz)
+        self._q = np.zeros(nz)
+        self._q[self._s.offset:self._s.offset + N] = st.slack_weight
+        self._l, self._u_bounds = np.zeros(m), np.zeros(m)  # the slacks' lower bounds stay 0
+        self._u_bounds[self._slack_rows.offset:self._slack_rows.offset + N] = np.inf
+        self.m, self.nz = m, nz
+        # Warm-start shift maps: block k <- block k+1, the last block repeated.
+        self._z_shift = self._shift_map((self._x, self._u, self._s), nz)
+        self._y_shift = self._shift_map((self._dyn, self._box, self._rate, self._lat_hi, self._lat_lo,
+                                         self._slack_rows), m)
+        self._setup_solver()
+
+    def _build_constraints(self, nz: int) -> int:
+        """A's pattern and the positions of the per-step model values in its CSC data; returns A's rows."""
+        n, N = self.n, self.settings.horizon
+        entries: tuple[list[int], list[int], list[float]] = ([], [], [])
+        rows, cols, vals = entries
         row = 0
 
-        def add(r, c, v=1.0):
+        def add(r: int, c: int, v: float = 1.0) -> None:
             rows.append(r)
             cols.append(c)
             vals.append(v)
@@ -307,19 +337,18 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
             add(row + N + k, steer_col), add(row + N + k, self._s.offset + k, 1.0)
             add(row + 2 * N + k, self._s.offset + k)
         row += 3 * N
-        m = row
-        # The values' positions in the CSC data: convert with the entry numbers as data.
-        order = sparse.coo_matrix((np.arange(1, len(vals) + 1, dtype=float), (rows, cols)), shape=(m, nz)).tocsc()
-        position = np.empty(len(vals), dtype=np.int64)
-        position[order.data.astype(np.int64) - 1] = np.arange(len(vals))
-        self._A = sparse.csc_matrix((np.array(vals)[order.data.astype(np.int64) - 1], order.indices, order.indptr),
-                                    shape=(m, nz))
+        self._A, position = _csc_with_positions(rows, cols, vals, (row, nz))
         self._Ax = self._A.data.copy()
         self._ad_pos = position[np.array(self._ad_entries)].reshape(N, n, n)
         self._bd_pos = position[np.array(self._bd_entries)].reshape(N, n)
-        # Cost: Q on x_0..x_N-1, P_N on x_N (dense upper triangle), R on u, slack charges.
+        return row
+
+    def _build_cost(self, nz: int) -> None:
+        """P: Q on x_0..x_N-1, P_N on x_N (dense upper triangle, its positions kept), R on u, slack charges."""
+        st, n, N = self.settings, self.n, self.settings.horizon
         Q, R = self.schedule.Q, float(self.schedule.R[0, 0])
-        p_rows, p_cols, p_vals = [], [], []
+        p_entries: tuple[list[int], list[int], list[float]] = ([], [], [])
+        p_rows, p_cols, p_vals = p_entries
         for k in range(N):
             for i in range(n):
                 p_rows.append(k * n + i)
@@ -343,27 +372,14 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
             p_vals.append(slack_quadratic)
         if np.abs(Q - np.diag(np.diag(Q))).max() > 0.0:
             raise ParameterError("Q", Q.tolist(), "diagonal (Bryson weights)")
-        order = sparse.coo_matrix((np.arange(1, len(p_vals) + 1, dtype=float), (p_rows, p_cols)),
-                                  shape=(nz, nz)).tocsc()
-        p_position = np.empty(len(p_vals), dtype=np.int64)
-        p_position[order.data.astype(np.int64) - 1] = np.arange(len(p_vals))
-        self._P = sparse.csc_matrix((np.array(p_vals)[order.data.astype(np.int64) - 1], order.indices, order.indptr),
-                                    shape=(nz, nz))
+        self._P, p_position = _csc_with_positions(p_rows, p_cols, p_vals, (nz, nz))
         self._Px = self._P.data.copy()
         self._pn_i = np.array([i for i, _, _ in self._pn_entries])
         self._pn_j = np.array([j for _, j, _ in self._pn_entries])
         self._pn_pos = p_position[np.array([e for _, _, e in self._pn_entries])]
-        self._q = np.zeros(nz)
-        self._q[self._s.offset:self._s.offset + N] = st.slack_weight
-        self._l = np.zeros(m)
-        self._u_bounds = np.zeros(m)
-        self._l[self._slack_rows.offset:self._slack_rows.offset + N] = 0.0
-        self._u_bounds[self._slack_rows.offset:self._slack_rows.offset + N] = np.inf
-        self.m, self.nz = m, nz
-        # Warm-start shift maps: block k <- block k+1, the last block repeated.
-        self._z_shift = self._shift_map((self._x, self._u, self._s), nz)
-        self._y_shift = self._shift_map((self._dyn, self._box, self._rate, self._lat_hi, self._lat_lo,
-                                         self._slack_rows), m)
+
+    def _setup_solver(self) -> None:
+        st, N, m, nz = self.settings, self.settings.horizon, self.m, self.nz
         self.solver = osqp.OSQP()
         # A valid model for the setup (the first step overwrites it).
         self._set_model_values(np.full(N, self._nominal_speed()), np.ones(N), 0.0)
