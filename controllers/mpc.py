@@ -329,12 +329,12 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
             add(row + k, self._u.offset + k)
         row += N
         # Lateral acceleration on the steer at steps 1..N: steer - s <= b and steer + s >= -b, s >= 0.
-        self._lat_hi, self._lat_lo, self._slack_rows = _Family(row, 1, N), _Family(row + N, 1, N), \
-            _Family(row + 2 * N, 1, N)
+        self._lat_hi, self._lat_lo, self._slack_rows = (_Family(row + j * N, 1, N) for j in range(3))
         for k in range(N):
             steer_col = self._x.offset + (k + 1) * n + self._angle_index
-            add(row + k, steer_col), add(row + k, self._s.offset + k, -1.0)
-            add(row + N + k, steer_col), add(row + N + k, self._s.offset + k, 1.0)
+            for r, sign in ((row + k, -1.0), (row + N + k, 1.0)):
+                add(r, steer_col)
+                add(r, self._s.offset + k, sign)
             add(row + 2 * N + k, self._s.offset + k)
         row += 3 * N
         self._A, position = _csc_with_positions(rows, cols, vals, (row, nz))
