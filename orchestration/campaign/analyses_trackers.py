@@ -113,7 +113,7 @@ def _tip_over_row(run: RunRecord, margin: float) -> Row:
 
 
 def analyse_tip_over(runs: list[RunRecord]) -> Finding:
-    from forklift_cosim.controllers.path import SpeedProfileSettings
+    from forklift_cosim.controllers.speed_profile import SpeedProfileSettings
 
     if failed := not_judged(runs):
         return failed
@@ -205,19 +205,24 @@ def analyse_lqr_is_mpc(runs: list[RunRecord]) -> Finding:
              ("unconstrained, 3 cm, 2.0 m/s", "lqr_2.0", "mpc_2.0"))
     rows: list[Row] = []
     for name, a, b in pairs:
-        rows.append([name, command_difference(by[a], by[b]) * 100.0, metric(by[a], "max_lateral_error", 1000.0),
-                     metric(by[b], "max_lateral_error", 1000.0), metric(by[b], "settling_time")])
+        ua, ub = (by[n].signals("tracker")["steer_ref"] for n in (a, b))
+        n = min(len(ua), len(ub))
+        rows.append([name, float(np.max(np.abs(ua[:n] - ub[:n]))), command_difference(by[a], by[b]) * 100.0,
+                     metric(by[a], "max_lateral_error", 1000.0), metric(by[b], "max_lateral_error", 1000.0),
+                     metric(by[b], "settling_time")])
     same, control, perturbed = rows
-    held = same[1] < 10.0 and control[1] > 3.0 * same[1] and control[1] > 10.0
-    survives = perturbed[1] < 10.0
-    verdict = (f"{verdict_word(held)}. Steer command of PathMPC against PathLQR's, rms difference relative to the "
-               f"command: without constraints {same[1]:.1f} %, with a binding 0.05 rad/s steer-rate bound (control) "
-               f"{control[1]:.1f} %; at 2.0 m/s from 3 cm {perturbed[1]:.1f} % (the verdict "
+    # At a grid speed held constant the unconstrained MPC is the LQR to rounding (issue 25: 1e-6 rad).
+    held = same[1] < 1e-6 and control[1] > 1e-3
+    survives = perturbed[1] < 1e-6
+    verdict = (f"{verdict_word(held)}. Steer command of PathMPC against PathLQR's, largest difference: without "
+               f"constraints {same[1]:.1e} rad ({same[2]:.1e} % rms), with a binding 0.05 rad/s steer-rate bound "
+               f"(control) {control[1]:.3f} rad; at 2.0 m/s from 3 cm {perturbed[1]:.1e} rad (the verdict "
                f"{'survives' if survives else 'does NOT survive'}).")
     lines = [Line(tracker["t"], tracker["steer_ref"], n, "--" if n.startswith("mpc") else "-")
              for n, tracker in ((n, by[n].signals("tracker")) for n in need)]
-    return Finding(held, verdict, ["comparison", "rms command difference [%]", "LQR max e_y [mm]",
-                                   "MPC max e_y [mm]", "MPC settling [s]"], rows, Plot("t [s]", "steer_ref [rad]", lines))
+    return Finding(held, verdict, ["comparison", "max command difference [rad]", "rms command difference [%]",
+                                   "LQR max e_y [mm]", "MPC max e_y [mm]", "MPC settling [s]"], rows,
+                   Plot("t [s]", "steer_ref [rad]", lines))
 
 
 def analyse_sharp_bend(runs: list[RunRecord]) -> Finding:
@@ -301,3 +306,39 @@ def analyse_qp_solve_time(runs: list[RunRecord]) -> Finding:
                 yscale="log")
     return Finding(held, verdict, ["case", "median solve [ms]", "p99 [ms]", "max [ms]", "median iterations",
                                    "max iterations", "fallback steps", "max e_y [mm]", "task"], rows, plot)
+
+
+ENVELOPE_CASE_STYLES = ("-", "--", ":", "-.")  # a line style per starting case, a colour per tracker
+
+
+def analyse_envelope(runs: list[RunRecord]) -> Finding:
+    """The envelope campaign (campaigns/envelope.toml): every tracker from every start must meet the
+    campaign's own criteria (reach the end, hold the path over its second half, keep the load
+    transfer); the finding is the campaign's verdicts, with what each run measured."""
+    if not runs:
+        return Finding(None, "no run of the envelope campaign in its output", [], [])
+    rows: list[Row] = []
+    lines = []
+    trackers = list(dict.fromkeys(str(run.settings.get("tracker", "?")) for run in runs))
+    cases_seen = list(dict.fromkeys(case_of(run).split("-")[0] for run in runs))
+    for run in runs:
+        tracker, case = str(run.settings.get("tracker", "?")), case_of(run).split("-")[0]
+        verdict = "pass" if run.passed else ("; ".join(run.failures) or f"the run {run.status}")
+        rows.append([tracker, case, metric(run, "late_lateral_error", 1000.0), metric(run, "max_lateral_error", 1000.0),
+                     run.metrics.get("path_done", run.status), metric(run, "time_to_goal"),
+                     metric(run, "max_load_transfer_ratio"), verdict])
+        if run.status == "ok":
+            signals = run.signals("tracker")
+            lines.append(Line(signals["t"], signals["lateral_error"] * 1000.0, f"{tracker} {case}",
+                              ENVELOPE_CASE_STYLES[cases_seen.index(case) % len(ENVELOPE_CASE_STYLES)],
+                              f"C{trackers.index(tracker) % 10}", 1.0))
+    judged = [run.passed for run in runs]
+    held = None if any(p is None for p in judged) else all(judged)
+    failed = [f"{r[0]} {r[1]}: {r[7]}" for r in rows if r[7] != "pass"]
+    verdict = (f"{verdict_word(held)}. {sum(bool(p) for p in judged)}/{len(runs)} runs met the envelope's criteria "
+               f"({len(trackers)} trackers x {len(cases_seen)} starts). Late e_y (second half of the path): "
+               + ", ".join(f"{r[0]} {r[1]} {r[2]:.1f} mm" for r in rows) + "."
+               + (" Failed: " + "; ".join(failed) + "." if failed else ""))
+    plot = Plot("t [s]", "e_y [mm]", lines, yscale="symlog", linthresh=10.0)
+    return Finding(held, verdict, ["tracker", "start", "late e_y [mm]", "max e_y [mm]", "path done",
+                                   "time to goal [s]", "max LTR", "verdict"], rows, plot)

@@ -8,6 +8,7 @@ page in studies.py.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,10 +20,10 @@ from forklift_cosim.orchestration.campaign.analyses_loops import (analyse_antiwi
                                                                   analyse_fork_alignment, analyse_layer_separation,
                                                                   analyse_lqi, analyse_multirate,
                                                                   analyse_nonminimum_phase, analyse_reverse)
-from forklift_cosim.orchestration.campaign.analyses_trackers import (analyse_lqr_is_mpc, analyse_mppi,
-                                                                     analyse_payload_schedule, analyse_qp_solve_time,
-                                                                     analyse_sharp_bend, analyse_tip_over,
-                                                                     analyse_two_pids)
+from forklift_cosim.orchestration.campaign.analyses_trackers import (analyse_envelope, analyse_lqr_is_mpc,
+                                                                     analyse_mppi, analyse_payload_schedule,
+                                                                     analyse_qp_solve_time, analyse_sharp_bend,
+                                                                     analyse_tip_over, analyse_two_pids)
 from forklift_cosim.orchestration.campaign.analysis import Analysis
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.engine.system import suggest
@@ -48,6 +49,7 @@ class Claim:
     analyse: Analysis
     mechanism: str = ""  # why the effect should appear in the setup and vanish in the control
     falsified_if: str = ""  # what outcome of the runs would contradict the claim
+    campaign: str | None = None  # a shipped campaign of its own, whose output holds its runs (None: the study's)
 
 
 CLAIMS = (
@@ -116,8 +118,9 @@ CLAIMS = (
           "cost) the MPC's first move is u = -Kx.", analyse_lqr_is_mpc,
           mechanism="Unconstrained, the QP's optimum is the Riccati recursion from x_N' P x_N, stationary at P: "
                     "every stage's gain is K, whatever the horizon.",
-          falsified_if="the unconstrained MPC's command differing from LQR's by more than 10 % rms, or a binding "
-                       "constraint leaving them alike (the comparison could not see a difference)."),
+          falsified_if="the unconstrained MPC's command differing from LQR's by more than 1e-6 rad at a grid speed "
+                       "held constant, or a binding constraint leaving them within 1e-3 rad (the comparison could "
+                       "not see a difference)."),
     Claim("c15_sharp_bend", "§12.1, §12.3",
           "Near a sharp bend at speed a clamped LQR reacts late, MPC sees the bend coming, and a reference that "
           "already satisfies the constraints is the highest-return rung: under it plain LQR rarely saturates.",
@@ -142,6 +145,21 @@ CLAIMS = (
 )
 CLAIMS_BY_KEY = {claim.key: claim for claim in CLAIMS}
 
+# Beyond the article: the claims the project makes of itself, each judged on a shipped campaign of its
+# own (every run of that campaign's output), on the same page after the article's.
+CAMPAIGN_CLAIMS = (
+    Claim("envelope", "issue 25",
+          "Every path tracker joins its path from where a driver left the truck (1 m off, parallel or heading "
+          "30 deg away, empty or at rated load with the forks raised), reaches the path's end, holds it within "
+          "2 cm over its second half and keeps the load transfer ratio below 0.9.", analyse_envelope,
+          mechanism="The join speed is bounded by the tip-over and by how fast the steer axis can swing the tail, "
+                    "and e_y's share of the steer command is capped, so a large offset neither tips the truck nor "
+                    "drives the steer into a limit cycle at full lock.",
+          falsified_if="any tracker from any start not reaching the end, with a late e_y of 2 cm or more, or a "
+                       "load transfer ratio of 0.9 or more (the campaign's own criteria, campaigns/envelope.toml).",
+          campaign="envelope"),
+)
+
 
 # --- the campaign files ---------------------------------------------------------------------------
 
@@ -163,15 +181,24 @@ def claim_files(directory: Path = STUDIES_DIR) -> list[Path]:
 
 def combine(files: Sequence[Path]) -> str:
     """all.toml's text: the header, then each claim file's scenarios verbatim (from its first
-    [[scenarios]]; a claim file keeps its run settings in its scenario, not in [defaults])."""
+    [[scenarios]]; a claim file keeps its run settings in its scenario, not in [defaults]). The
+    criteria of a claim file's [campaign] beyond all.toml's own go into its scenario, so that a claim
+    is judged alike alone and in all.toml (c01's waiver of the stall criterion for a truck that stands)."""
+    shared = tomllib.loads(ALL_HEADER)["campaign"]["criteria"]
     parts = [ALL_HEADER]
     for path in files:
         text = path.read_text()
         data = tomllib.loads(text)
         if "defaults" in data:
             raise ValueError(f"{path}: a claim file keeps its settings in its scenario, not in [defaults]")
-        start = text.index("[[scenarios]]")
-        parts.append(f"\n# --- {path.name} " + "-" * max(0, 80 - len(path.name)) + "\n" + text[start:])
+        scenarios = text[text.index("[[scenarios]]"):]
+        own = [c for c in data.get("campaign", {}).get("criteria", []) if c not in shared]
+        if own:
+            if any("criteria" in scenario for scenario in data["scenarios"]):
+                raise ValueError(f"{path}: criteria in [campaign] and in a scenario; keep them in one place")
+            line = f"criteria = [{', '.join(json.dumps(c) for c in own)}]  # this claim's [campaign] criteria\n"
+            scenarios = scenarios.replace("[[scenarios]]\n", "[[scenarios]]\n" + line, 1)
+        parts.append(f"\n# --- {path.name} " + "-" * max(0, 80 - len(path.name)) + "\n" + scenarios)
     return "".join(parts)
 
 

@@ -1,9 +1,10 @@
 """The campaign file: its format, validation, criteria (and judging a run by them) and the data of
 runs (Campaign, RunPoint, Run).
 
-The rest of the runner: expand.py (sweeps, filters, resolution, hashing), worker.py (one run in a
-process of its own), executors.py (local processes, Dask, progress), runner.py (prepare, run),
-report.py and studies.py (the reports, made from the results alone).
+The first stage of the campaign's pipeline (docs/campaigns.md, "The pipeline"); the later ones:
+expand.py (sweeps, filters, resolution, hashing), execution (supervisor.py and executors.py on the
+campaign's side, worker.py and launcher.py in the worker processes), results.py and judged.py (the
+records and their verdicts), report.py and the studies (made from the results alone), runner.py.
 
 The file format is documented with examples in campaigns/README.md. In short:
 
@@ -13,7 +14,7 @@ The file format is documented with examples in campaigns/README.md. In short:
     [[scenarios]] name, the same settings, criteria (added), repeats, seed, and sweeps:
                  grid (cartesian product), zip (parallel lists), list (explicit cases)
 
-Every run is one process of its own (forked by campaign/launcher.py, or `python -c ...worker_main()`),
+Every run is one process of its own (forked by the launcher, or `python -c ...worker_main()`),
 so a crash in native FMU code only loses that run. A run's directory runs/<id>/ holds trace.mcap, worker.log and
 metrics.json; metrics.json is written atomically and records the run's hash, which is what
 `--resume` compares. A campaign's runs reach the FMUs only through FMI (forklift/app.run_system).
@@ -52,11 +53,11 @@ class Value:
     where: str
 
 
-def is_number(value) -> bool:
+def is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _number(where: str, value, *, positive=False, non_negative=False):
+def _number(where: str, value: Any, *, positive: bool = False, non_negative: bool = False) -> float:
     if not is_number(value) or not math.isfinite(value):
         raise BadInput(f"{where}: expected a number, got {value!r}")
     if positive and not value > 0:
@@ -66,25 +67,25 @@ def _number(where: str, value, *, positive=False, non_negative=False):
     return value
 
 
-def _stop_time(where: str, value):
+def _stop_time(where: str, value: Any) -> float:
     stop_time_to_ns(_number(where, value), where)  # > 0, a whole number of ns: as a system file's
     return value
 
 
-def _string(where: str, value):
+def _string(where: str, value: Any) -> str:
     if not isinstance(value, str) or not value:
         raise BadInput(f"{where}: expected a non-empty string, got {value!r}")
     return value
 
 
-def _tracker(where: str, value):
+def _tracker(where: str, value: Any) -> str:
     if value not in TRACKER_MODELS:
         raise BadInput(f"{where}: {value!r} is not one of {', '.join(TRACKER_MODELS)}"
                        f"{suggest(str(value), TRACKER_MODELS)}")
     return value
 
 
-def _scalar(where: str, value):
+def _scalar(where: str, value: Any) -> float | bool | str:
     if isinstance(value, bool) or isinstance(value, str) or (is_number(value) and not
                                                               (isinstance(value, float) and math.isnan(value))):
         return value
@@ -134,7 +135,7 @@ def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def _check_flat_setting(key: str, value, where: str):
+def _check_flat_setting(key: str, value: Any, where: str) -> Any:
     """One flat setting: a named scalar, 'rates.<component>' or '<instance>.<variable>'."""
     if key in SCALAR_SETTINGS:
         return SCALAR_SETTINGS[key][0](where, value)
@@ -369,19 +370,19 @@ def judge(run: Run, record: dict | None) -> tuple[bool, list[Verdict]]:
     return record.get("status") == "ok" and all(v.passed for v in verdicts), verdicts
 
 
-def _int(where: str, value, minimum: int) -> int:
+def _int(where: str, value: Any, minimum: int) -> int:
     if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
         raise BadInput(f"{where}: expected a whole number >= {minimum}, got {value!r}")
     return value
 
 
-def _criteria(value, where: str, warn) -> tuple[Criterion, ...]:
+def _criteria(value: Any, where: str, warn: Callable[[str], None] | None) -> tuple[Criterion, ...]:
     if not isinstance(value, list):
         raise BadInput(f"{where}: expected a list of strings 'metric OP value', got {value!r}")
     return tuple(Criterion.parse(text, f"{where}[{i}]", warn) for i, text in enumerate(value))
 
 
-def _sweep_values(key: str, values, where: str) -> tuple[Value, ...]:
+def _sweep_values(key: str, values: Any, where: str) -> tuple[Value, ...]:
     if not isinstance(values, list) or not values:
         raise BadInput(f"{where}: a sweep takes a non-empty list of values, got {values!r}")
     checked = tuple(Value(_check_flat_setting(key, v, f"{where}[{i}]"), f"{where}[{i}]") for i, v in enumerate(values))
@@ -392,7 +393,7 @@ def _sweep_values(key: str, values, where: str) -> tuple[Value, ...]:
     return checked
 
 
-def _parse_sweep(table, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]:
+def _parse_sweep(table: Any, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]:
     if not isinstance(table, dict) or not table:
         raise BadInput(f"{where}: expected a table of lists {{setting = [values, ...]}}, got {table!r}")
     flat = {}
@@ -411,8 +412,8 @@ def _parse_sweep(table, where: str) -> tuple[tuple[str, tuple[Value, ...]], ...]
     return tuple((key, _sweep_values(key, values, f"{where}.{key}")) for key, values in flat.items())
 
 
-def _parse_scenario(table, index: int, where: str, defaults: tuple[dict[str, Value], tuple[EventSpec, ...]],
-                    campaign_table: dict, campaign_where: str, warn) -> Scenario:
+def _parse_scenario(table: Any, index: int, where: str, defaults: tuple[dict[str, Value], tuple[EventSpec, ...]],
+                    campaign_table: dict[str, Any], campaign_where: str, warn: Callable[[str], None] | None) -> Scenario:
     if not isinstance(table, dict):
         raise BadInput(f"{where}: expected a table [[scenarios]], got {table!r}")
     own, events = _parse_settings(table, where, SCENARIO_KEYS)
@@ -511,6 +512,11 @@ def parse_campaign(data: dict, source: str = "<string>", base_dir: Path = Path("
         if scenario.name in names[:i]:
             raise BadInput(f"{scenario.where}.name: scenario '{scenario.name}' is defined twice")
     return Campaign(name, source, str(table.get("description", "")), system, out, timeout, scenarios)
+
+
+def default_out(campaign: Campaign) -> Path:
+    """Where a campaign writes when no --out is given: its file's `out`, else runs/campaigns/<name>."""
+    return campaign.out if campaign.out is not None else Path("runs") / "campaigns" / campaign.name
 
 
 def campaign_file(path: str | Path) -> Path:
