@@ -286,8 +286,7 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
         self._l, self._u_bounds = np.zeros(m), np.zeros(m)  # the slacks' lower bounds stay 0
         self._u_bounds[self._slack_rows.offset:self._slack_rows.offset + N] = np.inf
         self.m, self.nz = m, nz
-        # Warm-start shift maps: block k <- block k+1, the last block repeated.
-        self._z_shift = self._shift_map((self._x, self._u, self._s), nz)
+        self._z_shift = self._shift_map((self._x, self._u, self._s), nz)  # warm start: block k <- k+1, last kept
         self._y_shift = self._shift_map((self._dyn, self._box, self._rate, self._lat_hi, self._lat_lo,
                                          self._slack_rows), m)
         self._setup_solver()
@@ -393,7 +392,7 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
                           adaptive_rho=1, adaptive_rho_interval=25, check_termination=5)
 
     @staticmethod
-    def _shift_map(families, length: int) -> np.ndarray:
+    def _shift_map(families: tuple[_Family, ...], length: int) -> np.ndarray:
         index = np.arange(length)
         for fam in families:
             for k in range(fam.count):
@@ -532,7 +531,7 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
         rate = clamp(-sum(k * s for k, s in zip(K, x0)), st.steer_rate)
         return held + rate * st.sample_time, FALLBACK_LQR, 0.0
 
-    def _lqr_rollout(self, c, K, u_lo, u_hi) -> np.ndarray:
+    def _lqr_rollout(self, c: np.ndarray, K: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
         """A cold start: the plan of the LQR gain K (clipped to the steer box) through the step models."""
         Ad, Bd = self._models
         N, n = self.settings.horizon, self.n
@@ -548,7 +547,8 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
             xs[k + 1, self._command_index] = min(u_hi[k], max(u_lo[k], xs[k + 1, self._command_index]))
         return z
 
-    def _solve(self, x0, speeds, ff, theta_ref, steer_gain, payload, K):
+    def _solve(self, x0: np.ndarray, speeds: np.ndarray, ff: np.ndarray, theta_ref: np.ndarray,
+               steer_gain: np.ndarray, payload: float, K: np.ndarray) -> tuple[int, int, np.ndarray, bool]:
         """Update the QP to this step and solve it: (status value, iterations, z, solved)."""
         st, n, N = self.settings, self.n, self.settings.horizon
         self._set_model_values(speeds[:N], steer_gain, payload)
@@ -587,7 +587,7 @@ class PathMPCTracker(TrackerCore[PathMPCSettings]):
             self.solver.warm_start(x=self._lqr_rollout(c, K, l[box], u[box]), y=np.zeros(self.m))
         result = self.solver.solve(raise_error=False)
         status = int(result.info.status_val)
-        solved = status in _SOLVED and np.all(np.isfinite(result.x))
+        solved = status in _SOLVED and bool(np.all(np.isfinite(result.x)))
         # OSQP adapts rho within a solve and keeps it for the next: part of the law's state. osqp 1.x has
         # no public getter of the current settings (info.rho_estimate is the candidate, not the rho in
         # use), so this reads the extension object's get_settings().
