@@ -39,6 +39,7 @@ check_stable() checks the closed-loop poles of the loop as configured, and of th
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +85,8 @@ def phase_margin_deg(g: float, delay: bool = True) -> float:
 RATE_TOLERANCE = 1e-6
 
 
-def closed_loop_poles(resistance, inductance, kp, ki, ts, delay: bool = True) -> np.ndarray:
+def closed_loop_poles(resistance: float, inductance: float, kp: float, ki: float, ts: float,
+                      delay: bool = True) -> np.ndarray:
     """Poles of the sampled loop: PI C(z) on the ZOH RL circuit, with or without the one-sample delay."""
     a = math.exp(-resistance * ts / inductance)
     b = (1.0 - a) / resistance
@@ -149,11 +151,11 @@ class CurrentLoop:
         self.reset()
 
     @classmethod
-    def for_drive_motor(cls, params: PlantParams, **kw) -> "CurrentLoop":
+    def for_drive_motor(cls, params: PlantParams, **kw: Any) -> "CurrentLoop":
         return cls(params.drive_resistance, params.drive_inductance, params.drive_motor_constant, **kw)
 
     @classmethod
-    def for_steer_motor(cls, params: PlantParams, **kw) -> "CurrentLoop":
+    def for_steer_motor(cls, params: PlantParams, **kw: Any) -> "CurrentLoop":
         return cls(params.steer_resistance, params.steer_inductance, params.steer_motor_constant, **kw)
 
     # --- design ---------------------------------------------------------------------------

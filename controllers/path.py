@@ -29,6 +29,7 @@ from pathlib import Path as FilePath
 from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from forklift_cosim.plant.params import ParameterError, PlantParams
 
@@ -94,8 +95,9 @@ class Path(SpeedProfile):
     FAR_DISTANCE = 1.0  # m: beyond this the windowed projection double-checks with a segment-wide search
     WINDOW = 100  # samples the windowed search may walk per call
 
-    def __init__(self, s, x, y, heading, curvature, direction, segments: Sequence[Segment],
-                 settings: SpeedProfileSettings, name: str, pallet=None):
+    def __init__(self, s: ArrayLike, x: ArrayLike, y: ArrayLike, heading: ArrayLike, curvature: ArrayLike,
+                 direction: ArrayLike, segments: Sequence[Segment], settings: SpeedProfileSettings, name: str,
+                 pallet: tuple[float, float, float] | None = None) -> None:
         self.settings = settings
         self.name = name
         self.pallet = pallet
@@ -115,9 +117,9 @@ class Path(SpeedProfile):
 
     # --- construction ----------------------------------------------------------------------------------
     @classmethod
-    def from_waypoints(cls, xy, directions=None, name: str = "custom",
+    def from_waypoints(cls, xy: Any, directions: Any = None, name: str = "custom",
                        settings: SpeedProfileSettings = SpeedProfileSettings(),
-                       smoothing: float = 0.0, pallet=None) -> "Path":
+                       smoothing: float = 0.0, pallet: tuple[float, float, float] | None = None) -> "Path":
         """Spline waypoints into a path.
 
         xy: (n, 2) waypoints [m], n >= 2, consecutive ones distinct. directions: one per waypoint
@@ -291,7 +293,7 @@ class Path(SpeedProfile):
         return Projection(i, s, e_y, heading, ks[a] + w * (ks[a + 1] - ks[a]), speed, seg.direction,
                           x_ref, y_ref, distance_to_end, seg_index, ss[seg.last] - s - overshoot)
 
-def _short(value) -> str:
+def _short(value: Any) -> str:
     text = repr(value if not isinstance(value, np.ndarray) else value.tolist())
     return text if len(text) <= 80 else text[:77] + "..."
 
@@ -350,7 +352,8 @@ def _turn(angle: float, radius: float, ramp: float, direction: int = 1) -> list[
             _Piece(direction, ramp, kappa, 0.0)]
 
 
-def _pieces_to_waypoints(pieces: Sequence[_Piece], spacing: float = 0.2, start=(0.0, 0.0, 0.0)):
+def _pieces_to_waypoints(pieces: Sequence[_Piece], spacing: float = 0.2,
+                         start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, float]:
     """Integrate curvature pieces (dheading/ds = kappa) into waypoints and per-waypoint directions."""
     x, y, heading = start
     points = [(x, y)]
@@ -394,7 +397,7 @@ DLC_LENGTH_SCALE = 0.3
 DLC_OFFSET_SCALE = 0.5
 
 
-def _double_lane_change():
+def _double_lane_change() -> np.ndarray:
     entry, change, side, back, exit_ = (DLC_LENGTH_SCALE * length for length in ISO3888_SECTIONS)
     offset = DLC_OFFSET_SCALE * ISO3888_OFFSET
     x = np.linspace(0.0, entry + change + side + back + exit_, 166)
@@ -408,7 +411,7 @@ def _double_lane_change():
     return np.column_stack([x, y])
 
 
-def _figure_eight():
+def _figure_eight() -> np.ndarray:
     """Lemniscate of Bernoulli (curvature 3*r/a^2, at most 3/a at the lobe tips, 0 at the crossing),
     starting at the crossing, rotated to head east there."""
     a = 9.0
@@ -451,7 +454,7 @@ def _builtin(name: str, settings: SpeedProfileSettings, plant: PlantParams) -> P
     return Path.from_waypoints(xy, dirs, name, settings, pallet=pallet)
 
 
-def _read_waypoint_file(file: FilePath):
+def _read_waypoint_file(file: FilePath) -> tuple[Any, Any]:
     if file.suffix.lower() == ".json":
         data = json.loads(file.read_text())
         return data["waypoints"], data.get("directions")

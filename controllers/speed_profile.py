@@ -196,7 +196,7 @@ class SpeedProfile:
         """Within the hysteresis band of current (TIGHTER, LOOSER)."""
         return current * (1.0 - self.TIGHTER) <= limit <= current * (1.0 + self.LOOSER)
 
-    def _speed_envelopes(self):
+    def _speed_envelopes(self) -> tuple[np.ndarray, np.ndarray]:
         """Unsigned speed envelopes: (accelerating from each segment's start, braking to each segment's end).
 
         The profile is their minimum. The tracker looks ahead on the first and not on the second,

@@ -123,7 +123,7 @@ def path_geometry(path: Path) -> dict[str, Any]:
     points = [[round(float(x), 4), round(float(y), 4)] for x, y in zip(path.x[::stride], path.y[::stride])]
     points.append([round(float(path.x[-1]), 4), round(float(path.y[-1]), 4)])
     geometry: dict[str, Any] = {"path": points, "pallet": None}
-    if getattr(path, "pallet", None) is not None:
+    if path.pallet is not None:
         face_x, face_y, heading = path.pallet
         geometry["pallet"] = {
             "x": face_x + math.cos(heading) * PALLET["depth"] / 2,
