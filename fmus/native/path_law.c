@@ -183,7 +183,8 @@ static double join_limits(PathState *path, double payload_mass, double fork_heig
     plant_axle_loads(payload_mass, fork_height, 0.0, &front, &steer_load);
     path->authority_yaw_accel = path->settings.tip_safety * grip * steer_load;
     plant_axle_loads(payload_mass, fork_height, braking, &front, &braked);
-    return PY_MIN(path->sway_yaw_accel, law_square(path->settings.tip_safety) * grip * braked);
+    /* floored as the lateral limit is: 0 would give 0/0 on a straight */
+    return PY_MAX(PY_MIN(path->sway_yaw_accel, law_square(path->settings.tip_safety) * grip * braked), 1e-3);
 }
 
 int path_update_load(PathState *path, double payload_mass, double fork_height) {
