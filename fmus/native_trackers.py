@@ -18,6 +18,7 @@ import json
 from dataclasses import replace
 from functools import lru_cache
 from itertools import product
+from typing import Iterable
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
@@ -48,12 +49,12 @@ def _number(value: float) -> str:
     return repr(value)  # round-trip exact
 
 
-def _doubles(name: str, values) -> str:
+def _doubles(name: str, values: Iterable[float]) -> str:
     body = ",".join(_number(v) for v in values)
     return f"static const double {name}[] = {{{body}}};"
 
 
-def _ints(name: str, values) -> str:
+def _ints(name: str, values: Iterable[float]) -> str:
     return f"static const int {name}[] = {{{','.join(str(int(v)) for v in values)}}};"
 
 
