@@ -5,14 +5,9 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "path_data.h" /* generated: the shipped paths, PATH_SAMPLED_SPACING, PATH_BUILTIN_NAMES */
-
-/* Path's hysteresis of update_load and its search constants */
-#define PATH_TIGHTER 0.002
-#define PATH_LOOSER 0.02
-#define PATH_FAR_DISTANCE 1.0
-#define PATH_WINDOW 100
-#define PATH_JOIN_BRAKING_TIME 0.5
+#include "path_data.h" /* generated: the shipped paths, PATH_SAMPLED_SPACING, PATH_BUILTIN_NAMES, and Path's and
+                          * SpeedProfile's constants (PATH_FAR_DISTANCE, PATH_WINDOW, PATH_TIGHTER, PATH_LOOSER,
+                          * PATH_JOIN_BRAKING_TIME) */
 
 const PathData *path_data_of(const PathState *path) { return &path_data[path->path]; }
 
