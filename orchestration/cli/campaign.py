@@ -7,11 +7,13 @@ from pathlib import Path
 
 from forklift_cosim.orchestration.cli.parsing import Subparsers, positive_int
 from forklift_cosim.orchestration.cli.run import FMU_DIR_HELP
-from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
 from forklift_cosim.orchestration.engine.exit_codes import EPILOG_EXIT_CODES
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
+    # imported here: building the parser for another command (`run`) should not import the campaign package
+    from forklift_cosim.orchestration.campaign.runner import list_runs, run_campaign
+
     if args.list:
         return list_runs(args.file, args.filter or [], args.fmu_dir)
     return run_campaign(args.file, out=args.out, workers=args.workers, dask=args.dask, filters=args.filter or [],

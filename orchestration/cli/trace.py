@@ -8,10 +8,8 @@ from pathlib import Path
 from forklift_cosim.orchestration.cli.parsing import Handler, Subparsers
 from forklift_cosim.orchestration.engine.exit_codes import ExitCode
 from forklift_cosim.orchestration.engine.errors import TraceError
-from forklift_cosim.orchestration.engine.system import suggest
-from forklift_cosim.orchestration.trace.plots import plot as plot_signals, plot_path
-from forklift_cosim.orchestration.trace.compare import diff
-from forklift_cosim.orchestration.trace.reader import Trace, export, info_text
+# The trace modules (mcap, numpy, matplotlib) are imported by the command that uses them: building the
+# parser for another command (`run`) should not pay for them.
 
 _TRACE_EXAMPLES = """\
 examples:
@@ -60,6 +58,8 @@ def _command(function: Handler) -> Handler:
 
 @_command
 def _run_info(args: argparse.Namespace) -> int:
+    from forklift_cosim.orchestration.trace.reader import info_text
+
     print(info_text(args.file))
     return ExitCode.OK
 
@@ -67,6 +67,8 @@ def _run_info(args: argparse.Namespace) -> int:
 @_command
 def _run_plot(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import PLOT_PRESETS
+    from forklift_cosim.orchestration.trace.plots import plot as plot_signals, plot_path
+
     plot_path(Path(args.file), args.out)  # a bad --out is refused before the trace is read
     out = plot_signals(args.file, preset=args.preset, signals=args.signals, patterns=args.patterns or (),
                        out=args.out, named=PLOT_PRESETS)
@@ -77,6 +79,7 @@ def _run_plot(args: argparse.Namespace) -> int:
 @_command
 def _run_layout(args: argparse.Namespace) -> int:
     from forklift_cosim.orchestration.forklift.layout import foxglove_layout, trace_layout, write_layout
+    from forklift_cosim.orchestration.trace.reader import Trace
 
     layout = trace_layout(Trace(args.trace)) if args.trace else foxglove_layout()
     print(f"wrote {write_layout(args.out, layout)}")
@@ -85,6 +88,8 @@ def _run_layout(args: argparse.Namespace) -> int:
 
 @_command
 def _run_export(args: argparse.Namespace) -> int:
+    from forklift_cosim.orchestration.trace.reader import export
+
     for path in export(args.file, args.dir, "parquet" if args.parquet else "csv"):
         print(f"wrote {path}")
     return ExitCode.OK
@@ -92,6 +97,10 @@ def _run_export(args: argparse.Namespace) -> int:
 
 @_command
 def _run_diff(args: argparse.Namespace) -> int:
+    from forklift_cosim.orchestration.engine.system import suggest
+    from forklift_cosim.orchestration.trace.compare import diff
+    from forklift_cosim.orchestration.trace.reader import Trace
+
     tolerances = {"*": args.tol, **dict(args.signal_tol)}
     trace_a = Trace(args.a)
     known = set(trace_a.components()) | {f"{c}.{v}" for c in trace_a.components() for v in trace_a.variables(c)}
