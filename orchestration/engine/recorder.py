@@ -32,8 +32,8 @@ trace in place.
 Crash safety: messages go into zstd chunks of `chunk_size` bytes (uncompressed), each written to
 disk when full. A process killed before finish() leaves its .partial file without summary or footer; its
 header, metadata, attachments and every complete chunk remain readable (trace.Trace reads
-such files in a lenient streaming mode). What is lost is the chunk in progress, a few seconds
-of simulated time at the default rates.
+such files in a lenient streaming mode). What is lost is the chunk in progress (with the TraceWriter
+also the full one its thread was writing, if any), a few seconds of simulated time at the default rates.
 """
 
 from __future__ import annotations

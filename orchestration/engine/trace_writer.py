@@ -8,10 +8,12 @@ those orjson gives the recorder's dict); single messages (/tf, /scene, /events) 
 
 The file is an MCAP file as the other writers write it: header, then Schema and Channel records in
 the first chunk (and repeated in the summary), zstd chunks of `chunk_size` uncompressed bytes, each
-written to disk with its message indexes as soon as it is full (a killed process leaves every
-complete chunk readable; a full chunk is compressed and written by the writer's own thread, on the
-second core, while the run goes on), metadata and attachments between chunks, and a summary with statistics,
-chunk, attachment and metadata indexes and summary offsets. The rare records are the `mcap`
+written to disk with its message indexes as soon as it is full: a full chunk is compressed and
+written by the writer's own thread, on the second core, while the run goes on, and at most one waits
+there. A killed process leaves readable every chunk that reached the disk; it loses the chunk being
+filled and the one on the thread, if any (Ctrl-C and SIGTERM lose nothing: finish drains it first,
+tests/integration/test_signals.py). Then metadata and attachments between chunks, and a summary
+with statistics, chunk, attachment and metadata indexes and summary offsets. The rare records are the `mcap`
 package's (mcap.records); only the messages' bytes are made here.
 """
 

@@ -109,3 +109,34 @@ def test_a_signal_whose_raise_lands_in_a_finalizer_still_stops_the_run():
             with signals.deferred():
                 pass
     assert signals.PENDING[0] is None and signals.STOP.value == 0
+
+
+def test_a_signal_while_the_trace_writer_s_thread_holds_a_chunk_still_ends_complete(tmp_path, fmu_dir, system,
+                                                                                     capsys, monkeypatch):
+    """The TraceWriter compresses and writes each full chunk on its own thread: with 4 kB chunks (about
+    250 a second here) a signal at any moment finds one there, and the trace must still end complete,
+    marked interrupted, with every chunk the run filled."""
+    from mcap.reader import make_reader
+
+    from forklift_cosim.orchestration.engine import recorder, trace_writer
+
+    if not trace_writer.available():
+        pytest.skip("the TraceWriter's C library does not build here")
+    monkeypatch.setattr(recorder, "default_writer_factory",
+                        lambda: lambda path, chunk_size: trace_writer.TraceWriter(path, chunk_size=4096))
+    rng = random.Random(5)
+    for attempt in range(8):
+        trace = tmp_path / f"t{attempt}.mcap"
+        timer = threading.Timer(rng.uniform(0.3, 0.8), os.kill, (os.getpid(), signal.SIGINT))
+        with signals.installed():
+            try:
+                timer.start()
+                code = main(["run", str(system), "--fmu-dir", str(fmu_dir), "--out", str(trace), "--quiet"])
+            finally:
+                timer.join()
+        out, err = capsys.readouterr()
+        assert code == 130 and "Traceback" not in out + err, (attempt, out, err)
+        check_trace(trace)
+        with trace.open("rb") as file:
+            summary = make_reader(file).get_summary()
+        assert summary is not None and len(summary.chunk_indexes) > 10, attempt  # the thread was busy
