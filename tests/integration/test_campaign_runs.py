@@ -217,8 +217,9 @@ def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
 
 
 def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
+    # 60 s simulated: surely longer than the 0.3 s timeout (a 0.3 s run finished within it on a quiet machine).
     source = write(tmp_path, THREE.replace('name = "three"', 'name = "three"\ntimeout = 0.3').replace(
-        "grid = { payload = [0.0, 500.0, 1000.0] }", ""))
+        "grid = { payload = [0.0, 500.0, 1000.0] }", "").replace("stop_time = 0.3", "stop_time = 60.0"))
     out = tmp_path / "out"
     assert run(source, out, fmu_dir) == 1
     record = json.loads((out / "runs" / "p" / "metrics.json").read_text())
