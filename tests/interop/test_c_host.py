@@ -68,14 +68,16 @@ def test_a_python_host_runs_the_fmu_in_its_own_interpreter(python_fmus, tmp_path
         pytest.skip("this Python has no shared libpython")
     other = tmp_path / "libpython-other.so"
     shutil.copy(libpython(), other)
+    # Counted before and after: an interpreter linked statically (Debian's /usr/bin/python3) maps none.
     script = (
         "import sys\n"
         "from fmpy import simulate_fmu\n"
+        "def maps(): return {line.split()[-1] for line in open('/proc/self/maps') if 'libpython' in line}\n"
+        "before = maps()\n"
         "simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02)\n"
-        "maps = {line.split()[-1] for line in open('/proc/self/maps') if 'libpython' in line}\n"
-        "print(len(maps))\n"
+        "print(len(maps() - before))\n"
     )
     done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PathLQR"])], capture_output=True,
                           text=True, timeout=120, env={**os.environ, "FORKLIFT_COSIM_LIBPYTHON": str(other)})
     assert done.returncode == 0, done.stderr[-2000:]
-    assert int(done.stdout.split()[-1]) == 1
+    assert int(done.stdout.split()[-1]) == 0  # no libpython of its own
