@@ -1,4 +1,5 @@
-/* The forklift plant physics in C99, the twin of forklift_cosim/plant/model.py and params.py.
+/* The forklift plant physics in C99, the twin of forklift_cosim/plant/ (model.py, chassis.py, actuators.py,
+ * operating_point.py) and params.py.
  *
  * The module docstring of plant/model.py is the description of the physics; this file repeats
  * none of it. Each function names the Python it twins, and keeps its arithmetic in the same
@@ -7,8 +8,9 @@
  * The Python's caches (plans per step size, the hot tuple, the reused end-of-step derivative)
  * are speed only: here the plan and the operating point are cached in the state, the rest is
  * recomputed, with the same results.
- * Longer than 600 lines, plant_step and plant_outputs longer than 80: each twins one Python method line
- * for line (ForkliftPlantModel.step and outputs, the hot path), so that the two read side by side.
+ * Longer than 600 lines, plant_step and plant_outputs longer than 80: the 10 kHz hot path is kept in one
+ * piece and in one file (the Python splits the same step over model.py's _integrate and chassis.py's
+ * closures; the arithmetic and its order are the same, and the twin tests hold them equal).
  */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
@@ -346,7 +348,7 @@ int plant_validate(const plant_params *p, char *message, size_t size) {
 
 /* ---- the model's pieces --------------------------------------------------------------------- */
 
-/* _rl_decay: exact i' = -a i + s over dt and dt/2: (E(dt), G(dt), E(dt/2), G(dt/2)). */
+/* actuators.rl_decay: exact i' = -a i + s over dt and dt/2: (E(dt), G(dt), E(dt/2), G(dt/2)). */
 static void rl_decay(double r_over_l, double dt, double out[4]) {
     int n;
     for (n = 0; n < 2; n++) {
@@ -357,7 +359,7 @@ static void rl_decay(double r_over_l, double dt, double out[4]) {
     }
 }
 
-/* _fork_rate */
+/* actuators.fork_rate */
 static double fork_rate(double spool, double dead_zone, double lift_gain, double lower_gain, double lower_limit,
                         double droop) {
     if (spool > dead_zone) return (spool - dead_zone) * lift_gain - droop;
@@ -372,7 +374,7 @@ static double op_fork_rate(const plant_operating_point *op, const plant_params *
     return fork_rate(spool, p->valve_dead_zone, op->lift_gain, op->lower_gain, p->lower_speed_limit, op->droop);
 }
 
-/* _clamp_to_bus */
+/* actuators.clamp_to_bus */
 static void clamp_to_bus(double *drive_v, double *steer_v, double i_d, double i_s, double other_power, double ocv,
                          double four_r_internal, double bus) {
     double r_internal = 0.25 * four_r_internal, clamped_current = 0.0, rest = other_power, source, discriminant, v;
@@ -391,7 +393,7 @@ static void clamp_to_bus(double *drive_v, double *steer_v, double i_d, double i_
     if (*steer_v > v || *steer_v < -v) *steer_v = *steer_v > 0.0 ? v : -v;
 }
 
-/* _OperatingPoint(p, payload, slope, friction_scale) and _set_operating_point. */
+/* operating_point.OperatingPoint(p, payload, slope, friction_scale) and _set_operating_point. */
 static void set_operating_point(plant_state *s, const plant_params *p, double payload, double slope,
                                 double friction_scale) {
     plant_operating_point *op = &s->op;
@@ -473,7 +475,7 @@ static void update_args(plant_state *s, const plant_params *p) {
 
 typedef struct { double d_speed, d_lateral, d_yaw_rate, u, r, wheel; } chassis_rates;
 
-/* The chassis closure of _build_chassis. */
+/* The chassis closure of chassis.build_chassis. */
 static chassis_rates chassis(const plant_state *s, const plant_params *p, double speed, double lateral,
                              double yaw_rate, double i_d, double delta, double delta_rate, double stiffness_front,
                              double stiffness_rear, double f_external) {
@@ -592,7 +594,7 @@ static double drive_resistance(const plant_params *p, double temperature) {
 
 /* ---- lifecycle ------------------------------------------------------------------------------ */
 
-/* __init__'s constants and _build_chassis's. */
+/* __init__'s constants and chassis.build_chassis's. */
 static void fold_constants(plant_constants *k, const plant_params *p) {
     double gear_per_radius = p->drive_gear_ratio / p->wheel_radius;
     double steer_inertia = p->steer_rotor_inertia * square(p->steer_gear_ratio) + p->steer_wheel_inertia;

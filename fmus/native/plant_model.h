@@ -110,7 +110,7 @@ typedef struct {
 } plant_random;
 
 /* Quantities of the slowly varying inputs payload, slope and steer friction scale (the Python
- * _OperatingPoint plus what _set_operating_point folds), and of the cross slope (_update_args,
+ * operating_point.OperatingPoint plus what _set_operating_point folds), and of the cross slope (_update_args,
  * _build_hot, _build_output_constants). Derived data, kept in the state so that a copied state
  * needs no recomputation. */
 typedef struct {
@@ -133,7 +133,7 @@ typedef struct {
     double steer_e, steer_g, steer_e_half, steer_g_half, drive_e, drive_g, drive_e_half, drive_g_half;
 } plant_plan;
 
-/* Constants folded once per parameter set (ForkliftPlantModel.__init__, _build_chassis, _build_hot). */
+/* Constants folded once per parameter set (ForkliftPlantModel.__init__, chassis.build_chassis, _build_hot). */
 typedef struct {
     int dynamic, steer_drive, kinematic_steer_drive, noise_on, measured;
     double fork_tip_ahead, inv_drive_inductance, nominal_drive_r_over_l, steer_quantum, drive_quantum,
