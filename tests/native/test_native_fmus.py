@@ -110,17 +110,7 @@ def test_a_state_restored_mid_run_replays_the_rest_bit_for_bit(model, fmu_dir):
     parameters = CASES[model][0][-1]
     driven = DrivenFmu(fmu_dir / f"{model}.fmu", parameters, name=model)
     try:
-        times, inputs = _inputs(model, driven)
-        half = len(times) // 2
-        driven.run(times[:half + 1], inputs[:half])
-        saved = driven.fmu.getFMUstate()
-        serialized = driven.fmu.serializeFMUstate(saved)
-        first = driven.run(times[half:], inputs[half:])
-        driven.fmu.setFMUstate(saved)
-        again = driven.run(times[half:], inputs[half:])
-        driven.fmu.setFMUstate(driven.fmu.deSerializeFMUstate(serialized))
-        from_bytes = driven.run(times[half:], inputs[half:])
-        driven.fmu.freeFMUstate(saved)
+        first, again, from_bytes = driven.replays_from_mid_run(*_inputs(model, driven))
     finally:
         driven.close()
     assert np.ptp(first, axis=0).max() > 0

@@ -102,17 +102,7 @@ def test_the_native_trackers_match_their_python_twins_on_every_path(model, param
 def test_a_tracker_state_restored_mid_run_replays_the_rest_bit_for_bit(model, fmu_dir):
     driven = DrivenFmu(fmu_dir / f"{model}.fmu", {"path": "reverse_to_pallet"}, name=model)
     try:
-        times, inputs = _drive("reverse_to_pallet")
-        half = len(times) // 2
-        driven.run(times[:half + 1], inputs[:half])
-        saved = driven.fmu.getFMUstate()
-        serialized = driven.fmu.serializeFMUstate(saved)
-        first = driven.run(times[half:], inputs[half:])
-        driven.fmu.setFMUstate(saved)
-        again = driven.run(times[half:], inputs[half:])
-        driven.fmu.setFMUstate(driven.fmu.deSerializeFMUstate(serialized))
-        from_bytes = driven.run(times[half:], inputs[half:])
-        driven.fmu.freeFMUstate(saved)
+        first, again, from_bytes = driven.replays_from_mid_run(*_drive("reverse_to_pallet"))
     finally:
         driven.close()
     assert np.ptp(first, axis=0).max() > 0

@@ -77,6 +77,21 @@ class DrivenFmu:
             rows.append(self.get_outputs())
         return np.array(rows)
 
+    def replays_from_mid_run(self, times: Sequence[float], inputs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Run to half way, save the state (got and serialized), run the rest; then the rest again from the
+        saved state and from its bytes: the three runs of the rest, for the state tests to compare."""
+        half = len(times) // 2
+        self.run(times[:half + 1], inputs[:half])
+        saved = self.fmu.getFMUstate()
+        serialized = self.fmu.serializeFMUstate(saved)
+        first = self.run(times[half:], inputs[half:])
+        self.fmu.setFMUstate(saved)
+        again = self.run(times[half:], inputs[half:])
+        self.fmu.setFMUstate(self.fmu.deSerializeFMUstate(serialized))
+        from_bytes = self.run(times[half:], inputs[half:])
+        self.fmu.freeFMUstate(saved)
+        return first, again, from_bytes
+
     def close(self) -> None:
         try:
             self.fmu.terminate()
