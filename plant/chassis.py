@@ -118,6 +118,7 @@ def _dynamic_chassis(p: PlantParams, k: list[float], force_per_amp: float, visco
         wheel = rear_lon if steer_drive else u
         f_drive = force_per_amp * i_d - viscous_force * wheel - rolling_force * tanh(wheel * inv_smooth)
         # Brush tyre: F = x (1 - q + q^2/3), x = C tan(alpha), q = |x| / (3 mu N); mu N past q = 1.
+        # Written out for each axle, not called: this runs at every derivative evaluation of the 10 kHz plant.
         den = u if u > floor else (-u if u < -floor else floor)
         f_front = -stiffness_front * lateral / den
         lim = stiffness_front * limit_front
