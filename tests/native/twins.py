@@ -4,15 +4,17 @@ The twin tests run a native FMU and its Python twin through this with the same i
 
 from __future__ import annotations
 
+import atexit
 import shutil
-import tempfile
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference, fmi2Warning
 
 
 @dataclass
@@ -26,8 +28,8 @@ class DrivenFmu:
 
     def __init__(self, fmu: Path, parameters: dict | None = None, name: str = "twin"):
         self.description = read_model_description(str(fmu))
-        self._unzipped = extract(str(fmu))
-        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipped,
+        unzipped = _unzipped(fmu.resolve(), fmu.stat().st_mtime_ns)
+        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=unzipped,
                              modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
         self.by_name = {v.name: v for v in self.description.modelVariables}
         self.inputs = [v.name for v in self.description.modelVariables if v.causality == "input"]
@@ -38,6 +40,7 @@ class DrivenFmu:
         for key, value in (parameters or {}).items():
             self.set(key, value)
         self.fmu.exitInitializationMode()
+        self._get = self._batches()
 
     def set(self, name: str, value) -> None:
         v = self.by_name[name]
@@ -50,30 +53,43 @@ class DrivenFmu:
         else:
             self.fmu.setInteger([v.valueReference], [int(value)])
 
+    def _batches(self) -> list[tuple]:
+        """One batched get per type (the FMI calls taken straight from the library, fmpy's per-call logging and
+        array building cost more than a native step): (get function, references, values array, positions)."""
+        numeric = [name for name in self.outputs if self.by_name[name].type != "String"]  # path_geometry: get_string
+        batches = []
+        kinds = [{"Real": "Real", "Boolean": "Boolean"}.get(self.by_name[name].type, "Integer") for name in numeric]
+        for function, ctype, kind in (("fmi2GetReal", fmi2Real, "Real"), ("fmi2GetBoolean", fmi2Boolean, "Boolean"),
+                                      ("fmi2GetInteger", fmi2Integer, "Integer")):
+            at = [k for k, found in enumerate(kinds) if found == kind]
+            if at:
+                refs = (fmi2ValueReference * len(at))(*(self.by_name[numeric[k]].valueReference for k in at))
+                batches.append((getattr(self.fmu.dll, function), refs, (ctype * len(at))(), at))
+        self._width = len(numeric)
+        return batches
+
     def get_outputs(self) -> list[float]:
-        values = []
-        for name in self.outputs:
-            v = self.by_name[name]
-            if v.type == "Real":
-                values.append(self.fmu.getReal([v.valueReference])[0])
-            elif v.type == "Boolean":
-                values.append(float(self.fmu.getBoolean([v.valueReference])[0]))
-            elif v.type == "String":  # a tracker's path_geometry: compared on its own (get_string)
-                continue
-            else:
-                values.append(float(self.fmu.getInteger([v.valueReference])[0]))
+        """The numeric outputs in self.outputs' order (Booleans and Integers as floats)."""
+        values = [0.0] * self._width
+        for function, refs, buffer, at in self._get:
+            _check(function.__name__, function(self.fmu.component, refs, len(at), buffer))
+            for k, value in zip(at, buffer):
+                values[k] = float(value)
         return values
 
     def get_string(self, name: str) -> str:
         return self.fmu.getString([self.by_name[name].valueReference])[0].decode()
 
-    def run(self, times: Sequence[float], inputs: np.ndarray, *, status: list | None = None) -> np.ndarray:
+    def run(self, times: Sequence[float], inputs: np.ndarray) -> np.ndarray:
         """Step from times[k] to times[k+1] with inputs[k] (one column per self.inputs); outputs after each."""
         rows = []
-        refs = [self.by_name[name].valueReference for name in self.inputs]
+        refs = (fmi2ValueReference * len(self.inputs))(*(self.by_name[name].valueReference for name in self.inputs))
+        values = (fmi2Real * len(self.inputs))()
+        dll, component = self.fmu.dll, self.fmu.component
         for k in range(len(times) - 1):
-            self.fmu.setReal(refs, [float(x) for x in inputs[k]])
-            self.fmu.doStep(times[k], times[k + 1] - times[k])
+            values[:] = [float(x) for x in inputs[k]]
+            _check("fmi2SetReal", dll.fmi2SetReal(component, refs, len(self.inputs), values))
+            _check("fmi2DoStep", dll.fmi2DoStep(component, times[k], times[k + 1] - times[k], fmi2True))
             rows.append(self.get_outputs())
         return np.array(rows)
 
@@ -97,7 +113,22 @@ class DrivenFmu:
             self.fmu.terminate()
         finally:
             self.fmu.freeInstance()
-            shutil.rmtree(self._unzipped, ignore_errors=True)
+
+
+@cache
+def _unzipped(fmu: Path, modified_ns: int) -> str:
+    """The FMU unzipped once per process for all its instances, as the engine's FmuArchive does: a Python FMU
+    unzipped afresh compiled its bundled modules again and wrote and deleted their bytecode each time (measured:
+    3 s of the wave-driven twin test's 10). Removed at exit; modified_ns keys a rebuilt FMU anew."""
+    directory = extract(str(fmu))
+    atexit.register(shutil.rmtree, directory, ignore_errors=True)
+    return directory
+
+
+def _check(function: str, status: int) -> None:
+    """fmpy's rule: a status above fmi2Warning fails the call."""
+    if status > fmi2Warning:
+        raise FMICallException(function=function, status=status)
 
 
 def relative_mismatch(a: np.ndarray, b: np.ndarray) -> float:
