@@ -99,11 +99,33 @@ SCENARIOS = {
 }
 
 
-@pytest.mark.parametrize("rate_hz,duration", [(10_000, 0.25), (2_000, 1.0),
-                                               pytest.param(10_000, 3.0, marks=pytest.mark.slow),
-                                               pytest.param(2_000, 3.0, marks=pytest.mark.slow)])
-@pytest.mark.parametrize("scenario", list(SCENARIOS))
-@pytest.mark.parametrize("configuration,model", STRUCTURES)
+RATES = [(10_000, 0.25), (2_000, 1.0), (10_000, 3.0), (2_000, 3.0)]  # Hz, s: the last two only slow
+# The default suite's cases: each scenario at both default rates, each structure at both, each scenario on two
+# structures (the scenario's events, the load change at 0.4 s and the faults from 0.8 s, come in the 2 kHz
+# second). The rest of the grid (every structure x scenario x rate: 70 cases more, 0.1-0.6 s of CPU each) is slow.
+DEFAULT_CASES = {
+    (10_000, "empty"): ("counterbalance", "kinematic"), (10_000, "loaded"): ("counterbalance", "dynamic"),
+    (10_000, "faults"): ("steer_drive", "kinematic"), (10_000, "overvoltage"): ("steer_drive", "dynamic"),
+    (10_000, "noisy"): ("counterbalance", "kinematic"),
+    (2_000, "empty"): ("steer_drive", "dynamic"), (2_000, "loaded"): ("steer_drive", "dynamic"),
+    (2_000, "faults"): ("counterbalance", "dynamic"), (2_000, "overvoltage"): ("counterbalance", "kinematic"),
+    (2_000, "noisy"): ("steer_drive", "kinematic"),
+}
+
+
+def _grid() -> list:
+    cases = []
+    for configuration, model in STRUCTURES:
+        for scenario in SCENARIOS:
+            for k, (rate_hz, duration) in enumerate(RATES):
+                default = k < 2 and DEFAULT_CASES[rate_hz, scenario] == (configuration, model)
+                values = (configuration, model, scenario, rate_hz, duration)
+                cases.append(pytest.param(*values, id="-".join(map(str, values)),
+                                          marks=() if default else pytest.mark.slow))
+    return cases
+
+
+@pytest.mark.parametrize("configuration,model,scenario,rate_hz,duration", _grid())
 def test_native_plant_agrees_with_the_python_model(lib, configuration, model, scenario, rate_hz, duration):
     params = PlantParams(configuration=configuration, model=model, v0=0.5, steer_angle0=0.1,
                          **SCENARIOS[scenario])
@@ -148,9 +170,11 @@ class PlantInputs(Observer):
 
 @pytest.fixture(scope="module")
 def cascade_plant_inputs(fmu_dir):
-    """1 s of the default cascade (PathLQR on its pallet approach, dynamic plant, 800 kg on the forks, the
-    fork lifting to 1 m), run in-process on the Python laws: its plant's inputs at each of its 10 kHz steps."""
-    system = prepare_system("forklift", stop_time=1.0)
+    """0.5 s of the default cascade (PathLQR on its pallet approach, dynamic plant, 800 kg on the forks, the
+    fork lifting to 1 m), run in-process on the Python laws: its plant's inputs at each of its 10 kHz steps.
+    The start holds what the first second sends (measured): the drive voltage's whole range, -0.6 to 50 V, in
+    its first 0.2 s, the valve open all along, the steer at 0 on the straight start; 1 s doubled the cost."""
+    system = prepare_system("forklift", stop_time=0.5)
     plant, fork = system.component("plant"), system.component("fork")
     system = system.with_component("plant", inputs={**plant.inputs, "payload_mass": 800.0})
     system = system.with_component("fork", inputs={**fork.inputs, "height_ref": 1.0})
@@ -163,7 +187,7 @@ def cascade_plant_inputs(fmu_dir):
     s if s == ("counterbalance", "dynamic") else pytest.param(*s, marks=pytest.mark.slow) for s in STRUCTURES])
 def test_native_plant_agrees_on_the_default_cascades_inputs(lib, cascade_plant_inputs, configuration, model):
     rows = cascade_plant_inputs
-    assert len(rows) == 10_000
+    assert len(rows) == 5_000
     drive = [inputs[0] for _, inputs, _ in rows]
     assert max(drive) - min(drive) > 5.0  # the current loop's voltages, not a constant
     params = PlantParams(configuration=configuration, model=model)
@@ -219,7 +243,8 @@ def test_step_sizes_change_mid_run_as_a_master_sends_them(lib):
     """h = (n + d)/1e9 - n/1e9 takes neighbouring doubles, and a host may change the step: each gets its plan."""
     params = PlantParams(model="dynamic", **NOISY)
     sizes = [(k + 100_000) / 1e9 - k / 1e9 for k in range(0, 10**9, 37_123_457)] + [3e-4, 1e-3, 0.0, 2.5e-5]
-    steps = [(sizes[k % len(sizes)], inputs) for k, (_, inputs) in enumerate(synthetic("loaded", 1e-4, 1.0))]
+    # 0.3 s: each size taken about a hundred times, in many states (1 s cost three times as much)
+    steps = [(sizes[k % len(sizes)], inputs) for k, (_, inputs) in enumerate(synthetic("loaded", 1e-4, 0.3))]
     compare(ForkliftPlantModel(params), NativePlant(lib, params), steps, "varying step sizes")
 
 
@@ -227,15 +252,15 @@ def test_step_sizes_change_mid_run_as_a_master_sends_them(lib):
 @pytest.mark.parametrize("configuration,model", STRUCTURES)
 def test_a_copied_state_continues_bit_for_bit(lib, configuration, model):
     params = PlantParams(configuration=configuration, model=model, thermal_model=True, **NOISY)
-    steps = list(synthetic("loaded", 1e-4, 1.0))
+    steps = list(synthetic("loaded", 1e-4, 0.5))  # the rest, from 0.2 s, picks up the load at 0.4 s
     plant = NativePlant(lib, params)
-    for h, inputs in steps[:4001]:  # odd: the gauss cache holds a value
+    for h, inputs in steps[:2001]:  # odd: the gauss cache holds a value
         plant.step(h, inputs)
     saved = plant.get_state()
 
     def rest(target):
         out = []
-        for h, inputs in steps[4001:]:
+        for h, inputs in steps[2001:]:
             target.step(h, inputs)
             out.append(target.outputs())
         return out
