@@ -44,7 +44,10 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
     assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
-@pytest.mark.parametrize("options", [("--global",), ("--dlclose",), ("--global", "--dlclose")])
+# The default suite runs both options at once; the plain host test above loads PathMPC and PathMPPI with neither
+# (RTLD_LOCAL, no dlclose). Each option alone is slow: another PathMPPI process, ~1 s of CPU each.
+@pytest.mark.parametrize("options", [pytest.param(("--global",), marks=pytest.mark.slow),
+                                     pytest.param(("--dlclose",), marks=pytest.mark.slow), ("--global", "--dlclose")])
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
     # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
     case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI", STIMULI)
@@ -77,7 +80,8 @@ def test_a_python_host_runs_the_fmu_in_its_own_interpreter(python_fmus, tmp_path
         "simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02)\n"
         "print(len(maps() - before))\n"
     )
-    done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PathLQR"])], capture_output=True,
+    # PID: the cheapest Python FMU to import (PathLQR's scipy cost the host 2 s of CPU, PID's 0.5 s; measured)
+    done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PID"])], capture_output=True,
                           text=True, timeout=120, env={**os.environ, "FORKLIFT_COSIM_LIBPYTHON": str(other)})
     assert done.returncode == 0, done.stderr[-2000:]
     assert int(done.stdout.split()[-1]) == 0  # no libpython of its own
