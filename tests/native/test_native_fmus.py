@@ -169,7 +169,15 @@ def test_every_binary_exports_the_fmi2_functions_and_loads_only_the_c_runtime(mo
             assert not any("python" in name.lower() for name in linkage.imports)
 
 
-def test_the_shipped_sources_alone_compile_into_the_fmu(fmu_dir, tmp_path):
+# The default suite compiles ForkliftPlant and PathPID: 7 of the 12 distinct C files (the framework, law support,
+# the PID and path laws, the plant), 1.0 s of CPU; the other four models are slow (0.3-0.6 s each; their own
+# files, current_loop.c, fork_loop.c, pid.c, path_lqr.c and gain_schedule.c, are compiled only there).
+COMPILED_BY_DEFAULT = ("ForkliftPlant", "PathPID")
+
+
+@pytest.mark.parametrize("model", [m if m in COMPILED_BY_DEFAULT else pytest.param(m, marks=pytest.mark.slow)
+                                   for m in NATIVE])
+def test_the_shipped_sources_alone_compile_into_the_fmu(model, fmu_dir, tmp_path):
     """What a tool does on a platform we ship no binary for: cc on sources/*.c, nothing else."""
     import shutil
     import subprocess
@@ -177,14 +185,13 @@ def test_the_shipped_sources_alone_compile_into_the_fmu(fmu_dir, tmp_path):
     compiler = shutil.which("cc")
     if compiler is None:
         pytest.skip("no C compiler (cc)")
-    for model in NATIVE:
-        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
-            sources = [n for n in archive.namelist() if n.startswith("sources/")]
-            archive.extractall(tmp_path / model, sources)
-        c_files = sorted(str(p) for p in (tmp_path / model / "sources").glob("*.c"))
-        library = tmp_path / f"{model}.so"
-        subprocess.run([compiler, "-std=c99", "-shared", "-fPIC", "-o", str(library), *c_files, "-lm"], check=True)
-        assert set(FMI2_COSIMULATION_FUNCTIONS) <= elf_linkage(library.read_bytes()).exports
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+        sources = [n for n in archive.namelist() if n.startswith("sources/")]
+        archive.extractall(tmp_path / model, sources)
+    c_files = sorted(str(p) for p in (tmp_path / model / "sources").glob("*.c"))
+    library = tmp_path / f"{model}.so"
+    subprocess.run([compiler, "-std=c99", "-shared", "-fPIC", "-o", str(library), *c_files, "-lm"], check=True)
+    assert set(FMI2_COSIMULATION_FUNCTIONS) <= elf_linkage(library.read_bytes()).exports
 
 
 def test_the_specs_name_existing_sources():
