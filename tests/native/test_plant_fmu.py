@@ -3,7 +3,7 @@
 A cascade runs (the built FMU set), its plant's inputs at every 10 kHz step are recorded, and both
 plant FMUs replay them through the orchestrator's FMI calls: every output agrees to 1e-9 relative (a
 1e-12 absolute floor for outputs at 0), bit for bit where the native code and Python share glibc's
-libm. Over the demo and every shipped path (their first seconds; whole runs and the smoke campaign's
+libm. Over the demo and the shipped paths (their first seconds; whole runs and the smoke campaign's
 scenarios are slow tests). A state saved mid-run and restored, or serialized into another instance,
 gives the rest of the run bit for bit. Both declare the same variables, and fail with the same words.
 """
@@ -78,13 +78,17 @@ def shortened(system, seconds: float):
 
 
 def test_the_demo(fmu_dir, python_fmu, native_fmu):
-    """2 s of the demo: its start, the forks lowered to the pallet pockets at 0.5 s."""
-    record = record_plant(shortened(demo_system(), 2.0), fmu_dir)
-    assert len(record.steps) == 20_000
+    """1.2 s of the demo: its start, the forks lowered to the pallet pockets at 0.5 s, the valve's overshoot
+    past 0 at 0.8 s, settled by 1.2 s (measured; 2 s cost twice as much)."""
+    record = record_plant(shortened(demo_system(), 1.2), fmu_dir)
+    assert len(record.steps) == 12_000
     assert_twins(python_fmu, native_fmu, record, "demo")
 
 
-@pytest.mark.parametrize("path", BUILTIN_PATHS)
+# The first 0.5 s of every path start the truck from rest; figure_eight's is curved (the steer motor's
+# voltage moves), the demo's above is pallet_approach's. The others, straight starts, are slow (0.25 s each).
+@pytest.mark.parametrize("path", [p if p == "figure_eight" else pytest.param(p, marks=pytest.mark.slow)
+                                  for p in BUILTIN_PATHS])
 def test_every_shipped_path(fmu_dir, python_fmu, native_fmu, path):
     system = prepare_system("forklift", assignments=[f"tracker.path={path}"], stop_time=0.5)
     assert_twins(python_fmu, native_fmu, record_plant(system, fmu_dir), path)
@@ -117,8 +121,9 @@ def test_the_smoke_campaign_s_scenarios(fmu_dir, python_fmu, native_fmu):
 # --- FMU state ---------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def loaded_run(fmu_dir) -> PlantRecord:
-    """1 s of the default cascade with 800 kg on the forks lifted to 1 m, and measurement noise on."""
-    system = prepare_system("forklift", stop_time=1.0)
+    """0.5 s of the default cascade with 800 kg on the forks lifted to 1 m, and measurement noise on (the
+    state test's two halves each hold 2500 noisy steps of the lift)."""
+    system = prepare_system("forklift", stop_time=0.5)
     plant, fork = system.component("plant"), system.component("fork")
     system = system.with_component("plant", inputs={**plant.inputs, "payload_mass": 800.0},
                                    parameters={**plant.parameters, "position_noise_std": 0.01,
