@@ -5,6 +5,8 @@ mid-run, and the settings a native tracker cannot follow, refused with one line 
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,7 @@ PID_CASES = [{}, {"lateral_ki": 0.4, "lateral_kd": 0.2, "heading_ki": 0.3, "head
              {"use_feedforward": False, "steer_angle_max": 0.7}]
 
 
+@cache  # once per path for all the runs (the path's build is a tenth of a native-and-twin pair); read-only
 def _drive(path_name: str) -> tuple[np.ndarray, np.ndarray]:
     """Times and inputs (x, y, yaw, v, steer_angle, payload_mass, fork_height): the pose walks along the path
     at its travel direction, off it by a wave, with a heading error; the load steps and the forks rise and
@@ -41,7 +44,9 @@ def _drive(path_name: str) -> tuple[np.ndarray, np.ndarray]:
         fork = 0.1 + 2.0 * max(0.0, np.sin(0.4 * tk))
         rows.append([x - offset * np.sin(heading), y + offset * np.cos(heading), heading + 0.05 * np.sin(1.3 * tk)
                      + (0.5 if 6.0 < tk < 6.3 else 0.0), v, 0.2 * np.sin(0.9 * tk), payload, fork])
-    return times, np.array(rows)
+    inputs = np.array(rows)
+    times.flags.writeable = inputs.flags.writeable = False
+    return times, inputs
 
 
 def _run_pair(fmu_dir, python_fmu_dir, model: str, parameters: dict, path_name: str):
