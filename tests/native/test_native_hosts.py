@@ -4,6 +4,7 @@ libpython; the same system through fmpy gives the same doubles."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 import shutil
 import subprocess
@@ -105,23 +106,39 @@ class Wired:
                 setter([self.vr[k][name]], [typed])
             slave.exitInitializationMode()
             slaves.append(slave)
+        try:
+            return self._steps(slaves)
+        finally:
+            for slave in slaves:
+                slave.terminate()
+                slave.freeInstance()
+
+    def _steps(self, slaves: list) -> list[list[float]]:
+        """The host's loop through the libraries fmpy loaded, called directly with arrays made once and each
+        status checked: fmpy's per-call wrapper cost ten times the native FMUs' own steps (measured)."""
+        def refs(names: tuple[str, ...] | list[str], k: int) -> ctypes.Array:
+            return (ctypes.c_uint * len(names))(*(self.vr[k][name] for name in names))
+
+        value = (ctypes.c_double * 1)()
+        feeds = [[(slaves[source].dll.fmi2GetReal, slaves[source].component, refs([output], source),
+                   slaves[k].dll.fmi2SetReal, refs([input_], k))
+                  for source, output, target, input_ in self.wires if target == k] for k in range(len(slaves))]
+        reads = [(slave.dll.fmi2GetReal, slave.component, refs(gets, k), (ctypes.c_double * len(gets))())
+                 for k, (slave, (_model, _every, _sets, gets)) in enumerate(zip(slaves, self.system))]
         rows = []
         for n in range(self.steps):
             for k, (_model, every, _sets, _gets) in enumerate(self.system):
                 if n % every:
                     continue
-                for source, output, target, input_ in self.wires:
-                    if target == k:
-                        value = slaves[source].getReal([self.vr[source][output]])
-                        slaves[k].setReal([self.vr[k][input_]], value)
-                slaves[k].doStep(n * self.base_step, every * self.base_step)
+                component = slaves[k].component
+                for get, source, output, set_, input_ in feeds[k]:
+                    assert get(source, output, 1, value) == 0 and set_(component, input_, 1, value) == 0
+                assert slaves[k].dll.fmi2DoStep(component, n * self.base_step, every * self.base_step, 1) == 0
             row = [(n + 1) * self.base_step]
-            for k, (_model, _every, _sets, gets) in enumerate(self.system):
-                row += slaves[k].getReal([self.vr[k][name] for name in gets])
+            for get, component, vrs, values in reads:
+                assert get(component, vrs, len(vrs), values) == 0
+                row += values
             rows.append(row)
-        for slave in slaves:
-            slave.terminate()
-            slave.freeInstance()
         return rows
 
 
@@ -170,8 +187,10 @@ def test_a_bare_c_host_runs_the_default_cascade_all_native_with_no_python(host, 
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "libpython mappings: 0" in done.stderr
-    rows = [[float(x) for x in line.split()] for line in done.stdout.splitlines()]
-    assert len(rows) == 40000
+    lines = done.stdout.splitlines()
+    assert len(lines) == 40000
+    # the rows read: the last, and the first 5000 against fmpy (parsing all 40000 cost more than the host's run)
+    rows = [[float(x) for x in line.split()] for line in lines[:5000] + lines[-1:]]
     names = [name for _model, _every, _sets, gets in system for name in gets]
     last = dict(zip(names, rows[-1][1:]))
     assert last["v"] > 0.5 and last["speed_ref"] > 0.5 and last["progress"] > 0.05, last  # it drives the path
