@@ -101,6 +101,39 @@ int tracker_check_positive_or_none(const char *const names[], const double value
     return 0;
 }
 
+/* --- the tracker core --------------------------------------------------------------------------------- */
+
+int tracker_core_init(TrackerCore *core, const char *path, const SpeedProfile *settings, double steer_angle_max,
+                      LawError *error) {
+    if (path_load(&core->path, path, settings, error)) return -1;
+    core->steer_angle_max = steer_angle_max != 0.0 ? steer_angle_max : TRACKER_PLANT_STEER_ANGLE_MAX;
+    core->hint = -1;
+    core->done = core->held_steer_set = 0;
+    core->held_steer = 0.0;
+    return 0;
+}
+
+Tracking tracker_track(TrackerCore *core, double x, double y, double yaw, double v, double steer_angle,
+                       double payload_mass, double fork_height, double goal_tolerance, double stop_speed) {
+    Tracking t;
+    t.load_changed = path_update_load(&core->path, payload_mass, fork_height);
+    int arrived;
+    t.projection = path_follow(&core->path, x, y, v, core->hint, goal_tolerance, stop_speed, &t.crossed, &arrived);
+    core->hint = t.projection.index;
+    core->done = core->done || arrived;
+    if (!core->held_steer_set) {
+        core->held_steer = PY_MAX(-core->steer_angle_max, PY_MIN(core->steer_angle_max, steer_angle));
+        core->held_steer_set = 1;
+    }
+    t.sigma = t.projection.direction;
+    t.e_y = t.projection.e_y;
+    t.e_theta = path_wrap_angle(yaw - t.projection.heading);
+    t.progress = path_progress(&core->path, &t.projection);
+    t.done = core->done;
+    t.held_steer = core->held_steer;
+    return t;
+}
+
 /* --- the speed profile ---------------------------------------------------------------------------------- */
 
 double path_wrap_angle(double angle) {

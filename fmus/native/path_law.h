@@ -79,6 +79,43 @@ double path_steer_bound(const PathState *path, double v, double wheelbase);
 double path_join_speed_command(const PathState *path, double speed_ref, double v, double steer, double wheelbase,
                                double steer_rate);
 
+/* controllers/tracker_core.py's TrackerCore: what every native tracker does around its law. Plain values
+ * inside the tracker's ModelState (the FMU state is a copy). */
+typedef struct {
+    PathState path;
+    double steer_angle_max; /* the setting, or the plant's when it is None */
+    int hint;               /* -1: None */
+    int done;
+    int held_steer_set;     /* 0: None (the measured steer, within the limit, is held before the first step) */
+    double held_steer;      /* the command sent last */
+} TrackerCore;
+
+/* TrackerCore.track's Tracking: the start of a step. */
+typedef struct {
+    Projection projection;
+    int sigma;
+    double e_y, e_theta, progress;
+    int crossed, done, load_changed;
+    double held_steer;
+} Tracking;
+
+/* TrackerCore.__init__ (the path and the steer-limit fallback; the caller validated its settings) and
+ * reset(): -1 with the ParameterError's text of path_load. steer_angle_max 0 is None. */
+int tracker_core_init(TrackerCore *core, const char *path, const SpeedProfile *settings, double steer_angle_max,
+                      LawError *error);
+
+/* TrackerCore.track: the load updated, the foot point followed from the last one, done latched, the held
+ * steer set from the measured one on the first step. */
+Tracking tracker_track(TrackerCore *core, double x, double y, double yaw, double v, double steer_angle,
+                       double payload_mass, double fork_height, double goal_tolerance, double stop_speed);
+
+/* The outputs every tracker reports from its Tracking, and TrackerCore.stopped's (held steer, speed 0).
+ * Macros: each tracker's ModelValues is its own generated struct with these fields. */
+#define TRACKER_REPORT(v, t)                                                                                   \
+    ((v)->lateral_error = (t).e_y, (v)->heading_error = (t).e_theta, (v)->progress = (t).progress,            \
+     (v)->curvature = (t).projection.curvature)
+#define TRACKER_STOPPED(v, t) ((v)->steer_ref = (t).held_steer, (v)->speed_ref = 0.0, (v)->steer_ff = 0.0, (v)->done = fmi2True)
+
 /* tracker_settings.check_finite: each value finite and > 0 (positive) or >= 0, else the ParameterError of
  * the first that is not; what NULL is the default wording. */
 int tracker_check_finite(const char *const names[], const double values[], int n, int positive, const char *what,

@@ -32,30 +32,24 @@ static int pick_schedule(Instance *instance, LawError *error) {
                  "at build time; `build --kind python` designs any)", law_repr(TRACKER_PLANT_WHEELBASE, text));
         return law_parameter_error(error, "wheelbase", law_repr(v->wheelbase, value), allowed);
     }
+    /* Every design combination is shipped at the first sample time (native_trackers._variants): what is not found
+     * is a sample time this design is not shipped at. */
     int dynamic = v->model == ITEM_MODEL_DYNAMIC, continuous = v->gain_design == ITEM_GAIN_DESIGN_CONTINUOUS;
     int integral = v->use_integral != fmi2False;
-    int sample_time_known = 0;
-    for (int k = 0; k < SCHEDULE_COUNT; k++) {
-        const GainScheduleVariant *s = &gain_schedules[k];
-        sample_time_known |= s->sample_time == v->sample_time;
-        if (s->dynamic == dynamic && s->use_integral == integral && s->continuous == continuous
-            && s->sample_time == v->sample_time) {
-            m->schedule = k;
-            return 0;
-        }
-    }
     char shipped[200] = "";
     for (int k = 0; k < SCHEDULE_COUNT; k++) {
         const GainScheduleVariant *s = &gain_schedules[k];
-        if (s->dynamic == dynamic && s->use_integral == integral && s->continuous == continuous)
-            snprintf(shipped + strlen(shipped), sizeof shipped - strlen(shipped), "%s%s", shipped[0] ? ", " : "",
-                     law_repr(s->sample_time, text));
+        if (s->dynamic != dynamic || s->use_integral != integral || s->continuous != continuous) continue;
+        if (s->sample_time == v->sample_time) {
+            m->schedule = k;
+            return 0;
+        }
+        snprintf(shipped + strlen(shipped), sizeof shipped - strlen(shipped), "%s%s", shipped[0] ? ", " : "",
+                 law_repr(s->sample_time, text));
     }
     snprintf(allowed, sizeof allowed, "%s s for this design in the native FMU (its gain schedules are designed at "
-             "build time; `build --kind python` designs any)", shipped[0] ? shipped : "none");
-    if (!sample_time_known || shipped[0])
-        return law_parameter_error(error, "sample_time", law_repr(v->sample_time, value), allowed);
-    return law_parameter_error(error, "model", dynamic ? "'dynamic'" : "'kinematic'", allowed);
+             "build time; `build --kind python` designs any)", shipped);
+    return law_parameter_error(error, "sample_time", law_repr(v->sample_time, value), allowed);
 }
 
 /* PathLQRSettings.validate (the Enumerations are checked by the framework), then GainSchedule's grid check */
@@ -103,16 +97,15 @@ int model_initialize(Instance *instance) {
     ModelState *m = &instance->state.model;
     LawError error;
     SpeedProfile profile = PATH_SPEED_PROFILE(v);
-    if (validate(v, &error) || path_load(&m->path, v->path, &profile, &error) || pick_schedule(instance, &error))
+    if (validate(v, &error) || tracker_core_init(&m->core, v->path, &profile, v->steer_angle_max, &error)
+        || pick_schedule(instance, &error))
         return fmu_fail(instance, "%s", error.text);
     m->wheelbase = v->wheelbase != 0.0 ? v->wheelbase : TRACKER_PLANT_WHEELBASE;
-    m->steer_angle_max = v->steer_angle_max != 0.0 ? v->steer_angle_max : TRACKER_PLANT_STEER_ANGLE_MAX;
     m->dynamic = v->model == ITEM_MODEL_DYNAMIC;
     m->lag = v->steer_time_constant > 0.0;
-    m->hint = -1;
     m->integral = 0.0;
-    m->done = m->held_steer_set = m->held_ff_set = 0;
-    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->path)->geometry);
+    m->held_ff_set = 0;
+    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->core.path)->geometry);
     return 0;
 }
 
@@ -192,14 +185,14 @@ static int steer_command(Instance *instance, const Projection *proj, double e_th
     const GainSchedule *schedule = &gain_schedules[m->schedule].schedule;
     int sigma = proj->direction;
     double e_y = proj->e_y, speed = v->v, steer_angle = v->steer_angle, payload = v->payload_mass;
-    double limit = m->steer_angle_max, L = m->wheelbase, steer_ff = 0.0, theta_ref = 0.0;
+    double limit = m->core.steer_angle_max, L = m->wheelbase, steer_ff = 0.0, theta_ref = 0.0;
     int slip_model = m->dynamic && fabs(speed) >= v->speed_floor, n = schedule->n_gains, have_turn = 0;
     double K[GAIN_SCHEDULE_MAX_GAINS], gain_speed, gain_payload;
     SteadyTurn turn;
     gain_point(v, speed, sigma, payload, &gain_speed, &gain_payload);
     gain_schedule_values(schedule, v->speed_floor, gain_speed, gain_payload, K);
     if (v->use_feedforward) {
-        double kappa_ahead = path_curvature_at(&m->path, proj->s + fabs(speed) * v->steer_time_constant, proj->segment);
+        double kappa_ahead = path_curvature_at(&m->core.path, proj->s + fabs(speed) * v->steer_time_constant, proj->segment);
         steer_ff = -atan(sigma * L * kappa_ahead);
         if (slip_model) {
             double delta_linear;
@@ -240,17 +233,17 @@ static int steer_command(Instance *instance, const Projection *proj, double e_th
         k_integral = K[k];
         feedback += k_integral * m->integral;
     }
-    double command_deviation = m->held_steer - (m->held_ff_set ? m->held_ff : steer_ff);
+    double command_deviation = m->core.held_steer - (m->held_ff_set ? m->held_ff : steer_ff);
     feedback += k_command * command_deviation;
     double rate = PY_MAX(-v->steer_rate_max, PY_MIN(v->steer_rate_max, -feedback));
     double steer = steer_ff + command_deviation + rate * dt;
-    double bound = PY_MIN(limit, path_steer_bound(&m->path, speed, L));
+    double bound = PY_MIN(limit, path_steer_bound(&m->core.path, speed, L));
     double steer_ref = PY_MAX(-bound, PY_MIN(bound, steer));
     if (use_integral && rate == -feedback && steer_ref == steer && fabs(e_y) <= approach_bound) {
         bound = v->integral_steer_limit * fabs(k_steer) / PY_MAX(fabs(k_integral), 1e-9);
         m->integral = PY_MAX(-bound, PY_MIN(bound, m->integral + e_y * dt));
     }
-    m->held_steer = steer_ref, m->held_ff = steer_ff, m->held_ff_set = 1;
+    m->core.held_steer = steer_ref, m->held_ff = steer_ff, m->held_ff_set = 1;
     *steer_ff_out = steer_ff, *steer_ref_out = steer_ref;
     return 0;
 }
@@ -259,32 +252,24 @@ int model_step(Instance *instance, fmi2Real t, fmi2Real h) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    int crossed, arrived;
-    path_update_load(&m->path, v->payload_mass, v->fork_height);
-    Projection proj = path_follow(&m->path, v->x, v->y, v->v, m->hint, v->goal_tolerance, v->stop_speed, &crossed,
-                                  &arrived);
-    if (crossed) m->integral = 0.0; /* past a cusp, a fresh integral */
-    m->hint = proj.index;
-    double e_theta = path_wrap_angle(v->yaw - proj.heading);
-    m->done = m->done || arrived;
-    double progress = path_progress(&m->path, &proj);
-    if (!m->held_steer_set) {
-        m->held_steer = PY_MAX(-m->steer_angle_max, PY_MIN(m->steer_angle_max, v->steer_angle));
-        m->held_steer_set = 1;
-    }
-    v->lateral_error = proj.e_y, v->heading_error = e_theta, v->progress = progress, v->curvature = proj.curvature;
+    Tracking track = tracker_track(&m->core, v->x, v->y, v->yaw, v->v, v->steer_angle, v->payload_mass,
+                                   v->fork_height, v->goal_tolerance, v->stop_speed);
+    if (track.crossed) m->integral = 0.0; /* past a cusp, a fresh integral */
+    TRACKER_REPORT(v, track);
     v->integral = m->integral;
-    if (m->done) {
-        v->steer_ref = m->held_steer, v->speed_ref = 0.0, v->steer_ff = 0.0, v->gain_speed = 0.0;
-        v->done = fmi2True;
+    if (track.done) {
+        TRACKER_STOPPED(v, track);
+        v->gain_speed = 0.0;
         return 0;
     }
     double steer_ff, steer_ref, gain_speed, gain_payload;
-    if (steer_command(instance, &proj, e_theta, h, &steer_ff, &steer_ref, &error)) return fmu_fail_step(instance, t, &error);
-    gain_point(v, v->v, proj.direction, v->payload_mass, &gain_speed, &gain_payload);
-    double speed_ref = path_speed_command(&m->path, &proj, v->speed_lookahead + fabs(v->v) * v->sample_time, v->stop_time);
-    if (fabs(e_theta) > v->heading_error_max) /* joining: no faster than the axis can swing the tail safely */
-        speed_ref = path_join_speed_command(&m->path, speed_ref, v->v, steer_ref, m->wheelbase, v->steer_rate_max);
+    if (steer_command(instance, &track.projection, track.e_theta, h, &steer_ff, &steer_ref, &error))
+        return fmu_fail_step(instance, t, &error);
+    gain_point(v, v->v, track.sigma, v->payload_mass, &gain_speed, &gain_payload);
+    double speed_ref = path_speed_command(&m->core.path, &track.projection,
+                                          v->speed_lookahead + fabs(v->v) * v->sample_time, v->stop_time);
+    if (fabs(track.e_theta) > v->heading_error_max) /* joining: no faster than the axis can swing the tail safely */
+        speed_ref = path_join_speed_command(&m->core.path, speed_ref, v->v, steer_ref, m->wheelbase, v->steer_rate_max);
     v->steer_ref = steer_ref, v->speed_ref = speed_ref, v->steer_ff = steer_ff, v->integral = m->integral;
     v->gain_speed = gain_speed;
     v->done = fmi2False;

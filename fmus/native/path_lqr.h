@@ -5,16 +5,14 @@
 #include "path_law.h"
 
 typedef struct {
-    PathState path;
+    TrackerCore core;        /* the path, the steer limit, hint, done and the held steer */
     int schedule;            /* index into gain_schedules (the variant of the design settings) */
     int dynamic, lag;        /* the design model is the single-track one; steer_time_constant > 0 */
-    double wheelbase, steer_angle_max;
-    /* PathLQRTracker's mutable state (get_state) */
-    int hint;                /* -1: None */
+    double wheelbase;
+    /* PathLQRTracker's own mutable state (get_state, beside the core's) */
     double integral;
-    int done;
-    int held_steer_set, held_ff_set; /* 0: None */
-    double held_steer, held_ff;
+    int held_ff_set; /* 0: None */
+    double held_ff;  /* the feedforward the held steer held */
 } ModelState;
 
 #endif

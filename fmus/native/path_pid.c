@@ -27,17 +27,14 @@ int model_initialize(Instance *instance) {
     LawError error;
     SpeedProfile profile = PATH_SPEED_PROFILE(v);
     /* PID(kp, ki, kd, antiwindup="conditional", derivative_on="error", derivative_filter), no limits */
-    if (validate(v, &error) || path_load(&m->path, v->path, &profile, &error)
+    if (validate(v, &error) || tracker_core_init(&m->core, v->path, &profile, v->steer_angle_max, &error)
         || pid_init(&m->lateral, v->lateral_kp, v->lateral_ki, v->lateral_kd, -INFINITY, INFINITY, PID_CONDITIONAL, 0,
                     0.0, v->derivative_filter, 1, &error)
         || pid_init(&m->heading, v->heading_kp, v->heading_ki, v->heading_kd, -INFINITY, INFINITY, PID_CONDITIONAL, 0,
                     0.0, v->derivative_filter, 1, &error))
         return fmu_fail(instance, "%s", error.text);
-    m->steer_angle_max = v->steer_angle_max != 0.0 ? v->steer_angle_max : TRACKER_PLANT_STEER_ANGLE_MAX;
-    m->hint = -1;
-    m->done = 0;
-    m->held_steer = 0.0;
-    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->path)->geometry);
+    m->core.held_steer_set = 1, m->core.held_steer = 0.0; /* straight ahead until the first command, as PathPIDTracker */
+    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->core.path)->geometry);
     return 0;
 }
 
@@ -50,32 +47,26 @@ int model_step(Instance *instance, fmi2Real t, fmi2Real h) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    int crossed, arrived;
-    path_update_load(&m->path, v->payload_mass, v->fork_height);
-    Projection proj = path_follow(&m->path, v->x, v->y, v->v, m->hint, v->goal_tolerance, v->stop_speed, &crossed,
-                                  &arrived);
-    m->hint = proj.index;
-    int sigma = proj.direction;
-    double e_y = proj.e_y, e_theta = path_wrap_angle(v->yaw - proj.heading);
-    m->done = m->done || arrived;
-    v->lateral_error = e_y, v->heading_error = e_theta, v->curvature = proj.curvature;
-    v->progress = path_progress(&m->path, &proj);
-    if (m->done) {
-        v->steer_ref = m->held_steer, v->speed_ref = 0.0, v->steer_ff = 0.0;
-        v->done = fmi2True;
+    Tracking track = tracker_track(&m->core, v->x, v->y, v->yaw, v->v, v->steer_angle, v->payload_mass,
+                                   v->fork_height, v->goal_tolerance, v->stop_speed);
+    TRACKER_REPORT(v, track);
+    if (track.done) {
+        TRACKER_STOPPED(v, track);
         return 0;
     }
     double L = TRACKER_PLANT_WHEELBASE;
-    double steer_ff = v->use_feedforward ? -atan(sigma * L * proj.curvature) : 0.0;
+    int sigma = track.sigma;
+    double steer_ff = v->use_feedforward ? -atan(sigma * L * track.projection.curvature) : 0.0;
     double lateral, heading; /* PID.step(ref = e, meas = 0) acts on +e */
-    if (pid_step(&m->lateral, e_y, 0.0, 0.0, h, &lateral, &error) || pid_step(&m->heading, e_theta, 0.0, 0.0, h, &heading, &error))
+    if (pid_step(&m->lateral, track.e_y, 0.0, 0.0, h, &lateral, &error)
+        || pid_step(&m->heading, track.e_theta, 0.0, 0.0, h, &heading, &error))
         return fmu_fail_step(instance, t, &error);
     double steer = steer_ff + lateral + sigma * heading;
-    double limit = PY_MIN(m->steer_angle_max, path_steer_bound(&m->path, v->v, L));
+    double limit = PY_MIN(m->core.steer_angle_max, path_steer_bound(&m->core.path, v->v, L));
     double steer_ref = PY_MAX(-limit, PY_MIN(limit, steer));
-    m->held_steer = steer_ref;
+    m->core.held_steer = steer_ref;
     v->steer_ref = steer_ref;
-    v->speed_ref = path_speed_command(&m->path, &proj, v->speed_lookahead + fabs(v->v) * h, v->stop_time);
+    v->speed_ref = path_speed_command(&m->core.path, &track.projection, v->speed_lookahead + fabs(v->v) * h, v->stop_time);
     v->steer_ff = steer_ff;
     v->done = fmi2False;
     return 0;

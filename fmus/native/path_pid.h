@@ -6,13 +6,8 @@
 #include "pid_law.h"
 
 typedef struct {
-    PathState path;
-    double steer_angle_max;
+    TrackerCore core; /* the path, the steer limit, hint, done and the held steer */
     PidLaw lateral, heading;
-    /* PathPIDTracker's mutable state (get_state) */
-    int hint; /* -1: None */
-    int done;
-    double held_steer;
 } ModelState;
 
 #endif
