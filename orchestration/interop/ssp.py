@@ -22,7 +22,7 @@ from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
 from forklift_cosim.orchestration.engine.system import (ALGORITHMS, MAX_SECONDS, NS_PER_S, BadInput, ComponentSpec,
-                                                 Connection, SystemSpec, check_name, parse_event, suggest)
+                                                 Connection, EventSpec, SystemSpec, check_name, parse_event, suggest)
 
 if TYPE_CHECKING:
     from forklift_cosim.orchestration.engine.simulators import FmuArchive
@@ -265,8 +265,6 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
 
     `step` [s] is the period of every component the SSP gives no osp:StepSizeHint.
     """
-    from forklift_cosim.orchestration.engine.simulators import FmuArchive
-
     path = Path(path)
     if path.is_dir():
         raise BadInput(f"{path}: is a directory, not an SSP archive")
@@ -281,71 +279,11 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
     system = root.find("ssd:System", NS)
     if system is None:
         raise BadInput(f"{path}: {SSD_NAME} has no ssd:System")
-
-    experiment = root.find("ssd:DefaultExperiment", NS)
-    base_step_ns = None
-    stop_time_ns = SystemSpec.stop_time_ns  # the default unless the SSP gives one
-    if experiment is not None:
-        where = f"{path}: ssd:DefaultExperiment"
-        if experiment.get("startTime") not in (None, "") and _seconds(experiment.get("startTime"),
-                                                                       f"{where} startTime") != 0:
-            raise BadInput(f"{where}: startTime={experiment.get('startTime')}; runs start at 0 s")
-        if experiment.get("stopTime"):
-            stop_time_ns = _duration_ns(experiment.get("stopTime"), f"{where} stopTime")
-        for annotation in _osp_annotations(experiment):
-            for fixed in annotation:
-                if _local(fixed.tag) != "FixedStepAlgorithm":
-                    raise BadInput(f"{where}: osp algorithm '{_local(fixed.tag)}' is not supported "
-                                   f"(only FixedStepAlgorithm)")
-                base_step_ns = _duration_ns(fixed.get("baseStepSize"), f"{where} osp:FixedStepAlgorithm baseStepSize")
+    base_step_ns, stop_time_ns = _experiment(root, path)
 
     components: list[ComponentSpec] = []
     for i, element in enumerate(system.findall("ssd:Elements/*", NS)):
-        kind = _local(element.tag)
-        name = element.get("name")
-        where = f"{path}: ssd:{kind}[{i}] '{name}'"
-        if kind != "Component":
-            raise BadInput(f"{where}: nested systems and signal dictionaries are not supported; "
-                           f"flatten the system into FMU components")
-        if not name:
-            raise BadInput(f"{path}: ssd:Component[{i}] has no name")
-        if name in (c.name for c in components):
-            raise BadInput(f"{where}: a second component with this name")
-        if element.get("type", FMU_TYPE) != FMU_TYPE:
-            raise BadInput(f"{where}: type '{element.get('type')}' is not supported (only FMUs, {FMU_TYPE})")
-        fmu_path = _inside(root_dir, ssd_path.parent, element.get("source") or "", f"{where} source")
-        try:
-            fmu = FmuArchive.open(fmu_path)
-        except BadInput as error:  # named as the archive's entry, not by the temp folder it was unpacked to
-            raise BadInput(str(error).replace(str(fmu_path.resolve()), f"{where} source '{element.get('source')}'")
-                           .replace(str(fmu_path), f"{where} source '{element.get('source')}'")) from None
-        parameters: dict[str, Any] = {}
-        inputs: dict[str, float] = {}
-        for variable, fmi_type, value, here in _bindings(element, root_dir, ssd_path.parent, where):
-            info = fmu.variables.get(variable)
-            if info is None:
-                raise BadInput(f"{here}: {name} ({fmu.description.modelName}) has no variable '{variable}'"
-                               f"{suggest(variable, fmu.variables)}")
-            if info.type != fmi_type:
-                raise BadInput(f"{here}: {name}.{variable} is a {info.type}, the parameter set gives a {fmi_type}")
-            if info.causality == "parameter":
-                parameters[variable] = value
-            elif info.causality == "input":
-                inputs[variable] = value
-            else:
-                raise BadInput(f"{here}: {name}.{variable} is {'an' if info.type[0] in 'AEIOU' else 'a'} "
-                               f"{info.type} {info.causality}; parameter sets can set parameters and inputs")
-        check_name(name, f"{path}: ssd:Component name")
-        ours = _vendor(element, "Component")
-        record_text = ours.get("recordEvery")
-        try:
-            record_every = None if record_text is None else int(record_text)
-        except ValueError:
-            raise BadInput(f"{where}: {VENDOR_ANNOTATION} recordEvery='{record_text}' is not a whole number") from None
-        components.append(ComponentSpec(name=name, fmu=str(fmu_path),
-                                        period_ns=_period(element, where, step_ns, base_step_ns, fmu),
-                                        parameters=parameters, inputs=inputs, role=ours.get("role"),
-                                        delay=ours.get("delay") == "true", record_every=record_every))
+        components.append(_component(element, i, path, root_dir, ssd_path, components, step_ns, base_step_ns))
     if not components:
         raise BadInput(f"{path}: the system has no components")
     if base_step_ns is not None:
@@ -363,6 +301,89 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
         raise BadInput(f"{path}: {VENDOR_ANNOTATION} order '{ours['order']}' must list every component once")
     recording = {key: _seconds(value, f"{path}: {VENDOR_ANNOTATION} Recording {key}")
                  for element in _vendor_children(system, "Recording")[:1] for key, value in element.attrib.items()}
+    return SystemSpec(
+        name=root.get("name") or path.stem, components=tuple(components),
+        connections=_connections(system, path, names), events=_events(system, path, names), algorithm=algorithm,
+        order=order, recording=recording, stop_time_ns=stop_time_ns, source=str(path),
+        base_dir=ssd_path.parent, text=ssd_path.read_text(encoding="utf-8", errors="replace"),
+    )
+
+
+def _experiment(root: ET.Element, path: Path) -> tuple[int | None, int]:
+    """ssd:DefaultExperiment: (osp:FixedStepAlgorithm's baseStepSize or None, the stop time) [ns]."""
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    base_step_ns = None
+    stop_time_ns = SystemSpec.stop_time_ns  # the default unless the SSP gives one
+    if experiment is None:
+        return base_step_ns, stop_time_ns
+    where = f"{path}: ssd:DefaultExperiment"
+    if experiment.get("startTime") not in (None, "") and _seconds(experiment.get("startTime"),
+                                                                   f"{where} startTime") != 0:
+        raise BadInput(f"{where}: startTime={experiment.get('startTime')}; runs start at 0 s")
+    if experiment.get("stopTime"):
+        stop_time_ns = _duration_ns(experiment.get("stopTime"), f"{where} stopTime")
+    for annotation in _osp_annotations(experiment):
+        for fixed in annotation:
+            if _local(fixed.tag) != "FixedStepAlgorithm":
+                raise BadInput(f"{where}: osp algorithm '{_local(fixed.tag)}' is not supported "
+                               f"(only FixedStepAlgorithm)")
+            base_step_ns = _duration_ns(fixed.get("baseStepSize"), f"{where} osp:FixedStepAlgorithm baseStepSize")
+    return base_step_ns, stop_time_ns
+
+
+def _component(element: ET.Element, i: int, path: Path, root_dir: Path, ssd_path: Path,
+               before: list[ComponentSpec], step_ns: int | None, base_step_ns: int | None) -> ComponentSpec:
+    """The i-th ssd:Elements child as a component: its FMU opened, its parameter sets bound, our annotation read."""
+    from forklift_cosim.orchestration.engine.simulators import FmuArchive
+
+    kind = _local(element.tag)
+    name = element.get("name")
+    where = f"{path}: ssd:{kind}[{i}] '{name}'"
+    if kind != "Component":
+        raise BadInput(f"{where}: nested systems and signal dictionaries are not supported; "
+                       f"flatten the system into FMU components")
+    if not name:
+        raise BadInput(f"{path}: ssd:Component[{i}] has no name")
+    if name in (c.name for c in before):
+        raise BadInput(f"{where}: a second component with this name")
+    if element.get("type", FMU_TYPE) != FMU_TYPE:
+        raise BadInput(f"{where}: type '{element.get('type')}' is not supported (only FMUs, {FMU_TYPE})")
+    fmu_path = _inside(root_dir, ssd_path.parent, element.get("source") or "", f"{where} source")
+    try:
+        fmu = FmuArchive.open(fmu_path)
+    except BadInput as error:  # named as the archive's entry, not by the temp folder it was unpacked to
+        raise BadInput(str(error).replace(str(fmu_path.resolve()), f"{where} source '{element.get('source')}'")
+                       .replace(str(fmu_path), f"{where} source '{element.get('source')}'")) from None
+    parameters: dict[str, Any] = {}
+    inputs: dict[str, float] = {}
+    for variable, fmi_type, value, here in _bindings(element, root_dir, ssd_path.parent, where):
+        info = fmu.variables.get(variable)
+        if info is None:
+            raise BadInput(f"{here}: {name} ({fmu.description.modelName}) has no variable '{variable}'"
+                           f"{suggest(variable, fmu.variables)}")
+        if info.type != fmi_type:
+            raise BadInput(f"{here}: {name}.{variable} is a {info.type}, the parameter set gives a {fmi_type}")
+        if info.causality == "parameter":
+            parameters[variable] = value
+        elif info.causality == "input":
+            inputs[variable] = value
+        else:
+            raise BadInput(f"{here}: {name}.{variable} is {'an' if info.type[0] in 'AEIOU' else 'a'} "
+                           f"{info.type} {info.causality}; parameter sets can set parameters and inputs")
+    check_name(name, f"{path}: ssd:Component name")
+    ours = _vendor(element, "Component")
+    record_text = ours.get("recordEvery")
+    try:
+        record_every = None if record_text is None else int(record_text)
+    except ValueError:
+        raise BadInput(f"{where}: {VENDOR_ANNOTATION} recordEvery='{record_text}' is not a whole number") from None
+    return ComponentSpec(name=name, fmu=str(fmu_path), period_ns=_period(element, where, step_ns, base_step_ns, fmu),
+                         parameters=parameters, inputs=inputs, role=ours.get("role"),
+                         delay=ours.get("delay") == "true", record_every=record_every)
+
+
+def _events(system: ET.Element, path: Path, names: set[str]) -> tuple[EventSpec, ...]:
+    """Our annotation's Event children as the system's events, each aimed at a component of `names`."""
     events = []
     for i, event in enumerate(_vendor_children(system, "Event")):
         here = f"{path}: {VENDOR_ANNOTATION} Event[{i}]"
@@ -378,12 +399,7 @@ def load_ssp(path: str | Path, step: float | None = None) -> SystemSpec:
         events.append(parse_event(table, here))
         if events[-1].instance not in names:
             raise BadInput(f"{here}: target '{events[-1].target}' names no component{suggest(events[-1].instance, names)}")
-    return SystemSpec(
-        name=root.get("name") or path.stem, components=tuple(components),
-        connections=_connections(system, path, names), events=tuple(events), algorithm=algorithm, order=order,
-        recording=recording, stop_time_ns=stop_time_ns, source=str(path),
-        base_dir=ssd_path.parent, text=ssd_path.read_text(encoding="utf-8", errors="replace"),
-    )
+    return tuple(events)
 
 
 def _vendor_all(element: ET.Element, tag: str) -> list[ET.Element]:
