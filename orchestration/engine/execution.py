@@ -179,53 +179,11 @@ class Execution:
         system = self.system
         names = list(self.simulators)
         index = {name: i for i, name in enumerate(names)}
-        for connection in system.connections:
-            source = self.simulators[connection.source].variable(connection.source_var,
-                                                                 f"{connection.key} '{connection}': ")
-            target = self.simulators[connection.target].variable(connection.target_var,
-                                                                 f"{connection.key} '{connection}': ")
-            if source.causality != "output":
-                raise BadInput(f"{connection.key} '{connection}': {connection.source}.{connection.source_var} is "
-                               f"an {source.causality}, not an output; a connection goes output -> input")
-            if target.causality != "input":
-                raise BadInput(f"{connection.key} '{connection}': {connection.target}.{connection.target_var} is "
-                               f"an {target.causality}, not an input; a connection goes output -> input")
-            if source.type != target.type or source.items != target.items:
-                what = "Enumerations with other items" if source.type == target.type else "types"
-                raise BadInput(f"{connection.key} '{connection}': {what} differ: {connection.source}.{connection.source_var} "
-                               f"is {_a(source.type)}, {connection.target}.{connection.target_var} is {_a(target.type)}"
-                               f"{_items_text(source, target)}; a connection joins equal types")
+        self._check_connections()
         self.parameters: dict[str, dict[str, Any]] = {}
         self.input_starts: dict[str, dict[str, float]] = {}
-        set_texts = dict(system.set_texts)
         for component in system.components:
-            simulator = self.simulators[component.name]
-            where = f"{system.source}: components.{component.name}"
-            params, starts = {}, {}
-            for key, value in component.parameters.items():
-                given = set_texts.get((component.name, key), value)  # as typed: 1e400, not the inf it reads as
-                key_where = (f"--set {component.name}.{key}={given}" if (component.name, key) in system.overridden
-                             else f"{where}.parameters.{key}")
-                info = simulator.variable(key, f"{key_where}: ")
-                if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
-                    value = given  # --set s=123: the text
-                if info.causality == "input" and (component.name, key) in system.overridden:
-                    starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
-                    continue
-                if info.causality != "parameter":
-                    raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
-                params[key] = coerce(value, info, f"{key_where} ({component.name}.{key})")
-            self.parameters[component.name] = params
-            for key, value in component.inputs.items():
-                if key in starts:  # --set wins over the file
-                    continue
-                info = simulator.variable(key, f"{where}.inputs.{key}: ")
-                if info.causality != "input":
-                    raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
-                key_where = (f"--set {component.name}.{key}" if (component.name, key) in system.overridden
-                             else f"{where}.inputs.{key}")
-                starts[key] = coerce(value, info, key_where)
-            self.input_starts[component.name] = starts
+            self.parameters[component.name], self.input_starts[component.name] = self._values_of(component)
         # Each simulator is given all its inputs and returns all its outputs, Real ones first and
         # String ones last (the master checks the numeric ones for NaN and infinity).
         for name, simulator in self.simulators.items():
@@ -256,6 +214,58 @@ class Execution:
         self.order = self._order(index)
         pose = system.roles.pose
         self.pose_component = next((c.name for c in system.components if pose is not None and c.role == pose), None)
+
+    def _check_connections(self) -> None:
+        """Each connection joins an output to an input of equal type."""
+        for connection in self.system.connections:
+            source = self.simulators[connection.source].variable(connection.source_var,
+                                                                 f"{connection.key} '{connection}': ")
+            target = self.simulators[connection.target].variable(connection.target_var,
+                                                                 f"{connection.key} '{connection}': ")
+            if source.causality != "output":
+                raise BadInput(f"{connection.key} '{connection}': {connection.source}.{connection.source_var} is "
+                               f"an {source.causality}, not an output; a connection goes output -> input")
+            if target.causality != "input":
+                raise BadInput(f"{connection.key} '{connection}': {connection.target}.{connection.target_var} is "
+                               f"an {target.causality}, not an input; a connection goes output -> input")
+            if source.type != target.type or source.items != target.items:
+                what = "Enumerations with other items" if source.type == target.type else "types"
+                raise BadInput(f"{connection.key} '{connection}': {what} differ: {connection.source}.{connection.source_var} "
+                               f"is {_a(source.type)}, {connection.target}.{connection.target_var} is {_a(target.type)}"
+                               f"{_items_text(source, target)}; a connection joins equal types")
+
+    def _values_of(self, component: ComponentSpec) -> tuple[dict[str, Any], dict[str, float]]:
+        """A component's parameters and input start values, each checked against its variable and coerced; a
+        --set names itself as the place of an error."""
+        system = self.system
+        set_texts = dict(system.set_texts)
+        simulator = self.simulators[component.name]
+        where = f"{system.source}: components.{component.name}"
+        params: dict[str, Any] = {}
+        starts: dict[str, float] = {}
+        for key, value in component.parameters.items():
+            given = set_texts.get((component.name, key), value)  # as typed: 1e400, not the inf it reads as
+            key_where = (f"--set {component.name}.{key}={given}" if (component.name, key) in system.overridden
+                         else f"{where}.parameters.{key}")
+            info = simulator.variable(key, f"{key_where}: ")
+            if info.type == "String" and not isinstance(value, str) and (component.name, key) in system.overridden:
+                value = given  # --set s=123: the text
+            if info.causality == "input" and (component.name, key) in system.overridden:
+                starts[key] = coerce(value, info, key_where)  # --set on an input: its start value
+                continue
+            if info.causality != "parameter":
+                raise BadInput(f"{key_where}: {component.name}.{key} is an {info.causality}, not a parameter")
+            params[key] = coerce(value, info, f"{key_where} ({component.name}.{key})")
+        for key, value in component.inputs.items():
+            if key in starts:  # --set wins over the file
+                continue
+            info = simulator.variable(key, f"{where}.inputs.{key}: ")
+            if info.causality != "input":
+                raise BadInput(f"{where}.inputs.{key}: {component.name}.{key} is an {info.causality}, not an input")
+            key_where = (f"--set {component.name}.{key}" if (component.name, key) in system.overridden
+                         else f"{where}.inputs.{key}")
+            starts[key] = coerce(value, info, key_where)
+        return params, starts
 
     def _action(self, event: EventSpec, index: dict[str, int]) -> Action:
         simulator = self.simulators[event.instance]
