@@ -280,6 +280,7 @@ def with_current_loops_at(system, rate_hz: int):
                                             for c in system.components))
 
 
+# main is 112 lines on purpose: the runs, the ablation and the JSON read top to bottom as the method.
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stop-time", type=float, default=30.0, help="simulated seconds per run")
