@@ -33,10 +33,9 @@ STIMULI = {
 }
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
+def _through_a_c_host_like_through_fmpy(host: Path, fmu_dir: Path, tmp_path: Path, model: str, options=()) -> None:
     case = Case(fmu_dir / f"{model}.fmu", tmp_path / model, STIMULI)
-    done = case.in_c_host(host, BARE_ENVIRONMENT)
+    done = case.in_c_host(host, BARE_ENVIRONMENT, options)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
     through_fmpy = case.through_fmpy()
@@ -44,16 +43,19 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
     assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
-# The default suite runs both options at once; the plain host test above loads PathMPC and PathMPPI with neither
-# (RTLD_LOCAL, no dlclose). Each option alone is slow: another PathMPPI process, ~1 s of CPU each.
+# PathMPPI's plain load is slow (a Python FMU's host process, ~1.5 s of CPU): by default PathMPC is the Python FMU
+# loaded plainly (RTLD_LOCAL, no dlclose), and PathMPPI runs against fmpy loaded globally and unloaded, below.
+@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.slow) if m == "PathMPPI" else m for m in MODELS])
+def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
+    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model)
+
+
+# The default suite runs both options at once; each alone is slow (another PathMPPI process, ~1.5 s of CPU).
 @pytest.mark.parametrize("options", [pytest.param(("--global",), marks=pytest.mark.slow),
                                      pytest.param(("--dlclose",), marks=pytest.mark.slow), ("--global", "--dlclose")])
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
     # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
-    case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI", STIMULI)
-    done = case.in_c_host(host, BARE_ENVIRONMENT, options, steps=2)
-    assert done.returncode == 0, done.stderr
-    assert len(done.stdout.splitlines()) == 2
+    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, "PathMPPI", options)
 
 
 def test_a_wrong_guid_is_refused_with_a_reason(host, python_fmu_dir, tmp_path):

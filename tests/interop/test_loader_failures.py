@@ -171,7 +171,8 @@ def test_a_site_directory_named_by_the_variable_that_does_not_exist(host, python
 
 
 def test_every_variable_set_runs_a_moved_fmu(host, python_fmus, tmp_path):
-    case = moved(unpack(python_fmus, tmp_path, "PathLQR"))
+    # CurrentLoop's Python FMU imports numpy, from the site directories given (PathLQR's scipy cost twice the CPU)
+    case = moved(unpack(python_fmus, tmp_path, "CurrentLoop"))
     site = os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]))
     done = run(case, host, FORKLIFT_COSIM_LIBPYTHON=str(libpython()), FORKLIFT_COSIM_PYTHONHOME=sys.base_prefix,
                FORKLIFT_COSIM_PYTHONPATH=site)
