@@ -45,8 +45,9 @@ def test_model_description_carries_units_descriptions_and_capabilities(fmu_dir, 
 def test_runs_under_fmpy_simulate_fmu(fmu_dir, model):
     description = read_model_description(str(fmu_dir / f"{model}.fmu"))
     step = float(description.defaultExperiment.stepSize)
-    result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=50 * step, output_interval=step)
-    assert len(result) == 51
+    # 10 steps: fmpy's whole path (instantiate, initialize, step, terminate); 50 cost PathMPPI 0.4 s more
+    result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=10 * step, output_interval=step)
+    assert len(result) == 11
 
 
 # --- GUID, type checks and error messages (the loader, fmus/loader/fmu_loader.c) -------------------
