@@ -43,9 +43,14 @@ def _through_a_c_host_like_through_fmpy(host: Path, fmu_dir: Path, tmp_path: Pat
     assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
-# PathMPPI's plain load is slow (a Python FMU's host process, ~1.5 s of CPU): by default PathMPC is the Python FMU
-# loaded plainly (RTLD_LOCAL, no dlclose), and PathMPPI runs against fmpy loaded globally and unloaded, below.
-@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.slow) if m == "PathMPPI" else m for m in MODELS])
+# The Python FMUs (PathMPC, PathMPPI) are slow here: a host process each that starts Python and imports scipy (and
+# osqp), 1.5-2 s of CPU. By default PathMPPI runs against fmpy in this host loaded globally and unloaded (below),
+# and a Python FMU's plain load (RTLD_LOCAL, no dlclose) runs in test_loader_failures (CurrentLoop, importing
+# numpy: test_every_variable_set_runs_a_moved_fmu). PathMPC's osqp in a C host is only in the slow run.
+PYTHON_FMUS = ("PathMPC", "PathMPPI")
+
+
+@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.slow) if m in PYTHON_FMUS else m for m in MODELS])
 def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
     _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model)
 
