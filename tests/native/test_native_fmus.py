@@ -34,15 +34,18 @@ def _signal(t: np.ndarray, amplitude: float, period: float, phase: float, offset
     return offset + amplitude * (0.6 * np.sin(2 * np.pi * t / period + phase) + 0.4 * steps)
 
 
-# model -> (parameter sets, step size, duration, input name -> (amplitude, period, phase, offset))
+# model -> (parameter sets, step size, duration, input name -> (amplitude, period, phase, offset)). The durations:
+# each native law takes every line and branch (gcov, over all its parameter sets) that twice the duration takes;
+# the PID's 4 s and the current loop's 0.3 s took twice the CPU for nothing more. ForkLoop's last branch comes
+# after 6 s of its 8 (its waves are slow).
 CASES = {
     "PID": ([{}, {"ki": 2.0, "kd": 0.3, "u_min": -1.5, "u_max": 2.0},
              {"ki": 4.0, "kd": 0.1, "u_min": -1.0, "u_max": 1.0, "antiwindup": 2, "derivative_on": 2},
              {"ki": 3.0, "u_min": -0.5, "u_max": 0.5, "antiwindup": 3},
              {"ki": 3.0, "kd": 0.05, "u_min": -0.8, "u_max": 0.9, "antiwindup": 4, "tracking_time": 0.2}],
-            1e-3, 4.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
+            1e-3, 2.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
     "CurrentLoop": ([{}, {"pwm_delay": False}, {"bandwidth": 500.0, "backemf_feedforward": False}],
-                    1e-4, 0.3, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
+                    1e-4, 0.15, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
                                 "omega": (200.0, 0.2, 0.5), "v_bus": (4.0, 0.1, 0.0, 46.0)}),
     "ForkLoop": ([{}, {"antiwindup": 3, "gravity_ff": False, "rate_ff": False, "dead_zone_compensation": False},
                   {"kd_up": 0.2, "kd_down": 0.1, "antiwindup": 4}],
