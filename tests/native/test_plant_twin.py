@@ -10,6 +10,7 @@ A copied state continues bit for bit; bad inputs, step sizes and parameters give
 
 from __future__ import annotations
 
+import copy
 import math
 import platform
 import random
@@ -275,15 +276,28 @@ def test_a_copied_state_continues_bit_for_bit(lib, configuration, model):
 
 
 # --- errors -------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
-@pytest.mark.parametrize("index", range(len(INPUT_NAMES)))
-def test_a_non_finite_input_is_refused_as_python_refuses_it(lib, index, value):
-    params = PlantParams(model="dynamic", **NOISY)
-    python, native = ForkliftPlantModel(params), NativePlant(lib, params)
-    steps = list(synthetic("loaded", 1e-4, 0.05))
-    for h, inputs in steps[:200]:
+NON_FINITE_PARAMS = PlantParams(model="dynamic", **NOISY)
+NON_FINITE_STEPS = list(synthetic("loaded", 1e-4, 0.05))
+
+
+@pytest.fixture(scope="module")
+def started(lib) -> tuple[ForkliftPlantModel, bytes]:
+    """Both twins 200 steps into a noisy loaded run, for the 27 non-finite input cases to copy (the Python
+    model deep-copied, the library's raw state): stepping them there for each case cost half of each."""
+    python, native = ForkliftPlantModel(NON_FINITE_PARAMS), NativePlant(lib, NON_FINITE_PARAMS)
+    for h, inputs in NON_FINITE_STEPS[:200]:
         python.step(h, inputs)
         native.step(h, inputs)
+    return python, native.get_state()
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("index", range(len(INPUT_NAMES)))
+def test_a_non_finite_input_is_refused_as_python_refuses_it(lib, started, index, value):
+    python, native = copy.deepcopy(started[0]), NativePlant(lib, NON_FINITE_PARAMS)
+    native.set_state(started[1])
+    assert python.outputs() == native.outputs()
+    steps = NON_FINITE_STEPS
     before = native.get_state()
     bad = list(steps[200][1])
     bad[index] = value
