@@ -86,7 +86,7 @@ class Case:
             argv += ["get", str(vr)]
         return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
 
-    def through_fmpy(self) -> list[list[float]]:
+    def through_fmpy(self, steps: int = STEPS) -> list[list[float]]:
         slave = FMU2Slave(guid=self.description.guid, unzipDirectory=str(self.directory), modelIdentifier=self.model,
                           instanceName="fmpy_host")
         slave.instantiate()
@@ -97,7 +97,7 @@ class Case:
         slave.exitInitializationMode()
         self.initial_outputs = slave.getReal(self.outputs)
         rows = []
-        for n in range(STEPS):
+        for n in range(steps):
             slave.doStep(currentCommunicationPoint=n * self.step, communicationStepSize=self.step)
             rows.append([(n + 1) * self.step, *slave.getReal(self.outputs)])
         slave.terminate()

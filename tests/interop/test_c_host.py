@@ -33,13 +33,14 @@ STIMULI = {
 }
 
 
-def _through_a_c_host_like_through_fmpy(host: Path, fmu_dir: Path, tmp_path: Path, model: str, options=()) -> None:
+def _through_a_c_host_like_through_fmpy(host: Path, fmu_dir: Path, tmp_path: Path, model: str, options=(),
+                                       steps: int = STEPS) -> None:
     case = Case(fmu_dir / f"{model}.fmu", tmp_path / model, STIMULI)
-    done = case.in_c_host(host, BARE_ENVIRONMENT, options)
+    done = case.in_c_host(host, BARE_ENVIRONMENT, options, steps=steps)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
-    through_fmpy = case.through_fmpy()
-    assert len(in_c) == STEPS and in_c == through_fmpy  # %.17g: the same doubles
+    through_fmpy = case.through_fmpy(steps)
+    assert len(in_c) == steps and in_c == through_fmpy  # %.17g: the same doubles
     assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
@@ -59,8 +60,9 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
 @pytest.mark.parametrize("options", [pytest.param(("--global",), marks=pytest.mark.slow),
                                      pytest.param(("--dlclose",), marks=pytest.mark.slow), ("--global", "--dlclose")])
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
-    # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
-    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, "PathMPPI", options)
+    # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed. 5 steps: each of
+    # PathMPPI's costs the host and fmpy ~10 ms of CPU (measured), and the loading and the exit are what this is about.
+    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, "PathMPPI", options, steps=5)
 
 
 def test_a_wrong_guid_is_refused_with_a_reason(host, python_fmu_dir, tmp_path):
