@@ -101,25 +101,21 @@ SCENARIOS = {
 
 
 RATES = [(10_000, 0.25), (2_000, 1.0), (10_000, 3.0), (2_000, 3.0)]  # Hz, s: the last two only slow
-# The default suite's cases: each scenario at both default rates, each structure at both, each scenario on two
-# structures (the scenario's events, the load change at 0.4 s and the faults from 0.8 s, come in the 2 kHz
-# second). The rest of the grid (every structure x scenario x rate: 70 cases more, 0.1-0.6 s of CPU each) is slow.
-DEFAULT_CASES = {
-    (10_000, "empty"): ("counterbalance", "kinematic"), (10_000, "loaded"): ("counterbalance", "dynamic"),
-    (10_000, "faults"): ("steer_drive", "kinematic"), (10_000, "overvoltage"): ("steer_drive", "dynamic"),
-    (10_000, "noisy"): ("counterbalance", "kinematic"),
-    (2_000, "empty"): ("steer_drive", "dynamic"), (2_000, "loaded"): ("steer_drive", "dynamic"),
-    (2_000, "faults"): ("counterbalance", "dynamic"), (2_000, "overvoltage"): ("counterbalance", "kinematic"),
-    (2_000, "noisy"): ("steer_drive", "kinematic"),
-}
+# The default suite's cases, at 2 kHz (5 substeps a step): together they take every line and branch of
+# plant_model.c that the 40 cases at the two default rates take, but one (gcov, measured): a step of a single
+# substep, which the 10 kHz cascade inputs below and random parameter set #3 take. Every scenario's inputs are
+# in them (noisy drives the loaded inputs). The other 75 cases are slow (0.1-0.6 s of CPU each).
+DEFAULT_CASES = {("steer_drive", "dynamic", "noisy"), ("steer_drive", "kinematic", "overvoltage"),
+                 ("steer_drive", "dynamic", "overvoltage"), ("counterbalance", "kinematic", "faults"),
+                 ("counterbalance", "dynamic", "loaded")}
 
 
 def _grid() -> list:
     cases = []
     for configuration, model in STRUCTURES:
         for scenario in SCENARIOS:
-            for k, (rate_hz, duration) in enumerate(RATES):
-                default = k < 2 and DEFAULT_CASES[rate_hz, scenario] == (configuration, model)
+            for rate_hz, duration in RATES:
+                default = (rate_hz, duration) == (2_000, 1.0) and (configuration, model, scenario) in DEFAULT_CASES
                 values = (configuration, model, scenario, rate_hz, duration)
                 cases.append(pytest.param(*values, id="-".join(map(str, values)),
                                           marks=() if default else pytest.mark.slow))
@@ -229,15 +225,31 @@ def random_params(rng: random.Random) -> PlantParams:
         return params
 
 
-def test_native_plant_agrees_with_random_parameter_sets(lib):
+def random_cases(count: int) -> list[tuple[int, PlantParams, float]]:
+    """The first `count` random (case, parameters, step size), always the same sequence."""
     rng = random.Random(24)
-    for case in range(12):
-        params = random_params(rng)
-        h = rng.choice((1e-4, 5e-4, 1e-3))
+    return [(case, random_params(rng), rng.choice((1e-4, 5e-4, 1e-3))) for case in range(count)]
+
+
+def _agree_on_random_parameter_sets(lib: PlantLib, cases: list[tuple[int, PlantParams, float]]) -> None:
+    for case, params, h in cases:
         stats = compare(ForkliftPlantModel(params), NativePlant(lib, params), synthetic("loaded", h, 0.5),
                         f"random parameters #{case}: {params}")
         if SAME_LIBM:
             assert stats["differing"] == 0, f"random parameters #{case}"
+
+
+# 7 sets: the lines and branches of plant_model.c that the first 12 take (gcov, measured); 25 more are slow.
+RANDOM_DEFAULT, RANDOM_SLOW = 7, 32
+
+
+def test_native_plant_agrees_with_random_parameter_sets(lib):
+    _agree_on_random_parameter_sets(lib, random_cases(RANDOM_DEFAULT))
+
+
+@pytest.mark.slow  # 25 sets more, ~2 s of CPU; test_native_plant_agrees_with_random_parameter_sets runs the first 7
+def test_native_plant_agrees_with_more_random_parameter_sets(lib):
+    _agree_on_random_parameter_sets(lib, random_cases(RANDOM_SLOW)[RANDOM_DEFAULT:])
 
 
 def test_step_sizes_change_mid_run_as_a_master_sends_them(lib):
