@@ -34,21 +34,22 @@ def _signal(t: np.ndarray, amplitude: float, period: float, phase: float, offset
     return offset + amplitude * (0.6 * np.sin(2 * np.pi * t / period + phase) + 0.4 * steps)
 
 
-# model -> (parameter sets, step size, duration, input name -> (amplitude, period, phase, offset)). The durations:
-# each native law takes every line and branch (gcov, over all its parameter sets) that twice the duration takes;
-# the PID's 4 s and the current loop's 0.3 s took twice the CPU for nothing more. ForkLoop's last branch comes
-# after 6 s of its 8 (its waves are slow).
+# model -> ((parameters, seconds) per set, step size, the long run's seconds, input name -> (amplitude, period,
+# phase, offset)). Each set's seconds: together the sets take every line and branch of the native law (gcov,
+# measured) that all of them take over the long run, which the slow test drives; the long runs cost 2-4 times
+# the CPU (the waves' steps and limits come late in some sets only).
 CASES = {
-    "PID": ([{}, {"ki": 2.0, "kd": 0.3, "u_min": -1.5, "u_max": 2.0},
-             {"ki": 4.0, "kd": 0.1, "u_min": -1.0, "u_max": 1.0, "antiwindup": 2, "derivative_on": 2},
-             {"ki": 3.0, "u_min": -0.5, "u_max": 0.5, "antiwindup": 3},
-             {"ki": 3.0, "kd": 0.05, "u_min": -0.8, "u_max": 0.9, "antiwindup": 4, "tracking_time": 0.2}],
-            1e-3, 2.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
-    "CurrentLoop": ([{}, {"pwm_delay": False}, {"bandwidth": 500.0, "backemf_feedforward": False}],
-                    1e-4, 0.15, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
+    "PID": ([({}, 0.5), ({"ki": 2.0, "kd": 0.3, "u_min": -1.5, "u_max": 2.0}, 0.5),
+             ({"ki": 4.0, "kd": 0.1, "u_min": -1.0, "u_max": 1.0, "antiwindup": 2, "derivative_on": 2}, 1.5),
+             ({"ki": 3.0, "u_min": -0.5, "u_max": 0.5, "antiwindup": 3}, 1.5),
+             ({"ki": 3.0, "kd": 0.05, "u_min": -0.8, "u_max": 0.9, "antiwindup": 4, "tracking_time": 0.2}, 2.0)],
+            1e-3, 4.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
+    "CurrentLoop": ([({}, 0.15), ({"pwm_delay": False}, 0.04), ({"bandwidth": 500.0, "backemf_feedforward": False}, 0.04)],
+                    1e-4, 0.3, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
                                 "omega": (200.0, 0.2, 0.5), "v_bus": (4.0, 0.1, 0.0, 46.0)}),
-    "ForkLoop": ([{}, {"antiwindup": 3, "gravity_ff": False, "rate_ff": False, "dead_zone_compensation": False},
-                  {"kd_up": 0.2, "kd_down": 0.1, "antiwindup": 4}],
+    "ForkLoop": ([({}, 8.0), ({"antiwindup": 3, "gravity_ff": False, "rate_ff": False, "dead_zone_compensation": False},
+                              4.0),
+                  ({"kd_up": 0.2, "kd_down": 0.1, "antiwindup": 4}, 2.0)],
                  1e-3, 8.0, {"height_ref": (1.2, 3.0, 0.0, 1.5), "height": (1.0, 3.4, 0.4, 1.4),
                              "payload_mass": (600.0, 5.0, 0.3, 700.0)}),
 }
@@ -60,23 +61,22 @@ WAVE_DRIVEN = sorted(CASES)
 assert set(WAVE_DRIVEN) | {"ForkliftPlant", "PathLQR", "PathPID"} == set(NATIVE)
 
 
-def _inputs(model: str, driven: DrivenFmu) -> tuple[np.ndarray, np.ndarray]:
-    _, step, duration, waves = CASES[model]
+def _inputs(model: str, driven: DrivenFmu, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    _, step, _, waves = CASES[model]
     times = np.arange(int(round(duration / step)) + 1) * step
     columns = [_signal(times[:-1], *waves[name]) for name in driven.inputs]
     return times, np.column_stack(columns)
 
 
-@pytest.mark.parametrize("model", WAVE_DRIVEN)
-def test_each_native_fmu_matches_its_python_twin_on_every_output(model, fmu_dir, python_twins):
+def _assert_twins(model: str, fmu_dir: Path, python_twins: Path, long: bool) -> None:
     native_fmu, python_fmu = fmu_dir / f"{model}.fmu", python_twins / f"{model}.fmu"
     assert read_model_description(str(native_fmu)).generationTool.endswith("(native C99)")
-    for k, parameters in enumerate(CASES[model][0]):
+    for k, (parameters, seconds) in enumerate(CASES[model][0]):
         runs = []
         for fmu in (native_fmu, python_fmu):
             driven = DrivenFmu(fmu, parameters, name=f"{model}{k}")
             try:
-                times, inputs = _inputs(model, driven)
+                times, inputs = _inputs(model, driven, CASES[model][2] if long else seconds)
                 runs.append(driven.run(times, inputs))
             finally:
                 driven.close()
@@ -85,6 +85,17 @@ def test_each_native_fmu_matches_its_python_twin_on_every_output(model, fmu_dir,
         assert np.all(np.isfinite(native))
         assert np.ptp(native, axis=0).max() > 0, "the run never moved an output: no test"
         assert relative_mismatch(native, python) <= TOLERANCE, (model, parameters)
+
+
+@pytest.mark.parametrize("model", WAVE_DRIVEN)
+def test_each_native_fmu_matches_its_python_twin_on_every_output(model, fmu_dir, python_twins):
+    _assert_twins(model, fmu_dir, python_twins, long=False)
+
+
+@pytest.mark.slow  # 2-4 times the CPU of the default runs above (~2 s more); they take every branch these take
+@pytest.mark.parametrize("model", WAVE_DRIVEN)
+def test_each_native_fmu_matches_its_python_twin_over_the_long_runs(model, fmu_dir, python_twins):
+    _assert_twins(model, fmu_dir, python_twins, long=True)
 
 
 def test_the_model_descriptions_are_the_python_twins_plus_the_native_binary(fmu_dir, python_twins):
@@ -110,10 +121,10 @@ def test_the_model_descriptions_are_the_python_twins_plus_the_native_binary(fmu_
 
 @pytest.mark.parametrize("model", WAVE_DRIVEN)
 def test_a_state_restored_mid_run_replays_the_rest_bit_for_bit(model, fmu_dir):
-    parameters = CASES[model][0][-1]
+    parameters, seconds = CASES[model][0][-1]
     driven = DrivenFmu(fmu_dir / f"{model}.fmu", parameters, name=model)
     try:
-        first, again, from_bytes = driven.replays_from_mid_run(*_inputs(model, driven))
+        first, again, from_bytes = driven.replays_from_mid_run(*_inputs(model, driven, seconds))
     finally:
         driven.close()
     assert np.ptp(first, axis=0).max() > 0
@@ -122,11 +133,11 @@ def test_a_state_restored_mid_run_replays_the_rest_bit_for_bit(model, fmu_dir):
 
 def test_a_serialized_state_goes_into_a_fresh_instance(fmu_dir):
     model = "PID"
-    parameters = CASES[model][0][1]
+    parameters, _ = CASES[model][0][1]
     one = DrivenFmu(fmu_dir / f"{model}.fmu", parameters, name="one")
     two = DrivenFmu(fmu_dir / f"{model}.fmu", parameters, name="two")
     try:
-        times, inputs = _inputs(model, one)
+        times, inputs = _inputs(model, one, CASES[model][2])
         one.run(times[:1001], inputs[:1000])
         two.fmu.setFMUstate(two.fmu.deSerializeFMUstate(one.fmu.serializeFMUstate(one.fmu.getFMUstate())))
         assert one.run(times[1000:], inputs[1000:]).tobytes() == two.run(times[1000:], inputs[1000:]).tobytes()
@@ -172,10 +183,11 @@ def test_every_binary_exports_the_fmi2_functions_and_loads_only_the_c_runtime(mo
             assert not any("python" in name.lower() for name in linkage.imports)
 
 
-# The default suite compiles ForkliftPlant and PathPID: 7 of the 12 distinct C files (the framework, law support,
-# the PID and path laws, the plant), 1.0 s of CPU; the other four models are slow (0.3-0.6 s each; their own
-# files, current_loop.c, fork_loop.c, pid.c, path_lqr.c and gain_schedule.c, are compiled only there).
-COMPILED_BY_DEFAULT = ("ForkliftPlant", "PathPID")
+# The default suite compiles ForkliftPlant's sources: the framework with its generated model_variables.h, law
+# support, the plant (0.4 s of CPU). The other five models are slow (0.3-0.6 s each): their own files,
+# current_loop.c, fork_loop.c, pid.c, pid_law.c, path_law.c, path_lqr.c, path_pid.c and gain_schedule.c, are
+# compiled by plain cc only there.
+COMPILED_BY_DEFAULT = ("ForkliftPlant",)
 
 
 @pytest.mark.parametrize("model", [m if m in COMPILED_BY_DEFAULT else pytest.param(m, marks=pytest.mark.slow)
