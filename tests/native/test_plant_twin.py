@@ -239,17 +239,18 @@ def _agree_on_random_parameter_sets(lib: PlantLib, cases: list[tuple[int, PlantP
             assert stats["differing"] == 0, f"random parameters #{case}"
 
 
-# 7 sets: the lines and branches of plant_model.c that the first 12 take (gcov, measured); 25 more are slow.
-RANDOM_DEFAULT, RANDOM_SLOW = 7, 32
+# Sets #1, #3, #5 and #6 of the sequence: together they take every line and branch of plant_model.c that the
+# first 12 take (gcov, measured per set; the 5000-step #0 adds none). The other 28 of the first 32 are slow.
+RANDOM_DEFAULT, RANDOM_COUNT = (1, 3, 5, 6), 32
 
 
 def test_native_plant_agrees_with_random_parameter_sets(lib):
-    _agree_on_random_parameter_sets(lib, random_cases(RANDOM_DEFAULT))
+    _agree_on_random_parameter_sets(lib, [random_cases(RANDOM_COUNT)[k] for k in RANDOM_DEFAULT])
 
 
-@pytest.mark.slow  # 25 sets more, ~2 s of CPU; test_native_plant_agrees_with_random_parameter_sets runs the first 7
+@pytest.mark.slow  # 28 sets more, ~2.5 s of CPU; test_native_plant_agrees_with_random_parameter_sets runs four
 def test_native_plant_agrees_with_more_random_parameter_sets(lib):
-    _agree_on_random_parameter_sets(lib, random_cases(RANDOM_SLOW)[RANDOM_DEFAULT:])
+    _agree_on_random_parameter_sets(lib, [c for c in random_cases(RANDOM_COUNT) if c[0] not in RANDOM_DEFAULT])
 
 
 def test_step_sizes_change_mid_run_as_a_master_sends_them(lib):
