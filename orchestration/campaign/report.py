@@ -110,8 +110,9 @@ def write_junit(campaign: Campaign, rows: Sequence[Row], path: Path) -> None:
 
 
 def write_reports(campaign: Campaign, runs: Sequence[Run], records: dict[str, Record], out_dir: Path,
-                  html_report: bool = True) -> list[Path]:
-    """Write summary.csv, summary.json, junit.xml and report.html into out_dir; their paths."""
+                  html_report: bool = True, plots: bool = True) -> list[Path]:
+    """Write summary.csv, summary.json, junit.xml and report.html (its figures unless not plots) into
+    out_dir; their paths."""
     rows = judged_rows(runs, records)
     paths = [out_dir / "summary.csv", out_dir / "summary.json", out_dir / "junit.xml"]
     write_csv(rows, paths[0])
@@ -119,5 +120,5 @@ def write_reports(campaign: Campaign, runs: Sequence[Run], records: dict[str, Re
     write_junit(campaign, rows, paths[2])
     if html_report:
         paths.append(out_dir / "report.html")
-        write_html(campaign, rows, out_dir / "runs", paths[3])
+        write_html(campaign, rows, out_dir / "runs", paths[3], plots)
     return paths

@@ -300,7 +300,8 @@ tr.notrun td.verdict { background: #eee; }
 """
 
 
-def write_html(campaign: Campaign, rows: Sequence[Row], runs_dir: Path, path: Path) -> None:
+def write_html(campaign: Campaign, rows: Sequence[Row], runs_dir: Path, path: Path, plots: bool = True) -> None:
+    """report.html; plots=False (`campaign --no-plots`) leaves out the figures, the most of its cost."""
     total = totals(rows)
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign {html.escape(campaign.name)}</title>"
              f"<style>{STYLE}</style></head><body>",
@@ -312,6 +313,10 @@ def write_html(campaign: Campaign, rows: Sequence[Row], runs_dir: Path, path: Pa
              f"<p><b>{total['passed']}/{total['runs']} passed</b>; {total['failed_criteria']} missed a criterion, "
              f"{total['failed_runs']} failed to run, {total['not_run']} not run.</p>",
              "<h2>Runs</h2>", *(_group_table(group) for group in run_groups(rows))]
+    if not plots:
+        parts.append("<p class='small'>No figures: the campaign ran with --no-plots.</p></body></html>")
+        path.write_text("".join(parts))
+        return
     figure = metric_figure(rows)
     if figure:
         metrics, src = figure

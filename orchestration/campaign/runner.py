@@ -84,9 +84,10 @@ def with_tracker_of(base: SystemSpec, point: RunPoint) -> SystemSpec:
 def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | None = None, dask: str | None = None,
                  filters: Sequence[str] = (), resume: bool = False, fmu_dir: Path | None = None,
                  warn: Warn = _warn, progress_stream: TextIO | None = None, report: bool = True,
-                 study_outputs: dict[str, Path] | None = None) -> int:
+                 study_outputs: dict[str, Path] | None = None, plots: bool = True) -> int:
     """Run a campaign and write its reports; the exit code (0 all passed, 1 a run or criterion failed).
 
+    plots=False: report.html and studies.html without their figures (`--no-plots`).
     study_outputs: for a study campaign's page, where the claims judged on campaigns of their own find
     those campaigns' outputs (studies.campaign_outputs() by default)."""
     from forklift_cosim.orchestration.campaign import report as campaign_report
@@ -145,8 +146,8 @@ def run_campaign(path: str | Path, *, out: Path | None = None, workers: int | No
         _restore_sigterm(previous)
     if report:
         report_dir.mkdir(parents=True, exist_ok=True)
-        paths = campaign_report.write_reports(campaign, runs, records, report_dir)
-        paths += studies.write_if_study(path, out_dir, study_outputs)  # the claims: one page per study campaign
+        paths = campaign_report.write_reports(campaign, runs, records, report_dir, plots=plots)
+        paths += studies.write_if_study(path, out_dir, study_outputs, plots)  # the claims: one page per study campaign
         print(f"reports: {', '.join(str(p) for p in paths)}", file=sys.stderr)
     passed = _print_outcome(campaign, runs, records)
     lock.release()

@@ -109,10 +109,10 @@ def _table(finding: Finding) -> str:
             + "</table>")
 
 
-def _section(claim: Claim, runs: list[RunRecord], finding: Finding, description: str) -> str:
+def _section(claim: Claim, runs: list[RunRecord], finding: Finding, description: str, plots: bool) -> str:
     verdict = verdict_word(finding.held)
     figure = (f"<img alt='{claim.key}' src='data:image/png;base64,{base64.b64encode(png(finding.plot)).decode()}'>"
-              if finding.plot is not None else "")
+              if finding.plot is not None and plots else "")
     settings = sorted({k for r in runs for k in r.settings if k not in ("scenario", "seed", "repeat")})
     return (f"<section id='{claim.key}'><h2>{claim.key} ({claim.section})</h2>"
             f"<p><b>Claim.</b> {html.escape(claim.sentence)}</p>"
@@ -126,10 +126,11 @@ def _section(claim: Claim, runs: list[RunRecord], finding: Finding, description:
             + "</section>")
 
 
-def write_studies(out_dir: Path, campaign_file: Path | None = None, outputs: dict[str, Path] | None = None) -> Path:
+def write_studies(out_dir: Path, campaign_file: Path | None = None, outputs: dict[str, Path] | None = None,
+                  plots: bool = True) -> Path:
     """DIR/studies.html from the campaign output in DIR (the campaign file gives the setups), with the
     claims of CAMPAIGN_CLAIMS judged on their campaigns' outputs (`outputs`: key -> DIR; by default
-    campaign_outputs())."""
+    campaign_outputs()); without the claims' figures when not plots."""
     out_dir = Path(out_dir)
     descriptions = scenario_descriptions(campaign_file) if campaign_file else {}
     for claim in CAMPAIGN_CLAIMS:
@@ -142,7 +143,7 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None, outputs: dic
         verdict = verdict_word(finding.held)
         summary_rows.append(f"<tr><td><a href='#{claim.key}'>{claim.key}</a></td><td>{claim.section}</td>"
                             f"<td class='{verdict}'>{verdict}</td></tr>")
-        sections.append(_section(claim, runs, finding, descriptions.get(claim.key, "")))
+        sections.append(_section(claim, runs, finding, descriptions.get(claim.key, ""), plots))
     page = (
         "<!doctype html><html><head><meta charset='utf-8'><title>forklift-cosim: the article's claims</title>"
         f"<style>{STYLE}</style></head><body>"
@@ -156,8 +157,10 @@ def write_studies(out_dir: Path, campaign_file: Path | None = None, outputs: dic
     return path
 
 
-def write_if_study(campaign_file: str | Path, out_dir: Path, outputs: dict[str, Path] | None = None) -> list[Path]:
+def write_if_study(campaign_file: str | Path, out_dir: Path, outputs: dict[str, Path] | None = None,
+                   plots: bool = True) -> list[Path]:
     """The hook for runner.run_campaign: [DIR/studies.html] when the campaign holds a study
     scenario (one named after a claim), else []."""
     names = scenario_descriptions(Path(campaign_file))
-    return [write_studies(Path(out_dir), Path(campaign_file), outputs)] if set(names) & set(CLAIMS_BY_KEY) else []
+    return [write_studies(Path(out_dir), Path(campaign_file), outputs, plots)] if set(names) & set(CLAIMS_BY_KEY) \
+        else []

@@ -17,7 +17,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.list:
         return list_runs(args.file, args.filter or [], args.fmu_dir)
     return run_campaign(args.file, out=args.out, workers=args.workers, dask=args.dask, filters=args.filter or [],
-                        resume=args.resume, fmu_dir=args.fmu_dir)
+                        resume=args.resume, fmu_dir=args.fmu_dir, plots=not args.no_plots)
 
 
 CAMPAIGN_EPILOG = f"""\
@@ -28,6 +28,7 @@ examples:
   forklift-cosim campaign campaigns/loads_and_slopes.toml --workers 2 --out runs/loads
   forklift-cosim campaign campaigns/rates.toml --dask local --filter rates.steer_current=20000
   forklift-cosim campaign campaigns/smoke.toml --resume
+  forklift-cosim campaign campaigns/smoke.toml --no-plots     the reports without their figures
 """
 
 
@@ -52,6 +53,9 @@ def add_campaign_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
                              "(e.g. payload=1500, scenario=paths, seed=2); repeatable, all must match")
     parser.add_argument("--resume", action="store_true",
                         help="run only the runs without a completed metrics.json of the same hash")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="write report.html (and a study's studies.html) without figures: drawing them is "
+                             "most of the reports' time (matplotlib)")
     parser.add_argument("--list", action="store_true", help="print the runs (id, hash, settings) and exit")
     parser.add_argument("--fmu-dir", type=Path, help=FMU_DIR_HELP)
     parser.set_defaults(handler=cmd_campaign)

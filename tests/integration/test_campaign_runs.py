@@ -12,8 +12,6 @@ import math
 import os
 import re
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -149,7 +147,7 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
             os.kill(pid, signal.SIGSEGV)
 
     threading.Thread(target=crash_the_long_run, daemon=True).start()
-    assert run(source, out, fmu_dir, "--workers", "1") == 1
+    assert run(source, out, fmu_dir, "--workers", "1", "--no-plots") == 1
     files = metrics_files(out)
     records = {name: json.loads(data) for name, (_, data) in files.items()}
     assert {name: r["status"] for name, r in records.items()} == {"c-long": "crashed", "c-after": "ok"}
@@ -221,61 +219,73 @@ def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
     source = write(tmp_path, THREE.replace('name = "three"', 'name = "three"\ntimeout = 0.3').replace(
         "grid = { payload = [0.0, 500.0, 1000.0] }", "").replace("stop_time = 0.3", "stop_time = 60.0"))
     out = tmp_path / "out"
-    assert run(source, out, fmu_dir) == 1
+    assert run(source, out, fmu_dir, "--no-plots") == 1
     record = json.loads((out / "runs" / "p" / "metrics.json").read_text())
     assert record["status"] == "failed" and "timed out after 0.3 s" in record["error"]
 
 
 def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu_dir, capsys):
+    # --no-plots: four campaigns' figures would be most of this test's CPU, and it reads none of them
+    # (test_failing_runs_are_recorded_and_the_campaign_goes_on reads a report's figures)
     source = write(tmp_path, THREE)
     out = tmp_path / "out"
-    assert run(source, out, fmu_dir, "--filter", "payload=500") == 0
+    assert run(source, out, fmu_dir, "--filter", "payload=500", "--no-plots") == 0
     first = metrics_files(out)
     assert set(first) == {"p-payload=500"}
-    assert run(source, out, fmu_dir, "--resume", "--workers", "2") == 0
+    assert run(source, out, fmu_dir, "--resume", "--workers", "2", "--no-plots") == 0
     assert "3 runs, 1 already done, 2 to run" in capsys.readouterr().err
     second = metrics_files(out)
     assert set(second) == {"p-payload=0", "p-payload=500", "p-payload=1000"}
     assert second["p-payload=500"] == first["p-payload=500"]  # untouched: same mtime, same bytes
-    assert run(source, out, fmu_dir, "--resume") == 0
+    assert run(source, out, fmu_dir, "--resume", "--no-plots") == 0
     assert "3 runs, 3 already done, 0 to run" in capsys.readouterr().err
     assert metrics_files(out) == second
     summary = json.loads((out / "summary.json").read_text())
     assert summary["totals"]["passed"] == 3
+    html = (out / "report.html").read_text()  # --no-plots: the runs table, no figure
+    assert all(f"title='{run_id}'" in html for run_id in second) and "data:image/png" not in html
     # a changed run (new hash) is run again on resume; the others are kept
-    assert run(write(tmp_path, THREE.replace("1000.0", "1200.0")), out, fmu_dir, "--resume") == 0
+    assert run(write(tmp_path, THREE.replace("1000.0", "1200.0")), out, fmu_dir, "--resume", "--no-plots") == 0
     assert "3 runs, 2 already done, 1 to run" in capsys.readouterr().err
 
 
-def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir):
+def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir, capsys):
+    # SIGTERM to the process running the campaign, as `kill` sends it to the command line's: this
+    # one, through the same main() (a `python -c` campaign cost a second interpreter and launcher,
+    # 2-3 s of CPU, for the same handlers). A SIGTERM that the command's handlers do not take lands in `stray`.
     source = write(tmp_path, THREE)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "import sys; from forklift_cosim.orchestration.cli import main; "
-               f"sys.exit(main(['campaign', {str(source)!r}, '--out', {str(out)!r}, '--fmu-dir', {str(fmu_dir)!r}, "
-               "'--workers', '1']))"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        # Safety nets only, never waited out when all goes well: on this 2-core machine at a load of
-        # 25 the campaign took over 60 s to finish its first run and over 30 s to stop after SIGTERM.
+    stray = []
+    finished = threading.Event()
+
+    def kill_during_the_second_run():
+        # Safety net only, never waited out when all goes well: at a load of 25 on this 2-core
+        # machine a campaign took over 60 s to finish its first run.
         deadline = time.monotonic() + 600
-        # one run done and the next under way (writing its trace): then the kill
-        while time.monotonic() < deadline and not (
-                list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial"))):
+        while not finished.is_set() and time.monotonic() < deadline:
+            # one run done and the next under way (writing its trace): then the kill
+            if list((out / "runs").glob("*/metrics.json")) and list((out / "runs").glob("*/trace.mcap.*.partial")):
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
             time.sleep(0.02)
-        process.send_signal(signal.SIGTERM)
-        # A bound for a hang, not a speed test: after the signal the campaign still writes its reports
-        # (matplotlib), which took more than 30 s at a load of 28 on 2 cores (its stdout was complete).
-        _, stderr = process.communicate(timeout=180)
+
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: stray.append(signum))
+    killer = threading.Thread(target=kill_during_the_second_run, daemon=True)
+    killer.start()
+    try:
+        code = run(source, out, fmu_dir, "--workers", "1", "--no-plots")
     finally:
-        if process.poll() is None:
-            process.kill()
-    assert process.returncode == ExitCode.INTERRUPTED, stderr
+        finished.set()
+        killer.join()
+        signal.signal(signal.SIGTERM, previous)
+    stderr = capsys.readouterr().err
+    assert code == ExitCode.INTERRUPTED and not stray, stderr
     assert "--resume runs the rest" in stderr
     kept = metrics_files(out)
     assert 1 <= len(kept) < 3
     for name, (_, data) in kept.items():
         assert json.loads(data)["status"] == "ok"
-    assert run(source, out, fmu_dir, "--resume") == 0
+    assert run(source, out, fmu_dir, "--resume", "--no-plots") == 0
     after = metrics_files(out)
     assert len(after) == 3
     assert {name: after[name] for name in kept} == kept

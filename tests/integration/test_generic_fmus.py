@@ -218,7 +218,7 @@ def test_a_campaign_of_foreign_fmus_resumes_what_is_missing_and_locks_its_folder
     campaign = tmp_path / "c.toml"
     campaign.write_text(f'[campaign]\nname = "c"\nsystem = "{system}"\n[[scenarios]]\nname = "s"\n')
     out = tmp_path / "out"
-    command = ["campaign", str(campaign), "--out", str(out), "--workers", "1"]
+    command = ["campaign", str(campaign), "--out", str(out), "--workers", "1", "--no-plots"]  # it reads no figure
     assert main(command) == 0
     (record,) = (out / "runs").glob("*/metrics.json")
     first = record.stat().st_mtime_ns
