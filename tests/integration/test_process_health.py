@@ -53,8 +53,8 @@ def test_instantiating_does_not_drain_the_entry_modules_references(python_fmu_di
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
-    if shutil.which("gcc") is None or shutil.which("valgrind") is None:
-        pytest.skip("needs gcc and valgrind")
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
     return compile_host(tmp_path_factory.mktemp("c_host"))
 
 
@@ -64,11 +64,14 @@ def unzipped(fmu: Path, directory: Path) -> tuple[Path, str]:
     return directory, read_model_description(str(fmu)).guid
 
 
-# Each costs about 6 s of CPU under valgrind; the plain exit stays in every run, and the dlclose
-# variant, the same loader's exit after an unload, runs with the slow tests.
-@pytest.mark.parametrize("options", [(), pytest.param(("--dlclose",), marks=pytest.mark.slow)],
-                         ids=["exit", "dlclose-then-exit"])
+# Each costs 6-8 s of CPU under valgrind: slow. The default run keeps the same host's exit under
+# delete_poison (test_a_c_host_that_has_the_fmu_start_python_writes_no_deleted_memory_at_exit below,
+# 0.2 s), which fails at every exit with the double release; valgrind also sees invalid reads and frees.
+@pytest.mark.slow
+@pytest.mark.parametrize("options", [(), ("--dlclose",)], ids=["exit", "dlclose-then-exit"])
 def test_a_c_host_that_has_the_fmu_start_python_exits_without_an_invalid_access(c_host, python_fmu_dir, tmp_path, options):
+    if shutil.which("valgrind") is None:
+        pytest.skip("needs valgrind")
     directory, guid = unzipped(python_fmu_dir / "PID.fmu", tmp_path / "PID")
     done = subprocess.run([*VALGRIND, str(c_host), *options, str(directory), "PID", guid, "0.01", "3"],
                           env={"PYTHONMALLOC": "malloc"}, capture_output=True, text=True, timeout=600)
@@ -118,6 +121,18 @@ def delete_poison(tmp_path_factory) -> Path:
     subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-Wall", "-o", str(library), str(DELETE_POISON_SOURCE),
                     "-lpthread"], check=True)
     return library
+
+
+@pytest.mark.parametrize("options", [(), ("--dlclose",)], ids=["exit", "dlclose-then-exit"])
+def test_a_c_host_that_has_the_fmu_start_python_writes_no_deleted_memory_at_exit(c_host, delete_poison, python_fmu_dir,
+                                                                                  tmp_path, options):
+    # The loader starts Python in a host that has none; pythonfmu's library alone cannot load there
+    # (libpython's symbols are missing), so the control without the loader is the Python process's below.
+    directory, guid = unzipped(python_fmu_dir / "PID.fmu", tmp_path / "PID")
+    done = subprocess.run([str(c_host), *options, str(directory), "PID", guid, "0.01", "3"],
+                          env={"LD_PRELOAD": str(delete_poison)}, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-4000:]  # with the double release: 97, "written after delete"
+    assert len(done.stdout.splitlines()) == 3
 
 
 # The failing case of the last studies run (c12_mppi moving_0.3: PathMPPI, 2 kHz electrical layer,
