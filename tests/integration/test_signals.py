@@ -19,7 +19,8 @@ from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.engine import signals
 from forklift_cosim.orchestration.trace.reader import Trace
 
-# Two pythonfmu FMUs at 10 kHz: most of the wall time is spent inside their Python doStep.
+# Two FMUs at 10 kHz. fmu_dir's are native (C); python_fmu_dir's are their pythonfmu twins, with
+# most of the wall time inside their Python doStep, where a signal must be deferred.
 SYSTEM = """
 name = "sig"
 stop_time = 1000.0
@@ -33,7 +34,10 @@ ref = 1.0
 fmu = "CurrentLoop"
 rate_hz = 10000
 """
-TRIES = 50
+# Moments drawn per test: the default run draws the first of the slow run's (the same seed), which
+# draws more for what is rare (the slow cases cost 3 s and 5 s of CPU; their default case guards the same).
+TRIES = (20, pytest.param(50, marks=pytest.mark.slow))
+WRITER_TRIES = (3, pytest.param(8, marks=pytest.mark.slow))  # each a run of 0.3-0.8 s at 10 kHz
 
 
 @pytest.fixture
@@ -49,10 +53,14 @@ def check_trace(path: Path) -> None:
         assert info["complete"] and info["status"] == "interrupted", info["status"]
 
 
-def test_signals_at_random_moments_always_end_as_interrupted(tmp_path, fmu_dir, system, capsys):
+@pytest.mark.parametrize("tries", TRIES)
+def test_signals_at_random_moments_always_end_as_interrupted(tmp_path, python_fmu_dir, system, capsys, tries):
+    # The Python FMUs: with the native ones a signal lands in the compiled master loop, not in the
+    # FMUs' Python code, and this test passed with signals.deferred() broken (checked; it fails with these).
+    fmu_dir = python_fmu_dir
     rng = random.Random(13)
     main(["run", str(system), "--fmu-dir", str(fmu_dir), "--no-trace", "--quiet", "--stop-time", "0.001"])
-    for attempt in range(TRIES):
+    for attempt in range(tries):
         trace = tmp_path / f"t{attempt}.mcap"
         signum = rng.choice([signal.SIGINT, signal.SIGTERM])
         timer = threading.Timer(rng.uniform(0.0, 0.12), os.kill, (os.getpid(), signum))
@@ -111,8 +119,9 @@ def test_a_signal_whose_raise_lands_in_a_finalizer_still_stops_the_run():
     assert signals.PENDING[0] is None and signals.STOP.value == 0
 
 
+@pytest.mark.parametrize("tries", WRITER_TRIES)
 def test_a_signal_while_the_trace_writer_s_thread_holds_a_chunk_still_ends_complete(tmp_path, fmu_dir, system,
-                                                                                     capsys, monkeypatch):
+                                                                                     capsys, monkeypatch, tries):
     """The TraceWriter compresses and writes each full chunk on its own thread: with 4 kB chunks (about
     250 a second here) a signal at any moment finds one there, and the trace must still end complete,
     marked interrupted, with every chunk the run filled."""
@@ -125,7 +134,7 @@ def test_a_signal_while_the_trace_writer_s_thread_holds_a_chunk_still_ends_compl
     monkeypatch.setattr(recorder, "default_writer_factory",
                         lambda: lambda path, chunk_size: trace_writer.TraceWriter(path, chunk_size=4096))
     rng = random.Random(5)
-    for attempt in range(8):
+    for attempt in range(tries):
         trace = tmp_path / f"t{attempt}.mcap"
         timer = threading.Timer(rng.uniform(0.3, 0.8), os.kill, (os.getpid(), signal.SIGINT))
         with signals.installed():
