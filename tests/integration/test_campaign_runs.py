@@ -156,49 +156,37 @@ def test_a_crashing_worker_costs_only_its_run(tmp_path, fmu_dir):
     assert "killed by SIGSEGV" in error and "Segmentation fault" in error  # faulthandler's
 
 
-def test_a_run_whose_launcher_dies_is_recorded_and_the_next_run_starts_a_process_of_its_own(tmp_path, fmu_dir):
+def test_a_launcher_started_from_a_thread_outlives_it_and_a_run_it_loses_is_recorded(tmp_path, fmu_dir):
+    # One launcher for both halves (each start costs about 1 s of CPU). PR_SET_PDEATHSIG would end
+    # it with the thread that started it; another thread's campaign may share it. Then killed while
+    # its forked worker runs: that run is recorded as lost, and the next starts a process of its own.
     from forklift_cosim.orchestration.campaign.supervisor import start_launcher
     from forklift_cosim.orchestration.campaign.supervisor import execute_run, worker_environment
 
     campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
     long, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
-    launcher = start_launcher(worker_environment())
-    assert launcher is not None
-
-    def kill_the_launcher():  # once the forked worker runs the FMUs
-        if partial_trace_writer(Path(long.run_dir), time.monotonic() + 60) is not None:
-            launcher.process.kill()
-
-    threading.Thread(target=kill_the_launcher, daemon=True).start()
-    try:
-        lost = execute_run(long, launcher)
-        record = execute_run(after, launcher)
-    finally:
-        launcher.close()
-    assert lost["status"] == "crashed" and "launcher process ended" in lost["error"], lost["error"]
-    assert record["status"] == "ok" and launcher.started == 1  # the second: a `python -c` process
-
-
-def test_a_launcher_started_from_a_thread_outlives_the_thread(tmp_path, fmu_dir):
-    # PR_SET_PDEATHSIG would end it with the thread that started it; another thread's campaign may share it.
-    from forklift_cosim.orchestration.campaign.supervisor import start_launcher
-    from forklift_cosim.orchestration.campaign.supervisor import execute_run, worker_environment
-
     started = []
     thread = threading.Thread(target=lambda: started.append(start_launcher(worker_environment())))
     thread.start()
     thread.join()
     launcher = started[0]
     assert launcher is not None
+
+    def kill_the_launcher():  # once the forked worker runs the FMUs
+        if partial_trace_writer(Path(long.run_dir), time.monotonic() + 60) is not None:
+            launcher.process.kill()
+
     try:
         time.sleep(0.3)  # a death signal would have come by now
         assert launcher.process.poll() is None
-        campaign, runs = cp.prepare(write(tmp_path, CRASH), fmu_dir=fmu_dir, warn=pytest.fail, build=False)
-        _, after = cp.make_tasks(campaign, runs, tmp_path / "runs", fmu_dir)
+        threading.Thread(target=kill_the_launcher, daemon=True).start()
+        lost = execute_run(long, launcher)
         record = execute_run(after, launcher)
     finally:
         launcher.close()
-    assert record["status"] == "ok" and launcher.started == 1
+    assert launcher.started == 1  # the long run's worker: forked by the launcher the thread started
+    assert lost["status"] == "crashed" and "launcher process ended" in lost["error"], lost["error"]
+    assert record["status"] == "ok"  # the second: a `python -c` process (started is still 1)
 
 
 def test_no_run_starts_once_the_campaign_is_stopping(tmp_path, fmu_dir):
