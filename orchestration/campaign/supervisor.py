@@ -48,9 +48,16 @@ class WorkerProcess(Protocol):
     def kill(self) -> None: ...
 
 
+# Not passed on: pytest names the test it runs in PYTEST_CURRENT_TEST, which bears on no run; in the
+# shared launcher's key (the environment) it gave every test of a session a launcher of its own
+# (about 1 s of CPU each).
+NOT_PASSED_ON = ("PYTEST_CURRENT_TEST",)
+
+
 def worker_environment() -> dict[str, str]:
     """The environment of a worker process (or of the launcher that forks them)."""
-    return {**os.environ, **WORKER_ENVIRONMENT, PARENT_VARIABLE: str(os.getpid())}
+    inherited = {name: value for name, value in os.environ.items() if name not in NOT_PASSED_ON}
+    return {**inherited, **WORKER_ENVIRONMENT, PARENT_VARIABLE: str(os.getpid())}
 
 
 # --- the launcher, from the campaign's side ---------------------------------------------------------

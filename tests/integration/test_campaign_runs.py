@@ -212,7 +212,7 @@ def test_a_run_over_its_timeout_is_killed_and_recorded(tmp_path, fmu_dir):
     assert record["status"] == "failed" and "timed out after 0.3 s" in record["error"]
 
 
-def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu_dir, capsys):
+def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu_dir, capsys, monkeypatch):
     # --no-plots: four campaigns' figures would be most of this test's CPU, and it reads none of them
     # (test_failing_runs_are_recorded_and_the_campaign_goes_on reads a report's figures)
     source = write(tmp_path, THREE)
@@ -235,6 +235,13 @@ def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu
     # a changed run (new hash) is run again on resume; the others are kept
     assert run(write(tmp_path, THREE.replace("1000.0", "1200.0")), out, fmu_dir, "--resume", "--no-plots") == 0
     assert "3 runs, 2 already done, 1 to run" in capsys.readouterr().err
+    # the launcher that forked these runs' workers is kept for the next campaign, the next test's too
+    # (pytest names each test in the environment; a launcher per test cost about 1 s of CPU each)
+    from forklift_cosim.orchestration.campaign.supervisor import shared_launcher, worker_environment
+
+    launcher = shared_launcher(worker_environment(), fmu_dir)
+    monkeypatch.setenv("PYTEST_CURRENT_TEST", "another test")
+    assert launcher is not None and shared_launcher(worker_environment(), fmu_dir) is launcher
 
 
 def test_a_killed_campaign_keeps_its_completed_runs_and_resumes(tmp_path, fmu_dir, capsys):
