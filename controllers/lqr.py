@@ -39,10 +39,25 @@ def dlqr(Ad: ArrayLike, Bd: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[np.n
     Bd = np.asarray(Bd, dtype=float).reshape(Ad.shape[0], -1)
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    _check_weights(Q, R, *Bd.shape)
-    P = solve_discrete_are(Ad, Bd, Q, R)
-    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    return K, P, np.linalg.eigvals(Ad - Bd @ K)
+    key = tuple((a.shape, a.tobytes()) for a in (Ad, Bd, Q, R))
+    design = _DESIGNS.get(key)
+    if design is None:
+        _check_weights(Q, R, *Bd.shape)
+        P = solve_discrete_are(Ad, Bd, Q, R)
+        K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+        design = K, P, np.linalg.eigvals(Ad - Bd @ K)
+        if len(_DESIGNS) >= _DESIGNS_KEPT:
+            _DESIGNS.clear()
+        _DESIGNS[key] = design
+    K, P, eigs = design
+    return K.copy(), P.copy(), eigs.copy()
+
+
+# dlqr's solutions by their exact inputs (shape and bytes): every tracker built solves its whole grid
+# again (~20 DAREs, 0.1-0.3 s), and a campaign worker, a study or a test process builds the same
+# trackers many times. The same inputs give the same bits; the callers get copies.
+_DESIGNS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_DESIGNS_KEPT = 1024
 
 
 def dare_residual(Ad: ArrayLike, Bd: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike) -> float:
