@@ -193,7 +193,8 @@ def test_obstacles_from_json_polygons_and_an_occupancy_grid_file(tmp_path):
 
 
 # --- closed loop -----------------------------------------------------------------------------------------------
-# 3-5 s of CPU; test_tracks_the_s_curve guards the tracking, the stop at the end and the speed profile.
+# 3-5 s of CPU; test_tracks_the_second_bend_of_the_s_curve_and_stops_at_its_end guards the tracking, the
+# stop at the end and the speed profile.
 @pytest.mark.slow
 def test_tracks_the_straight_path_and_stops_at_its_end():
     tracker = PathMPPITracker(PathMPPISettings(path="straight"))
@@ -207,29 +208,49 @@ def test_tracks_the_straight_path_and_stops_at_its_end():
     assert speeds.max() > 0.95 * tracker.path.settings.cruise_speed  # it drives the profile, not below it
 
 
+# 5-6 s of CPU (481 steps of 1000 rollouts); test_tracks_the_second_bend_of_the_s_curve_and_stops_at_its_end
+# guards the tracking on the bends and at the curvature reversal, the limits, the speed profile and the stop.
+@pytest.mark.slow
 def test_tracks_the_s_curve():
     tracker = PathMPPITracker(PathMPPISettings(path="s_curve"))
     log, _ = simulate(tracker, period=0.04)  # 25 Hz: the warm start shifts by 0.8 model steps
+    assert_tracks_and_stops(tracker, log, 0.04)
+
+
+def test_tracks_the_second_bend_of_the_s_curve_and_stops_at_its_end():
+    # From rest at the inflection (curvature 0, 9.74 m): half the reversal, the second bend, its exit and
+    # the stop, 304 steps instead of 481 (the first bend is the same turn mirrored).
+    tracker = PathMPPITracker(PathMPPISettings(path="s_curve"))
+    log, _ = simulate(tracker, period=0.04, pose=tracker.path.pose_at(9.74))
+    assert log[0][-1].progress == pytest.approx(0.5, abs=0.01)
+    # Measured: 7.0 mm and 9.5 mrad (the whole s-curve: 6.3 mm, 11.7 mrad).
+    assert_tracks_and_stops(tracker, log, 0.04)
+
+
+def assert_tracks_and_stops(tracker, log, period):
     assert log[-1][-1].done
-    # Measured: 7 mm and 12 mrad (8 mm, 13 mrad at 50 Hz; PathLQR: 2.3 mm).
+    # Measured on the whole s-curve: 7 mm and 12 mrad (8 mm, 13 mrad at 50 Hz; PathLQR: 2.3 mm).
     assert np.abs(column(log, "lateral_error")).max() < 0.05
     assert np.abs(column(log, "heading_error")).max() < 0.05
     _, x, y, *_ = log[-1]
     assert math.hypot(x - tracker.path.x[-1], y - tracker.path.y[-1]) < tracker.settings.goal_tolerance
     assert np.all(np.diff(column(log, "progress")) >= -1e-3)
     assert np.abs(column(log, "steer_ref")).max() <= tracker.steer_angle_max
-    assert np.abs(np.diff(column(log, "steer_ref"))).max() <= tracker.settings.steer_rate_max * 0.04 + 1e-9
+    assert np.abs(np.diff(column(log, "steer_ref"))).max() <= tracker.settings.steer_rate_max * period + 1e-9
     speeds = np.array([entry[4] for entry in log])
     assert speeds.max() > 0.95 * tracker.path.settings.cruise_speed  # it drives the profile (measured 0.985)
 
 
 def test_goes_around_an_obstacle_on_the_path_without_touching_it():
+    # Until the whole footprint is past the box (at 9.2 s, measured), not to the stop 10 m further
+    # (19.3 s): nothing after can touch it, and the stop is test_tracks_the_second_bend_of_the_s_curve_...'s.
     tracker = PathMPPITracker(PathMPPISettings(path="straight", obstacles=json.dumps([BOX])))
-    log, poses = simulate(tracker, period=0.05)
-    assert log[-1][-1].done and not column(log, "blocked").any()
+    log, poses = simulate(tracker, period=0.05, duration=10.0)
     box = np.array(BOX)
+    assert tracker.footprint.corners(*poses[-1])[:, 0].min() > box[:, 0].max()  # past it: the closest is behind
+    assert not column(log, "blocked").any()
     gaps = [separation(tracker.footprint.corners(*pose), box) for pose in poses]
-    # Measured: 0.29 m at the closest.
+    # Measured: 0.28 m at the closest.
     assert min(gaps) > 0.05
     assert np.abs(column(log, "lateral_error")).max() > 1.0  # around it: half the box and half the truck
 
