@@ -110,7 +110,9 @@ def test_constraints_hold_at_every_step_with_the_plant():
     0.26 rad/s there unbounded): PathMPC keeps the steer box and the rate of the command's deviation from the
     feedforward at every step, and its plan keeps the lateral
     acceleration within the tip limit (1.66 m/s^2 empty; the path needs 0.69 at its profile speed, so this
-    bound stays inactive here; test_the_slack_... shows it active)."""
+    bound stays inactive here; test_the_slack_... shows it active). The first 14 s of the 24.5 s run (700 of
+    1225 steps): the rate bound is reached at 12 s, 21.3 m along (measured: 0.88 of it by 12 s, all of it by
+    14 s), and what follows adds no other constraint; the stop is test_done_at_the_end_of_the_path_solves_nothing's."""
     profile = SpeedProfileSettings(cruise_speed=2.0)
     settings = PathMPCSettings(path="double_lane_change", speed_profile=profile, steer_rate_max=0.2, **REPRODUCIBLE)
     mpc = PathMPCTracker(settings)
@@ -124,8 +126,7 @@ def test_constraints_hold_at_every_step_with_the_plant():
         rows.append((out.steer_ref, out.steer_ref - out.steer_ff, out.fallback, out.max_slack, float(accel.max()),
                      float(np.max(np.abs(plan["steer"]) - plan["steer_bound"])), out.lateral_error))
 
-    final = plant_cascade(mpc, duration=25.0, record=record)
-    assert final.done and final.iterations == 0 and SOLVER_STATUSES[final.solver_status - 1] == "unsolved"
+    plant_cascade(mpc, duration=14.0, record=record)
     # steer: the command's deviation from the feedforward, whose rate the axis' slew bounds
     steer, deviation, fallback, slack, accel, excess, e_y = (np.array(c) for c in zip(*rows))
     solved = fallback == FALLBACK_NONE
@@ -138,7 +139,15 @@ def test_constraints_hold_at_every_step_with_the_plant():
     assert mpc.lateral_accel_bound == limit_lat
     assert accel[joined].max() <= limit_lat * (1 + 1e-3)
     assert excess[joined].max() <= 1e-3
-    assert np.abs(e_y[joined]).max() < 0.1  # measured 6.6 cm: the slow command costs tracking
+    assert np.abs(e_y[joined]).max() < 0.1  # measured 6.1 cm (7.3 over the whole run): the slow command costs tracking
+
+
+def test_done_at_the_end_of_the_path_solves_nothing():
+    mpc = PathMPCTracker(PathMPCSettings(path="straight", **REPRODUCIBLE))
+    x, y, yaw = mpc.path.pose_at(mpc.path.length)
+    out = mpc.step(x, y, yaw, 0.0, 0.0, 0.0, T)
+    assert out.done and out.speed_ref == 0.0
+    assert out.iterations == 0 and SOLVER_STATUSES[out.solver_status - 1] == "unsolved"
 
 
 def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
@@ -161,10 +170,13 @@ def test_the_slack_keeps_an_infeasible_lateral_limit_solvable():
 
 def test_tracks_the_s_curve_closer_than_the_lqr():
     """The preview (§12.1: LQR only reacts once the error has grown). Measured: 4.2 mm against 6.9 mm (the
-    dynamic design on the kinematic loop; 0.9 against 2.3 mm when both commanded the angle directly)."""
-    mpc_log = kinematic_loop(PathMPCTracker(PathMPCSettings(path="s_curve", **REPRODUCIBLE)))
-    lqr_log = kinematic_loop(PathLQRTracker(PathLQRSettings(path="s_curve")))
-    assert mpc_log[-1].done and lqr_log[-1].done
+    dynamic design on the kinematic loop; 0.9 against 2.3 mm when both commanded the angle directly).
+    The first 11 s of the 18.6 s run: through the first bend and the curvature reversal (8.2-11.2 m), where
+    both peaks are (12.5 and 10.4 m); the second bend is the first one mirrored."""
+    mpc = PathMPCTracker(PathMPCSettings(path="s_curve", **REPRODUCIBLE))
+    lqr = PathLQRTracker(PathLQRSettings(path="s_curve"))
+    mpc_log, lqr_log = kinematic_loop(mpc, duration=11.0), kinematic_loop(lqr, duration=11.0)
+    assert all(13.0 < log[-1].progress * mpc.path.length < 16.0 for log in (mpc_log, lqr_log))  # past the reversal
     mpc_peak = max(abs(o.lateral_error) for o in mpc_log)
     lqr_peak = max(abs(o.lateral_error) for o in lqr_log)
     assert mpc_peak < 0.7 * lqr_peak
