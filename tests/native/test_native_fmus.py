@@ -34,15 +34,18 @@ def _signal(t: np.ndarray, amplitude: float, period: float, phase: float, offset
     return offset + amplitude * (0.6 * np.sin(2 * np.pi * t / period + phase) + 0.4 * steps)
 
 
-# model -> (parameter sets, step size, duration, input name -> (amplitude, period, phase, offset))
+# model -> (parameter sets, step size, duration, input name -> (amplitude, period, phase, offset)). The durations:
+# each native law takes every line and branch (gcov, over all its parameter sets) that twice the duration takes;
+# the PID's 4 s and the current loop's 0.3 s took twice the CPU for nothing more. ForkLoop's last branch comes
+# after 6 s of its 8 (its waves are slow).
 CASES = {
     "PID": ([{}, {"ki": 2.0, "kd": 0.3, "u_min": -1.5, "u_max": 2.0},
              {"ki": 4.0, "kd": 0.1, "u_min": -1.0, "u_max": 1.0, "antiwindup": 2, "derivative_on": 2},
              {"ki": 3.0, "u_min": -0.5, "u_max": 0.5, "antiwindup": 3},
              {"ki": 3.0, "kd": 0.05, "u_min": -0.8, "u_max": 0.9, "antiwindup": 4, "tracking_time": 0.2}],
-            1e-3, 4.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
+            1e-3, 2.0, {"ref": (1.0, 0.9, 0.0), "meas": (0.8, 1.3, 1.0), "ff": (0.2, 0.7, 2.0)}),
     "CurrentLoop": ([{}, {"pwm_delay": False}, {"bandwidth": 500.0, "backemf_feedforward": False}],
-                    1e-4, 0.3, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
+                    1e-4, 0.15, {"i_ref": (150.0, 0.05, 0.0), "i_meas": (120.0, 0.07, 1.0),
                                 "omega": (200.0, 0.2, 0.5), "v_bus": (4.0, 0.1, 0.0, 46.0)}),
     "ForkLoop": ([{}, {"antiwindup": 3, "gravity_ff": False, "rate_ff": False, "dead_zone_compensation": False},
                   {"kd_up": 0.2, "kd_down": 0.1, "antiwindup": 4}],
@@ -169,7 +172,15 @@ def test_every_binary_exports_the_fmi2_functions_and_loads_only_the_c_runtime(mo
             assert not any("python" in name.lower() for name in linkage.imports)
 
 
-def test_the_shipped_sources_alone_compile_into_the_fmu(fmu_dir, tmp_path):
+# The default suite compiles ForkliftPlant and PathPID: 7 of the 12 distinct C files (the framework, law support,
+# the PID and path laws, the plant), 1.0 s of CPU; the other four models are slow (0.3-0.6 s each; their own
+# files, current_loop.c, fork_loop.c, pid.c, path_lqr.c and gain_schedule.c, are compiled only there).
+COMPILED_BY_DEFAULT = ("ForkliftPlant", "PathPID")
+
+
+@pytest.mark.parametrize("model", [m if m in COMPILED_BY_DEFAULT else pytest.param(m, marks=pytest.mark.slow)
+                                   for m in NATIVE])
+def test_the_shipped_sources_alone_compile_into_the_fmu(model, fmu_dir, tmp_path):
     """What a tool does on a platform we ship no binary for: cc on sources/*.c, nothing else."""
     import shutil
     import subprocess
@@ -177,14 +188,13 @@ def test_the_shipped_sources_alone_compile_into_the_fmu(fmu_dir, tmp_path):
     compiler = shutil.which("cc")
     if compiler is None:
         pytest.skip("no C compiler (cc)")
-    for model in NATIVE:
-        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
-            sources = [n for n in archive.namelist() if n.startswith("sources/")]
-            archive.extractall(tmp_path / model, sources)
-        c_files = sorted(str(p) for p in (tmp_path / model / "sources").glob("*.c"))
-        library = tmp_path / f"{model}.so"
-        subprocess.run([compiler, "-std=c99", "-shared", "-fPIC", "-o", str(library), *c_files, "-lm"], check=True)
-        assert set(FMI2_COSIMULATION_FUNCTIONS) <= elf_linkage(library.read_bytes()).exports
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+        sources = [n for n in archive.namelist() if n.startswith("sources/")]
+        archive.extractall(tmp_path / model, sources)
+    c_files = sorted(str(p) for p in (tmp_path / model / "sources").glob("*.c"))
+    library = tmp_path / f"{model}.so"
+    subprocess.run([compiler, "-std=c99", "-shared", "-fPIC", "-o", str(library), *c_files, "-lm"], check=True)
+    assert set(FMI2_COSIMULATION_FUNCTIONS) <= elf_linkage(library.read_bytes()).exports
 
 
 def test_the_specs_name_existing_sources():
