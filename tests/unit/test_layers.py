@@ -77,9 +77,15 @@ def layer_of(name: str) -> str | None:
     return next((layer for prefix, layer in PREFIXES if name == prefix or name.startswith(prefix + ".")), None)
 
 
-def _docstrings(tree: ast.AST) -> set[int]:
+@functools.cache  # each module is parsed and walked once per process: every check below reads the same nodes
+def nodes_of(source: str) -> tuple[ast.AST, ...]:
+    """Every node of `source`'s syntax tree, in ast.walk's order (parents before their children)."""
+    return tuple(ast.walk(ast.parse(source)))
+
+
+def _docstrings(nodes: tuple[ast.AST, ...]) -> set[int]:
     found = set()
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
             first = node.body[0]
             if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
@@ -87,7 +93,7 @@ def _docstrings(tree: ast.AST) -> set[int]:
     return found
 
 
-@functools.cache  # each module is parsed once per process: the per-module tests and the loop check share it
+@functools.cache  # the layer test and the loop check share it
 def imported_names(module: str, source: str, is_package: bool = False) -> tuple[tuple[int, str], ...]:
     """(line, full name) of everything `module` imports, wherever in the module the import stands.
 
@@ -95,10 +101,10 @@ def imported_names(module: str, source: str, is_package: bool = False) -> tuple[
     against `module`'s package.
     """
     package = module if is_package else module.rpartition(".")[0]
-    tree = ast.parse(source)
-    docstrings = _docstrings(tree)
+    nodes = nodes_of(source)
+    docstrings = _docstrings(nodes)
     found: list[tuple[int, str]] = []
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -143,9 +149,9 @@ def upward_imports(module: str, source: str, is_package: bool = False) -> list[s
 @functools.cache
 def private_names_taken(source: str) -> tuple[str, ...]:
     """'line: module._name' for each private name of a package module that `source` imports or reads."""
-    tree = ast.parse(source)
+    nodes = nodes_of(source)
     taken, modules = [], set()
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith(PACKAGE)):
             for alias in node.names:
                 if alias.name.startswith("_") and not alias.name.startswith("__"):
@@ -153,7 +159,7 @@ def private_names_taken(source: str) -> tuple[str, ...]:
                 modules.add(alias.asname or alias.name)  # a module, maybe: its attributes are checked below
         elif isinstance(node, ast.Import):
             modules |= {alias.asname for alias in node.names if alias.asname and alias.name.startswith(PACKAGE)}
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules \
                 and node.attr.startswith("_") and not node.attr.startswith("__"):
             taken.append(f"{node.lineno}: {node.value.id}.{node.attr}")
@@ -221,18 +227,22 @@ def test_every_module_sits_in_a_layer_and_every_layer_has_modules():
     assert set(RANK) <= populated, f"empty layers: {set(RANK) - populated}"
 
 
-@pytest.mark.parametrize("module", sorted(MODULES))
-def test_imports_point_down_the_chain(module):
-    path = MODULES[module]
-    bad = upward_imports(module, path.read_text(), path.name == "__init__.py")
-    shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
-    assert not bad, f"{shown} ({layer_of(module)}) imports upwards:\n" + "\n".join(bad)
+# One test for all modules, its message naming every offender: a case per module cost pytest's own
+# per-test work 117 times over for the same path (measured: 2.5 of the module's 4.8 CPU-s).
+def test_imports_point_down_the_chain():
+    failures = []
+    for module, path in sorted(MODULES.items()):
+        bad = upward_imports(module, path.read_text(), path.name == "__init__.py")
+        shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+        if bad:
+            failures.append(f"{shown} ({layer_of(module)}) imports upwards:\n" + "\n".join(bad))
+    assert not failures, "\n".join(failures)
 
 
-@pytest.mark.parametrize("module", sorted(MODULES))
-def test_no_module_takes_another_modules_private_names(module):
-    taken = private_names_taken(MODULES[module].read_text())
-    assert not taken, f"{module} uses private names of other modules:\n" + "\n".join(taken)
+def test_no_module_takes_another_modules_private_names():
+    failures = [f"{module} uses private names of other modules:\n" + "\n".join(taken)
+                for module, path in sorted(MODULES.items()) if (taken := private_names_taken(path.read_text()))]
+    assert not failures, "\n".join(failures)
 
 
 def test_the_imports_form_no_loop():
@@ -304,7 +314,7 @@ def test_an_upward_import_inside_a_function_fails_the_layer_test(tmp_path):
         MODULES[ENGINE] = tmp_path / "probe.py"
         MODULES[ENGINE].write_text(source)
         try:
-            test_imports_point_down_the_chain(ENGINE)
+            test_imports_point_down_the_chain()
         finally:
             del MODULES[ENGINE]
 
