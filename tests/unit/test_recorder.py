@@ -22,62 +22,14 @@ from forklift_cosim.orchestration.engine import foxglove
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.files import partial_path
 from forklift_cosim.orchestration.engine.recorder import McapRecorder, signal_schema
-from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing, pallet_entity
+from forklift_cosim.orchestration.forklift.scene import pallet_entity
 from forklift_cosim.orchestration.trace.reader import Trace
 from forklift_cosim.plant.params import ParameterError
+# tests/recorded.py: the killed writer's child process imports it alone
+from recorded import (CONTROLLER_PERIOD_NS, PALLET, PATH, PLANT_OUTPUTS, PLANT_PERIOD_NS, SYSTEM_TOML,
+                      controller_values, drive, make_run, plant_outputs)
 
 FOXGLOVE_SCHEMAS = Path(__file__).resolve().parents[1] / "data" / "foxglove"
-PLANT_PERIOD_NS = 100_000  # 10 kHz
-CONTROLLER_PERIOD_NS = 10_000_000  # 100 Hz
-PLANT_OUTPUTS = ("x", "y", "yaw", "v", "fork_height")
-PALLET = {"x": 12.0, "y": 3.0, "yaw": math.pi / 2, "width": 1.2, "depth": 0.8, "height": 0.15, "pocket_height": 0.1}
-PATH = [[0.1 * i, 0.01 * i * i] for i in range(50)]
-SYSTEM_TOML = b'[system]\nname = "forklift"\n'
-
-
-def make_run(path=PATH, pallet=PALLET, controller_outputs=("u",)) -> RunInfo:
-    plant = ComponentInfo(
-        name="plant", model_name="ForkliftPlant", period_ns=PLANT_PERIOD_NS,
-        input_names=("drive_voltage",), output_names=PLANT_OUTPUTS,
-        units={"drive_voltage": "V", "x": "m", "y": "m", "yaw": "rad", "v": "m/s", "fork_height": "m"},
-        parameters={"wheelbase": 1.7, "configuration": "counterbalance"},
-    )
-    controller = ComponentInfo(
-        name="speed_pid", model_name="PID", period_ns=CONTROLLER_PERIOD_NS,
-        input_names=("ref", "meas"), output_names=controller_outputs, units={"ref": "m/s", "meas": "m/s", "u": ""},
-        parameters={"kp": 2.0},
-    )
-    return RunInfo(
-        system_name="forklift", components=(plant, controller), base_tick_ns=PLANT_PERIOD_NS,
-        stop_time_ns=2_000_000_000, metadata={"scenario": "straight", "seed": "7", "git_commit": "abc123"},
-        attachments={"system.toml": SYSTEM_TOML}, scene={"path": path, "pallet": pallet}, pose_component="plant",
-        drawing=ForkliftDrawing(),
-    )
-
-
-def plant_outputs(t_ns: int) -> list[float]:
-    t = t_ns / 1e9
-    return [t, 0.5 * t * t, 0.1 * t, 1.0 + t, 0.1 + 0.2 * t]
-
-
-def controller_values(t_ns: int) -> tuple[list[float], list[float]]:
-    t = t_ns / 1e9
-    return [1.0, t / 3.0], [math.sin(t)]
-
-
-def drive(recorder: McapRecorder, run: RunInfo, ticks: int, event_at: int | None = None) -> None:
-    """Step like the master: 10 kHz plant and 100 Hz controller, calling only subscribed steps."""
-    subscriptions = recorder.subscriptions(run)
-    recorder.start(run)
-    for tick in range(1, ticks + 1):
-        t_ns = tick * PLANT_PERIOD_NS
-        if tick % 100 == 0 and 1 in subscriptions and (tick // 100) % subscriptions[1] == 0:
-            recorder.on_step(1, t_ns, *controller_values(t_ns))
-        if tick % subscriptions[0] == 0:
-            recorder.on_step(0, t_ns, [12.0], plant_outputs(t_ns))
-        if tick == event_at:
-            recorder.on_event(t_ns, "error", "plant", "tip-over")
-
 
 def messages_by_topic(path: Path) -> dict[str, list]:
     """Every message with mcap's seeking reader, in log-time order."""
@@ -380,7 +332,7 @@ def test_unknown_finish_status_still_closes_the_file(tmp_path):
 _KILLED_WRITER = """
 import os, signal, sys
 sys.path[:0] = [{tests!r}]
-from test_recorder import McapRecorder, drive, make_run
+from recorded import McapRecorder, drive, make_run
 recorder = McapRecorder({path!r}, chunk_size=16384)
 drive(recorder, make_run(), ticks=100_000)  # 10 s
 os.kill(os.getpid(), signal.SIGKILL)  # no finish(), no flush, no footer
@@ -389,7 +341,7 @@ os.kill(os.getpid(), signal.SIGKILL)  # no finish(), no flush, no footer
 
 def test_killed_writer_leaves_its_complete_chunks_readable(tmp_path):
     path = tmp_path / "killed.mcap"
-    code = _KILLED_WRITER.format(tests=str(Path(__file__).parent), path=str(path))
+    code = _KILLED_WRITER.format(tests=str(Path(__file__).parents[1]), path=str(path))
     process = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert process.returncode == -9, process.stderr.decode()
     # the trace is renamed into place only by finish(): a killed writer leaves its .partial file

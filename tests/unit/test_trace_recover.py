@@ -57,8 +57,8 @@ def write_unfinished(tmp_path: Path, writer: str) -> None:
     steps, chunk = (SDK_STEPS, SDK_CHUNK) if writer == "sdk" else (STEPS, 1 << 14)
     code = f"""
 import os, sys
-sys.path.insert(0, {str(Path(__file__).parent)!r})
-import test_trace_types as typed
+sys.path.insert(0, {str(Path(__file__).parents[1])!r})
+import recorded as typed
 from forklift_cosim.orchestration.engine import recorder, sdk_writer, trace_writer
 alive = []
 typed.write_typed({str(tmp_path / "t.mcap")!r}, steps={steps}, finish=None, alive=alive, chunk_size={chunk},

@@ -11,40 +11,9 @@ import numpy as np
 import pytest
 
 from forklift_cosim.orchestration.cli import main
-from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
-from forklift_cosim.orchestration.engine.recorder import McapRecorder
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, export
-
-PERIOD_NS = 10_000_000
-TYPES = {"level": "Real", "count": "Integer", "mode": "Enumeration", "on": "Boolean", "label": "String"}
-
-
-def switch_values(t_ns: int) -> list:
-    """level, count, mode, on, label at t: a ramp, a counter, a switch every 0.5 s, a toggle, text."""
-    k = t_ns / PERIOD_NS
-    return [0.01 * k, int(k // 10), 1 + int(k // 50) % 2, k % 20 < 10, f"phase {int(k // 50)}"]
-
-
-def write_typed(path, steps=200, period_ns=PERIOD_NS, change=None, finish="ok", alive: list | None = None,
-                chunk_size=1 << 12, writer_factory=None):
-    """A typed trace; finish=None leaves it unfinished, with the recorder kept in `alive` (its writer
-    would finish the file when collected)."""
-    info = ComponentInfo("switch", "Switch", period_ns, ("cmd",), tuple(TYPES), {"level": "m"},
-                         {"cmd": "Real", **TYPES})
-    run = RunInfo("typed", (info,), period_ns, steps * period_ns)
-    recorder = McapRecorder(path, record_period_ns=period_ns, chunk_size=chunk_size, writer_factory=writer_factory)
-    recorder.subscriptions(run)
-    recorder.start(run)
-    for step in range(1, steps + 1):
-        values = switch_values(step * period_ns)
-        recorder.on_step(0, step * period_ns, [0.5], change(step, values) if change else values)
-    if finish:
-        recorder.finish(finish)
-    elif alive is not None:
-        alive.append(recorder)
-    return path
-
+from recorded import TYPES, write_typed  # tests/recorded.py: also written by a child process, which imports it alone
 
 def test_every_type_reads_back_in_its_type(tmp_path):
     trace = Trace(write_typed(tmp_path / "a.mcap"))
@@ -104,8 +73,8 @@ def test_discrete_signals_are_held_not_interpolated_between_times(tmp_path):
 def test_an_unfinished_trace_compares_over_its_time(tmp_path):
     # a process that ends without finish() or any clean-up (os._exit, as after SIGKILL) leaves a .partial
     whole = write_typed(tmp_path / "a.mcap")
-    code = (f"import os, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_trace_types; "
-            f"alive = []; test_trace_types.write_typed({str(tmp_path / 'b.mcap')!r}, finish=None, alive=alive); "
+    code = (f"import os, sys; sys.path.insert(0, {str(Path(__file__).parents[1])!r}); import recorded; "
+            f"alive = []; recorded.write_typed({str(tmp_path / 'b.mcap')!r}, finish=None, alive=alive); "
             "os._exit(0)")
     subprocess.run([sys.executable, "-c", code], check=True)
     (unfinished,) = tmp_path.glob("b.mcap.*.partial")
