@@ -20,9 +20,9 @@ from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.cli.campaign import add_campaign_parser, cmd_campaign
 from forklift_cosim.orchestration.campaign.judged import judged_rows as _rows
 from forklift_cosim.orchestration.campaign.report import write_junit, write_reports
-from forklift_cosim.orchestration.engine.simulators import VariableInfo
 from forklift_cosim.orchestration.engine.system import BadInput
 from forklift_cosim.orchestration.forklift.app import load_system
+from fake_fmus import fake_variables  # tests/fake_fmus.py
 
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
 JUNIT_XSD = Path(__file__).resolve().parents[1] / "data" / "junit" / "junit.xsd"
@@ -36,28 +36,7 @@ def points(text: str) -> list[cp.RunPoint]:
     return cp.expand(parse(text))
 
 
-# --- the fake model descriptions ----------------------------------------------------------------
-
-def _vars(**table) -> dict:
-    return {name: VariableInfo(name, causality, type_, i) for i, (name, (causality, type_)) in enumerate(table.items())}
-
-
-FAKE_FMUS = {
-    "ForkliftPlant": _vars(payload_mass=("input", "Real"), slope=("input", "Real"), drive_voltage=("input", "Real"),
-                           noise_seed=("parameter", "Integer"), mass_empty=("parameter", "Real"),
-                           x0=("parameter", "Real"), y0=("parameter", "Real"), yaw0=("parameter", "Real"),
-                           model=("parameter", "String"), x=("output", "Real")),
-    "PathLQR": _vars(path=("parameter", "String"), cruise_speed=("parameter", "Real"),
-                     sample_time=("parameter", "Real"), use_integral=("parameter", "Boolean")),
-    "PathMPPI": _vars(path=("parameter", "String"), cruise_speed=("parameter", "Real"),
-                      sample_time=("parameter", "Real"), seed=("parameter", "Integer")),
-    "PID": _vars(kp=("parameter", "Real"), ref=("input", "Real")),
-}
-
-
-def fake_variables(component, system) -> dict:
-    return FAKE_FMUS.get(component.fmu, {})
-
+# --- the fake model descriptions (tests/fake_fmus.py) and the system ------------------------------
 
 @pytest.fixture(scope="module")
 def forklift():
@@ -368,10 +347,10 @@ def test_a_runs_hash_is_the_same_in_another_process(forklift, tmp_path):
     script = f"""
 import json, sys
 from pathlib import Path
-sys.path.insert(0, {str(Path(__file__).parent)!r})
+sys.path.insert(0, {str(Path(__file__).parents[1])!r})
 from forklift_cosim.orchestration import campaign as cp
 from forklift_cosim.orchestration.forklift.app import load_system
-from test_campaign import fake_variables
+from fake_fmus import fake_variables
 c = cp.load_campaign(Path({str(tmp_path / 'c.toml')!r}))
 print(json.dumps([r.hash for r in cp.resolve_all(c, cp.expand(c), fake_variables, load_system('forklift'))]))
 """

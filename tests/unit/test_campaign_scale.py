@@ -20,7 +20,8 @@ from forklift_cosim.orchestration.campaign.spec import campaign_file
 from forklift_cosim.orchestration.engine import execution
 from forklift_cosim.orchestration.engine.errors import BadInput
 from forklift_cosim.orchestration.forklift.app import load_system
-from test_campaign import fake_variables, parse
+from fake_fmus import fake_variables
+from test_campaign import parse
 
 # Settings of every kind a run point can carry: tracker swaps, rates, seeds, grade, zip, cases, events.
 VARIED = """
