@@ -28,6 +28,15 @@ def demo_trace(fmu_dir, tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def cascade_png(demo_trace, tmp_path_factory):
+    """`trace plot --preset cascade` of the demo trace: drawn once for the tests of the preset and of the
+    command (each cascade drawing costs ~1.4 CPU-s; three were drawn)."""
+    out = tmp_path_factory.mktemp("cascade") / "cascade.png"
+    assert main(["trace", "plot", str(demo_trace), "--preset", "cascade", "--out", str(out)]) == 0
+    return out
+
+
 def first_messages(trace: Trace) -> dict[str, dict]:
     """The first message of every channel, decoded."""
     seen: dict[str, dict] = {}
@@ -75,15 +84,12 @@ def test_trace_layout_command_writes_the_default_layout(tmp_path, capsys):
     assert "no such trace file" in capsys.readouterr().err
 
 
-def test_cascade_preset_draws_the_layout_panels(demo_trace, tmp_path):
+def test_cascade_preset_draws_the_layout_panels(demo_trace, cascade_png):
     trace = Trace(demo_trace)
     panels = preset_panels(trace, "cascade", PLOT_PRESETS)
     assert [p.key for p in panels] == [key.partition("!")[2] for key in trace_layout(trace)["configById"]
                                        if key.startswith("Plot!")]
-    for suffix in (".png", ".svg"):
-        out = plot(demo_trace, preset="cascade", out=tmp_path / f"cascade{suffix}", named=PLOT_PRESETS)
-        assert out.stat().st_size > 10_000
-    assert (tmp_path / "cascade.svg").read_text().lstrip().startswith("<?xml")
+    assert cascade_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and cascade_png.stat().st_size > 10_000
 
 
 def test_one_preset_per_component(demo_trace, tmp_path):
@@ -105,11 +111,11 @@ def test_signal_globs(demo_trace):
         match_signals(trace, ["plant.nothing*"])
 
 
-def test_trace_plot_command_presets_and_globs(demo_trace, tmp_path, capsys):
+def test_trace_plot_command_presets_and_globs(demo_trace, cascade_png, tmp_path, capsys):
     out = tmp_path / "currents.svg"
     assert main(["trace", "plot", str(demo_trace), "--signals", "plant.*current", "--out", str(out)]) == 0
-    assert out.is_file()
-    assert main(["trace", "plot", str(demo_trace), "--preset", "cascade", "--out", str(tmp_path / "c.png")]) == 0
+    assert out.read_text().lstrip().startswith("<?xml")  # the format follows the suffix
+    assert cascade_png.is_file()  # `--preset cascade`: the application's presets reach the command
     assert main(["trace", "plot", str(demo_trace), "--preset", "nope"]) == 2
     assert "unknown preset 'nope'" in capsys.readouterr().err
     assert main(["trace", "plot", str(demo_trace), "--out", str(tmp_path / "x.txt")]) == 2
