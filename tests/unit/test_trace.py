@@ -59,9 +59,10 @@ def write_trace(path, steps=300, period_ns=PERIOD_NS, change=None, components=CO
     return path
 
 
-@pytest.fixture
-def trace_path(tmp_path):
-    return write_trace(tmp_path / "a.mcap", events=[(1_500_000_000, "warning", "slip")])
+@pytest.fixture(scope="module")
+def trace_path(tmp_path_factory):
+    """Written once: the tests only read it (plot() writes its default a.png beside it)."""
+    return write_trace(tmp_path_factory.mktemp("trace") / "a.mcap", events=[(1_500_000_000, "warning", "slip")])
 
 
 # --- reading ---------------------------------------------------------------------------------
@@ -99,9 +100,9 @@ def test_signals_variables_units_and_dataframe(trace_path):
         trace.signals("fork")
 
 
-def _streaming_peak(path, block_rows: int) -> tuple[int, int, int]:
-    """(blocks, peak bytes allocated while streaming, peak bytes of a whole read)."""
-    trace = Trace(path)
+def _streaming_peak(trace: Trace, steps: int, block_rows: int) -> int:
+    """Peak bytes allocated while streaming the plant's `steps` rows in blocks (checked: in time order,
+    none too long, all of them)."""
     trace.info()  # index outside the measurement
     tracemalloc.start()
     blocks, last_t = 0, 0.0
@@ -110,26 +111,29 @@ def _streaming_peak(path, block_rows: int) -> tuple[int, int, int]:
         assert block["t"][0] > last_t  # blocks follow each other in time
         last_t = block["t"][-1]
         blocks += 1
-    _, streaming_peak = tracemalloc.get_traced_memory()
-    tracemalloc.reset_peak()
-    whole = trace.signals("plant")
-    _, whole_peak = tracemalloc.get_traced_memory()
+    _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert last_t == whole["t"][-1]
-    return blocks, streaming_peak, whole_peak
+    assert (blocks, last_t) == (steps // block_rows, steps * PERIOD_NS / 1e9)
+    return peak
 
 
 def test_streaming_read_uses_bounded_memory(tmp_path):
-    peaks = {}
-    for steps in (3_000, 12_000):
-        path = write_trace(tmp_path / f"{steps}.mcap", steps=steps, components={"plant": COMPONENTS["plant"]},
-                           chunk_size=1 << 16)
-        blocks, peaks[steps], whole_peak = _streaming_peak(path, block_rows=500)
-        assert blocks == steps // 500
+    # 750 and 3000 steps in chunks of 16 KiB (~130 messages): 6 and 24 chunks, and as many blocks of 125
+    # rows. The peaks scale with the chunk and the block (measured: 104 and 109 kB here, 418 and 415 kB
+    # at four times each size, whose tracemalloc'd reads cost 1.5 CPU-s), so a quarter checks the same.
+    peaks, traces = {}, {}
+    for steps in (750, 3_000):
+        traces[steps] = Trace(write_trace(tmp_path / f"{steps}.mcap", steps=steps,
+                                          components={"plant": COMPONENTS["plant"]}, chunk_size=1 << 14))
+        peaks[steps] = _streaming_peak(traces[steps], steps, block_rows=125)
+    tracemalloc.start()
+    traces[3_000].signals("plant")
+    _, whole_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
     # Streaming holds one decompressed chunk and one block, whatever the length of the run ...
-    assert peaks[12_000] < 1.3 * peaks[3_000]
+    assert peaks[3_000] < 1.3 * peaks[750]
     # ... while a whole read grows with it.
-    assert peaks[12_000] < whole_peak / 3
+    assert peaks[3_000] < whole_peak / 3
 
 
 def test_rows_come_back_in_time_order_even_if_written_out_of_order(tmp_path):
