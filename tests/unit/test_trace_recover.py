@@ -22,8 +22,10 @@ from forklift_cosim.orchestration.trace.recover import recover
 
 STEPS = 2000
 # The SDK streams the chunk in progress through an 8 kB buffer: for part of it to be on disk, its
-# compressed data must pass that: 256 kB chunks (measured: 1103 messages of the cut one read back).
-SDK_STEPS, SDK_CHUNK = 6_000, 1 << 18
+# compressed data must pass that: 256 kB chunks of ~1120 messages, the run cut 1757 messages into its
+# third (measured: 1108 of them read back; 6000 steps, cut 1536 into the fifth, read back 1103 and cost
+# ~0.5 CPU-s more; 3000, cut 757 in, none).
+SDK_STEPS, SDK_CHUNK = 4_000, 1 << 18
 WRITERS = ["trace", "sdk", "mcap"]  # engine.trace_writer.TraceWriter, sdk_writer.SdkWriter, recorder.McapFileWriter
 FACTORIES = {"trace": "trace_writer.TraceWriter", "sdk": "sdk_writer.SdkWriter", "mcap": "recorder.McapFileWriter"}
 
