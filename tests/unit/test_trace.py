@@ -83,7 +83,7 @@ def test_info_reports_channels_counts_rates_and_metadata(trace_path):
         assert expected in text
 
 
-def test_signals_variables_units_and_dataframe(trace_path):
+def test_signals_variables_units(trace_path):
     trace = Trace(trace_path)
     assert trace.components() == ["plant", "tracker"]
     assert trace.variables("tracker") == ["t", "cmd", "lateral_error", "u"]
@@ -92,12 +92,19 @@ def test_signals_variables_units_and_dataframe(trace_path):
     t = np.arange(1, 301) * PERIOD_NS / 1e9
     np.testing.assert_array_equal(signals["t"], t)
     np.testing.assert_array_equal(signals["y"], [plant_values(s)[1] for s in t])
-    pandas = pytest.importorskip("pandas")
-    frame = trace.dataframe("tracker")
-    assert isinstance(frame, pandas.DataFrame)
-    assert list(frame.columns) == ["t", "cmd", "lateral_error", "u"] and len(frame) == 300
     with pytest.raises(TraceError, match="no component 'fork'; recorded: plant, tracker"):
         trace.signals("fork")
+
+
+# ~1.5 CPU-s, all of it pandas' first import: no other test of the default suite imports pandas. The one
+# guard of Trace.dataframe, a DataFrame of signals(), which test_signals_variables_units guards.
+@pytest.mark.slow
+def test_dataframe_holds_the_signals_as_columns(trace_path):
+    pandas = pytest.importorskip("pandas")
+    frame = Trace(trace_path).dataframe("tracker")
+    assert isinstance(frame, pandas.DataFrame)
+    assert list(frame.columns) == ["t", "cmd", "lateral_error", "u"] and len(frame) == 300
+    np.testing.assert_array_equal(frame["u"], Trace(trace_path).signals("tracker")["u"])
 
 
 def _streaming_peak(trace: Trace, steps: int, block_rows: int) -> int:
