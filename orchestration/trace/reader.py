@@ -528,12 +528,33 @@ class _ParquetSink:
         self._writer = pyarrow.parquet.ParquetWriter(path, self._schema)
 
     def write(self, rows: list[list]) -> None:
-        pyarrow = self._pyarrow
-        columns = [pyarrow.array([row[column] for row in rows], type=field.type) if field.type != pyarrow.float64()
-                   else pyarrow.array([float("nan") if row[column] is None else row[column] for row in rows],
-                                      type=field.type)
+        columns = [_arrow_array(self._pyarrow, [row[column] for row in rows], field.type)
                    for column, field in enumerate(self._schema)]
-        self._writer.write_table(pyarrow.Table.from_arrays(columns, schema=self._schema))
+        self._writer.write_table(self._pyarrow.Table.from_arrays(columns, schema=self._schema))
 
     def close(self) -> None:
         self._writer.close()
+
+
+def _arrow_array(pyarrow: Any, values: list[Any], arrow_type: Any) -> Any:
+    """One column as an Arrow array, built from its buffers: pyarrow.array() imports pandas, when it is
+    installed, to ask whether the values are a pandas object (~1.5 s of an export's 2, measured).
+    A null Real is NaN, as signals() reads it; other nulls are nulls."""
+    import numpy as np
+
+    count, buffer = len(values), pyarrow.py_buffer
+    if arrow_type == pyarrow.float64():
+        data = np.array([float("nan") if value is None else value for value in values], dtype=np.float64)
+        return pyarrow.Array.from_buffers(arrow_type, count, [None, buffer(data)])
+    valid = np.array([value is not None for value in values], dtype=bool)
+    validity = None if valid.all() else buffer(np.packbits(valid, bitorder="little"))
+    if arrow_type == pyarrow.string():
+        encoded = [b"" if value is None else value.encode() for value in values]
+        offsets = np.zeros(count + 1, dtype=np.int32)
+        np.cumsum([len(text) for text in encoded], out=offsets[1:])
+        return pyarrow.Array.from_buffers(arrow_type, count, [validity, buffer(offsets), buffer(b"".join(encoded))])
+    if arrow_type == pyarrow.bool_():
+        bits = np.packbits(np.array([bool(value) for value in values], dtype=bool), bitorder="little")
+        return pyarrow.Array.from_buffers(arrow_type, count, [validity, buffer(bits)])
+    data = np.array([0 if value is None else value for value in values], dtype=np.int64)
+    return pyarrow.Array.from_buffers(arrow_type, count, [validity, buffer(data)])

@@ -171,10 +171,10 @@ def test_export_csv_writes_one_file_per_component_with_its_columns(trace_path, t
 def test_export_parquet_keeps_units(trace_path, tmp_path):
     parquet = pytest.importorskip("pyarrow.parquet")
     export(trace_path, tmp_path / "pq", "parquet")
-    table = parquet.read_table(tmp_path / "pq" / "plant.parquet")
+    table = parquet.ParquetFile(tmp_path / "pq" / "plant.parquet").read()  # read_table imports pandas, ~1.5 s
     assert table.column_names == ["t", "cmd", "x", "y", "v"] and table.num_rows == 300
     assert table.schema.field("v").metadata == {b"unit": b"m/s"}
-    np.testing.assert_array_equal(table.column("x").to_numpy(), Trace(trace_path).signals("plant")["x"])
+    assert table.column("x").to_pylist() == Trace(trace_path).signals("plant")["x"].tolist()  # (to_numpy: pandas)
 
 
 # --- plot ------------------------------------------------------------------------------------

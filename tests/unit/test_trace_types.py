@@ -7,13 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, export
 from recorded import TYPES, write_typed  # tests/recorded.py: also written by a child process, which imports it alone
+
 
 def test_every_type_reads_back_in_its_type(tmp_path):
     trace = Trace(write_typed(tmp_path / "a.mcap"))
@@ -89,11 +89,11 @@ def test_export_writes_each_type_as_its_own(tmp_path):
     parquet = pytest.importorskip("pyarrow.parquet")
     path = write_typed(tmp_path / "a.mcap")
     export(path, tmp_path / "pq", "parquet")
-    table = parquet.read_table(tmp_path / "pq" / "switch.parquet")
+    table = parquet.ParquetFile(tmp_path / "pq" / "switch.parquet").read()  # read_table imports pandas, ~1.5 s
     assert {f.name: str(f.type) for f in table.schema} == {
         "t": "double", "cmd": "double", "level": "double", "count": "int64", "mode": "int64", "on": "bool",
         "label": "string"}
     assert table.column("label").to_pylist()[-1] == "phase 4"
-    np.testing.assert_array_equal(table.column("count").to_numpy(), Trace(path).signals("switch")["count"])
+    assert table.column("count").to_pylist() == Trace(path).signals("switch")["count"].tolist()  # (to_numpy: pandas)
     export(path, tmp_path / "csv", "csv")
     assert (tmp_path / "csv" / "switch.csv").read_text().splitlines()[1] == "0.01,0.5,0.01,0,1,True,phase 0"
