@@ -265,9 +265,11 @@ def test_step_sizes_change_mid_run_as_a_master_sends_them(lib):
 # --- state copies ----------------------------------------------------------------------------------------
 # The state is one struct for every structure; the default suite copies it mid-run for the default plant and for
 # the other configuration and model together (the others slow, 0.12 s each).
+COPIED_BY_DEFAULT = (("counterbalance", "dynamic"), ("steer_drive", "kinematic"))
+
+
 @pytest.mark.parametrize("configuration,model", [
-    s if s in (("counterbalance", "dynamic"), ("steer_drive", "kinematic")) else pytest.param(*s, marks=pytest.mark.slow)
-    for s in STRUCTURES])
+    s if s in COPIED_BY_DEFAULT else pytest.param(*s, marks=pytest.mark.slow) for s in STRUCTURES])
 def test_a_copied_state_continues_bit_for_bit(lib, configuration, model):
     params = PlantParams(configuration=configuration, model=model, thermal_model=True, **NOISY)
     steps = list(synthetic("loaded", 1e-4, 0.5))  # the rest, from 0.2 s, picks up the load at 0.4 s

@@ -70,9 +70,21 @@ def test_the_requirements_differ_by_fmu():
 
 
 @pytest.mark.parametrize("model", sorted(SPECS))
-def test_each_python_fmu_carries_its_requirements_and_only_linux_binaries(python_fmus, model):
+def test_each_python_fmu_carries_only_linux_binaries_and_a_requirements_file(python_fmus, model):
+    with zipfile.ZipFile(python_fmus[model]) as archive:
+        assert archive.read("resources/requirements.txt").decode().startswith("# What this FMU's code imports")
+        binaries = sorted(name for name in archive.namelist() if name.startswith("binaries/"))
+    assert binaries == [f"binaries/linux64/{model}.so", "binaries/linux64/pythonfmu-export.so"]
+
+
+# Each FMU's requirements.txt is requirements_text of its module, whose import scan costs 0.05-0.25 s of CPU:
+# the default suite compares the three kinds (no package, numpy, numpy with osqp and scipy), the others slow.
+COMPARED_BY_DEFAULT = ("CurrentLoop", "PID", "PathMPC")
+
+
+@pytest.mark.parametrize("model", [m if m in COMPARED_BY_DEFAULT else pytest.param(m, marks=pytest.mark.slow)
+                                   for m in sorted(SPECS)])
+def test_each_python_fmu_carries_its_requirements(python_fmus, model):
     with zipfile.ZipFile(python_fmus[model]) as archive:
         text = archive.read("resources/requirements.txt").decode()
-        binaries = sorted(name for name in archive.namelist() if name.startswith("binaries/"))
     assert text == requirements_text(f"forklift_cosim.fmus.{SPECS[model].module}")
-    assert binaries == [f"binaries/linux64/{model}.so", "binaries/linux64/pythonfmu-export.so"]
