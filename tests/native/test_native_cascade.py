@@ -61,7 +61,8 @@ class EveryStep(Observer):
                 parts.append(steps.outputs[:, self.numeric[k]])  # indexing with a list copies: the buffer is reused
 
     def rows(self) -> dict[str, np.ndarray]:
-        return {self.names[k]: np.concatenate(parts) if parts else np.empty((0, 0)) for k, parts in self.parts.items()}
+        return {self.names[k]: np.concatenate(parts) if parts else np.empty((0, 0))
+                for k, parts in self.parts.items()}
 
 
 def _run(system, fmu_dir: Path) -> dict[str, np.ndarray]:

@@ -115,7 +115,7 @@ class Wired:
 
     def _steps(self, slaves: list) -> list[list[float]]:
         """The host's loop through the libraries fmpy loaded, called directly with arrays made once and each
-        status checked: fmpy's per-call wrapper cost ten times the native FMUs' own steps (measured)."""
+        status checked: fmpy's per-call wrapper and its arrays cost more than the native FMUs' own steps."""
         def refs(names: tuple[str, ...] | list[str], k: int) -> ctypes.Array:
             return (ctypes.c_uint * len(names))(*(self.vr[k][name] for name in names))
 

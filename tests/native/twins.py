@@ -117,9 +117,9 @@ class DrivenFmu:
 
 @cache
 def _unzipped(fmu: Path, modified_ns: int) -> str:
-    """The FMU unzipped once per process for all its instances, as the engine's FmuArchive does: a Python FMU
-    unzipped afresh compiled its bundled modules again and wrote and deleted their bytecode each time (measured:
-    3 s of the wave-driven twin test's 10). Removed at exit; modified_ns keys a rebuilt FMU anew."""
+    """The FMU unzipped once per process for all its instances, as the engine's FmuArchive does: unzipping and
+    removing a Python twin's hundred files for every instance cost 2 s of the wave-driven twin test's 10 (measured
+    under cProfile). Removed at exit; modified_ns keys a rebuilt FMU anew."""
     directory = extract(str(fmu))
     atexit.register(shutil.rmtree, directory, ignore_errors=True)
     return directory
