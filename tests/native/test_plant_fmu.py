@@ -68,9 +68,11 @@ def assert_twins(python_fmu: Path, native_fmu: Path, record: PlantRecord, label:
                     f"{label}: after step {k}: {name} = {b!r} natively, {a!r} in the Python FMU")
     if SAME_LIBM:
         assert differing == 0, f"{label}: {differing} outputs not bit-identical"
-    # the run moved the truck (the comparison was not of a parked plant)
-    first, last = (dict(zip(OUTPUT_NAMES, rows["python"][i])) for i in (0, -1))
-    assert math.hypot(last["x"] - first["x"], last["y"] - first["y"]) > 0.01, label
+    # the run moved the truck (the comparison was not of a parked plant); the farthest from the start, since a
+    # closed path (figure_eight's whole run) ends where it began
+    x, y = OUTPUT_NAMES.index("x"), OUTPUT_NAMES.index("y")
+    start = rows["python"][0]
+    assert max(math.hypot(row[x] - start[x], row[y] - start[y]) for row in rows["python"]) > 0.01, label
 
 
 def shortened(system, seconds: float):
