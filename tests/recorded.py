@@ -12,7 +12,6 @@ from typing import Any, TypeVar
 
 from forklift_cosim.orchestration.engine.observer import ComponentInfo, RunInfo
 from forklift_cosim.orchestration.engine.recorder import McapRecorder
-from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing
 
 # --- the recorder's run: a 10 kHz plant and a 100 Hz controller --------------------------------------
 PLANT_PERIOD_NS = 100_000  # 10 kHz
@@ -25,6 +24,10 @@ SYSTEM_TOML = b'[system]\nname = "forklift"\n'
 
 def make_run(path: Sequence[Sequence[float]] = PATH, pallet: dict[str, float] | None = PALLET,
              controller_outputs: tuple[str, ...] = ("u",)) -> RunInfo:
+    # imported here: the scene brings the application and the engine (~0.12 s), which a child
+    # writing a typed trace does not need
+    from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing
+
     plant = ComponentInfo(
         name="plant", model_name="ForkliftPlant", period_ns=PLANT_PERIOD_NS,
         input_names=("drive_voltage",), output_names=PLANT_OUTPUTS,
