@@ -9,6 +9,7 @@ share protocol.py and results.py. (test_layers.py checks the layers around the c
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -31,10 +32,15 @@ CAMPAIGN_SIDE = frozenset({"supervisor", "executors"})
 STAGE = {module: i for i, (_, modules) in enumerate(PIPELINE) for module in modules}
 
 
+@functools.cache  # each module is parsed once: the checks below read it several times
+def _nodes(source: str) -> tuple[ast.AST, ...]:
+    return tuple(ast.walk(ast.parse(source)))
+
+
 def campaign_imports(source: str) -> set[str]:
     """The campaign modules a module's import statements name (absolute or relative, at any depth)."""
     found = set()
-    for node in ast.walk(ast.parse(source)):
+    for node in _nodes(source):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -55,18 +61,26 @@ def test_every_module_of_the_campaign_has_its_stage():
     assert [m for m in MODULES if m not in STAGE] == [] and [m for m in STAGE if m not in MODULES] == []
 
 
-@pytest.mark.parametrize("module", MODULES)
-def test_a_stage_imports_only_itself_and_the_stages_before_it(module):
-    later = {name for name in campaign_imports((CAMPAIGN / f"{module}.py").read_text()) if STAGE[name] > STAGE[module]}
-    assert not later, f"{module} ({PIPELINE[STAGE[module]][0]}) imports a later stage: " + ", ".join(
-        f"{name} ({PIPELINE[STAGE[name]][0]})" for name in sorted(later))
+# One test per check over all modules, naming every offender (a case per module repeated pytest's
+# per-test work on one path, as in test_layers.py).
+def test_a_stage_imports_only_itself_and_the_stages_before_it():
+    failures = []
+    for module in MODULES:
+        later = {name for name in campaign_imports((CAMPAIGN / f"{module}.py").read_text())
+                 if STAGE[name] > STAGE[module]}
+        if later:
+            failures.append(f"{module} ({PIPELINE[STAGE[module]][0]}) imports a later stage: " + ", ".join(
+                f"{name} ({PIPELINE[STAGE[name]][0]})" for name in sorted(later)))
+    assert not failures, "\n".join(failures)
 
 
-@pytest.mark.parametrize("module", sorted(WORKER_SIDE | CAMPAIGN_SIDE))
-def test_the_parents_and_the_childs_sides_of_execution_stand_apart(module):
-    other = CAMPAIGN_SIDE if module in WORKER_SIDE else WORKER_SIDE
-    crossing = campaign_imports((CAMPAIGN / f"{module}.py").read_text()) & other
-    assert not crossing, f"{module} imports the other side of execution: {', '.join(sorted(crossing))}"
+def test_the_parents_and_the_childs_sides_of_execution_stand_apart():
+    failures = []
+    for module in sorted(WORKER_SIDE | CAMPAIGN_SIDE):
+        other = CAMPAIGN_SIDE if module in WORKER_SIDE else WORKER_SIDE
+        if crossing := campaign_imports((CAMPAIGN / f"{module}.py").read_text()) & other:
+            failures.append(f"{module} imports the other side of execution: {', '.join(sorted(crossing))}")
+    assert not failures, "\n".join(failures)
 
 
 @pytest.mark.parametrize("source, found", [
@@ -83,7 +97,7 @@ def test_the_check_sees_every_kind_of_import_statement(source, found):
 
 def _all_imports(source: str) -> set[str]:
     found = set()
-    for node in ast.walk(ast.parse(source)):
+    for node in _nodes(source):
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and not node.level:
