@@ -530,7 +530,7 @@ def test_the_runs_table_shows_per_run_what_varies_within_its_group_and_the_rest_
     assert loads.metrics == gains.metrics == ["rms_lateral_error", "final_progress"]
     assert [loads.label(row) for row in loads.rows] == ["payload=0", "payload=1500"]
 
-    write_reports(campaign, runs, records, tmp_path)
+    write_reports(campaign, runs, records, tmp_path, plots=False)  # the tables: its figures go unread
     page = (tmp_path / "report.html").read_text()
     tables = re.findall(r"<table class='runs'><tr>(.*?)</tr>", page)
     headers = [[re.sub("<[^>]+>", "", h) for h in re.findall(r"<th>(.*?)</th>", t)] for t in tables]
