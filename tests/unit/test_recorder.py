@@ -40,9 +40,10 @@ def messages_by_topic(path: Path) -> dict[str, list]:
     return topics
 
 
-@pytest.fixture
-def finished_trace(tmp_path) -> Path:
-    path = tmp_path / "run.mcap"
+@pytest.fixture(scope="module")
+def finished_trace(tmp_path_factory) -> Path:
+    """Written once: its tests only read it."""
+    path = tmp_path_factory.mktemp("finished") / "run.mcap"
     recorder = McapRecorder(path)
     drive(recorder, make_run(), ticks=20_000)  # 2 s
     recorder.on_event(1_000_000_000, "warning", "tracker", "off path by 0.4 m")
