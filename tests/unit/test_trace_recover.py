@@ -20,7 +20,7 @@ from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 from forklift_cosim.orchestration.trace.recover import recover
 
-STEPS = 2000
+STEPS = 1000  # in 16 KiB chunks (~120 messages): 880 messages in whole chunks read back, the cut one lost
 # The SDK streams the chunk in progress through an 8 kB buffer: for part of it to be on disk, its
 # compressed data must pass that: 256 kB chunks of ~1120 messages, the run cut 1757 messages into its
 # third (measured: 1108 of them read back; 6000 steps, cut 1536 into the fifth, read back 1103 and cost
