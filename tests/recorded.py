@@ -1,11 +1,16 @@
 """Runs written straight through McapRecorder, without a master or an FMU: the recorder's own run
-(a 10 kHz plant and a 100 Hz controller) and a typed one (every FMI type). The tests that kill a
-writer run them in a child process, which imports this module and not a test module: importing
-pytest and a test module's readers cost a child ~0.6-0.9 s of CPU more (measured)."""
+(a 10 kHz plant and a 100 Hz controller) and a typed one (every FMI type), and a child process that
+writes one and dies. The SDK's writer is run in a new interpreter instead, which imports this module
+and not a test module: importing pytest and a test module's readers cost a child ~0.6-0.9 s of CPU
+more (measured)."""
 
 from __future__ import annotations
 
 import math
+import os
+import signal
+import time
+import traceback
 from collections.abc import Callable, Sequence
 from os import PathLike
 from typing import Any, TypeVar
@@ -103,3 +108,33 @@ def write_typed(path: P, steps: int = 200, period_ns: int = PERIOD_NS,
     elif alive is not None:
         alive.append(recorder)
     return path
+
+
+# --- a process that dies while writing -----------------------------------------------------------------
+def in_a_dying_child(work: Callable[[], object], *, kill: bool = False, timeout_s: float = 60.0) -> int:
+    """Run `work` in a forked child that then ends without any clean-up, as a killed run's process does:
+    os._exit (or, with `kill`, its own SIGKILL); returns its exit code (-9 when killed). A fork, not a
+    new interpreter: the child has the modules already (a new one spent ~0.3 CPU-s importing the
+    recorder, measured). Not for the Foxglove SDK's writer: a process that ran the SDK's live server
+    holds SDK threads, whose locks a fork may copy held."""
+    pid = os.fork()
+    if pid == 0:  # the child: it never returns into pytest
+        code = 0
+        try:
+            work()
+            if kill:
+                os.kill(os.getpid(), signal.SIGKILL)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        os._exit(code)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return os.waitstatus_to_exitcode(status)
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise TimeoutError(f"the writing child {pid} did not end within {timeout_s} s")
+        time.sleep(0.002)

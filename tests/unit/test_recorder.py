@@ -6,8 +6,6 @@ import copy
 import json
 import math
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import jsonschema
@@ -25,9 +23,9 @@ from forklift_cosim.orchestration.engine.recorder import McapRecorder, signal_sc
 from forklift_cosim.orchestration.forklift.scene import pallet_entity
 from forklift_cosim.orchestration.trace.reader import Trace
 from forklift_cosim.plant.params import ParameterError
-# tests/recorded.py: the killed writer's child process imports it alone
+# tests/recorded.py
 from recorded import (CONTROLLER_PERIOD_NS, PALLET, PATH, PLANT_OUTPUTS, PLANT_PERIOD_NS, SYSTEM_TOML,
-                      controller_values, drive, make_run, plant_outputs)
+                      controller_values, drive, in_a_dying_child, make_run, plant_outputs)
 
 FOXGLOVE_SCHEMAS = Path(__file__).resolve().parents[1] / "data" / "foxglove"
 
@@ -330,21 +328,14 @@ def test_unknown_finish_status_still_closes_the_file(tmp_path):
     assert Trace(path).info()["complete"]
 
 
-_KILLED_WRITER = """
-import os, signal, sys
-sys.path[:0] = [{tests!r}]
-from recorded import McapRecorder, drive, make_run
-recorder = McapRecorder({path!r}, chunk_size=16384)
-drive(recorder, make_run(), ticks=100_000)  # 10 s
-os.kill(os.getpid(), signal.SIGKILL)  # no finish(), no flush, no footer
-"""
 
 
 def test_killed_writer_leaves_its_complete_chunks_readable(tmp_path):
     path = tmp_path / "killed.mcap"
-    code = _KILLED_WRITER.format(tests=str(Path(__file__).parents[1]), path=str(path))
-    process = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
-    assert process.returncode == -9, process.stderr.decode()
+    def write() -> None:  # 10 s, then SIGKILL: no finish(), no flush, no footer
+        drive(McapRecorder(path, chunk_size=16384), make_run(), ticks=100_000)
+
+    assert in_a_dying_child(write, kill=True) == -9
     # the trace is renamed into place only by finish(): a killed writer leaves its .partial file
     assert not path.exists()
     (path,) = tmp_path.glob("killed.mcap.*.partial")

@@ -4,6 +4,7 @@ The real SIGKILL of a run: tests/integration/test_kill_recovery.py."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -13,12 +14,14 @@ import pytest
 from mcap.stream_reader import StreamReader
 
 from forklift_cosim.orchestration.cli import main
+from forklift_cosim.orchestration.engine import recorder, trace_writer
 from forklift_cosim.orchestration.engine.files import leftover_partials
 from forklift_cosim.orchestration.engine.sdk_writer import sdk_available
 from forklift_cosim.orchestration.engine.trace_writer import available as trace_writer_available
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, TraceError
 from forklift_cosim.orchestration.trace.recover import recover
+from recorded import in_a_dying_child, write_typed  # tests/recorded.py
 
 STEPS = 1000  # in 16 KiB chunks (~120 messages): 880 messages in whole chunks read back, the cut one lost
 # The SDK streams the chunk in progress through an 8 kB buffer: for part of it to be on disk, its
@@ -56,7 +59,18 @@ def unfinished(made, tmp_path):
 
 def write_unfinished(tmp_path: Path, writer: str) -> None:
     """A typed trace whose process ended without finish() or clean-up (os._exit)."""
-    steps, chunk = (SDK_STEPS, SDK_CHUNK) if writer == "sdk" else (STEPS, 1 << 14)
+    if writer != "sdk":
+        def write() -> None:
+            factory = {"trace": trace_writer.TraceWriter, "mcap": recorder.McapFileWriter}[writer]
+            write_typed(tmp_path / "t.mcap", steps=STEPS, finish=None, alive=[], chunk_size=1 << 14,
+                        writer_factory=factory)
+            (tmp_path / "t.mcap.lock").write_text(str(os.getpid()))  # what OutputLock leaves
+
+        assert in_a_dying_child(write) == 0
+        return
+    # A new interpreter: a worker that ran the SDK's live server holds SDK threads, whose locks a fork
+    # may copy held.
+    steps, chunk = SDK_STEPS, SDK_CHUNK
     code = f"""
 import os, sys
 sys.path.insert(0, {str(Path(__file__).parents[1])!r})

@@ -3,16 +3,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from forklift_cosim.orchestration.cli import main
 from forklift_cosim.orchestration.trace.compare import diff
 from forklift_cosim.orchestration.trace.reader import Trace, export
-from recorded import TYPES, write_typed  # tests/recorded.py: also written by a child process, which imports it alone
+from recorded import TYPES, in_a_dying_child, write_typed  # tests/recorded.py
 
 
 def test_every_type_reads_back_in_its_type(tmp_path):
@@ -73,10 +69,7 @@ def test_discrete_signals_are_held_not_interpolated_between_times(tmp_path):
 def test_an_unfinished_trace_compares_over_its_time(tmp_path):
     # a process that ends without finish() or any clean-up (os._exit, as after SIGKILL) leaves a .partial
     whole = write_typed(tmp_path / "a.mcap")
-    code = (f"import os, sys; sys.path.insert(0, {str(Path(__file__).parents[1])!r}); import recorded; "
-            f"alive = []; recorded.write_typed({str(tmp_path / 'b.mcap')!r}, finish=None, alive=alive); "
-            "os._exit(0)")
-    subprocess.run([sys.executable, "-c", code], check=True)
+    assert in_a_dying_child(lambda: write_typed(tmp_path / "b.mcap", finish=None, alive=[])) == 0
     (unfinished,) = tmp_path.glob("b.mcap.*.partial")
     assert not Trace(unfinished).info()["complete"]
     result = diff(whole, unfinished)
