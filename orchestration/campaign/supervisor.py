@@ -210,13 +210,16 @@ _shared_lock = threading.Lock()
 
 def shared_launcher(environment: dict[str, str], fmu_dir: str | Path) -> Launcher | None:
     """This process's launcher, kept from one local campaign to the next (a test session runs many;
-    the command line runs one): a new one when the environment, sys.path or the FMUs' sources
-    (fmu_dir/SOURCE_DIGEST) changed, or when the last one ended. None: runs start `python -c`."""
+    the command line runs one): a new one when the environment, the working directory or the FMUs'
+    sources (fmu_dir/SOURCE_DIGEST) changed, or when the last one ended. None: runs start `python -c`.
+
+    Not this process's sys.path: the launcher (`python -c`, like a worker of its own) gets its path
+    from the environment and its working directory, and a Python FMU run in this process adds its
+    resources to this one's, which gave the next campaign a new launcher (about 1 s of CPU)."""
     global _shared
     digest = Path(fmu_dir) / "SOURCE_DIGEST"
     # forked workers inherit the launcher's working directory: a new one where that changed
-    key = (tuple(sorted(environment.items())), tuple(sys.path), os.getcwd(),
-           digest.read_text() if digest.exists() else "")
+    key = (tuple(sorted(environment.items())), os.getcwd(), digest.read_text() if digest.exists() else "")
     with _shared_lock:
         if _shared is not None and _shared[0] == key and (_shared[1] is None or not _shared[1].gone):
             return _shared[1]

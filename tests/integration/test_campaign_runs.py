@@ -235,12 +235,14 @@ def test_resume_after_a_filtered_run_runs_exactly_the_missing_ones(tmp_path, fmu
     # a changed run (new hash) is run again on resume; the others are kept
     assert run(write(tmp_path, THREE.replace("1000.0", "1200.0")), out, fmu_dir, "--resume", "--no-plots") == 0
     assert "3 runs, 2 already done, 1 to run" in capsys.readouterr().err
-    # the launcher that forked these runs' workers is kept for the next campaign, the next test's too
-    # (pytest names each test in the environment; a launcher per test cost about 1 s of CPU each)
+    # the launcher that forked these runs' workers is kept for the next campaign, the next test's too:
+    # pytest names each test in the environment, a Python FMU run in-process adds to sys.path, and a
+    # launcher per test cost about 1 s of CPU each
     from forklift_cosim.orchestration.campaign.supervisor import shared_launcher, worker_environment
 
     launcher = shared_launcher(worker_environment(), fmu_dir)
     monkeypatch.setenv("PYTEST_CURRENT_TEST", "another test")
+    monkeypatch.syspath_prepend(str(tmp_path / "an FMU's resources"))
     assert launcher is not None and shared_launcher(worker_environment(), fmu_dir) is launcher
 
 
