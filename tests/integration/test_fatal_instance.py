@@ -73,9 +73,12 @@ def run_host(directory: Path, rounds: int, prefix: list[str] = (), **environment
 
 
 def test_calls_after_a_fatal_failure_are_refused_and_the_host_exits_cleanly(fmu_dir, tmp_path):
-    done = run_host(unpacked(fmu_dir, tmp_path), rounds=12)
-    assert done.returncode == 0, done.stderr[-3000:]  # before the fix: a segfault at exit after ~40 rounds
-    assert done.stdout.split()[-2:] == ["refusals", str(6 * 4)]
+    # 4 rounds, as under valgrind (12 cost 0.7 s more of CPU): the refusals are counted exactly; the
+    # heap corruption before the fix aborted only after ~40 rounds, and the slow valgrind test sees
+    # its every use of a freed block.
+    done = run_host(unpacked(fmu_dir, tmp_path), rounds=4)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split()[-2:] == ["refusals", str(2 * 4)]
     assert "fmi2DoStep: this instance is unusable since fmi2ExitInitializationMode failed (fmi2Fatal)" in done.stdout
 
 

@@ -151,7 +151,12 @@ set = { "tracker.temperature" = 0.3, "tracker.approach_distance" = 0.3, "plant.v
 """
 
 
-@pytest.mark.parametrize("forked", [False, True], ids=["python-c", "forked-by-the-launcher"])
+# python -c, the fallback where no launcher forks (not Linux, or it did not start), is slow (2 s of
+# CPU: a second interpreter's imports): its exit is the interpreter's normal one, as the forked
+# worker's (default), and test_the_exit_check_fails_every_time_without_the_loader guards a python -c
+# process's exit with the loader.
+@pytest.mark.parametrize("forked", [pytest.param(False, marks=pytest.mark.slow), True],
+                         ids=["python-c", "forked-by-the-launcher"])
 def test_a_campaign_worker_running_pathmppi_writes_no_deleted_memory_at_exit(delete_poison, fmu_dir, tmp_path,
                                                                               monkeypatch, forked):
     from forklift_cosim.orchestration import campaign as cp

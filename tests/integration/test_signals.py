@@ -80,7 +80,11 @@ def test_signals_at_random_moments_always_end_as_interrupted(tmp_path, python_fm
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # restored
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+# SIGINT is slow (1 s of CPU): both signals take the same handler (signals._handler), which
+# test_signals_at_random_moments_always_end_as_interrupted checks for each; SIGTERM, what `kill` and a
+# campaign stopping its workers send, checks the process's exit and its temp files by default.
+@pytest.mark.parametrize("signum", [pytest.param(signal.SIGINT, marks=pytest.mark.slow), signal.SIGTERM],
+                         ids=["2", "15"])
 def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_dir, system, signum):
     temp = tmp_path / "tmp"
     temp.mkdir()
