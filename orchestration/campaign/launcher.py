@@ -15,6 +15,7 @@ fork) and ("exited", pid, exit code) when it reaps a worker (negative: killed by
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import select
@@ -47,6 +48,11 @@ def launcher_main() -> None:
     os.close(null)
     for name in PRELOAD:
         importlib.import_module(name)
+    # What the preload made, moved out of the collector's reach: a forked worker's collections no
+    # longer walk (and so copy, page by page) the launcher's objects. A short run's worker: 0.34 ->
+    # 0.21 s of CPU, the same metrics (benchmarks/launcher_fork.py); the FMUs' objects are the
+    # worker's own, collected as before.
+    gc.freeze()
     wake_read, wake_write = os.pipe()  # SIGCHLD wakes the select below
     os.set_blocking(wake_read, False)
     os.set_blocking(wake_write, False)
