@@ -33,10 +33,9 @@ STIMULI = {
 }
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
+def _through_a_c_host_like_through_fmpy(host: Path, fmu_dir: Path, tmp_path: Path, model: str, options=()) -> None:
     case = Case(fmu_dir / f"{model}.fmu", tmp_path / model, STIMULI)
-    done = case.in_c_host(host, BARE_ENVIRONMENT)
+    done = case.in_c_host(host, BARE_ENVIRONMENT, options)
     assert done.returncode == 0, done.stderr
     in_c = [[float(text) for text in line.split()] for line in done.stdout.splitlines()]
     through_fmpy = case.through_fmpy()
@@ -44,13 +43,24 @@ def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, m
     assert in_c[-1][1:] != case.initial_outputs  # the law computed something in the steps
 
 
-@pytest.mark.parametrize("options", [("--global",), ("--dlclose",), ("--global", "--dlclose")])
+# The Python FMUs (PathMPC, PathMPPI) are slow here: a host process each that starts Python and imports scipy (and
+# osqp), 1.5-2 s of CPU. By default PathMPPI runs against fmpy in this host loaded globally and unloaded (below),
+# and a Python FMU's plain load (RTLD_LOCAL, no dlclose) runs in test_loader_failures (CurrentLoop, importing
+# numpy: test_every_variable_set_runs_a_moved_fmu). PathMPC's osqp in a C host is only in the slow run.
+PYTHON_FMUS = ("PathMPC", "PathMPPI")
+
+
+@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.slow) if m in PYTHON_FMUS else m for m in MODELS])
+def test_fmu_runs_in_a_plain_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model):
+    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, model)
+
+
+# The default suite runs both options at once; each alone is slow (another PathMPPI process, ~1.5 s of CPU).
+@pytest.mark.parametrize("options", [pytest.param(("--global",), marks=pytest.mark.slow),
+                                     pytest.param(("--dlclose",), marks=pytest.mark.slow), ("--global", "--dlclose")])
 def test_loaded_globally_or_unloaded_before_exit(host, fmu_dir, tmp_path, options):
     # PathMPPI imports scipy; before the loader, its interpreter's finalization at exit crashed.
-    case = Case(fmu_dir / "PathMPPI.fmu", tmp_path / "PathMPPI", STIMULI)
-    done = case.in_c_host(host, BARE_ENVIRONMENT, options, steps=2)
-    assert done.returncode == 0, done.stderr
-    assert len(done.stdout.splitlines()) == 2
+    _through_a_c_host_like_through_fmpy(host, fmu_dir, tmp_path, "PathMPPI", options)
 
 
 def test_a_wrong_guid_is_refused_with_a_reason(host, python_fmu_dir, tmp_path):
@@ -77,7 +87,8 @@ def test_a_python_host_runs_the_fmu_in_its_own_interpreter(python_fmus, tmp_path
         "simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02)\n"
         "print(len(maps() - before))\n"
     )
-    done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PathLQR"])], capture_output=True,
+    # PID: the cheapest Python FMU to import (PathLQR's scipy cost the host 2 s of CPU, PID's 0.5 s; measured)
+    done = subprocess.run([sys.executable, "-c", script, str(python_fmus["PID"])], capture_output=True,
                           text=True, timeout=120, env={**os.environ, "FORKLIFT_COSIM_LIBPYTHON": str(other)})
     assert done.returncode == 0, done.stderr[-2000:]
     assert int(done.stdout.split()[-1]) == 0  # no libpython of its own
