@@ -24,7 +24,11 @@ from forklift_cosim.plant.params import PlantParams
 OUT = {name: index for index, name in enumerate(OUTPUT_NAMES)}
 SIGNALS = ("x", "y", "yaw", "v", "steer_angle", "steer_rate", "drive_current", "steer_current",
            "fork_height", "battery_voltage", "lateral_velocity")
-TICK = 2e-4  # s, communication step: the inputs are held equally in every run
+# s, communication step: the inputs are held equally in every run. h = 2e-4 and 2h = 4e-4, twice the default
+# max_step, still in the asymptotic range (measured: err(h)/err(2h) <= 0.52 and err(h)/estimate <= 1.06, against
+# 0.50 and 0.98 at h = 1e-4), at half the steps of TICK = 2e-4 with h = 1e-4 (the reference at h/10 is 87 % of them).
+TICK = 4e-4
+H = 2e-4  # s, the internal step under test
 DURATION = 1.6  # s
 
 
@@ -50,7 +54,7 @@ def max_deviation(a, b):
 @pytest.mark.parametrize("configuration", ["counterbalance", "steer_drive"])
 @pytest.mark.parametrize("model", ["kinematic", "dynamic"])
 def test_step_converges_with_its_order_on_a_manoeuvre(configuration, model):
-    h = 1e-4
+    h = H
     reference = manoeuvre(configuration, model, h / 10)
     fine, coarse = manoeuvre(configuration, model, h), manoeuvre(configuration, model, 2 * h)
     err_h, err_2h = max_deviation(fine, reference), max_deviation(coarse, reference)
