@@ -21,9 +21,10 @@ GRID_SPEED = 1.2  # m/s, in PathLQRSettings.speeds
 START = 3.0  # m along the straight: the acceleration envelope sqrt(2 a s) = 1.73 m/s is above the cruise speed
 
 
-def steer_commands(tracker, speed: float, start: float, offset: float = 0.02, steps: int = 150) -> list[float]:
+def steer_commands(tracker, speed: float, start: float, offset: float = 0.02, steps: int = 60) -> list[float]:
     """The steer commands of `tracker` driving a truck from `offset` [m] left of its path at arc length
-    `start` [m], the speed held at `speed` [m/s]."""
+    `start` [m], the speed held at `speed` [m/s]. 60 steps (1.2 s): the largest command is the 11th, the
+    largest mismatch of every control by the 31st (measured; the same maxima as over 150 steps)."""
     wheelbase = PlantParams().wheelbase
     x, y, yaw = tracker.path.pose_at(start)
     x, y = x - offset * math.sin(yaw), y + offset * math.cos(yaw)

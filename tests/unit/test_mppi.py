@@ -242,15 +242,16 @@ def assert_tracks_and_stops(tracker, log, period):
 
 
 def test_goes_around_an_obstacle_on_the_path_without_touching_it():
-    # Until the whole footprint is past the box (at 9.2 s, measured), not to the stop 10 m further
-    # (19.3 s): nothing after can touch it, and the stop is test_tracks_the_second_bend_of_the_s_curve_...'s.
+    # From rest 3 m along (the fork tips 4.5 m short of the box), until the whole footprint is past the box
+    # (at 6.9 s, measured), not to the stop 10 m further (16.9 s): nothing after can touch it, and the stop
+    # is test_tracks_the_second_bend_of_the_s_curve_...'s.
     tracker = PathMPPITracker(PathMPPISettings(path="straight", obstacles=json.dumps([BOX])))
-    log, poses = simulate(tracker, period=0.05, duration=10.0)
+    log, poses = simulate(tracker, period=0.05, duration=7.5, pose=tracker.path.pose_at(3.0))
     box = np.array(BOX)
     assert tracker.footprint.corners(*poses[-1])[:, 0].min() > box[:, 0].max()  # past it: the closest is behind
     assert not column(log, "blocked").any()
     gaps = [separation(tracker.footprint.corners(*pose), box) for pose in poses]
-    # Measured: 0.28 m at the closest.
+    # Measured: 0.30 m at the closest (0.28 m from the path's start).
     assert min(gaps) > 0.05
     assert np.abs(column(log, "lateral_error")).max() > 1.0  # around it: half the box and half the truck
 
