@@ -108,15 +108,16 @@ def test_steady_cornering_is_the_single_track_understeer_formula(payload, v):
 def test_understeer_feedforward_gives_zero_steady_state_lateral_error_on_a_circle(tmp_path, payload):
     """No integral action: with the dynamic design (understeer feedforward, the steady slip angle as
     the heading reference, slip rates) e_y settles to ~0 on a 4 m circle at 1.5 m/s; the kinematic
-    design, blind to slip, settles off the path by the slip angle's share of its heading gain."""
+    design, blind to slip, settles off the path by the slip angle's share of its heading gain. 10 s: settled
+    by 8 s (measured: the 8-10 s window's peak within 0.05 mm of the 12-14 s one, both designs)."""
     path = circle_file(tmp_path, 4.0)
     plant_p = plant_params()
     settled = {}
-    for model in ("dynamic", "kinematic"):
+    for model in ("dynamic", "kinematic") if payload > 0.0 else ("dynamic",):
         tracker = PathLQRTracker(PathLQRSettings(path=path, model=model, use_integral=False), plant_p)
-        rows = drive(tracker, plant_p, payload, 14.0, speed=1.5)
+        rows = drive(tracker, plant_p, payload, 10.0, speed=1.5)
         e_y = np.array([step.lateral_error for _, step in rows])
-        settled[model] = np.abs(e_y[-100:]).max()  # the last 2 s, well into the circle
+        settled[model] = np.abs(e_y[-100:]).max()  # the last 2 s, 6 s into the circle
     assert settled["dynamic"] < 2e-3  # measured 1.5 mm (the lateral allowance is 0.3 m, PathLQRSettings)
     if payload > 0.0:
         assert settled["kinematic"] > 5.0 * settled["dynamic"]
