@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import osqp
 import pytest
-from fakes import kinematic_loop
+from fakes import kinematic_loop, kinematic_run
 
 from forklift_cosim.controllers.current_loop import CurrentLoop
 from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACKS,
@@ -236,11 +236,19 @@ def _outputs_without_timing(log):
 
 
 def test_two_runs_are_bit_identical():
-    settings = PathMPCSettings(path="double_lane_change", speed_profile=SpeedProfileSettings(cruise_speed=2.0),
-                               **REPRODUCIBLE)
-    first = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
-    second = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
-    assert first == second  # NamedTuple equality: every float bit for bit
+    # 2 s from 5 cm left of the path and turned 0.05 rad to its right: every QP steers (the 5 s of the double
+    # lane change before started on the path, its first 1.5 s a straight).
+    settings = PathMPCSettings(path="s_curve", **REPRODUCIBLE)
+
+    def run():
+        mpc = PathMPCTracker(settings)
+        x, y, yaw = mpc.path.pose_at(0.0)
+        log, _ = kinematic_run(mpc, duration=2.0, pose=(x, y + 0.05, yaw - 0.05))
+        return _outputs_without_timing([entry[-1] for entry in log])
+
+    first = run()
+    assert max(abs(out.steer_ref) for out in first) > 0.05 and all(out.iterations > 0 for out in first)
+    assert first == run()  # NamedTuple equality: every float bit for bit
 
 
 def test_state_round_trip_reproduces_the_outputs():
