@@ -59,9 +59,10 @@ def write_trace(path, steps=300, period_ns=PERIOD_NS, change=None, components=CO
     return path
 
 
-@pytest.fixture
-def trace_path(tmp_path):
-    return write_trace(tmp_path / "a.mcap", events=[(1_500_000_000, "warning", "slip")])
+@pytest.fixture(scope="module")
+def trace_path(tmp_path_factory):
+    """Written once: the tests only read it (plot() writes its default a.png beside it)."""
+    return write_trace(tmp_path_factory.mktemp("trace") / "a.mcap", events=[(1_500_000_000, "warning", "slip")])
 
 
 # --- reading ---------------------------------------------------------------------------------
@@ -82,7 +83,7 @@ def test_info_reports_channels_counts_rates_and_metadata(trace_path):
         assert expected in text
 
 
-def test_signals_variables_units_and_dataframe(trace_path):
+def test_signals_variables_units(trace_path):
     trace = Trace(trace_path)
     assert trace.components() == ["plant", "tracker"]
     assert trace.variables("tracker") == ["t", "cmd", "lateral_error", "u"]
@@ -91,17 +92,24 @@ def test_signals_variables_units_and_dataframe(trace_path):
     t = np.arange(1, 301) * PERIOD_NS / 1e9
     np.testing.assert_array_equal(signals["t"], t)
     np.testing.assert_array_equal(signals["y"], [plant_values(s)[1] for s in t])
-    pandas = pytest.importorskip("pandas")
-    frame = trace.dataframe("tracker")
-    assert isinstance(frame, pandas.DataFrame)
-    assert list(frame.columns) == ["t", "cmd", "lateral_error", "u"] and len(frame) == 300
     with pytest.raises(TraceError, match="no component 'fork'; recorded: plant, tracker"):
         trace.signals("fork")
 
 
-def _streaming_peak(path, block_rows: int) -> tuple[int, int, int]:
-    """(blocks, peak bytes allocated while streaming, peak bytes of a whole read)."""
-    trace = Trace(path)
+# ~1.5 CPU-s, all of it pandas' first import: no other test of the default suite imports pandas. The one
+# guard of Trace.dataframe, a DataFrame of signals(), which test_signals_variables_units guards.
+@pytest.mark.slow
+def test_dataframe_holds_the_signals_as_columns(trace_path):
+    pandas = pytest.importorskip("pandas")
+    frame = Trace(trace_path).dataframe("tracker")
+    assert isinstance(frame, pandas.DataFrame)
+    assert list(frame.columns) == ["t", "cmd", "lateral_error", "u"] and len(frame) == 300
+    np.testing.assert_array_equal(frame["u"], Trace(trace_path).signals("tracker")["u"])
+
+
+def _streaming_peak(trace: Trace, steps: int, block_rows: int) -> int:
+    """Peak bytes allocated while streaming the plant's `steps` rows in blocks (checked: in time order,
+    none too long, all of them)."""
     trace.info()  # index outside the measurement
     tracemalloc.start()
     blocks, last_t = 0, 0.0
@@ -110,26 +118,29 @@ def _streaming_peak(path, block_rows: int) -> tuple[int, int, int]:
         assert block["t"][0] > last_t  # blocks follow each other in time
         last_t = block["t"][-1]
         blocks += 1
-    _, streaming_peak = tracemalloc.get_traced_memory()
-    tracemalloc.reset_peak()
-    whole = trace.signals("plant")
-    _, whole_peak = tracemalloc.get_traced_memory()
+    _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert last_t == whole["t"][-1]
-    return blocks, streaming_peak, whole_peak
+    assert (blocks, last_t) == (steps // block_rows, steps * PERIOD_NS / 1e9)
+    return peak
 
 
 def test_streaming_read_uses_bounded_memory(tmp_path):
-    peaks = {}
-    for steps in (3_000, 12_000):
-        path = write_trace(tmp_path / f"{steps}.mcap", steps=steps, components={"plant": COMPONENTS["plant"]},
-                           chunk_size=1 << 16)
-        blocks, peaks[steps], whole_peak = _streaming_peak(path, block_rows=500)
-        assert blocks == steps // 500
+    # 750 and 3000 steps in chunks of 16 KiB (~130 messages): 6 and 24 chunks, and as many blocks of 125
+    # rows. The peaks scale with the chunk and the block (measured: 104 and 109 kB here, 418 and 415 kB
+    # at four times each size, whose tracemalloc'd reads cost 1.5 CPU-s), so a quarter checks the same.
+    peaks, traces = {}, {}
+    for steps in (750, 3_000):
+        traces[steps] = Trace(write_trace(tmp_path / f"{steps}.mcap", steps=steps,
+                                          components={"plant": COMPONENTS["plant"]}, chunk_size=1 << 14))
+        peaks[steps] = _streaming_peak(traces[steps], steps, block_rows=125)
+    tracemalloc.start()
+    traces[3_000].signals("plant")
+    _, whole_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
     # Streaming holds one decompressed chunk and one block, whatever the length of the run ...
-    assert peaks[12_000] < 1.3 * peaks[3_000]
+    assert peaks[3_000] < 1.3 * peaks[750]
     # ... while a whole read grows with it.
-    assert peaks[12_000] < whole_peak / 3
+    assert peaks[3_000] < whole_peak / 3
 
 
 def test_rows_come_back_in_time_order_even_if_written_out_of_order(tmp_path):
@@ -160,10 +171,10 @@ def test_export_csv_writes_one_file_per_component_with_its_columns(trace_path, t
 def test_export_parquet_keeps_units(trace_path, tmp_path):
     parquet = pytest.importorskip("pyarrow.parquet")
     export(trace_path, tmp_path / "pq", "parquet")
-    table = parquet.read_table(tmp_path / "pq" / "plant.parquet")
+    table = parquet.ParquetFile(tmp_path / "pq" / "plant.parquet").read()  # read_table imports pandas, ~1.5 s
     assert table.column_names == ["t", "cmd", "x", "y", "v"] and table.num_rows == 300
     assert table.schema.field("v").metadata == {b"unit": b"m/s"}
-    np.testing.assert_array_equal(table.column("x").to_numpy(), Trace(trace_path).signals("plant")["x"])
+    assert table.column("x").to_pylist() == Trace(trace_path).signals("plant")["x"].tolist()  # (to_numpy: pandas)
 
 
 # --- plot ------------------------------------------------------------------------------------

@@ -22,8 +22,10 @@ from forklift_cosim.orchestration.trace.recover import recover
 
 STEPS = 2000
 # The SDK streams the chunk in progress through an 8 kB buffer: for part of it to be on disk, its
-# compressed data must pass that: 256 kB chunks (measured: 1103 messages of the cut one read back).
-SDK_STEPS, SDK_CHUNK = 6_000, 1 << 18
+# compressed data must pass that: 256 kB chunks of ~1120 messages, the run cut 1757 messages into its
+# third (measured: 1108 of them read back; 6000 steps, cut 1536 into the fifth, read back 1103 and cost
+# ~0.5 CPU-s more; 3000, cut 757 in, none).
+SDK_STEPS, SDK_CHUNK = 4_000, 1 << 18
 WRITERS = ["trace", "sdk", "mcap"]  # engine.trace_writer.TraceWriter, sdk_writer.SdkWriter, recorder.McapFileWriter
 FACTORIES = {"trace": "trace_writer.TraceWriter", "sdk": "sdk_writer.SdkWriter", "mcap": "recorder.McapFileWriter"}
 
@@ -57,8 +59,8 @@ def write_unfinished(tmp_path: Path, writer: str) -> None:
     steps, chunk = (SDK_STEPS, SDK_CHUNK) if writer == "sdk" else (STEPS, 1 << 14)
     code = f"""
 import os, sys
-sys.path.insert(0, {str(Path(__file__).parent)!r})
-import test_trace_types as typed
+sys.path.insert(0, {str(Path(__file__).parents[1])!r})
+import recorded as typed
 from forklift_cosim.orchestration.engine import recorder, sdk_writer, trace_writer
 alive = []
 typed.write_typed({str(tmp_path / "t.mcap")!r}, steps={steps}, finish=None, alive=alive, chunk_size={chunk},
