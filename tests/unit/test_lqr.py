@@ -45,12 +45,18 @@ def test_discretize_matches_the_article_closed_form_when_a_squared_is_zero():
     np.testing.assert_allclose(Bd, Bd_ref, atol=1e-15)
 
 
-def test_discretize_matches_scipy_zoh_for_a_general_system():
-    from scipy.signal import cont2discrete  # imported here: 0.3 s to import, and only this test needs it
-
+def test_discretize_matches_the_taylor_series_for_a_general_system():
+    # Ad = sum (A T)^k / k!, Bd = sum A^k T^(k+1) / (k+1)! B: the ZOH by another road than the block expm
+    # (which scipy.signal.cont2discrete also takes, at 1.3 s of CPU to import scipy.signal). 40 terms:
+    # |A T| = 2.5 here, the 40th is below 3^40/40! ~ 1e-29, the largest ~3 (no cancellation to speak of).
     A_dyn, B_dyn = dynamic_error_model(1.2, PlantParams(), 800.0, steer_time_constant=0.15)
     Ad, Bd = discretize(A_dyn, B_dyn, T)
-    Ad_ref, Bd_ref, *_ = cont2discrete((A_dyn, B_dyn, np.eye(5), np.zeros((5, 1))), T, method="zoh")
+    assert np.linalg.norm(A_dyn * T, 2) < 3.0
+    term, Ad_ref, integral = np.eye(5), np.eye(5), np.eye(5) * T
+    for k in range(1, 41):
+        term = term @ A_dyn * (T / k)
+        Ad_ref, integral = Ad_ref + term, integral + term * (T / (k + 1))
+    Bd_ref = integral @ B_dyn
     np.testing.assert_allclose(Ad, Ad_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(Bd, Bd_ref, rtol=1e-10, atol=1e-12)
 
