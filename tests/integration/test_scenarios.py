@@ -13,6 +13,8 @@ import numpy as np
 
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.observer import Observer
+from forklift_cosim.orchestration.engine.simulators import FmiSimulator
+from forklift_cosim.orchestration.forklift.reference import InProcessSimulator
 from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 
@@ -107,7 +109,13 @@ def test_steer_friction_ramp_needs_more_steer_current(fmu_dir):
     assert results[1] > 1.5 * results[0]
 
 
-def test_starting_off_the_path_converges_and_without_the_e_y_cap_the_steer_sticks_at_lock(fmu_dir, python_fmu_dir):
+def in_process_tracker(name, path):
+    """Execution's simulator_factory: the tracker's Python class in this interpreter (the class its Python FMU
+    wraps; test_cosim's monolithic reference holds them equal), the other components through FMI."""
+    return InProcessSimulator.factory(name, path) if name == "tracker" else FmiSimulator(name, path)
+
+
+def test_starting_off_the_path_converges_and_without_the_e_y_cap_the_steer_sticks_at_lock(fmu_dir):
     """0.3 m off (issue 25), the default PathLQR (dynamic design, the steer axis in it) converges, also with a
     command rate ten times the axis' slew; without the cap on e_y's share the steer sits at full lock and
     the error stays (measured 6.7 mm, 2.8 mm; 0.19 m with the steer at 1.2 rad in every 2 s window)."""
@@ -116,9 +124,10 @@ def test_starting_off_the_path_converges_and_without_the_e_y_cap_the_steer_stick
                            ("too_fast", ["tracker.steer_rate_max=30"])):
         system = forklift(8.0, ["tracker.path=straight", "plant.y0=0.3", *settings])
         signals = Signals("tracker")
-        # The native PathLQR's schedules are designed at build time for the default rate: its Python twin
-        # designs for any.
-        execute(system, signals, python_fmu_dir if name == "too_fast" else fmu_dir)
+        # The native PathLQR's schedules are designed at build time for the default rate: the Python law designs
+        # for any. In-process, not its Python FMU: the same outputs (measured), 0.3 s of CPU instead of 1.5-2.7.
+        factory = in_process_tracker if name == "too_fast" else FmiSimulator
+        Execution(system, fmu_dir=fmu_dir, simulator_factory=factory).run(observers=[signals])
         t, e_y = signals.series("tracker", "lateral_error")
         settled[name] = np.abs(e_y[t > 6.0]).max()
     assert settled["default"] < 0.02, settled
