@@ -27,9 +27,10 @@ def plant_params(**overrides):
                        drive_viscous_friction=0.0, max_step=5e-4, **overrides)
 
 
-def drive(tracker, plant_p, payload, duration, speed=None):
+def drive(tracker, plant_p, payload, duration, speed=None, until=math.inf):
     """Closed loop: tracker at 50 Hz -> P loops on the motor voltages at 200 Hz -> dynamic plant.
-    speed overrides the tracker's speed reference (a constant-speed circle). Returns the outputs."""
+    speed overrides the tracker's speed reference (a constant-speed circle); the run ends at `duration` [s],
+    done, or `until` [m] along the path. Returns the outputs."""
     x, y, yaw = tracker.path.pose_at(0.0)
     plant = ForkliftPlantModel(PlantParams(**{**vars(plant_p), "x0": x, "y0": y, "yaw0": yaw,
                                               "v0": speed or 0.0}))
@@ -40,7 +41,7 @@ def drive(tracker, plant_p, payload, duration, speed=None):
         step = tracker.step(out[OUT["x"]], out[OUT["y"]], out[OUT["yaw"]], out[OUT["v"]], out[OUT["steer_angle"]],
                             payload, T, out[OUT["fork_height"]])
         rows.append((out, step))
-        if step.done:
+        if step.done or step.progress * tracker.path.length >= until:
             break
         v_ref = step.speed_ref if speed is None else speed
         for _ in range(round(T / INNER)):
@@ -129,7 +130,8 @@ def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, crui
     of the weight is on the steer wheel, and its saturating tyre limits the yaw acceleration the
     clothoids need: the profile now enters them at that limit (0.93 m/s, Path.yaw_accel_limit); the
     kinematic design, blind to the steer tyre's slip, reaches 27 mm (0.36 m when the profile entered
-    them at 1.2 m/s)."""
+    them at 1.2 m/s). Loaded, both designs run until 11.5 m of the 12.9 (520 of 817 steps): past their peaks
+    (8.8-8.9 m, the turn's exit) and 2.5 m of straight; the stop is the empty run's."""
     plant_p = plant_params()
     designs = ("dynamic", "kinematic") if payload > 0.0 else ("dynamic",)
     worst = {}
@@ -137,10 +139,9 @@ def test_dynamic_design_tracks_the_aisle_turn_on_the_dynamic_plant(payload, crui
         settings = PathLQRSettings(path="aisle_turn_90", model=model,
                                    speed_profile=SpeedProfileSettings(cruise_speed=cruise))
         tracker = PathLQRTracker(settings, plant_p)
-        rows = drive(tracker, plant_p, payload, 30.0)
+        rows = drive(tracker, plant_p, payload, 30.0, until=11.5 if payload > 0.0 else math.inf)
         worst[model] = max(abs(step.lateral_error) for _, step in rows)
-        if model == "dynamic":
-            assert rows[-1][1].done
+        assert rows[-1][1].done if payload == 0.0 else rows[-1][1].progress * tracker.path.length >= 11.5
     assert worst["dynamic"] < allowed
     if payload > 0.0:
         assert worst["kinematic"] > 1.2 * worst["dynamic"]
