@@ -331,7 +331,7 @@ def test_same_seed_same_outputs_other_seed_other_outputs():
 
 def test_state_round_trip_reproduces_the_outputs_and_reset_starts_over():
     tracker = PathMPPITracker(PathMPPISettings(path="s_curve", batch_size=300))
-    log, _ = simulate(tracker, duration=1.0)
+    log, _ = simulate(tracker, duration=0.4)  # under way: 20 steps whose outputs depend on the whole state
     inputs = [(x, y + 0.01, yaw, v, delta, 0.0, 0.02) for _, x, y, yaw, v, delta, _ in log]
     state = tracker.get_state()
     first = [tracker.step(*args) for args in inputs]
