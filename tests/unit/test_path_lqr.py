@@ -96,8 +96,9 @@ def test_error_rates_match_the_nonlinear_kinematics(direction):
     assert np.all(s_rate > 0.0)
 
 
-def open_loop_arc_error(direction, delta, radius=4.0):
-    """Largest |e_y| [m] driving 8 m along an arc with a constant steer angle and no feedback."""
+def open_loop_arc_error(direction, delta, radius=4.0, enough=math.inf):
+    """Largest |e_y| [m] driving 8 m along an arc with a constant steer angle and no feedback, or the first
+    beyond `enough` [m]."""
     t = np.linspace(0.0, math.pi, 60)
     path = Path.from_waypoints(np.column_stack([radius * np.sin(t), radius * (1.0 - np.cos(t))]),
                                [direction] * 60)
@@ -109,6 +110,8 @@ def open_loop_arc_error(direction, delta, radius=4.0):
         proj = path.project(x, y, hint)
         hint = proj.index
         worst = max(worst, abs(proj.e_y))
+        if worst > enough:
+            break
     return worst
 
 
@@ -118,7 +121,7 @@ def test_curvature_feedforward_alone_holds_the_truck_on_an_arc(direction):
     # -atan(L kappa) forward, +atan(L kappa) in reverse.
     assert open_loop_arc_error(direction, -math.atan(direction * L / radius), radius) < 2e-3
     # The other sign (the front-steer feedforward forward) drives off the arc.
-    assert open_loop_arc_error(direction, math.atan(direction * L / radius), radius) > 1.0
+    assert open_loop_arc_error(direction, math.atan(direction * L / radius), radius, enough=1.0) > 1.0
 
 
 # --- closed loop -----------------------------------------------------------------------------------------
