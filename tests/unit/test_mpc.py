@@ -29,7 +29,8 @@ REPRODUCIBLE = dict(time_limit=None)  # no wall-clock cap: the run cannot depend
 
 # --- the LQR special case (§12.2) ---------------------------------------------------------------------------
 @pytest.mark.parametrize("model, payload", [("kinematic", 0.0), ("dynamic", 500.0)])
-@pytest.mark.parametrize("horizon", [1, 20, 80])
+# N = 20 (~0.2 s of CPU per model) is slow: N = 1 and N = 80 bracket it.
+@pytest.mark.parametrize("horizon", [1, pytest.param(20, marks=pytest.mark.slow), 80])
 def test_lqr_is_the_unconstrained_special_case(model, payload, horizon):
     """Terminal cost = the DARE P of the same model, no active constraint: the first move is u = -K x for any N.
     At a grid speed and payload of the schedule, on a straight path at constant speed, both are exact."""

@@ -55,14 +55,19 @@ def mismatch(model: str, speed: float, start: float = START, cruise: float = GRI
     return max(abs(a - b) for a, b in zip(mpc, lqr)), max(abs(b) for b in lqr)
 
 
-@pytest.mark.parametrize("model", ["kinematic", "dynamic"])
+# The kinematic design (~0.3 s of CPU) is slow: the dynamic one runs the same MPC and LQR code on a larger
+# model, and test_mpc's test_lqr_is_the_unconstrained_special_case[*-kinematic-0.0] keeps the kinematic step.
+MODELS = [pytest.param("kinematic", marks=pytest.mark.slow), "dynamic"]
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_unconstrained_mpc_equals_lqr_at_a_grid_speed(model):
     worst, largest = mismatch(model, GRID_SPEED)
     assert largest > 0.02  # the run steers: a 2 cm offset is corrected, not a trivial zero command
     assert worst < 1e-6, worst  # measured 1.3e-13 rad (kinematic), 1.2e-13 (dynamic)
 
 
-@pytest.mark.parametrize("model", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("model", MODELS)  # the kinematic controls (~0.4 s) slow with their comparison
 def test_the_comparison_fails_off_the_grid_or_with_a_speed_change_ahead(model):
     """The controls: the same comparison must fail when the problems differ."""
     # Off the grid the LQR blends its neighbours' gains; the MPC's model is the one at 1.3 m/s.

@@ -51,9 +51,13 @@ def max_deviation(a, b):
     return [max(abs(ra[i] - rb[i]) for ra, rb in zip(a, b)) for i in range(len(SIGNALS))]
 
 
-@pytest.mark.parametrize("configuration", ["counterbalance", "steer_drive"])
-@pytest.mark.parametrize("model", ["kinematic", "dynamic"])
-def test_step_converges_with_its_order_on_a_manoeuvre(configuration, model):
+# The step rule is one function for all four (ForkliftPlantModel._integrate): the default run keeps one case per
+# model and per configuration; the other two (0.5-1 s of CPU each) are slow, those two guard them.
+@pytest.mark.parametrize("model, configuration", [
+    ("kinematic", "counterbalance"), ("dynamic", "steer_drive"),
+    pytest.param("kinematic", "steer_drive", marks=pytest.mark.slow),
+    pytest.param("dynamic", "counterbalance", marks=pytest.mark.slow)])
+def test_step_converges_with_its_order_on_a_manoeuvre(model, configuration):
     h = H
     reference = manoeuvre(configuration, model, h / 10)
     fine, coarse = manoeuvre(configuration, model, h), manoeuvre(configuration, model, 2 * h)

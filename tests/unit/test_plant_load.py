@@ -41,7 +41,9 @@ def test_cornering_stiffness_is_proportional_to_the_axle_load():
     assert cornering_stiffness(P, 1500.0)[1] < 0.35 * cornering_stiffness(P, 0.0)[1]  # the unloaded steer tyre
 
 
-@pytest.mark.parametrize("payload", [0.0, 1500.0])
+# Empty (~0.5 s of CPU) is slow: the payload cancels from the formula (asserted), and 1500 kg runs the same
+# load-aware stiffnesses with the load that moves them most.
+@pytest.mark.parametrize("payload", [pytest.param(0.0, marks=pytest.mark.slow), 1500.0])
 def test_steady_circle_understeer_gradient_matches_the_single_track_formula(payload):
     """delta = -(L kappa + K a_y): K from two steady circles at the same steer angle, read as
     (-tan(delta) - L kappa) / a_y (the exact kinematic part, so only the slip is left)."""
