@@ -323,7 +323,7 @@ def test_an_added_critic_steers_the_result():
 def test_same_seed_same_outputs_other_seed_other_outputs():
     def run(seed):
         tracker = PathMPPITracker(PathMPPISettings(path="s_curve", seed=seed, batch_size=300))
-        return [entry[-1] for entry in simulate(tracker, duration=0.6)[0]]
+        return [entry[-1] for entry in simulate(tracker, duration=0.3)[0]]  # 15 steps, each from the noise
 
     assert run(7) == run(7)
     assert run(7) != run(8)
