@@ -36,7 +36,9 @@ def trajectory(system, fmu_dir, **kw):
 
 
 def test_cosimulation_agrees_with_the_monolithic_reference(fmu_dir):
-    system = prepare_system("forklift", stop_time=2.0, assignments=["tracker.path=s_curve"])
+    # 1 s: 10000 steps of the 10 kHz layer in Python, 650 rows compared (the s-curve's first bend starts at
+    # 3 m, 2.5 s in: 2 s steered no more than 1 s, at twice the cost).
+    system = prepare_system("forklift", stop_time=1.0, assignments=["tracker.path=s_curve"])
     through_fmi = trajectory(system, fmu_dir)
     in_process = trajectory(system, fmu_dir, simulator_factory=InProcessSimulator.factory)
     assert len(through_fmi) == len(in_process) > 500
