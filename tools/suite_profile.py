@@ -31,29 +31,36 @@ ENV = "FORKLIFT_COSIM_SUITE_PROFILE"
 _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
+def _children_of(pid: int) -> list[int]:
+    """The live children of a process, from each of its threads' /proc children list (Linux)."""
+    found: list[int] = []
+    try:
+        threads = os.listdir(f"/proc/{pid}/task")
+    except OSError:  # it ended meanwhile
+        return found
+    for thread in threads:
+        try:
+            with open(f"/proc/{pid}/task/{thread}/children") as children:
+                found += [int(child) for child in children.read().split()]
+        except OSError:
+            continue
+    return found
+
+
 def _descendants_cpu() -> float:
     """CPU seconds of this process's live descendants, each with the children it reaped (Linux /proc):
-    a campaign's launcher outlives a test, and the workers it forks are its children, not ours."""
-    parent_of: dict[int, int] = {}
-    cpu_of: dict[int, float] = {}
-    for entry in os.scandir("/proc"):
-        if not entry.name.isdigit():
-            continue
+    a campaign's launcher outlives a test, and the workers it forks are its children, not ours. Walked
+    down the children lists from this process (a scan of all of /proc cost ~4 ms a test)."""
+    total, pending = 0.0, _children_of(os.getpid())
+    while pending:
+        pid = pending.pop()
         try:
-            with open(f"/proc/{entry.name}/stat") as stat:
+            with open(f"/proc/{pid}/stat") as stat:
                 fields = stat.read().rsplit(")", 1)[1].split()
         except OSError:  # it ended meanwhile
             continue
-        pid = int(entry.name)
-        parent_of[pid] = int(fields[1])
-        cpu_of[pid] = sum(int(value) for value in fields[11:15]) / _TICK  # utime stime cutime cstime
-    me, total = os.getpid(), 0.0
-    for pid in cpu_of:
-        ancestor = parent_of.get(pid)
-        while ancestor is not None and ancestor not in (me, 0, 1):
-            ancestor = parent_of.get(ancestor)
-        if ancestor == me:
-            total += cpu_of[pid]
+        total += sum(int(value) for value in fields[11:15]) / _TICK  # utime stime cutime cstime
+        pending += _children_of(pid)
     return total
 
 
