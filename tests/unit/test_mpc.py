@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import osqp
 import pytest
-from fakes import kinematic_loop
+from fakes import kinematic_loop, kinematic_run
 
 from forklift_cosim.controllers.current_loop import CurrentLoop
 from forklift_cosim.controllers.mpc import (FALLBACK_LQR, FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACKS,
@@ -29,7 +29,8 @@ REPRODUCIBLE = dict(time_limit=None)  # no wall-clock cap: the run cannot depend
 
 # --- the LQR special case (§12.2) ---------------------------------------------------------------------------
 @pytest.mark.parametrize("model, payload", [("kinematic", 0.0), ("dynamic", 500.0)])
-@pytest.mark.parametrize("horizon", [1, 20, 80])
+# N = 20 (~0.2 s of CPU per model) is slow: N = 1 and N = 80 bracket it.
+@pytest.mark.parametrize("horizon", [1, pytest.param(20, marks=pytest.mark.slow), 80])
 def test_lqr_is_the_unconstrained_special_case(model, payload, horizon):
     """Terminal cost = the DARE P of the same model, no active constraint: the first move is u = -K x for any N.
     At a grid speed and payload of the schedule, on a straight path at constant speed, both are exact."""
@@ -236,11 +237,19 @@ def _outputs_without_timing(log):
 
 
 def test_two_runs_are_bit_identical():
-    settings = PathMPCSettings(path="double_lane_change", speed_profile=SpeedProfileSettings(cruise_speed=2.0),
-                               **REPRODUCIBLE)
-    first = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
-    second = _outputs_without_timing(kinematic_loop(PathMPCTracker(settings), duration=5.0))
-    assert first == second  # NamedTuple equality: every float bit for bit
+    # 2 s from 5 cm left of the path and turned 0.05 rad to its right: every QP steers (the 5 s of the double
+    # lane change before started on the path, its first 1.5 s a straight).
+    settings = PathMPCSettings(path="s_curve", **REPRODUCIBLE)
+
+    def run():
+        mpc = PathMPCTracker(settings)
+        x, y, yaw = mpc.path.pose_at(0.0)
+        log, _ = kinematic_run(mpc, duration=2.0, pose=(x, y + 0.05, yaw - 0.05))
+        return _outputs_without_timing([entry[-1] for entry in log])
+
+    first = run()
+    assert max(abs(out.steer_ref) for out in first) > 0.05 and all(out.iterations > 0 for out in first)
+    assert first == run()  # NamedTuple equality: every float bit for bit
 
 
 def test_state_round_trip_reproduces_the_outputs():

@@ -21,9 +21,10 @@ GRID_SPEED = 1.2  # m/s, in PathLQRSettings.speeds
 START = 3.0  # m along the straight: the acceleration envelope sqrt(2 a s) = 1.73 m/s is above the cruise speed
 
 
-def steer_commands(tracker, speed: float, start: float, offset: float = 0.02, steps: int = 150) -> list[float]:
+def steer_commands(tracker, speed: float, start: float, offset: float = 0.02, steps: int = 60) -> list[float]:
     """The steer commands of `tracker` driving a truck from `offset` [m] left of its path at arc length
-    `start` [m], the speed held at `speed` [m/s]."""
+    `start` [m], the speed held at `speed` [m/s]. 60 steps (1.2 s): the largest command is the 11th, the
+    largest mismatch of every control by the 31st (measured; the same maxima as over 150 steps)."""
     wheelbase = PlantParams().wheelbase
     x, y, yaw = tracker.path.pose_at(start)
     x, y = x - offset * math.sin(yaw), y + offset * math.cos(yaw)
@@ -54,14 +55,19 @@ def mismatch(model: str, speed: float, start: float = START, cruise: float = GRI
     return max(abs(a - b) for a, b in zip(mpc, lqr)), max(abs(b) for b in lqr)
 
 
-@pytest.mark.parametrize("model", ["kinematic", "dynamic"])
+# The kinematic design (~0.3 s of CPU) is slow: the dynamic one runs the same MPC and LQR code on a larger
+# model, and test_mpc's test_lqr_is_the_unconstrained_special_case[*-kinematic-0.0] keeps the kinematic step.
+MODELS = [pytest.param("kinematic", marks=pytest.mark.slow), "dynamic"]
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_unconstrained_mpc_equals_lqr_at_a_grid_speed(model):
     worst, largest = mismatch(model, GRID_SPEED)
     assert largest > 0.02  # the run steers: a 2 cm offset is corrected, not a trivial zero command
     assert worst < 1e-6, worst  # measured 1.3e-13 rad (kinematic), 1.2e-13 (dynamic)
 
 
-@pytest.mark.parametrize("model", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("model", MODELS)  # the kinematic controls (~0.4 s) slow with their comparison
 def test_the_comparison_fails_off_the_grid_or_with_a_speed_change_ahead(model):
     """The controls: the same comparison must fail when the problems differ."""
     # Off the grid the LQR blends its neighbours' gains; the MPC's model is the one at 1.3 m/s.
