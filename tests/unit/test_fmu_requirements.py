@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 import zipfile
+from functools import cache
 
 import pytest
 
@@ -16,6 +17,8 @@ from forklift_cosim.fmus.builder import available_specs
 from forklift_cosim.fmus.requirements import module_providers, requirements_text, third_party_imports
 
 SPECS = {spec.model_name: spec for spec in available_specs()}
+# One import scan per module for this module's tests (PathMPC's is compared in two)
+requirements_of = cache(requirements_text)
 LOADED = """
 import importlib, json, sys
 at_start = {name.partition(".")[0] for name in sys.modules}  # the interpreter's and site's (.pth files)
@@ -55,7 +58,7 @@ def test_the_requirements_are_what_importing_the_fmus_code_loads(model):
     done = subprocess.run([sys.executable, "-c", LOADED, module], capture_output=True, text=True, timeout=120,
                           check=True)
     loaded = distributions(set(json.loads(done.stdout)) - {"forklift_cosim", "pythonfmu"})
-    required = listed(requirements_text(module))
+    required = listed(requirements_of(module))
     assert required <= loaded  # nothing listed that the code does not import
     assert loaded <= with_dependencies(required)  # everything it imports is listed or comes with what is
 
@@ -64,7 +67,7 @@ def test_the_requirements_differ_by_fmu():
     assert third_party_imports("forklift_cosim.fmus.path_mpc") == {"numpy", "osqp", "scipy"}
     assert third_party_imports("forklift_cosim.fmus.plant") == set()
     assert third_party_imports("forklift_cosim.fmus.pid") == set()
-    line = next(line for line in requirements_text("forklift_cosim.fmus.path_mpc").splitlines() if "osqp" in line)
+    line = next(line for line in requirements_of("forklift_cosim.fmus.path_mpc").splitlines() if "osqp" in line)
     assert line == f"{next(r for r in importlib.metadata.requires('forklift-cosim') if r.startswith('osqp'))}" \
                    "  # imports osqp"
 
@@ -87,4 +90,4 @@ COMPARED_BY_DEFAULT = ("CurrentLoop", "PID", "PathMPC")
 def test_each_python_fmu_carries_its_requirements(python_fmus, model):
     with zipfile.ZipFile(python_fmus[model]) as archive:
         text = archive.read("resources/requirements.txt").decode()
-    assert text == requirements_text(f"forklift_cosim.fmus.{SPECS[model].module}")
+    assert text == requirements_of(f"forklift_cosim.fmus.{SPECS[model].module}")
