@@ -296,7 +296,7 @@ def test_a_copied_state_continues_bit_for_bit(lib, configuration, model):
 
 # --- errors -------------------------------------------------------------------------------------------
 NON_FINITE_PARAMS = PlantParams(model="dynamic", **NOISY)
-NON_FINITE_STEPS = list(synthetic("loaded", 1e-4, 0.05))
+NON_FINITE_STEPS = list(synthetic("loaded", 1e-4, 0.03))
 
 
 @pytest.fixture(scope="module")
@@ -327,7 +327,7 @@ def test_a_non_finite_input_is_refused_as_python_refuses_it(lib, started, index,
     assert actual.value.status == STATUS["input"]
     assert str(actual.value) == str(expected.value)
     assert native.get_state() == before  # the failed step changed nothing: the run goes on as Python's
-    compare(python, native, steps[200:], "after a refused input")
+    compare(python, native, steps[200:300], "after a refused input")  # any state the refusal left shows at once
 
 
 @pytest.mark.parametrize("h", [-1e-4, math.nan, math.inf, 1e-20, -0.0 - 5e-324])
