@@ -12,8 +12,8 @@ of our export is a part of (ssp.PARAMETER_SET_NAME). The scenario is test_libcos
 - Multi-rate (the system's own periods) is another algorithm in Ecos: a component that steps every
   N base steps (the tracker, 200) publishes the outputs of its step [t, t+H] after the first base
   step, at t + 0.1 ms, where ours and libcosim publish them at t + H. The tracker's speed reference
-  reaches the speed loop 15 ms earlier, and the trajectories differ by millimetres (measured: x 5 mm,
-  steer angle 0.06 rad over 1.5 s). Not a reading of the SSP: the same file, other stepping.
+  reaches the speed loop 15 ms earlier, and the trajectories differ by millimetres (measured: x 10.2 mm,
+  y 2.8 mm over 1.5 s). Not a reading of the SSP: the same file, other stepping.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ if not (Path(sys.prefix) / "lib" / TBB_LIBRARY).is_file():
     pytest.skip(f"ecospy needs {TBB_LIBRARY} from the tbb wheel (the interop extra), not in {sys.prefix}/lib",
                 allow_module_level=True)
 
+from forklift_cosim.controllers.speed_profile import SpeedProfileSettings  # noqa: E402
 from forklift_cosim.orchestration.forklift.app import prepare_system  # noqa: E402
 from forklift_cosim.orchestration.interop.ssp_export import PARAMETER_SET_NAME, export_ssp  # noqa: E402
 from test_libcosim import BASE_NS, SAMPLE_NS, SAMPLED, STOP_S, ours  # noqa: E402
@@ -98,8 +99,12 @@ def test_multi_rate_ssp_export_runs_in_ecos_with_every_binding(fmu_dir, ecos_ssp
     theirs = ecos_rows(ecos_ssp)
     differences = worst(theirs, ours_multi_rate)
     # Ecos publishes a slow component's step early (module docstring): millimetres, not the 0.48 m of a
-    # run without the bindings (next test) nor the other way the FMUs' defaults drive
-    assert differences["x"] < 0.01 and differences["y"] < 0.01, differences
+    # run without the bindings (next test) nor the other way the FMUs' defaults drive. Along the path, a
+    # speed reference that leads by at most one tracker period H, ramping at the profile's accel_max at most,
+    # differs by accel_max H and moves the truck by at most accel_max H T over the run's T (15 mm; measured
+    # 10.2 mm since the speed profile's join and bend-entry caps, 5 mm before them). Across it, 10 mm.
+    along = SpeedProfileSettings().accel_max * SAMPLE_NS * 1e-9 * STOP_S
+    assert differences["x"] < along and differences["y"] < 0.01, differences
     plain = prepare_system("forklift", stop_time=STOP_S, assignments=["tracker.path=s_curve", "plant.y0=0.3",
                                                                       "plant.yaw0=0.1", "tracker.steer_share_max=0",
                                                                       "plant.model=kinematic"])
