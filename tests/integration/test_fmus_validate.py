@@ -110,14 +110,20 @@ def test_rebuilding_the_same_sources_gives_the_same_fmu(tmp_path):
     assert read_model_description(str(first)).guid == read_model_description(str(second)).guid
     import re
 
+    # The zig-built win64 and darwin64 binaries are not reproducible: the PE header's time stamp and its
+    # CodeView GUID, the Mach-O debug map's build paths and object times differ on every build
+    # (docs/native_fmus.md). Every other file is the same, byte for byte; those two are there in both.
+    cross = re.compile(r"binaries/(win64|darwin64)/")
+
     def content(fmu):  # every file, the build time left out
         with zipfile.ZipFile(fmu) as archive:
             entries = {name: archive.read(name) for name in archive.namelist()}
         entries["modelDescription.xml"] = re.sub(rb'generationDateAndTime="[^"]*"', b"",
                                                  entries["modelDescription.xml"])
-        return entries
+        return {name: b"" if cross.match(name) else data for name, data in entries.items()}
 
     assert content(first) == content(second)
+    assert "binaries/linux64/PID.so" in content(first)
 
 
 def test_a_wrongly_typed_value_reference_is_an_error_the_instance_survives(python_fmu_dir, tmp_path):
