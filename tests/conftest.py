@@ -111,26 +111,22 @@ def _fmu_logger_armed():
 # first. They run first; with `--maxschedchunk 1` (pyproject addopts) xdist hands out one test at a time,
 # so the long ones spread over both workers and short ones fill in at the end: no long test is left to
 # run alone while the other worker idles.
-LONG_MODULES = (
+LONG_MODULES = (  # measured at 66 s of pytest (docs/testing.md): each has a test of 1 s or more
     "integration/test_campaign_runs.py",
     "unit/test_mppi.py",
-    "integration/test_process_health.py",
-    "unit/test_mpc.py",
-    "integration/test_studies.py",
-    "integration/test_wheel.py",
-    "integration/test_viewing.py",
-    "native/test_native_fmus.py",
-    "integration/test_generic_fmus.py",
-    "integration/test_kill_recovery.py",
-    "unit/test_trace.py",
-    "unit/test_plant_accuracy.py",
-    "integration/test_fatal_instance.py",
-    "unit/test_mpc_equals_lqr.py",
-    "unit/test_path_tracking_dynamic.py",
-    "interop/test_c_host.py",
-    "native/test_native_cascade.py",
     "unit/test_live.py",
-    "unit/test_current_loop.py",
+    "integration/test_viewing.py",
+    "integration/test_studies.py",
+    "unit/test_mpc.py",
+    "integration/test_signals.py",
+    "cli/test_live_cli.py",
+    "integration/test_lock.py",
+    "integration/test_kill_recovery.py",
+    "integration/test_process_health.py",
+    "interop/test_c_host.py",
+    "unit/test_layers.py",
+    "unit/test_path_tracking_dynamic.py",
+    "unit/test_fmu_requirements.py",
 )
 
 
