@@ -86,14 +86,24 @@ def python_fmus(fmu_dir, python_fmu_dir) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def c_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The project's own C test FMUs (tests/fmus_c), compiled with gcc for this session: name -> .fmu."""
+    """The project's own C test FMUs (tests/fmus_c), compiled with gcc for this session: name -> .fmu.
+    Compiled once for all xdist workers, in their shared temporary root (each compiled its own: ~0.9 s)."""
     import shutil
 
     if shutil.which("gcc") is None:
         pytest.skip("gcc is not installed")
-    from fmus_c.build import build_c_fmus
+    from fmus_c.build import MODELS, build_c_fmus
 
-    return build_c_fmus(tmp_path_factory.mktemp("c_fmus"))
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the workers' shared basetemp, new each session
+    out = root / "c_fmus"
+    with open(root / "c_fmus.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # the other worker waits here while one compiles
+        if not (out / "COMPLETE").exists():
+            build_c_fmus(out)
+            (out / "COMPLETE").write_text("")
+    return {model: out / f"{model}.fmu" for model in MODELS}
 
 
 @pytest.fixture(autouse=True)

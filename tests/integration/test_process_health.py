@@ -193,6 +193,7 @@ ONE_INSTANCE = """
 """
 
 
+@pytest.mark.slow  # ~1.4 s of CPU: the control that the default exit checks above can fail; it guards the test, not the FMU
 def test_the_exit_check_fails_every_time_without_the_loader(delete_poison, python_fmu_dir, tmp_path):
     """The control: the same PID FMU with pythonfmu 0.7's own library as its binary (no loader)."""
     import pythonfmu
