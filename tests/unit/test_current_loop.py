@@ -57,7 +57,8 @@ def measured_bandwidth(currents, i_ref, rate_hz):
 
     assert gain(0.0) == pytest.approx(1.0, rel=1e-3)
     grid = np.linspace(1.0, 0.45 * rate_hz, 400)
-    below = np.nonzero([gain(f) < 1.0 / math.sqrt(2.0) for f in grid])[0][0]
+    gains = np.abs(np.exp(-2j * math.pi / rate_hz * np.outer(grid, k)) @ impulse)  # gain(f) at every f at once
+    below = np.nonzero(gains < 1.0 / math.sqrt(2.0))[0][0]
     return optimize.brentq(lambda f: gain(f) - 1.0 / math.sqrt(2.0), grid[below - 1], grid[below])
 
 
