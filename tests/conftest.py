@@ -117,10 +117,9 @@ def _fmu_logger_armed():
     arm_fmu_logger()
 
 
-# The modules whose single tests take longest (CPU seconds per test, tools/suite_profile.py), longest
-# first. They run first; with `--maxschedchunk 1` (pyproject addopts) xdist hands out one test at a time,
-# so the long ones spread over both workers and short ones fill in at the end: no long test is left to
-# run alone while the other worker idles.
+# The modules whose single tests take longest (tools/suite_profile.py), longest first. They run first:
+# with `--dist worksteal` (pyproject addopts) the first worker starts on them, and the other, done with
+# its half of short ones, takes over half of what is left; no long test is left to run alone at the end.
 LONG_MODULES = (  # measured at 66 s of pytest (docs/testing.md): each has a test of 1 s or more
     "integration/test_campaign_runs.py",
     "unit/test_mppi.py",
