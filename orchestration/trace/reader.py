@@ -154,6 +154,19 @@ class Trace:
                 raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
         return self._index_cache
 
+    def is_complete(self) -> bool:
+        """Whether its writer finished (a footer, and a summary with statistics), read without a scan of an
+        unfinished file: `trace recover` then reads it once, to copy it."""
+        if self._index_cache is None:
+            try:
+                summary = self._read_summary()
+            except _read_errors() as error:
+                raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
+            if summary is None:
+                return False
+            self._index_cache = summary
+        return self._index_cache.complete
+
     def _has_footer(self) -> bool:
         with open(self.path, "rb") as stream:
             head = stream.read(len(MCAP_MAGIC))

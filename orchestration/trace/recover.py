@@ -50,7 +50,7 @@ def recover(path: str | Path, out: str | Path | None = None, *, keep: bool = Fal
     """Write the unfinished trace `path` as a complete one (module docstring); TraceError if it is not one."""
     path = Path(path)
     trace = Trace(path)
-    if trace.info()["complete"]:
+    if trace.is_complete():
         raise TraceError(f"{path}: the trace is complete; there is nothing to recover")
     target = Path(out) if out is not None else default_target(path)
     if target.exists():
