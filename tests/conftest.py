@@ -45,31 +45,30 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def python_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The Python FMUs of the models that have a native twin (fmu_dir holds the native ones): the twin
+    """Every model as its Python FMU (fmu_dir holds the native ones where a model has a twin): the twin
     tests' reference, and the cheap Python FMUs (PID first) for the tests of the Python FMUs' loader.
 
     Built once for all xdist workers (a lock in their shared temporary root), and kept beside
     FORKLIFT_COSIM_FMU_DIR while the sources do not change (`make test`): each worker built its own,
-    3-4 s of CPU per build of the six (measured)."""
-    from forklift_cosim.fmus.builder import source_digest
-    from forklift_cosim.fmus.native_build import NATIVE_BY_NAME
+    3-4 s of CPU per build of the six (measured). Every model is built, so that the folder is up to date
+    as a build folder: a `run --fmu-dir` on it (test_signals) found PathMPC missing, and rebuilt every
+    FMU in place while the other worker read them (a BadZipFile in a fresh clone's first session)."""
+    from forklift_cosim.fmus.builder import is_up_to_date
 
     configured = os.environ.get("FORKLIFT_COSIM_FMU_DIR")
     root = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = root.parent  # the workers' shared basetemp
     out = Path(configured).parent / "fmus-python-twins" if configured else root / "python_fmus"
-    stamp, expected = out / "SOURCE_DIGEST", f"{source_digest('python')} python\n"
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out.parent / f"{out.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # the other worker waits here while one builds
-        fresh = stamp.exists() and stamp.read_text() == expected
-        if not (fresh and all((out / f"{name}.fmu").exists() for name in NATIVE_BY_NAME)):
+        if not is_up_to_date(out, "python"):  # its digest stamp, and every model's FMU
             # In a fresh process: a test of this worker may have run a Python FMU in-process, whose bundled
             # pythonfmu (no export library) is then the worker's `pythonfmu`, and building needs the installed one.
             subprocess.run([sys.executable, "-c",
                             "from forklift_cosim.orchestration.cli import main; raise SystemExit(main())",
-                            "build", "--kind", "python", "--out", str(out), "--only", *sorted(NATIVE_BY_NAME)],
+                            "build", "--kind", "python", "--out", str(out)],
                            check=True, capture_output=True, text=True, timeout=600)
     return out
 
