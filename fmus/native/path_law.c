@@ -104,8 +104,9 @@ int tracker_check_positive_or_none(const char *const names[], const double value
 /* --- the tracker core --------------------------------------------------------------------------------- */
 
 int tracker_core_init(TrackerCore *core, const char *path, const SpeedProfile *settings, double steer_angle_max,
-                      LawError *error) {
+                      char *geometry, size_t size, LawError *error) {
     if (path_load(&core->path, path, settings, error)) return -1;
+    snprintf(geometry, size, "%s", path_data_of(&core->path)->geometry);
     core->steer_angle_max = steer_angle_max != 0.0 ? steer_angle_max : TRACKER_PLANT_STEER_ANGLE_MAX;
     core->hint = -1;
     core->done = core->held_steer_set = 0;

@@ -100,14 +100,24 @@ typedef struct {
 } Tracking;
 
 /* TrackerCore.__init__ (the path and the steer-limit fallback; the caller validated its settings) and
- * reset(): -1 with the ParameterError's text of path_load. steer_angle_max 0 is None. */
+ * reset(): -1 with the ParameterError's text of path_load. steer_angle_max 0 is None. The path's
+ * path_geometry JSON is written into geometry (size bytes). */
 int tracker_core_init(TrackerCore *core, const char *path, const SpeedProfile *settings, double steer_angle_max,
-                      LawError *error);
+                      char *geometry, size_t size, LawError *error);
 
 /* TrackerCore.track: the load updated, the foot point followed from the last one, done latched, the held
  * steer set from the measured one on the first step. */
 Tracking tracker_track(TrackerCore *core, double x, double y, double yaw, double v, double steer_angle,
                        double payload_mass, double fork_height, double goal_tolerance, double stop_speed);
+
+/* tracker_core_init and tracker_track from a tracker's ModelValues (every tracker names them alike, as
+ * PATH_SPEED_PROFILE reads them). */
+#define TRACKER_CORE_INIT(core, v, error)                                                                    \
+    tracker_core_init(core, (v)->path, &(SpeedProfile)PATH_SPEED_PROFILE(v), (v)->steer_angle_max,             \
+                      (v)->path_geometry, sizeof (v)->path_geometry, error)
+#define TRACKER_TRACK(core, v)                                                                               \
+    tracker_track(core, (v)->x, (v)->y, (v)->yaw, (v)->v, (v)->steer_angle, (v)->payload_mass, (v)->fork_height, \
+                  (v)->goal_tolerance, (v)->stop_speed)
 
 /* The outputs every tracker reports from its Tracking, and TrackerCore.stopped's (held steer, speed 0).
  * Macros: each tracker's ModelValues is its own generated struct with these fields. */

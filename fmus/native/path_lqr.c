@@ -96,8 +96,7 @@ int model_initialize(Instance *instance) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    SpeedProfile profile = PATH_SPEED_PROFILE(v);
-    if (validate(v, &error) || tracker_core_init(&m->core, v->path, &profile, v->steer_angle_max, &error)
+    if (validate(v, &error) || TRACKER_CORE_INIT(&m->core, v, &error)
         || pick_schedule(instance, &error))
         return fmu_fail(instance, "%s", error.text);
     m->wheelbase = v->wheelbase != 0.0 ? v->wheelbase : TRACKER_PLANT_WHEELBASE;
@@ -105,7 +104,6 @@ int model_initialize(Instance *instance) {
     m->lag = v->steer_time_constant > 0.0;
     m->integral = 0.0;
     m->held_ff_set = 0;
-    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->core.path)->geometry);
     return 0;
 }
 
@@ -252,8 +250,7 @@ int model_step(Instance *instance, fmi2Real t, fmi2Real h) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    Tracking track = tracker_track(&m->core, v->x, v->y, v->yaw, v->v, v->steer_angle, v->payload_mass,
-                                   v->fork_height, v->goal_tolerance, v->stop_speed);
+    Tracking track = TRACKER_TRACK(&m->core, v);
     if (track.crossed) m->integral = 0.0; /* past a cusp, a fresh integral */
     TRACKER_REPORT(v, track);
     v->integral = m->integral;

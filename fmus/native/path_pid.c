@@ -25,16 +25,14 @@ int model_initialize(Instance *instance) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    SpeedProfile profile = PATH_SPEED_PROFILE(v);
     /* PID(kp, ki, kd, antiwindup="conditional", derivative_on="error", derivative_filter), no limits */
-    if (validate(v, &error) || tracker_core_init(&m->core, v->path, &profile, v->steer_angle_max, &error)
+    if (validate(v, &error) || TRACKER_CORE_INIT(&m->core, v, &error)
         || pid_init(&m->lateral, v->lateral_kp, v->lateral_ki, v->lateral_kd, -INFINITY, INFINITY, PID_CONDITIONAL, 0,
                     0.0, v->derivative_filter, 1, &error)
         || pid_init(&m->heading, v->heading_kp, v->heading_ki, v->heading_kd, -INFINITY, INFINITY, PID_CONDITIONAL, 0,
                     0.0, v->derivative_filter, 1, &error))
         return fmu_fail(instance, "%s", error.text);
     m->core.held_steer_set = 1, m->core.held_steer = 0.0; /* straight ahead until the first command, as PathPIDTracker */
-    snprintf(v->path_geometry, sizeof v->path_geometry, "%s", path_data_of(&m->core.path)->geometry);
     return 0;
 }
 
@@ -47,8 +45,7 @@ int model_step(Instance *instance, fmi2Real t, fmi2Real h) {
     ModelValues *v = &instance->state.values;
     ModelState *m = &instance->state.model;
     LawError error;
-    Tracking track = tracker_track(&m->core, v->x, v->y, v->yaw, v->v, v->steer_angle, v->payload_mass,
-                                   v->fork_height, v->goal_tolerance, v->stop_speed);
+    Tracking track = TRACKER_TRACK(&m->core, v);
     TRACKER_REPORT(v, track);
     if (track.done) {
         TRACKER_STOPPED(v, track);
