@@ -15,10 +15,11 @@ from forklift_cosim.orchestration.engine import compiled, trace_writer
 from forklift_cosim.orchestration.engine.batch import SMALL_BATCH, StepBatch
 from forklift_cosim.orchestration.engine.execution import Execution
 from forklift_cosim.orchestration.engine.recorder import McapFileWriter, McapRecorder
-from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec, load_toml_system
+from forklift_cosim.orchestration.engine.system import NS_PER_S, EventSpec
 from forklift_cosim.orchestration.forklift.app import prepare_system
 from forklift_cosim.orchestration.forklift.metrics import MetricsObserver
 from forklift_cosim.orchestration.forklift.scene import ForkliftDrawing, forklift_scene
+from test_compiled_master import numbers_system
 
 pytestmark = pytest.mark.skipif(compiled.available() is not None or not trace_writer.available(),
                                 reason=f"no compiled loop: {compiled.available()}")
@@ -91,28 +92,9 @@ def test_batched_observers_write_what_step_by_step_observers_write(tmp_path, mon
                 == [(m.name, m.metadata) for m in reader_a.iter_metadata()])
 
 
-INTEGERS = """
-name = "integers"
-stop_time = 12.0
-connections = ["a.r_out -> b.r_in", "a.i_out -> b.i_in", "a.e_out -> b.e_in", "a.b_out -> b.b_in",
-               "b.r_out -> t.r_in", "t.i_out -> a.i_in"]
-[components.a]
-fmu = "NUMBERS"
-period = 0.01
-[components.a.inputs]
-r_in = 0.25
-e_in = "green"
-b_in = true
-[components.b]
-fmu = "NUMBERS"
-period = 0.03
-[components.b.parameters]
-gain = -1.5
-[components.t]  # Strings: an outsider of the compiled loop, stepped by Python every 5 s
-fmu = "TYPES"
-period = 5.0
-[components.t.inputs]
-i_in = 3
+# test_compiled_master's system of every numeric type, 12 s long, its String component (an outsider of the
+# compiled loop) stepped by Python every 5 s, and an Enumeration overridden at 3 s
+BLUE_AT_3_S = """
 [[events]]
 time = 3.0
 action = "override"
@@ -122,13 +104,12 @@ value = "blue"
 
 
 def test_integers_enumerations_and_booleans_are_written_as_their_json(tmp_path, monkeypatch, c_fmus):
-    path = tmp_path / "integers.toml"
-    path.write_text(INTEGERS.replace("NUMBERS", str(c_fmus["Numbers"])).replace("TYPES", str(c_fmus["Types"])))
+    system = numbers_system(tmp_path, c_fmus, BLUE_AT_3_S, stop_time=12.0, strings_period=5.0)
     traces = {}
     for loop, writer in (("python", McapFileWriter), ("compiled", None)):
         monkeypatch.setenv(compiled.MODE_VARIABLE, loop)
         traces[loop] = tmp_path / f"{loop}.mcap"
-        execution = Execution(load_toml_system(path))
+        execution = Execution(system)
         execution.run(observers=[McapRecorder(traces[loop], record_period_ns=10_000_000, writer_factory=writer)])
     python, native = messages(traces["python"]), messages(traces["compiled"])
     assert native == python and len(python) > 1500

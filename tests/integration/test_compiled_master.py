@@ -109,7 +109,7 @@ def test_a_delayed_component_runs_bit_for_bit_as_in_the_python_loop(monkeypatch,
 
 NUMBERS = """
 name = "numbers"
-stop_time = 1.0
+stop_time = {stop_time}
 connections = [
     "a.r_out -> b.r_in",
     "a.i_out -> b.i_in",
@@ -134,7 +134,7 @@ gain = -1.5
 
 [components.t]  # Strings: the Python loop steps it at its own ticks, the compiled loop the others
 fmu = "TYPES"
-period = 0.05
+period = {strings_period}
 [components.t.inputs]
 i_in = 3
 {events}
@@ -164,9 +164,10 @@ value = 4.0
 """
 
 
-def numbers_system(tmp_path, c_fmus, events: str, algorithm: str = "gauss-seidel"):
+def numbers_system(tmp_path, c_fmus, events: str, algorithm: str = "gauss-seidel", stop_time: float = 1.0,
+                   strings_period: float = 0.05):
     path = tmp_path / "numbers.toml"
-    text = NUMBERS.format(events=textwrap.dedent(events))
+    text = NUMBERS.format(events=textwrap.dedent(events), stop_time=stop_time, strings_period=strings_period)
     path.write_text(text.replace("NUMBERS", str(c_fmus["Numbers"])).replace("TYPES", str(c_fmus["Types"])))
     return replace(load_toml_system(path), algorithm=algorithm)
 
