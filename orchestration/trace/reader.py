@@ -19,7 +19,7 @@ import re
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO, Iterable, Iterator
+from typing import TYPE_CHECKING, Any, BinaryIO, Callable, Iterable, Iterator, TypeVar
 
 import orjson
 from mcap.exceptions import EndOfFile, McapError
@@ -35,6 +35,9 @@ from forklift_cosim.orchestration.engine.recorder import EVENTS_TOPIC, SIGNALS_T
 
 if TYPE_CHECKING:
     import numpy as np
+
+
+T = TypeVar("T")  # what Trace._readable returns
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEAD = struct.Struct("<BQ")  # every MCAP record: opcode, length of what follows
@@ -148,24 +151,27 @@ class Trace:
     @property
     def _index(self) -> _Index:
         if self._index_cache is None:
-            try:
-                self._index_cache = self._read_summary() or self._scan()
-            except _read_errors() as error:
-                raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
+            self._index_cache = self._summary() or self._readable(self._scan)
         return self._index_cache
 
     def is_complete(self) -> bool:
         """Whether its writer finished (a footer, and a summary with statistics), read without a scan of an
         unfinished file: `trace recover` then reads it once, to copy it."""
         if self._index_cache is None:
-            try:
-                summary = self._read_summary()
-            except _read_errors() as error:
-                raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
-            if summary is None:
+            self._index_cache = self._summary()
+            if self._index_cache is None:
                 return False
-            self._index_cache = summary
         return self._index_cache.complete
+
+    def _summary(self) -> _Index | None:
+        return self._readable(self._read_summary)
+
+    def _readable(self, read: Callable[[], T]) -> T:
+        """read(), a file that is no readable MCAP named as such (a TraceError)."""
+        try:
+            return read()
+        except _read_errors() as error:
+            raise TraceError(f"{self.path}: not a readable MCAP trace ({error})") from error
 
     def _has_footer(self) -> bool:
         with open(self.path, "rb") as stream:
