@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,21 @@ one_blas_thread()
 # the inherited disposition instead of ours (measured: two failures in a fresh clone run as `make test &`).
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def workers_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The temporary root the xdist workers of this session share (this process's own without xdist)."""
+    root = tmp_path_factory.getbasetemp()
+    return root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root
+
+
+@contextlib.contextmanager
+def one_worker_at_a_time(out: Path) -> Iterator[None]:
+    """An exclusive lock beside `out` (out.lock) across the workers: what one builds there, the others then find."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f"{out.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
 
 
 @pytest.fixture(scope="session")
@@ -56,13 +73,8 @@ def python_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from forklift_cosim.fmus.builder import is_up_to_date
 
     configured = os.environ.get("FORKLIFT_COSIM_FMU_DIR")
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the workers' shared basetemp
-    out = Path(configured).parent / "fmus-python-twins" if configured else root / "python_fmus"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out.parent / f"{out.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # the other worker waits here while one builds
+    out = Path(configured).parent / "fmus-python-twins" if configured else workers_root(tmp_path_factory) / "python_fmus"
+    with one_worker_at_a_time(out):  # the other worker waits while one builds
         if not is_up_to_date(out, "python"):  # its digest stamp, and every model's FMU
             # In a fresh process: a test of this worker may have run a Python FMU in-process, whose bundled
             # pythonfmu (no export library) is then the worker's `pythonfmu`, and building needs the installed one.
@@ -93,12 +105,8 @@ def c_fmus(tmp_path_factory) -> dict[str, Path]:
         pytest.skip("gcc is not installed")
     from fmus_c.build import MODELS, build_c_fmus
 
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the workers' shared basetemp, new each session
-    out = root / "c_fmus"
-    with open(root / "c_fmus.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # the other worker waits here while one compiles
+    out = workers_root(tmp_path_factory) / "c_fmus"  # new each session
+    with one_worker_at_a_time(out):  # the other worker waits while one compiles
         if not (out / "COMPLETE").exists():
             build_c_fmus(out)
             (out / "COMPLETE").write_text("")
