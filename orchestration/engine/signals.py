@@ -5,7 +5,8 @@ default handler can land inside an FMU's own code and turn into a fake "FMU fata
 leave an instance half-freed. Instead, while `install()` is in force:
 
 - outside `deferred()` blocks a signal raises KeyboardInterrupt at once (loading, checking), and
-  is noted as well, in case the raise lands in a finalizer, which swallows it;
+  is noted as well, in case the raise lands in a finalizer, which swallows it (and, noted, its
+  "Exception ignored" traceback is not printed);
 - inside them (every FMI call: instantiation, the master's loop, termination) it is only noted;
   the master looks at `PENDING` between ticks and stops there, as "interrupted", and a
   `deferred()` block that ends with a signal noted raises KeyboardInterrupt on leaving.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import signal
+import sys
 import threading
 from contextlib import contextmanager
 from types import FrameType
@@ -68,6 +70,15 @@ def installed(signals: Sequence[signal.Signals] = HANDLED) -> Iterator[None]:
         yield
         return
     previous = {signum: signal.signal(signum, _handler) for signum in signals}
+    previous_hook = sys.unraisablehook
+
+    def unraisable(failure: "sys.UnraisableHookArgs") -> None:
+        # _handler's KeyboardInterrupt, raised in a finalizer and swallowed there: it is noted (PENDING),
+        # and the run stops at its next tick; a user sees no traceback of it
+        if not (isinstance(failure.exc_value, KeyboardInterrupt) and PENDING[0] is not None):
+            previous_hook(failure)
+
+    sys.unraisablehook = unraisable
     PENDING[0] = None
     STOP.value = 0
     try:
@@ -75,4 +86,5 @@ def installed(signals: Sequence[signal.Signals] = HANDLED) -> Iterator[None]:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        sys.unraisablehook = previous_hook
         take()  # a signal raised (and acted on) outside a deferred block is still noted

@@ -106,10 +106,10 @@ def test_a_signalled_process_exits_130_and_leaves_no_temp_files(tmp_path, fmu_di
     assert list(temp.iterdir()) == []     # the unpacked FMUs are removed
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # and it prints no traceback
 def test_a_signal_whose_raise_lands_in_a_finalizer_still_stops_the_run():
     # Python runs the handler wherever the main thread is; a KeyboardInterrupt raised in a __del__ is
-    # printed as unraisable and dropped (seen under 3.13: a ZipFile.__del__ while loading, run "ok").
+    # dropped, and was printed as unraisable (seen under 3.13: a ZipFile.__del__ while loading, run "ok").
     class Finalized:
         def __del__(self):
             signals._handler(signal.SIGINT, None)
